@@ -1,0 +1,25 @@
+// A hand-written reward for multi-lane overtaking: the shape a generator writes.
+// Components are what the reward analyst reads, so each one is named for a behaviour.
+
+fn headway_term(obs) {
+    // Penalise closing in on the vehicle ahead; nothing beyond two seconds of gap.
+    let time_gap = obs.front_gap / max(obs.ego_speed, 1.0);
+    if time_gap < 2.0 { -(2.0 - time_gap) * 0.5 } else { 0.0 }
+}
+
+fn reward(obs) {
+    let r = obs.speed_ratio;
+    // Track the limit: full credit at the limit, falling off on either side.
+    let speed = if r <= 1.0 { r } else { 1.0 - 3.0 * (r - 1.0) };
+    let ttc_risk = exp(-clamp(obs.min_ttc, 0.0, 10.0) / 1.5);
+    #{
+        progress: clamp(obs.progress_step / 2.5, -1.0, 1.0),
+        speed: 0.5 * speed,
+        safety: if obs.collision { -20.0 } else { -2.0 * ttc_risk },
+        headway: headway_term(obs),
+        lane_keeping: -0.2 * min(abs(obs.lane_offset), 2.0) - 0.3 * abs(obs.heading_error),
+        comfort: -0.02 * min(abs(obs.ego_jerk), 20.0) - 0.1 * abs(obs.steering_rate),
+        lane_change: if obs.lane_change && obs.front_gap > 60.0 { -0.1 } else { 0.0 },
+        terminal: if obs.success { 10.0 } else if obs.off_road || obs.timeout { -5.0 } else { -0.01 },
+    }
+}

@@ -1,0 +1,211 @@
+//! Static checks of a compiled Rhai reward, before anything runs.
+//!
+//! [`analyse_reward`] walks the whole AST — every branch, every helper function — and
+//! lists each `obs.<name>` the script reads. It also enforces the one rule that makes
+//! that list complete: the observation is only ever read as `obs.<name>`. Dynamic
+//! indexing (`obs["x"]`), aliasing (`let o = obs`) and method calls on `obs` are
+//! rejected, and a helper that receives `obs` must call its parameter `obs` too.
+//!
+//! [`expression_reads`] does the same for a registry `expr`, whose variables are
+//! plain names.
+
+use crate::error::CompileError;
+use crate::source_text::LineCol;
+use rhai::{ASTNode, Expr, Position, Stmt, AST};
+use std::collections::{BTreeMap, HashMap};
+
+/// The name the observation goes by in reward scripts.
+pub const OBS: &str = "obs";
+
+/// One variable a script reads, at its first use.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ObsRead {
+    /// The registry variable name.
+    pub name: String,
+    /// Where the script first reads it.
+    pub pos: LineCol,
+}
+
+/// Converts a Rhai position to ours.
+pub(crate) fn line_col(pos: Position) -> LineCol {
+    LineCol::new(
+        pos.line().unwrap_or(0) as u32,
+        pos.position().unwrap_or(0) as u32,
+    )
+}
+
+/// What a reward's AST reads and how it is shaped.
+#[derive(Debug, Clone)]
+pub(crate) struct RewardShape {
+    /// Every observation variable read, in order of first use.
+    pub reads: Vec<ObsRead>,
+}
+
+/// Checks the reward's shape and lists the variables it reads.
+///
+/// Errors: no `fn reward(obs)`, or a use of `obs` other than `obs.<name>` or passing
+/// it on to a helper's `obs` parameter.
+pub(crate) fn analyse_reward(ast: &AST, origin: &str) -> Result<RewardShape, CompileError> {
+    let functions: HashMap<(&str, usize), Vec<&str>> = ast
+        .iter_fn_def()
+        .map(|f| {
+            (
+                (f.name.as_str(), f.params.len()),
+                f.params.iter().map(|p| p.as_str()).collect(),
+            )
+        })
+        .collect();
+    match functions.get(&("reward", 1)) {
+        Some(params) if params[0] == OBS => {}
+        Some(params) => {
+            return Err(CompileError::new(
+                origin,
+                LineCol::default(),
+                format!(
+                    "the reward function must be declared `fn reward(obs)`, not `fn reward({})`",
+                    params[0]
+                ),
+            ))
+        }
+        None => {
+            return Err(CompileError::new(
+                origin,
+                LineCol::default(),
+                "the script defines no `fn reward(obs)` (it must return a map of components)",
+            ))
+        }
+    }
+
+    let mut reads: BTreeMap<String, (usize, LineCol)> = BTreeMap::new();
+    let mut problem: Option<CompileError> = None;
+    ast.walk(&mut |path: &[ASTNode]| {
+        let Some(ASTNode::Expr(expr)) = path.last() else {
+            return true;
+        };
+        let fail = |pos: Position, message: String| CompileError::new(origin, line_col(pos), message);
+        match expr {
+            Expr::Dot(x, _, pos) if is_obs(&x.lhs) => match first_property(&x.rhs) {
+                Some(name) => {
+                    let n = reads.len();
+                    reads.entry(name.to_string()).or_insert((n, line_col(*pos)));
+                }
+                None => {
+                    problem = Some(fail(
+                        *pos,
+                        "only `obs.<name>` may follow `obs.`: methods and computed names are not allowed".into(),
+                    ));
+                    return false;
+                }
+            },
+            Expr::Index(x, _, pos) if is_obs(&x.lhs) => {
+                problem = Some(fail(
+                    *pos,
+                    "`obs[...]` is not allowed: read a registry variable as `obs.<name>` so it can be checked".into(),
+                ));
+                return false;
+            }
+            Expr::Variable(v, _, pos) if v.1.as_str() == OBS => {
+                if let Err(message) = check_obs_use(path, expr, &functions) {
+                    problem = Some(fail(*pos, message));
+                    return false;
+                }
+            }
+            _ => {}
+        }
+        true
+    });
+    if let Some(p) = problem {
+        return Err(p);
+    }
+    let mut reads: Vec<(usize, ObsRead)> = reads
+        .into_iter()
+        .map(|(name, (order, pos))| (order, ObsRead { name, pos }))
+        .collect();
+    reads.sort_by_key(|(order, _)| *order);
+    Ok(RewardShape {
+        reads: reads.into_iter().map(|(_, r)| r).collect(),
+    })
+}
+
+fn is_obs(expr: &Expr) -> bool {
+    matches!(expr, Expr::Variable(v, ..) if v.1.as_str() == OBS)
+}
+
+/// The property name at the head of the right-hand side of `obs.`.
+fn first_property(rhs: &Expr) -> Option<&str> {
+    match rhs {
+        Expr::Property(p, _) => Some(p.2.as_str()),
+        Expr::Dot(x, ..) | Expr::Index(x, ..) => first_property(&x.lhs),
+        _ => None,
+    }
+}
+
+/// A bare `obs` is fine as the left of `obs.<name>`, or as an argument in the
+/// position of a helper's parameter that is itself called `obs`.
+fn check_obs_use(
+    path: &[ASTNode],
+    this: &Expr,
+    functions: &HashMap<(&str, usize), Vec<&str>>,
+) -> Result<(), String> {
+    let parent = path.len().checked_sub(2).map(|i| &path[i]);
+    match parent {
+        Some(ASTNode::Expr(Expr::Dot(x, ..))) if std::ptr::eq(&x.lhs, this) => Ok(()),
+        Some(ASTNode::Expr(Expr::FnCall(call, _))) | Some(ASTNode::Stmt(Stmt::FnCall(call, _))) => {
+            let Some(arg) = call.args.iter().position(|a| std::ptr::eq(a, this)) else {
+                return Err(misuse());
+            };
+            match functions.get(&(call.name.as_str(), call.args.len())) {
+                Some(params) if params[arg] == OBS => Ok(()),
+                Some(params) => Err(format!(
+                    "`obs` is passed to `{}` as parameter `{}`: name that parameter `obs` so its reads can be checked",
+                    call.name, params[arg]
+                )),
+                None => Err(format!(
+                    "`obs` may only be passed to a function defined in the script, not to `{}`",
+                    call.name
+                )),
+            }
+        }
+        _ => Err(misuse()),
+    }
+}
+
+fn misuse() -> String {
+    "`obs` may only be read as `obs.<name>` or passed on to a helper's `obs` parameter".into()
+}
+
+/// The variable names a registry expression reads, with their positions, in order.
+pub(crate) fn expression_reads(ast: &AST) -> Vec<(String, LineCol)> {
+    let mut out: Vec<(String, LineCol)> = Vec::new();
+    ast.walk(&mut |path: &[ASTNode]| {
+        if let Some(ASTNode::Expr(Expr::Variable(v, _, pos))) = path.last() {
+            if !out.iter().any(|(n, _)| n == v.1.as_str()) {
+                out.push((v.1.to_string(), line_col(*pos)));
+            }
+        }
+        true
+    });
+    out
+}
+
+/// Whether the reward's body is "statements, then one map literal" with no early
+/// `return`: such a reward can be evaluated without calling a function or building
+/// a map (see `rhai_runtime`).
+pub(crate) fn straight_line_body(body: &[Stmt]) -> bool {
+    let Some(Stmt::Expr(last)) = body.last() else {
+        return false;
+    };
+    if !matches!(**last, Expr::Map(..)) {
+        return false;
+    }
+    let mut has_return = false;
+    for stmt in body {
+        stmt.walk(&mut Vec::new(), &mut |path: &[ASTNode]| {
+            if matches!(path.last(), Some(ASTNode::Stmt(Stmt::Return(..)))) {
+                has_return = true;
+            }
+            !has_return
+        });
+    }
+    !has_return
+}

@@ -1,0 +1,280 @@
+//! Unit tests for reward scripts: `ogr reward test SCRIPT --cases CASES.toml`.
+//!
+//! ```toml
+//! [[case]]
+//! name = "cruising at the limit"
+//! obs = { ego_speed = 25.0, speed_limit = 25.0, collision = false }
+//! expect.total = { gt = 0.0 }
+//! expect.progress = { eq = 1.0, tol = 1e-9 }   # exact within tol (default 1e-9)
+//! expect.safety = 0.0                           # a bare number: exact within 1e-9
+//! expect.comfort = { between = [-0.1, 0.0] }    # also `lt` and `gt`
+//!
+//! [[case]]
+//! name = "division by zero is caught"
+//! obs = { lane_index = 0 }
+//! error = "arithmetic"                          # expect an evaluation error of this class
+//! ```
+//!
+//! A variable a case leaves unset takes its registry default; a derived variable
+//! is computed from its `expr`; a source variable the script needs (directly or
+//! through an `expr`) that has no default fails the case with a message naming it. `total` always means the sum of the components.
+
+use crate::error::EvalErrorKind;
+use crate::frame::{Frame, FrameBuilder};
+use crate::program::RewardProgram;
+use crate::registry::{Derivation, Registry, VarType};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use toml::Value;
+
+/// A file of cases.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseFile {
+    /// The cases, in file order.
+    #[serde(default)]
+    pub case: Vec<Case>,
+}
+
+/// One case: observation values and what the reward must give.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// What the case is about.
+    pub name: String,
+    /// Observation values by registry variable name.
+    #[serde(default)]
+    pub obs: BTreeMap<String, Value>,
+    /// Expectations by component name (or `total`).
+    #[serde(default)]
+    pub expect: BTreeMap<String, Expectation>,
+    /// The error class the evaluation must fail with, if it must fail.
+    #[serde(default)]
+    pub error: Option<String>,
+}
+
+/// An expectation on one number.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum Expectation {
+    /// Exactly this value, within 1e-9.
+    Exact(f64),
+    /// A comparison.
+    Compare(Comparison),
+}
+
+/// The comparison forms of an expectation (one of them).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Comparison {
+    /// Equal within `tol`.
+    pub eq: Option<f64>,
+    /// Tolerance for `eq` (default 1e-9).
+    pub tol: Option<f64>,
+    /// Strictly less than.
+    pub lt: Option<f64>,
+    /// Strictly greater than.
+    pub gt: Option<f64>,
+    /// Inclusive range.
+    pub between: Option<[f64; 2]>,
+}
+
+impl Expectation {
+    /// Checks `v`; `Err` says what was expected.
+    pub fn check(&self, v: f64) -> Result<(), String> {
+        let (ok, want) = match self {
+            Self::Exact(x) => ((v - x).abs() <= 1e-9, format!("= {x}")),
+            Self::Compare(c) => {
+                if let Some(x) = c.eq {
+                    let tol = c.tol.unwrap_or(1e-9);
+                    ((v - x).abs() <= tol, format!("= {x} ± {tol}"))
+                } else if let Some(x) = c.lt {
+                    (v < x, format!("< {x}"))
+                } else if let Some(x) = c.gt {
+                    (v > x, format!("> {x}"))
+                } else if let Some([lo, hi]) = c.between {
+                    ((lo..=hi).contains(&v), format!("in [{lo}, {hi}]"))
+                } else {
+                    return Err("the expectation gives none of eq, lt, gt, between".into());
+                }
+            }
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(format!("expected {want}, got {v}"))
+        }
+    }
+}
+
+/// The result of one case.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CaseReport {
+    /// The case's name.
+    pub name: String,
+    /// The total and components, when the evaluation succeeded.
+    pub values: Vec<(String, f64)>,
+    /// Every failed expectation or problem; empty when the case passed.
+    pub failures: Vec<String>,
+}
+
+impl CaseReport {
+    /// Whether every expectation held.
+    pub fn passed(&self) -> bool {
+        self.failures.is_empty()
+    }
+}
+
+/// Parses a cases file.
+pub fn parse_cases(text: &str, file: &str) -> Result<CaseFile, String> {
+    toml::from_str(text).map_err(|e| {
+        let line = e.span().map_or(0, |s| {
+            crate::source_text::LineCol::of_offset(text, s.start).line
+        });
+        format!("{file}:{line}: {}", e.message().trim())
+    })
+}
+
+/// Runs every case of `cases` against `program`.
+pub fn run_cases(
+    program: &mut RewardProgram,
+    registry: &Registry,
+    cases: &CaseFile,
+) -> Vec<CaseReport> {
+    cases
+        .case
+        .iter()
+        .map(|c| run_case(program, registry, c))
+        .collect()
+}
+
+fn run_case(program: &mut RewardProgram, registry: &Registry, case: &Case) -> CaseReport {
+    let mut report = CaseReport {
+        name: case.name.clone(),
+        values: Vec::new(),
+        failures: Vec::new(),
+    };
+    let frame = match case_frame(registry, case, &needed(program, registry)) {
+        Ok(f) => f,
+        Err(problems) => {
+            report.failures = problems;
+            return report;
+        }
+    };
+    match (program.evaluate(&frame), &case.error) {
+        (Ok(total), None) => {
+            report.values.push(("total".into(), total));
+            for (name, v) in program.components().iter().zip(program.values()) {
+                report.values.push((name.clone(), *v));
+            }
+            for (name, expectation) in &case.expect {
+                match report.values.iter().find(|(n, _)| n == name) {
+                    Some((_, v)) => {
+                        if let Err(why) = expectation.check(*v) {
+                            report.failures.push(format!("{name}: {why}"));
+                        }
+                    }
+                    None => report.failures.push(format!(
+                        "{name}: the reward has no component `{name}` (it has: {})",
+                        program.components().join(", ")
+                    )),
+                }
+            }
+        }
+        (Ok(total), Some(class)) => report.failures.push(format!(
+            "expected a {class} error, but the reward returned {total}"
+        )),
+        (Err(e), None) => report.failures.push(format!("evaluation failed: {e}")),
+        (Err(e), Some(class)) => {
+            if e.kind.as_str() != class {
+                let known: Vec<&str> = ALL_KINDS.iter().map(|k| k.as_str()).collect();
+                report.failures.push(format!(
+                    "expected a {class} error, got: {e} (classes: {})",
+                    known.join(", ")
+                ));
+            }
+        }
+    }
+    report
+}
+
+const ALL_KINDS: [EvalErrorKind; 10] = [
+    EvalErrorKind::Budget,
+    EvalErrorKind::StackDepth,
+    EvalErrorKind::Memory,
+    EvalErrorKind::Timeout,
+    EvalErrorKind::NonFinite,
+    EvalErrorKind::BadReturn,
+    EvalErrorKind::Type,
+    EvalErrorKind::Arithmetic,
+    EvalErrorKind::UndefinedFunction,
+    EvalErrorKind::Runtime,
+];
+
+/// Which variables the program needs: those it reads, and what their exprs read, transitively.
+fn needed(program: &RewardProgram, registry: &Registry) -> Vec<bool> {
+    let mut need = vec![false; registry.len()];
+    for r in program.reads() {
+        if let Some(i) = registry.index_of(&r.name) {
+            need[i.0] = true;
+        }
+    }
+    // Expressions read only earlier variables, so one backwards pass closes the set.
+    for (i, var) in registry.variables().iter().enumerate().rev() {
+        if let (true, Derivation::Expr { reads, .. }) = (need[i], &var.derivation) {
+            for r in reads {
+                need[r.0] = true;
+            }
+        }
+    }
+    need
+}
+
+/// The frame a case describes, or every problem with its values.
+fn case_frame(registry: &Registry, case: &Case, needed: &[bool]) -> Result<Frame, Vec<String>> {
+    let mut problems = Vec::new();
+    let mut frame = Frame::defaults(registry);
+    let mut given = vec![false; registry.len()];
+    for (name, value) in &case.obs {
+        let Some(index) = registry.index_of(name) else {
+            problems.push(format!("obs.{name}: the registry has no variable `{name}`"));
+            continue;
+        };
+        let var = registry.get(index);
+        let v = match (var.ty, value) {
+            (VarType::Bool, Value::Boolean(b)) => f64::from(u8::from(*b)),
+            (VarType::Int, Value::Integer(i)) => *i as f64,
+            (VarType::Float, Value::Float(f)) => *f,
+            (VarType::Float, Value::Integer(i)) => *i as f64,
+            (ty, v) => {
+                problems.push(format!(
+                    "obs.{name}: is {ty}, but the case gives a {}",
+                    v.type_str()
+                ));
+                continue;
+            }
+        };
+        frame.set(index, v);
+        given[index.0] = true;
+    }
+    for (i, var) in registry.variables().iter().enumerate() {
+        if needed[i]
+            && !given[i]
+            && var.default.is_none()
+            && matches!(var.derivation, Derivation::Source { .. })
+        {
+            problems.push(format!(
+                "obs.{}: not given, and the registry has no default for it",
+                var.name
+            ));
+        }
+    }
+    if !problems.is_empty() {
+        return Err(problems);
+    }
+    let mut builder = FrameBuilder::new(registry).map_err(|e| vec![e.to_string()])?;
+    builder
+        .compute_derived_except(&mut frame, &given)
+        .map_err(|e| vec![e.to_string()])?;
+    Ok(frame)
+}

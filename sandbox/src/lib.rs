@@ -1,0 +1,63 @@
+//! # ogr-sandbox
+//!
+//! The reward sandbox of OGR: generated reward code is untrusted text from a model,
+//! and this crate is what stands between it and the host.
+//!
+//! * [`registry`] — the typed observation registry (`observation_registry.toml`):
+//!   every variable a reward may read, with type, unit, range and meaning; validated
+//!   with every problem reported at once.
+//! * [`frame`] — a step's values in registry order, filled from host signals.
+//! * [`program`] — [`RewardProgram`]: a Rhai script or WebAssembly module compiled once
+//!   against the registry, evaluated every step into named components.
+//! * [`review`] — review requests for variables a script wants but the registry lacks.
+//! * [`cases`] — unit tests of rewards in isolation.
+//!
+//! ```
+//! use ogr_sandbox::{Frame, Limits, Registry, RewardProgram, ScriptSource, SignalCatalogue, SignalInfo, VarType};
+//!
+//! let signals = SignalCatalogue::new([SignalInfo { name: "ego_speed".into(), ty: VarType::Float, unit: "m/s".into() }]);
+//! let registry = Registry::parse(r#"
+//!     [[variable]]
+//!     name = "ego_speed"
+//!     type = "float"
+//!     unit = "m/s"
+//!     range = [0.0, 40.0]
+//!     description = "Speed of the ego vehicle."
+//!     source = "ego_speed"
+//! "#, "registry.toml", &signals).unwrap();
+//!
+//! let script = ScriptSource::rhai("example.rhai", "fn reward(obs) { #{ progress: obs.ego_speed / 40.0, time: -0.01 } }");
+//! let mut program = RewardProgram::compile(&script, &registry, &Limits::default()).unwrap();
+//!
+//! let mut frame = Frame::defaults(&registry);
+//! frame.set(registry.index_of("ego_speed").unwrap(), 20.0);
+//! let total = program.evaluate(&frame).unwrap();
+//! assert_eq!(program.components(), ["progress", "time"]);
+//! assert!((total - 0.49).abs() < 1e-12);
+//! ```
+//!
+//! The sandbox knows neither the simulator nor the policy: the host passes in its
+//! [`SignalCatalogue`] and each step's signal values.
+
+pub mod analysis;
+pub mod cases;
+pub mod error;
+pub mod frame;
+pub mod limits;
+pub mod program;
+pub mod registry;
+pub mod review;
+mod rhai_engine;
+pub mod rhai_runtime;
+pub mod script_log;
+pub mod source_text;
+pub mod wasm_runtime;
+
+pub use analysis::ObsRead;
+pub use error::{CompileError, EvalError, EvalErrorKind, RegistryError, RegistryErrors};
+pub use frame::{Frame, FrameBuilder};
+pub use limits::Limits;
+pub use program::{check, PrepareError, RewardProgram, ScriptCheck, ScriptKind, ScriptSource};
+pub use registry::{Registry, SignalCatalogue, SignalInfo, VarIndex, VarType, Variable};
+pub use review::{ReviewRequest, ReviewStatus, ReviewStore};
+pub use script_log::ScriptLog;

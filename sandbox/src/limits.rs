@@ -1,0 +1,76 @@
+//! Resource limits for untrusted reward code.
+//!
+//! Every limit has a safe default; a run may tighten or loosen them in its
+//! configuration. A limit hit is an [`EvalError`](crate::EvalError) of the
+//! matching class, never a crash of the host.
+
+use serde::Deserialize;
+use std::time::Duration;
+
+/// Limits applied to every reward program (Rhai and WebAssembly alike where they apply).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Limits {
+    /// Rhai: operations per evaluation (each expression node counts one).
+    pub max_operations: u64,
+    /// Rhai: nesting depth of function calls.
+    pub max_call_depth: usize,
+    /// Rhai: nesting depth of expressions at global level.
+    pub max_expr_depth: usize,
+    /// Rhai: nesting depth of expressions inside functions.
+    pub max_fn_expr_depth: usize,
+    /// Rhai: length of any string, in bytes.
+    pub max_string_len: usize,
+    /// Rhai: number of elements of any array.
+    pub max_array_len: usize,
+    /// Rhai: number of entries of any object map.
+    pub max_map_len: usize,
+    /// Rhai: number of functions a script may define.
+    pub max_functions: usize,
+    /// Rhai: number of variables alive at once.
+    pub max_variables: usize,
+    /// Both: size of the script source (or module binary), in bytes.
+    pub max_source_bytes: usize,
+    /// Rhai: wall-clock time of one evaluation, in milliseconds.
+    pub wall_clock_ms: u64,
+    /// Both: lines kept from `print` / `debug` (later lines are counted, not kept).
+    pub max_log_lines: usize,
+    /// Both: characters kept of one logged line.
+    pub max_log_line_len: usize,
+    /// WebAssembly: fuel per evaluation (about one unit per instruction).
+    pub wasm_fuel: u64,
+    /// WebAssembly: linear memory, in bytes.
+    pub wasm_memory_bytes: usize,
+    /// WebAssembly: native stack the module may use, in bytes.
+    pub wasm_stack_bytes: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_operations: 100_000,
+            max_call_depth: 16,
+            max_expr_depth: 64,
+            max_fn_expr_depth: 32,
+            max_string_len: 4 * 1024,
+            max_array_len: 1024,
+            max_map_len: 256,
+            max_functions: 64,
+            max_variables: 256,
+            max_source_bytes: 256 * 1024,
+            wall_clock_ms: 50,
+            max_log_lines: 64,
+            max_log_line_len: 256,
+            wasm_fuel: 1_000_000,
+            wasm_memory_bytes: 16 * 1024 * 1024,
+            wasm_stack_bytes: 256 * 1024,
+        }
+    }
+}
+
+impl Limits {
+    /// The wall-clock guard as a [`Duration`].
+    pub fn wall_clock(&self) -> Duration {
+        Duration::from_millis(self.wall_clock_ms)
+    }
+}

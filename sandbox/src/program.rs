@@ -1,0 +1,273 @@
+//! Reward programs: one type over both runtimes.
+//!
+//! [`ScriptSource`] is a script as received (Rhai text, `.wat` text or a `.wasm`
+//! binary). [`check`] lists what it reads and which of those the registry lacks —
+//! a normal outcome from which review requests are made. [`RewardProgram::compile`]
+//! binds a script to a registry once; [`RewardProgram::evaluate`] then runs it per
+//! step without parsing, allocating or looking names up.
+
+use crate::analysis::ObsRead;
+use crate::error::{CompileError, EvalError};
+use crate::frame::Frame;
+use crate::limits::Limits;
+use crate::registry::Registry;
+use crate::rhai_runtime::{analyse_source, RhaiReward};
+use crate::wasm_runtime::{compile_module, WasmReward};
+use sha2::{Digest, Sha256};
+use std::fmt;
+use std::path::Path;
+
+/// The language a reward script is written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScriptKind {
+    /// A Rhai script defining `fn reward(obs)`.
+    Rhai,
+    /// A WebAssembly module, as `.wat` text or `.wasm` binary.
+    Wasm,
+}
+
+impl fmt::Display for ScriptKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Rhai => "rhai",
+            Self::Wasm => "wasm",
+        })
+    }
+}
+
+/// A reward script as received, before any checking.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScriptSource {
+    /// Where it came from (a path, or a label such as `stage 2, branch 3`).
+    pub origin: String,
+    /// Its language.
+    pub kind: ScriptKind,
+    /// Its bytes (UTF-8 text for Rhai and `.wat`).
+    pub bytes: Vec<u8>,
+}
+
+impl ScriptSource {
+    /// A Rhai script.
+    pub fn rhai(origin: impl Into<String>, text: impl Into<String>) -> Self {
+        Self {
+            origin: origin.into(),
+            kind: ScriptKind::Rhai,
+            bytes: text.into().into_bytes(),
+        }
+    }
+
+    /// A WebAssembly module (`.wat` text or `.wasm` binary).
+    pub fn wasm(origin: impl Into<String>, bytes: impl Into<Vec<u8>>) -> Self {
+        Self {
+            origin: origin.into(),
+            kind: ScriptKind::Wasm,
+            bytes: bytes.into(),
+        }
+    }
+
+    /// Reads a script file; `.wat` and `.wasm` are WebAssembly, anything else Rhai.
+    pub fn load(path: &Path) -> Result<Self, CompileError> {
+        let origin = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| {
+            CompileError::new(
+                &origin,
+                Default::default(),
+                format!("cannot read the script: {e}"),
+            )
+        })?;
+        let kind = match path.extension().and_then(|e| e.to_str()) {
+            Some("wat" | "wasm") => ScriptKind::Wasm,
+            _ => ScriptKind::Rhai,
+        };
+        if kind == ScriptKind::Rhai && std::str::from_utf8(&bytes).is_err() {
+            return Err(CompileError::new(
+                &origin,
+                Default::default(),
+                "a Rhai script must be UTF-8 text",
+            ));
+        }
+        Ok(Self {
+            origin,
+            kind,
+            bytes,
+        })
+    }
+
+    /// The text of a Rhai or `.wat` script (`None` for binaries).
+    pub fn text(&self) -> Option<&str> {
+        std::str::from_utf8(&self.bytes).ok()
+    }
+
+    /// The SHA-256 of the bytes, as 64 hex digits: the script's identity in reports.
+    pub fn hash(&self) -> String {
+        Sha256::digest(&self.bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect()
+    }
+
+    fn rhai_text(&self) -> Result<&str, CompileError> {
+        self.text().ok_or_else(|| {
+            CompileError::new(
+                &self.origin,
+                Default::default(),
+                "a Rhai script must be UTF-8 text",
+            )
+        })
+    }
+}
+
+/// What a script reads, and which of those the registry lacks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScriptCheck {
+    /// Every variable read, in order of first use.
+    pub reads: Vec<ObsRead>,
+    /// The reads the registry does not define.
+    pub missing: Vec<ObsRead>,
+}
+
+/// Compiles `source` far enough to list its reads, without binding it to the registry.
+pub fn check(
+    source: &ScriptSource,
+    registry: &Registry,
+    limits: &Limits,
+) -> Result<ScriptCheck, CompileError> {
+    let reads = match source.kind {
+        ScriptKind::Rhai => analyse_source(source.rhai_text()?, &source.origin, limits)?.1,
+        ScriptKind::Wasm => {
+            compile_module(&source.bytes, &source.origin, limits)?
+                .1
+                .reads
+        }
+    };
+    let missing = reads
+        .iter()
+        .filter(|r| registry.index_of(&r.name).is_none())
+        .cloned()
+        .collect();
+    Ok(ScriptCheck { reads, missing })
+}
+
+/// Why a script could not become a program.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PrepareError {
+    /// It does not compile or is not a valid reward.
+    #[error(transparent)]
+    Compile(#[from] CompileError),
+    /// It reads variables the registry lacks (file review requests for them).
+    #[error("{origin}: reads {} variable(s) the registry lacks: {}", missing.len(), missing.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", "))]
+    Missing {
+        /// The script.
+        origin: String,
+        /// The missing variables.
+        missing: Vec<ObsRead>,
+    },
+}
+
+enum Runtime {
+    Rhai(Box<RhaiReward>),
+    Wasm(Box<WasmReward>),
+}
+
+/// A reward script bound to a registry, ready to evaluate every step.
+pub struct RewardProgram {
+    runtime: Runtime,
+    origin: String,
+    hash: String,
+}
+
+impl RewardProgram {
+    /// Checks and compiles `source` against `registry`.
+    pub fn compile(
+        source: &ScriptSource,
+        registry: &Registry,
+        limits: &Limits,
+    ) -> Result<Self, PrepareError> {
+        let checked = check(source, registry, limits)?;
+        if !checked.missing.is_empty() {
+            return Err(PrepareError::Missing {
+                origin: source.origin.clone(),
+                missing: checked.missing,
+            });
+        }
+        let runtime = match source.kind {
+            ScriptKind::Rhai => Runtime::Rhai(Box::new(RhaiReward::compile(
+                source.rhai_text()?,
+                &source.origin,
+                registry,
+                limits,
+            )?)),
+            ScriptKind::Wasm => Runtime::Wasm(Box::new(WasmReward::compile(
+                &source.bytes,
+                &source.origin,
+                registry,
+                limits,
+            )?)),
+        };
+        Ok(Self {
+            runtime,
+            origin: source.origin.clone(),
+            hash: source.hash(),
+        })
+    }
+
+    /// Evaluates one step: returns the total and leaves the components in [`RewardProgram::values`].
+    pub fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
+        match &mut self.runtime {
+            Runtime::Rhai(r) => r.evaluate(frame),
+            Runtime::Wasm(w) => w.evaluate(frame),
+        }
+    }
+
+    /// The component names, in the order of [`RewardProgram::values`]. For Rhai rewards
+    /// that do not end in one map literal, the list grows as new keys are returned.
+    pub fn components(&self) -> &[String] {
+        match &self.runtime {
+            Runtime::Rhai(r) => r.components(),
+            Runtime::Wasm(w) => w.components(),
+        }
+    }
+
+    /// The component values of the last successful evaluation.
+    pub fn values(&self) -> &[f64] {
+        match &self.runtime {
+            Runtime::Rhai(r) => r.values(),
+            Runtime::Wasm(w) => w.values(),
+        }
+    }
+
+    /// The variables the program reads.
+    pub fn reads(&self) -> &[ObsRead] {
+        match &self.runtime {
+            Runtime::Rhai(r) => r.reads(),
+            Runtime::Wasm(w) => w.reads(),
+        }
+    }
+
+    /// A short description of how the program runs (`rhai (straight line)`, `wasm`, ...).
+    pub fn runtime_name(&self) -> &'static str {
+        match &self.runtime {
+            Runtime::Rhai(r) if r.is_straight_line() => "rhai (straight line)",
+            Runtime::Rhai(_) => "rhai (call)",
+            Runtime::Wasm(_) => "wasm",
+        }
+    }
+
+    /// Lines the script printed so far (Rhai only; WebAssembly has no print).
+    pub fn log(&self) -> Vec<String> {
+        match &self.runtime {
+            Runtime::Rhai(r) => r.log().lines().to_vec(),
+            Runtime::Wasm(_) => Vec::new(),
+        }
+    }
+
+    /// Where the script came from.
+    pub fn origin(&self) -> &str {
+        &self.origin
+    }
+
+    /// The SHA-256 of the script's bytes.
+    pub fn hash(&self) -> &str {
+        &self.hash
+    }
+}

@@ -1,0 +1,648 @@
+//! The typed observation registry: every variable a reward may read.
+//!
+//! `observation_registry.toml` lists variables as `[[variable]]` tables:
+//!
+//! ```toml
+//! [[variable]]
+//! name = "ego_speed"
+//! type = "float"            # float | int | bool
+//! unit = "m/s"
+//! range = [0.0, 40.0]       # [min, max]; optional for bool
+//! description = "Speed of the ego vehicle."
+//! default = 0.0             # optional; used where a value is not given
+//! source = "ego_speed"      # a signal of the host's catalogue ...
+//!
+//! [[variable]]
+//! name = "speed_ratio"
+//! type = "float"
+//! unit = "1"
+//! range = [0.0, 2.0]
+//! description = "Ego speed over the speed limit."
+//! expr = "ego_speed / max(speed_limit, 0.1)"   # ... or a Rhai expression over earlier variables
+//! ```
+//!
+//! Loading never stops at the first problem: [`Registry::parse`] returns every
+//! problem it finds (file, line, field), so a maintainer fixes them all in one pass.
+//! Variables are addressed by [`VarIndex`] (their position in the file) everywhere
+//! on the hot path.
+
+use crate::analysis::expression_reads;
+use crate::error::{RegistryError, RegistryErrors};
+use crate::limits::Limits;
+use crate::rhai_engine::{sandboxed_engine, WallClock};
+use crate::script_log::ScriptLog;
+use crate::source_text::LineCol;
+use serde::Deserialize;
+use std::collections::HashMap;
+use std::fmt;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+use toml::{Spanned, Value};
+
+/// The type of a registry variable (and of a host signal).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum VarType {
+    /// A 64-bit float.
+    Float,
+    /// A 64-bit integer (carried as a whole `f64` in frames).
+    Int,
+    /// A boolean (carried as 0 or 1 in frames).
+    Bool,
+}
+
+impl VarType {
+    /// The name used in the registry file.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Float => "float",
+            Self::Int => "int",
+            Self::Bool => "bool",
+        }
+    }
+
+    /// Parses a registry type name.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "float" => Some(Self::Float),
+            "int" => Some(Self::Int),
+            "bool" => Some(Self::Bool),
+            _ => None,
+        }
+    }
+
+    /// Whether `v` is a valid value of this type in a frame.
+    pub fn admits(self, v: f64) -> bool {
+        match self {
+            Self::Float => true,
+            Self::Int => v.is_finite() && v.fract() == 0.0,
+            Self::Bool => v == 0.0 || v == 1.0,
+        }
+    }
+}
+
+impl fmt::Display for VarType {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// One named signal the host (the simulator, through the engine) provides each step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SignalInfo {
+    /// The signal's name, as registry `source` fields refer to it.
+    pub name: String,
+    /// Its type.
+    pub ty: VarType,
+    /// Its unit.
+    pub unit: String,
+}
+
+/// The signals a host provides, in the order of the value slices it passes in.
+///
+/// The sandbox does not know the simulator: the host hands its catalogue over.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SignalCatalogue {
+    signals: Vec<SignalInfo>,
+    by_name: HashMap<String, usize>,
+}
+
+impl SignalCatalogue {
+    /// A catalogue of `signals`, in the order the host's value slices use.
+    pub fn new(signals: impl IntoIterator<Item = SignalInfo>) -> Self {
+        let signals: Vec<SignalInfo> = signals.into_iter().collect();
+        let by_name = signals
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (s.name.clone(), i))
+            .collect();
+        Self { signals, by_name }
+    }
+
+    /// The position of the signal called `name`.
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.by_name.get(name).copied()
+    }
+
+    /// All signals, in order.
+    pub fn signals(&self) -> &[SignalInfo] {
+        &self.signals
+    }
+
+    /// The number of signals.
+    pub fn len(&self) -> usize {
+        self.signals.len()
+    }
+
+    /// Whether the catalogue is empty.
+    pub fn is_empty(&self) -> bool {
+        self.signals.is_empty()
+    }
+}
+
+/// The position of a variable in its registry (and in every frame built from it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct VarIndex(pub usize);
+
+/// How a variable gets its value each step.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Derivation {
+    /// Copied from the host signal at `index` of the catalogue.
+    Source {
+        /// The signal's name.
+        signal: String,
+        /// Its position in the catalogue.
+        index: usize,
+    },
+    /// Computed by a Rhai expression over earlier variables.
+    Expr {
+        /// The expression text.
+        text: String,
+        /// The earlier variables it reads.
+        reads: Vec<VarIndex>,
+    },
+}
+
+/// One typed, documented observation variable.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variable {
+    /// The name scripts use (`obs.<name>`).
+    pub name: String,
+    /// Its type.
+    pub ty: VarType,
+    /// Its unit (`"1"` or `"-"` for dimensionless).
+    pub unit: String,
+    /// The documented range `[min, max]`; `None` only for booleans.
+    pub range: Option<(f64, f64)>,
+    /// What it means.
+    pub description: String,
+    /// The value used where none is given.
+    pub default: Option<f64>,
+    /// Where its value comes from.
+    pub derivation: Derivation,
+    /// The line of its `[[variable]]` table.
+    pub line: u32,
+}
+
+/// A validated observation registry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Registry {
+    file: String,
+    variables: Vec<Variable>,
+    by_name: HashMap<String, VarIndex>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    #[serde(default)]
+    variable: Vec<Spanned<RawVariable>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawVariable {
+    name: Option<Spanned<Value>>,
+    #[serde(rename = "type")]
+    ty: Option<Spanned<Value>>,
+    unit: Option<Spanned<Value>>,
+    range: Option<Spanned<Value>>,
+    description: Option<Spanned<Value>>,
+    default: Option<Spanned<Value>>,
+    source: Option<Spanned<Value>>,
+    expr: Option<Spanned<Value>>,
+}
+
+impl Registry {
+    /// Reads and validates the registry at `path` against the host's `catalogue`.
+    pub fn load(path: &Path, catalogue: &SignalCatalogue) -> Result<Self, RegistryErrors> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            RegistryErrors(vec![RegistryError {
+                file: file.clone(),
+                line: 0,
+                variable: None,
+                field: "-".into(),
+                message: format!("cannot read the registry: {e}"),
+            }])
+        })?;
+        Self::parse(&text, &file, catalogue)
+    }
+
+    /// Validates registry `text` (named `file` in messages) against `catalogue`,
+    /// returning every problem found.
+    pub fn parse(
+        text: &str,
+        file: &str,
+        catalogue: &SignalCatalogue,
+    ) -> Result<Self, RegistryErrors> {
+        let raw: RawFile = toml::from_str(text).map_err(|e| {
+            let line = e
+                .span()
+                .map_or(0, |s| LineCol::of_offset(text, s.start).line);
+            RegistryErrors(vec![RegistryError {
+                file: file.into(),
+                line,
+                variable: None,
+                field: "-".into(),
+                message: format!("not valid registry TOML: {}", e.message().trim()),
+            }])
+        })?;
+        let mut checker = Checker {
+            text,
+            file,
+            errors: Vec::new(),
+            expr_engine: expression_engine(),
+        };
+        let mut variables: Vec<Variable> = Vec::new();
+        let mut by_name: HashMap<String, VarIndex> = HashMap::new();
+        for entry in &raw.variable {
+            if let Some(var) = checker.variable(entry, &variables, &by_name, catalogue) {
+                by_name.insert(var.name.clone(), VarIndex(variables.len()));
+                variables.push(var);
+            }
+        }
+        if checker.errors.is_empty() {
+            Ok(Self {
+                file: file.into(),
+                variables,
+                by_name,
+            })
+        } else {
+            Err(RegistryErrors(checker.errors))
+        }
+    }
+
+    /// The file the registry was read from.
+    pub fn file(&self) -> &str {
+        &self.file
+    }
+
+    /// All variables, in registry order.
+    pub fn variables(&self) -> &[Variable] {
+        &self.variables
+    }
+
+    /// The number of variables.
+    pub fn len(&self) -> usize {
+        self.variables.len()
+    }
+
+    /// Whether the registry defines no variable.
+    pub fn is_empty(&self) -> bool {
+        self.variables.is_empty()
+    }
+
+    /// The index of the variable called `name`.
+    pub fn index_of(&self, name: &str) -> Option<VarIndex> {
+        self.by_name.get(name).copied()
+    }
+
+    /// The variable at `index`.
+    pub fn get(&self, index: VarIndex) -> &Variable {
+        &self.variables[index.0]
+    }
+
+    /// The variable called `name`.
+    pub fn by_name(&self, name: &str) -> Option<&Variable> {
+        self.index_of(name).map(|i| self.get(i))
+    }
+}
+
+/// The engine registry expressions are compiled with (also used to evaluate them).
+pub(crate) fn expression_engine() -> rhai::Engine {
+    let limits = Limits::default();
+    let log = Arc::new(Mutex::new(ScriptLog::new(0, 0)));
+    sandboxed_engine(&limits, log, Arc::new(WallClock::default()))
+}
+
+struct Checker<'a> {
+    text: &'a str,
+    file: &'a str,
+    errors: Vec<RegistryError>,
+    expr_engine: rhai::Engine,
+}
+
+impl Checker<'_> {
+    fn line(&self, offset: usize) -> u32 {
+        LineCol::of_offset(self.text, offset).line
+    }
+
+    fn error(&mut self, line: u32, variable: Option<&str>, field: &str, message: String) {
+        self.errors.push(RegistryError {
+            file: self.file.into(),
+            line,
+            variable: variable.map(str::to_string),
+            field: field.into(),
+            message,
+        });
+    }
+
+    /// A required string field; records an error and returns `None` when absent or not a string.
+    fn string(
+        &mut self,
+        value: &Option<Spanned<Value>>,
+        table_line: u32,
+        var: Option<&str>,
+        field: &str,
+    ) -> Option<(String, u32)> {
+        match value {
+            None => {
+                self.error(table_line, var, field, "missing (it is required)".into());
+                None
+            }
+            Some(v) => {
+                let line = self.line(v.span().start);
+                match v.get_ref() {
+                    Value::String(s) => Some((s.clone(), line)),
+                    other => {
+                        self.error(
+                            line,
+                            var,
+                            field,
+                            format!("must be a string, found {}", other.type_str()),
+                        );
+                        None
+                    }
+                }
+            }
+        }
+    }
+
+    fn variable(
+        &mut self,
+        entry: &Spanned<RawVariable>,
+        earlier: &[Variable],
+        by_name: &HashMap<String, VarIndex>,
+        catalogue: &SignalCatalogue,
+    ) -> Option<Variable> {
+        let table_line = self.line(entry.span().start);
+        let raw = entry.get_ref();
+
+        let name = self.string(&raw.name, table_line, None, "name");
+        let var = name.as_ref().map(|(n, _)| n.clone());
+        let var = var.as_deref();
+        if let Some((n, line)) = &name {
+            if !is_identifier(n) {
+                self.error(
+                    *line,
+                    var,
+                    "name",
+                    "must be an identifier: a letter or `_`, then letters, digits or `_`".into(),
+                );
+            } else if let Some(first) = by_name.get(n) {
+                let first_line = earlier[first.0].line;
+                self.error(
+                    *line,
+                    var,
+                    "name",
+                    format!("duplicate: `{n}` is already defined at line {first_line}"),
+                );
+            }
+        }
+
+        let ty = self
+            .string(&raw.ty, table_line, var, "type")
+            .and_then(|(t, line)| {
+                let parsed = VarType::parse(&t);
+                if parsed.is_none() {
+                    self.error(
+                        line,
+                        var,
+                        "type",
+                        format!("unknown type `{t}` (expected float, int or bool)"),
+                    );
+                }
+                parsed
+            });
+        let unit = self.string(&raw.unit, table_line, var, "unit");
+        let description = self.string(&raw.description, table_line, var, "description");
+        if let Some((d, line)) = &description {
+            if d.trim().is_empty() {
+                self.error(
+                    *line,
+                    var,
+                    "description",
+                    "must say what the variable means".into(),
+                );
+            }
+        }
+        let range = self.range(raw, ty, table_line, var);
+        let default = self.default(raw, ty, range, var);
+        let derivation = self.derivation(raw, table_line, var, by_name, catalogue);
+
+        Some(Variable {
+            name: name?.0,
+            ty: ty?,
+            unit: unit?.0,
+            range: range?,
+            description: description?.0,
+            default: default?,
+            derivation: derivation?,
+            line: table_line,
+        })
+    }
+
+    /// `Some(None)` is a valid absent range (booleans); `None` means an error was recorded.
+    fn range(
+        &mut self,
+        raw: &RawVariable,
+        ty: Option<VarType>,
+        table_line: u32,
+        var: Option<&str>,
+    ) -> Option<Option<(f64, f64)>> {
+        let Some(range) = &raw.range else {
+            return match ty {
+                Some(VarType::Bool) => Some(None),
+                Some(_) => {
+                    self.error(
+                        table_line,
+                        var,
+                        "range",
+                        "missing (required for float and int variables)".into(),
+                    );
+                    None
+                }
+                None => None,
+            };
+        };
+        let line = self.line(range.span().start);
+        let bounds = match range.get_ref() {
+            Value::Array(items) if items.len() == 2 => {
+                match (number(&items[0]), number(&items[1])) {
+                    (Some(lo), Some(hi)) => Some((lo, hi)),
+                    _ => None,
+                }
+            }
+            _ => None,
+        };
+        let Some((lo, hi)) = bounds else {
+            self.error(
+                line,
+                var,
+                "range",
+                "must be a pair of numbers `[min, max]`".into(),
+            );
+            return None;
+        };
+        if lo > hi {
+            self.error(
+                line,
+                var,
+                "range",
+                format!("min {lo} is greater than max {hi}"),
+            );
+            return None;
+        }
+        if ty == Some(VarType::Int) && (lo.fract() != 0.0 || hi.fract() != 0.0) {
+            self.error(
+                line,
+                var,
+                "range",
+                "bounds of an int variable must be whole numbers".into(),
+            );
+            return None;
+        }
+        Some(Some((lo, hi)))
+    }
+
+    /// `Some(None)`: no default; `None`: an error was recorded.
+    fn default(
+        &mut self,
+        raw: &RawVariable,
+        ty: Option<VarType>,
+        range: Option<Option<(f64, f64)>>,
+        var: Option<&str>,
+    ) -> Option<Option<f64>> {
+        let Some(default) = &raw.default else {
+            return Some(None);
+        };
+        let line = self.line(default.span().start);
+        let ty = ty?;
+        let value = match (ty, default.get_ref()) {
+            (VarType::Bool, Value::Boolean(b)) => f64::from(u8::from(*b)),
+            (VarType::Int, Value::Integer(i)) => *i as f64,
+            (VarType::Float, v) if number(v).is_some() => number(v)?,
+            (_, v) => {
+                self.error(
+                    line,
+                    var,
+                    "default",
+                    format!("must be a {ty} value, found {}", v.type_str()),
+                );
+                return None;
+            }
+        };
+        if let Some(Some((lo, hi))) = range {
+            if !(lo..=hi).contains(&value) {
+                self.error(
+                    line,
+                    var,
+                    "default",
+                    format!("{value} is outside the range [{lo}, {hi}]"),
+                );
+                return None;
+            }
+        }
+        Some(Some(value))
+    }
+
+    fn derivation(
+        &mut self,
+        raw: &RawVariable,
+        table_line: u32,
+        var: Option<&str>,
+        by_name: &HashMap<String, VarIndex>,
+        catalogue: &SignalCatalogue,
+    ) -> Option<Derivation> {
+        match (&raw.source, &raw.expr) {
+            (Some(_), Some(_)) => {
+                self.error(
+                    table_line,
+                    var,
+                    "source",
+                    "give exactly one of `source` and `expr`, not both".into(),
+                );
+                None
+            }
+            (None, None) => {
+                self.error(table_line, var, "source", "missing: give exactly one of `source` (a host signal) and `expr` (a Rhai expression)".into());
+                None
+            }
+            (Some(_), None) => {
+                let (signal, line) = self.string(&raw.source, table_line, var, "source")?;
+                match catalogue.index_of(&signal) {
+                    Some(index) => Some(Derivation::Source { signal, index }),
+                    None => {
+                        self.error(line, var, "source", format!("unknown source signal `{signal}` (the host provides {} signals; `ogr registry signals` lists them)", catalogue.len()));
+                        None
+                    }
+                }
+            }
+            (None, Some(_)) => {
+                let (text, line) = self.string(&raw.expr, table_line, var, "expr")?;
+                let ast = match self.expr_engine.compile_expression(&text) {
+                    Ok(ast) => ast,
+                    Err(e) => {
+                        self.error(
+                            line,
+                            var,
+                            "expr",
+                            format!("does not compile: {}", e.err_type()),
+                        );
+                        return None;
+                    }
+                };
+                let mut reads = Vec::new();
+                let mut ok = true;
+                for (name, _) in expression_reads(&ast) {
+                    match by_name.get(&name) {
+                        Some(i) => reads.push(*i),
+                        None => {
+                            ok = false;
+                            let later = self.later_definition(&name);
+                            let message = match later {
+                                Some(l) => format!("reads `{name}`, which is defined later (line {l}); an expression may only read earlier variables"),
+                                None if Some(name.as_str()) == var => format!("reads `{name}`, itself"),
+                                None => format!("reads `{name}`, which the registry does not define"),
+                            };
+                            self.error(line, var, "expr", message);
+                        }
+                    }
+                }
+                ok.then_some(Derivation::Expr { text, reads })
+            }
+        }
+    }
+
+    /// The line where a not-yet-seen variable `name` is defined further down, if anywhere.
+    fn later_definition(&self, name: &str) -> Option<u32> {
+        let needle = format!("\"{name}\"");
+        let mut offset = 0;
+        for line in self.text.lines() {
+            let t = line.trim_start();
+            if t.starts_with("name") && t.contains(&needle) {
+                return Some(self.line(offset));
+            }
+            offset += line.len() + 1;
+        }
+        None
+    }
+}
+
+fn number(v: &Value) -> Option<f64> {
+    match v {
+        Value::Float(f) => Some(*f),
+        Value::Integer(i) => Some(*i as f64),
+        _ => None,
+    }
+}
+
+/// Whether `s` is a valid Rhai identifier that is not a keyword.
+pub fn is_identifier(s: &str) -> bool {
+    let mut chars = s.chars();
+    let head_ok = matches!(chars.next(), Some(c) if c.is_ascii_alphabetic() || c == '_');
+    head_ok
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+        && !rhai::Token::lookup_symbol_from_syntax(s)
+            .is_some_and(|t| t.is_reserved() || t.is_standard_keyword())
+}

@@ -1,0 +1,380 @@
+//! The WebAssembly reward runtime (wasmtime, no WASI).
+//!
+//! # The reward ABI
+//!
+//! A reward module may import exactly two kinds of function, and export one:
+//!
+//! * `(import "obs" "<variable>" (func (result f64)))` — reads a registry variable
+//!   (ints as whole numbers, bools as 0 or 1). A name the registry lacks goes down the
+//!   same missing-variable path as in Rhai.
+//! * `(import "reward" "<component>" (func (param f64)))` — adds a value to a reward
+//!   component. A component's value in one evaluation is the sum of what was emitted to
+//!   it (0 if nothing); the components are the module's `reward` imports, in order.
+//! * `(export "reward" (func))` — computes one step's reward.
+//!
+//! Anything else imported is refused at compile time (no WASI, no other modules).
+//! Each evaluation gets a fresh fuel budget; linear memory and tables are capped; a
+//! trap leaves the host unhurt and the instance is rebuilt before the next call.
+//!
+//! ```wat
+//! (module
+//!   (import "obs" "ego_speed" (func $speed (result f64)))
+//!   (import "reward" "progress" (func $progress (param f64)))
+//!   (func (export "reward")
+//!     (call $progress (f64.mul (call $speed) (f64.const 0.1)))))
+//! ```
+
+use crate::analysis::ObsRead;
+use crate::error::{CompileError, EvalError, EvalErrorKind};
+use crate::frame::Frame;
+use crate::limits::Limits;
+use crate::registry::Registry;
+use crate::source_text::LineCol;
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
+use wasmtime::{
+    Caller, Config, Engine, ExternType, Instance, Linker, Module, ResourceLimiter, Store, Trap,
+    TypedFunc, ValType,
+};
+
+/// The module name observation getters are imported from.
+pub const OBS_MODULE: &str = "obs";
+/// The module name component sinks are imported from.
+pub const REWARD_MODULE: &str = "reward";
+/// The exported entry point.
+pub const ENTRY: &str = "reward";
+
+/// A wasmtime engine configured for rewards; one per native-stack limit, shared.
+pub(crate) fn wasm_engine(limits: &Limits) -> Result<Engine, String> {
+    static ENGINES: OnceLock<Mutex<HashMap<usize, Engine>>> = OnceLock::new();
+    let engines = ENGINES.get_or_init(Default::default);
+    let mut engines = engines
+        .lock()
+        .map_err(|_| "the engine cache is poisoned".to_string())?;
+    if let Some(e) = engines.get(&limits.wasm_stack_bytes) {
+        return Ok(e.clone());
+    }
+    let mut config = Config::new();
+    config
+        .consume_fuel(true)
+        .max_wasm_stack(limits.wasm_stack_bytes)
+        .cranelift_opt_level(wasmtime::OptLevel::Speed);
+    let engine = Engine::new(&config).map_err(|e| format!("cannot configure wasmtime: {e}"))?;
+    engines.insert(limits.wasm_stack_bytes, engine.clone());
+    Ok(engine)
+}
+
+/// Caps on what one module instance may allocate.
+struct Caps {
+    memory_bytes: usize,
+    table_elements: usize,
+    denied: bool,
+}
+
+impl ResourceLimiter for Caps {
+    fn memory_growing(
+        &mut self,
+        _current: usize,
+        desired: usize,
+        _max: Option<usize>,
+    ) -> wasmtime::Result<bool> {
+        if desired > self.memory_bytes {
+            self.denied = true;
+            return Err(wasmtime::format_err!(
+                "linear memory would grow to {desired} bytes; the limit is {}",
+                self.memory_bytes
+            ));
+        }
+        Ok(true)
+    }
+
+    fn table_growing(
+        &mut self,
+        _current: usize,
+        desired: usize,
+        _max: Option<usize>,
+    ) -> wasmtime::Result<bool> {
+        if desired > self.table_elements {
+            self.denied = true;
+            return Err(wasmtime::format_err!(
+                "a table would grow to {desired} elements; the limit is {}",
+                self.table_elements
+            ));
+        }
+        Ok(true)
+    }
+
+    fn instances(&self) -> usize {
+        1
+    }
+
+    fn tables(&self) -> usize {
+        4
+    }
+
+    fn memories(&self) -> usize {
+        1
+    }
+}
+
+/// What the host functions of one instance see.
+struct HostState {
+    frame: Vec<f64>,
+    components: Vec<f64>,
+    caps: Caps,
+}
+
+/// The imports and exports of a reward module, checked against the ABI.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ModuleShape {
+    /// Observation getters, in import order.
+    pub reads: Vec<ObsRead>,
+    /// Component sinks, in import order.
+    pub components: Vec<String>,
+}
+
+/// Compiles a module (`.wat` text or `.wasm` binary) and checks it against the ABI.
+pub(crate) fn compile_module(
+    bytes: &[u8],
+    origin: &str,
+    limits: &Limits,
+) -> Result<(Module, ModuleShape), CompileError> {
+    let fail = |m: String| CompileError::new(origin, LineCol::default(), m);
+    if bytes.len() > limits.max_source_bytes {
+        return Err(fail(format!(
+            "the module is {} bytes; the limit is {} bytes",
+            bytes.len(),
+            limits.max_source_bytes
+        )));
+    }
+    let engine = wasm_engine(limits).map_err(fail)?;
+    let module = Module::new(&engine, bytes).map_err(|e| {
+        fail(format!(
+            "not a valid WebAssembly module: {}",
+            first_line(&e)
+        ))
+    })?;
+    let mut reads = Vec::new();
+    let mut components = Vec::new();
+    for import in module.imports() {
+        let (m, n) = (import.module(), import.name());
+        let ExternType::Func(ty) = import.ty() else {
+            return Err(fail(format!("import `{m}.{n}` is not a function: a reward module imports only functions from `obs` and `reward`")));
+        };
+        let params: Vec<ValType> = ty.params().collect();
+        let results: Vec<ValType> = ty.results().collect();
+        let is_f64 = |v: &[ValType]| v.len() == 1 && matches!(v[0], ValType::F64);
+        match m {
+            OBS_MODULE if params.is_empty() && is_f64(&results) => reads.push(ObsRead {
+                name: n.to_string(),
+                pos: LineCol::default(),
+            }),
+            OBS_MODULE => return Err(fail(format!("import `obs.{n}` has the wrong signature: observation getters are `(func (result f64))`"))),
+            REWARD_MODULE if is_f64(&params) && results.is_empty() => components.push(n.to_string()),
+            REWARD_MODULE => return Err(fail(format!("import `reward.{n}` has the wrong signature: component sinks are `(func (param f64))`"))),
+            _ => return Err(fail(format!("import `{m}.{n}` is outside `obs` and `reward`: a reward module may import nothing else"))),
+        }
+    }
+    match module.get_export(ENTRY) {
+        Some(ExternType::Func(ty)) if ty.params().len() == 0 && ty.results().len() == 0 => {}
+        Some(_) => {
+            return Err(fail(format!(
+                "export `{ENTRY}` must be a function with no parameters and no results"
+            )))
+        }
+        None => {
+            return Err(fail(format!(
+                "missing export: the module must export a function `{ENTRY}`"
+            )))
+        }
+    }
+    Ok((module, ModuleShape { reads, components }))
+}
+
+fn first_line(e: &wasmtime::Error) -> String {
+    format!("{e:#}").lines().next().unwrap_or("").to_string()
+}
+
+/// A compiled WebAssembly reward, ready to evaluate against frames.
+pub struct WasmReward {
+    module: Module,
+    linker: Linker<HostState>,
+    store: Store<HostState>,
+    entry: TypedFunc<(), ()>,
+    shape: ModuleShape,
+    limits: Limits,
+    /// Whether the last evaluation trapped (the instance is rebuilt before the next).
+    poisoned: bool,
+    registry_len: usize,
+}
+
+impl WasmReward {
+    /// Compiles `bytes` against `registry`; every `obs` import must be a registry variable.
+    pub(crate) fn compile(
+        bytes: &[u8],
+        origin: &str,
+        registry: &Registry,
+        limits: &Limits,
+    ) -> Result<Self, CompileError> {
+        let (module, shape) = compile_module(bytes, origin, limits)?;
+        Self::instantiate(module, shape, origin, registry, limits)
+    }
+
+    /// Links an already compiled (or deserialised) module against `registry`.
+    pub(crate) fn instantiate(
+        module: Module,
+        shape: ModuleShape,
+        origin: &str,
+        registry: &Registry,
+        limits: &Limits,
+    ) -> Result<Self, CompileError> {
+        let fail = |m: String| CompileError::new(origin, LineCol::default(), m);
+        let mut linker: Linker<HostState> = Linker::new(module.engine());
+        for read in &shape.reads {
+            let Some(index) = registry.index_of(&read.name) else {
+                return Err(fail(format!(
+                    "`obs.{}` is not a registry variable",
+                    read.name
+                )));
+            };
+            let i = index.0;
+            linker
+                .func_wrap(
+                    OBS_MODULE,
+                    &read.name,
+                    move |caller: Caller<'_, HostState>| -> f64 { caller.data().frame[i] },
+                )
+                .map_err(|e| fail(format!("cannot link `obs.{}`: {e}", read.name)))?;
+        }
+        for (k, name) in shape.components.iter().enumerate() {
+            linker
+                .func_wrap(
+                    REWARD_MODULE,
+                    name,
+                    move |mut caller: Caller<'_, HostState>, v: f64| {
+                        caller.data_mut().components[k] += v;
+                    },
+                )
+                .map_err(|e| fail(format!("cannot link `reward.{name}`: {e}")))?;
+        }
+        let (store, entry) = new_instance(&module, &linker, &shape, registry.len(), limits)
+            .map_err(|e| fail(format!("cannot instantiate the module: {}", e.message)))?;
+        Ok(Self {
+            module,
+            linker,
+            store,
+            entry,
+            shape,
+            limits: limits.clone(),
+            poisoned: false,
+            registry_len: registry.len(),
+        })
+    }
+
+    /// The variables the module reads.
+    pub fn reads(&self) -> &[ObsRead] {
+        &self.shape.reads
+    }
+
+    /// The component names, in the order of [`WasmReward::values`].
+    pub fn components(&self) -> &[String] {
+        &self.shape.components
+    }
+
+    /// The component values of the last successful evaluation.
+    pub fn values(&self) -> &[f64] {
+        &self.store.data().components
+    }
+
+    /// Evaluates the reward on `frame`; returns the total.
+    pub fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
+        if self.poisoned {
+            let (store, entry) = new_instance(
+                &self.module,
+                &self.linker,
+                &self.shape,
+                self.registry_len,
+                &self.limits,
+            )?;
+            self.store = store;
+            self.entry = entry;
+            self.poisoned = false;
+        }
+        let data = self.store.data_mut();
+        data.frame.copy_from_slice(frame.values());
+        data.components.iter_mut().for_each(|c| *c = 0.0);
+        self.store
+            .set_fuel(self.limits.wasm_fuel)
+            .map_err(|e| EvalError::new(EvalErrorKind::Runtime, e.to_string()))?;
+        if let Err(e) = self.entry.call(&mut self.store, ()) {
+            self.poisoned = true;
+            return Err(map_trap(&e, self.store.data().caps.denied));
+        }
+        let mut total = 0.0;
+        for (k, &v) in self.store.data().components.iter().enumerate() {
+            if !v.is_finite() {
+                let name = &self.shape.components[k];
+                return Err(EvalError::new(
+                    EvalErrorKind::NonFinite,
+                    format!("component `{name}` is {v}"),
+                )
+                .in_component(name.as_str()));
+            }
+            total += v;
+        }
+        Ok(total)
+    }
+}
+
+fn new_instance(
+    module: &Module,
+    linker: &Linker<HostState>,
+    shape: &ModuleShape,
+    registry_len: usize,
+    limits: &Limits,
+) -> Result<(Store<HostState>, TypedFunc<(), ()>), EvalError> {
+    let state = HostState {
+        frame: vec![0.0; registry_len],
+        components: vec![0.0; shape.components.len()],
+        caps: Caps {
+            memory_bytes: limits.wasm_memory_bytes,
+            table_elements: 10_000,
+            denied: false,
+        },
+    };
+    let mut store = Store::new(module.engine(), state);
+    store.limiter(|s| &mut s.caps);
+    // Instantiation runs the start function and data segments: it gets a budget too.
+    store
+        .set_fuel(limits.wasm_fuel)
+        .map_err(|e| EvalError::new(EvalErrorKind::Runtime, e.to_string()))?;
+    let instance: Instance = linker
+        .instantiate(&mut store, module)
+        .map_err(|e| map_trap(&e, store.data().caps.denied))?;
+    let entry = instance
+        .get_typed_func::<(), ()>(&mut store, ENTRY)
+        .map_err(|e| EvalError::new(EvalErrorKind::Runtime, format!("export `{ENTRY}`: {e}")))?;
+    Ok((store, entry))
+}
+
+/// Maps a wasmtime error (usually a trap) to the sandbox's error classes.
+fn map_trap(e: &wasmtime::Error, memory_denied: bool) -> EvalError {
+    if memory_denied {
+        return EvalError::new(EvalErrorKind::Memory, first_line(e));
+    }
+    let kind = match e.downcast_ref::<Trap>() {
+        Some(Trap::OutOfFuel) => EvalErrorKind::Budget,
+        Some(Trap::StackOverflow) => EvalErrorKind::StackDepth,
+        Some(
+            Trap::IntegerOverflow | Trap::IntegerDivisionByZero | Trap::BadConversionToInteger,
+        ) => EvalErrorKind::Arithmetic,
+        Some(Trap::MemoryOutOfBounds | Trap::TableOutOfBounds | Trap::AllocationTooLarge) => {
+            EvalErrorKind::Memory
+        }
+        Some(Trap::BadSignature | Trap::IndirectCallToNull | Trap::NullReference) => {
+            EvalErrorKind::Type
+        }
+        _ => EvalErrorKind::Runtime,
+    };
+    EvalError::new(kind, first_line(e))
+}

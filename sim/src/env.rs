@@ -1,0 +1,515 @@
+//! The environment contract: `reset(seed, task)` / `step(action)` returning the
+//! observation (written into a caller buffer), the signals and the outcome, if any.
+//! Deterministic: the same seed, task and actions give bit-identical trajectories.
+
+use crate::action::{build_reference, Action, Target, SPEED_FRACTIONS, WAYPOINT_TIME};
+use crate::error::SimError;
+use crate::geometry::{heading_vec, to_local, wrap_angle, Vec2};
+use crate::mpc::{Mpc, MpcConfig};
+use crate::observation::{self, OBS_LEN};
+use crate::road::LaneKind;
+use crate::scenario::{self, Scenario, ScenarioOptions, Task, LANE_WIDTH};
+use crate::signals::{Signal, Signals, GAP_NONE, NEARBY_RADIUS, TTC_MAX};
+use crate::vehicle::CAR_LENGTH;
+use crate::world::{Outcome, World, EGO_LENGTH};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+/// Which low-level controller turns the decoded action into inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Controller {
+    /// The clarabel MPC (the paper's executor).
+    Mpc,
+    /// A pure-pursuit steering law with proportional speed control (cheap, for tests).
+    PurePursuit,
+}
+
+/// Environment settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvConfig {
+    /// MPC settings (its `dt` is also the world's step length).
+    pub mpc: MpcConfig,
+    /// Low-level controller.
+    pub controller: Controller,
+    /// Scenario builder options.
+    pub options: ScenarioOptions,
+    /// Overrides the scenario's step limit.
+    pub max_steps: Option<usize>,
+    /// False parks the ego off the map (traffic-only runs).
+    pub ego_present: bool,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            mpc: MpcConfig::default(),
+            controller: Controller::Mpc,
+            options: ScenarioOptions::default(),
+            max_steps: None,
+            ego_present: true,
+        }
+    }
+}
+
+/// What one step returns besides the observation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// This step's signals.
+    pub signals: Signals,
+    /// Set when the episode ended this step.
+    pub outcome: Option<Outcome>,
+}
+
+/// Per-episode counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct EpisodeStats {
+    /// Steps taken.
+    pub steps: usize,
+    /// MPC solves.
+    pub mpc_solves: u64,
+    /// MPC failures (fallback command used).
+    pub mpc_failures: u64,
+    /// SV–SV overlaps summed over steps.
+    pub sv_collisions: usize,
+    /// How it ended, once it has.
+    pub outcome: Option<Outcome>,
+}
+
+/// One environment instance; reuse it across episodes (`reset` is cheap).
+#[derive(Debug)]
+pub struct Env {
+    scenario: Scenario,
+    cfg: EnvConfig,
+    mpc: Mpc,
+    world: Option<World>,
+    task: Option<Task>,
+    target: Target,
+    waypoints: [(Vec2, f64, f64); 5],
+    action: Action,
+    signals: Signals,
+    stats: EpisodeStats,
+    reference: Vec<[f64; 4]>,
+    prev_input: [f64; 2],
+    prev_progress: f64,
+    target_lane: i32,
+    changing_lane: bool,
+}
+
+impl Env {
+    /// A new environment for `scenario`.
+    pub fn new(scenario: Scenario, cfg: EnvConfig) -> Result<Env, SimError> {
+        let mpc = Mpc::new(cfg.mpc.clone())?;
+        let n = cfg.mpc.horizon;
+        Ok(Env {
+            scenario,
+            mpc,
+            world: None,
+            task: None,
+            target: Target::default(),
+            waypoints: [(Vec2::zeros(), 0.0, 0.0); 5],
+            action: Action::CRUISE,
+            signals: Signals::default(),
+            stats: EpisodeStats::default(),
+            reference: vec![[0.0; 4]; n],
+            prev_input: [0.0; 2],
+            prev_progress: 0.0,
+            target_lane: 0,
+            changing_lane: false,
+            cfg,
+        })
+    }
+
+    /// The scenario.
+    pub fn scenario(&self) -> Scenario {
+        self.scenario
+    }
+
+    /// The task of the current episode.
+    pub fn task(&self) -> Option<Task> {
+        self.task
+    }
+
+    /// The world of the current episode (None before the first reset).
+    pub fn world(&self) -> Option<&World> {
+        self.world.as_ref()
+    }
+
+    /// The decoded target of the last action.
+    pub fn target(&self) -> &Target {
+        &self.target
+    }
+
+    /// The five candidate waypoints of A1 at the last decode: (position, heading, arc).
+    pub fn waypoints(&self) -> &[(Vec2, f64, f64); 5] {
+        &self.waypoints
+    }
+
+    /// The last action.
+    pub fn last_action(&self) -> Action {
+        self.action
+    }
+
+    /// The signals of the last reset/step.
+    pub fn signals(&self) -> &Signals {
+        &self.signals
+    }
+
+    /// This episode's counters.
+    pub fn stats(&self) -> EpisodeStats {
+        self.stats
+    }
+
+    /// The MPC's counters (solve count, failures, timings) for this episode.
+    pub fn mpc_stats(&self) -> crate::mpc::MpcStats {
+        self.mpc.stats()
+    }
+
+    /// The MPC reference of the last step (stages 1..=N).
+    pub fn reference(&self) -> &[[f64; 4]] {
+        &self.reference
+    }
+
+    /// Starts an episode: builds the scenario for `task` from `seed`, writes the first
+    /// observation into `obs` (length [`OBS_LEN`]) and returns the initial signals.
+    pub fn reset(&mut self, seed: u64, task: Task, obs: &mut [f32]) -> Result<Signals, SimError> {
+        if obs.len() != OBS_LEN {
+            return Err(SimError::ObservationBuffer {
+                got: obs.len(),
+                expected: OBS_LEN,
+            });
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut layout = scenario::build(self.scenario, &task, &self.cfg.options, &mut rng)?;
+        if let Some(m) = self.cfg.max_steps {
+            layout.max_steps = m;
+        }
+        let world = World::new(layout, self.cfg.ego_present, self.cfg.mpc.dt);
+        self.mpc.reset();
+        self.mpc.reset_stats();
+        self.stats = EpisodeStats::default();
+        self.task = Some(task);
+        self.action = Action {
+            waypoint: 4,
+            speed: 2,
+            lane_change: 1,
+        };
+        self.prev_input = [0.0; 2];
+        self.prev_progress = world.progress;
+        self.target_lane = 0;
+        self.world = Some(world);
+        self.decode(self.action);
+        self.fill_signals(None, false, 0);
+        if let Some(w) = &self.world {
+            observation::write(w, &self.target, obs);
+        }
+        Ok(self.signals)
+    }
+
+    /// Writes the current observation into `out` (length [`OBS_LEN`]).
+    pub fn observe(&self, out: &mut [f32]) -> Result<(), SimError> {
+        if out.len() != OBS_LEN {
+            return Err(SimError::ObservationBuffer {
+                got: out.len(),
+                expected: OBS_LEN,
+            });
+        }
+        match &self.world {
+            Some(w) => {
+                observation::write(w, &self.target, out);
+                Ok(())
+            }
+            None => Err(SimError::EpisodeNotRunning("no reset yet".into())),
+        }
+    }
+
+    fn decode(&mut self, action: Action) {
+        let Some(w) = &self.world else { return };
+        // Target lane, in lanes left of the route: sticky, at most one lane from the ego's.
+        let m = (w.route_lat_rear / LANE_WIDTH).round() as i32;
+        // The lane at offset m from the route (where the ego's rear axle is).
+        let (pr, hr) = w.route.path.point_extrapolated(w.route_s_rear);
+        let probe = pr + heading_vec(hr + std::f64::consts::FRAC_PI_2) * (m as f64 * LANE_WIDTH);
+        let lane = w.net.locate(probe, &[]).map(|(l, _)| &w.net.lanes[l]);
+        let ok = |l: Option<usize>| l.is_some_and(|id| w.net.lanes[id].kind != LaneKind::Connector);
+        let mut k = (self.target_lane - action.lane_change_dir()).clamp(m - 1, m + 1);
+        if k > m && !lane.is_some_and(|l| ok(l.left)) || k < m && !lane.is_some_and(|l| ok(l.right))
+        {
+            k = m;
+        }
+        self.target_lane = k;
+        self.changing_lane = k != m;
+        let lateral = k as f64 * LANE_WIDTH;
+        w.route.waypoints_ahead(w.route_s_rear, &mut self.waypoints);
+        let (p, h, s_w) = self.waypoints[action.waypoint.min(4)];
+        let n = heading_vec(h + std::f64::consts::FRAC_PI_2);
+        let limit = lane.map(|l| l.speed_limit).unwrap_or(10.0);
+        let v_a2 = SPEED_FRACTIONS[action.speed.min(4)] * limit;
+        let v_cap = ((s_w - w.route_s_rear) / WAYPOINT_TIME).max(0.0);
+        self.target = Target {
+            pos: p + n * lateral,
+            psi: h,
+            speed: v_a2.min(v_cap),
+            route_s: s_w,
+            lateral,
+        };
+        self.action = action;
+    }
+
+    /// Advances one step with `action`; writes the next observation into `obs`.
+    pub fn step(&mut self, action: Action, obs: &mut [f32]) -> Result<Step, SimError> {
+        if obs.len() != OBS_LEN {
+            return Err(SimError::ObservationBuffer {
+                got: obs.len(),
+                expected: OBS_LEN,
+            });
+        }
+        let action = Action::from_indices(action.indices())?;
+        match (&self.world, self.stats.outcome) {
+            (None, _) => return Err(SimError::EpisodeNotRunning("no reset yet".into())),
+            (Some(_), Some(o)) => return Err(SimError::EpisodeNotRunning(o.to_string())),
+            _ => {}
+        }
+        self.decode(action);
+        let Some(w) = self.world.as_mut() else {
+            return Err(SimError::EpisodeNotRunning("no reset yet".into()));
+        };
+        let dt = w.dt;
+        build_reference(
+            &w.route,
+            w.route_s_rear,
+            w.route_lat_rear,
+            w.ego.v,
+            &self.target,
+            dt,
+            &mut self.reference,
+        );
+        let (cmd, mpc_ok, iters) = match self.cfg.controller {
+            Controller::Mpc => {
+                let c = self.mpc.solve(&w.ego, w.ego_input, &self.reference);
+                ([c.accel, c.steer], c.ok, c.iterations)
+            }
+            Controller::PurePursuit => (pure_pursuit(w, &self.reference), true, 0),
+        };
+        self.prev_input = w.ego_input;
+        let prev_progress = w.progress;
+        w.step(cmd[0], cmd[1]);
+        let outcome = w.outcome();
+        self.stats.steps = w.steps;
+        self.stats.sv_collisions = w.sv_collision_total;
+        let ms = self.mpc.stats();
+        self.stats.mpc_solves = ms.solves;
+        self.stats.mpc_failures = ms.failures;
+        self.stats.outcome = outcome;
+        self.prev_progress = prev_progress;
+        self.fill_signals(outcome, !mpc_ok, iters);
+        if let Some(w) = &self.world {
+            observation::write(w, &self.target, obs);
+        }
+        Ok(Step {
+            signals: self.signals,
+            outcome,
+        })
+    }
+
+    fn fill_signals(&mut self, outcome: Option<Outcome>, mpc_failed: bool, iters: u32) {
+        let Some(w) = &self.world else { return };
+        let s = &mut self.signals;
+        *s = Signals::default();
+        let dt = w.dt;
+        let ego = w.ego_pose();
+        let v = w.ego.v;
+        let lane = w.ego_lane();
+        let limit = lane
+            .map(|(l, _)| w.net.lanes[l].speed_limit)
+            .unwrap_or(10.0);
+        s.set(Signal::EgoSpeed, v);
+        s.set(Signal::SpeedLimit, limit);
+        s.set(Signal::TargetSpeed, self.target.speed);
+        s.set(Signal::EgoAccel, w.ego_input[0]);
+        s.set(Signal::EgoJerk, (w.ego_input[0] - self.prev_input[0]) / dt);
+        s.set(Signal::Steering, w.ego_input[1]);
+        s.set(
+            Signal::SteeringRate,
+            (w.ego_input[1] - self.prev_input[1]) / dt,
+        );
+        let yaw = w.ego.yaw_rate(w.ego_input[1], &w.limits);
+        s.set(Signal::YawRate, yaw);
+        s.set(Signal::LateralAccel, v * yaw);
+        let mut between = false;
+        if let Some((l, pr)) = lane {
+            let ln = &w.net.lanes[l];
+            s.set(Signal::HeadingError, wrap_angle(ego.psi - pr.heading));
+            s.set(Signal::LaneOffset, pr.lateral);
+            s.set(Signal::LaneIndex, ln.index_on_road as f64);
+            s.set(Signal::LaneCount, w.net.roads[ln.road].lane_count as f64);
+            s.set_bool(Signal::OnRamp, ln.kind == LaneKind::Ramp);
+            between = pr.lateral.abs() > 1.0;
+        }
+        let dir = self.action.lane_change_dir();
+        s.set_bool(
+            Signal::LaneChange,
+            dir != 0 || self.changing_lane || between,
+        );
+        s.set(Signal::LaneChangeCmd, dir as f64);
+        s.set(Signal::WaypointIndex, self.action.waypoint as f64);
+        s.set(Signal::SpeedIndex, self.action.speed as f64);
+        let progress = w.progress.max(0.0);
+        s.set(Signal::Progress, progress);
+        s.set(Signal::ProgressStep, w.progress - self.prev_progress);
+        s.set(
+            Signal::DistanceToGoal,
+            (w.route.goal_s - w.progress).max(0.0),
+        );
+        s.set(Signal::RouteLength, w.route.goal_s);
+        s.set(
+            Signal::WaypointDistance,
+            (self.target.pos - Vec2::new(w.ego.x, w.ego.y)).norm(),
+        );
+        // Neighbours in the ego frame.
+        let (mut fg, mut fv, mut rg, mut rv) = (GAP_NONE, v, GAP_NONE, v);
+        let mut ttc = TTC_MAX;
+        let mut nearest = GAP_NONE;
+        let mut nearby = 0;
+        let (mut left_busy, mut right_busy) = (false, false);
+        let ev = heading_vec(ego.psi) * v;
+        for (sv, p) in w.traffic.vehicles.iter().zip(w.traffic.poses.iter()) {
+            if !sv.active || !w.ego_present {
+                continue;
+            }
+            let d = p.pos - ego.pos;
+            let dist = d.norm();
+            nearest = nearest.min(dist);
+            if dist <= NEARBY_RADIUS {
+                nearby += 1;
+            }
+            if dist > 100.0 {
+                continue;
+            }
+            let l = to_local(d, ego.psi);
+            let half = 0.5 * (EGO_LENGTH + CAR_LENGTH);
+            if l.y.abs() < 2.0 {
+                if l.x > 0.0 && l.x - half < fg {
+                    fg = (l.x - half).max(0.0);
+                    fv = sv.v;
+                } else if l.x <= 0.0 && -l.x - half < rg {
+                    rg = (-l.x - half).max(0.0);
+                    rv = sv.v;
+                }
+            }
+            if l.x.abs() < 15.0 {
+                if l.y > 0.5 * LANE_WIDTH && l.y < 1.5 * LANE_WIDTH {
+                    left_busy = true;
+                } else if l.y < -0.5 * LANE_WIDTH && l.y > -1.5 * LANE_WIDTH {
+                    right_busy = true;
+                }
+            }
+            if dist < 50.0 && dist > 1e-6 {
+                let vr = heading_vec(p.psi) * sv.v - ev;
+                let closing = -d.dot(&vr) / dist;
+                if closing > 0.1 {
+                    ttc = ttc.min(((dist - EGO_LENGTH) / closing).max(0.0));
+                }
+            }
+        }
+        s.set(Signal::FrontGap, fg);
+        s.set(Signal::FrontSpeed, fv);
+        s.set(
+            Signal::FrontRelSpeed,
+            if fg < GAP_NONE { fv - v } else { 0.0 },
+        );
+        s.set(Signal::RearGap, rg);
+        s.set(Signal::RearSpeed, rv);
+        s.set(Signal::MinTtc, ttc);
+        s.set(Signal::NearestVehicleDistance, nearest);
+        s.set(Signal::VehiclesNearby, nearby as f64);
+        let lane_ok =
+            |id: Option<usize>| id.is_some_and(|i| w.net.lanes[i].kind != LaneKind::Connector);
+        let (has_left, has_right) = lane
+            .map(|(l, _)| (lane_ok(w.net.lanes[l].left), lane_ok(w.net.lanes[l].right)))
+            .unwrap_or((false, false));
+        s.set_bool(Signal::LeftLaneFree, has_left && !left_busy);
+        s.set_bool(Signal::RightLaneFree, has_right && !right_busy);
+        s.set(Signal::SpeedOverLimit, (v - limit).max(0.0));
+        let dj = w.ego_view().dist_to_connector;
+        s.set(
+            Signal::DistanceToJunction,
+            if dj.is_finite() {
+                dj.min(GAP_NONE)
+            } else {
+                GAP_NONE
+            },
+        );
+        s.set_bool(Signal::Collision, outcome == Some(Outcome::Collision));
+        s.set_bool(Signal::Success, outcome == Some(Outcome::Success));
+        s.set_bool(Signal::Timeout, outcome == Some(Outcome::Timeout));
+        s.set_bool(Signal::OffRoad, w.off_road());
+        s.set_bool(Signal::InIntersection, w.in_junction());
+        let occupied = w.net.junction.is_some_and(|j| {
+            w.traffic
+                .vehicles
+                .iter()
+                .zip(w.traffic.poses.iter())
+                .any(|(sv, p)| sv.active && j.contains(p.pos))
+        });
+        s.set_bool(Signal::JunctionOccupied, occupied);
+        s.set_bool(Signal::SvCollision, w.sv_collisions > 0);
+        s.set_bool(Signal::MpcFailed, mpc_failed);
+        s.set(Signal::MpcIterations, iters as f64);
+        s.set(Signal::Step, w.steps as f64);
+        s.set(Signal::Time, w.steps as f64 * dt);
+    }
+}
+
+/// Pure pursuit on the reference: steer toward the first reference point at least
+/// max(5 m, 0.8 s · v) away; speed via a proportional law on the reference speed.
+fn pure_pursuit(w: &World, reference: &[[f64; 4]]) -> [f64; 2] {
+    let rear = Vec2::new(w.ego.x, w.ego.y);
+    let ld = (0.8 * w.ego.v).max(5.0);
+    let pt = reference
+        .iter()
+        .find(|r| (Vec2::new(r[0], r[1]) - rear).norm() >= ld)
+        .or(reference.last())
+        .map(|r| Vec2::new(r[0], r[1]))
+        .unwrap_or(rear + heading_vec(w.ego.psi) * ld);
+    let l = to_local(pt - rear, w.ego.psi);
+    let dist = l.norm().max(1e-3);
+    let alpha = l.y.atan2(l.x);
+    let steer = (2.0 * w.limits.wheelbase * alpha.sin() / dist).atan();
+    let v_ref = reference
+        .get(4)
+        .or(reference.last())
+        .map(|r| r[3])
+        .unwrap_or(0.0);
+    let accel = 1.5 * (v_ref - w.ego.v);
+    [accel, steer]
+}
+
+/// A simple built-in driver: keep the lane at the speed limit, slow down behind a
+/// slower or close vehicle ahead, and wait before an occupied intersection. Used by the
+/// demo clips and smoke tests.
+pub fn lane_keeping_driver(signals: &Signals) -> Action {
+    let v = signals.get(Signal::EgoSpeed);
+    let limit = signals.get(Signal::SpeedLimit).max(1.0);
+    let gap = signals.get(Signal::FrontGap);
+    let fv = signals.get(Signal::FrontSpeed);
+    let mut speed = 4;
+    if gap < 1.5 * v + 8.0 {
+        speed = ((fv / limit) * 4.0).floor().clamp(0.0, 4.0) as usize;
+        if gap < 6.0 {
+            speed = 0;
+        }
+    }
+    let dj = signals.get(Signal::DistanceToJunction);
+    if dj > 0.5 && dj < 25.0 && signals.get(Signal::JunctionOccupied) > 0.5 {
+        return Action {
+            waypoint: 0,
+            speed: 0,
+            lane_change: 1,
+        };
+    }
+    Action {
+        waypoint: 4,
+        speed,
+        lane_change: 1,
+    }
+}

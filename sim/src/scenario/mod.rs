@@ -1,0 +1,148 @@
+//! Scenario builders: seeded, traffic-rule-compliant placement of the ego and the
+//! surrounding vehicles on the paper's three road layouts.
+
+mod intersection;
+mod merging;
+mod overtaking;
+mod task;
+
+pub use task::{Density, Scenario, SpeedMode, Task, TaskMode, Turn};
+
+use crate::error::SimError;
+use crate::geometry::Vec2;
+use crate::road::{LaneId, RoadNetwork, Route};
+use crate::traffic::Sv;
+use crate::vehicle::{BicycleState, DrivingStyle, CAR_LENGTH};
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+/// Lane width used by every scenario (m).
+pub const LANE_WIDTH: f64 = 3.5;
+/// Spacing of route waypoints (m).
+pub const WAYPOINT_SPACING: f64 = 5.0;
+
+/// Options of the scenario builders.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ScenarioOptions {
+    /// Overtaking: place the ego in a random lane instead of the middle one.
+    pub random_ego_lane: bool,
+}
+
+/// When an episode counts as a success.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SuccessRule {
+    /// Progress along the route reaches the goal.
+    ReachGoal,
+    /// Progress reaches the goal while the ego is on a main-road (non-ramp) lane.
+    ReachGoalOnMainRoad,
+}
+
+/// Everything `reset` needs: the road, the ego's route and start, the traffic.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    /// The roads.
+    pub net: RoadNetwork,
+    /// The ego's route (A* over the lane graph).
+    pub route: Route,
+    /// The ego's initial state (rear-axle reference point).
+    pub ego: BicycleState,
+    /// Surrounding vehicles.
+    pub traffic: Vec<Sv>,
+    /// Episode length limit in steps.
+    pub max_steps: usize,
+    /// Success condition.
+    pub success: SuccessRule,
+    /// The connector the ego crosses the intersection on, if any.
+    pub ego_connector: Option<LaneId>,
+}
+
+/// Builds the layout of `scenario` for `task`, drawing every random choice from `rng`.
+pub fn build(
+    scenario: Scenario,
+    task: &Task,
+    opts: &ScenarioOptions,
+    rng: &mut ChaCha8Rng,
+) -> Result<Layout, SimError> {
+    scenario.check_task(task)?;
+    match scenario {
+        Scenario::Overtaking => overtaking::build(task, opts, rng),
+        Scenario::Merging => merging::build(task, rng),
+        Scenario::Intersection => intersection::build(task, rng),
+    }
+}
+
+/// Desired-speed base (m/s) for a vehicle under a speed mode; `ahead` says whether it
+/// starts ahead of the ego.
+pub(crate) fn mode_speed(mode: SpeedMode, limit: f64, ahead: bool, rng: &mut ChaCha8Rng) -> f64 {
+    let (lo, hi) = match mode {
+        SpeedMode::Mode0 => (0.7, 0.8),
+        SpeedMode::Mode1 => (0.45, 1.0),
+        SpeedMode::Mode2 => {
+            if ahead {
+                (0.3, 0.55)
+            } else {
+                (0.7, 1.0)
+            }
+        }
+    };
+    limit * rng.random_range(lo..hi)
+}
+
+/// Makes an SV with a style drawn from `rng`; its initial speed never exceeds `limit`
+/// (aggressive drivers may speed up beyond it later).
+pub(crate) fn make_sv(
+    id: usize,
+    lane: LaneId,
+    s: f64,
+    v_base: f64,
+    limit: f64,
+    rng: &mut ChaCha8Rng,
+) -> Sv {
+    let style = DrivingStyle::sample(rng);
+    let params = style.params(v_base, rng);
+    let v = (params.idm.v0 * rng.random_range(0.85..1.0)).min(limit);
+    Sv::new(id, lane, s, v, params)
+}
+
+/// Caps initial speeds lane by lane so nobody starts closing in on a leader faster than
+/// it can comfortably absorb: v_follower ≤ v_leader + (gap − 8 m) / 2 s.
+pub(crate) fn settle_speeds(traffic: &mut [Sv]) {
+    let n = traffic.len();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|&a, &b| traffic[b].s.total_cmp(&traffic[a].s).then(a.cmp(&b)));
+    for (k, &i) in order.iter().enumerate() {
+        let lane = traffic[i].lane;
+        let leader = order[..k]
+            .iter()
+            .rev()
+            .copied()
+            .find(|&j| traffic[j].lane == lane);
+        if let Some(j) = leader {
+            let gap = traffic[j].s - traffic[i].s - CAR_LENGTH;
+            let cap = traffic[j].v + ((gap - 8.0) / 2.0).max(0.0);
+            if traffic[i].v > cap {
+                traffic[i].v = cap.max(0.0);
+            }
+        }
+    }
+}
+
+/// Whether position `s` on `lane` keeps `spacing` metres (centre to centre) from every
+/// vehicle already on that lane.
+pub(crate) fn spacing_ok(traffic: &[Sv], lane: LaneId, s: f64, spacing: f64) -> bool {
+    traffic
+        .iter()
+        .all(|o| o.lane != lane || (o.s - s).abs() >= spacing)
+}
+
+/// Ego initial state with its body centre at `centre` and heading `psi`.
+pub(crate) fn ego_at(centre: Vec2, psi: f64, v: f64) -> BicycleState {
+    let lim = crate::vehicle::BicycleLimits::default();
+    let rear = centre - crate::geometry::heading_vec(psi) * (lim.wheelbase * 0.5);
+    BicycleState {
+        x: rear.x,
+        y: rear.y,
+        psi,
+        v,
+    }
+}

@@ -1,0 +1,91 @@
+//! `ogr registry check [FILE]` and `ogr registry signals`.
+
+use super::Context;
+use clap::Subcommand;
+use ogr_sandbox::registry::Derivation;
+use ogr_sandbox::{Registry, VarType};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Registry subcommands.
+#[derive(Subcommand)]
+pub enum RegistryCommand {
+    /// Validate a registry file (default: --registry) and print its variables.
+    Check {
+        /// The registry file to check.
+        file: Option<PathBuf>,
+    },
+    /// List the simulator's signals, marking those the registry exposes.
+    Signals,
+}
+
+/// Runs a registry subcommand.
+pub fn run(ctx: &Context, cmd: RegistryCommand) -> anyhow::Result<ExitCode> {
+    match cmd {
+        RegistryCommand::Check { file } => {
+            let path = file.unwrap_or_else(|| ctx.registry.clone());
+            match Registry::load(&path, &crate::signals::sim_catalogue()) {
+                Ok(registry) => {
+                    print!("{}", table(&registry));
+                    println!("{}: {} variables, valid", path.display(), registry.len());
+                    Ok(ExitCode::SUCCESS)
+                }
+                Err(errors) => {
+                    eprint!("{errors}");
+                    Ok(ExitCode::FAILURE)
+                }
+            }
+        }
+        RegistryCommand::Signals => {
+            let registry = ctx.load_registry().ok();
+            let exposed = |name: &str| {
+                registry.as_ref().is_some_and(|r| {
+                    r.variables().iter().any(|v| matches!(&v.derivation, Derivation::Source { signal, .. } if signal == name))
+                })
+            };
+            println!(
+                "{:<26} {:<6} {:<8} {:<8} description",
+                "signal", "type", "unit", "exposed"
+            );
+            for s in ogr_sim::catalogue() {
+                let kind = format!("{:?}", s.kind).to_lowercase();
+                println!(
+                    "{:<26} {:<6} {:<8} {:<8} {}",
+                    s.name,
+                    kind,
+                    s.unit,
+                    if exposed(s.name) { "yes" } else { "-" },
+                    s.description
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+/// The registry as an aligned text table.
+pub fn table(registry: &Registry) -> String {
+    let mut out = format!(
+        "{:<26} {:<5} {:<7} {:<18} {:<8} {}\n",
+        "variable", "type", "unit", "range", "default", "from"
+    );
+    for v in registry.variables() {
+        let range = v
+            .range
+            .map_or("-".to_string(), |(lo, hi)| format!("[{lo}, {hi}]"));
+        let default = match (v.default, v.ty) {
+            (None, _) => "-".to_string(),
+            (Some(d), VarType::Bool) => (d != 0.0).to_string(),
+            (Some(d), _) => d.to_string(),
+        };
+        let from = match &v.derivation {
+            Derivation::Source { signal, .. } => format!("signal {signal}"),
+            Derivation::Expr { text, .. } => format!("expr {text}"),
+        };
+        out.push_str(&format!(
+            "{:<26} {:<5} {:<7} {:<18} {:<8} {}\n",
+            v.name, v.ty, v.unit, range, default, from
+        ));
+    }
+    out
+}

@@ -1,0 +1,279 @@
+//! `ogr reward check | test | bench SCRIPT`: reward scripts in isolation.
+
+use super::Context;
+use anyhow::Context as _;
+use clap::Subcommand;
+use ogr_sandbox::cases::{parse_cases, run_cases};
+use ogr_sandbox::review::proposals;
+use ogr_sandbox::{check, Frame, Limits, Registry, ReviewStore, RewardProgram, ScriptSource};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// Reward subcommands.
+#[derive(Subcommand)]
+pub enum RewardCommand {
+    /// Compile a script, list the variables it reads and those the registry lacks.
+    Check {
+        /// A `.rhai` script, or a `.wat` / `.wasm` module.
+        script: PathBuf,
+        /// File a review request for every missing variable.
+        #[arg(long)]
+        request: bool,
+        /// Where the request comes from, recorded in it.
+        #[arg(long, default_value = "ogr reward check")]
+        origin: String,
+    },
+    /// Run the cases of a TOML file against a script.
+    Test {
+        /// The script.
+        script: PathBuf,
+        /// The cases file.
+        #[arg(long)]
+        cases: PathBuf,
+    },
+    /// Print nanoseconds per evaluation and the one-off compile time.
+    Bench {
+        /// The script.
+        script: PathBuf,
+        /// Seconds to measure for.
+        #[arg(long, default_value_t = 1.0)]
+        seconds: f64,
+    },
+}
+
+/// Runs a reward subcommand.
+pub fn run(ctx: &Context, cmd: RewardCommand) -> anyhow::Result<ExitCode> {
+    match cmd {
+        RewardCommand::Check {
+            script,
+            request,
+            origin,
+        } => check_script(ctx, &script, request, &origin),
+        RewardCommand::Test { script, cases } => test_script(ctx, &script, &cases),
+        RewardCommand::Bench { script, seconds } => bench_script(ctx, &script, seconds),
+    }
+}
+
+fn load(script: &Path) -> anyhow::Result<ScriptSource> {
+    ScriptSource::load(script).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+fn compile(
+    source: &ScriptSource,
+    registry: &Registry,
+) -> anyhow::Result<Result<RewardProgram, String>> {
+    Ok(
+        RewardProgram::compile(source, registry, &Limits::default()).map_err(|e| {
+            match (&e, source.text()) {
+                (ogr_sandbox::PrepareError::Compile(c), Some(text)) => c.render(text),
+                _ => format!("error: {e}\n"),
+            }
+        }),
+    )
+}
+
+fn check_script(
+    ctx: &Context,
+    script: &Path,
+    request: bool,
+    origin: &str,
+) -> anyhow::Result<ExitCode> {
+    let registry = ctx.load_registry()?;
+    let source = load(script)?;
+    let checked = match check(&source, &registry, &Limits::default()) {
+        Ok(c) => c,
+        Err(e) => {
+            eprint!(
+                "{}",
+                source
+                    .text()
+                    .map_or_else(|| format!("error: {e}\n"), |t| e.render(t))
+            );
+            return Ok(ExitCode::FAILURE);
+        }
+    };
+    println!(
+        "{}: {} script, sha256 {}",
+        source.origin,
+        source.kind,
+        &source.hash()[..16]
+    );
+    let names: Vec<&str> = checked.reads.iter().map(|r| r.name.as_str()).collect();
+    println!(
+        "reads:    {}",
+        if names.is_empty() {
+            "-".into()
+        } else {
+            names.join(", ")
+        }
+    );
+    if checked.missing.is_empty() {
+        println!("missing:  none");
+        match compile(&source, &registry)? {
+            Ok(program) => {
+                let comps = program.components();
+                println!(
+                    "components: {}",
+                    if comps.is_empty() {
+                        "(known after the first evaluation)".into()
+                    } else {
+                        comps.join(", ")
+                    }
+                );
+                println!("runtime:  {}", program.runtime_name());
+                Ok(ExitCode::SUCCESS)
+            }
+            Err(msg) => {
+                eprint!("{msg}");
+                Ok(ExitCode::FAILURE)
+            }
+        }
+    } else {
+        for m in &checked.missing {
+            println!(
+                "missing:  {} (first read at {}) is not in {}",
+                m.name,
+                m.pos,
+                registry.file()
+            );
+        }
+        if request {
+            let store = ReviewStore::new(&ctx.reviews);
+            let proposed = source.text().map(proposals).unwrap_or_default();
+            for m in &checked.missing {
+                let proposal = proposed
+                    .iter()
+                    .find(|(n, _)| *n == m.name)
+                    .map(|(_, p)| p.clone())
+                    .unwrap_or_default();
+                let (r, new) = store.file(m, proposal, &source.origin, &source.hash(), origin)?;
+                println!(
+                    "{} review request {} in {}",
+                    if new { "filed" } else { "already filed:" },
+                    r.id,
+                    store.dir().display()
+                );
+            }
+        } else {
+            println!("(run with --request to file review requests for the missing variables)");
+        }
+        // Missing variables are a normal outcome for the check, but the script cannot run yet.
+        Ok(ExitCode::from(3))
+    }
+}
+
+fn test_script(ctx: &Context, script: &Path, cases: &Path) -> anyhow::Result<ExitCode> {
+    let registry = ctx.load_registry()?;
+    let source = load(script)?;
+    let mut program = match compile(&source, &registry)? {
+        Ok(p) => p,
+        Err(msg) => {
+            eprint!("{msg}");
+            return Ok(ExitCode::FAILURE);
+        }
+    };
+    let text =
+        std::fs::read_to_string(cases).with_context(|| format!("reading {}", cases.display()))?;
+    let file = parse_cases(&text, &cases.display().to_string()).map_err(|e| anyhow::anyhow!(e))?;
+    let reports = run_cases(&mut program, &registry, &file);
+    let mut failed = 0;
+    for r in &reports {
+        if r.passed() {
+            let shown: Vec<String> = r
+                .values
+                .iter()
+                .map(|(n, v)| format!("{n}={v:.4}"))
+                .collect();
+            println!("PASS  {}  [{}]", r.name, shown.join(" "));
+        } else {
+            failed += 1;
+            println!("FAIL  {}", r.name);
+            for f in &r.failures {
+                println!("        {f}");
+            }
+        }
+    }
+    println!("{} passed, {} failed", reports.len() - failed, failed);
+    Ok(if failed == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// A frame with every variable at its default, or mid-range where it has none.
+pub fn typical_frame(registry: &Registry) -> Frame {
+    let mut frame = Frame::defaults(registry);
+    for (i, v) in registry.variables().iter().enumerate() {
+        if v.default.is_none() {
+            let mid = v.range.map_or(0.0, |(lo, hi)| ((lo + hi) / 2.0).floor());
+            frame.set(ogr_sandbox::VarIndex(i), mid);
+        }
+    }
+    frame
+}
+
+fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<ExitCode> {
+    let registry = ctx.load_registry()?;
+    let source = load(script)?;
+    // The one-off compile: the best of five.
+    let mut compile_time = Duration::MAX;
+    let mut program = None;
+    for _ in 0..5 {
+        let t = Instant::now();
+        let p = match compile(&source, &registry)? {
+            Ok(p) => p,
+            Err(msg) => {
+                eprint!("{msg}");
+                return Ok(ExitCode::FAILURE);
+            }
+        };
+        compile_time = compile_time.min(t.elapsed());
+        program = Some(p);
+    }
+    let mut program = program.expect("compiled five times");
+    let mut frame = typical_frame(&registry);
+    // If the script reads a derived variable, give it the value its expr gives.
+    ogr_sandbox::FrameBuilder::new(&registry)
+        .and_then(|mut b| b.compute_derived(&mut frame))
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    program
+        .evaluate(&frame)
+        .map_err(|e| anyhow::anyhow!("the script fails on a typical frame: {e}"))?;
+    let ns = ns_per_eval(&mut program, &frame, seconds)?;
+    println!(
+        "{}: {} components via {}",
+        source.origin,
+        program.components().len(),
+        program.runtime_name()
+    );
+    println!(
+        "compile:  {:.3} ms (best of 5)",
+        compile_time.as_secs_f64() * 1e3
+    );
+    println!("evaluate: {ns:.0} ns per evaluation");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Nanoseconds per evaluation of `program` on `frame`, measured for about `seconds`.
+pub fn ns_per_eval(
+    program: &mut RewardProgram,
+    frame: &Frame,
+    seconds: f64,
+) -> anyhow::Result<f64> {
+    let budget = Duration::from_secs_f64(seconds.max(0.01));
+    let start = Instant::now();
+    let mut n: u64 = 0;
+    let mut sink = 0.0;
+    while start.elapsed() < budget {
+        for _ in 0..1000 {
+            sink += program
+                .evaluate(frame)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        n += 1000;
+    }
+    std::hint::black_box(sink);
+    Ok(start.elapsed().as_nanos() as f64 / n as f64)
+}

@@ -1,0 +1,77 @@
+//! `ogr`: the command line of OGR-rs.
+//!
+//! Subcommands: `registry` (validate the observation registry), `reward` (check, test
+//! and benchmark reward scripts in isolation), `review` (answer review requests),
+//! `sim` (watch a scenario) and `bench` (print the figures of a hot path).
+
+mod cli;
+mod signals;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// OGR-rs: VLM-designed rewards and curricula for driving-policy learning.
+#[derive(Parser)]
+#[command(name = "ogr", version, about)]
+struct Cli {
+    /// The observation registry.
+    #[arg(long, global = true, default_value = "observation_registry.toml")]
+    registry: PathBuf,
+    /// The directory of review requests.
+    #[arg(long, global = true, default_value = "reviews")]
+    reviews: PathBuf,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate and list the observation registry.
+    #[command(subcommand)]
+    Registry(cli::registry::RegistryCommand),
+    /// Check, test and benchmark a reward script in isolation.
+    #[command(subcommand)]
+    Reward(cli::reward::RewardCommand),
+    /// List and answer review requests for missing variables.
+    #[command(subcommand)]
+    Review(cli::review::ReviewCommand),
+    /// Watch the driving simulator.
+    #[command(subcommand)]
+    Sim(cli::sim::SimCommand),
+    /// Print the figures of a hot path.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// World step, MPC solve and closed-loop step of the simulator.
+    Sim {
+        /// A short run (a few seconds) instead of the full one.
+        #[arg(long)]
+        quick: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let ctx = cli::Context {
+        registry: cli.registry,
+        reviews: cli.reviews,
+    };
+    let result = match cli.command {
+        Command::Registry(c) => cli::registry::run(&ctx, c),
+        Command::Reward(c) => cli::reward::run(&ctx, c),
+        Command::Review(c) => cli::review::run(&ctx, c),
+        Command::Sim(c) => cli::sim::run(c),
+        Command::Bench(BenchCommand::Sim { quick }) => cli::sim::bench(quick),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

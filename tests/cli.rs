@@ -1,0 +1,241 @@
+//! End-to-end tests of the `ogr` binary on the shipped registry and examples.
+
+use std::path::Path;
+use std::process::Command;
+
+fn ogr(args: &[&str], cwd: &Path) -> (i32, String, String) {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
+        .args(["--registry", &format!("{root}/observation_registry.toml")])
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("the ogr binary runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn example(name: &str) -> String {
+    format!("{}/examples/rewards/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn the_shipped_registry_is_valid_against_the_simulator() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, out, err) = ogr(&["registry", "check"], dir.path());
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("speed_ratio"));
+    assert!(out.contains("variables, valid"));
+}
+
+#[test]
+fn registry_check_reports_every_problem_with_file_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.toml");
+    std::fs::write(&bad, "[[variable]]\nname = \"a\"\ntype = \"double\"\nunit = \"-\"\nrange = [2.0, 1.0]\ndescription = \"a\"\nsource = \"nope\"\n").unwrap();
+    let (code, _, err) = ogr(&["registry", "check", bad.to_str().unwrap()], dir.path());
+    assert_eq!(code, 1);
+    assert!(err.contains("3 problems"), "{err}");
+    assert!(
+        err.contains("bad.toml:3: variable `a`, field `type`"),
+        "{err}"
+    );
+    assert!(
+        err.contains("bad.toml:7: variable `a`, field `source`: unknown source signal `nope`"),
+        "{err}"
+    );
+}
+
+#[test]
+fn the_example_reward_passes_its_cases() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, out, err) = ogr(
+        &[
+            "reward",
+            "test",
+            &example("overtaking.rhai"),
+            "--cases",
+            &example("overtaking.cases.toml"),
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("6 passed, 0 failed"), "{out}");
+}
+
+#[test]
+fn a_failing_case_is_reported_and_fails_the_command() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = dir.path().join("cases.toml");
+    std::fs::write(&cases, "[[case]]\nname = \"wrong on purpose\"\nobs = { ego_speed = 25.0, speed_limit = 25.0, distance_to_goal = 1.0, route_length = 2.0 }\nexpect.speed = 3.0\nexpect.nonexistent = 0.0\n\n[[case]]\nname = \"missing value\"\nobs = {}\n").unwrap();
+    let (code, out, _) = ogr(
+        &[
+            "reward",
+            "test",
+            &example("overtaking.rhai"),
+            "--cases",
+            cases.to_str().unwrap(),
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 1);
+    assert!(out.contains("FAIL  wrong on purpose"), "{out}");
+    assert!(out.contains("speed: expected = 3, got 0.5"), "{out}");
+    assert!(
+        out.contains("the reward has no component `nonexistent`"),
+        "{out}"
+    );
+    assert!(
+        out.contains("obs.speed_limit: not given, and the registry has no default"),
+        "{out}"
+    );
+    assert!(
+        !out.contains("obs.lane_count"),
+        "the script does not read lane_count: {out}"
+    );
+    assert!(out.contains("0 passed, 2 failed"), "{out}");
+}
+
+#[test]
+fn reward_check_shows_a_caret_under_a_syntax_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("broken.rhai");
+    std::fs::write(
+        &script,
+        "fn reward(obs) {\n    let x = obs.ego_speed +;\n    #{ a: x }\n}\n",
+    )
+    .unwrap();
+    let (code, _, err) = ogr(&["reward", "check", script.to_str().unwrap()], dir.path());
+    assert_eq!(code, 1);
+    assert!(err.contains("broken.rhai:2:"), "{err}");
+    assert!(err.contains("   2 |     let x = obs.ego_speed +;"), "{err}");
+    assert!(err.contains('^'), "{err}");
+}
+
+#[test]
+fn missing_variables_become_review_requests_that_accept_only_after_the_registry_has_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, out, _) = ogr(
+        &[
+            "reward",
+            "check",
+            &example("needs_lateral_accel.rhai"),
+            "--request",
+            "--origin",
+            "stage 1, branch 2",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 3, "{out}");
+    assert!(out.contains("missing:  lateral_accel"), "{out}");
+    let id = out
+        .lines()
+        .find_map(|l| l.strip_prefix("filed review request "))
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .to_string();
+
+    let (_, list, _) = ogr(&["review", "list"], dir.path());
+    assert!(list.contains(&id) && list.contains("pending"), "{list}");
+    let (_, show, _) = ogr(&["review", "show", &id], dir.path());
+    assert!(show.contains("type float, unit m/s^2"), "{show}");
+    assert!(show.contains("origin:    stage 1, branch 2"), "{show}");
+
+    let (code, _, err) = ogr(&["review", "accept", &id], dir.path());
+    assert_eq!(code, 2);
+    assert!(err.contains("does not define `lateral_accel` yet"), "{err}");
+
+    // The maintainer exposes the signal in a copy of the registry, then accepts.
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut registry =
+        std::fs::read_to_string(format!("{root}/observation_registry.toml")).unwrap();
+    registry.push_str("\n[[variable]]\nname = \"lateral_accel\"\ntype = \"float\"\nunit = \"m/s^2\"\nrange = [-15.0, 15.0]\ndescription = \"Lateral acceleration of the ego.\"\ndefault = 0.0\nsource = \"lateral_accel\"\n");
+    let extended = dir.path().join("registry.toml");
+    std::fs::write(&extended, registry).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
+        .args([
+            "--registry",
+            extended.to_str().unwrap(),
+            "review",
+            "accept",
+            &id,
+            "--comment",
+            "exposed",
+        ])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("needs_lateral_accel.rhai"), "{text}");
+}
+
+#[test]
+fn bench_prints_figures_for_both_runtimes() {
+    let dir = tempfile::tempdir().unwrap();
+    for script in ["overtaking.rhai", "overtaking.wat"] {
+        let (code, out, err) = ogr(
+            &["reward", "bench", &example(script), "--seconds", "0.05"],
+            dir.path(),
+        );
+        assert_eq!(code, 0, "{out}{err}");
+        assert!(out.contains("ns per evaluation"), "{out}");
+        assert!(out.contains("compile:"), "{out}");
+    }
+}
+
+#[test]
+fn sim_render_writes_a_gif_for_each_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    for (scenario, task) in [
+        ("overtaking", "low/mode1"),
+        ("merging", "medium/mode0"),
+        ("intersection", "low/left"),
+    ] {
+        let out = dir.path().join(format!("{scenario}.gif"));
+        let (code, stdout, err) = ogr(
+            &[
+                "sim",
+                "render",
+                "--scenario",
+                scenario,
+                "--task",
+                task,
+                "--seed",
+                "3",
+                "--steps",
+                "40",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            dir.path(),
+        );
+        assert_eq!(code, 0, "{stdout}{err}");
+        let bytes = std::fs::read(&out).unwrap();
+        assert_eq!(&bytes[..6], b"GIF89a");
+    }
+    let (code, _, err) = ogr(
+        &[
+            "sim",
+            "render",
+            "--scenario",
+            "roundabout",
+            "--task",
+            "low/mode1",
+            "--out",
+            "x.gif",
+        ],
+        dir.path(),
+    );
+    assert_ne!(code, 0);
+    assert!(err.contains("roundabout"), "{err}");
+}
