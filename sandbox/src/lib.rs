@@ -44,6 +44,7 @@ pub mod cases;
 pub mod error;
 pub mod frame;
 pub mod limits;
+mod lowered;
 pub mod program;
 pub mod registry;
 pub mod review;

@@ -244,12 +244,31 @@ impl RewardProgram {
         }
     }
 
-    /// A short description of how the program runs (`rhai (straight line)`, `wasm`, ...).
+    /// How the program runs: `rhai (lowered)`, `rhai (straight line)`, `rhai (call)` or `wasm`.
     pub fn runtime_name(&self) -> &'static str {
         match &self.runtime {
-            Runtime::Rhai(r) if r.is_straight_line() => "rhai (straight line)",
-            Runtime::Rhai(_) => "rhai (call)",
+            Runtime::Rhai(r) => match r.plan_name() {
+                "lowered" => "rhai (lowered)",
+                "straight line" => "rhai (straight line)",
+                _ => "rhai (call)",
+            },
             Runtime::Wasm(_) => "wasm",
+        }
+    }
+
+    /// Why a Rhai program is not in lowered form (`None` when it is, or for WebAssembly).
+    pub fn not_lowered(&self) -> Option<&str> {
+        match &self.runtime {
+            Runtime::Rhai(r) => r.not_lowered(),
+            Runtime::Wasm(_) => None,
+        }
+    }
+
+    /// From now on, evaluate Rhai with the interpreter only (the reference the lowered
+    /// form is tested against). No effect on WebAssembly.
+    pub fn force_interpreter(&mut self) {
+        if let Runtime::Rhai(r) = &mut self.runtime {
+            r.force_interpreter();
         }
     }
 

@@ -21,6 +21,7 @@ use crate::analysis::{analyse_reward, line_col, straight_line_body, ObsRead};
 use crate::error::{CompileError, EvalError, EvalErrorKind};
 use crate::frame::Frame;
 use crate::limits::Limits;
+use crate::lowered::{lower, Helpers, Locals, Lowered};
 use crate::registry::{Registry, VarType};
 use crate::rhai_engine::{sandboxed_engine, WallClock, TIMEOUT_TOKEN};
 use crate::script_log::{ScriptLog, SharedLog};
@@ -29,6 +30,7 @@ use rhai::{
     Caches, Dynamic, Engine, EvalAltResult, Expr, GlobalRuntimeState, Map, Position, Scope, Stmt,
     AST, FLOAT, INT,
 };
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 /// The observation as scripts see it: the frame's values, read through getters.
@@ -112,6 +114,13 @@ impl RhaiCore {
 }
 
 enum Plan {
+    /// The statically typed form (see `lowered`), with the interpreted plan kept as
+    /// the reference.
+    Lowered {
+        program: Box<Lowered>,
+        locals: Locals,
+        interpreted: Box<Plan>,
+    },
     Straight {
         prefix: Vec<Stmt>,
         /// Each component's expression as a one-statement list, and its position.
@@ -130,6 +139,7 @@ pub struct RhaiReward {
     components: Vec<String>,
     values: Vec<f64>,
     reads: Vec<ObsRead>,
+    not_lowered: Option<String>,
     _ast: AST,
 }
 
@@ -200,30 +210,23 @@ impl RhaiReward {
         )
         .map_err(|e| CompileError::new(origin, line_col(e.position()), e.err_type().to_string()))?;
         let body = body_ast.statements();
-        let (plan, components) = if straight_line_body(body) {
-            let (last, prefix) = body.split_last().expect("non-empty body");
-            let Stmt::Expr(map) = last else {
-                unreachable!("checked by straight_line_body")
-            };
-            let Expr::Map(entries, _) = map.as_ref() else {
-                unreachable!("checked by straight_line_body")
-            };
-            let mut names = Vec::new();
-            let mut parts = Vec::new();
-            for (key, expr) in &entries.0 {
-                names.push(key.name.to_string());
-                parts.push((
-                    vec![Stmt::Expr(Box::new(expr.clone()))],
-                    line_col(expr.position()),
-                ));
+        let helpers = helper_bodies(&core.engine, &ast, source).map_err(|e| {
+            CompileError::new(origin, line_col(e.position()), e.err_type().to_string())
+        })?;
+        let (plan, components, not_lowered) = if straight_line_body(body) {
+            let (interpreted, names) = straight_plan(body);
+            match lower(body, &helpers, registry, limits.max_call_depth) {
+                Ok(program) => {
+                    let locals = program.locals();
+                    let plan = Plan::Lowered {
+                        program: Box::new(program),
+                        locals,
+                        interpreted: Box::new(interpreted),
+                    };
+                    (plan, names, None)
+                }
+                Err(why) => (interpreted, names, Some(why)),
             }
-            (
-                Plan::Straight {
-                    prefix: prefix.to_vec(),
-                    parts,
-                },
-                names,
-            )
         } else {
             let call = core
                 .engine
@@ -232,13 +235,12 @@ impl RhaiReward {
             let pos = body
                 .first()
                 .map_or(LineCol::default(), |s| line_col(s.position()));
-            (
-                Plan::Call {
-                    call: call.statements().to_vec(),
-                    pos,
-                },
-                Vec::new(),
-            )
+            let plan = Plan::Call {
+                call: call.statements().to_vec(),
+                pos,
+            };
+            let why = "the body is not `let`s then one map literal (an early `return`, say)";
+            (plan, Vec::new(), Some(why.to_string()))
         };
         let values = vec![0.0; components.len()];
         Ok(Self {
@@ -247,8 +249,30 @@ impl RhaiReward {
             components,
             values,
             reads,
+            not_lowered,
             _ast: ast,
         })
+    }
+
+    /// Why the script is not evaluated in lowered form (`None` when it is).
+    pub fn not_lowered(&self) -> Option<&str> {
+        self.not_lowered.as_deref()
+    }
+
+    /// Evaluates with the Rhai interpreter from now on, even where a lowered form
+    /// exists: the reference the equivalence tests and benchmarks compare against.
+    pub fn force_interpreter(&mut self) {
+        let plan = std::mem::replace(
+            &mut self.plan,
+            Plan::Call {
+                call: Vec::new(),
+                pos: LineCol::default(),
+            },
+        );
+        self.plan = match plan {
+            Plan::Lowered { interpreted, .. } => *interpreted,
+            other => other,
+        };
     }
 
     /// The variables the script reads.
@@ -266,9 +290,13 @@ impl RhaiReward {
         &self.values
     }
 
-    /// Whether the fast straight-line plan is used.
-    pub fn is_straight_line(&self) -> bool {
-        matches!(self.plan, Plan::Straight { .. })
+    /// How the script is evaluated: `lowered`, `straight line` or `call`.
+    pub fn plan_name(&self) -> &'static str {
+        match self.plan {
+            Plan::Lowered { .. } => "lowered",
+            Plan::Straight { .. } => "straight line",
+            Plan::Call { .. } => "call",
+        }
     }
 
     /// What the script printed so far.
@@ -279,9 +307,16 @@ impl RhaiReward {
     /// Evaluates the reward on `frame`; returns the total and leaves the components in
     /// [`RhaiReward::values`].
     pub fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
+        if let Plan::Lowered {
+            program, locals, ..
+        } = &mut self.plan
+        {
+            return program.evaluate(frame.values(), locals, &mut self.values);
+        }
         self.core.obs_mut().copy_from_slice(frame.values());
         self.core.begin();
         match &self.plan {
+            Plan::Lowered { .. } => unreachable!("handled above"),
             Plan::Straight { prefix, parts } => {
                 let _ = self.core.run(prefix).map_err(|e| map_rhai_error(&e))?;
                 let mut total = 0.0;
@@ -326,6 +361,63 @@ impl RhaiReward {
             }
         }
     }
+}
+
+/// The straight-line plan for a body known to be `let`s then a map literal.
+fn straight_plan(body: &[Stmt]) -> (Plan, Vec<String>) {
+    let (last, prefix) = body.split_last().expect("checked by straight_line_body");
+    let (Stmt::Expr(map), Some(entries)) = (last, map_entries(last)) else {
+        unreachable!("checked by straight_line_body")
+    };
+    let _ = map;
+    let mut names = Vec::new();
+    let mut parts = Vec::new();
+    for (key, expr) in entries {
+        names.push(key.name.to_string());
+        parts.push((
+            vec![Stmt::Expr(Box::new(expr.clone()))],
+            line_col(expr.position()),
+        ));
+    }
+    let plan = Plan::Straight {
+        prefix: prefix.to_vec(),
+        parts,
+    };
+    (plan, names)
+}
+
+fn map_entries(stmt: &Stmt) -> Option<&[(rhai::Ident, Expr)]> {
+    match stmt {
+        Stmt::Expr(e) => match e.as_ref() {
+            Expr::Map(entries, _) => Some(&entries.0),
+            _ => None,
+        },
+        _ => None,
+    }
+}
+
+/// Every script function but `reward`, by (name, arity): its parameters and its body
+/// compiled as top-level statements (for inlining into the lowered form).
+fn helper_bodies(
+    engine: &Engine,
+    ast: &AST,
+    source: &str,
+) -> Result<Helpers, Box<rhai::ParseError>> {
+    let mut out = HashMap::new();
+    for f in ast.iter_fn_def() {
+        if f.name == "reward" && f.params.len() == 1 {
+            continue;
+        }
+        let body = compile_body(
+            engine,
+            source,
+            f.body.start_position(),
+            f.body.end_position(),
+        )?;
+        let params = f.params.iter().map(|p| p.to_string()).collect();
+        out.insert((f.name.to_string(), f.params.len()), (params, body));
+    }
+    Ok(out)
 }
 
 /// Compiles the text between the braces at `open` and `close` of `source` as a

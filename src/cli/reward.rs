@@ -122,6 +122,9 @@ fn check_script(
                     }
                 );
                 println!("runtime:  {}", program.runtime_name());
+                if let Some(why) = program.not_lowered() {
+                    println!("lowered:  no, because {why}");
+                }
                 Ok(ExitCode::SUCCESS)
             }
             Err(msg) => {
@@ -253,6 +256,14 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
         compile_time.as_secs_f64() * 1e3
     );
     println!("evaluate: {ns:.0} ns per evaluation");
+    if program.runtime_name() == "rhai (lowered)" {
+        program.force_interpreter();
+        let interpreted = ns_per_eval(&mut program, &frame, seconds)?;
+        println!(
+            "interpreter: {interpreted:.0} ns per evaluation ({:.1}x the lowered form)",
+            interpreted / ns
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 
