@@ -1,0 +1,635 @@
+//! Proximal policy optimisation (Schulman et al. 2017) with multi-discrete heads.
+//!
+//! Shaped like CleanRL's single-file `ppo.py`: every hyperparameter sits in [`PpoConfig`],
+//! and [`Ppo::train`] runs the algorithm's steps in order, one comment per step. Actor and
+//! critic are separate MLPs with separate Adam optimisers (the paper's two learning rates).
+
+use std::ops::ControlFlow;
+use std::path::Path;
+
+use candle_core::Tensor;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{batch_rows, ActMode, Algorithm, Callback, Progress, TrainSummary};
+use crate::checkpoint::{self, CheckpointMeta, Group};
+use crate::distributions::{actions_tensor, argmax_heads, log_prob_and_entropy, sample_heads};
+use crate::env::Env;
+use crate::error::{config_err, Result};
+use crate::gae::gae;
+use crate::nets::{host_matrix, layer_sizes, to_host_flat, Activation, Mlp};
+use crate::optim::{clip_factor, host_grads, Adam, AdamConfig};
+use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
+
+/// Every PPO hyperparameter. The number of parallel environments is that of the
+/// [`VecEnv`] passed to [`Ppo::train`] (CleanRL: 4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PpoConfig {
+    /// Hidden-layer widths of the actor.
+    pub actor_hidden: Vec<usize>,
+    /// Hidden-layer widths of the critic.
+    pub critic_hidden: Vec<usize>,
+    /// Hidden-layer activation of both networks.
+    pub activation: Activation,
+    /// Actor learning rate.
+    pub actor_lr: f64,
+    /// Critic learning rate.
+    pub critic_lr: f64,
+    /// Adam's epsilon.
+    pub adam_eps: f64,
+    /// Anneal both learning rates linearly to zero over each call to `train`.
+    pub anneal_lr: bool,
+    /// Steps per environment in one rollout.
+    pub num_steps: usize,
+    /// Discount factor γ.
+    pub gamma: f64,
+    /// GAE's λ.
+    pub gae_lambda: f64,
+    /// Passes over each rollout.
+    pub update_epochs: usize,
+    /// Minibatches per pass.
+    pub num_minibatches: usize,
+    /// Normalise advantages per minibatch.
+    pub norm_adv: bool,
+    /// Surrogate clipping ε.
+    pub clip_coef: f64,
+    /// Clip the value loss around the old values (with `clip_coef`).
+    pub clip_vloss: bool,
+    /// Weight of the entropy bonus.
+    pub ent_coef: f64,
+    /// Weight of the value loss.
+    pub vf_coef: f64,
+    /// Gradient-norm limit (≤ 0: no clipping), see `clip_per_network`.
+    pub max_grad_norm: f64,
+    /// Clip the actor's and the critic's global gradient norms separately. CleanRL clips
+    /// both together (one optimiser); with two networks the critic's much larger gradient
+    /// then shrinks the actor's steps about a hundredfold (approximate KL ~1e-5 instead of
+    /// ~1e-3 measured on CartPole), so the presets clip per network.
+    pub clip_per_network: bool,
+    /// Stop a rollout's epochs early once the approximate KL exceeds this.
+    pub target_kl: Option<f64>,
+    /// On a time-limit truncation, add `γ · V(final observation)` to the reward instead of
+    /// treating the state as terminal (CleanRL treats it as terminal).
+    pub bootstrap_truncated: bool,
+}
+
+impl PpoConfig {
+    /// The paper's values (OGR, section V-A): actor and critic MLPs of 256 then 128 units,
+    /// Adam, actor lr 5e-4, critic lr 1e-3, γ = 0.99, ε = 0.2, 50 epochs per update. What the
+    /// paper does not state is taken from [`PpoConfig::cleanrl`].
+    pub fn paper() -> Self {
+        PpoConfig {
+            actor_hidden: vec![256, 128],
+            critic_hidden: vec![256, 128],
+            actor_lr: 5e-4,
+            critic_lr: 1e-3,
+            gamma: 0.99,
+            clip_coef: 0.2,
+            update_epochs: 50,
+            anneal_lr: false,
+            ..Self::cleanrl()
+        }
+    }
+
+    /// CleanRL `ppo.py` defaults (64×64 networks, lr 2.5e-4 annealed, 128 steps, GAE 0.95,
+    /// 4 minibatches, 4 epochs, clip 0.2 with value clipping, entropy 0.01, value 0.5, grad
+    /// norm 0.5), except ReLU for tanh (much cheaper on candle's CPU backend),
+    /// bootstrapping on truncation, and gradient clipping per network (see
+    /// [`PpoConfig::clip_per_network`]).
+    pub fn cleanrl() -> Self {
+        PpoConfig {
+            actor_hidden: vec![64, 64],
+            critic_hidden: vec![64, 64],
+            activation: Activation::Relu,
+            actor_lr: 2.5e-4,
+            critic_lr: 2.5e-4,
+            adam_eps: 1e-5,
+            anneal_lr: true,
+            num_steps: 128,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            update_epochs: 4,
+            num_minibatches: 4,
+            norm_adv: true,
+            clip_coef: 0.2,
+            clip_vloss: true,
+            ent_coef: 0.01,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            clip_per_network: true,
+            target_kl: None,
+            bootstrap_truncated: true,
+        }
+    }
+
+    /// RL Baselines3 Zoo's tuned CartPole-v1 values (8 environments of 32 steps, one
+    /// minibatch of 256, 20 epochs, lr 1e-3 annealed, γ = 0.98, λ = 0.8, no entropy bonus)
+    /// on top of [`PpoConfig::cleanrl`]; the learning test uses them.
+    pub fn cartpole() -> Self {
+        PpoConfig {
+            num_steps: 32,
+            gamma: 0.98,
+            gae_lambda: 0.8,
+            update_epochs: 20,
+            num_minibatches: 1,
+            ent_coef: 0.0,
+            actor_lr: 1e-3,
+            critic_lr: 1e-3,
+            ..Self::cleanrl()
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        if self.num_steps == 0 || self.update_epochs == 0 || self.num_minibatches == 0 {
+            return Err(config_err!(
+                "PPO needs num_steps, update_epochs and num_minibatches above zero"
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
+            return Err(config_err!("PPO gamma and gae_lambda must lie in [0, 1]"));
+        }
+        if self.actor_lr <= 0.0 || self.critic_lr <= 0.0 || self.clip_coef <= 0.0 {
+            return Err(config_err!(
+                "PPO learning rates and clip_coef must be positive"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A PPO actor-critic: the networks, their optimisers, the RNG and the step counts.
+#[derive(Debug)]
+pub struct Ppo {
+    config: PpoConfig,
+    obs_len: usize,
+    action_dims: Vec<usize>,
+    actor: Mlp,
+    critic: Mlp,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    rng: ChaCha8Rng,
+    env_steps: u64,
+    updates: u64,
+    returns: ReturnWindow,
+}
+
+/// One rollout's transitions, time-major (`t * num_envs + e`).
+#[derive(Debug, Default)]
+pub(crate) struct RolloutBuffer {
+    pub obs: Vec<f32>,
+    pub actions: Vec<usize>,
+    pub log_probs: Vec<f32>,
+    pub values: Vec<f32>,
+    pub rewards: Vec<f32>,
+    pub dones: Vec<bool>,
+}
+
+impl Ppo {
+    /// A fresh actor-critic for observations of `obs_len` and these action heads, with
+    /// weights and action sampling drawn from `seed`.
+    pub fn new(
+        config: PpoConfig,
+        obs_len: usize,
+        action_dims: &[usize],
+        seed: u64,
+    ) -> Result<Self> {
+        config.validate()?;
+        if obs_len == 0 || action_dims.is_empty() || action_dims.contains(&0) {
+            return Err(config_err!(
+                "PPO needs a non-empty observation and action heads, got {obs_len} and {action_dims:?}"
+            ));
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let logits: usize = action_dims.iter().sum();
+        let sizes = |hidden: &[usize], out: usize| layer_sizes(obs_len, hidden, out);
+        // CleanRL's initialisation: orthogonal, gain 0.01 on the policy head, 1 on the value.
+        let actor = Mlp::new(
+            "actor",
+            &sizes(&config.actor_hidden, logits),
+            config.activation,
+            0.01,
+            &mut rng,
+        )?;
+        let critic = Mlp::new(
+            "critic",
+            &sizes(&config.critic_hidden, 1),
+            config.activation,
+            1.0,
+            &mut rng,
+        )?;
+        let adam = |lr| AdamConfig {
+            eps: config.adam_eps,
+            ..AdamConfig::with_lr(lr)
+        };
+        let actor_opt = Adam::new(actor.params(), adam(config.actor_lr));
+        let critic_opt = Adam::new(critic.params(), adam(config.critic_lr));
+        Ok(Ppo {
+            config,
+            obs_len,
+            action_dims: action_dims.to_vec(),
+            actor,
+            critic,
+            actor_opt,
+            critic_opt,
+            rng,
+            env_steps: 0,
+            updates: 0,
+            returns: ReturnWindow::new(100),
+        })
+    }
+
+    /// The hyperparameters.
+    pub fn config(&self) -> &PpoConfig {
+        &self.config
+    }
+
+    /// Observation length the networks take.
+    pub fn observation_len(&self) -> usize {
+        self.obs_len
+    }
+
+    /// Action heads.
+    pub fn action_dims(&self) -> &[usize] {
+        &self.action_dims
+    }
+
+    /// Environment steps trained so far.
+    pub fn env_steps(&self) -> u64 {
+        self.env_steps
+    }
+
+    /// Gradient updates (minibatch steps) applied so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// The actor network (observation → concatenated head logits).
+    pub fn actor(&self) -> &Mlp {
+        &self.actor
+    }
+
+    /// The critic network (observation → value).
+    pub fn critic(&self) -> &Mlp {
+        &self.critic
+    }
+
+    /// Reseeds the action-sampling RNG (e.g. to give each branch its own draws).
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+
+    /// An exact, independent copy: weights, optimiser moments, RNG position and counters.
+    pub fn try_clone(&self) -> Result<Self> {
+        Ok(Ppo {
+            config: self.config.clone(),
+            obs_len: self.obs_len,
+            action_dims: self.action_dims.clone(),
+            actor: self.actor.try_clone()?,
+            critic: self.critic.try_clone()?,
+            actor_opt: self.actor_opt.clone(),
+            critic_opt: self.critic_opt.clone(),
+            rng: self.rng.clone(),
+            env_steps: self.env_steps,
+            updates: self.updates,
+            returns: self.returns.clone(),
+        })
+    }
+
+    /// Chooses one action per observation row of `obs` (`(n, observation_len)` flat);
+    /// returns `(n, heads)` flat.
+    pub fn act(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
+        let n = batch_rows(obs, self.obs_len)?;
+        let logits = to_host_flat(&self.actor.forward_host(obs, n)?)?;
+        let (heads, width) = (self.action_dims.len(), logits.len() / n);
+        let mut actions = vec![0; n * heads];
+        for (row, out) in logits.chunks(width).zip(actions.chunks_mut(heads)) {
+            match mode {
+                ActMode::Greedy => argmax_heads(row, &self.action_dims, out),
+                ActMode::Sample => {
+                    sample_heads(row, &self.action_dims, &mut self.rng, out);
+                }
+            }
+        }
+        Ok(actions)
+    }
+
+    /// The critic's value of each observation row.
+    pub fn values(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        let n = batch_rows(obs, self.obs_len)?;
+        to_host_flat(&self.critic.forward_host(obs, n)?)
+    }
+
+    /// Trains on `envs` for up to `max_env_steps` environment steps (rounded up to whole
+    /// rollouts), calling `callback` after every rollout-and-update; it may stop early.
+    pub fn train<E: Env>(
+        &mut self,
+        envs: &mut VecEnv<E>,
+        max_env_steps: u64,
+        callback: Callback<'_>,
+    ) -> Result<TrainSummary> {
+        if envs.observation_len() != self.obs_len
+            || envs.action_dims() != self.action_dims.as_slice()
+        {
+            return Err(config_err!(
+                "environments have observation length {} and actions {:?}, the policy {} and {:?}",
+                envs.observation_len(),
+                envs.action_dims(),
+                self.obs_len,
+                self.action_dims
+            ));
+        }
+        let c = self.config.clone();
+        let n = envs.len();
+        let batch = n * c.num_steps;
+        let iterations = max_env_steps.div_ceil(batch as u64).max(1);
+        let start_steps = self.env_steps;
+        let start_episodes = self.returns.episodes();
+        let mut buf = RolloutBuffer::default();
+        let mut step_out = StepBatch::default();
+        let mut stopped_early = false;
+        envs.drain_episodes();
+
+        for iteration in 0..iterations {
+            // 1. Anneal the learning rates linearly over this call's iterations.
+            if c.anneal_lr {
+                let frac = 1.0 - iteration as f64 / iterations as f64;
+                self.actor_opt.config.lr = frac * c.actor_lr;
+                self.critic_opt.config.lr = frac * c.critic_lr;
+            }
+
+            // 2. Roll out num_steps steps in every environment with batched inference.
+            self.collect(envs, &mut buf, &mut step_out)?;
+            let last_values = self.values(envs.observations())?;
+
+            // 3. Advantages by GAE(λ) and the value targets.
+            let (advantages, returns) = gae(
+                &buf.rewards,
+                &buf.values,
+                &buf.dones,
+                &last_values,
+                n,
+                c.gamma as f32,
+                c.gae_lambda as f32,
+            );
+
+            // 4. Optimise the clipped surrogate, value loss and entropy bonus over shuffled
+            //    minibatches for update_epochs passes.
+            let stats = self.update(&buf, &advantages, &returns)?;
+
+            // 5. Report and let the caller stop.
+            let episodes = envs.drain_episodes();
+            self.returns.extend(&episodes);
+            let progress = Progress {
+                env_steps: self.env_steps,
+                call_env_steps: self.env_steps - start_steps,
+                updates: self.updates,
+                returns: &self.returns,
+                stats: &stats,
+            };
+            if let ControlFlow::Break(()) = callback(&progress) {
+                stopped_early = true;
+                break;
+            }
+        }
+        Ok(TrainSummary {
+            env_steps: self.env_steps - start_steps,
+            episodes: self.returns.episodes() - start_episodes,
+            stopped_early,
+            mean_return_last_20: self.returns.mean_last(20),
+        })
+    }
+
+    /// Fills `buf` with one rollout of `num_steps` steps of every environment.
+    fn collect<E: Env>(
+        &mut self,
+        envs: &mut VecEnv<E>,
+        buf: &mut RolloutBuffer,
+        step_out: &mut StepBatch,
+    ) -> Result<()> {
+        let (n, heads, obs_len) = (envs.len(), self.action_dims.len(), self.obs_len);
+        let gamma = self.config.gamma as f32;
+        buf.obs.clear();
+        buf.actions.clear();
+        buf.log_probs.clear();
+        buf.values.clear();
+        buf.rewards.clear();
+        buf.dones.clear();
+        let mut actions = vec![0usize; n * heads];
+        let mut truncated_rows = Vec::new();
+        for _ in 0..self.config.num_steps {
+            let obs = envs.observations();
+            buf.obs.extend_from_slice(obs);
+            // Batched inference: one forward pass of each network for all environments.
+            let logits = to_host_flat(&self.actor.forward_host(obs, n)?)?;
+            let values = self.values(obs)?;
+            let width = logits.len() / n;
+            for (row, out) in logits.chunks(width).zip(actions.chunks_mut(heads)) {
+                let lp = sample_heads(row, &self.action_dims, &mut self.rng, out);
+                buf.log_probs.push(lp);
+            }
+            buf.values.extend_from_slice(&values);
+            buf.actions.extend_from_slice(&actions);
+            envs.step(&actions, step_out)?;
+            self.env_steps += n as u64;
+            truncated_rows.clear();
+            for (e, out) in step_out.outcomes.iter().enumerate() {
+                buf.rewards.push(out.reward as f32);
+                buf.dones.push(out.done());
+                if out.truncated && !out.terminated && self.config.bootstrap_truncated {
+                    truncated_rows.push(e);
+                }
+            }
+            // A time-limit cut is not a terminal state: bootstrap from the final observation.
+            if !truncated_rows.is_empty() {
+                let mut rows = Vec::with_capacity(truncated_rows.len() * obs_len);
+                for &e in &truncated_rows {
+                    rows.extend_from_slice(&step_out.final_obs[e * obs_len..(e + 1) * obs_len]);
+                }
+                let v = self.values(&rows)?;
+                let base = buf.rewards.len() - n;
+                for (&e, v) in truncated_rows.iter().zip(v) {
+                    buf.rewards[base + e] += gamma * v;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The optimisation phase; returns the last epoch's mean statistics.
+    pub(crate) fn update(
+        &mut self,
+        buf: &RolloutBuffer,
+        advantages: &[f32],
+        returns: &[f32],
+    ) -> Result<Vec<(&'static str, f64)>> {
+        let c = &self.config;
+        let (total, heads, obs_len) = (buf.values.len(), self.action_dims.len(), self.obs_len);
+        let mb_size = total.div_ceil(c.num_minibatches);
+        let mut order: Vec<usize> = (0..total).collect();
+        let (clip, dims) = (c.clip_coef, self.action_dims.clone());
+        let mut sums = [0f64; 6];
+        let mut count = 0usize;
+        let mut mb_obs = Vec::with_capacity(mb_size * obs_len);
+        let mut mb_act = Vec::with_capacity(mb_size * heads);
+        for epoch in 0..c.update_epochs {
+            // Shuffle the rollout with the learner's RNG (Fisher–Yates).
+            for i in (1..total).rev() {
+                order.swap(i, self.rng.random_range(0..=i));
+            }
+            sums = [0.0; 6];
+            count = 0;
+            let mut kl_sum = 0.0;
+            for idx in order.chunks(mb_size) {
+                let m = idx.len();
+                mb_obs.clear();
+                mb_act.clear();
+                for &i in idx {
+                    mb_obs.extend_from_slice(&buf.obs[i * obs_len..(i + 1) * obs_len]);
+                    mb_act.extend_from_slice(&buf.actions[i * heads..(i + 1) * heads]);
+                }
+                let pick = |src: &[f32]| idx.iter().map(|&i| src[i]).collect::<Vec<f32>>();
+                let mut adv = pick(advantages);
+                if c.norm_adv && m > 1 {
+                    let mean = adv.iter().sum::<f32>() / m as f32;
+                    let var = adv.iter().map(|a| (a - mean).powi(2)).sum::<f32>() / (m - 1) as f32;
+                    let std = var.sqrt() + 1e-8;
+                    adv.iter_mut().for_each(|a| *a = (*a - mean) / std);
+                }
+                let dev = &candle_core::Device::Cpu;
+                let obs_t = host_matrix(&mb_obs, m, obs_len)?;
+                let act_t = actions_tensor(&mb_act, heads)?;
+                let old_logp = Tensor::from_vec(pick(&buf.log_probs), m, dev)?;
+                let adv_t = Tensor::from_vec(adv, m, dev)?;
+                let ret_t = Tensor::from_vec(pick(returns), m, dev)?;
+                let old_v = Tensor::from_vec(pick(&buf.values), m, dev)?;
+
+                // Policy loss: the clipped surrogate on the probability ratio.
+                let logits = self.actor.forward(&obs_t)?;
+                let (new_logp, entropy) = log_prob_and_entropy(&logits, &act_t, &dims)?;
+                let logratio = (new_logp - &old_logp)?;
+                let ratio = logratio.exp()?;
+                let neg_adv = adv_t.neg()?;
+                let pg1 = (&neg_adv * &ratio)?;
+                let pg2 = (&neg_adv * ratio.clamp(1.0 - clip, 1.0 + clip)?)?;
+                let pg_loss = pg1.maximum(&pg2)?.mean_all()?;
+
+                // Value loss, optionally clipped around the rollout's values.
+                let new_v = self.critic.forward(&obs_t)?.squeeze(1)?;
+                let v_loss = if c.clip_vloss {
+                    let unclipped = (&new_v - &ret_t)?.sqr()?;
+                    let clipped_v = (&old_v + (&new_v - &old_v)?.clamp(-clip, clip)?)?;
+                    let clipped = (clipped_v - &ret_t)?.sqr()?;
+                    (unclipped.maximum(&clipped)?.mean_all()? * 0.5)?
+                } else {
+                    ((&new_v - &ret_t)?.sqr()?.mean_all()? * 0.5)?
+                };
+                let ent = entropy.mean_all()?;
+                let loss = ((&pg_loss - (&ent * c.ent_coef)?)? + (&v_loss * c.vf_coef)?)?;
+
+                // Backpropagate, clip the global gradient norm, step both optimisers.
+                let grads = loss.backward()?;
+                let ga = host_grads(self.actor.params(), &grads)?;
+                let gc = host_grads(self.critic.params(), &grads)?;
+                let (scale_a, scale_c, grad_norm) = if c.clip_per_network {
+                    let (sa, na) = clip_factor(&[&ga], c.max_grad_norm);
+                    let (sc, _) = clip_factor(&[&gc], c.max_grad_norm);
+                    (sa, sc, na)
+                } else {
+                    let (s, n) = clip_factor(&[&ga, &gc], c.max_grad_norm);
+                    (s, s, n)
+                };
+                self.actor_opt.step(self.actor.params(), &ga, scale_a)?;
+                self.critic_opt.step(self.critic.params(), &gc, scale_c)?;
+                self.updates += 1;
+
+                // Diagnostics: approximate KL (k3 estimator) and clip fraction.
+                let lr = logratio.to_vec1::<f32>()?;
+                let approx_kl =
+                    lr.iter().map(|&x| (x.exp() - 1.0 - x) as f64).sum::<f64>() / m as f64;
+                let clipfrac = lr
+                    .iter()
+                    .filter(|&&x| (x.exp() - 1.0).abs() as f64 > clip)
+                    .count() as f64
+                    / m as f64;
+                kl_sum += approx_kl;
+                let vals = [
+                    pg_loss.to_scalar::<f32>()? as f64,
+                    v_loss.to_scalar::<f32>()? as f64,
+                    ent.to_scalar::<f32>()? as f64,
+                    approx_kl,
+                    clipfrac,
+                    grad_norm,
+                ];
+                sums.iter_mut().zip(vals).for_each(|(s, v)| *s += v);
+                count += 1;
+            }
+            if let Some(target) = c.target_kl {
+                if kl_sum / count as f64 > target && epoch + 1 < c.update_epochs {
+                    break;
+                }
+            }
+        }
+        let k = count.max(1) as f64;
+        let names = [
+            "policy_loss",
+            "value_loss",
+            "entropy",
+            "approx_kl",
+            "clipfrac",
+            "grad_norm",
+        ];
+        let mut stats: Vec<(&'static str, f64)> =
+            names.iter().zip(sums).map(|(&n, s)| (n, s / k)).collect();
+        stats.push(("actor_lr", self.actor_opt.config.lr));
+        Ok(stats)
+    }
+
+    /// Saves weights, optimiser state, config and counters into directory `dir`.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        let meta = CheckpointMeta::new(
+            Algorithm::Ppo,
+            self.obs_len,
+            &self.action_dims,
+            self.env_steps,
+            self.updates,
+            &self.config,
+            &self.rng,
+        )?;
+        checkpoint::save(
+            dir,
+            meta,
+            &[
+                Group {
+                    name: "actor",
+                    params: self.actor.params(),
+                    optimizer: Some(&self.actor_opt),
+                },
+                Group {
+                    name: "critic",
+                    params: self.critic.params(),
+                    optimizer: Some(&self.critic_opt),
+                },
+            ],
+        )
+    }
+
+    /// Loads a PPO checkpoint written by [`Ppo::save`], checking algorithm and shapes.
+    pub fn load(dir: &Path) -> Result<Self> {
+        let loaded = checkpoint::load(dir, Algorithm::Ppo)?;
+        let config: PpoConfig = loaded.config()?;
+        let meta = &loaded.meta;
+        // Check the shapes against the file before allocating anything from the metadata.
+        let (obs_len, logits) = (meta.observation_len, meta.action_dims.iter().sum());
+        loaded.expect_mlp("actor", &layer_sizes(obs_len, &config.actor_hidden, logits))?;
+        loaded.expect_mlp("critic", &layer_sizes(obs_len, &config.critic_hidden, 1))?;
+        let mut ppo = Ppo::new(config, obs_len, &meta.action_dims, 0)
+            .map_err(|e| checkpoint::in_checkpoint(dir, e))?;
+        loaded.restore("actor", ppo.actor.params(), Some(&mut ppo.actor_opt))?;
+        loaded.restore("critic", ppo.critic.params(), Some(&mut ppo.critic_opt))?;
+        ppo.rng = loaded.rng()?;
+        ppo.env_steps = meta.env_steps;
+        ppo.updates = meta.updates;
+        Ok(ppo)
+    }
+}

@@ -1,0 +1,240 @@
+//! The replay buffer and the off-policy training loop shared by DQN and discrete SAC.
+
+use std::ops::ControlFlow;
+
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::agent::{Callback, Progress, TrainSummary};
+use crate::distributions::JointAction;
+use crate::env::Env;
+use crate::error::{config_err, Result};
+use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
+
+/// A fixed-capacity ring of transitions `(obs, joint action, reward, next obs, terminated)`.
+#[derive(Debug, Clone)]
+pub struct ReplayBuffer {
+    capacity: usize,
+    obs_len: usize,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    actions: Vec<u32>,
+    rewards: Vec<f32>,
+    terminated: Vec<bool>,
+    len: usize,
+    pos: usize,
+}
+
+/// A sampled minibatch, on the host.
+#[derive(Debug, Clone, Default)]
+pub struct ReplayBatch {
+    /// `(batch, obs_len)` observations.
+    pub obs: Vec<f32>,
+    /// `(batch, obs_len)` next observations (the final one when the episode ended).
+    pub next_obs: Vec<f32>,
+    /// Joint action indices.
+    pub actions: Vec<u32>,
+    /// Rewards.
+    pub rewards: Vec<f32>,
+    /// 1.0 where the transition ended in a terminal state (no bootstrap), else 0.0.
+    pub terminated: Vec<f32>,
+}
+
+impl ReplayBuffer {
+    /// An empty buffer for `capacity` transitions of observations of length `obs_len`.
+    pub fn new(capacity: usize, obs_len: usize) -> Self {
+        let capacity = capacity.max(1);
+        ReplayBuffer {
+            capacity,
+            obs_len,
+            obs: vec![0.0; capacity * obs_len],
+            next_obs: vec![0.0; capacity * obs_len],
+            actions: vec![0; capacity],
+            rewards: vec![0.0; capacity],
+            terminated: vec![false; capacity],
+            len: 0,
+            pos: 0,
+        }
+    }
+
+    /// Number of stored transitions.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Stores one transition, overwriting the oldest when full.
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        action: usize,
+        reward: f32,
+        next_obs: &[f32],
+        terminated: bool,
+    ) {
+        let (p, l) = (self.pos, self.obs_len);
+        self.obs[p * l..(p + 1) * l].copy_from_slice(obs);
+        self.next_obs[p * l..(p + 1) * l].copy_from_slice(next_obs);
+        self.actions[p] = action as u32;
+        self.rewards[p] = reward;
+        self.terminated[p] = terminated;
+        self.pos = (p + 1) % self.capacity;
+        self.len = (self.len + 1).min(self.capacity);
+    }
+
+    /// Draws `batch` transitions uniformly (with replacement) into `out`.
+    pub fn sample(&self, batch: usize, rng: &mut impl Rng, out: &mut ReplayBatch) {
+        let l = self.obs_len;
+        out.obs.clear();
+        out.next_obs.clear();
+        out.actions.clear();
+        out.rewards.clear();
+        out.terminated.clear();
+        for _ in 0..batch {
+            let i = rng.random_range(0..self.len.max(1));
+            out.obs.extend_from_slice(&self.obs[i * l..(i + 1) * l]);
+            out.next_obs
+                .extend_from_slice(&self.next_obs[i * l..(i + 1) * l]);
+            out.actions.push(self.actions[i]);
+            out.rewards.push(self.rewards[i]);
+            out.terminated
+                .push(if self.terminated[i] { 1.0 } else { 0.0 });
+        }
+    }
+}
+
+/// When an off-policy learner collects and learns.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Schedule {
+    /// Environment steps of uniformly random actions before learning starts.
+    pub learning_starts: u64,
+    /// Learn after every this many steps of all environments.
+    pub train_frequency: u64,
+    /// Gradient steps each time it learns.
+    pub gradient_steps: usize,
+}
+
+/// State every off-policy learner keeps beside its networks.
+#[derive(Debug, Clone)]
+pub(crate) struct OffPolicyState {
+    pub replay: ReplayBuffer,
+    pub rng: ChaCha8Rng,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub returns: ReturnWindow,
+    pub stats: Vec<(&'static str, f64)>,
+}
+
+/// The algorithm-specific half of an off-policy learner.
+pub(crate) trait OffPolicy {
+    fn state(&mut self) -> &mut OffPolicyState;
+    fn observation_len(&self) -> usize;
+    fn joint(&self) -> &JointAction;
+    fn schedule(&self) -> Schedule;
+    /// Joint actions for `n` observation rows (behaviour policy).
+    fn behave(&mut self, obs: &[f32], n: usize) -> Result<Vec<usize>>;
+    /// One gradient step from the replay buffer.
+    fn learn(&mut self) -> Result<()>;
+}
+
+/// Collects transitions into the replay buffer and learns on the schedule, reporting to
+/// `callback` whenever episodes finish.
+pub(crate) fn train_off_policy<L: OffPolicy, E: Env>(
+    learner: &mut L,
+    envs: &mut VecEnv<E>,
+    max_env_steps: u64,
+    callback: Callback<'_>,
+) -> Result<TrainSummary> {
+    let joint = learner.joint().clone();
+    let obs_len = learner.observation_len();
+    if envs.observation_len() != obs_len || envs.action_dims() != joint.dims() {
+        return Err(config_err!(
+            "environments have observation length {} and actions {:?}, the policy {obs_len} and {:?}",
+            envs.observation_len(),
+            envs.action_dims(),
+            joint.dims()
+        ));
+    }
+    let n = envs.len();
+    let heads = joint.dims().len();
+    let schedule = learner.schedule();
+    let start_steps = learner.state().env_steps;
+    let start_episodes = learner.state().returns.episodes();
+    let mut prev_obs = vec![0.0; n * obs_len];
+    let mut head_actions = vec![0usize; n * heads];
+    let mut out = StepBatch::default();
+    let mut vector_steps = 0u64;
+    let mut stopped_early = false;
+    envs.drain_episodes();
+    while learner.state().env_steps - start_steps < max_env_steps {
+        // 1. Act: uniformly at random until learning starts, then the behaviour policy.
+        prev_obs.copy_from_slice(envs.observations());
+        let joint_actions = if learner.state().env_steps < schedule.learning_starts {
+            let rng = &mut learner.state().rng;
+            (0..n).map(|_| rng.random_range(0..joint.size())).collect()
+        } else {
+            learner.behave(&prev_obs, n)?
+        };
+        for (j, out) in joint_actions.iter().zip(head_actions.chunks_mut(heads)) {
+            joint.decode(*j, out);
+        }
+        // 2. Step every environment and store the transitions (the final observation
+        //    where an episode ended; only true terminations stop the bootstrap).
+        envs.step(&head_actions, &mut out)?;
+        let next = envs.observations();
+        let state = learner.state();
+        for (e, (o, &action)) in out.outcomes.iter().zip(&joint_actions).enumerate() {
+            let rows = e * obs_len..(e + 1) * obs_len;
+            let next_row = if o.done() {
+                &out.final_obs[rows.clone()]
+            } else {
+                &next[rows.clone()]
+            };
+            state.replay.push(
+                &prev_obs[rows],
+                action,
+                o.reward as f32,
+                next_row,
+                o.terminated,
+            );
+        }
+        state.env_steps += n as u64;
+        vector_steps += 1;
+        // 3. Learn on the schedule.
+        if state.env_steps >= schedule.learning_starts
+            && vector_steps.is_multiple_of(schedule.train_frequency.max(1))
+        {
+            for _ in 0..schedule.gradient_steps {
+                learner.learn()?;
+            }
+        }
+        // 4. Record finished episodes and report.
+        let episodes = envs.drain_episodes();
+        if !episodes.is_empty() {
+            let state = learner.state();
+            state.returns.extend(&episodes);
+            let progress = Progress {
+                env_steps: state.env_steps,
+                call_env_steps: state.env_steps - start_steps,
+                updates: state.updates,
+                returns: &state.returns,
+                stats: &state.stats,
+            };
+            if let ControlFlow::Break(()) = callback(&progress) {
+                stopped_early = true;
+                break;
+            }
+        }
+    }
+    let state = learner.state();
+    Ok(TrainSummary {
+        env_steps: state.env_steps - start_steps,
+        episodes: state.returns.episodes() - start_episodes,
+        stopped_early,
+        mean_return_last_20: state.returns.mean_last(20),
+    })
+}
