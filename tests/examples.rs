@@ -121,10 +121,20 @@ fn the_webassembly_example_matches_its_rhai_original() {
     assert_eq!(rhai.components(), wasm.components());
     for (n, f) in frames(&registry, 10_000).iter().enumerate() {
         let (a, b) = (rhai.evaluate(f).unwrap(), wasm.evaluate(f).unwrap());
-        for (name, (x, y)) in rhai.components().iter().zip(rhai.values().iter().zip(wasm.values())) {
+        for (name, (x, y)) in rhai
+            .components()
+            .iter()
+            .zip(rhai.values().iter().zip(wasm.values()))
+        {
             // Only `exp` is computed differently (a polynomial in the module).
-            assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0), "frame {n} {name}: {x} vs {y}");
+            assert!(
+                (x - y).abs() <= 1e-12 * x.abs().max(1.0),
+                "frame {n} {name}: {x} vs {y}"
+            );
         }
-        assert!((a - b).abs() <= 1e-11 * a.abs().max(1.0), "frame {n}: {a} vs {b}");
+        assert!(
+            (a - b).abs() <= 1e-11 * a.abs().max(1.0),
+            "frame {n}: {a} vs {b}"
+        );
     }
 }

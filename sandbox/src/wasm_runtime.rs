@@ -15,6 +15,8 @@
 //! Anything else imported is refused at compile time (no WASI, no other modules).
 //! Each evaluation gets a fresh fuel budget; linear memory and tables are capped; a
 //! trap leaves the host unhurt and the instance is rebuilt before the next call.
+//! The imports are served by a generated bridge module (see [`WasmReward`]), so no
+//! host function runs during an evaluation.
 //!
 //! ```wat
 //! (module
@@ -33,7 +35,7 @@ use crate::source_text::LineCol;
 use std::collections::HashMap;
 use std::sync::{Mutex, OnceLock};
 use wasmtime::{
-    Caller, Config, Engine, ExternType, Instance, Linker, Module, ResourceLimiter, Store, Trap,
+    Config, Engine, ExternType, Instance, Linker, Memory, Module, ResourceLimiter, Store, Trap,
     TypedFunc, ValType,
 };
 
@@ -104,8 +106,9 @@ impl ResourceLimiter for Caps {
         Ok(true)
     }
 
+    // The reward module and its import bridge.
     fn instances(&self) -> usize {
-        1
+        2
     }
 
     fn tables(&self) -> usize {
@@ -113,15 +116,8 @@ impl ResourceLimiter for Caps {
     }
 
     fn memories(&self) -> usize {
-        1
+        2
     }
-}
-
-/// What the host functions of one instance see.
-struct HostState {
-    frame: Vec<f64>,
-    components: Vec<f64>,
-    caps: Caps,
 }
 
 /// The imports and exports of a reward module, checked against the ABI.
@@ -196,17 +192,46 @@ fn first_line(e: &wasmtime::Error) -> String {
 }
 
 /// A compiled WebAssembly reward, ready to evaluate against frames.
+///
+/// The `obs` and `reward` imports are not host functions: they are linked to a small
+/// generated *bridge* module in the same store, whose getters load the step's values
+/// from its memory and whose sinks add into it. The host writes the values before the
+/// call and reads the components after it, so an evaluation crosses into the host
+/// only once, not once per import.
 pub struct WasmReward {
     module: Module,
-    linker: Linker<HostState>,
-    store: Store<HostState>,
-    entry: TypedFunc<(), ()>,
+    bridge: Module,
+    live: Live,
     shape: ModuleShape,
+    /// The frame position of each `obs` import, in import order.
+    read_index: Vec<usize>,
+    values: Vec<f64>,
     limits: Limits,
-    /// Whether the last evaluation trapped (the instance is rebuilt before the next).
+    /// Whether the last evaluation trapped (the instances are rebuilt before the next).
     poisoned: bool,
-    registry_len: usize,
 }
+
+/// The bridge's memory layout: reads at `8 k`, components after them.
+fn bridge_wat(reads: usize, components: usize) -> String {
+    let mut wat = String::from("(module (memory (export \"mem\") 1)\n");
+    for k in 0..reads {
+        wat.push_str(&format!(
+            "(func (export \"r{k}\") (result f64) (f64.load (i32.const {})))\n",
+            8 * k
+        ));
+    }
+    for k in 0..components {
+        let at = 8 * (reads + k);
+        wat.push_str(&format!(
+            "(func (export \"c{k}\") (param f64) (f64.store (i32.const {at}) (f64.add (f64.load (i32.const {at})) (local.get 0))))\n"
+        ));
+    }
+    wat.push(')');
+    wat
+}
+
+/// The most reads plus components one bridge page holds.
+const BRIDGE_SLOTS: usize = 65536 / 8;
 
 impl WasmReward {
     /// Compiles `bytes` against `registry`; every `obs` import must be a registry variable.
@@ -229,45 +254,39 @@ impl WasmReward {
         limits: &Limits,
     ) -> Result<Self, CompileError> {
         let fail = |m: String| CompileError::new(origin, LineCol::default(), m);
-        let mut linker: Linker<HostState> = Linker::new(module.engine());
+        let mut read_index = Vec::new();
         for read in &shape.reads {
-            let Some(index) = registry.index_of(&read.name) else {
-                return Err(fail(format!(
-                    "`obs.{}` is not a registry variable",
-                    read.name
-                )));
-            };
-            let i = index.0;
-            linker
-                .func_wrap(
-                    OBS_MODULE,
-                    &read.name,
-                    move |caller: Caller<'_, HostState>| -> f64 { caller.data().frame[i] },
-                )
-                .map_err(|e| fail(format!("cannot link `obs.{}`: {e}", read.name)))?;
+            let index = registry
+                .index_of(&read.name)
+                .ok_or_else(|| fail(format!("`obs.{}` is not a registry variable", read.name)))?;
+            read_index.push(index.0);
         }
-        for (k, name) in shape.components.iter().enumerate() {
-            linker
-                .func_wrap(
-                    REWARD_MODULE,
-                    name,
-                    move |mut caller: Caller<'_, HostState>, v: f64| {
-                        caller.data_mut().components[k] += v;
-                    },
-                )
-                .map_err(|e| fail(format!("cannot link `reward.{name}`: {e}")))?;
+        if shape.reads.len() + shape.components.len() > BRIDGE_SLOTS {
+            return Err(fail(format!(
+                "the module imports more than {BRIDGE_SLOTS} observations and components"
+            )));
         }
-        let (store, entry) = new_instance(&module, &linker, &shape, registry.len(), limits)
+        let bridge = Module::new(
+            module.engine(),
+            bridge_wat(shape.reads.len(), shape.components.len()),
+        )
+        .map_err(|e| {
+            fail(format!(
+                "cannot build the import bridge: {}",
+                first_line(&e)
+            ))
+        })?;
+        let live = new_instance(&module, &bridge, &shape, limits)
             .map_err(|e| fail(format!("cannot instantiate the module: {}", e.message)))?;
         Ok(Self {
+            values: vec![0.0; shape.components.len()],
             module,
-            linker,
-            store,
-            entry,
+            bridge,
+            live,
             shape,
+            read_index,
             limits: limits.clone(),
             poisoned: false,
-            registry_len: registry.len(),
         })
     }
 
@@ -283,35 +302,34 @@ impl WasmReward {
 
     /// The component values of the last successful evaluation.
     pub fn values(&self) -> &[f64] {
-        &self.store.data().components
+        &self.values
     }
 
     /// Evaluates the reward on `frame`; returns the total.
     pub fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
         if self.poisoned {
-            let (store, entry) = new_instance(
-                &self.module,
-                &self.linker,
-                &self.shape,
-                self.registry_len,
-                &self.limits,
-            )?;
-            self.store = store;
-            self.entry = entry;
+            self.live = new_instance(&self.module, &self.bridge, &self.shape, &self.limits)?;
             self.poisoned = false;
         }
-        let data = self.store.data_mut();
-        data.frame.copy_from_slice(frame.values());
-        data.components.iter_mut().for_each(|c| *c = 0.0);
-        self.store
+        let reads = self.read_index.len();
+        let slots =
+            &mut self.live.memory.data_mut(&mut self.live.store)[..8 * (reads + self.values.len())];
+        for (k, &i) in self.read_index.iter().enumerate() {
+            slots[8 * k..8 * k + 8].copy_from_slice(&frame.values()[i].to_le_bytes());
+        }
+        slots[8 * reads..].fill(0);
+        self.live
+            .store
             .set_fuel(self.limits.wasm_fuel)
             .map_err(|e| EvalError::new(EvalErrorKind::Runtime, e.to_string()))?;
-        if let Err(e) = self.entry.call(&mut self.store, ()) {
+        if let Err(e) = self.live.entry.call(&mut self.live.store, ()) {
             self.poisoned = true;
-            return Err(map_trap(&e, self.store.data().caps.denied));
+            return Err(map_trap(&e, self.live.store.data().denied));
         }
+        let slots = &self.live.memory.data(&self.live.store)[8 * reads..];
         let mut total = 0.0;
-        for (k, &v) in self.store.data().components.iter().enumerate() {
+        for (k, chunk) in slots.chunks_exact(8).take(self.values.len()).enumerate() {
+            let v = f64::from_le_bytes(chunk.try_into().expect("8 bytes"));
             if !v.is_finite() {
                 let name = &self.shape.components[k];
                 return Err(EvalError::new(
@@ -320,41 +338,76 @@ impl WasmReward {
                 )
                 .in_component(name.as_str()));
             }
+            self.values[k] = v;
             total += v;
         }
         Ok(total)
     }
 }
 
+/// A fresh store with the bridge and the reward module instantiated and linked.
 fn new_instance(
     module: &Module,
-    linker: &Linker<HostState>,
+    bridge: &Module,
     shape: &ModuleShape,
-    registry_len: usize,
     limits: &Limits,
-) -> Result<(Store<HostState>, TypedFunc<(), ()>), EvalError> {
-    let state = HostState {
-        frame: vec![0.0; registry_len],
-        components: vec![0.0; shape.components.len()],
-        caps: Caps {
-            memory_bytes: limits.wasm_memory_bytes,
-            table_elements: 10_000,
-            denied: false,
-        },
+) -> Result<Live, EvalError> {
+    let runtime = |m: String| EvalError::new(EvalErrorKind::Runtime, m);
+    let caps = Caps {
+        memory_bytes: limits.wasm_memory_bytes,
+        table_elements: 10_000,
+        denied: false,
     };
-    let mut store = Store::new(module.engine(), state);
-    store.limiter(|s| &mut s.caps);
+    let mut store = Store::new(module.engine(), caps);
+    store.limiter(|caps| caps);
     // Instantiation runs the start function and data segments: it gets a budget too.
     store
         .set_fuel(limits.wasm_fuel)
-        .map_err(|e| EvalError::new(EvalErrorKind::Runtime, e.to_string()))?;
-    let instance: Instance = linker
+        .map_err(|e| runtime(e.to_string()))?;
+    let bridge_instance = Instance::new(&mut store, bridge, &[])
+        .map_err(|e| runtime(format!("the import bridge: {}", first_line(&e))))?;
+    let memory = bridge_instance
+        .get_memory(&mut store, "mem")
+        .ok_or_else(|| runtime("the import bridge has no memory".into()))?;
+    let mut linker: Linker<Caps> = Linker::new(module.engine());
+    let imports = shape
+        .reads
+        .iter()
+        .enumerate()
+        .map(|(k, r)| (OBS_MODULE, r.name.as_str(), format!("r{k}")))
+        .chain(
+            shape
+                .components
+                .iter()
+                .enumerate()
+                .map(|(k, c)| (REWARD_MODULE, c.as_str(), format!("c{k}"))),
+        );
+    for (module_name, name, export) in imports {
+        let func = bridge_instance
+            .get_func(&mut store, &export)
+            .ok_or_else(|| runtime(format!("the import bridge lacks `{export}`")))?;
+        linker
+            .define(&store, module_name, name, func)
+            .map_err(|e| runtime(format!("cannot link `{module_name}.{name}`: {e}")))?;
+    }
+    let instance = linker
         .instantiate(&mut store, module)
-        .map_err(|e| map_trap(&e, store.data().caps.denied))?;
+        .map_err(|e| map_trap(&e, store.data().denied))?;
     let entry = instance
         .get_typed_func::<(), ()>(&mut store, ENTRY)
-        .map_err(|e| EvalError::new(EvalErrorKind::Runtime, format!("export `{ENTRY}`: {e}")))?;
-    Ok((store, entry))
+        .map_err(|e| runtime(format!("export `{ENTRY}`: {e}")))?;
+    Ok(Live {
+        store,
+        entry,
+        memory,
+    })
+}
+
+/// One instantiation: the store, the reward's entry point, the bridge's memory.
+struct Live {
+    store: Store<Caps>,
+    entry: TypedFunc<(), ()>,
+    memory: Memory,
 }
 
 /// Maps a wasmtime error (usually a trap) to the sandbox's error classes.
