@@ -3,11 +3,13 @@
 //! A [`Frame`] holds the values in registry order, as `f64` (ints whole, bools 0/1),
 //! and is read by [`VarIndex`]. A [`FrameBuilder`] fills a frame from the host's
 //! signal values each step: source variables are copied by precomputed index,
-//! derived (`expr`) variables are evaluated by compiled Rhai expressions. Nothing in
+//! derived (`expr`) variables are evaluated in lowered form (see `lowered`), or by
+//! the Rhai interpreter when an expression is outside that subset. Nothing in
 //! [`FrameBuilder::fill`] looks a name up or allocates.
 
 use crate::error::{EvalError, EvalErrorKind};
 use crate::limits::Limits;
+use crate::lowered::{lower_value, Locals, LoweredValue};
 use crate::registry::{Derivation, Registry, VarIndex, VarType};
 use crate::rhai_runtime::{map_rhai_error, RhaiCore};
 use rhai::{Dynamic, Stmt};
@@ -63,6 +65,8 @@ struct DerivedVar {
     name: String,
     /// `let <read> = obs.<read>; ...; (<expr>)`, compiled once.
     stmts: Vec<Stmt>,
+    /// The same in lowered form, when the expression is in the lowered subset.
+    lowered: Option<(LoweredValue, Locals)>,
 }
 
 impl FrameBuilder {
@@ -91,11 +95,16 @@ impl FrameBuilder {
                             format!("registry expr of `{}` does not compile: {e}", var.name),
                         )
                     })?;
+                    let lowered = lower_value(ast.statements(), registry).ok().map(|v| {
+                        let locals = v.locals();
+                        (v, locals)
+                    });
                     derived.push(DerivedVar {
                         target: VarIndex(i),
                         ty: var.ty,
                         name: var.name.clone(),
                         stmts: ast.statements().to_vec(),
+                        lowered,
                     });
                 }
             }
@@ -138,6 +147,9 @@ impl FrameBuilder {
         if self.derived.is_empty() {
             return Ok(());
         }
+        if self.derived.iter().all(|d| d.lowered.is_some()) {
+            return self.compute_lowered(frame, fixed);
+        }
         self.core.obs_mut().copy_from_slice(&frame.values);
         for d in &self.derived {
             if fixed.get(d.target.0).copied().unwrap_or(false) {
@@ -164,6 +176,45 @@ impl FrameBuilder {
         Ok(())
     }
 }
+impl FrameBuilder {
+    /// Every derived variable in lowered form: read straight from the frame.
+    fn compute_lowered(&mut self, frame: &mut Frame, fixed: &[bool]) -> Result<(), EvalError> {
+        for d in &mut self.derived {
+            if fixed.get(d.target.0).copied().unwrap_or(false) {
+                continue;
+            }
+            let (value, locals) = d.lowered.as_mut().expect("checked by the caller");
+            let v = value
+                .evaluate(&frame.values, locals)
+                .map_err(|e| e.in_component(format!("registry variable {}", d.name)))?;
+            if !d.ty.admits(v) {
+                return Err(EvalError::new(
+                    EvalErrorKind::Type,
+                    format!(
+                        "registry variable `{}` is {}, but its expr gave {v}",
+                        d.name, d.ty
+                    ),
+                ));
+            }
+            frame.values[d.target.0] = v;
+        }
+        Ok(())
+    }
+
+    /// From now on, evaluate derived variables with the Rhai interpreter (the reference
+    /// the lowered form is tested against).
+    pub fn force_interpreter(&mut self) {
+        for d in &mut self.derived {
+            d.lowered = None;
+        }
+    }
+
+    /// Whether every derived variable is evaluated in lowered form (no interpreter per step).
+    pub fn is_lowered(&self) -> bool {
+        self.derived.iter().all(|d| d.lowered.is_some())
+    }
+}
+
 /// A Rhai value as a frame value of type `ty`, if it fits.
 fn number_of(value: &Dynamic, ty: VarType) -> Option<f64> {
     let v = if let Ok(f) = value.as_float() {

@@ -182,15 +182,7 @@ pub(crate) fn lower(
     registry: &Registry,
     max_call_depth: usize,
 ) -> Result<Lowered, Unsupported> {
-    let mut l = Lowerer {
-        registry,
-        helpers,
-        scopes: vec![vec![(OBS.to_string(), Binding::Obs)]],
-        slots: Slots::default(),
-        nodes: 0,
-        depth: 0,
-        max_depth: max_call_depth,
-    };
+    let mut l = Lowerer::new(registry, helpers, max_call_depth);
     let (last, prefix) = body.split_last().ok_or("the body is empty")?;
     let prefix = l.lets(prefix)?;
     let Stmt::Expr(map) = last else {
@@ -220,7 +212,62 @@ pub(crate) fn lower(
     })
 }
 
-impl Lowerer<'_> {
+/// One value in lowered form: a registry `expr` (its statements are `let`s binding the
+/// variables it reads, then the expression).
+#[derive(Debug, Clone)]
+pub(crate) struct LoweredValue {
+    value: Node,
+    slots: Slots,
+}
+
+/// Lowers "`let`s, then one expression" to a typed value.
+pub(crate) fn lower_value(
+    stmts: &[Stmt],
+    registry: &Registry,
+) -> Result<LoweredValue, Unsupported> {
+    let helpers = Helpers::new();
+    let mut l = Lowerer::new(registry, &helpers, 0);
+    let value = l.block(stmts)?;
+    if matches!(value, Node::Obs) {
+        return Err("`obs` as a value".into());
+    }
+    Ok(LoweredValue {
+        value,
+        slots: l.slots,
+    })
+}
+
+impl LoweredValue {
+    /// Fresh locals sized for this value.
+    pub(crate) fn locals(&self) -> Locals {
+        self.slots.locals()
+    }
+
+    /// The value as a frame value (ints whole, bools 0 or 1).
+    pub(crate) fn evaluate(&self, obs: &[f64], locals: &mut Locals) -> R<f64> {
+        let mut cx = Cx { obs, l: locals };
+        Ok(match &self.value {
+            Node::F(f) => cx.f(f)?,
+            Node::I(i) => cx.i(i)? as f64,
+            Node::B(b) => f64::from(u8::from(cx.b(b)?)),
+            Node::Obs => unreachable!("lower_value refuses obs"),
+        })
+    }
+}
+
+impl<'a> Lowerer<'a> {
+    fn new(registry: &'a Registry, helpers: &'a Helpers, max_depth: usize) -> Self {
+        Lowerer {
+            registry,
+            helpers,
+            scopes: vec![vec![(OBS.to_string(), Binding::Obs)]],
+            slots: Slots::default(),
+            nodes: 0,
+            depth: 0,
+            max_depth,
+        }
+    }
+
     fn count(&mut self) -> Result<(), Unsupported> {
         self.nodes += 1;
         if self.nodes > MAX_NODES {
@@ -573,6 +620,16 @@ fn unary_float(name: &str) -> Option<fn(f64) -> f64> {
     })
 }
 
+impl Slots {
+    fn locals(&self) -> Locals {
+        Locals {
+            f: vec![0.0; self.f],
+            i: vec![0; self.i],
+            b: vec![false; self.b],
+        }
+    }
+}
+
 /// The locals of one evaluation.
 #[derive(Debug, Default)]
 pub(crate) struct Locals {
@@ -590,11 +647,7 @@ fn overflow(pos: LineCol, what: &str) -> EvalError {
 impl Lowered {
     /// Fresh locals sized for this program.
     pub(crate) fn locals(&self) -> Locals {
-        Locals {
-            f: vec![0.0; self.slots.f],
-            i: vec![0; self.slots.i],
-            b: vec![false; self.slots.b],
-        }
+        self.slots.locals()
     }
 
     /// Evaluates every component into `out`; returns the total.

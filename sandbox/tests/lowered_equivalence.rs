@@ -146,3 +146,43 @@ fn unsupported_shapes_fall_back_to_the_interpreter_with_a_reason() {
         assert!(reason.contains(why), "{src}: {reason}");
     }
 }
+
+#[test]
+fn derived_registry_variables_are_lowered_and_agree() {
+    let text = format!(
+        "{}\n[[variable]]\nname = \"fast\"\ntype = \"bool\"\nunit = \"-\"\ndescription = \"f\"\nexpr = \"ratio > 1.0 && !collision\"\n\n[[variable]]\nname = \"lanes_left\"\ntype = \"int\"\nunit = \"-\"\nrange = [-10, 10]\ndescription = \"l\"\nexpr = \"if fast {{ 3 - lane }} else {{ lane * 2 }}\"\n",
+        common::REGISTRY
+    );
+    let registry = Registry::parse(&text, "r.toml", &common::catalogue()).unwrap();
+    let mut lowered = ogr_sandbox::FrameBuilder::new(&registry).unwrap();
+    assert!(lowered.is_lowered());
+    let mut interpreted = ogr_sandbox::FrameBuilder::new(&registry).unwrap();
+    interpreted.force_interpreter();
+    assert!(!interpreted.is_lowered());
+    let mut rng = Rng(7);
+    for n in 0..3000 {
+        let signals: Vec<f64> = (0..6)
+            .map(|k| {
+                if k == 3 {
+                    (rng.next() % 4) as f64
+                } else if k == 4 {
+                    (rng.next() % 2) as f64
+                } else {
+                    rng.float()
+                }
+            })
+            .collect();
+        let (mut a, mut b) = (Frame::defaults(&registry), Frame::defaults(&registry));
+        match (
+            lowered.fill(&signals, &mut a),
+            interpreted.fill(&signals, &mut b),
+        ) {
+            (Ok(()), Ok(())) => {
+                let bits = |f: &Frame| f.values().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&a), bits(&b), "frame {n}: {signals:?}");
+            }
+            (Err(x), Err(y)) => assert_eq!(x.kind, y.kind),
+            (x, y) => panic!("frame {n}: {x:?} vs {y:?} on {signals:?}"),
+        }
+    }
+}

@@ -256,6 +256,21 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
         compile_time.as_secs_f64() * 1e3
     );
     println!("evaluate: {ns:.0} ns per evaluation");
+    let (fill_ns, lowered) = frame_fill_ns(&registry, seconds)?;
+    println!(
+        "frame:    {fill_ns:.0} ns per FrameBuilder::fill of {} ({} derived variables{})",
+        registry.file(),
+        registry
+            .variables()
+            .iter()
+            .filter(|v| matches!(v.derivation, ogr_sandbox::registry::Derivation::Expr { .. }))
+            .count(),
+        if lowered {
+            ", lowered"
+        } else {
+            ", interpreted"
+        }
+    );
     if program.runtime_name() == "rhai (lowered)" {
         program.force_interpreter();
         let interpreted = ns_per_eval(&mut program, &frame, seconds)?;
@@ -265,6 +280,37 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Nanoseconds per `FrameBuilder::fill` from a typical signal vector, and whether
+/// the builder runs every derived variable in lowered form.
+fn frame_fill_ns(registry: &Registry, seconds: f64) -> anyhow::Result<(f64, bool)> {
+    let mut builder =
+        ogr_sandbox::FrameBuilder::new(registry).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let catalogue = crate::signals::sim_catalogue();
+    let typical = typical_frame(registry);
+    let mut signals = vec![0.0; catalogue.len()];
+    for (i, v) in registry.variables().iter().enumerate() {
+        if let ogr_sandbox::registry::Derivation::Source { index, .. } = v.derivation {
+            signals[index] = typical.get(ogr_sandbox::VarIndex(i));
+        }
+    }
+    let mut frame = Frame::defaults(registry);
+    let budget = Duration::from_secs_f64(seconds.max(0.01));
+    let start = Instant::now();
+    let mut n: u64 = 0;
+    while start.elapsed() < budget {
+        for _ in 0..1000 {
+            builder
+                .fill(&signals, &mut frame)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+        }
+        n += 1000;
+    }
+    Ok((
+        start.elapsed().as_nanos() as f64 / n as f64,
+        builder.is_lowered(),
+    ))
 }
 
 /// Nanoseconds per evaluation of `program` on `frame`, measured for about `seconds`.
