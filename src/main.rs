@@ -2,10 +2,10 @@
 //!
 //! Subcommands: `registry` (validate the observation registry), `reward` (check, test
 //! and benchmark reward scripts in isolation), `review` (answer review requests),
-//! `sim` (watch a scenario) and `bench` (print the figures of a hot path).
+//! `agents` (one agent round, shown in full), `sim` (watch a scenario) and `bench`
+//! (print the figures of a hot path).
 
 mod cli;
-mod signals;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -36,6 +36,9 @@ enum Command {
     /// List and answer review requests for missing variables.
     #[command(subcommand)]
     Review(cli::review::ReviewCommand),
+    /// Show what one agent role is asked and answers (embedded heuristic backend).
+    #[command(subcommand)]
+    Agents(cli::agents::AgentsCommand),
     /// Watch the driving simulator.
     #[command(subcommand)]
     Sim(cli::sim::SimCommand),
@@ -64,6 +67,7 @@ fn main() -> ExitCode {
         Command::Registry(c) => cli::registry::run(&ctx, c),
         Command::Reward(c) => cli::reward::run(&ctx, c),
         Command::Review(c) => cli::review::run(&ctx, c),
+        Command::Agents(c) => cli::agents::run(&ctx, c),
         Command::Sim(c) => cli::sim::run(c),
         Command::Bench(BenchCommand::Sim { quick }) => cli::sim::bench(quick),
     };

@@ -239,3 +239,25 @@ fn sim_render_writes_a_gif_for_each_scenario() {
     assert_ne!(code, 0);
     assert!(err.contains("roundabout"), "{err}");
 }
+
+#[test]
+fn agents_demo_shows_a_reward_generator_round_that_parses() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, out, err) = ogr(
+        &[
+            "agents",
+            "demo",
+            "--role",
+            "reward-generator",
+            "--seed",
+            "3",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("== reply") && out.contains("```rhai"), "{out}");
+    assert!(out.contains("== parsed"), "{out}");
+    let (code, _, err) = ogr(&["agents", "demo", "--role", "poet"], dir.path());
+    assert_eq!(code, 2);
+    assert!(err.contains("poet"), "{err}");
+}

@@ -5,12 +5,10 @@ use ogr_sandbox::{
     Frame, FrameBuilder, Limits, Registry, RewardProgram, ScriptSource, VarIndex, VarType,
 };
 
-#[path = "../src/signals.rs"]
-mod signals;
-
 fn registry() -> Registry {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/observation_registry.toml");
-    Registry::load(path.as_ref(), &signals::sim_catalogue()).expect("the shipped registry is valid")
+    Registry::load(path.as_ref(), &ogr_engine::glue::sim_catalogue())
+        .expect("the shipped registry is valid")
 }
 
 fn examples(ext: &str) -> Vec<std::path::PathBuf> {

@@ -1,6 +1,7 @@
 //! The subcommands. Each module parses its own arguments and prints its own report;
 //! the work itself lives in the library crates.
 
+pub mod agents;
 pub mod registry;
 pub mod review;
 pub mod reward;
@@ -21,7 +22,7 @@ pub struct Context {
 impl Context {
     /// Loads and validates the registry against the simulator's signals.
     pub fn load_registry(&self) -> anyhow::Result<Registry> {
-        Registry::load(&self.registry, &crate::signals::sim_catalogue())
+        Registry::load(&self.registry, &ogr_engine::glue::sim_catalogue())
             .map_err(|e| anyhow::anyhow!("{e}"))
             .with_context(|| format!("loading {}", self.registry.display()))
     }

@@ -24,7 +24,7 @@ pub fn run(ctx: &Context, cmd: RegistryCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         RegistryCommand::Check { file } => {
             let path = file.unwrap_or_else(|| ctx.registry.clone());
-            match Registry::load(&path, &crate::signals::sim_catalogue()) {
+            match Registry::load(&path, &ogr_engine::glue::sim_catalogue()) {
                 Ok(registry) => {
                     print!("{}", table(&registry));
                     println!("{}: {} variables, valid", path.display(), registry.len());

@@ -287,7 +287,7 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
 fn frame_fill_ns(registry: &Registry, seconds: f64) -> anyhow::Result<(f64, bool)> {
     let mut builder =
         ogr_sandbox::FrameBuilder::new(registry).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let catalogue = crate::signals::sim_catalogue();
+    let catalogue = ogr_engine::glue::sim_catalogue();
     let typical = typical_frame(registry);
     let mut signals = vec![0.0; catalogue.len()];
     for (i, v) in registry.variables().iter().enumerate() {

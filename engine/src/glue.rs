@@ -1,12 +1,10 @@
-//! The simulator's signal catalogue, as the sandbox's registry sees it.
-//!
-//! The sandbox does not know the simulator; this is the one place the two meet for
-//! the CLI (the engine does the same for training).
+//! Glue between the simulator and the sandbox.
 
 use ogr_sandbox::{SignalCatalogue, SignalInfo, VarType};
 use ogr_sim::SignalKind;
 
-/// The catalogue of every signal the simulator provides, in its value order.
+/// The simulator's signal catalogue as the sandbox sees it (registry `source = ...`
+/// entries resolve against it).
 pub fn sim_catalogue() -> SignalCatalogue {
     SignalCatalogue::new(ogr_sim::catalogue().iter().map(|s| SignalInfo {
         name: s.name.to_string(),

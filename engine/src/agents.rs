@@ -1,0 +1,594 @@
+//! The seven roles: render the role's template with its context, call the VLM, parse
+//! the reply, and on a parse or compile failure send the problem back for a bounded
+//! repair round. Every call made is returned (as [`Exchange`]s) for the memory store,
+//! on success and on failure alike.
+
+use crate::backend::heuristic::REPAIR_TAG;
+use crate::context::*;
+use crate::parse::{self, Curriculum, Reflection, RewardReply, Score, VariableProposal};
+use crate::prompts::{PromptError, Prompts, RenderedPrompt};
+use crate::vlm::{
+    CallKey, Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse,
+};
+use ogr_sandbox::review::Proposal;
+use ogr_sandbox::{
+    check, Frame, Limits, ObsRead, PrepareError, Registry, ReviewRequest, ReviewStore,
+    RewardProgram, ScriptSource,
+};
+use ogr_sim::Scenario;
+use serde::Serialize;
+
+/// Settings shared by every role.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgentSettings {
+    /// Repair rounds after a reply that does not parse or compile (paper setting: 2).
+    pub repair_rounds: u32,
+    /// Sampling temperature.
+    pub temperature: f64,
+    /// Most tokens per reply.
+    pub max_tokens: u32,
+    /// Whether to send JSON schemas (`response_format`) for structured roles.
+    pub send_schema: bool,
+}
+
+impl Default for AgentSettings {
+    fn default() -> Self {
+        Self {
+            repair_rounds: 2,
+            temperature: 0.7,
+            max_tokens: 2048,
+            send_schema: false,
+        }
+    }
+}
+
+/// Where and how a role is called this time.
+#[derive(Debug, Clone, Copy)]
+pub struct Call<'i> {
+    /// Stage, branch and item; the attempt field is set by the repair loop.
+    pub key: CallKey,
+    /// Sampling seed (N_G samples use different seeds).
+    pub seed: u64,
+    /// PNG frames to show (sampled clips; empty on the first stage).
+    pub images: &'i [Vec<u8>],
+}
+
+impl Call<'static> {
+    /// A call without images.
+    pub fn text(stage: u32, branch: u32, seed: u64) -> Self {
+        Self {
+            key: CallKey {
+                stage,
+                branch,
+                attempt: 0,
+                item: 0,
+            },
+            seed,
+            images: &[],
+        }
+    }
+}
+
+/// One VLM call and what came of it.
+#[derive(Debug, Clone)]
+pub struct Exchange {
+    /// The request sent.
+    pub request: VlmRequest,
+    /// The reply, or why there was none.
+    pub reply: Result<VlmResponse, VlmError>,
+    /// Why the reply was not used (None when it was).
+    pub problem: Option<String>,
+    /// The backend's name.
+    pub backend: String,
+}
+
+/// A parsed answer and the calls it took.
+#[derive(Debug, Clone)]
+pub struct Answer<T> {
+    /// The parsed, checked value.
+    pub value: T,
+    /// Every call made, in order (the last one gave `value`).
+    pub exchanges: Vec<Exchange>,
+}
+
+/// What went wrong.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentErrorKind {
+    /// The template failed to render.
+    #[error(transparent)]
+    Prompt(#[from] PromptError),
+    /// The backend gave no reply.
+    #[error(transparent)]
+    Vlm(VlmError),
+    /// Replies kept failing to parse or compile after every repair round.
+    #[error("no usable reply after {attempts} attempt(s); last problem: {problem}")]
+    Unusable {
+        /// Calls made.
+        attempts: u32,
+        /// The last reply's problem.
+        problem: String,
+    },
+}
+
+/// A role that could not produce a usable answer: the caller falls back (e.g. keeps
+/// the previous reward) and records `exchanges`.
+#[derive(Debug, thiserror::Error)]
+#[error("{role} at {key}: {kind}")]
+pub struct AgentError {
+    /// The role.
+    pub role: Role,
+    /// The call's key (attempt 0).
+    pub key: CallKey,
+    /// What went wrong.
+    pub kind: AgentErrorKind,
+    /// Every call made.
+    pub exchanges: Vec<Exchange>,
+}
+
+/// A variable a generated reward asked for that the registry lacks: becomes a review
+/// request ([`file_reviews`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReviewDraft {
+    /// The variable.
+    pub variable: String,
+    /// Proposed type, unit and meaning.
+    pub proposal: Proposal,
+    /// How to compute it, when the generator said.
+    pub compute: Option<String>,
+    /// The script that asked (its text).
+    pub script: String,
+    /// The script's origin name.
+    pub origin: String,
+    /// Where the script read it, when it did.
+    pub read: Option<ObsRead>,
+}
+
+/// A reward that compiles against the registry and evaluates on a default frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GeneratedReward {
+    /// The Rhai text.
+    pub script: String,
+    /// Its origin name (`stage<S>-branch<B>.rhai`).
+    pub origin: String,
+    /// Its hash (as the sandbox computes it).
+    pub hash: String,
+    /// Component names, in order.
+    pub components: Vec<String>,
+    /// Variables it reads.
+    pub reads: Vec<String>,
+    /// Variables asked for along the way (by reads in rejected attempts or proposals).
+    pub reviews: Vec<ReviewDraft>,
+}
+
+enum Step<T> {
+    Done(T),
+    /// Fix the reply (counts against `repair_rounds`).
+    Fix(String),
+    /// Do without these missing variables (one round).
+    DoWithout(String, Vec<String>),
+}
+
+/// The roles, over one backend and one set of templates.
+pub struct Agents<'a> {
+    /// The backend.
+    pub vlm: &'a dyn Vlm,
+    /// The templates.
+    pub prompts: &'a Prompts,
+    /// Settings.
+    pub settings: AgentSettings,
+}
+
+impl<'a> Agents<'a> {
+    /// Agents over `vlm` and `prompts` with default settings.
+    pub fn new(vlm: &'a dyn Vlm, prompts: &'a Prompts) -> Self {
+        Self {
+            vlm,
+            prompts,
+            settings: AgentSettings::default(),
+        }
+    }
+
+    /// Renders `role`'s prompt for `ctx` (what would be sent, for display and memory).
+    pub fn render<C: Serialize>(&self, role: Role, ctx: &C) -> Result<RenderedPrompt, PromptError> {
+        self.prompts.render(role, ctx)
+    }
+
+    /// The orchestrator: the stage's plan.
+    pub fn orchestrate(
+        &self,
+        ctx: &OrchestratorContext,
+        call: Call<'_>,
+    ) -> Result<Answer<Plan>, AgentError> {
+        self.structured(
+            Role::Orchestrator,
+            ctx,
+            &ctx.dialogue,
+            call,
+            parse::schema::plan(),
+            parse::parse_plan,
+        )
+    }
+
+    /// The reward analyst: a blueprint of reward terms.
+    pub fn analyse_reward(
+        &self,
+        ctx: &RewardAnalystContext,
+        call: Call<'_>,
+    ) -> Result<Answer<RewardAnalysis>, AgentError> {
+        self.structured(
+            Role::RewardAnalyst,
+            ctx,
+            &ctx.dialogue,
+            call,
+            parse::schema::reward_analysis(),
+            parse::parse_reward_analysis,
+        )
+    }
+
+    /// The curriculum analyst: verdict and focus tasks over `scenario`'s task set.
+    pub fn analyse_curriculum(
+        &self,
+        ctx: &CurriculumAnalystContext,
+        scenario: Scenario,
+        call: Call<'_>,
+    ) -> Result<Answer<CurriculumAnalysis>, AgentError> {
+        self.structured(
+            Role::CurriculumAnalyst,
+            ctx,
+            &ctx.dialogue,
+            call,
+            parse::schema::curriculum_analysis(),
+            |t| parse::parse_curriculum_analysis(t, scenario),
+        )
+    }
+
+    /// The curriculum generator: task weights over `scenario`'s task set.
+    pub fn generate_curriculum(
+        &self,
+        ctx: &CurriculumGeneratorContext,
+        scenario: Scenario,
+        call: Call<'_>,
+    ) -> Result<Answer<Curriculum>, AgentError> {
+        self.structured(
+            Role::CurriculumGenerator,
+            ctx,
+            &ctx.dialogue,
+            call,
+            parse::schema::curriculum(),
+            |t| parse::parse_curriculum(t, scenario),
+        )
+    }
+
+    /// The scoring agent: one clip's behaviour score (`call.images` are its frames).
+    pub fn score(&self, ctx: &ScorerContext, call: Call<'_>) -> Result<Answer<Score>, AgentError> {
+        self.structured(
+            Role::Scorer,
+            ctx,
+            &[],
+            call,
+            parse::schema::score(),
+            parse::parse_score,
+        )
+    }
+
+    /// The reflection agent: the branch that seeds the next stage.
+    pub fn reflect(
+        &self,
+        ctx: &ReflectorContext,
+        call: Call<'_>,
+    ) -> Result<Answer<Reflection>, AgentError> {
+        let n = ctx.branches.len();
+        self.structured(
+            Role::Reflector,
+            ctx,
+            &[],
+            call,
+            parse::schema::reflection(),
+            |t| parse::parse_reflection(t, n),
+        )
+    }
+
+    /// The reward generator: a script that compiles in the sandbox against `registry`
+    /// and evaluates on a default frame. Compile errors go back with the caret excerpt
+    /// (up to `repair_rounds` times); reads of missing variables become review drafts
+    /// and one request to do without them.
+    pub fn generate_reward(
+        &self,
+        ctx: &RewardGeneratorContext,
+        registry: &Registry,
+        limits: &Limits,
+        call: Call<'_>,
+    ) -> Result<Answer<GeneratedReward>, AgentError> {
+        let origin = format!("stage{}-branch{}.rhai", call.key.stage, call.key.branch);
+        let mut reviews: Vec<ReviewDraft> = Vec::new();
+        let accept = |text: &str, reviews: &mut Vec<ReviewDraft>| -> Step<GeneratedReward> {
+            let RewardReply { script, proposals } = match parse::parse_reward_reply(text) {
+                Ok(r) => r,
+                Err(e) => return Step::Fix(e.to_string()),
+            };
+            for p in &proposals {
+                if registry.index_of(&p.name).is_none() {
+                    add_draft(reviews, draft(p, &script, &origin, None));
+                }
+            }
+            let source = ScriptSource::rhai(origin.clone(), script.clone());
+            let missing = match check(&source, registry, limits) {
+                Err(e) => {
+                    return Step::Fix(format!(
+                        "The script does not compile:\n{}",
+                        e.render(&script)
+                    ))
+                }
+                Ok(c) => c.missing,
+            };
+            if !missing.is_empty() {
+                let names: Vec<String> = missing.iter().map(|m| m.name.clone()).collect();
+                for m in missing {
+                    let p = proposals
+                        .iter()
+                        .find(|p| p.name == m.name)
+                        .cloned()
+                        .unwrap_or(VariableProposal {
+                            name: m.name.clone(),
+                            ty: None,
+                            unit: None,
+                            meaning: None,
+                            compute: None,
+                        });
+                    add_draft(reviews, draft(&p, &script, &origin, Some(m)));
+                }
+                return Step::DoWithout(
+                    format!(
+                        "the script reads variables the registry lacks: {}",
+                        names.join(", ")
+                    ),
+                    names,
+                );
+            }
+            let mut program = match RewardProgram::compile(&source, registry, limits) {
+                Ok(p) => p,
+                Err(PrepareError::Compile(e)) => {
+                    return Step::Fix(format!(
+                        "The script does not compile:\n{}",
+                        e.render(&script)
+                    ))
+                }
+                Err(e @ PrepareError::Missing { .. }) => return Step::Fix(e.to_string()),
+            };
+            if let Err(e) = program.evaluate(&Frame::defaults(registry)) {
+                return Step::Fix(format!(
+                    "The script fails when evaluated on a frame of default values: {e}"
+                ));
+            }
+            Step::Done(GeneratedReward {
+                origin: origin.clone(),
+                hash: source.hash(),
+                components: program.components().to_vec(),
+                reads: program.reads().iter().map(|r| r.name.clone()).collect(),
+                script,
+                reviews: Vec::new(),
+            })
+        };
+        let rendered = self
+            .prompts
+            .render(Role::RewardGenerator, ctx)
+            .map_err(|e| self.error(Role::RewardGenerator, call.key, e.into(), Vec::new()))?;
+        let mut answer = self.converse(
+            Role::RewardGenerator,
+            rendered,
+            &ctx.dialogue,
+            call,
+            None,
+            |t| accept(t, &mut reviews),
+        )?;
+        answer.value.reviews = reviews;
+        Ok(answer)
+    }
+
+    fn error(
+        &self,
+        role: Role,
+        key: CallKey,
+        kind: AgentErrorKind,
+        exchanges: Vec<Exchange>,
+    ) -> AgentError {
+        AgentError {
+            role,
+            key,
+            kind,
+            exchanges,
+        }
+    }
+
+    fn structured<C: Serialize, T>(
+        &self,
+        role: Role,
+        ctx: &C,
+        dialogue: &[Turn],
+        call: Call<'_>,
+        schema: serde_json::Value,
+        parse: impl Fn(&str) -> Result<T, parse::ParseError>,
+    ) -> Result<Answer<T>, AgentError> {
+        let rendered = self
+            .prompts
+            .render(role, ctx)
+            .map_err(|e| self.error(role, call.key, e.into(), Vec::new()))?;
+        let schema = self.settings.send_schema.then_some(schema);
+        self.converse(role, rendered, dialogue, call, schema, |text| {
+            match parse(text) {
+                Ok(v) => Step::Done(v),
+                Err(e) => Step::Fix(e.to_string()),
+            }
+        })
+    }
+
+    fn converse<T>(
+        &self,
+        role: Role,
+        rendered: RenderedPrompt,
+        dialogue: &[Turn],
+        call: Call<'_>,
+        schema: Option<serde_json::Value>,
+        mut accept: impl FnMut(&str) -> Step<T>,
+    ) -> Result<Answer<T>, AgentError> {
+        let mut messages = Vec::new();
+        for turn in dialogue {
+            messages.push(Message::user(turn.prompt.clone()));
+            messages.push(Message::assistant(turn.reply.clone()));
+        }
+        let mut parts = vec![Part::Text(rendered.user)];
+        parts.extend(call.images.iter().map(|png| Part::Png(png.clone())));
+        messages.push(Message {
+            role: Speaker::User,
+            parts,
+        });
+        let backend = self.vlm.name();
+        let mut exchanges = Vec::new();
+        let mut fixes = 0;
+        let mut did_without = false;
+        for attempt in 0.. {
+            let request = VlmRequest {
+                role,
+                system: rendered.system.clone(),
+                messages: messages.clone(),
+                sampling: Sampling {
+                    temperature: self.settings.temperature,
+                    seed: call.seed,
+                    max_tokens: self.settings.max_tokens,
+                },
+                response_schema: schema.clone(),
+                key: CallKey {
+                    attempt,
+                    ..call.key
+                },
+            };
+            let reply = self.vlm.call(&request);
+            let text = match &reply {
+                Ok(r) => r.text.clone(),
+                Err(e) => {
+                    let e = e.clone();
+                    exchanges.push(Exchange {
+                        request,
+                        reply,
+                        problem: Some(e.to_string()),
+                        backend,
+                    });
+                    return Err(self.error(role, call.key, AgentErrorKind::Vlm(e), exchanges));
+                }
+            };
+            let step = accept(&text);
+            let (problem, repair, missing) = match step {
+                Step::Done(value) => {
+                    exchanges.push(Exchange {
+                        request,
+                        reply,
+                        problem: None,
+                        backend,
+                    });
+                    return Ok(Answer { value, exchanges });
+                }
+                Step::Fix(p) => {
+                    fixes += 1;
+                    let out_of_rounds = fixes > self.settings.repair_rounds;
+                    (p, !out_of_rounds, Vec::new())
+                }
+                Step::DoWithout(p, names) => {
+                    let first = !did_without;
+                    did_without = true;
+                    (p, first, names)
+                }
+            };
+            exchanges.push(Exchange {
+                request,
+                reply,
+                problem: Some(problem.clone()),
+                backend: backend.clone(),
+            });
+            if !repair {
+                return Err(self.error(
+                    role,
+                    call.key,
+                    AgentErrorKind::Unusable {
+                        attempts: attempt + 1,
+                        problem,
+                    },
+                    exchanges,
+                ));
+            }
+            messages.push(Message::assistant(text));
+            messages.push(Message::user(repair_message(&problem, &missing)));
+        }
+        unreachable!("the repair loop returns")
+    }
+}
+
+fn repair_message(problem: &str, missing: &[String]) -> String {
+    let mut s = String::new();
+    if missing.is_empty() {
+        s.push_str("Your reply could not be used:\n\n");
+        s.push_str(problem);
+        s.push_str("\n\nAnswer again in the required format, fixing this problem.\n");
+    } else {
+        s.push_str(&format!(
+            "Your reward reads variables that are not in the registry: {}. They have been filed for human review and may exist in a later stage. For now, write the reward again without them, using only the listed variables (describe any variable you still want in a new_variables JSON block).\n",
+            missing.join(", ")
+        ));
+    }
+    let data = serde_json::json!({"error": problem, "missing": missing});
+    s.push_str(&format!("\n```json {REPAIR_TAG}\n{data}\n```\n"));
+    s
+}
+
+fn draft(p: &VariableProposal, script: &str, origin: &str, read: Option<ObsRead>) -> ReviewDraft {
+    ReviewDraft {
+        variable: p.name.clone(),
+        proposal: Proposal {
+            ty: p.ty.clone(),
+            unit: p.unit.clone(),
+            meaning: p.meaning.clone(),
+        },
+        compute: p.compute.clone(),
+        script: script.to_string(),
+        origin: origin.to_string(),
+        read,
+    }
+}
+
+fn add_draft(all: &mut Vec<ReviewDraft>, d: ReviewDraft) {
+    if let Some(existing) = all.iter_mut().find(|x| x.variable == d.variable) {
+        if existing.read.is_none() {
+            existing.read = d.read;
+        }
+        existing.proposal.ty = existing.proposal.ty.take().or(d.proposal.ty);
+        existing.proposal.unit = existing.proposal.unit.take().or(d.proposal.unit);
+        existing.proposal.meaning = existing.proposal.meaning.take().or(d.proposal.meaning);
+        existing.compute = existing.compute.take().or(d.compute);
+    } else {
+        all.push(d);
+    }
+}
+
+/// Files `drafts` as review requests in `store` (the script is named `script_path`
+/// there). Returns each request and whether it is new.
+pub fn file_reviews(
+    store: &ReviewStore,
+    drafts: &[ReviewDraft],
+    script_path: &str,
+) -> Result<Vec<(ReviewRequest, bool)>, ogr_sandbox::review::ReviewError> {
+    drafts
+        .iter()
+        .map(|d| {
+            let read = d.read.clone().unwrap_or(ObsRead {
+                name: d.variable.clone(),
+                pos: Default::default(),
+            });
+            let mut proposal = d.proposal.clone();
+            if let Some(c) = &d.compute {
+                let meaning = proposal.meaning.take().unwrap_or_default();
+                proposal.meaning = Some(format!("{meaning} (compute: {c})").trim().to_string());
+            }
+            let hash = ScriptSource::rhai(d.origin.clone(), d.script.clone()).hash();
+            store.file(&read, proposal, script_path, &hash, &d.origin)
+        })
+        .collect()
+}

@@ -1,0 +1,371 @@
+//! What each role reads: plain, serialisable context shapes. Context builders (in the
+//! training loop, from [`crate::memory::Memory`]) fill them; templates render them; the
+//! same JSON goes into every prompt as its data block, so a VLM and the heuristic
+//! backend read the same numbers.
+
+use ogr_sandbox::Registry;
+use ogr_sim::{Scenario, Task};
+use serde::{Deserialize, Serialize};
+
+/// The scenario as the agents see it: its task text and the two-level task set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioInfo {
+    /// Scenario name ("overtaking", "merging", "intersection").
+    pub name: String,
+    /// The task description (the only per-scenario text).
+    pub task_text: String,
+    /// Every task t_ij, easiest first, as `density/second` strings.
+    pub tasks: Vec<String>,
+    /// Names of the first level (densities), easiest first.
+    pub level1: Vec<String>,
+    /// Names of the second level, easiest first.
+    pub level2: Vec<String>,
+}
+
+impl ScenarioInfo {
+    /// The info for `scenario` with the given task text.
+    pub fn new(scenario: Scenario, task_text: impl Into<String>) -> Self {
+        let level2 = match scenario {
+            Scenario::Intersection => vec!["left", "straight", "right"],
+            _ => vec!["mode0", "mode1", "mode2"],
+        };
+        Self {
+            name: scenario.name().to_string(),
+            task_text: task_text.into(),
+            tasks: scenario.tasks().iter().map(Task::to_string).collect(),
+            level1: ["empty", "low", "medium", "high"]
+                .map(String::from)
+                .to_vec(),
+            level2: level2.into_iter().map(String::from).collect(),
+        }
+    }
+
+    /// A short default task text for `scenario`.
+    pub fn default_text(scenario: Scenario) -> &'static str {
+        match scenario {
+            Scenario::Overtaking => "Drive along a straight multi-lane road to the goal, overtaking slower vehicles safely and efficiently while respecting the speed limit.",
+            Scenario::Merging => "Merge from the on-ramp onto the main road before the ramp ends, finding a safe gap in the main-road traffic, then drive to the goal.",
+            Scenario::Intersection => "Cross the unsignalized four-way intersection with the given movement (left, straight or right), yielding where needed, without collision and without stalling.",
+        }
+    }
+}
+
+/// One registry variable as the prompt lists it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VariableInfo {
+    /// Name, read as `obs.<name>`.
+    pub name: String,
+    /// "float", "int" or "bool".
+    #[serde(rename = "type")]
+    pub ty: String,
+    /// Unit ("-" or "1" for none).
+    pub unit: String,
+    /// Value range, when the registry gives one.
+    #[serde(default)]
+    pub range: Option<[f64; 2]>,
+    /// Meaning.
+    pub description: String,
+}
+
+/// Every variable of `registry`, in registry order.
+pub fn variables_of(registry: &Registry) -> Vec<VariableInfo> {
+    registry
+        .variables()
+        .iter()
+        .map(|v| VariableInfo {
+            name: v.name.clone(),
+            ty: v.ty.as_str().to_string(),
+            unit: v.unit.clone(),
+            range: v.range.map(|(a, b)| [a, b]),
+            description: v.description.clone(),
+        })
+        .collect()
+}
+
+/// Success / collision / timeout rates on one task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskMetrics {
+    /// The task, `density/second`.
+    pub task: String,
+    /// Episodes counted.
+    pub episodes: u32,
+    /// Success rate SR in [0, 1].
+    pub success_rate: f64,
+    /// Collision rate CR in [0, 1].
+    pub collision_rate: f64,
+    /// Timeout rate TOR in [0, 1].
+    pub timeout_rate: f64,
+    /// Off-road rate in [0, 1].
+    #[serde(default)]
+    pub off_road_rate: f64,
+    /// Mean episode return.
+    #[serde(default)]
+    pub mean_return: f64,
+}
+
+/// A reward component over recent episodes (Eureka-style reward reflection).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ComponentTrajectory {
+    /// Component name (a key of the reward's returned map).
+    pub name: String,
+    /// Mean per-episode sum.
+    pub mean: f64,
+    /// Smallest per-episode sum.
+    pub min: f64,
+    /// Largest per-episode sum.
+    pub max: f64,
+    /// Episodes counted.
+    pub episodes: u32,
+    /// Mean per-episode sum over consecutive windows of episodes, oldest first.
+    #[serde(default)]
+    pub trend: Vec<f64>,
+}
+
+/// One earlier exchange of a role (memory integration: the previous round's dialogue).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Turn {
+    /// The prompt that was sent.
+    pub prompt: String,
+    /// The reply.
+    pub reply: String,
+}
+
+/// A task and its sampling weight in a curriculum.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskWeight {
+    /// The task, `density/second`.
+    pub task: String,
+    /// Weight (normalised to sum 1 by the parser).
+    pub weight: f64,
+}
+
+/// One finished stage as the orchestrator reads it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StageRecord {
+    /// Stage number.
+    pub stage: u32,
+    /// The branch the reflection agent chose.
+    pub chosen_branch: Option<u32>,
+    /// The plan's reward objective.
+    pub reward_objective: String,
+    /// The plan's curriculum objective.
+    pub curriculum_objective: String,
+    /// The chosen branch's curriculum.
+    pub curriculum: Vec<TaskWeight>,
+    /// The chosen branch's test metrics.
+    pub metrics: Vec<TaskMetrics>,
+    /// The chosen branch's mean behaviour score.
+    pub mean_score: Option<f64>,
+}
+
+/// Orchestrator context: task, stage history, previous plan dialogue.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OrchestratorContext {
+    /// The scenario.
+    pub scenario: ScenarioInfo,
+    /// The stage being planned.
+    pub stage: u32,
+    /// Finished stages, oldest first.
+    pub history: Vec<StageRecord>,
+    /// Previous round's dialogue of this role.
+    #[serde(default)]
+    pub dialogue: Vec<Turn>,
+}
+
+/// Reward analyst context.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RewardAnalystContext {
+    /// The scenario.
+    pub scenario: ScenarioInfo,
+    /// The stage.
+    pub stage: u32,
+    /// The orchestrator's reward objective.
+    pub objective: String,
+    /// The registry variables.
+    pub variables: Vec<VariableInfo>,
+    /// Reward-component trajectories of the chosen branch.
+    pub trajectories: Vec<ComponentTrajectory>,
+    /// Metrics of the chosen branch.
+    pub metrics: Vec<TaskMetrics>,
+    /// The reward used last stage.
+    pub previous_script: Option<String>,
+    /// Previous round's dialogue of this role.
+    #[serde(default)]
+    pub dialogue: Vec<Turn>,
+}
+
+/// Curriculum analyst context.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CurriculumAnalystContext {
+    /// The scenario.
+    pub scenario: ScenarioInfo,
+    /// The stage.
+    pub stage: u32,
+    /// The orchestrator's curriculum objective.
+    pub objective: String,
+    /// SR / CR / TOR per task of the chosen branch.
+    pub metrics: Vec<TaskMetrics>,
+    /// The curriculum used last stage.
+    pub previous_curriculum: Vec<TaskWeight>,
+    /// Previous round's dialogue of this role.
+    #[serde(default)]
+    pub dialogue: Vec<Turn>,
+}
+
+/// Reward generator context.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RewardGeneratorContext {
+    /// The scenario.
+    pub scenario: ScenarioInfo,
+    /// The stage.
+    pub stage: u32,
+    /// The registry variables (the only ones a script may read).
+    pub variables: Vec<VariableInfo>,
+    /// The reward analyst's blueprint.
+    pub analysis: RewardAnalysis,
+    /// Reward-component trajectories of the chosen branch.
+    pub trajectories: Vec<ComponentTrajectory>,
+    /// Metrics of the chosen branch.
+    pub metrics: Vec<TaskMetrics>,
+    /// The reward used last stage.
+    pub previous_script: Option<String>,
+    /// Previous round's dialogue of this role.
+    #[serde(default)]
+    pub dialogue: Vec<Turn>,
+}
+
+/// Curriculum generator context.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CurriculumGeneratorContext {
+    /// The scenario.
+    pub scenario: ScenarioInfo,
+    /// The stage.
+    pub stage: u32,
+    /// The curriculum analyst's assessment.
+    pub analysis: CurriculumAnalysis,
+    /// SR / CR / TOR per task of the chosen branch.
+    pub metrics: Vec<TaskMetrics>,
+    /// The curriculum used last stage.
+    pub previous_curriculum: Vec<TaskWeight>,
+    /// Previous round's dialogue of this role.
+    #[serde(default)]
+    pub dialogue: Vec<Turn>,
+}
+
+/// Summary numbers of one test clip (what the heuristic scorer reads instead of pixels).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClipInfo {
+    /// Branch tested.
+    pub branch: u32,
+    /// Task tested.
+    pub task: String,
+    /// "success", "collision", "off_road" or "timeout".
+    pub outcome: String,
+    /// Episode length in steps.
+    pub steps: u32,
+    /// Mean speed over the limit (speed ratio).
+    pub mean_speed_ratio: f64,
+    /// Smallest time to collision seen, s.
+    pub min_ttc: f64,
+    /// Mean absolute jerk, m/s^3.
+    pub mean_abs_jerk: f64,
+    /// Lane changes made.
+    pub lane_changes: u32,
+    /// Fraction of the route completed.
+    pub progress_ratio: f64,
+}
+
+/// Scorer context: one clip (its frames go as images).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScorerContext {
+    /// The scenario.
+    pub scenario: ScenarioInfo,
+    /// The stage.
+    pub stage: u32,
+    /// The clip's summary numbers.
+    pub clip: ClipInfo,
+}
+
+/// One branch as the reflection agent reads it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BranchReport {
+    /// Branch index.
+    pub branch: u32,
+    /// Test metrics (on the hardest task of its curriculum).
+    pub metrics: TaskMetrics,
+    /// Mean behaviour score over its N_S clips.
+    pub mean_score: Option<f64>,
+    /// The branch's reward components.
+    pub components: Vec<String>,
+    /// The branch's curriculum.
+    pub curriculum: Vec<TaskWeight>,
+}
+
+/// Reflection agent context.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReflectorContext {
+    /// The scenario.
+    pub scenario: ScenarioInfo,
+    /// The stage.
+    pub stage: u32,
+    /// Every branch of the stage.
+    pub branches: Vec<BranchReport>,
+}
+
+// ---- parsed outputs (also read by later roles' contexts) ----
+
+/// The orchestrator's plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// Reward generation objective g^(r).
+    pub reward_objective: String,
+    /// Curriculum generation objective g^(c).
+    pub curriculum_objective: String,
+}
+
+/// One reward term of the analyst's blueprint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TermSpec {
+    /// Component name (identifier).
+    pub name: String,
+    /// What it rewards or penalises.
+    pub meaning: String,
+    /// "dense" (every step) or "terminal" (end of episode).
+    pub kind: String,
+    /// Intended per-step value range.
+    pub range: [f64; 2],
+    /// Relative emphasis (1 = as before; >1 stronger; <1 weaker).
+    pub emphasis: f64,
+}
+
+/// The reward analyst's blueprint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RewardAnalysis {
+    /// What the trajectories show.
+    pub diagnosis: String,
+    /// The terms the next reward should have.
+    pub terms: Vec<TermSpec>,
+}
+
+/// The curriculum analyst's verdict on difficulty.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Verdict {
+    /// Harder tasks next.
+    Advance,
+    /// Same difficulty.
+    Hold,
+    /// Easier tasks next.
+    Retreat,
+}
+
+/// The curriculum analyst's assessment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CurriculumAnalysis {
+    /// What the metrics show.
+    pub assessment: String,
+    /// Harder, same or easier.
+    pub verdict: Verdict,
+    /// Tasks the next curriculum should weight most.
+    pub focus_tasks: Vec<String>,
+}

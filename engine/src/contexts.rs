@@ -1,0 +1,277 @@
+//! Context builders: each role's context assembled from the memory store, as the stage
+//! loop needs it before calling the role. The "parent" of a stage is the branch the
+//! reflection agent chose in the latest earlier stage: its metrics, component
+//! trajectories, reward and curriculum are what the next round reads.
+
+use crate::context::*;
+use crate::memory::{Memory, MemoryError, RunId};
+use crate::vlm::Role;
+
+/// A read-only view of one run for building contexts.
+#[derive(Debug)]
+pub struct RunView<'a> {
+    /// The store.
+    pub memory: &'a Memory,
+    /// The run.
+    pub run: RunId,
+    /// The scenario as the agents see it.
+    pub scenario: ScenarioInfo,
+    /// The registry variables (from [`variables_of`]).
+    pub variables: Vec<VariableInfo>,
+    /// Episodes counted for trajectories and training metrics (latest first).
+    pub recent_episodes: u32,
+    /// Windows of the component trend.
+    pub trend_windows: usize,
+}
+
+/// What the next round reads of the parent branch.
+#[derive(Debug, Default)]
+struct ParentData {
+    trajectories: Vec<ComponentTrajectory>,
+    metrics: Vec<TaskMetrics>,
+    script: Option<String>,
+    curriculum: Vec<TaskWeight>,
+}
+
+/// A stage and branch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BranchRef {
+    /// Stage.
+    pub stage: u32,
+    /// Branch.
+    pub branch: u32,
+}
+
+impl<'a> RunView<'a> {
+    /// A view with 200 recent episodes and a 5-window trend.
+    pub fn new(
+        memory: &'a Memory,
+        run: RunId,
+        scenario: ScenarioInfo,
+        variables: Vec<VariableInfo>,
+    ) -> Self {
+        Self {
+            memory,
+            run,
+            scenario,
+            variables,
+            recent_episodes: 200,
+            trend_windows: 5,
+        }
+    }
+
+    /// The chosen branch of the latest stage before `stage`.
+    pub fn parent(&self, stage: u32) -> Result<Option<BranchRef>, MemoryError> {
+        Ok(self
+            .memory
+            .stage_history(self.run)?
+            .into_iter()
+            .filter(|s| s.stage < stage)
+            .filter_map(|s| {
+                s.chosen_branch.map(|b| BranchRef {
+                    stage: s.stage,
+                    branch: b,
+                })
+            })
+            .next_back())
+    }
+
+    fn parent_data(&self, stage: u32) -> Result<ParentData, MemoryError> {
+        let Some(p) = self.parent(stage)? else {
+            return Ok(ParentData::default());
+        };
+        let m = self.memory;
+        Ok(ParentData {
+            trajectories: m.component_trajectories(
+                self.run,
+                p.stage,
+                p.branch,
+                self.recent_episodes,
+                self.trend_windows,
+            )?,
+            metrics: m.task_metrics(self.run, p.stage, p.branch, Some(self.recent_episodes))?,
+            script: m.reward_script(self.run, p.stage, p.branch)?,
+            curriculum: m.curriculum(self.run, p.stage, p.branch)?,
+        })
+    }
+
+    /// The orchestrator's context for `stage`: every earlier stage and its previous dialogue.
+    pub fn orchestrator(&self, stage: u32) -> Result<OrchestratorContext, MemoryError> {
+        let history = self
+            .memory
+            .stage_history(self.run)?
+            .into_iter()
+            .filter(|s| s.stage < stage && s.chosen_branch.is_some())
+            .collect();
+        Ok(OrchestratorContext {
+            scenario: self.scenario.clone(),
+            stage,
+            history,
+            dialogue: self
+                .memory
+                .previous_dialogue(self.run, Role::Orchestrator, stage, 0)?,
+        })
+    }
+
+    /// The reward analyst's context: the plan's reward objective and the parent's data.
+    pub fn reward_analyst(
+        &self,
+        stage: u32,
+        objective: &str,
+    ) -> Result<RewardAnalystContext, MemoryError> {
+        let ParentData {
+            trajectories,
+            metrics,
+            script: previous_script,
+            ..
+        } = self.parent_data(stage)?;
+        Ok(RewardAnalystContext {
+            scenario: self.scenario.clone(),
+            stage,
+            objective: objective.to_string(),
+            variables: self.variables.clone(),
+            trajectories,
+            metrics,
+            previous_script,
+            dialogue: self
+                .memory
+                .previous_dialogue(self.run, Role::RewardAnalyst, stage, 0)?,
+        })
+    }
+
+    /// The curriculum analyst's context: the plan's curriculum objective and the parent's data.
+    pub fn curriculum_analyst(
+        &self,
+        stage: u32,
+        objective: &str,
+    ) -> Result<CurriculumAnalystContext, MemoryError> {
+        let ParentData {
+            metrics,
+            curriculum: previous_curriculum,
+            ..
+        } = self.parent_data(stage)?;
+        Ok(CurriculumAnalystContext {
+            scenario: self.scenario.clone(),
+            stage,
+            objective: objective.to_string(),
+            metrics,
+            previous_curriculum,
+            dialogue: self
+                .memory
+                .previous_dialogue(self.run, Role::CurriculumAnalyst, stage, 0)?,
+        })
+    }
+
+    /// The reward generator's context for one branch.
+    pub fn reward_generator(
+        &self,
+        stage: u32,
+        branch: u32,
+        analysis: &RewardAnalysis,
+    ) -> Result<RewardGeneratorContext, MemoryError> {
+        let ParentData {
+            trajectories,
+            metrics,
+            script: previous_script,
+            ..
+        } = self.parent_data(stage)?;
+        Ok(RewardGeneratorContext {
+            scenario: self.scenario.clone(),
+            stage,
+            variables: self.variables.clone(),
+            analysis: analysis.clone(),
+            trajectories,
+            metrics,
+            previous_script,
+            dialogue: self.memory.previous_dialogue(
+                self.run,
+                Role::RewardGenerator,
+                stage,
+                branch,
+            )?,
+        })
+    }
+
+    /// The curriculum generator's context for one branch.
+    pub fn curriculum_generator(
+        &self,
+        stage: u32,
+        branch: u32,
+        analysis: &CurriculumAnalysis,
+    ) -> Result<CurriculumGeneratorContext, MemoryError> {
+        let ParentData {
+            metrics,
+            curriculum: previous_curriculum,
+            ..
+        } = self.parent_data(stage)?;
+        Ok(CurriculumGeneratorContext {
+            scenario: self.scenario.clone(),
+            stage,
+            analysis: analysis.clone(),
+            metrics,
+            previous_curriculum,
+            dialogue: self.memory.previous_dialogue(
+                self.run,
+                Role::CurriculumGenerator,
+                stage,
+                branch,
+            )?,
+        })
+    }
+
+    /// The reflection agent's context: each branch's latest test result, mean score,
+    /// reward components and curriculum.
+    pub fn reflector(&self, stage: u32, branches: &[u32]) -> Result<ReflectorContext, MemoryError> {
+        let m = self.memory;
+        let mut reports = Vec::new();
+        for &b in branches {
+            let (metrics, mean_score) = m.evaluations(self.run, stage, b)?.pop().unwrap_or((
+                TaskMetrics {
+                    task: String::new(),
+                    episodes: 0,
+                    success_rate: 0.0,
+                    collision_rate: 0.0,
+                    timeout_rate: 0.0,
+                    off_road_rate: 0.0,
+                    mean_return: 0.0,
+                },
+                None,
+            ));
+            reports.push(BranchReport {
+                branch: b,
+                metrics,
+                mean_score,
+                components: m.reward_components(self.run, stage, b)?,
+                curriculum: m.curriculum(self.run, stage, b)?,
+            });
+        }
+        Ok(ReflectorContext {
+            scenario: self.scenario.clone(),
+            stage,
+            branches: reports,
+        })
+    }
+
+    /// Up to `max` sampled frame paths of the parent's test clips (empty on the first
+    /// stage: text only until the first feedback loop).
+    pub fn parent_frames(&self, stage: u32, max: usize) -> Result<Vec<String>, MemoryError> {
+        match self.parent(stage)? {
+            Some(p) => self.memory.sampled_frames(self.run, p.stage, p.branch, max),
+            None => Ok(Vec::new()),
+        }
+    }
+}
+
+/// Reads PNG frames from disk for a call's images; a frame that cannot be read is
+/// left out and named in the second list.
+pub fn load_frames(paths: &[String]) -> (Vec<Vec<u8>>, Vec<String>) {
+    let mut ok = Vec::new();
+    let mut missing = Vec::new();
+    for p in paths {
+        match std::fs::read(p) {
+            Ok(bytes) => ok.push(bytes),
+            Err(e) => missing.push(format!("{p}: {e}")),
+        }
+    }
+    (ok, missing)
+}

@@ -1,0 +1,263 @@
+//! A sample context for each role and one heuristic round on it: what
+//! `ogr agents demo --role <role>` shows (the rendered prompt and the reply).
+
+use crate::agents::{Agents, Call};
+use crate::context::*;
+use crate::prompts::{PromptError, Prompts};
+use crate::vlm::{Role, Vlm};
+use ogr_sandbox::{Limits, Registry};
+use ogr_sim::Scenario;
+
+/// What a demo round produced.
+#[derive(Debug, Clone)]
+pub struct DemoRound {
+    /// System text sent.
+    pub system: String,
+    /// User prompt sent.
+    pub user: String,
+    /// The backend's raw reply (last attempt).
+    pub reply: String,
+    /// The parsed output as pretty JSON, or the error.
+    pub parsed: Result<String, String>,
+}
+
+fn info(s: Scenario) -> ScenarioInfo {
+    ScenarioInfo::new(s, ScenarioInfo::default_text(s))
+}
+
+fn sample_metrics() -> Vec<TaskMetrics> {
+    vec![
+        TaskMetrics {
+            task: "low/mode0".into(),
+            episodes: 60,
+            success_rate: 0.72,
+            collision_rate: 0.18,
+            timeout_rate: 0.07,
+            off_road_rate: 0.03,
+            mean_return: 14.2,
+        },
+        TaskMetrics {
+            task: "low/mode1".into(),
+            episodes: 40,
+            success_rate: 0.45,
+            collision_rate: 0.35,
+            timeout_rate: 0.15,
+            off_road_rate: 0.05,
+            mean_return: 6.1,
+        },
+    ]
+}
+
+fn sample_trajectories() -> Vec<ComponentTrajectory> {
+    let c = |name: &str, mean: f64, min: f64, max: f64| ComponentTrajectory {
+        name: name.into(),
+        mean,
+        min,
+        max,
+        episodes: 100,
+        trend: vec![mean * 0.6, mean * 0.9, mean],
+    };
+    vec![
+        c("progress", 48.0, 5.0, 80.0),
+        c("speed", 21.0, 2.0, 35.0),
+        c("safety", -14.0, -42.0, -1.5),
+        c("lane_keeping", -3.1, -9.0, -0.4),
+        c("terminal", 1.9, -10.0, 10.0),
+    ]
+}
+
+fn sample_curriculum() -> Vec<TaskWeight> {
+    vec![
+        TaskWeight {
+            task: "low/mode0".into(),
+            weight: 0.6,
+        },
+        TaskWeight {
+            task: "low/mode1".into(),
+            weight: 0.4,
+        },
+    ]
+}
+
+/// Runs `role` once on a sample overtaking context (stage 2, after a stage with some
+/// collisions) through `vlm`.
+pub fn run(
+    role: Role,
+    vlm: &dyn Vlm,
+    prompts: &Prompts,
+    registry: &Registry,
+    seed: u64,
+) -> Result<DemoRound, PromptError> {
+    let agents = Agents::new(vlm, prompts);
+    let s = Scenario::Overtaking;
+    let call = Call::text(2, 0, seed);
+    let variables = variables_of(registry);
+    let analysis = RewardAnalysis {
+        diagnosis: "Collisions are the main failure: safety and headway get more weight.".into(),
+        terms: [
+            "progress",
+            "speed",
+            "safety",
+            "headway",
+            "lane_keeping",
+            "comfort",
+            "terminal",
+        ]
+        .iter()
+        .map(|n| TermSpec {
+            name: n.to_string(),
+            meaning: String::new(),
+            kind: "dense".into(),
+            range: [-1.0, 1.0],
+            emphasis: if *n == "safety" { 2.0 } else { 1.0 },
+        })
+        .collect(),
+    };
+    macro_rules! round {
+        ($ctx:expr, $answer:expr) => {{
+            let ctx = $ctx;
+            let rendered = prompts.render(role, &ctx)?;
+            let (reply, parsed) = match $answer(&ctx) {
+                Ok(a) => {
+                    let a: crate::agents::Answer<_> = a;
+                    let reply = a
+                        .exchanges
+                        .last()
+                        .and_then(|x| x.reply.as_ref().ok())
+                        .map(|r| r.text.clone())
+                        .unwrap_or_default();
+                    (reply, Ok(format!("{:#?}", a.value)))
+                }
+                Err(e) => {
+                    let e: crate::agents::AgentError = e;
+                    let reply = e
+                        .exchanges
+                        .last()
+                        .and_then(|x| x.reply.as_ref().ok())
+                        .map(|r| r.text.clone())
+                        .unwrap_or_default();
+                    (reply, Err(e.to_string()))
+                }
+            };
+            Ok(DemoRound {
+                system: rendered.system,
+                user: rendered.user,
+                reply,
+                parsed,
+            })
+        }};
+    }
+    match role {
+        Role::Orchestrator => round!(
+            OrchestratorContext {
+                scenario: info(s),
+                stage: 2,
+                history: vec![StageRecord {
+                    stage: 1,
+                    chosen_branch: Some(0),
+                    reward_objective: "Learn basic driving.".into(),
+                    curriculum_objective: "Start on the easiest tasks.".into(),
+                    curriculum: sample_curriculum(),
+                    metrics: sample_metrics(),
+                    mean_score: Some(5.5),
+                }],
+                dialogue: vec![],
+            },
+            |c| agents.orchestrate(c, call)
+        ),
+        Role::RewardAnalyst => round!(
+            RewardAnalystContext {
+                scenario: info(s),
+                stage: 2,
+                objective: "Reduce collisions: strengthen safety and headway.".into(),
+                variables,
+                trajectories: sample_trajectories(),
+                metrics: sample_metrics(),
+                previous_script: None,
+                dialogue: vec![]
+            },
+            |c| agents.analyse_reward(c, call)
+        ),
+        Role::CurriculumAnalyst => round!(
+            CurriculumAnalystContext {
+                scenario: info(s),
+                stage: 2,
+                objective: "Hold the difficulty.".into(),
+                metrics: sample_metrics(),
+                previous_curriculum: sample_curriculum(),
+                dialogue: vec![]
+            },
+            |c| agents.analyse_curriculum(c, s, call)
+        ),
+        Role::RewardGenerator => round!(
+            RewardGeneratorContext {
+                scenario: info(s),
+                stage: 2,
+                variables,
+                analysis,
+                trajectories: sample_trajectories(),
+                metrics: sample_metrics(),
+                previous_script: None,
+                dialogue: vec![]
+            },
+            |c| agents.generate_reward(c, registry, &Limits::default(), call)
+        ),
+        Role::CurriculumGenerator => round!(
+            CurriculumGeneratorContext {
+                scenario: info(s),
+                stage: 2,
+                analysis: CurriculumAnalysis {
+                    assessment: "Still learning low density.".into(),
+                    verdict: Verdict::Hold,
+                    focus_tasks: vec!["low/mode1".into()]
+                },
+                metrics: sample_metrics(),
+                previous_curriculum: sample_curriculum(),
+                dialogue: vec![]
+            },
+            |c| agents.generate_curriculum(c, s, call)
+        ),
+        Role::Scorer => round!(
+            ScorerContext {
+                scenario: info(s),
+                stage: 2,
+                clip: ClipInfo {
+                    branch: 0,
+                    task: "low/mode1".into(),
+                    outcome: "success".into(),
+                    steps: 412,
+                    mean_speed_ratio: 0.83,
+                    min_ttc: 2.4,
+                    mean_abs_jerk: 1.7,
+                    lane_changes: 2,
+                    progress_ratio: 1.0
+                }
+            },
+            |c| agents.score(c, call)
+        ),
+        Role::Reflector => round!(
+            ReflectorContext {
+                scenario: info(s),
+                stage: 2,
+                branches: (0..3)
+                    .map(|b| BranchReport {
+                        branch: b,
+                        metrics: TaskMetrics {
+                            task: "low/mode1".into(),
+                            episodes: 20,
+                            success_rate: 0.5 + 0.1 * b as f64,
+                            collision_rate: 0.3 - 0.05 * b as f64 * b as f64,
+                            timeout_rate: 0.1,
+                            off_road_rate: 0.0,
+                            mean_return: 10.0
+                        },
+                        mean_score: Some(6.0 + b as f64 * 0.5),
+                        components: vec!["progress".into(), "safety".into()],
+                        curriculum: sample_curriculum()
+                    })
+                    .collect()
+            },
+            |c| agents.reflect(c, call)
+        ),
+    }
+}

@@ -1,0 +1,176 @@
+//! Context builders over a real memory file, and one heuristic stage on top of them.
+
+use super::fixtures::*;
+use crate::agents::{Agents, Call};
+use crate::backend::Heuristic;
+use crate::context::variables_of;
+use crate::contexts::{load_frames, BranchRef, RunView};
+use crate::memory::{ClipRecord, EpisodeSummary, Memory};
+use crate::prompts::Prompts;
+use ogr_sandbox::Limits;
+use ogr_sim::Scenario;
+
+#[test]
+fn a_stage_built_from_memory_reads_the_parent_branch() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = Memory::open(&dir.path().join("run.db")).unwrap();
+    let run = m.start_run("t", "overtaking", 3, "{}").unwrap();
+    let registry = registry();
+    let view = RunView::new(
+        &m,
+        run,
+        scenario(Scenario::Overtaking),
+        variables_of(&registry),
+    );
+    let prompts = Prompts::embedded();
+    let agents = Agents::new(&Heuristic, &prompts);
+
+    // Stage 1: nothing known yet.
+    assert_eq!(view.parent(1).unwrap(), None);
+    let ctx = view.orchestrator(1).unwrap();
+    assert!(ctx.history.is_empty() && ctx.dialogue.is_empty());
+    let plan = agents.orchestrate(&ctx, Call::text(1, 0, 0)).unwrap();
+    m.record_exchanges(run, &plan.exchanges, None).unwrap();
+    m.record_plan(
+        run,
+        1,
+        &plan.value.reward_objective,
+        &plan.value.curriculum_objective,
+    )
+    .unwrap();
+    let ra = view
+        .reward_analyst(1, &plan.value.reward_objective)
+        .unwrap();
+    assert!(ra.trajectories.is_empty() && ra.previous_script.is_none());
+    let analysis = agents
+        .analyse_reward(&ra, Call::text(1, 0, 0))
+        .unwrap()
+        .value;
+    for b in 0..2 {
+        let r = agents
+            .generate_reward(
+                &view.reward_generator(1, b, &analysis).unwrap(),
+                &registry,
+                &Limits::default(),
+                Call::text(1, b, b as u64),
+            )
+            .unwrap();
+        m.record_reward(run, 1, b, &r.value).unwrap();
+        let ca = agents
+            .analyse_curriculum(
+                &view.curriculum_analyst(1, "start").unwrap(),
+                Scenario::Overtaking,
+                Call::text(1, b, 0),
+            )
+            .unwrap()
+            .value;
+        let c = agents
+            .generate_curriculum(
+                &view.curriculum_generator(1, b, &ca).unwrap(),
+                Scenario::Overtaking,
+                Call::text(1, b, b as u64),
+            )
+            .unwrap()
+            .value;
+        m.record_curriculum(run, 1, b, 0, &c).unwrap();
+        // Branch 1 crashes a lot; branch 0 does fine.
+        for i in 0..20 {
+            let outcome = if b == 1 && i % 2 == 0 {
+                "collision"
+            } else {
+                "success"
+            };
+            let comps: Vec<(String, f64)> = r
+                .value
+                .components
+                .iter()
+                .map(|n| {
+                    (
+                        n.clone(),
+                        if n == "safety" && outcome == "collision" {
+                            -20.0
+                        } else {
+                            1.0
+                        },
+                    )
+                })
+                .collect();
+            let e = EpisodeSummary {
+                stage: 1,
+                branch: b,
+                episode: i,
+                task: "empty/mode0".into(),
+                outcome: outcome.into(),
+                ret: 0.0,
+                length: 50,
+                components: comps,
+            };
+            m.record_episode(run, &e).unwrap();
+        }
+        let metrics = m.task_metrics(run, 1, b, None).unwrap().remove(0);
+        m.record_evaluation(run, 1, b, &metrics, Some(if b == 0 { 7.0 } else { 3.0 }))
+            .unwrap();
+    }
+    let frame = dir.path().join("f0.png");
+    std::fs::write(&frame, [0x89, b'P', b'N', b'G']).unwrap();
+    let frames = vec![
+        frame.display().to_string(),
+        dir.path().join("gone.png").display().to_string(),
+    ];
+    m.record_clip(
+        run,
+        &ClipRecord {
+            stage: 1,
+            branch: 1,
+            task: "empty/mode0".into(),
+            outcome: "collision".into(),
+            path: "c.gif".into(),
+            frames,
+        },
+    )
+    .unwrap();
+
+    let refl = view.reflector(1, &[0, 1]).unwrap();
+    assert_eq!(refl.branches[1].metrics.collision_rate, 0.5);
+    assert_eq!(refl.branches[0].mean_score, Some(7.0));
+    assert!(refl.branches[0].components.contains(&"safety".to_string()));
+    let choice = agents.reflect(&refl, Call::text(1, 0, 0)).unwrap().value;
+    assert_eq!(choice.chosen, 0, "the safe branch");
+    // Pretend the reflection preferred the crashing branch, to see the next stage read it.
+    m.record_choice(run, 1, 1).unwrap();
+
+    // Stage 2 reads branch 1 of stage 1.
+    assert_eq!(
+        view.parent(2).unwrap(),
+        Some(BranchRef {
+            stage: 1,
+            branch: 1
+        })
+    );
+    let o = view.orchestrator(2).unwrap();
+    assert_eq!(o.history.len(), 1);
+    assert_eq!(o.history[0].mean_score, Some(3.0));
+    assert_eq!(o.dialogue.len(), 1, "the previous plan's exchange");
+    let ra = view.reward_analyst(2, "x").unwrap();
+    let safety = ra.trajectories.iter().find(|t| t.name == "safety").unwrap();
+    assert_eq!((safety.min, safety.max, safety.mean), (-20.0, 1.0, -9.5));
+    assert_eq!(ra.previous_script, m.reward_script(run, 1, 1).unwrap());
+    assert_eq!(ra.metrics[0].collision_rate, 0.5);
+    let ca = view.curriculum_analyst(2, "y").unwrap();
+    assert_eq!(ca.previous_curriculum, m.curriculum(run, 1, 1).unwrap());
+    let paths = view.parent_frames(2, 4).unwrap();
+    assert_eq!(paths.len(), 2);
+    let (images, missing) = load_frames(&paths);
+    assert_eq!((images.len(), missing.len()), (1, 1));
+    assert!(missing[0].contains("gone.png"));
+
+    // The reward analyst now sees the collisions and asks for more safety.
+    let a2 = agents
+        .analyse_reward(&ra, Call::text(2, 0, 0))
+        .unwrap()
+        .value;
+    let e = |a: &crate::context::RewardAnalysis, n: &str| {
+        a.terms.iter().find(|t| t.name == n).unwrap().emphasis
+    };
+    assert!(e(&a2, "safety") > 1.5 * e(&analysis, "safety"), "{a2:?}");
+}

@@ -1,0 +1,508 @@
+//! The heuristic backend: every role answers parseably, every generated reward compiles
+//! in the real sandbox against the shipped registry, and the answers adapt to the input.
+
+use super::fixtures::*;
+use crate::agents::{AgentSettings, Agents, Call};
+use crate::backend::Heuristic;
+use crate::context::*;
+use crate::prompts::Prompts;
+use ogr_sandbox::{Frame, Limits, RewardProgram, ScriptSource};
+use ogr_sim::Scenario;
+
+fn agents<'a>(prompts: &'a Prompts, temperature: f64) -> Agents<'a> {
+    Agents {
+        vlm: &Heuristic,
+        prompts,
+        settings: AgentSettings {
+            temperature,
+            ..AgentSettings::default()
+        },
+    }
+}
+
+fn analysis(a: &Agents<'_>, s: Scenario, m: Vec<TaskMetrics>) -> RewardAnalysis {
+    a.analyse_reward(&reward_analyst(s, m), Call::text(2, 0, 1))
+        .expect("analysis")
+        .value
+}
+
+fn emphasis(a: &RewardAnalysis, term: &str) -> f64 {
+    a.terms
+        .iter()
+        .find(|t| t.name == term)
+        .map(|t| t.emphasis)
+        .unwrap_or_else(|| panic!("no {term} in {a:?}"))
+}
+
+/// The value of `component` of `script` on a frame built by `set`.
+fn component(script: &str, component: &str, set: &[(&str, f64)]) -> f64 {
+    let registry = registry();
+    let mut p = RewardProgram::compile(
+        &ScriptSource::rhai("t.rhai", script),
+        &registry,
+        &Limits::default(),
+    )
+    .expect("compiles");
+    let mut frame = Frame::defaults(&registry);
+    for (name, v) in set {
+        frame.set(registry.index_of(name).expect(name), *v);
+    }
+    p.evaluate(&frame).expect("evaluates");
+    let i = p
+        .components()
+        .iter()
+        .position(|c| c == component)
+        .unwrap_or_else(|| panic!("no {component}"));
+    p.values()[i]
+}
+
+#[test]
+fn every_generated_reward_compiles_against_the_shipped_registry() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 1.0);
+    let registry = registry();
+    let cases = [
+        vec![],
+        vec![metrics("medium/mode1", 0.2, 0.7, 0.1)],
+        vec![metrics("low/mode0", 0.3, 0.0, 0.7)],
+        vec![metrics("high/mode2", 0.9, 0.05, 0.05)],
+        vec![metrics("low/mode1", 0.2, 0.1, 0.1)],
+    ];
+    let mut n = 0;
+    for s in Scenario::ALL {
+        for m in &cases {
+            let m: Vec<TaskMetrics> = m
+                .iter()
+                .map(|x| {
+                    let mut x = x.clone();
+                    if s == Scenario::Intersection {
+                        x.task = x
+                            .task
+                            .replace("mode0", "left")
+                            .replace("mode1", "straight")
+                            .replace("mode2", "right");
+                    }
+                    x
+                })
+                .collect();
+            let an = analysis(&a, s, m.clone());
+            for seed in 0..6 {
+                let ctx = reward_generator(s, an.clone(), m.clone());
+                let r = a
+                    .generate_reward(
+                        &ctx,
+                        &registry,
+                        &Limits::default(),
+                        Call::text(2, seed as u32, seed),
+                    )
+                    .expect("reward");
+                assert_eq!(
+                    r.exchanges.len(),
+                    1,
+                    "the heuristic needs no repair: {:?}",
+                    r.exchanges.last().map(|e| &e.problem)
+                );
+                assert!(r.value.components.len() >= 5, "{:?}", r.value.components);
+                assert!(
+                    r.value.components.iter().any(|c| c == "safety")
+                        && r.value.components.iter().any(|c| c == "progress")
+                );
+                n += 1;
+            }
+        }
+    }
+    assert_eq!(n, 3 * 5 * 6);
+}
+
+#[test]
+fn collisions_strengthen_safety_and_timeouts_strengthen_progress() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.0);
+    let base = analysis(
+        &a,
+        Scenario::Overtaking,
+        vec![metrics("low/mode1", 0.5, 0.05, 0.05)],
+    );
+    let crashy = analysis(
+        &a,
+        Scenario::Overtaking,
+        vec![metrics("low/mode1", 0.2, 0.7, 0.05)],
+    );
+    let stally = analysis(
+        &a,
+        Scenario::Overtaking,
+        vec![metrics("low/mode1", 0.2, 0.05, 0.7)],
+    );
+    assert!(emphasis(&crashy, "safety") > 2.0 * emphasis(&base, "safety"));
+    assert!(emphasis(&stally, "progress") > 2.0 * emphasis(&base, "progress"));
+    assert!((emphasis(&crashy, "progress") - emphasis(&base, "progress")).abs() < 0.2);
+    assert!(crashy.diagnosis.contains("Collisions") && stally.diagnosis.contains("Timeouts"));
+
+    let registry = registry();
+    let script = |an: &RewardAnalysis| {
+        let ctx = reward_generator(Scenario::Overtaking, an.clone(), vec![]);
+        a.generate_reward(&ctx, &registry, &Limits::default(), Call::text(2, 0, 3))
+            .expect("reward")
+            .value
+            .script
+    };
+    let (sb, sc, st) = (script(&base), script(&crashy), script(&stally));
+    let near = [("min_ttc", 1.0), ("ego_speed", 10.0), ("front_gap", 50.0)];
+    assert!(
+        component(&sc, "safety", &near) < 2.0 * component(&sb, "safety", &near),
+        "{sc}\n---\n{sb}"
+    );
+    assert!(
+        component(&sc, "safety", &[("collision", 1.0)])
+            < component(&sb, "safety", &[("collision", 1.0)])
+    );
+    let moving = [("progress_step", 1.0)];
+    assert!(component(&st, "progress", &moving) > 2.0 * component(&sb, "progress", &moving));
+    let timeout = [("timeout", 1.0)];
+    assert!(component(&st, "terminal", &timeout) < component(&sb, "terminal", &timeout));
+}
+
+#[test]
+fn parallel_samples_differ_by_seed_and_repeat_for_the_same_seed() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.7);
+    let registry = registry();
+    let an = analysis(
+        &a,
+        Scenario::Merging,
+        vec![metrics("low/mode1", 0.5, 0.2, 0.2)],
+    );
+    let ctx = reward_generator(Scenario::Merging, an, vec![]);
+    let gen = |seed| {
+        a.generate_reward(&ctx, &registry, &Limits::default(), Call::text(2, 0, seed))
+            .expect("reward")
+            .value
+            .script
+    };
+    let scripts: Vec<String> = (0..5).map(gen).collect();
+    let mut distinct = scripts.clone();
+    distinct.sort();
+    distinct.dedup();
+    assert_eq!(distinct.len(), 5, "N_G = 5 samples should all differ");
+    assert_eq!(gen(2), scripts[2], "same seed, same reply");
+}
+
+#[test]
+fn a_wanted_variable_the_registry_lacks_becomes_a_review_draft() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.0);
+    let registry = registry();
+    // A policy that succeeds gets comfort terms, including lateral comfort, which needs
+    // a variable the shipped registry does not have.
+    let an = analysis(
+        &a,
+        Scenario::Overtaking,
+        vec![metrics("high/mode2", 0.95, 0.0, 0.05)],
+    );
+    assert!(an.terms.iter().any(|t| t.name == "lateral_comfort"));
+    let ctx = reward_generator(Scenario::Overtaking, an, vec![]);
+    let r = a
+        .generate_reward(&ctx, &registry, &Limits::default(), Call::text(3, 1, 0))
+        .expect("reward")
+        .value;
+    assert!(!r.components.contains(&"lateral_comfort".to_string()));
+    assert_eq!(r.reviews.len(), 1, "{:?}", r.reviews);
+    let d = &r.reviews[0];
+    assert_eq!(d.variable, "lateral_accel");
+    assert_eq!(d.proposal.ty.as_deref(), Some("float"));
+    assert!(d.compute.as_deref().unwrap_or("").contains("yaw_rate"));
+
+    let dir = tempfile::tempdir().unwrap();
+    let store = ogr_sandbox::ReviewStore::new(dir.path());
+    let filed =
+        crate::agents::file_reviews(&store, &r.reviews, "runs/x/stage3-branch1.rhai").unwrap();
+    assert_eq!(filed.len(), 1);
+    assert!(filed[0].1, "new request");
+    assert_eq!(store.pending().unwrap()[0].variable, "lateral_accel");
+    assert!(
+        !crate::agents::file_reviews(&store, &r.reviews, "runs/x/stage3-branch1.rhai").unwrap()[0]
+            .1,
+        "filed once"
+    );
+}
+
+#[test]
+fn the_curriculum_moves_along_the_task_set_by_success_rate() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.0);
+    let sc = Scenario::Overtaking;
+    let run = |prev: Vec<TaskWeight>, m: Vec<TaskMetrics>| {
+        let actx = CurriculumAnalystContext {
+            scenario: scenario(sc),
+            stage: 2,
+            objective: "x".into(),
+            metrics: m.clone(),
+            previous_curriculum: prev.clone(),
+            dialogue: vec![],
+        };
+        let an = a
+            .analyse_curriculum(&actx, sc, Call::text(2, 0, 0))
+            .expect("analysis")
+            .value;
+        let gctx = CurriculumGeneratorContext {
+            scenario: scenario(sc),
+            stage: 2,
+            analysis: an.clone(),
+            metrics: m,
+            previous_curriculum: prev,
+            dialogue: vec![],
+        };
+        (
+            an.verdict,
+            a.generate_curriculum(&gctx, sc, Call::text(2, 0, 0))
+                .expect("curriculum")
+                .value,
+        )
+    };
+    let level = |t: ogr_sim::Task| t.density.index() + t.mode.index();
+    let (v, first) = run(vec![], vec![]);
+    assert_eq!(v, Verdict::Hold);
+    assert_eq!(level(first.hardest().unwrap()), 0, "{first:?}");
+
+    let prev = vec![
+        TaskWeight {
+            task: "low/mode1".into(),
+            weight: 0.7,
+        },
+        TaskWeight {
+            task: "low/mode0".into(),
+            weight: 0.3,
+        },
+    ];
+    let (v, up) = run(
+        prev.clone(),
+        vec![
+            metrics("low/mode1", 0.9, 0.02, 0.08),
+            metrics("low/mode0", 0.95, 0.0, 0.05),
+        ],
+    );
+    assert_eq!(v, Verdict::Advance);
+    assert_eq!(level(up.hardest().unwrap()), 3, "{up:?}");
+    let (v, down) = run(
+        prev.clone(),
+        vec![
+            metrics("low/mode1", 0.1, 0.6, 0.3),
+            metrics("low/mode0", 0.2, 0.5, 0.3),
+        ],
+    );
+    assert_eq!(v, Verdict::Retreat);
+    assert_eq!(level(down.hardest().unwrap()), 1, "{down:?}");
+    let (v, same) = run(
+        prev,
+        vec![
+            metrics("low/mode1", 0.5, 0.2, 0.3),
+            metrics("low/mode0", 0.7, 0.1, 0.2),
+        ],
+    );
+    assert_eq!(v, Verdict::Hold);
+    assert_eq!(level(same.hardest().unwrap()), 2, "{same:?}");
+    assert!((same.tasks.iter().map(|t| t.weight).sum::<f64>() - 1.0).abs() < 1e-9);
+    // Moving goes one way from the last hardest task (low/mode1); holding stays on it.
+    assert!(
+        ["medium/mode1", "low/mode2"].contains(&up.hardest().unwrap().to_string().as_str()),
+        "{up:?}"
+    );
+    assert!(
+        ["low/mode0", "empty/mode1"].contains(&down.hardest().unwrap().to_string().as_str()),
+        "{down:?}"
+    );
+    assert_eq!(same.hardest().unwrap().to_string(), "low/mode1");
+    assert!(
+        same.tasks.iter().all(|t| !t.task.starts_with("medium")),
+        "{same:?}"
+    );
+}
+
+#[test]
+fn parallel_curricula_differ_by_seed() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.7);
+    let sc = Scenario::Intersection;
+    let analysis = CurriculumAnalysis {
+        assessment: "mastered".into(),
+        verdict: Verdict::Advance,
+        focus_tasks: vec![],
+    };
+    let ctx = CurriculumGeneratorContext {
+        scenario: scenario(sc),
+        stage: 3,
+        analysis,
+        metrics: vec![metrics("low/straight", 0.9, 0.0, 0.1)],
+        previous_curriculum: vec![TaskWeight {
+            task: "low/straight".into(),
+            weight: 1.0,
+        }],
+        dialogue: vec![],
+    };
+    let all: Vec<_> = (0..5)
+        .map(|seed| {
+            a.generate_curriculum(&ctx, sc, Call::text(3, seed as u32, seed))
+                .expect("curriculum")
+                .value
+        })
+        .collect();
+    let mut leads: Vec<String> = all
+        .iter()
+        .map(|c| c.hardest().unwrap().to_string())
+        .collect();
+    leads.sort();
+    leads.dedup();
+    assert!(
+        leads
+            .iter()
+            .all(|t| t == "medium/straight" || t == "low/right"),
+        "{leads:?}"
+    );
+    let mut distinct: Vec<String> = all.iter().map(|c| format!("{:?}", c.tasks)).collect();
+    distinct.sort();
+    distinct.dedup();
+    assert!(distinct.len() >= 4, "{distinct:?}");
+}
+
+#[test]
+fn orchestrator_scorer_and_reflector_read_the_numbers() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.0);
+    let record = |m: TaskMetrics| StageRecord {
+        stage: 1,
+        chosen_branch: Some(0),
+        reward_objective: "r".into(),
+        curriculum_objective: "c".into(),
+        curriculum: vec![],
+        metrics: vec![m],
+        mean_score: Some(5.0),
+    };
+    let plan = |h: Vec<StageRecord>| {
+        let ctx = OrchestratorContext {
+            scenario: scenario(Scenario::Overtaking),
+            stage: 2,
+            history: h,
+            dialogue: vec![],
+        };
+        a.orchestrate(&ctx, Call::text(2, 0, 0))
+            .expect("plan")
+            .value
+    };
+    let first = plan(vec![]);
+    let crash = plan(vec![record(metrics("low/mode0", 0.2, 0.6, 0.1))]);
+    let stall = plan(vec![record(metrics("low/mode0", 0.2, 0.1, 0.6))]);
+    let good = plan(vec![record(metrics("low/mode0", 0.9, 0.05, 0.05))]);
+    assert!(crash.reward_objective.contains("collisions"));
+    assert!(stall.reward_objective.contains("stalling"));
+    assert!(good.curriculum_objective.contains("Advance"));
+    assert_ne!(first, crash);
+
+    let clip = |outcome: &str, ttc: f64| ClipInfo {
+        branch: 0,
+        task: "low/mode1".into(),
+        outcome: outcome.into(),
+        steps: 300,
+        mean_speed_ratio: 0.8,
+        min_ttc: ttc,
+        mean_abs_jerk: 1.0,
+        lane_changes: 2,
+        progress_ratio: if outcome == "success" { 1.0 } else { 0.4 },
+    };
+    let score = |c: ClipInfo| {
+        a.score(
+            &ScorerContext {
+                scenario: scenario(Scenario::Overtaking),
+                stage: 2,
+                clip: c,
+            },
+            Call::text(2, 0, 0),
+        )
+        .expect("score")
+        .value
+        .score
+    };
+    let (ok, near, crashed) = (
+        score(clip("success", 5.0)),
+        score(clip("success", 1.0)),
+        score(clip("collision", 0.0)),
+    );
+    assert!(ok > near && near > crashed, "{ok} {near} {crashed}");
+
+    let branch = |b: u32, m: TaskMetrics, s: f64| BranchReport {
+        branch: b,
+        metrics: m,
+        mean_score: Some(s),
+        components: vec![],
+        curriculum: vec![],
+    };
+    let ctx = ReflectorContext {
+        scenario: scenario(Scenario::Overtaking),
+        stage: 2,
+        branches: vec![
+            branch(0, metrics("low/mode1", 0.6, 0.3, 0.1), 6.0),
+            branch(1, metrics("low/mode1", 0.8, 0.05, 0.15), 7.0),
+            branch(2, metrics("low/mode1", 0.85, 0.15, 0.0), 6.5),
+        ],
+    };
+    assert_eq!(
+        a.reflect(&ctx, Call::text(2, 0, 0))
+            .expect("reflection")
+            .value
+            .chosen,
+        1
+    );
+}
+
+#[test]
+fn the_demo_runs_every_role() {
+    let prompts = Prompts::embedded();
+    let registry = registry();
+    for role in crate::vlm::Role::ALL {
+        let round = crate::demo::run(role, &Heuristic, &prompts, &registry, 1).expect("renders");
+        assert!(
+            round.parsed.is_ok(),
+            "{role}: {:?}\n{}",
+            round.parsed,
+            round.reply
+        );
+        assert!(round.user.contains("```json context"));
+        if std::env::var_os("OGR_SHOW_DEMO").is_some() {
+            println!(
+                "===== {role}\n--- system\n{}\n--- user\n{}\n--- reply\n{}\n--- parsed\n{}",
+                round.system,
+                round.user,
+                round.reply,
+                round.parsed.unwrap()
+            );
+        }
+    }
+}
+
+#[test]
+fn a_dominating_or_constant_component_is_turned_down() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.0);
+    let m = vec![metrics("low/mode1", 0.5, 0.1, 0.1)];
+    let balanced = analysis(&a, Scenario::Overtaking, m.clone());
+    let mut ctx = reward_analyst(Scenario::Overtaking, m);
+    for t in &mut ctx.trajectories {
+        match t.name.as_str() {
+            "progress" => (t.mean, t.min, t.max) = (500.0, 400.0, 600.0),
+            "comfort" => (t.mean, t.min, t.max) = (-2.0, -2.0, -2.0),
+            _ => {}
+        }
+    }
+    let skewed = a.analyse_reward(&ctx, Call::text(2, 0, 1)).unwrap().value;
+    assert!(
+        (emphasis(&skewed, "progress") - 0.5 * emphasis(&balanced, "progress")).abs() < 0.02,
+        "{skewed:?}"
+    );
+    assert!(emphasis(&skewed, "comfort") < emphasis(&balanced, "comfort"));
+    assert!(
+        skewed.diagnosis.contains("`progress` dominates")
+            && skewed.diagnosis.contains("`comfort` never varies"),
+        "{}",
+        skewed.diagnosis
+    );
+    assert_eq!(emphasis(&skewed, "safety"), emphasis(&balanced, "safety"));
+}

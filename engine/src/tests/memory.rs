@@ -1,0 +1,340 @@
+//! The SQLite memory on a real file: writes, the context queries, reopening, and a
+//! writer killed at random points.
+
+use crate::agents::{Agents, Call};
+use crate::backend::Heuristic;
+use crate::context::TaskWeight;
+use crate::memory::*;
+use crate::parse::Curriculum;
+use crate::prompts::Prompts;
+use crate::vlm::Role;
+use ogr_sim::Scenario;
+use std::time::Duration;
+
+fn episode(
+    stage: u32,
+    branch: u32,
+    i: u32,
+    task: &str,
+    outcome: &str,
+    comps: &[(&str, f64)],
+) -> EpisodeSummary {
+    EpisodeSummary {
+        stage,
+        branch,
+        episode: i,
+        task: task.into(),
+        outcome: outcome.into(),
+        ret: comps.iter().map(|c| c.1).sum(),
+        length: 100 + i,
+        components: comps.iter().map(|(n, v)| (n.to_string(), *v)).collect(),
+    }
+}
+
+#[test]
+fn writes_survive_reopening_and_feed_the_context_queries() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("memory.sqlite");
+    let prompts = Prompts::embedded();
+    let run;
+    {
+        let m = Memory::open(&path).unwrap();
+        run = m.start_run("demo", "overtaking", 7, "{}").unwrap();
+        m.record_plan(run, 1, "learn basics", "start easy").unwrap();
+        for i in 0..10 {
+            let (task, outcome) = if i % 2 == 0 {
+                ("low/mode0", "success")
+            } else {
+                (
+                    "low/mode1",
+                    if i % 3 == 0 { "collision" } else { "timeout" },
+                )
+            };
+            m.record_episode(
+                run,
+                &episode(
+                    1,
+                    0,
+                    i,
+                    task,
+                    outcome,
+                    &[("progress", i as f64), ("safety", -1.0)],
+                ),
+            )
+            .unwrap();
+        }
+        m.record_episode(
+            run,
+            &episode(1, 1, 0, "low/mode0", "success", &[("progress", 100.0)]),
+        )
+        .unwrap();
+        let cur = Curriculum {
+            tasks: vec![TaskWeight {
+                task: "low/mode0".into(),
+                weight: 1.0,
+            }],
+        };
+        m.record_curriculum(run, 1, 0, 0, &cur).unwrap();
+        let metrics = m.task_metrics(run, 1, 0, None).unwrap();
+        m.record_evaluation(run, 1, 0, &metrics[0], Some(6.5))
+            .unwrap();
+        m.record_clip(
+            run,
+            &ClipRecord {
+                stage: 1,
+                branch: 0,
+                task: "low/mode0".into(),
+                outcome: "success".into(),
+                path: "clips/a.gif".into(),
+                frames: (0..8).map(|i| format!("clips/a/{i}.png")).collect(),
+            },
+        )
+        .unwrap();
+        m.record_choice(run, 1, 0).unwrap();
+
+        let agents = Agents::new(&Heuristic, &prompts);
+        let ctx = crate::context::OrchestratorContext {
+            scenario: super::fixtures::scenario(Scenario::Overtaking),
+            stage: 1,
+            history: vec![],
+            dialogue: vec![],
+        };
+        let ans = agents.orchestrate(&ctx, Call::text(1, 0, 0)).unwrap();
+        m.record_exchanges(
+            run,
+            &ans.exchanges,
+            Some(&serde_json::to_value(&ans.value).unwrap()),
+        )
+        .unwrap();
+    }
+    let m = Memory::open(&path).unwrap();
+    assert_eq!(m.runs().unwrap().len(), 1);
+    assert_eq!(m.episode_count(run, 1, 0).unwrap(), 10);
+
+    let metrics = m.task_metrics(run, 1, 0, None).unwrap();
+    assert_eq!(metrics.len(), 2);
+    assert_eq!(
+        (
+            metrics[0].task.as_str(),
+            metrics[0].episodes,
+            metrics[0].success_rate
+        ),
+        ("low/mode0", 5, 1.0)
+    );
+    assert!(
+        (metrics[1].collision_rate - 0.4).abs() < 1e-12
+            && (metrics[1].timeout_rate - 0.6).abs() < 1e-12,
+        "{metrics:?}"
+    );
+    let recent = m.task_metrics(run, 1, 0, Some(2)).unwrap();
+    assert_eq!(recent.iter().map(|x| x.episodes).sum::<u32>(), 2);
+
+    let traj = m.component_trajectories(run, 1, 0, 10, 2).unwrap();
+    assert_eq!(traj[0].name, "progress");
+    assert_eq!(
+        (traj[0].mean, traj[0].min, traj[0].max, traj[0].episodes),
+        (4.5, 0.0, 9.0, 10)
+    );
+    assert_eq!(traj[0].trend, vec![2.0, 7.0]);
+    assert_eq!((traj[1].name.as_str(), traj[1].mean), ("safety", -1.0));
+    assert_eq!(
+        m.component_trajectories(run, 1, 0, 4, 1).unwrap()[0].mean,
+        7.5,
+        "the last four episodes"
+    );
+
+    let history = m.stage_history(run).unwrap();
+    assert_eq!(history.len(), 1);
+    assert_eq!(history[0].chosen_branch, Some(0));
+    assert_eq!(history[0].mean_score, Some(6.5));
+    assert_eq!(history[0].curriculum[0].task, "low/mode0");
+    assert_eq!(history[0].reward_objective, "learn basics");
+
+    assert_eq!(
+        m.sampled_frames(run, 1, 0, 3).unwrap(),
+        ["clips/a/0.png", "clips/a/2.png", "clips/a/5.png"]
+    );
+    assert_eq!(m.call_count(run, Role::Orchestrator).unwrap(), 1);
+    let dialogue = m.previous_dialogue(run, Role::Orchestrator, 2, 0).unwrap();
+    assert_eq!(dialogue.len(), 1);
+    assert!(
+        dialogue[0].prompt.contains("first stage")
+            && dialogue[0].reply.contains("reward_objective")
+    );
+    assert!(m
+        .previous_dialogue(run, Role::Orchestrator, 1, 0)
+        .unwrap()
+        .is_empty());
+    assert!(m.check_consistency().unwrap().is_empty());
+}
+
+#[test]
+fn rewards_curricula_and_reviews_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = Memory::open(&dir.path().join("m.db")).unwrap();
+    let run = m.start_run("r", "merging", 1, "{}").unwrap();
+    let reward = crate::agents::GeneratedReward {
+        script: "fn reward(obs) { #{ a: 1.0 } }\n".into(),
+        origin: "stage1-branch0.rhai".into(),
+        hash: "abc".into(),
+        components: vec!["a".into()],
+        reads: vec![],
+        reviews: vec![],
+    };
+    m.record_reward(run, 1, 0, &reward).unwrap();
+    assert_eq!(
+        m.reward_script(run, 1, 0).unwrap().as_deref(),
+        Some(reward.script.as_str())
+    );
+    assert_eq!(m.reward_components(run, 1, 0).unwrap(), ["a"]);
+    assert_eq!(m.reward_script(run, 1, 1).unwrap(), None);
+    m.record_branch(run, 1, 0, 42, None, None).unwrap();
+    assert_eq!(m.policy_path(run, 1, 0).unwrap(), None);
+    m.record_branch(run, 1, 0, 42, None, Some("ckpt/s1b0.safetensors"))
+        .unwrap();
+    m.record_branch(run, 1, 0, 42, None, None).unwrap();
+    assert_eq!(
+        m.policy_path(run, 1, 0).unwrap().as_deref(),
+        Some("ckpt/s1b0.safetensors"),
+        "kept once set"
+    );
+    let c = |t: &str| Curriculum {
+        tasks: vec![TaskWeight {
+            task: t.into(),
+            weight: 1.0,
+        }],
+    };
+    m.record_curriculum(run, 1, 0, 0, &c("low/mode0")).unwrap();
+    m.record_curriculum(run, 1, 0, 1, &c("low/mode1")).unwrap();
+    assert_eq!(
+        m.curriculum(run, 1, 0).unwrap()[0].task,
+        "low/mode1",
+        "the latest regeneration"
+    );
+    let draft = crate::agents::ReviewDraft {
+        variable: "gap_left".into(),
+        proposal: Default::default(),
+        compute: Some("distance".into()),
+        script: reward.script.clone(),
+        origin: reward.origin.clone(),
+        read: None,
+    };
+    m.record_review(run, 1, 0, &draft, Some("gap_left-1234abcd"))
+        .unwrap();
+    assert_eq!(
+        m.reviews(run).unwrap(),
+        vec![ReviewRow {
+            stage: 1,
+            branch: 0,
+            variable: "gap_left".into(),
+            request_id: Some("gap_left-1234abcd".into())
+        }]
+    );
+}
+
+#[test]
+fn a_newer_schema_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.db");
+    drop(Memory::open(&path).unwrap());
+    let c = rusqlite::Connection::open(&path).unwrap();
+    c.pragma_update(None, "user_version", SCHEMA_VERSION + 1)
+        .unwrap();
+    drop(c);
+    assert!(matches!(
+        Memory::open(&path),
+        Err(MemoryError::TooNew { .. })
+    ));
+}
+
+/// The writer half of the kill test: run only as a child process by the test below.
+#[test]
+#[ignore = "child process of killed_writers_leave_a_consistent_file"]
+fn child_writer() {
+    let Ok(path) = std::env::var("OGR_MEMORY_CHILD") else {
+        return;
+    };
+    let m = Memory::open(std::path::Path::new(&path)).unwrap();
+    let run = m.start_run("child", "overtaking", 0, "{}").unwrap();
+    let comps: Vec<(String, f64)> = (0..12).map(|i| (format!("c{i}"), i as f64)).collect();
+    for i in 0.. {
+        let e = EpisodeSummary {
+            stage: 1,
+            branch: 0,
+            episode: i,
+            task: "low/mode0".into(),
+            outcome: "success".into(),
+            ret: 1.0,
+            length: 1,
+            components: comps.clone(),
+        };
+        m.record_episode(run, &e).unwrap();
+    }
+}
+
+#[test]
+fn killed_writers_leave_a_consistent_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("killed.db");
+    let exe = std::env::current_exe().unwrap();
+    let count = |m: &Memory| -> u32 {
+        m.runs()
+            .unwrap()
+            .iter()
+            .map(|(r, ..)| m.episode_count(*r, 1, 0).unwrap())
+            .sum()
+    };
+    let mut before = 0;
+    // Each child is killed a few ms after it is seen writing, so kills land mid-stream
+    // (most of a writer's time is inside an episode's transaction).
+    for extra_ms in [0u64, 3, 7, 13, 29] {
+        let mut child = std::process::Command::new(&exe)
+            .args([
+                "--exact",
+                "tests::memory::child_writer",
+                "--ignored",
+                "--nocapture",
+                "--test-threads=1",
+            ])
+            .env("OGR_MEMORY_CHILD", &path)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        loop {
+            let seen = Memory::open(&path).map(|m| count(&m)).unwrap_or(before);
+            if seen > before || std::time::Instant::now() > deadline {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        std::thread::sleep(Duration::from_millis(extra_ms));
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let m = Memory::open(&path).unwrap();
+        assert_eq!(m.check_consistency().unwrap(), Vec::<String>::new());
+        let after = count(&m);
+        assert!(
+            after > before,
+            "child wrote episodes before it was killed ({before} -> {after})"
+        );
+        before = after;
+    }
+}
+
+#[test]
+fn concurrent_first_opens_migrate_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("race.db");
+    std::thread::scope(|s| {
+        let hs: Vec<_> = (0..4)
+            .map(|_| s.spawn(|| Memory::open(&path).map(|_| ())))
+            .collect();
+        for h in hs {
+            h.join().unwrap().expect("every opener succeeds");
+        }
+    });
+    let m = Memory::open(&path).unwrap();
+    assert!(m.check_consistency().unwrap().is_empty());
+}

@@ -1,0 +1,62 @@
+//! `ogr agents demo --role ROLE`: one round of an agent role, shown in full.
+
+use super::Context;
+use clap::Subcommand;
+use ogr_engine::backend::Heuristic;
+use ogr_engine::prompts::Prompts;
+use ogr_engine::Role;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Agent subcommands.
+#[derive(Subcommand)]
+pub enum AgentsCommand {
+    /// Render a role's prompt on a sample context, answer it with the embedded
+    /// heuristic expert, and parse the answer as the training loop would.
+    Demo {
+        /// orchestrator, reward-analyst, curriculum-analyst, reward-generator,
+        /// curriculum-generator, scorer or reflector.
+        #[arg(long)]
+        role: String,
+        /// The sampling seed (different seeds give the parallel answers).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// A directory of prompt templates overriding the embedded ones.
+        #[arg(long)]
+        prompts: Option<PathBuf>,
+    },
+}
+
+/// Runs an agents subcommand.
+pub fn run(ctx: &Context, cmd: AgentsCommand) -> anyhow::Result<ExitCode> {
+    match cmd {
+        AgentsCommand::Demo {
+            role,
+            seed,
+            prompts,
+        } => {
+            let role: Role = role.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+            let registry = ctx.load_registry()?;
+            let prompts = match prompts {
+                Some(dir) => Prompts::with_overrides(&dir).map_err(|e| anyhow::anyhow!("{e}"))?,
+                None => Prompts::embedded(),
+            };
+            let round = ogr_engine::demo::run(role, &Heuristic, &prompts, &registry, seed)
+                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            println!(
+                "== system\n{}\n\n== user\n{}\n\n== reply\n{}\n",
+                round.system, round.user, round.reply
+            );
+            match round.parsed {
+                Ok(parsed) => {
+                    println!("== parsed\n{parsed}");
+                    Ok(ExitCode::SUCCESS)
+                }
+                Err(e) => {
+                    println!("== unusable\n{e}");
+                    Ok(ExitCode::FAILURE)
+                }
+            }
+        }
+    }
+}
