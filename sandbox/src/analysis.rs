@@ -37,7 +37,7 @@ pub(crate) fn line_col(pos: Position) -> LineCol {
 /// What a reward's AST reads and how it is shaped.
 #[derive(Debug, Clone)]
 pub(crate) struct RewardShape {
-    /// Every observation variable read, in order of first use.
+    /// Every observation variable read, in the order they first appear in the source text.
     pub reads: Vec<ObsRead>,
 }
 
@@ -76,38 +76,42 @@ pub(crate) fn analyse_reward(ast: &AST, origin: &str) -> Result<RewardShape, Com
         }
     }
 
-    let mut reads: BTreeMap<String, (usize, LineCol)> = BTreeMap::new();
+    // The walk visits functions in the AST's internal (hash) order, which differs
+    // between machines; everything it reports is therefore ordered by source
+    // position afterwards, so the result depends on the script text alone.
+    let mut reads: BTreeMap<String, LineCol> = BTreeMap::new();
     let mut problem: Option<CompileError> = None;
     ast.walk(&mut |path: &[ASTNode]| {
         let Some(ASTNode::Expr(expr)) = path.last() else {
             return true;
         };
-        let fail = |pos: Position, message: String| CompileError::new(origin, line_col(pos), message);
+        let mut fail = |pos: Position, message: String| {
+            let at = line_col(pos);
+            if problem.as_ref().is_none_or(|p| key(at) < key(p.pos)) {
+                problem = Some(CompileError::new(origin, at, message));
+            }
+        };
         match expr {
             Expr::Dot(x, _, pos) if is_obs(&x.lhs) => match first_property(&x.rhs) {
                 Some(name) => {
-                    let n = reads.len();
-                    reads.entry(name.to_string()).or_insert((n, line_col(*pos)));
+                    let at = line_col(*pos);
+                    let first = reads.entry(name.to_string()).or_insert(at);
+                    if key(at) < key(*first) {
+                        *first = at;
+                    }
                 }
-                None => {
-                    problem = Some(fail(
-                        *pos,
-                        "only `obs.<name>` may follow `obs.`: methods and computed names are not allowed".into(),
-                    ));
-                    return false;
-                }
-            },
-            Expr::Index(x, _, pos) if is_obs(&x.lhs) => {
-                problem = Some(fail(
+                None => fail(
                     *pos,
-                    "`obs[...]` is not allowed: read a registry variable as `obs.<name>` so it can be checked".into(),
-                ));
-                return false;
-            }
+                    "only `obs.<name>` may follow `obs.`: methods and computed names are not allowed".into(),
+                ),
+            },
+            Expr::Index(x, _, pos) if is_obs(&x.lhs) => fail(
+                *pos,
+                "`obs[...]` is not allowed: read a registry variable as `obs.<name>` so it can be checked".into(),
+            ),
             Expr::Variable(v, _, pos) if v.1.as_str() == OBS => {
                 if let Err(message) = check_obs_use(path, expr, &functions) {
-                    problem = Some(fail(*pos, message));
-                    return false;
+                    fail(*pos, message);
                 }
             }
             _ => {}
@@ -117,14 +121,17 @@ pub(crate) fn analyse_reward(ast: &AST, origin: &str) -> Result<RewardShape, Com
     if let Some(p) = problem {
         return Err(p);
     }
-    let mut reads: Vec<(usize, ObsRead)> = reads
+    let mut reads: Vec<ObsRead> = reads
         .into_iter()
-        .map(|(name, (order, pos))| (order, ObsRead { name, pos }))
+        .map(|(name, pos)| ObsRead { name, pos })
         .collect();
-    reads.sort_by_key(|(order, _)| *order);
-    Ok(RewardShape {
-        reads: reads.into_iter().map(|(_, r)| r).collect(),
-    })
+    reads.sort_by_key(|r| key(r.pos));
+    Ok(RewardShape { reads })
+}
+
+/// Orders source positions: line first, then column.
+fn key(at: LineCol) -> (u32, u32) {
+    (at.line, at.col)
 }
 
 fn is_obs(expr: &Expr) -> bool {
@@ -149,7 +156,12 @@ fn check_obs_use(
 ) -> Result<(), String> {
     let parent = path.len().checked_sub(2).map(|i| &path[i]);
     match parent {
-        Some(ASTNode::Expr(Expr::Dot(x, ..))) if std::ptr::eq(&x.lhs, this) => Ok(()),
+        // `obs.<...>` and `obs[...]`: the parent is judged (and reported) on its own.
+        Some(ASTNode::Expr(Expr::Dot(x, ..) | Expr::Index(x, ..)))
+            if std::ptr::eq(&x.lhs, this) =>
+        {
+            Ok(())
+        }
         Some(ASTNode::Expr(Expr::FnCall(call, _))) | Some(ASTNode::Stmt(Stmt::FnCall(call, _))) => {
             let Some(arg) = call.args.iter().position(|a| std::ptr::eq(a, this)) else {
                 return Err(misuse());

@@ -120,7 +120,7 @@ impl ScriptSource {
 /// What a script reads, and which of those the registry lacks.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ScriptCheck {
-    /// Every variable read, in order of first use.
+    /// Every variable read, in the order they first appear in the source text.
     pub reads: Vec<ObsRead>,
     /// The reads the registry does not define.
     pub missing: Vec<ObsRead>,

@@ -4,7 +4,7 @@ mod common;
 use ogr_sandbox::{check, Limits, ScriptSource};
 
 #[test]
-fn reads_are_listed_from_every_branch_and_helper_in_first_use_order() {
+fn reads_are_listed_from_every_branch_and_helper_in_source_order() {
     let src = "fn h(obs) { obs.gap } fn reward(obs) { let x = if obs.collision { obs.lane } else { 0 }; #{ a: h(obs) + obs.speed, b: x } }";
     let c = check(
         &ScriptSource::rhai("t.rhai", src),
