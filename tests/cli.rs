@@ -261,3 +261,53 @@ fn agents_demo_shows_a_reward_generator_round_that_parses() {
     assert_eq!(code, 2);
     assert!(err.contains("poet"), "{err}");
 }
+
+#[test]
+fn reward_check_and_bench_report_the_compiled_form() {
+    let dir = tempfile::tempdir().unwrap();
+    let (code, out, err) = ogr(
+        &["reward", "check", &example("overtaking.rhai")],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("runtime:  rhai (compiled wasm)"), "{out}");
+    assert!(out.contains("compiled: yes"), "{out}");
+
+    // A loop keeps a script out of the subset: it runs, and says why it is not compiled.
+    let looping = dir.path().join("looping.rhai");
+    std::fs::write(
+        &looping,
+        "fn reward(obs) {\n    let s = 0.0;\n    for i in 0..3 { s += obs.ego_speed; }\n    #{ a: s }\n}\n",
+    )
+    .unwrap();
+    let (code, out, err) = ogr(&["reward", "check", looping.to_str().unwrap()], dir.path());
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("compiled: no, because it is not in lowered form"),
+        "{out}"
+    );
+
+    let (code, out, err) = ogr(
+        &[
+            "reward",
+            "bench",
+            &example("overtaking.rhai"),
+            "--seconds",
+            "0.05",
+        ],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    for form in [
+        "rhai (compiled wasm)",
+        "rhai (lowered)",
+        "rhai (straight line)",
+    ] {
+        assert!(
+            out.lines()
+                .any(|l| l.contains(form) && l.contains("ns per evaluation")),
+            "{form}: {out}"
+        );
+    }
+    assert!(out.contains("x rhai (compiled wasm)"), "{out}");
+}

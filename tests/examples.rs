@@ -66,6 +66,8 @@ fn every_example_rhai_reward_is_lowered_and_agrees_with_the_interpreter() {
     for path in scripts {
         let source = ScriptSource::load(&path).unwrap();
         let mut lowered = RewardProgram::compile(&source, &registry, &Limits::default()).unwrap();
+        // Compiled to WebAssembly by default; this test is about the lowered trees.
+        lowered.force_lowered();
         assert_eq!(
             lowered.runtime_name(),
             "rhai (lowered)",

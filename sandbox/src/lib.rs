@@ -11,6 +11,8 @@
 //!   against the registry, evaluated every step into named components.
 //! * [`review`] — review requests for variables a script wants but the registry lacks.
 //! * [`cases`] — unit tests of rewards in isolation.
+//! * [`compiled`] — Rhai rewards compiled to WebAssembly (the fast path
+//!   [`RewardProgram`] picks when a script lowers), and the cache of their native code.
 //!
 //! ```
 //! use ogr_sandbox::{Frame, Limits, Registry, RewardProgram, ScriptSource, SignalCatalogue, SignalInfo, VarType};
@@ -41,6 +43,7 @@
 
 pub mod analysis;
 pub mod cases;
+pub mod compiled;
 pub mod error;
 pub mod frame;
 pub mod limits;

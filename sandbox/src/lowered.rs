@@ -26,16 +26,20 @@ use crate::source_text::LineCol;
 use rhai::{Expr, FnCallExpr, Stmt, AST};
 use std::collections::HashMap;
 
+/// A float function of one float.
+type Unary = fn(f64) -> f64;
+
 /// A float-valued node.
 #[derive(Debug, Clone)]
-enum F {
+pub(crate) enum F {
     Const(f64),
     Obs(usize),
     Local(usize),
     FromInt(Box<I>),
     Neg(Box<F>),
     Bin(FOp, Box<F>, Box<F>),
-    Call1(fn(f64) -> f64, Box<F>),
+    /// A float function of one float, with its canonical name (`sqrt`, `ceil`, ...).
+    Call1(&'static str, Unary, Box<F>),
     Min(Box<F>, Box<F>),
     Max(Box<F>, Box<F>),
     Clamp(Box<[F; 3]>),
@@ -45,7 +49,7 @@ enum F {
 
 /// An int-valued node; positions are kept for arithmetic errors.
 #[derive(Debug, Clone)]
-enum I {
+pub(crate) enum I {
     Const(i64),
     Obs(usize),
     Local(usize),
@@ -61,7 +65,7 @@ enum I {
 
 /// A bool-valued node.
 #[derive(Debug, Clone)]
-enum B {
+pub(crate) enum B {
     Const(bool),
     Obs(usize),
     Local(usize),
@@ -76,7 +80,7 @@ enum B {
 }
 
 #[derive(Debug, Clone, Copy)]
-enum FOp {
+pub(crate) enum FOp {
     Add,
     Sub,
     Mul,
@@ -86,7 +90,7 @@ enum FOp {
 }
 
 #[derive(Debug, Clone, Copy)]
-enum IOp {
+pub(crate) enum IOp {
     Add,
     Sub,
     Mul,
@@ -95,7 +99,7 @@ enum IOp {
 }
 
 #[derive(Debug, Clone, Copy)]
-enum Cmp {
+pub(crate) enum Cmp {
     Eq,
     Ne,
     Lt,
@@ -106,7 +110,7 @@ enum Cmp {
 
 /// A `let` binding into a typed slot.
 #[derive(Debug, Clone)]
-enum Let {
+pub(crate) enum Let {
     F(usize, F),
     I(usize, I),
     B(usize, B),
@@ -114,7 +118,7 @@ enum Let {
 
 /// A typed node of any type, or `obs` itself as a helper's argument.
 #[derive(Debug, Clone)]
-enum Node {
+pub(crate) enum Node {
     F(F),
     I(I),
     B(B),
@@ -123,26 +127,26 @@ enum Node {
 
 /// One component: its name, its float-or-int tree, and where it is written.
 #[derive(Debug, Clone)]
-struct Component {
-    name: String,
-    value: Node,
-    pos: LineCol,
+pub(crate) struct Component {
+    pub(crate) name: String,
+    pub(crate) value: Node,
+    pub(crate) pos: LineCol,
 }
 
 /// A reward in lowered form.
 #[derive(Debug, Clone)]
 pub(crate) struct Lowered {
-    prefix: Vec<Let>,
-    components: Vec<Component>,
-    slots: Slots,
+    pub(crate) prefix: Vec<Let>,
+    pub(crate) components: Vec<Component>,
+    pub(crate) slots: Slots,
 }
 
 /// Slot counts per type (locals live in three flat arrays).
 #[derive(Debug, Clone, Copy, Default)]
-struct Slots {
-    f: usize,
-    i: usize,
-    b: usize,
+pub(crate) struct Slots {
+    pub(crate) f: usize,
+    pub(crate) i: usize,
+    pub(crate) b: usize,
 }
 
 /// The most nodes a lowered program may have (inlining can multiply a script).
@@ -490,7 +494,7 @@ impl<'a> Lowerer<'a> {
                     _ => return Err(format!("`{name}` on a bool and a number")),
                 }
             }
-            ("abs", [Nf(a)]) => Nf(F::Call1(f64::abs, Box::new(a.clone()))),
+            ("abs", [Nf(a)]) => Nf(F::Call1("abs", f64::abs, Box::new(a.clone()))),
             ("abs", [Ni(a)]) => Ni(I::Abs(Box::new(a.clone()), pos)),
             ("min" | "max", [Ni(a), Ni(b)]) => {
                 let (a, b) = (Box::new(a.clone()), Box::new(b.clone()));
@@ -518,7 +522,7 @@ impl<'a> Lowerer<'a> {
                 Nf(F::Bin(FOp::Pow, Box::new(a.clone()), Box::new(b.clone())))
             }
             (f, [Nf(a)]) => match unary_float(f) {
-                Some(func) => Nf(F::Call1(func, Box::new(a.clone()))),
+                Some((canonical, func)) => Nf(F::Call1(canonical, func, Box::new(a.clone()))),
                 None => return Err(format!("function `{f}` outside the lowered subset")),
             },
             (f, _) => {
@@ -603,19 +607,20 @@ fn as_f(n: &Node) -> F {
     }
 }
 
-/// Rhai's float-only maths functions (plus the sandbox's `ceil`).
-fn unary_float(name: &str) -> Option<fn(f64) -> f64> {
+/// Rhai's float-only maths functions (plus the sandbox's `ceil`), with their
+/// canonical names (`ceiling` is `ceil`).
+fn unary_float(name: &str) -> Option<(&'static str, Unary)> {
     Some(match name {
-        "sqrt" => f64::sqrt,
-        "exp" => f64::exp,
-        "ln" => f64::ln,
-        "sin" => f64::sin,
-        "cos" => f64::cos,
-        "tan" => f64::tan,
-        "tanh" => f64::tanh,
-        "floor" => f64::floor,
-        "ceiling" | "ceil" => f64::ceil,
-        "round" => f64::round,
+        "sqrt" => ("sqrt", f64::sqrt),
+        "exp" => ("exp", f64::exp),
+        "ln" => ("ln", f64::ln),
+        "sin" => ("sin", f64::sin),
+        "cos" => ("cos", f64::cos),
+        "tan" => ("tan", f64::tan),
+        "tanh" => ("tanh", f64::tanh),
+        "floor" => ("floor", f64::floor),
+        "ceiling" | "ceil" => ("ceil", f64::ceil),
+        "round" => ("round", f64::round),
         _ => return None,
     })
 }
@@ -734,7 +739,7 @@ impl Cx<'_> {
                     FOp::Pow => x.powf(y),
                 }
             }
-            F::Call1(func, a) => func(self.f(a)?),
+            F::Call1(_, func, a) => func(self.f(a)?),
             F::Min(a, b) => {
                 let (x, y) = (self.f(a)?, self.f(b)?);
                 if x <= y {

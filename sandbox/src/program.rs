@@ -5,8 +5,15 @@
 //! a normal outcome from which review requests are made. [`RewardProgram::compile`]
 //! binds a script to a registry once; [`RewardProgram::evaluate`] then runs it per
 //! step without parsing, allocating or looking names up.
+//!
+//! A Rhai script runs in the fastest form it has: compiled to WebAssembly (see
+//! [`crate::compiled`]) when it lowers and compiles, else the lowered trees, else the
+//! interpreter. The interpreter stays the reference: [`RewardProgram::force_lowered`]
+//! and [`RewardProgram::force_interpreter`] step down, and
+//! [`RewardProgram::not_compiled`] says why a script is not compiled.
 
 use crate::analysis::ObsRead;
+use crate::compiled::CompiledReward;
 use crate::error::{CompileError, EvalError};
 use crate::frame::Frame;
 use crate::limits::Limits;
@@ -172,8 +179,27 @@ enum Runtime {
 /// A reward script bound to a registry, ready to evaluate every step.
 pub struct RewardProgram {
     runtime: Runtime,
+    /// The compiled form of a lowered Rhai script, evaluated instead of it.
+    compiled: Option<Box<CompiledReward>>,
+    /// Why a Rhai script has no compiled form.
+    not_compiled: Option<String>,
     origin: String,
     hash: String,
+}
+
+/// The compiled form of a Rhai reward, or why there is none.
+fn compile_rhai(
+    rhai: &RhaiReward,
+    limits: &Limits,
+) -> (Option<Box<CompiledReward>>, Option<String>) {
+    let Some(lowered) = rhai.lowered() else {
+        let why = rhai.not_lowered().unwrap_or("it is not in lowered form");
+        return (None, Some(format!("it is not in lowered form: {why}")));
+    };
+    match CompiledReward::compile(lowered, limits) {
+        Ok(c) => (Some(Box::new(c)), None),
+        Err(why) => (None, Some(why)),
+    }
 }
 
 impl RewardProgram {
@@ -190,22 +216,28 @@ impl RewardProgram {
                 missing: checked.missing,
             });
         }
-        let runtime = match source.kind {
-            ScriptKind::Rhai => Runtime::Rhai(Box::new(RhaiReward::compile(
-                source.rhai_text()?,
-                &source.origin,
-                registry,
-                limits,
-            )?)),
-            ScriptKind::Wasm => Runtime::Wasm(Box::new(WasmReward::compile(
-                &source.bytes,
-                &source.origin,
-                registry,
-                limits,
-            )?)),
+        let (runtime, compiled, not_compiled) = match source.kind {
+            ScriptKind::Rhai => {
+                let rhai =
+                    RhaiReward::compile(source.rhai_text()?, &source.origin, registry, limits)?;
+                let (compiled, why) = compile_rhai(&rhai, limits);
+                (Runtime::Rhai(Box::new(rhai)), compiled, why)
+            }
+            ScriptKind::Wasm => (
+                Runtime::Wasm(Box::new(WasmReward::compile(
+                    &source.bytes,
+                    &source.origin,
+                    registry,
+                    limits,
+                )?)),
+                None,
+                None,
+            ),
         };
         Ok(Self {
             runtime,
+            compiled,
+            not_compiled,
             origin: source.origin.clone(),
             hash: source.hash(),
         })
@@ -213,6 +245,9 @@ impl RewardProgram {
 
     /// Evaluates one step: returns the total and leaves the components in [`RewardProgram::values`].
     pub fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
+        if let Some(c) = &mut self.compiled {
+            return c.evaluate(frame);
+        }
         match &mut self.runtime {
             Runtime::Rhai(r) => r.evaluate(frame),
             Runtime::Wasm(w) => w.evaluate(frame),
@@ -222,6 +257,9 @@ impl RewardProgram {
     /// The component names, in the order of [`RewardProgram::values`]. For Rhai rewards
     /// that do not end in one map literal, the list grows as new keys are returned.
     pub fn components(&self) -> &[String] {
+        if let Some(c) = &self.compiled {
+            return c.components();
+        }
         match &self.runtime {
             Runtime::Rhai(r) => r.components(),
             Runtime::Wasm(w) => w.components(),
@@ -230,6 +268,9 @@ impl RewardProgram {
 
     /// The component values of the last successful evaluation.
     pub fn values(&self) -> &[f64] {
+        if let Some(c) = &self.compiled {
+            return c.values();
+        }
         match &self.runtime {
             Runtime::Rhai(r) => r.values(),
             Runtime::Wasm(w) => w.values(),
@@ -244,8 +285,12 @@ impl RewardProgram {
         }
     }
 
-    /// How the program runs: `rhai (lowered)`, `rhai (straight line)`, `rhai (call)` or `wasm`.
+    /// How the program runs: `rhai (compiled wasm)`, `rhai (lowered)`,
+    /// `rhai (straight line)`, `rhai (call)` or `wasm`.
     pub fn runtime_name(&self) -> &'static str {
+        if self.compiled.is_some() {
+            return "rhai (compiled wasm)";
+        }
         match &self.runtime {
             Runtime::Rhai(r) => match r.plan_name() {
                 "lowered" => "rhai (lowered)",
@@ -264,11 +309,29 @@ impl RewardProgram {
         }
     }
 
+    /// Why a Rhai program is not compiled to WebAssembly (`None` when it is, or for
+    /// WebAssembly modules, which need no compiling).
+    pub fn not_compiled(&self) -> Option<&str> {
+        match &self.runtime {
+            Runtime::Rhai(_) => self.not_compiled.as_deref(),
+            Runtime::Wasm(_) => None,
+        }
+    }
+
     /// From now on, evaluate Rhai with the interpreter only (the reference the lowered
-    /// form is tested against). No effect on WebAssembly.
+    /// and compiled forms are tested against). No effect on WebAssembly.
     pub fn force_interpreter(&mut self) {
+        self.force_lowered();
         if let Runtime::Rhai(r) = &mut self.runtime {
             r.force_interpreter();
+        }
+    }
+
+    /// From now on, evaluate a compiled Rhai program in its lowered form instead (for
+    /// comparisons and benchmarks). No effect on programs that are not compiled.
+    pub fn force_lowered(&mut self) {
+        if self.compiled.take().is_some() {
+            self.not_compiled = Some("a slower form was forced".into());
         }
     }
 

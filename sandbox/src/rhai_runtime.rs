@@ -254,6 +254,14 @@ impl RhaiReward {
         })
     }
 
+    /// The lowered form, while the script is evaluated in it (what `compiled` compiles).
+    pub(crate) fn lowered(&self) -> Option<&Lowered> {
+        match &self.plan {
+            Plan::Lowered { program, .. } => Some(program),
+            _ => None,
+        }
+    }
+
     /// Why the script is not evaluated in lowered form (`None` when it is).
     pub fn not_lowered(&self) -> Option<&str> {
         self.not_lowered.as_deref()

@@ -50,6 +50,8 @@ fn random_frame(rng: &mut Rng, registry: &Registry) -> Frame {
 fn assert_equivalent(src: &str, frames: usize) {
     let registry = common::registry();
     let mut lowered = common::compile_rhai(src).unwrap();
+    // Compiled to WebAssembly by default; this file tests the lowered trees themselves.
+    lowered.force_lowered();
     assert_eq!(
         lowered.runtime_name(),
         "rhai (lowered)",

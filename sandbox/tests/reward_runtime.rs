@@ -28,7 +28,7 @@ fn straight_line_and_call_plans_agree() {
     );
     let mut a = common::compile_rhai(straight).unwrap();
     let mut b = common::compile_rhai(&call).unwrap();
-    assert_eq!(a.runtime_name(), "rhai (lowered)");
+    assert_eq!(a.runtime_name(), "rhai (compiled wasm)");
     assert_eq!(b.runtime_name(), "rhai (call)");
     let mut f = common::frame(&r);
     let mut builder = ogr_sandbox::FrameBuilder::new(&r).unwrap();

@@ -125,6 +125,12 @@ fn check_script(
                 if let Some(why) = program.not_lowered() {
                     println!("lowered:  no, because {why}");
                 }
+                if source.kind == ogr_sandbox::ScriptKind::Rhai {
+                    match program.not_compiled() {
+                        None => println!("compiled: yes (WebAssembly, {})", cache_note()),
+                        Some(why) => println!("compiled: no, because {why}"),
+                    }
+                }
                 Ok(ExitCode::SUCCESS)
             }
             Err(msg) => {
@@ -220,10 +226,12 @@ pub fn typical_frame(registry: &Registry) -> Frame {
 fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<ExitCode> {
     let registry = ctx.load_registry()?;
     let source = load(script)?;
-    // The one-off compile: the best of five.
+    // The one-off compile: the first (which may run Cranelift) and the best of five
+    // (later compiles find the native code in the cache).
     let mut compile_time = Duration::MAX;
+    let mut first_compile = Duration::ZERO;
     let mut program = None;
-    for _ in 0..5 {
+    for k in 0..5 {
         let t = Instant::now();
         let p = match compile(&source, &registry)? {
             Ok(p) => p,
@@ -232,6 +240,9 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
                 return Ok(ExitCode::FAILURE);
             }
         };
+        if k == 0 {
+            first_compile = t.elapsed();
+        }
         compile_time = compile_time.min(t.elapsed());
         program = Some(p);
     }
@@ -252,10 +263,14 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
         program.runtime_name()
     );
     println!(
-        "compile:  {:.3} ms (best of 5)",
-        compile_time.as_secs_f64() * 1e3
+        "compile:  {:.3} ms (best of 5; the first took {:.3} ms)",
+        compile_time.as_secs_f64() * 1e3,
+        first_compile.as_secs_f64() * 1e3
     );
     println!("evaluate: {ns:.0} ns per evaluation");
+    if let Some(why) = program.not_compiled() {
+        println!("compiled: no, because {why}");
+    }
     let (fill_ns, lowered) = frame_fill_ns(&registry, seconds)?;
     println!(
         "frame:    {fill_ns:.0} ns per FrameBuilder::fill of {} ({} derived variables{})",
@@ -271,15 +286,67 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
             ", interpreted"
         }
     );
+    side_by_side(&mut program, &frame, ns, seconds)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Where compiled modules are cached, for `reward check`.
+fn cache_note() -> String {
+    match std::env::var_os(ogr_sandbox::compiled::CACHE_DIR_ENV) {
+        Some(dir) => format!("cached in {}", Path::new(&dir).display()),
+        None => "cached in process".into(),
+    }
+}
+
+/// The slower forms of a Rhai program next to the one it runs in (`ns`): the compiled
+/// module, the lowered trees and the interpreter, with their ratios.
+fn side_by_side(
+    program: &mut RewardProgram,
+    frame: &Frame,
+    ns: f64,
+    seconds: f64,
+) -> anyhow::Result<()> {
+    let mut rows = vec![(program.runtime_name(), ns)];
+    if program.runtime_name() == "rhai (compiled wasm)" {
+        program.force_lowered();
+        rows.push((
+            program.runtime_name(),
+            ns_per_eval(program, frame, seconds)?,
+        ));
+    }
     if program.runtime_name() == "rhai (lowered)" {
         program.force_interpreter();
-        let interpreted = ns_per_eval(&mut program, &frame, seconds)?;
+        rows.push((
+            program.runtime_name(),
+            ns_per_eval(program, frame, seconds)?,
+        ));
+    }
+    if rows.len() < 2 {
+        return Ok(());
+    }
+    println!("side by side:");
+    for (name, t) in &rows {
+        let ratios: Vec<String> = rows
+            .iter()
+            .filter(|(_, other)| other < t)
+            .map(|(other_name, other)| format!("{:.1}x {other_name}", t / other))
+            .collect();
         println!(
-            "interpreter: {interpreted:.0} ns per evaluation ({:.1}x the lowered form)",
-            interpreted / ns
+            "  {name:<22} {t:>9.0} ns per evaluation{}",
+            if ratios.is_empty() {
+                String::new()
+            } else {
+                format!("  ({})", ratios.join(", "))
+            }
         );
     }
-    Ok(ExitCode::SUCCESS)
+    let (fastest, slowest) = (rows[0].1, rows[rows.len() - 1].1);
+    println!(
+        "interpreter: {slowest:.0} ns per evaluation ({:.1}x the {} form)",
+        slowest / fastest,
+        rows[0].0
+    );
+    Ok(())
 }
 
 /// Nanoseconds per `FrameBuilder::fill` from a typical signal vector, and whether

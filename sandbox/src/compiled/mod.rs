@@ -1,0 +1,90 @@
+//! Rhai rewards compiled to WebAssembly.
+//!
+//! A Rhai reward that lowers (see the lowered plan of [`crate::rhai_runtime`]: `let`s,
+//! arithmetic, comparisons, `&&` / `||` / `!`, `if` / `else`, maths functions, pure
+//! helpers inlined, then a map literal) is compiled once more: its typed trees become
+//! one WebAssembly function, which wasmtime compiles to native code. The lowered
+//! trees define the subset and its exact semantics; a script that does not lower is
+//! simply not compiled, and [`crate::RewardProgram::not_compiled`] says why.
+//!
+//! # The ABI of compiled modules
+//!
+//! Compiled modules are generated here, never received from outside, and differ from
+//! the hand-written ABI of [`crate::wasm_runtime`]:
+//!
+//! * one page of linear memory, exported as `memory`, fixed (minimum = maximum = 1):
+//!   component `k` is the f64 at byte `8 k`; after the components, observation slot
+//!   `s` is the f64 at `8 (components + s)`. Slots are the registry variables the
+//!   script reads, in the order the code first reads them; the host copies only those.
+//! * `(export "reward" (func (result i32)))`: the status. `0` is success (the
+//!   components are in memory); `k > 0` names failure site `k - 1` — an integer
+//!   overflow or division by zero (class `arithmetic`) or a non-finite component
+//!   (class `non-finite`), with the message, position and component of the lowered
+//!   evaluator. Checks are emitted inline and branch out; nothing traps on script input.
+//! * imports, all from module `math`: `exp ln sin cos tan tanh: (f64) -> f64`,
+//!   `pow rem: (f64, f64) -> f64`. They are host functions running the very Rust
+//!   `f64` functions (`f64::exp`, `f64::powf`, `%`, ...) the interpreter calls, so
+//!   results are bit-identical; a polynomial in WebAssembly would be faster only by a
+//!   few nanoseconds and would differ from the platform's libm in the last bits.
+//!   Exact IEEE operations (`sqrt`, `floor`, `ceil`, `abs`) are WebAssembly
+//!   instructions; `round`, `min`, `max`, `clamp` and Rhai's relative-epsilon float
+//!   comparisons are emitted as the comparisons and selects their Rust code performs.
+//!
+//! # Why no fuel
+//!
+//! The generated code has no loops (no `loop` instruction is ever emitted), no
+//! recursion (helpers are inlined; the only calls are to the leaf host functions
+//! above) and no `memory.grow`: every instruction runs at most once per evaluation,
+//! so an evaluation is bounded by the size of the code, which the lowering bounds
+//! (at most 20 000 nodes after inlining). Fuel would only slow every evaluation, so
+//! compiled modules run on their own wasmtime engine without fuel; the native stack
+//! limit (`Limits::wasm_stack_bytes`) and a memory cap still apply, and a trap (a
+//! stack overflow on absurdly deep code) is mapped to an error class and the instance
+//! rebuilt.
+//!
+//! # Cache
+//!
+//! Compiling with Cranelift costs a few milliseconds; a run compiles each distinct
+//! module once. Modules are cached in process by the SHA-256 of the generated binary
+//! (a function of the script, the registry layout and this compiler) and, when
+//! [`set_cache_dir`] names a directory (or `OGR_COMPILED_CACHE` does), on disk as
+//! `Module::serialize` output. A cached file is native code: the directory must be
+//! as trusted as the `ogr` binary itself. Files carry a SHA-256 trailer, so a torn or
+//! corrupted file is recompiled rather than loaded.
+
+mod cache;
+mod codegen;
+mod runtime;
+
+pub use cache::{cache_counts, clear_memory_cache, set_cache_dir, CacheCounts, CACHE_DIR_ENV};
+pub(crate) use runtime::CompiledReward;
+
+/// The names and constants of the compiled-module ABI.
+pub(crate) mod abi {
+    /// The exported entry point: `(func (result i32))`, the status.
+    pub const ENTRY: &str = "reward";
+    /// The exported linear memory.
+    pub const MEMORY: &str = "memory";
+    /// The module the maths functions are imported from.
+    pub const MATH_MODULE: &str = "math";
+    /// The bytes of the one page of memory.
+    pub const PAGE: usize = 65_536;
+    /// The imported maths functions and their arity, in import (function index) order.
+    pub const MATH: &[(&str, usize)] = &[
+        ("exp", 1),
+        ("ln", 1),
+        ("sin", 1),
+        ("cos", 1),
+        ("tan", 1),
+        ("tanh", 1),
+        ("pow", 2),
+        ("rem", 2),
+    ];
+
+    /// The function index of the maths import `name` (one of [`MATH`]).
+    pub fn math_index(name: &str) -> u32 {
+        MATH.iter()
+            .position(|(n, _)| *n == name)
+            .map_or(u32::MAX, |i| i as u32)
+    }
+}

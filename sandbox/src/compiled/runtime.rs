@@ -1,0 +1,238 @@
+//! Running a compiled reward: one store and instance, reused for every evaluation.
+
+use super::codegen::{generate, Site};
+use super::{abi, cache};
+use crate::error::{EvalError, EvalErrorKind};
+use crate::frame::Frame;
+use crate::limits::Limits;
+use crate::lowered::Lowered;
+use std::ptr::NonNull;
+use wasmtime::{Linker, Module, Store, StoreLimits, StoreLimitsBuilder, Trap, TypedFunc};
+
+/// A lowered Rhai reward compiled to WebAssembly, instantiated and ready.
+pub(crate) struct CompiledReward {
+    module: Module,
+    live: Live,
+    /// The registry index of each observation slot.
+    reads: Vec<usize>,
+    sites: Vec<Site>,
+    components: Vec<String>,
+    values: Vec<f64>,
+    memory_bytes: usize,
+    /// Whether the last evaluation trapped (the instance is rebuilt before the next).
+    poisoned: bool,
+}
+
+struct Live {
+    store: Store<StoreLimits>,
+    entry: TypedFunc<(), i32>,
+    page: Page,
+}
+
+/// The instance's linear memory, read and written by the host between calls.
+///
+/// `Memory::data_mut` costs a store lookup per call (about 20 ns for the example
+/// reward's 14 reads and 8 components, more than the reward itself), so the host
+/// keeps the base pointer instead. This is sound because:
+///
+/// * the memory is one fixed page (minimum = maximum = 1; the code has no
+///   `memory.grow`), so it never moves or shrinks while its store lives, and `Page`
+///   lives in [`Live`] next to the store that owns the memory;
+/// * `instantiate` checks every slot index used lies inside the page;
+/// * the host touches it only from `&mut CompiledReward` methods, between calls, so
+///   no WebAssembly runs at the same time and no Rust reference to the bytes exists.
+#[derive(Clone, Copy)]
+struct Page {
+    base: NonNull<u8>,
+    slots: usize,
+}
+
+// SAFETY: the pointer is into memory owned by the store kept next to it in `Live`;
+// it crosses threads only together with that store (which is `Send` and `Sync`), and
+// it is only dereferenced through `&mut CompiledReward`.
+unsafe impl Send for Page {}
+// SAFETY: as above; shared references never dereference it.
+unsafe impl Sync for Page {}
+
+impl Page {
+    /// Writes f64 slot `k` (ignored outside the slots the module uses).
+    fn write(self, k: usize, v: f64) {
+        if k < self.slots {
+            // SAFETY: see the type's documentation; `k < slots` and `8 * slots` bytes
+            // lie inside the page (checked by `instantiate`).
+            unsafe {
+                self.base
+                    .as_ptr()
+                    .add(8 * k)
+                    .cast::<f64>()
+                    .write_unaligned(v)
+            }
+        }
+    }
+
+    /// Reads f64 slot `k` (NaN outside the slots the module uses).
+    fn read(self, k: usize) -> f64 {
+        if k < self.slots {
+            // SAFETY: as in `write`.
+            unsafe { self.base.as_ptr().add(8 * k).cast::<f64>().read_unaligned() }
+        } else {
+            f64::NAN
+        }
+    }
+}
+
+impl CompiledReward {
+    /// Compiles `program` (or finds it in the cache) and instantiates it; the error
+    /// says why the program stays on the lowered path.
+    pub(crate) fn compile(program: &Lowered, limits: &Limits) -> Result<Self, String> {
+        let generated = generate(program)?;
+        let engine = cache::engine(limits.wasm_stack_bytes)?;
+        let module = cache::module(&engine, limits.wasm_stack_bytes, &generated.bytes)?;
+        let slots = generated.components.len() + generated.reads.len();
+        let live = instantiate(&module, limits.wasm_memory_bytes, slots)
+            .map_err(|e| format!("cannot instantiate the compiled module: {}", e.message))?;
+        Ok(Self {
+            module,
+            live,
+            values: vec![0.0; generated.components.len()],
+            reads: generated.reads,
+            sites: generated.sites,
+            components: generated.components,
+            memory_bytes: limits.wasm_memory_bytes,
+            poisoned: false,
+        })
+    }
+
+    /// The component names, in the order of [`CompiledReward::values`].
+    pub(crate) fn components(&self) -> &[String] {
+        &self.components
+    }
+
+    /// The component values of the last successful evaluation.
+    pub(crate) fn values(&self) -> &[f64] {
+        &self.values
+    }
+
+    /// Evaluates the reward on `frame`; returns the total.
+    pub(crate) fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
+        if self.poisoned {
+            self.live = instantiate(&self.module, self.memory_bytes, self.slots())?;
+            self.poisoned = false;
+        }
+        let n = self.components.len();
+        let obs = frame.values();
+        let page = self.live.page;
+        for (k, &i) in self.reads.iter().enumerate() {
+            page.write(n + k, obs.get(i).copied().unwrap_or(0.0));
+        }
+        let status = match self.live.entry.call(&mut self.live.store, ()) {
+            Ok(s) => s,
+            Err(e) => {
+                self.poisoned = true;
+                return Err(map_trap(&e));
+            }
+        };
+        if status != 0 {
+            return Err(self.site_error(status, |k| page.read(k)));
+        }
+        let mut total = 0.0;
+        for (k, v) in self.values.iter_mut().enumerate() {
+            *v = page.read(k);
+            total += *v;
+        }
+        Ok(total)
+    }
+
+    /// The f64 slots the module uses: components, then observations.
+    fn slots(&self) -> usize {
+        self.components.len() + self.reads.len()
+    }
+
+    /// The error of failure site `status - 1`.
+    fn site_error(&self, status: i32, value: impl Fn(usize) -> f64) -> EvalError {
+        let Some(site) = usize::try_from(status)
+            .ok()
+            .and_then(|k| k.checked_sub(1))
+            .and_then(|k| self.sites.get(k))
+        else {
+            return EvalError::new(
+                EvalErrorKind::Runtime,
+                format!("the compiled reward returned an unknown status {status}"),
+            );
+        };
+        let name = site.component.and_then(|k| self.components.get(k));
+        let message = match (site.kind, site.component) {
+            (EvalErrorKind::NonFinite, Some(k)) => format!(
+                "component `{}` is {}",
+                name.map_or("?", |s| s.as_str()),
+                value(k)
+            ),
+            _ => site.message.to_string(),
+        };
+        let e = EvalError::new(site.kind, message).at(site.pos);
+        match name {
+            Some(n) => e.in_component(n.as_str()),
+            None => e,
+        }
+    }
+}
+
+/// A fresh store and instance of `module`, with the maths imports linked.
+fn instantiate(module: &Module, memory_bytes: usize, slots: usize) -> Result<Live, EvalError> {
+    let runtime = |m: String| EvalError::new(EvalErrorKind::Runtime, m);
+    let limits = StoreLimitsBuilder::new()
+        .memory_size(memory_bytes)
+        .instances(1)
+        .memories(1)
+        .tables(0)
+        .build();
+    let mut store = Store::new(module.engine(), limits);
+    store.limiter(|l| l);
+    let mut linker: Linker<StoreLimits> = Linker::new(module.engine());
+    let m = abi::MATH_MODULE;
+    let link = |e: wasmtime::Error| runtime(format!("cannot link the maths imports: {e}"));
+    linker.func_wrap(m, "exp", f64::exp).map_err(link)?;
+    linker.func_wrap(m, "ln", f64::ln).map_err(link)?;
+    linker.func_wrap(m, "sin", f64::sin).map_err(link)?;
+    linker.func_wrap(m, "cos", f64::cos).map_err(link)?;
+    linker.func_wrap(m, "tan", f64::tan).map_err(link)?;
+    linker.func_wrap(m, "tanh", f64::tanh).map_err(link)?;
+    linker.func_wrap(m, "pow", f64::powf).map_err(link)?;
+    linker
+        .func_wrap(m, "rem", |x: f64, y: f64| x % y)
+        .map_err(link)?;
+    let instance = linker
+        .instantiate(&mut store, module)
+        .map_err(|e| map_trap(&e))?;
+    let entry = instance
+        .get_typed_func::<(), i32>(&mut store, abi::ENTRY)
+        .map_err(|e| runtime(format!("export `{}`: {e}", abi::ENTRY)))?;
+    let memory = instance
+        .get_memory(&mut store, abi::MEMORY)
+        .ok_or_else(|| runtime("the compiled module exports no memory".into()))?;
+    let fixed = memory.ty(&store).maximum() == Some(memory.ty(&store).minimum());
+    if !fixed || memory.data_size(&store) < 8 * slots {
+        return Err(runtime(format!(
+            "the compiled module's memory is not one fixed page holding {slots} slots"
+        )));
+    }
+    let base = NonNull::new(memory.data_ptr(&store))
+        .ok_or_else(|| runtime("the compiled module's memory has no address".into()))?;
+    Ok(Live {
+        store,
+        entry,
+        page: Page { base, slots },
+    })
+}
+
+/// A trap of compiled code (only a native stack overflow is expected).
+fn map_trap(e: &wasmtime::Error) -> EvalError {
+    let kind = match e.downcast_ref::<Trap>() {
+        Some(Trap::StackOverflow) => EvalErrorKind::StackDepth,
+        Some(Trap::IntegerOverflow | Trap::IntegerDivisionByZero) => EvalErrorKind::Arithmetic,
+        Some(Trap::MemoryOutOfBounds) => EvalErrorKind::Memory,
+        _ => EvalErrorKind::Runtime,
+    };
+    let text = format!("{e:#}");
+    EvalError::new(kind, text.lines().next().unwrap_or("").to_string())
+}
