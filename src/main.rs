@@ -1,9 +1,10 @@
 //! `ogr`: the command line of OGR-rs.
 //!
-//! Subcommands: `registry` (validate the observation registry), `reward` (check, test
-//! and benchmark reward scripts in isolation), `review` (answer review requests),
-//! `agents` (one agent round, shown in full), `sim` (watch a scenario) and `bench`
-//! (print the figures of a hot path).
+//! Subcommands: `train` (the OGR loop), `eval` (the evaluation table of a trained
+//! policy), `inspect` (a run's story), `registry` (validate the observation registry),
+//! `reward` (check, test and benchmark reward scripts in isolation), `review` (answer
+//! review requests), `agents` (one agent round, shown in full), `sim` (watch a
+//! scenario) and `bench` (print the figures of a hot path).
 
 mod cli;
 
@@ -27,6 +28,12 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Run the OGR loop: orchestrate, generate rewards and curricula, train, reflect.
+    Train(cli::train::TrainArgs),
+    /// Print SR / CR / TOR per density for a run's final policy or a checkpoint.
+    Eval(cli::train::EvalArgs),
+    /// Tell a run's story stage by stage.
+    Inspect(cli::train::InspectArgs),
     /// Validate and list the observation registry.
     #[command(subcommand)]
     Registry(cli::registry::RegistryCommand),
@@ -58,12 +65,20 @@ enum BenchCommand {
 }
 
 fn main() -> ExitCode {
+    // Branches train on their own threads; candle's matrix products would otherwise
+    // start a thread pool per core under each of them.
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        std::env::set_var("RAYON_NUM_THREADS", "1");
+    }
     let cli = Cli::parse();
     let ctx = cli::Context {
         registry: cli.registry,
         reviews: cli.reviews,
     };
     let result = match cli.command {
+        Command::Train(a) => cli::train::train(&ctx, a),
+        Command::Eval(a) => cli::train::eval(a),
+        Command::Inspect(a) => cli::train::inspect(a),
         Command::Registry(c) => cli::registry::run(&ctx, c),
         Command::Reward(c) => cli::reward::run(&ctx, c),
         Command::Review(c) => cli::review::run(&ctx, c),

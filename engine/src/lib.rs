@@ -11,6 +11,10 @@
 //! * [`memory`] — the SQLite memory module; [`contexts`] — role contexts built from it.
 //! * [`demo`] — one round per role on a sample context.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue.
+//! * [`train_config`] — a run's configuration and presets; [`run_dir`] — its files.
+//! * [`driving_env`] — the per-step glue: signals → frame → reward program → policy.
+//! * [`stage_loop`] — the OGR loop (orchestrate, generate, train, test, reflect), resume.
+//! * [`trial`] — in-training tests and the evaluation table; [`report`] — `report.md`.
 //!
 //! ```
 //! use ogr_engine::{agents::{Agents, Call}, backend::Heuristic, context::*, prompts::Prompts};
@@ -35,10 +39,16 @@ pub mod backend;
 pub mod context;
 pub mod contexts;
 pub mod demo;
+pub mod driving_env;
 pub mod glue;
 pub mod memory;
 pub mod parse;
 pub mod prompts;
+pub mod report;
+pub mod run_dir;
+pub mod stage_loop;
+pub mod train_config;
+pub mod trial;
 pub mod vlm;
 
 #[cfg(test)]

@@ -4,11 +4,11 @@
 //! configuration. A limit hit is an [`EvalError`](crate::EvalError) of the
 //! matching class, never a crash of the host.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::time::Duration;
 
 /// Limits applied to every reward program (Rhai and WebAssembly alike where they apply).
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Limits {
     /// Rhai: operations per evaluation (each expression node counts one).

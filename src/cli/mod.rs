@@ -6,6 +6,7 @@ pub mod registry;
 pub mod review;
 pub mod reward;
 pub mod sim;
+pub mod train;
 
 use anyhow::Context as _;
 use ogr_sandbox::Registry;

@@ -16,8 +16,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::{Mutex, MutexGuard};
 
+mod lifecycle;
+pub use lifecycle::{Fault, StageStatus};
+
 /// The schema version this code writes; older files are migrated on open.
-pub const SCHEMA_VERSION: i64 = 1;
+pub const SCHEMA_VERSION: i64 = 2;
 
 const MIGRATIONS: &[&str] = &[
     // v1
@@ -71,6 +74,16 @@ const MIGRATIONS: &[&str] = &[
         run_id INTEGER NOT NULL REFERENCES runs(id), stage INTEGER NOT NULL, branch INTEGER NOT NULL,
         variable TEXT NOT NULL, proposal TEXT NOT NULL, compute TEXT, origin TEXT NOT NULL,
         request_id TEXT, PRIMARY KEY (run_id, stage, branch, variable));
+    "#,
+    // v2: the stage loop's lifecycle (completed stages, failed branches, faults).
+    r#"
+    ALTER TABLE stages ADD COLUMN completed TEXT;
+    ALTER TABLE stages ADD COLUMN choice_note TEXT;
+    ALTER TABLE branches ADD COLUMN failure TEXT;
+    CREATE TABLE faults (
+        id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL REFERENCES runs(id),
+        stage INTEGER NOT NULL, branch INTEGER, kind TEXT NOT NULL, message TEXT NOT NULL,
+        created TEXT NOT NULL);
     "#,
 ];
 

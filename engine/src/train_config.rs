@@ -1,0 +1,458 @@
+//! What one `ogr train` run is: the target (scenario and task family), the stage
+//! cadence of the paper, the branch count, the test and evaluation sizes and the
+//! learner's hyperparameters — one TOML file, with three named presets.
+//!
+//! ```
+//! use ogr_engine::train_config::{Preset, TrainConfig};
+//!
+//! let quick = TrainConfig::preset(Preset::Quick);
+//! assert_eq!(quick.schedule.stages(), 4);
+//! let text = quick.to_toml().unwrap();
+//! assert_eq!(TrainConfig::from_toml(&text, "quick.toml").unwrap(), quick);
+//! ```
+
+use crate::context::ScenarioInfo;
+use ogr_policy::{Algorithm, PpoConfig};
+use ogr_sandbox::Limits;
+use ogr_sim::scenario::{Density, TaskMode, Turn};
+use ogr_sim::{Scenario, Task};
+use serde::{Deserialize, Serialize};
+
+/// What is trained: a scenario, and for the intersection one movement (the paper trains
+/// left, straight and right separately).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Target {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The intersection movement, when the target is one.
+    pub turn: Option<Turn>,
+}
+
+impl Target {
+    /// Every target name `parse` accepts.
+    pub const NAMES: [&'static str; 5] = [
+        "overtaking",
+        "merging",
+        "intersection-left",
+        "intersection-straight",
+        "intersection-right",
+    ];
+
+    /// Parses `overtaking`, `merging` or `intersection-<left|straight|right>`.
+    pub fn parse(name: &str) -> Result<Target, String> {
+        let n = name.trim().to_ascii_lowercase();
+        let (scenario, turn) = match n.as_str() {
+            "overtaking" => (Scenario::Overtaking, None),
+            "merging" => (Scenario::Merging, None),
+            "intersection-left" => (Scenario::Intersection, Some(Turn::Left)),
+            "intersection-straight" => (Scenario::Intersection, Some(Turn::Straight)),
+            "intersection-right" => (Scenario::Intersection, Some(Turn::Right)),
+            _ => {
+                return Err(format!(
+                    "unknown scenario `{name}`; expected one of {}",
+                    Self::NAMES.join(", ")
+                ))
+            }
+        };
+        Ok(Target { scenario, turn })
+    }
+
+    /// The name `parse` reads back.
+    pub fn name(&self) -> String {
+        match self.turn {
+            None => self.scenario.name().to_string(),
+            Some(t) => format!("intersection-{}", t.name()),
+        }
+    }
+
+    /// The task set t_ij of this target, easiest first (an intersection movement keeps
+    /// only its own second level).
+    pub fn tasks(&self) -> Vec<Task> {
+        self.scenario
+            .tasks()
+            .into_iter()
+            .filter(|t| match (self.turn, t.mode) {
+                (Some(turn), TaskMode::Turn(m)) => m == turn,
+                _ => true,
+            })
+            .collect()
+    }
+
+    /// The tasks of one density (the evaluation table's rows average over them).
+    pub fn tasks_at(&self, density: Density) -> Vec<Task> {
+        self.tasks()
+            .into_iter()
+            .filter(|t| t.density == density)
+            .collect()
+    }
+
+    /// The scenario as the agents see it, restricted to this target's task set.
+    pub fn info(&self, task_text: Option<&str>) -> ScenarioInfo {
+        let text = match (task_text, self.turn) {
+            (Some(t), _) => t.to_string(),
+            (None, None) => ScenarioInfo::default_text(self.scenario).to_string(),
+            (None, Some(turn)) => format!(
+                "{} The movement to learn is: {}.",
+                ScenarioInfo::default_text(self.scenario),
+                turn.name()
+            ),
+        };
+        let mut info = ScenarioInfo::new(self.scenario, text);
+        info.tasks = self.tasks().iter().map(Task::to_string).collect();
+        if let Some(turn) = self.turn {
+            info.level2 = vec![turn.name().to_string()];
+        }
+        info
+    }
+}
+
+/// The paper's cadence, in training episodes per branch.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Schedule {
+    /// Training episodes of each branch over the whole run (paper: 5,000).
+    pub total_episodes: u32,
+    /// The orchestrator plans every this many episodes (paper: 1,000).
+    pub orchestrate_every: u32,
+    /// Rewards are regenerated every this many episodes: one stage (paper: 1,000).
+    pub reward_every: u32,
+    /// Curricula are regenerated every this many episodes within a stage (paper: 100).
+    pub curriculum_every: u32,
+}
+
+impl Schedule {
+    /// Number of stages (reward rounds).
+    pub fn stages(&self) -> u32 {
+        self.total_episodes / self.reward_every.max(1)
+    }
+
+    /// Whether the orchestrator plans at the start of `stage` (1-based).
+    pub fn orchestrates_at(&self, stage: u32) -> bool {
+        let start = (stage - 1) * self.reward_every;
+        start.is_multiple_of(self.orchestrate_every)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        let s = self;
+        if s.reward_every == 0 || s.curriculum_every == 0 || s.orchestrate_every == 0 {
+            return Err("schedule: every `*_every` must be at least 1".into());
+        }
+        if s.total_episodes == 0 || !s.total_episodes.is_multiple_of(s.reward_every) {
+            return Err(format!(
+                "schedule.total_episodes = {} must be a positive multiple of reward_every = {}",
+                s.total_episodes, s.reward_every
+            ));
+        }
+        if !s.orchestrate_every.is_multiple_of(s.reward_every) {
+            return Err(format!(
+                "schedule.orchestrate_every = {} must be a multiple of reward_every = {} (the orchestrator plans at stage boundaries)",
+                s.orchestrate_every, s.reward_every
+            ));
+        }
+        if !s.reward_every.is_multiple_of(s.curriculum_every) {
+            return Err(format!(
+                "schedule.reward_every = {} must be a multiple of curriculum_every = {}",
+                s.reward_every, s.curriculum_every
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The named presets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Preset {
+    /// Seconds: for tests (two short stages, two branches, the pure-pursuit controller).
+    Tiny,
+    /// Minutes: the README's run (four stages, three branches).
+    Quick,
+    /// The paper: 5 stages × 5 branches × 1,000 episodes, its PPO, 100-episode curricula.
+    Paper,
+}
+
+impl Preset {
+    /// Parses `tiny`, `quick` or `paper`.
+    pub fn parse(name: &str) -> Result<Preset, String> {
+        match name.trim().to_ascii_lowercase().as_str() {
+            "tiny" => Ok(Preset::Tiny),
+            "quick" => Ok(Preset::Quick),
+            "paper" => Ok(Preset::Paper),
+            _ => Err(format!(
+                "unknown preset `{name}`; expected tiny, quick or paper"
+            )),
+        }
+    }
+}
+
+/// Which low-level controller executes the policy's decisions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ControllerName {
+    /// The clarabel MPC (the paper's RL-MPC executor).
+    Mpc,
+    /// Pure pursuit (cheaper; tests only).
+    PurePursuit,
+}
+
+/// Everything one run needs (serialised as the run directory's `config.toml`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Target name (see [`Target::NAMES`]).
+    pub scenario: String,
+    /// The task text the agents read; the scenario's default when absent.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task_text: Option<String>,
+    /// Master seed: every branch, episode and agent call derives from it.
+    pub seed: u64,
+    /// Stage cadence.
+    pub schedule: Schedule,
+    /// N_G: parallel reward-curriculum branches per stage (paper: 5).
+    pub branches: u32,
+    /// Environments stepped together in each branch.
+    pub envs_per_branch: usize,
+    /// Worker threads training branches at once (0: one per core).
+    pub threads: usize,
+    /// M: in-training test episodes per branch, on its curriculum's hardest task.
+    pub test_episodes: u32,
+    /// N_S: clips per branch shown to the scoring agent (failures first).
+    pub clips_per_branch: u32,
+    /// Frames sent to the agents per clip.
+    pub frames_per_clip: usize,
+    /// Record every n-th simulation step into a clip.
+    pub clip_stride: usize,
+    /// Evaluation episodes per density for the final table (the paper: 100).
+    pub eval_episodes: u32,
+    /// Low-level controller.
+    pub controller: ControllerName,
+    /// Learning algorithm.
+    pub algorithm: Algorithm,
+    /// PPO hyperparameters (used when `algorithm = "ppo"`).
+    pub ppo: PpoConfig,
+    /// Sandbox limits of every reward program.
+    #[serde(default)]
+    pub limits: Limits,
+    /// Repair rounds of the agents' parse-and-repair loop.
+    pub repair_rounds: u32,
+    /// Sampling temperature of the agents.
+    pub temperature: f64,
+}
+
+impl TrainConfig {
+    /// A preset's configuration on overtaking with seed 7.
+    pub fn preset(p: Preset) -> TrainConfig {
+        let base = TrainConfig {
+            scenario: "overtaking".into(),
+            task_text: None,
+            seed: 7,
+            schedule: Schedule {
+                total_episodes: 5000,
+                orchestrate_every: 1000,
+                reward_every: 1000,
+                curriculum_every: 100,
+            },
+            branches: 5,
+            envs_per_branch: 8,
+            threads: 0,
+            test_episodes: 20,
+            clips_per_branch: 3,
+            frames_per_clip: 4,
+            clip_stride: 4,
+            eval_episodes: 100,
+            controller: ControllerName::Mpc,
+            algorithm: Algorithm::Ppo,
+            ppo: PpoConfig {
+                num_steps: 128,
+                num_minibatches: 8,
+                ..PpoConfig::paper()
+            },
+            limits: Limits::default(),
+            repair_rounds: 2,
+            temperature: 0.7,
+        };
+        match p {
+            Preset::Paper => base,
+            Preset::Quick => TrainConfig {
+                schedule: Schedule {
+                    total_episodes: 480,
+                    orchestrate_every: 240,
+                    reward_every: 120,
+                    curriculum_every: 40,
+                },
+                branches: 3,
+                envs_per_branch: 4,
+                test_episodes: 10,
+                clips_per_branch: 2,
+                eval_episodes: 40,
+                ppo: PpoConfig {
+                    actor_hidden: vec![64, 64],
+                    critic_hidden: vec![64, 64],
+                    num_steps: 64,
+                    update_epochs: 8,
+                    num_minibatches: 4,
+                    ..base.ppo.clone()
+                },
+                ..base.clone()
+            },
+            Preset::Tiny => TrainConfig {
+                schedule: Schedule {
+                    total_episodes: 16,
+                    orchestrate_every: 16,
+                    reward_every: 8,
+                    curriculum_every: 4,
+                },
+                branches: 2,
+                envs_per_branch: 2,
+                threads: 2,
+                test_episodes: 3,
+                clips_per_branch: 1,
+                frames_per_clip: 2,
+                clip_stride: 10,
+                eval_episodes: 2,
+                controller: ControllerName::PurePursuit,
+                ppo: PpoConfig {
+                    actor_hidden: vec![16],
+                    critic_hidden: vec![16],
+                    num_steps: 32,
+                    update_epochs: 2,
+                    num_minibatches: 2,
+                    ..base.ppo.clone()
+                },
+                ..base.clone()
+            },
+        }
+    }
+
+    /// The target this run trains.
+    pub fn target(&self) -> Result<Target, String> {
+        Target::parse(&self.scenario)
+    }
+
+    /// Checks the values a run cannot start with.
+    pub fn validate(&self) -> Result<(), String> {
+        self.target()?;
+        self.schedule.check()?;
+        let positive = [
+            ("branches", self.branches as usize),
+            ("envs_per_branch", self.envs_per_branch),
+            ("test_episodes", self.test_episodes as usize),
+            ("frames_per_clip", self.frames_per_clip),
+            ("clip_stride", self.clip_stride),
+            ("eval_episodes", self.eval_episodes as usize),
+        ];
+        for (field, v) in positive {
+            if v == 0 {
+                return Err(format!("{field} must be at least 1"));
+            }
+        }
+        if self.clips_per_branch > self.test_episodes {
+            return Err(format!(
+                "clips_per_branch = {} exceeds test_episodes = {}",
+                self.clips_per_branch, self.test_episodes
+            ));
+        }
+        if !(self.temperature.is_finite() && self.temperature >= 0.0) {
+            return Err(format!(
+                "temperature = {} is not a non-negative number",
+                self.temperature
+            ));
+        }
+        Ok(())
+    }
+
+    /// Parses a config file's text (`origin` names it in errors) and validates it.
+    pub fn from_toml(text: &str, origin: &str) -> Result<TrainConfig, String> {
+        let cfg: TrainConfig = toml::from_str(text).map_err(|e| {
+            let at = e
+                .span()
+                .map(|s| {
+                    let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
+                    format!(":{line}")
+                })
+                .unwrap_or_default();
+            format!("{origin}{at}: {}", e.message())
+        })?;
+        cfg.validate().map_err(|e| format!("{origin}: {e}"))?;
+        Ok(cfg)
+    }
+
+    /// The TOML text of this configuration.
+    pub fn to_toml(&self) -> Result<String, String> {
+        toml::to_string_pretty(self).map_err(|e| e.to_string())
+    }
+
+    /// Worker threads to use.
+    pub fn worker_threads(&self) -> usize {
+        if self.threads > 0 {
+            self.threads
+        } else {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid_and_round_trip() {
+        for p in [Preset::Tiny, Preset::Quick, Preset::Paper] {
+            let c = TrainConfig::preset(p);
+            c.validate().unwrap();
+            let back = TrainConfig::from_toml(&c.to_toml().unwrap(), "x.toml").unwrap();
+            assert_eq!(back, c);
+        }
+        let paper = TrainConfig::preset(Preset::Paper);
+        assert_eq!(paper.schedule.stages(), 5);
+        assert_eq!(paper.branches, 5);
+        assert_eq!(paper.ppo.update_epochs, 50);
+        assert_eq!(paper.ppo.actor_hidden, vec![256, 128]);
+    }
+
+    #[test]
+    fn bad_files_name_the_line_and_field() {
+        let mut text = TrainConfig::preset(Preset::Tiny).to_toml().unwrap();
+        text = text.replace("branches = 2", "branches = \"two\"");
+        let e = TrainConfig::from_toml(&text, "run.toml").unwrap_err();
+        assert!(e.starts_with("run.toml:"), "{e}");
+        assert!(e.contains("integer"), "{e}");
+        let c = TrainConfig {
+            schedule: Schedule {
+                total_episodes: 10,
+                orchestrate_every: 10,
+                reward_every: 4,
+                curriculum_every: 2,
+            },
+            ..TrainConfig::preset(Preset::Tiny)
+        };
+        let e = c.validate().unwrap_err();
+        assert!(e.contains("total_episodes"), "{e}");
+        let mut text = TrainConfig::preset(Preset::Tiny).to_toml().unwrap();
+        text = text.replace("scenario = \"overtaking\"", "scenario = \"roundabout\"");
+        let e = TrainConfig::from_toml(&text, "run.toml").unwrap_err();
+        assert!(
+            e.contains("roundabout") && e.contains("intersection-left"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn intersection_targets_keep_their_movement() {
+        let t = Target::parse("intersection-left").unwrap();
+        assert_eq!(t.tasks().len(), 4);
+        assert!(t.tasks().iter().all(|t| t.to_string().ends_with("/left")));
+        assert_eq!(t.info(None).tasks.len(), 4);
+        assert_eq!(Target::parse("overtaking").unwrap().tasks().len(), 12);
+        for n in Target::NAMES {
+            assert_eq!(Target::parse(n).unwrap().name(), n);
+        }
+    }
+
+    #[test]
+    fn orchestration_falls_on_stage_boundaries() {
+        let s = TrainConfig::preset(Preset::Quick).schedule;
+        let at: Vec<bool> = (1..=s.stages()).map(|k| s.orchestrates_at(k)).collect();
+        assert_eq!(at, [true, false, true, false]);
+    }
+}

@@ -1,0 +1,222 @@
+//! Trials of a policy without learning: the in-training test of each branch (paper
+//! IV-D: M episodes on the hardest task of its curriculum, clips of N_S of them) and the
+//! final evaluation table (SR / CR / TOR per density, the shape of the paper's tables).
+//!
+//! A trial episode is a pure function of (policy, task, seed): actions are greedy, so an
+//! episode chosen for a clip is simply played again with a recorder attached.
+
+use crate::context::{ClipInfo, TaskMetrics};
+use crate::driving_env::outcome_name;
+use crate::train_config::Target;
+use ogr_policy::{ActMode, Learner};
+use ogr_sim::render::ClipRecorder;
+use ogr_sim::scenario::Density;
+use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Task, OBS_LEN};
+use std::time::{Duration, Instant};
+
+/// One played episode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialEpisode {
+    /// The task.
+    pub task: Task,
+    /// Its reset seed.
+    pub seed: u64,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// The summary numbers the scoring agent reads (branch left 0).
+    pub info: ClipInfo,
+}
+
+/// Executor time per decision: policy inference plus the simulator step (MPC included),
+/// as the paper's Table V measures it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DecisionTimes {
+    /// Decisions timed.
+    pub count: u64,
+    /// Summed time.
+    pub total: Duration,
+    /// Longest.
+    pub max: Duration,
+    /// Shortest.
+    pub min: Option<Duration>,
+}
+
+impl DecisionTimes {
+    fn add(&mut self, d: Duration) {
+        self.count += 1;
+        self.total += d;
+        self.max = self.max.max(d);
+        self.min = Some(self.min.map_or(d, |m| m.min(d)));
+    }
+
+    /// Mean time per decision.
+    pub fn mean(&self) -> Duration {
+        if self.count == 0 {
+            Duration::ZERO
+        } else {
+            self.total / self.count as u32
+        }
+    }
+}
+
+/// Plays one greedy episode of `task` from `seed`; renders into `recorder` when given.
+pub fn play(
+    policy: &mut Learner,
+    sim: &mut SimEnv,
+    task: Task,
+    seed: u64,
+    mut recorder: Option<&mut ClipRecorder>,
+    times: &mut DecisionTimes,
+) -> Result<TrialEpisode, String> {
+    let mut obs = vec![0.0f32; OBS_LEN];
+    let first = sim.reset(seed, task, &mut obs).map_err(|e| e.to_string())?;
+    if let Some(r) = recorder.as_deref_mut() {
+        r.record(sim);
+    }
+    let route = first.get(Signal::RouteLength).max(1e-9);
+    let (mut steps, mut speed_ratio, mut jerk, mut lane_changes) = (0u32, 0.0, 0.0, 0u32);
+    let mut min_ttc = f64::INFINITY;
+    let mut last = first;
+    let outcome = loop {
+        let t0 = Instant::now();
+        let a = policy
+            .act(&obs, ActMode::Greedy)
+            .map_err(|e| e.to_string())?;
+        let action = Action::from_indices([a[0], a[1], a[2]]).map_err(|e| e.to_string())?;
+        let step = sim.step(action, &mut obs).map_err(|e| e.to_string())?;
+        times.add(t0.elapsed());
+        if let Some(r) = recorder.as_deref_mut() {
+            r.record(sim);
+        }
+        let s = &step.signals;
+        steps += 1;
+        speed_ratio += s.get(Signal::EgoSpeed) / s.get(Signal::SpeedLimit).max(1e-9);
+        jerk += s.get(Signal::EgoJerk).abs();
+        min_ttc = min_ttc.min(s.get(Signal::MinTtc));
+        if s.get(Signal::LaneChangeCmd) != 0.0 && last.get(Signal::LaneChangeCmd) == 0.0 {
+            lane_changes += 1;
+        }
+        last = step.signals;
+        if let Some(o) = step.outcome {
+            break o;
+        }
+    };
+    let n = f64::from(steps.max(1));
+    Ok(TrialEpisode {
+        task,
+        seed,
+        outcome,
+        info: ClipInfo {
+            branch: 0,
+            task: task.to_string(),
+            outcome: outcome_name(outcome).to_string(),
+            steps,
+            mean_speed_ratio: speed_ratio / n,
+            min_ttc: if min_ttc.is_finite() { min_ttc } else { 10.0 },
+            mean_abs_jerk: jerk / n,
+            lane_changes,
+            progress_ratio: (last.get(Signal::Progress) / route).clamp(0.0, 1.0),
+        },
+    })
+}
+
+/// SR / CR / TOR of `episodes` under the name `task` (off-road counts as a collision in
+/// CR, as in the paper, and is also reported on its own).
+pub fn metrics(task: &str, episodes: &[TrialEpisode]) -> TaskMetrics {
+    let n = episodes.len().max(1) as f64;
+    let count = |o: Outcome| episodes.iter().filter(|e| e.outcome == o).count() as f64;
+    TaskMetrics {
+        task: task.to_string(),
+        episodes: episodes.len() as u32,
+        success_rate: count(Outcome::Success) / n,
+        collision_rate: (count(Outcome::Collision) + count(Outcome::OffRoad)) / n,
+        timeout_rate: count(Outcome::Timeout) / n,
+        off_road_rate: count(Outcome::OffRoad) / n,
+        mean_return: 0.0,
+    }
+}
+
+/// Which `n` of `episodes` become clips: failures first (collisions, off-road, then
+/// timeouts), then successes, each group in play order.
+pub fn pick_clips(episodes: &[TrialEpisode], n: usize) -> Vec<usize> {
+    let rank = |o: Outcome| match o {
+        Outcome::Collision => 0,
+        Outcome::OffRoad => 1,
+        Outcome::Timeout => 2,
+        Outcome::Success => 3,
+    };
+    let mut idx: Vec<usize> = (0..episodes.len()).collect();
+    idx.sort_by_key(|&i| (rank(episodes[i].outcome), i));
+    idx.truncate(n);
+    idx
+}
+
+/// The evaluation table: one row per density, each averaged over that density's
+/// tasks in turn.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalTable {
+    /// The target evaluated.
+    pub target: String,
+    /// Rows: density name and its metrics.
+    pub rows: Vec<TaskMetrics>,
+    /// Executor time per decision over the whole evaluation.
+    pub times: DecisionTimes,
+}
+
+impl EvalTable {
+    /// The table as markdown, in the paper's shape (percentages).
+    pub fn markdown(&self, title: &str) -> String {
+        let mut s =
+            format!("| {title} | SR % | CR % | TOR % | episodes |\n|---|---:|---:|---:|---:|\n");
+        for r in &self.rows {
+            s.push_str(&format!(
+                "| {} | {:.1} | {:.1} | {:.1} | {} |\n",
+                r.task,
+                100.0 * r.success_rate,
+                100.0 * r.collision_rate,
+                100.0 * r.timeout_rate,
+                r.episodes
+            ));
+        }
+        s
+    }
+}
+
+/// Seeds of evaluation episodes: disjoint from training seeds (which derive from the
+/// run seed through other streams) and the same for every policy compared.
+pub fn eval_seed(base: u64, density: usize, i: u32) -> u64 {
+    0xE7A1_0000_0000_0000 ^ base.wrapping_mul(1_000_003) ^ ((density as u64) << 32) ^ u64::from(i)
+}
+
+/// Evaluates `policy` on `target`: `episodes` per density spread over its tasks.
+pub fn evaluate(
+    policy: &mut Learner,
+    sim: &mut SimEnv,
+    target: &Target,
+    episodes: u32,
+    seed: u64,
+) -> Result<EvalTable, String> {
+    let mut rows = Vec::new();
+    let mut times = DecisionTimes::default();
+    for d in Density::ALL {
+        let tasks = target.tasks_at(d);
+        let mut played = Vec::new();
+        for i in 0..episodes {
+            let task = tasks[i as usize % tasks.len()];
+            played.push(play(
+                policy,
+                sim,
+                task,
+                eval_seed(seed, d.index(), i),
+                None,
+                &mut times,
+            )?);
+        }
+        rows.push(metrics(d.name(), &played));
+    }
+    Ok(EvalTable {
+        target: target.name(),
+        rows,
+        times,
+    })
+}

@@ -1,0 +1,501 @@
+//! The stage loop end to end on the tiny preset: real simulator, real sandbox, real PPO,
+//! a real SQLite file, the embedded heuristic backend (and a loopback HTTP server for
+//! the fault-injection run).
+
+use ogr_engine::backend::{Heuristic, OpenAi, OpenAiConfig};
+use ogr_engine::memory::Memory;
+use ogr_engine::prompts::Prompts;
+use ogr_engine::stage_loop::{self, Observer, Quiet, StageSummary, TrainOptions};
+use ogr_engine::train_config::{Preset, TrainConfig};
+use ogr_engine::{Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
+use ogr_sandbox::{Registry, ReviewStatus, ReviewStore};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn options<'a>(
+    registry: &Path,
+    reviews: &Path,
+    vlm: &'a dyn Vlm,
+    prompts: &'a Prompts,
+    observer: &'a dyn Observer,
+) -> TrainOptions<'a> {
+    TrainOptions {
+        registry_path: registry.to_path_buf(),
+        reviews: ReviewStore::new(reviews),
+        vlm,
+        prompts,
+        pause_for_review: false,
+        review_poll: Duration::from_millis(50),
+        observer,
+    }
+}
+
+fn tiny() -> TrainConfig {
+    TrainConfig::preset(Preset::Tiny)
+}
+
+/// Every training episode of a run: (stage, branch, episode, task, outcome, return bits).
+fn episodes(memory: &Path) -> Vec<(u32, u32, u32, String, String, u64)> {
+    let c = rusqlite::Connection::open(memory).unwrap();
+    let mut st = c
+        .prepare("SELECT stage, branch, episode, task, outcome, return FROM episodes ORDER BY stage, branch, episode")
+        .unwrap();
+    st.query_map([], |r| {
+        Ok((
+            r.get(0)?,
+            r.get(1)?,
+            r.get(2)?,
+            r.get(3)?,
+            r.get(4)?,
+            r.get::<_, f64>(5)?.to_bits(),
+        ))
+    })
+    .unwrap()
+    .map(Result::unwrap)
+    .collect()
+}
+
+#[test]
+fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
+    let tmp = tempfile::tempdir().unwrap();
+    let registry = root().join("observation_registry.toml");
+    let prompts = Prompts::embedded();
+    let dir = tmp.path().join("run");
+    let cfg = tiny();
+    let out = stage_loop::start(
+        &dir,
+        cfg.clone(),
+        &options(
+            &registry,
+            &tmp.path().join("reviews"),
+            &Heuristic,
+            &prompts,
+            &Quiet,
+        ),
+    )
+    .unwrap();
+    let stages = cfg.schedule.stages();
+    assert_eq!(out.stages.len() as u32, stages);
+
+    let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
+    let run = stage_loop::the_run(&memory, &dir).unwrap();
+    assert!(memory.check_consistency().unwrap().is_empty());
+    for s in 1..=stages {
+        for b in 0..cfg.branches {
+            // Every branch trained at least its stage's episodes, logged with components.
+            assert!(memory.episode_count(run, s, b).unwrap() >= cfg.schedule.reward_every);
+            let comps = memory.reward_components(run, s, b).unwrap();
+            assert!(!comps.is_empty());
+            let traj = memory.component_trajectories(run, s, b, 1000, 1).unwrap();
+            assert_eq!(traj.len(), comps.len());
+            // The artefacts are on disk.
+            assert!(dir
+                .join(format!("rewards/stage{s}-branch{b}.rhai"))
+                .is_file());
+            assert!(dir
+                .join(format!("curricula/stage{s}-branch{b}-0.json"))
+                .is_file());
+            assert!(
+                dir.join(format!("checkpoints/stage{s}/branch{b}/meta.json"))
+                    .is_file()
+                    || dir.join(format!("checkpoints/stage{s}/branch{b}")).is_dir()
+            );
+            let evals = memory.evaluations(run, s, b).unwrap();
+            assert_eq!(evals.len(), 1);
+            assert_eq!(evals[0].0.episodes, cfg.test_episodes);
+            let clips = memory.clips(run, s, b).unwrap();
+            assert_eq!(clips.len() as u32, cfg.clips_per_branch);
+            for c in &clips {
+                assert!(Path::new(&c.path).is_file(), "{}", c.path);
+                assert_eq!(c.frames.len(), cfg.frames_per_clip);
+            }
+        }
+        // Curricula were regenerated within the stage (reward_every / curriculum_every).
+        let c = rusqlite::Connection::open(dir.join("memory.sqlite")).unwrap();
+        let n: i64 = c
+            .query_row(
+                "SELECT COUNT(*) FROM curricula WHERE stage = ?1 AND branch = 0",
+                [s],
+                |r| r.get(0),
+            )
+            .unwrap();
+        assert_eq!(
+            n as u32,
+            cfg.schedule.reward_every / cfg.schedule.curriculum_every
+        );
+    }
+    // The reflection's choice is consistent with the metrics: no other branch has a
+    // higher success rate and a lower collision rate and a higher score.
+    for st in memory.stage_statuses(run).unwrap() {
+        let chosen = st.chosen_branch.expect("a branch is chosen");
+        assert!(st.completed.is_some());
+        let key = |b: u32| {
+            let (m, score) = memory.evaluations(run, st.stage, b).unwrap().pop().unwrap();
+            (m.success_rate, m.collision_rate, score.unwrap_or(0.0))
+        };
+        let c = key(chosen);
+        for b in 0..cfg.branches {
+            let o = key(b);
+            assert!(
+                !(o.0 > c.0 && o.1 < c.1 && o.2 > c.2),
+                "stage {}: branch {b} {o:?} dominates the chosen {chosen} {c:?}",
+                st.stage
+            );
+        }
+    }
+    // Every role was called and recorded.
+    for role in Role::ALL {
+        assert!(memory.call_count(run, role).unwrap() > 0, "{role:?}");
+    }
+    assert!(dir.join("report.md").is_file());
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(report.contains("Final policy") && report.contains("| high |"));
+    assert!(dir.join("plots/metrics.png").is_file());
+    assert_eq!(out.final_eval.rows.len(), 4);
+
+    // The same seed gives the same run.
+    let dir2 = tmp.path().join("again");
+    stage_loop::start(
+        &dir2,
+        cfg,
+        &options(
+            &registry,
+            &tmp.path().join("reviews"),
+            &Heuristic,
+            &prompts,
+            &Quiet,
+        ),
+    )
+    .unwrap();
+    assert_eq!(
+        episodes(&dir.join("memory.sqlite")),
+        episodes(&dir2.join("memory.sqlite"))
+    );
+    // A directory that holds a run is not overwritten.
+    let e = stage_loop::start(
+        &dir,
+        tiny(),
+        &options(
+            &registry,
+            &tmp.path().join("reviews"),
+            &Heuristic,
+            &prompts,
+            &Quiet,
+        ),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("already holds a run"), "{e}");
+}
+
+/// The heuristic, except that the reward generator's first attempt for branch 0 is
+/// `script` (what a model that wants a variable would write).
+struct Wants {
+    script: &'static str,
+}
+
+impl Vlm for Wants {
+    fn call(&self, req: &VlmRequest) -> Result<VlmResponse, VlmError> {
+        if req.role == Role::RewardGenerator && req.key.branch == 0 && req.key.attempt == 0 {
+            return Ok(VlmResponse {
+                text: format!("```rhai\n{}\n```", self.script),
+                usage: Default::default(),
+                latency: Duration::ZERO,
+            });
+        }
+        Heuristic.call(req)
+    }
+    fn name(&self) -> String {
+        "heuristic+wants".into()
+    }
+}
+
+const WANTS_LATERAL: &str = "// @var lateral_accel: float [m/s^2] lateral acceleration of the ego\nfn reward(obs) {\n    #{ progress: obs.progress_step / 2.5, comfort: -0.05 * abs(obs.lateral_accel) }\n}";
+
+/// After stage 1: a maintainer adds the variable to the registry and accepts the request.
+struct Maintainer {
+    registry: PathBuf,
+    reviews: PathBuf,
+    accepted: Mutex<Vec<String>>,
+}
+
+impl Observer for Maintainer {
+    fn stage_finished(&self, s: &StageSummary) {
+        if s.stage != 1 {
+            return;
+        }
+        let mut text = std::fs::read_to_string(&self.registry).unwrap();
+        text.push_str("\n[[variable]]\nname = \"lateral_accel\"\ntype = \"float\"\nunit = \"m/s^2\"\nrange = [-20.0, 20.0]\ndescription = \"Lateral acceleration of the ego.\"\ndefault = 0.0\nsource = \"lateral_accel\"\n");
+        std::fs::write(&self.registry, text).unwrap();
+        let registry = Registry::load(&self.registry, &ogr_engine::glue::sim_catalogue()).unwrap();
+        let store = ReviewStore::new(&self.reviews);
+        for r in store.pending().unwrap() {
+            store.accept(&r.id, &registry, Some("added")).unwrap();
+            self.accepted.lock().unwrap().push(r.variable);
+        }
+    }
+}
+
+#[test]
+fn a_missing_variable_becomes_a_request_and_once_accepted_the_next_stage_uses_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let registry = tmp.path().join("registry.toml");
+    std::fs::copy(root().join("observation_registry.toml"), &registry).unwrap();
+    let reviews = tmp.path().join("reviews");
+    let maintainer = Maintainer {
+        registry: registry.clone(),
+        reviews: reviews.clone(),
+        accepted: Mutex::new(Vec::new()),
+    };
+    let vlm = Wants {
+        script: WANTS_LATERAL,
+    };
+    let prompts = Prompts::embedded();
+    let dir = tmp.path().join("run");
+    let out = stage_loop::start(
+        &dir,
+        tiny(),
+        &options(&registry, &reviews, &vlm, &prompts, &maintainer),
+    )
+    .unwrap();
+    // Stage 1: the request was raised and training went on without the variable.
+    assert_eq!(out.stages[0].reviews.len(), 1);
+    assert_eq!(out.stages[0].reviews[0].0, "lateral_accel");
+    assert!(out.stages[0].branches.iter().all(|b| b.failure.is_none()));
+    let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
+    let run = stage_loop::the_run(&memory, &dir).unwrap();
+    let s1 = memory.reward_script(run, 1, 0).unwrap().unwrap();
+    assert!(!s1.contains("obs.lateral_accel"), "{s1}");
+    assert_eq!(*maintainer.accepted.lock().unwrap(), ["lateral_accel"]);
+    let store = ReviewStore::new(&reviews);
+    let (all, _) = store.list().unwrap();
+    assert_eq!(all.len(), 1);
+    assert_eq!(all[0].status, ReviewStatus::Accepted);
+    // Stage 2 reloaded the registry: the generator's script reads it and trains.
+    let s2 = memory.reward_script(run, 2, 0).unwrap().unwrap();
+    assert!(s2.contains("obs.lateral_accel"), "{s2}");
+    assert_eq!(
+        memory.reward_components(run, 2, 0).unwrap(),
+        ["progress", "comfort"]
+    );
+    assert!(memory.episode_count(run, 2, 0).unwrap() >= tiny().schedule.reward_every);
+    assert!(out.stages[1].branches[0].failure.is_none());
+    assert!(out.stages[1].reviews.is_empty());
+}
+
+#[test]
+fn a_reward_that_blows_its_budget_mid_training_fails_its_branch_only() {
+    // Cheap at the start of an episode, a runaway loop once the ego has moved.
+    let vlm = Wants {
+        script: "fn reward(obs) {\n    if obs.progress > 5.0 {\n        let i = 0;\n        while i < 100000000 { i += 1; }\n    }\n    #{ progress: obs.progress_step }\n}",
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let prompts = Prompts::embedded();
+    let dir = tmp.path().join("run");
+    let out = stage_loop::start(
+        &dir,
+        tiny(),
+        &options(
+            &root().join("observation_registry.toml"),
+            &tmp.path().join("reviews"),
+            &vlm,
+            &prompts,
+            &Quiet,
+        ),
+    )
+    .unwrap();
+    for s in &out.stages {
+        let b0 = &s.branches[0];
+        let why = b0.failure.as_deref().expect("branch 0 fails");
+        assert!(why.contains("budget"), "{why}");
+        assert!(s.branches[1].failure.is_none());
+        assert_eq!(s.chosen, Some(1), "a failed branch cannot win");
+    }
+    let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
+    let run = stage_loop::the_run(&memory, &dir).unwrap();
+    let faults = memory.faults(run).unwrap();
+    assert!(faults
+        .iter()
+        .any(|f| f.kind == "branch-failed" && f.branch == Some(0) && f.message.contains("budget")));
+    assert!(memory
+        .branch_failure(run, 1, 0)
+        .unwrap()
+        .unwrap()
+        .contains("budget"));
+}
+
+/// A loopback OpenAI-compatible server: the first requests fail (500, a garbage body,
+/// a reply slower than the client's timeout, an unparseable answer), then it answers
+/// like the heuristic expert would, from the request's text.
+fn flaky_server() -> (String, Arc<AtomicUsize>) {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", listener.local_addr().unwrap());
+    let count = Arc::new(AtomicUsize::new(0));
+    let seen = count.clone();
+    std::thread::spawn(move || {
+        for stream in listener.incoming() {
+            let Ok(mut stream) = stream else { return };
+            let n = seen.fetch_add(1, Ordering::SeqCst);
+            std::thread::spawn(move || {
+                let mut reader = BufReader::new(stream.try_clone().unwrap());
+                let mut len = 0usize;
+                let mut line = String::new();
+                reader.read_line(&mut line).unwrap();
+                loop {
+                    let mut h = String::new();
+                    reader.read_line(&mut h).unwrap();
+                    let h = h.trim_end();
+                    if h.is_empty() {
+                        break;
+                    }
+                    if let Some((k, v)) = h.split_once(':') {
+                        if k.eq_ignore_ascii_case("content-length") {
+                            len = v.trim().parse().unwrap();
+                        }
+                    }
+                }
+                let mut body = vec![0; len];
+                reader.read_exact(&mut body).unwrap();
+                let body: serde_json::Value = serde_json::from_slice(&body).unwrap();
+                let (status, text) = match n {
+                    0 => (500, "{\"error\": \"overloaded\"}".to_string()),
+                    1 => (200, "this is not json".to_string()),
+                    2 => {
+                        std::thread::sleep(Duration::from_millis(1500));
+                        (200, completion("late"))
+                    }
+                    3 => (200, completion("I would rather not answer that.")),
+                    _ => (200, completion(&heuristic_reply(&body))),
+                };
+                let out = format!(
+                    "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
+                    text.len()
+                );
+                let _ = stream.write_all(out.as_bytes());
+            });
+        }
+    });
+    (url, count)
+}
+
+fn completion(content: &str) -> String {
+    serde_json::json!({"id": "x", "choices": [{"index": 0, "message": {"role": "assistant", "content": content}, "finish_reason": "stop"}]}).to_string()
+}
+
+/// What the heuristic answers to the request in an OpenAI body (the role from the
+/// system text, the context from the user text).
+fn heuristic_reply(body: &serde_json::Value) -> String {
+    let messages = body["messages"].as_array().unwrap();
+    let text_of = |m: &serde_json::Value| match &m["content"] {
+        serde_json::Value::String(s) => s.clone(),
+        serde_json::Value::Array(parts) => parts
+            .iter()
+            .filter_map(|p| p["text"].as_str())
+            .collect::<Vec<_>>()
+            .join("\n"),
+        _ => String::new(),
+    };
+    let system = text_of(&messages[0]);
+    let role = [
+        ("the orchestrator", Role::Orchestrator),
+        ("reward analysis agent", Role::RewardAnalyst),
+        ("curriculum analysis agent", Role::CurriculumAnalyst),
+        ("reward generation agent", Role::RewardGenerator),
+        ("curriculum generation agent", Role::CurriculumGenerator),
+        ("scoring agent", Role::Scorer),
+        ("reflection agent", Role::Reflector),
+    ]
+    .into_iter()
+    .find(|(k, _)| system.contains(k))
+    .map(|(_, r)| r)
+    .unwrap();
+    let req = VlmRequest {
+        role,
+        system,
+        messages: messages[1..]
+            .iter()
+            .map(|m| Message {
+                role: if m["role"] == "assistant" {
+                    Speaker::Assistant
+                } else {
+                    Speaker::User
+                },
+                parts: vec![Part::Text(text_of(m))],
+            })
+            .collect(),
+        sampling: Sampling {
+            seed: body["seed"].as_u64().unwrap_or(0),
+            ..Sampling::default()
+        },
+        response_schema: None,
+        key: Default::default(),
+    };
+    Heuristic.call(&req).unwrap().text
+}
+
+#[test]
+fn a_flaky_http_backend_is_survived_and_its_faults_recorded() {
+    let (url, count) = flaky_server();
+    let vlm = OpenAi::new(OpenAiConfig {
+        base_url: url,
+        model: "flaky".into(),
+        timeout: Duration::from_millis(700),
+        max_retries: 0,
+        backoff: Duration::from_millis(10),
+        max_backoff: Duration::from_millis(20),
+        ..OpenAiConfig::default()
+    })
+    .unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let prompts = Prompts::embedded();
+    let dir = tmp.path().join("run");
+    let cfg = TrainConfig {
+        repair_rounds: 1,
+        ..tiny()
+    };
+    let out = stage_loop::start(
+        &dir,
+        cfg,
+        &options(
+            &root().join("observation_registry.toml"),
+            &tmp.path().join("reviews"),
+            &vlm,
+            &prompts,
+            &Quiet,
+        ),
+    )
+    .unwrap();
+    assert!(count.load(Ordering::SeqCst) > 10);
+    assert_eq!(out.stages.len(), 2);
+    let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
+    let run = stage_loop::the_run(&memory, &dir).unwrap();
+    let faults = memory.faults(run).unwrap();
+    // The 500 and the garbage body cost the orchestrator and the reward analyst their
+    // answers; the slow reply and the refusal cost the curriculum analyst its.
+    let kinds: Vec<&str> = faults.iter().map(|f| f.kind.as_str()).collect();
+    assert!(kinds.contains(&"orchestrator-fallback"), "{kinds:?}");
+    assert!(kinds.contains(&"reward-analyst-fallback"), "{kinds:?}");
+    assert!(
+        faults.iter().any(|f| f.message.contains("500")),
+        "{faults:?}"
+    );
+    // Every exchange is in the memory, failed ones with their error.
+    let c = rusqlite::Connection::open(dir.join("memory.sqlite")).unwrap();
+    let errors: i64 = c
+        .query_row(
+            "SELECT COUNT(*) FROM agent_calls WHERE error IS NOT NULL",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    assert!(errors >= 3, "{errors}");
+    // And the run still trained: later calls were answered, branches trained and one won.
+    assert!(out.stages.iter().all(|s| s.chosen.is_some()));
+}

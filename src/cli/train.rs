@@ -1,0 +1,448 @@
+//! `ogr train`, `ogr eval` and `ogr inspect`: the training loop, the evaluation table of
+//! a trained policy, and the story of a run stage by stage.
+
+use super::Context;
+use anyhow::{anyhow, bail, Context as _};
+use clap::Args;
+use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
+use ogr_engine::backend::{Heuristic, OpenAi, OpenAiConfig, Record, Replay};
+use ogr_engine::memory::Memory;
+use ogr_engine::prompts::Prompts;
+use ogr_engine::run_dir::RunDir;
+use ogr_engine::stage_loop::{self, Observer, StageSummary, TrainOptions};
+use ogr_engine::train_config::{Preset, Target, TrainConfig};
+use ogr_engine::trial;
+use ogr_engine::{Role, Vlm};
+use ogr_policy::Learner;
+use ogr_sandbox::ReviewStore;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Mutex;
+use std::time::Duration;
+
+/// `ogr train` arguments.
+#[derive(Args)]
+pub struct TrainArgs {
+    /// A TOML file of settings laid over the preset (any field of `config.toml`).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// overtaking, merging, intersection-left, intersection-straight or intersection-right.
+    #[arg(long)]
+    scenario: Option<String>,
+    /// The VLM backend: heuristic (embedded, no network), openai (OGR_VLM_* variables)
+    /// or replay (answers from a recording, see --replay).
+    #[arg(long, default_value = "heuristic")]
+    vlm: String,
+    /// The recording --vlm replay answers from.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    /// Also append every VLM call and reply to this JSON-lines file.
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// tiny (seconds, for tests), quick (minutes) or paper (the paper's sizes).
+    #[arg(long, default_value = "quick")]
+    preset: String,
+    /// The master seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// The run directory (default: runs/<scenario>-<preset>-s<seed>-<time>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in this directory after its last completed stage.
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    /// Wait at each stage boundary while review requests are pending.
+    #[arg(long)]
+    pause_for_review: bool,
+    /// A directory of prompt templates overriding the embedded ones.
+    #[arg(long)]
+    prompts: Option<PathBuf>,
+}
+
+/// `ogr eval` arguments.
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A run directory (its final policy) or a checkpoint directory.
+    path: PathBuf,
+    /// Episodes per density.
+    #[arg(long, default_value_t = 100)]
+    episodes: u32,
+    /// The scenario (default: the run's; overtaking for a bare checkpoint).
+    #[arg(long)]
+    scenario: Option<String>,
+    /// Seed of the evaluation episodes.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+}
+
+/// `ogr inspect` arguments.
+#[derive(Args)]
+pub struct InspectArgs {
+    /// The run directory.
+    run: PathBuf,
+}
+
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+/// The preset, the file laid over it, then the flags.
+fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
+    let preset = Preset::parse(&args.preset).map_err(|e| anyhow!(e))?;
+    let base = TrainConfig::preset(preset)
+        .to_toml()
+        .map_err(|e| anyhow!(e))?;
+    let mut table: toml::Table = toml::from_str(&base)?;
+    if let Some(path) = &args.config {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let over: toml::Table =
+            toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+        merge(&mut table, over);
+    }
+    if let Some(s) = &args.scenario {
+        Target::parse(s).map_err(|e| anyhow!(e))?;
+        table.insert("scenario".into(), toml::Value::String(s.clone()));
+    }
+    if let Some(seed) = args.seed {
+        table.insert("seed".into(), toml::Value::Integer(seed as i64));
+    }
+    let origin = args
+        .config
+        .as_ref()
+        .map_or("the configuration".to_string(), |p| p.display().to_string());
+    let text = toml::to_string(&table)?;
+    TrainConfig::from_toml(&text, &origin).map_err(|e| anyhow!(e))
+}
+
+fn backend(args: &TrainArgs) -> anyhow::Result<Box<dyn Vlm>> {
+    let inner: Box<dyn Vlm> = match args.vlm.as_str() {
+        "heuristic" => Box::new(Heuristic),
+        "openai" => Box::new(OpenAi::new(OpenAiConfig::from_env()?)?),
+        "replay" => {
+            let path = args
+                .replay
+                .as_ref()
+                .ok_or_else(|| anyhow!("--vlm replay needs --replay FILE"))?;
+            Box::new(Replay::open(path)?)
+        }
+        other => bail!("unknown --vlm `{other}`; expected heuristic, openai or replay"),
+    };
+    Ok(match &args.record {
+        Some(path) => Box::new(Record::new(inner, path.clone())?),
+        None => inner,
+    })
+}
+
+/// Progress bars per branch on a terminal, plain lines otherwise.
+struct Bars {
+    mp: Option<MultiProgress>,
+    bars: Mutex<Vec<ProgressBar>>,
+}
+
+impl Bars {
+    fn new() -> Bars {
+        Bars {
+            mp: std::io::stderr().is_terminal().then(MultiProgress::new),
+            bars: Mutex::new(Vec::new()),
+        }
+    }
+
+    fn say(&self, line: &str) {
+        match &self.mp {
+            Some(mp) => {
+                let _ = mp.println(line);
+            }
+            None => println!("{line}"),
+        }
+    }
+}
+
+impl Observer for Bars {
+    fn stage_started(&self, stage: u32, stages: u32, branches: u32) {
+        self.say(&format!("stage {stage}/{stages}: {branches} branch(es)"));
+        let Some(mp) = &self.mp else { return };
+        let style =
+            ProgressStyle::with_template("  branch {prefix} [{bar:30}] {pos}/{len} episodes {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> ");
+        let mut bars = self.bars.lock().unwrap_or_else(|e| e.into_inner());
+        bars.clear();
+        for b in 0..branches {
+            let bar = mp.add(ProgressBar::new(1));
+            bar.set_style(style.clone());
+            bar.set_prefix(b.to_string());
+            bars.push(bar);
+        }
+    }
+
+    fn branch_progress(&self, _stage: u32, branch: u32, episodes: u32, target: u32) {
+        if let Some(bar) = self
+            .bars
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(branch as usize)
+        {
+            bar.set_length(u64::from(target));
+            bar.set_position(u64::from(episodes));
+        }
+    }
+
+    fn branch_finished(&self, stage: u32, branch: u32, line: &str) {
+        match self
+            .bars
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(branch as usize)
+        {
+            Some(bar) => bar.finish_with_message(line.to_string()),
+            None => println!("  stage {stage} branch {branch}: {line}"),
+        }
+    }
+
+    fn stage_finished(&self, s: &StageSummary) {
+        self.say(&s.line());
+        for (variable, id) in &s.reviews {
+            self.say(&format!(
+                "  review request {id}: a generated reward wants `{variable}` (see `ogr review show {id}`)"
+            ));
+        }
+    }
+
+    fn note(&self, message: &str) {
+        self.say(&format!("  {message}"));
+    }
+}
+
+/// Runs `ogr train`.
+pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
+    let vlm = backend(&args)?;
+    let prompts = match &args.prompts {
+        Some(dir) => Prompts::with_overrides(dir).map_err(|e| anyhow!("{e}"))?,
+        None => Prompts::embedded(),
+    };
+    let bars = Bars::new();
+    let opts = TrainOptions {
+        registry_path: ctx.registry.clone(),
+        reviews: ReviewStore::new(&ctx.reviews),
+        vlm: vlm.as_ref(),
+        prompts: &prompts,
+        pause_for_review: args.pause_for_review,
+        review_poll: Duration::from_secs(2),
+        observer: &bars,
+    };
+    let outcome = match &args.resume {
+        Some(dir) => stage_loop::resume(dir, &opts)?,
+        None => {
+            let cfg = resolve(&args)?;
+            let dir = match &args.out {
+                Some(d) => d.clone(),
+                None => PathBuf::from("runs").join(format!(
+                    "{}-{}-s{}-{}",
+                    cfg.scenario,
+                    args.preset,
+                    cfg.seed,
+                    ogr_sandbox::review::utc_now()
+                        .replace([':', '-'], "")
+                        .trim_end_matches('Z')
+                )),
+            };
+            println!(
+                "run {}: {} stage(s) × {} branch(es) × {} episodes on {} ({} backend)",
+                dir.display(),
+                cfg.schedule.stages(),
+                cfg.branches,
+                cfg.schedule.reward_every,
+                cfg.scenario,
+                vlm.name()
+            );
+            stage_loop::start(&dir, cfg, &opts)?
+        }
+    };
+    println!(
+        "\nfinal policy ({}):\n{}",
+        outcome.final_eval.target,
+        outcome.final_eval.markdown("density")
+    );
+    println!(
+        "untrained policy (same episodes):\n{}",
+        outcome.initial_eval.markdown("density")
+    );
+    let p = &outcome.phases;
+    let ms = |d: Duration| d.as_secs_f64();
+    println!(
+        "time {:.1} s: simulation {:.1} s (MPC {:.1} s), reward evaluation {:.2} s, policy {:.1} s, agents {:.2} s, testing and clips {:.1} s ({} training steps; phases summed over threads)",
+        outcome.seconds,
+        ms(p.simulation),
+        ms(p.mpc),
+        ms(p.reward),
+        ms(p.policy),
+        ms(p.agents),
+        ms(p.testing),
+        p.steps
+    );
+    println!("report: {}", outcome.dir.report().display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Runs `ogr eval`.
+pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
+    let rd = RunDir::new(&args.path);
+    let (policy_path, cfg) = if rd.config().exists() {
+        let cfg = stage_loop::read_config(&args.path)?;
+        let memory = Memory::open(&rd.memory())?;
+        let run = stage_loop::the_run(&memory, &args.path)?;
+        (stage_loop::best_policy_path(&memory, run, &rd)?, Some(cfg))
+    } else {
+        (args.path.clone(), None)
+    };
+    let scenario = args
+        .scenario
+        .clone()
+        .or(cfg.as_ref().map(|c| c.scenario.clone()))
+        .unwrap_or_else(|| "overtaking".into());
+    let target = Target::parse(&scenario).map_err(|e| anyhow!(e))?;
+    let sim_cfg = cfg.as_ref().map(stage_loop::sim_config).unwrap_or_default();
+    let mut policy = Learner::load(&policy_path)
+        .map_err(|e| anyhow!("{e}"))
+        .with_context(|| format!("loading the policy {}", policy_path.display()))?;
+    let mut sim = ogr_sim::Env::new(target.scenario, sim_cfg)?;
+    let table = trial::evaluate(&mut policy, &mut sim, &target, args.episodes, args.seed)
+        .map_err(|e| anyhow!(e))?;
+    println!("{} — {}\n", target.name(), policy_path.display());
+    println!("{}", table.markdown("density"));
+    let t = &table.times;
+    println!(
+        "executor time per decision (policy + MPC step): mean {:.3} ms, max {:.3} ms, min {:.3} ms over {} decisions",
+        t.mean().as_secs_f64() * 1e3,
+        t.max.as_secs_f64() * 1e3,
+        t.min.unwrap_or_default().as_secs_f64() * 1e3,
+        t.count
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn show(v: &serde_json::Value, key: &str) -> String {
+    match v.get(key) {
+        Some(serde_json::Value::String(s)) => s.clone(),
+        Some(other) => other.to_string(),
+        None => String::new(),
+    }
+}
+
+/// Runs `ogr inspect`.
+pub fn inspect(args: InspectArgs) -> anyhow::Result<ExitCode> {
+    let rd = RunDir::new(&args.run);
+    if !rd.memory().exists() {
+        bail!(
+            "{} holds no memory.sqlite: not a run directory",
+            args.run.display()
+        );
+    }
+    let memory = Memory::open(&rd.memory())?;
+    let run = stage_loop::the_run(&memory, &args.run)?;
+    let cfg = stage_loop::read_config(&args.run)?;
+    println!(
+        "run {} — {}, seed {}, {} stage(s) × {} branch(es)\n",
+        args.run.display(),
+        cfg.scenario,
+        cfg.seed,
+        cfg.schedule.stages(),
+        cfg.branches
+    );
+    let history = memory.stage_history(run)?;
+    for st in memory.stage_statuses(run)? {
+        let s = st.stage;
+        println!(
+            "== stage {s}{}",
+            if st.completed.is_some() {
+                ""
+            } else {
+                " (not completed)"
+            }
+        );
+        if let Some(h) = history.iter().find(|h| h.stage == s) {
+            println!("plan: reward — {}", h.reward_objective);
+            println!("      curriculum — {}", h.curriculum_objective);
+        }
+        for (_, _, v) in memory.parsed_answers(run, s, Role::RewardAnalyst)? {
+            println!("reward analysis: {}", show(&v, "diagnosis"));
+        }
+        for (_, _, v) in memory
+            .parsed_answers(run, s, Role::CurriculumAnalyst)?
+            .into_iter()
+            .take(1)
+        {
+            println!(
+                "curriculum analysis: {} (verdict {})",
+                show(&v, "assessment"),
+                show(&v, "verdict")
+            );
+        }
+        for b in 0..cfg.branches {
+            let comps = memory.reward_components(run, s, b)?;
+            let curriculum = memory.curriculum(run, s, b)?;
+            let evals = memory.evaluations(run, s, b)?;
+            let failure = memory.branch_failure(run, s, b)?;
+            if comps.is_empty() && curriculum.is_empty() && failure.is_none() {
+                continue;
+            }
+            let tasks: Vec<String> = curriculum
+                .iter()
+                .map(|t| format!("{} {:.2}", t.task, t.weight))
+                .collect();
+            println!(
+                "branch {b}: reward [{}], curriculum [{}]",
+                comps.join(", "),
+                tasks.join(", ")
+            );
+            if let Some((m, score)) = evals.last() {
+                println!(
+                    "  test on {}: SR {:.0}% CR {:.0}% TOR {:.0}% over {} episodes, mean score {}",
+                    m.task,
+                    100.0 * m.success_rate,
+                    100.0 * m.collision_rate,
+                    100.0 * m.timeout_rate,
+                    m.episodes,
+                    score.map_or("-".into(), |s| format!("{s:.1}"))
+                );
+            }
+            if let Some(f) = failure {
+                println!("  failed: {f}");
+            }
+        }
+        match st.chosen_branch {
+            Some(c) => println!(
+                "choice: branch {c} — {}",
+                st.choice_note.unwrap_or_default()
+            ),
+            None => println!("choice: none — {}", st.choice_note.unwrap_or_default()),
+        }
+        for r in memory.reviews(run)?.iter().filter(|r| r.stage == s) {
+            println!(
+                "review request: branch {} wants `{}` ({})",
+                r.branch,
+                r.variable,
+                r.request_id.as_deref().unwrap_or("not filed")
+            );
+        }
+        for f in memory.faults(run)?.iter().filter(|f| f.stage == s) {
+            println!(
+                "fault{}: {} — {}",
+                f.branch.map_or(String::new(), |b| format!(" (branch {b})")),
+                f.kind,
+                f.message
+            );
+        }
+        println!();
+    }
+    Ok(ExitCode::SUCCESS)
+}
