@@ -13,7 +13,7 @@
 //! fails mid-training stops its branch, which is marked failed and cannot win.
 
 use crate::agents::{
-    file_reviews, AgentError, AgentSettings, Agents, Answer, Call, GeneratedReward,
+    file_reviews, AgentError, AgentSettings, Agents, Answer, Call, GeneratedReward, ReviewDraft,
 };
 use crate::context::*;
 use crate::contexts::{load_frames, RunView};
@@ -184,12 +184,17 @@ pub struct PhaseTimes {
     pub mpc: Duration,
     /// Frame filling and reward evaluation.
     pub reward: Duration,
-    /// Policy inference and updates (the learners' `train` minus environment steps).
-    pub policy: Duration,
+    /// Policy inference during rollouts (the learners' `train` minus environment steps
+    /// and updates; for DQN and SAC, whose updates are not timed apart, all of it).
+    pub policy_inference: Duration,
+    /// PPO updates (the epochs over each rollout).
+    pub policy_updates: Duration,
     /// Agent calls.
     pub agents: Duration,
-    /// In-training tests (playing and rendering clips).
+    /// In-training test episodes.
     pub testing: Duration,
+    /// Replaying the clip episodes with rendering, writing GIFs and key frames.
+    pub rendering: Duration,
     /// Environment steps of training.
     pub steps: u64,
 }
@@ -344,8 +349,10 @@ struct BranchRun {
     clips: Vec<(TrialEpisode, PathBuf, Vec<PathBuf>)>,
     times: StepTimes,
     policy_time: Duration,
+    update_time: Duration,
     agent_time: Duration,
     test_time: Duration,
+    render_time: Duration,
 }
 
 struct Loop<'a> {
@@ -620,9 +627,11 @@ impl<'a> Loop<'a> {
                 ph.mpc += r.times.mpc;
                 ph.reward += r.times.reward;
                 ph.steps += r.times.steps;
-                ph.policy += r.policy_time;
+                ph.policy_inference += r.policy_time.saturating_sub(r.update_time);
+                ph.policy_updates += r.update_time;
                 ph.agents += r.agent_time;
                 ph.testing += r.test_time;
+                ph.rendering += r.render_time;
             }
             let mut summary = BranchSummary {
                 branch: r.branch,
@@ -802,14 +811,7 @@ impl<'a> Loop<'a> {
             let path = self.rd.reward(s, b);
             write_file(&path, &r.script)?;
             self.memory.record_reward(self.run, s, b, r)?;
-            if !r.reviews.is_empty() {
-                let filed = file_reviews(&self.opts.reviews, &r.reviews, &self.rd.relative(&path))
-                    .map_err(|e| TrainError::Config(format!("review store: {e}")))?;
-                for (draft, (req, _new)) in r.reviews.iter().zip(&filed) {
-                    self.memory
-                        .record_review(self.run, s, b, draft, Some(&req.id))?;
-                }
-            }
+            self.file_reviews(s, b, &r.reviews, &path)?;
         }
         let mut ccall = Call::text(s, b, derive_seed(cfg.seed, s, b, 4));
         ccall.key.item = 4;
@@ -842,6 +844,42 @@ impl<'a> Loop<'a> {
             curriculum,
             failure,
         })
+    }
+
+    /// Files the variables a generated reward asked for as review requests. A variable
+    /// that already has a pending request is not filed again (a maintainer answers each
+    /// variable once); the branch's row points at the existing request.
+    fn file_reviews(
+        &self,
+        s: u32,
+        b: u32,
+        drafts: &[ReviewDraft],
+        script: &Path,
+    ) -> Result<(), TrainError> {
+        if drafts.is_empty() {
+            return Ok(());
+        }
+        let store = &self.opts.reviews;
+        let err =
+            |e: ogr_sandbox::review::ReviewError| TrainError::Config(format!("review store: {e}"));
+        let pending = store.pending().map_err(err)?;
+        for d in drafts {
+            let id = match pending.iter().find(|r| r.variable == d.variable) {
+                Some(r) => r.id.clone(),
+                None => {
+                    let filed =
+                        file_reviews(store, std::slice::from_ref(d), &self.rd.relative(script))
+                            .map_err(err)?;
+                    filed
+                        .into_iter()
+                        .next()
+                        .map(|(r, _)| r.id)
+                        .unwrap_or_default()
+                }
+            };
+            self.memory.record_review(self.run, s, b, d, Some(&id))?;
+        }
+        Ok(())
     }
 
     /// Keeps the tasks of this run's target (renormalised); the easiest task when none
@@ -877,8 +915,10 @@ impl<'a> Loop<'a> {
             clips: Vec::new(),
             times: StepTimes::default(),
             policy_time: Duration::ZERO,
+            update_time: Duration::ZERO,
             agent_time: Duration::ZERO,
             test_time: Duration::ZERO,
+            render_time: Duration::ZERO,
         };
         let Some(script) = &plan.reward else {
             self.opts
@@ -927,8 +967,17 @@ impl<'a> Loop<'a> {
         let mut next_curriculum = cfg.schedule.curriculum_every;
         while out.episodes < target {
             let t = Instant::now();
-            let trained = policy.train(&mut envs, rollout, &mut |_| ControlFlow::Continue(()));
+            let mut update = 0.0;
+            let trained = policy.train(&mut envs, rollout, &mut |p| {
+                update += p
+                    .stats
+                    .iter()
+                    .find(|(k, _)| *k == "update_seconds")
+                    .map_or(0.0, |s| s.1);
+                ControlFlow::Continue(())
+            });
             let elapsed = t.elapsed();
+            out.update_time += Duration::from_secs_f64(update);
             let mut finished: Vec<FinishedEpisode> = Vec::new();
             let mut env_time = Duration::ZERO;
             for e in envs.envs_mut() {
@@ -1006,6 +1055,8 @@ impl<'a> Loop<'a> {
                 &mut times,
             )?);
         }
+        out.test_time += t.elapsed();
+        let t = Instant::now();
         let dir = self.rd.clips(s);
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
         for (k, i) in trial::pick_clips(&out.test, cfg.clips_per_branch as usize)
@@ -1035,7 +1086,7 @@ impl<'a> Loop<'a> {
             again.info.branch = b;
             out.clips.push((again, gif, frames));
         }
-        out.test_time += t.elapsed();
+        out.render_time += t.elapsed();
         Ok(policy)
     }
 

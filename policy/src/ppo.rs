@@ -375,7 +375,9 @@ impl Ppo {
 
             // 4. Optimise the clipped surrogate, value loss and entropy bonus over shuffled
             //    minibatches for update_epochs passes.
-            let stats = self.update(&buf, &advantages, &returns)?;
+            let update_start = std::time::Instant::now();
+            let mut stats = self.update(&buf, &advantages, &returns)?;
+            stats.push(("update_seconds", update_start.elapsed().as_secs_f64()));
 
             // 5. Report and let the caller stop.
             let episodes = envs.drain_episodes();

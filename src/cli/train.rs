@@ -279,14 +279,16 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
     let p = &outcome.phases;
     let ms = |d: Duration| d.as_secs_f64();
     println!(
-        "time {:.1} s: simulation {:.1} s (MPC {:.1} s), reward evaluation {:.2} s, policy {:.1} s, agents {:.2} s, testing and clips {:.1} s ({} training steps; phases summed over threads)",
+        "time {:.1} s: simulation {:.1} s (MPC {:.1} s), reward evaluation {:.2} s, policy inference {:.1} s, policy updates {:.1} s, agents {:.2} s, tests {:.1} s, rendering clips {:.1} s ({} training steps; phases summed over threads)",
         outcome.seconds,
         ms(p.simulation),
         ms(p.mpc),
         ms(p.reward),
-        ms(p.policy),
+        ms(p.policy_inference),
+        ms(p.policy_updates),
         ms(p.agents),
         ms(p.testing),
+        ms(p.rendering),
         p.steps
     );
     println!("report: {}", outcome.dir.report().display());
