@@ -60,6 +60,19 @@ fn train_then_eval_then_inspect() {
         assert!(out.contains(row), "{out}");
     }
     assert!(out.contains("executor time per decision"), "{out}");
+    let (code, out, err) = run(
+        &[
+            "eval",
+            "r/checkpoints/initial",
+            "--episodes",
+            "1",
+            "--scenario",
+            "intersection-left",
+        ],
+        tmp.path(),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.starts_with("intersection-left"), "{out}");
 
     let (code, out, err) = run(&["inspect", "r"], tmp.path());
     assert_eq!(code, 0, "{out}{err}");

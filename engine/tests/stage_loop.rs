@@ -219,18 +219,28 @@ impl Vlm for Wants {
 
 const WANTS_LATERAL: &str = "// @var lateral_accel: float [m/s^2] lateral acceleration of the ego\nfn reward(obs) {\n    #{ progress: obs.progress_step / 2.5, comfort: -0.05 * abs(obs.lateral_accel) }\n}";
 
-/// After stage 1: a maintainer adds the variable to the registry and accepts the request.
+/// After stage 1 (or, with `on_pause`, when the run pauses for review): a maintainer adds
+/// the variable to the registry and accepts the request.
 struct Maintainer {
     registry: PathBuf,
     reviews: PathBuf,
+    on_pause: bool,
     accepted: Mutex<Vec<String>>,
+    pauses: Mutex<Vec<String>>,
 }
 
-impl Observer for Maintainer {
-    fn stage_finished(&self, s: &StageSummary) {
-        if s.stage != 1 {
-            return;
+impl Maintainer {
+    fn new(registry: &Path, reviews: &Path, on_pause: bool) -> Maintainer {
+        Maintainer {
+            registry: registry.to_path_buf(),
+            reviews: reviews.to_path_buf(),
+            on_pause,
+            accepted: Mutex::new(Vec::new()),
+            pauses: Mutex::new(Vec::new()),
         }
+    }
+
+    fn answer(&self) {
         let mut text = std::fs::read_to_string(&self.registry).unwrap();
         text.push_str("\n[[variable]]\nname = \"lateral_accel\"\ntype = \"float\"\nunit = \"m/s^2\"\nrange = [-20.0, 20.0]\ndescription = \"Lateral acceleration of the ego.\"\ndefault = 0.0\nsource = \"lateral_accel\"\n");
         std::fs::write(&self.registry, text).unwrap();
@@ -243,28 +253,54 @@ impl Observer for Maintainer {
     }
 }
 
+impl Observer for Maintainer {
+    fn stage_finished(&self, s: &StageSummary) {
+        if s.stage == 1 && !self.on_pause {
+            self.answer();
+        }
+    }
+
+    fn note(&self, message: &str) {
+        if message.starts_with("paused") {
+            self.pauses.lock().unwrap().push(message.to_string());
+            if self.on_pause {
+                // The loop is waiting at the stage boundary: answer, as a person would.
+                self.answer();
+            }
+        }
+    }
+}
+
 #[test]
 fn a_missing_variable_becomes_a_request_and_once_accepted_the_next_stage_uses_it() {
+    human_in_the_loop(false);
+}
+
+#[test]
+fn pause_for_review_waits_until_the_request_is_answered() {
+    let m = human_in_the_loop(true);
+    assert_eq!(
+        m.pauses.lock().unwrap().len(),
+        1,
+        "paused once, at the stage-1 boundary"
+    );
+    assert!(m.pauses.lock().unwrap()[0].contains("lateral_accel"));
+}
+
+fn human_in_the_loop(pause: bool) -> Maintainer {
     let tmp = tempfile::tempdir().unwrap();
     let registry = tmp.path().join("registry.toml");
     std::fs::copy(root().join("observation_registry.toml"), &registry).unwrap();
     let reviews = tmp.path().join("reviews");
-    let maintainer = Maintainer {
-        registry: registry.clone(),
-        reviews: reviews.clone(),
-        accepted: Mutex::new(Vec::new()),
-    };
+    let maintainer = Maintainer::new(&registry, &reviews, pause);
     let vlm = Wants {
         script: WANTS_LATERAL,
     };
     let prompts = Prompts::embedded();
     let dir = tmp.path().join("run");
-    let out = stage_loop::start(
-        &dir,
-        tiny(),
-        &options(&registry, &reviews, &vlm, &prompts, &maintainer),
-    )
-    .unwrap();
+    let mut opts = options(&registry, &reviews, &vlm, &prompts, &maintainer);
+    opts.pause_for_review = pause;
+    let out = stage_loop::start(&dir, tiny(), &opts).unwrap();
     // Stage 1: the request was raised and training went on without the variable.
     assert_eq!(out.stages[0].reviews.len(), 1);
     assert_eq!(out.stages[0].reviews[0].0, "lateral_accel");
@@ -288,6 +324,8 @@ fn a_missing_variable_becomes_a_request_and_once_accepted_the_next_stage_uses_it
     assert!(memory.episode_count(run, 2, 0).unwrap() >= tiny().schedule.reward_every);
     assert!(out.stages[1].branches[0].failure.is_none());
     assert!(out.stages[1].reviews.is_empty());
+    drop(opts);
+    maintainer
 }
 
 #[test]
