@@ -1,7 +1,7 @@
 //! `ogr`: the command line of OGR-rs.
 //!
 //! Subcommands: `train` (the OGR loop), `eval` (the evaluation table of a trained
-//! policy), `inspect` (a run's story), `registry` (validate the observation registry),
+//! policy), `inspect` (a run's story), `experiment` (the paper's tables), `registry` (validate the observation registry),
 //! `reward` (check, test and benchmark reward scripts in isolation), `review` (answer
 //! review requests), `agents` (one agent round, shown in full), `sim` (watch a
 //! scenario) and `bench` (print the figures of a hot path).
@@ -34,6 +34,8 @@ enum Command {
     Eval(cli::train::EvalArgs),
     /// Tell a run's story stage by stage.
     Inspect(cli::train::InspectArgs),
+    /// Reproduce one of the paper's tables (table1, evolution, generalization, compat, timing).
+    Experiment(cli::experiment::ExperimentArgs),
     /// Validate and list the observation registry.
     #[command(subcommand)]
     Registry(cli::registry::RegistryCommand),
@@ -79,6 +81,7 @@ fn main() -> ExitCode {
         Command::Train(a) => cli::train::train(&ctx, a),
         Command::Eval(a) => cli::train::eval(a),
         Command::Inspect(a) => cli::train::inspect(a),
+        Command::Experiment(a) => cli::experiment::run(&ctx, a),
         Command::Registry(c) => cli::registry::run(&ctx, c),
         Command::Reward(c) => cli::reward::run(&ctx, c),
         Command::Review(c) => cli::review::run(&ctx, c),

@@ -12,9 +12,11 @@
 //! * [`demo`] — one round per role on a sample context.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue.
 //! * [`train_config`] — a run's configuration and presets; [`run_dir`] — its files.
+//! * [`baselines`] — the expert reward, fixed curricula and plan of the baselines.
 //! * [`driving_env`] — the per-step glue: signals → frame → reward program → policy.
 //! * [`stage_loop`] — the OGR loop (orchestrate, generate, train, test, reflect), resume.
 //! * [`trial`] — in-training tests and the evaluation table; [`report`] — `report.md`.
+//! * [`experiment`] — the paper's Tables I–V as runs of the loop.
 //!
 //! ```
 //! use ogr_engine::{agents::{Agents, Call}, backend::Heuristic, context::*, prompts::Prompts};
@@ -36,10 +38,12 @@
 
 pub mod agents;
 pub mod backend;
+pub mod baselines;
 pub mod context;
 pub mod contexts;
 pub mod demo;
 pub mod driving_env;
+pub mod experiment;
 pub mod glue;
 pub mod memory;
 pub mod parse;

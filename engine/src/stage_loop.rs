@@ -15,6 +15,7 @@
 use crate::agents::{
     file_reviews, AgentError, AgentSettings, Agents, Answer, Call, GeneratedReward, ReviewDraft,
 };
+use crate::baselines;
 use crate::context::*;
 use crate::contexts::{load_frames, RunView};
 use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, StepTimes};
@@ -23,7 +24,7 @@ use crate::memory::{ClipRecord, EpisodeSummary, Fault, Memory, MemoryError, RunI
 use crate::parse::{Curriculum, Reflection};
 use crate::prompts::Prompts;
 use crate::run_dir::RunDir;
-use crate::train_config::{ControllerName, Target, TrainConfig};
+use crate::train_config::{ControllerName, Method, Target, TrainConfig};
 use crate::trial::{self, DecisionTimes, EvalTable, TrialEpisode};
 use crate::vlm::Vlm;
 use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, VecEnv};
@@ -264,6 +265,9 @@ pub fn start(
             dir.display()
         )));
     }
+    // A registry that does not load stops the run before anything is written.
+    Registry::load(&opts.registry_path, &sim_catalogue())
+        .map_err(|e| TrainError::Registry(e.to_string()))?;
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
     let text = cfg.to_toml().map_err(TrainError::Config)?;
     std::fs::write(rd.config(), &text).map_err(|e| io(&rd.config(), e))?;
@@ -463,8 +467,10 @@ impl<'a> Loop<'a> {
         let t0 = Instant::now();
         let stages = self.cfg.schedule.stages();
         let mut summaries = Vec::new();
+        let initial = Learner::load(&self.rd.initial_policy())
+            .map_err(|e| TrainError::Policy(e.to_string()))?;
         for stage in first..=stages {
-            let (summary, chosen) = self.stage(stage, stages, &best)?;
+            let (summary, chosen) = self.stage(stage, stages, &best, &initial)?;
             if let Some(p) = chosen {
                 best = p;
             }
@@ -541,6 +547,7 @@ impl<'a> Loop<'a> {
         s: u32,
         stages: u32,
         best: &Learner,
+        initial: &Learner,
     ) -> Result<(StageSummary, Option<Learner>), TrainError> {
         let t0 = Instant::now();
         let cfg = &self.cfg;
@@ -564,30 +571,37 @@ impl<'a> Loop<'a> {
             c.key.item = item;
             c
         };
-        let ra = self.timed(|| {
-            view.reward_analyst(s, &plan.reward_objective)
-                .map(|ctx| self.agents.analyse_reward(&ctx, call(0, 1)))
-        })?;
-        let analysis = self
-            .settle(s, None, ra, "the generators work from the objective alone")?
-            .unwrap_or_else(|| RewardAnalysis {
-                diagnosis: plan.reward_objective.clone(),
-                terms: Vec::new(),
-            });
-        let ca = self.timed(|| {
-            view.curriculum_analyst(s, &plan.curriculum_objective)
-                .map(|ctx| {
-                    self.agents
-                        .analyse_curriculum(&ctx, self.target.scenario, call(0, 2))
-                })
-        })?;
-        let canalysis = self
-            .settle(s, None, ca, "the curriculum is held")?
-            .unwrap_or_else(|| CurriculumAnalysis {
-                assessment: "No analysis: hold the curriculum.".into(),
-                verdict: Verdict::Hold,
-                focus_tasks: Vec::new(),
-            });
+        let method = cfg.method;
+        let ra = if method.generates_rewards() {
+            let a = self.timed(|| {
+                view.reward_analyst(s, &plan.reward_objective)
+                    .map(|ctx| self.agents.analyse_reward(&ctx, call(0, 1)))
+            })?;
+            self.settle(s, None, a, "the generators work from the objective alone")?
+        } else {
+            None
+        };
+        let analysis = ra.unwrap_or_else(|| RewardAnalysis {
+            diagnosis: plan.reward_objective.clone(),
+            terms: Vec::new(),
+        });
+        let ca = if method.generates_curricula() {
+            let a = self.timed(|| {
+                view.curriculum_analyst(s, &plan.curriculum_objective)
+                    .map(|ctx| {
+                        self.agents
+                            .analyse_curriculum(&ctx, self.target.scenario, call(0, 2))
+                    })
+            })?;
+            self.settle(s, None, a, "the curriculum is held")?
+        } else {
+            None
+        };
+        let canalysis = ca.unwrap_or_else(|| CurriculumAnalysis {
+            assessment: "No analysis: hold the curriculum.".into(),
+            verdict: Verdict::Hold,
+            focus_tasks: Vec::new(),
+        });
         let parent = view.parent(s)?;
         let mut plans = Vec::new();
         for b in 0..cfg.branches {
@@ -610,7 +624,12 @@ impl<'a> Loop<'a> {
                 scope.spawn(|| loop {
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     let Some(p) = plans.get(i) else { break };
-                    let r = self.branch(s, p, &registry, best);
+                    let start = if method.restarts_each_stage() {
+                        initial
+                    } else {
+                        best
+                    };
+                    let r = self.branch(s, p, &registry, start);
                     results.lock().unwrap_or_else(|e| e.into_inner()).push(r);
                 });
             }
@@ -721,6 +740,9 @@ impl<'a> Loop<'a> {
                 reward_objective: h.reward_objective,
                 curriculum_objective: h.curriculum_objective,
             });
+        if !self.cfg.method.orchestrates() {
+            return Ok(baselines::fixed_plan());
+        }
         if let (false, Some(p)) = (self.cfg.schedule.orchestrates_at(s), &previous) {
             return Ok(p.clone());
         }
@@ -733,10 +755,7 @@ impl<'a> Loop<'a> {
         let mut call = Call::text(s, 0, derive_seed(self.cfg.seed, s, 0, 0));
         call.images = &images;
         let answer = self.timed(|| self.agents.orchestrate(&ctx, call));
-        let fallback = previous.unwrap_or_else(|| Plan {
-            reward_objective: "Reach the goal safely and efficiently: progress, safe gaps, no collisions, smooth control.".into(),
-            curriculum_objective: "Start on the easiest tasks and advance as the success rate allows.".into(),
-        });
+        let fallback = previous.unwrap_or_else(baselines::fixed_plan);
         Ok(self
             .settle(s, None, answer, "the previous plan is kept")?
             .unwrap_or(fallback))
@@ -756,55 +775,16 @@ impl<'a> Loop<'a> {
     ) -> Result<BranchPlan, TrainError> {
         let cfg = &self.cfg;
         let seed = derive_seed(cfg.seed, s, b, 100);
-        let mut call = Call::text(s, b, derive_seed(cfg.seed, s, b, 3));
-        call.key.item = 3;
-        let ctx = view.reward_generator(s, b, analysis)?;
-        let generated = self.timed(|| {
-            self.agents
-                .generate_reward(&ctx, registry, &cfg.limits, call)
-        });
-        let mut failure = None;
-        let reward: Option<GeneratedReward> = match generated {
-            Ok(a) => {
-                self.memory.record_exchanges(self.run, &a.exchanges, None)?;
-                Some(a.value)
-            }
-            Err(e) => {
-                self.memory.record_exchanges(self.run, &e.exchanges, None)?;
-                let fallback = match parent {
-                    Some((ps, pb)) => self.memory.reward_script(self.run, ps, pb)?,
-                    None => None,
-                };
-                match fallback {
-                    Some(script) => {
-                        self.fault(
-                            s,
-                            Some(b),
-                            "reward-generator-fallback",
-                            format!("{e}; the parent's reward is reused"),
-                        )?;
-                        let origin = format!("stage{s}-branch{b}.rhai");
-                        let src = ScriptSource::rhai(origin.clone(), script.clone());
-                        match RewardProgram::compile(&src, registry, &cfg.limits) {
-                            Ok(p) => Some(GeneratedReward {
-                                hash: src.hash(),
-                                components: p.components().to_vec(),
-                                reads: p.reads().iter().map(|r| r.name.clone()).collect(),
-                                script,
-                                origin,
-                                reviews: Vec::new(),
-                            }),
-                            Err(err) => {
-                                failure = Some(format!("no usable reward: {e}; the parent's reward no longer compiles: {err}"));
-                                None
-                            }
-                        }
-                    }
-                    None => {
-                        failure = Some(format!("no usable reward: {e}"));
-                        None
-                    }
-                }
+        let origin = format!("stage{s}-branch{b}.rhai");
+        let (reward, failure) = if cfg.method.generates_rewards() {
+            self.generate_reward(s, b, view, registry, analysis, parent)?
+        } else {
+            match script_reward(&origin, baselines::EXPERT_REWARD, registry, cfg) {
+                Ok(r) => (Some(r), None),
+                Err(e) => (
+                    None,
+                    Some(format!("the expert reward does not compile: {e}")),
+                ),
             }
         };
         if let Some(r) = &reward {
@@ -813,24 +793,10 @@ impl<'a> Loop<'a> {
             self.memory.record_reward(self.run, s, b, r)?;
             self.file_reviews(s, b, &r.reviews, &path)?;
         }
-        let mut ccall = Call::text(s, b, derive_seed(cfg.seed, s, b, 4));
-        ccall.key.item = 4;
-        let cctx = view.curriculum_generator(s, b, canalysis)?;
-        let c = self.timed(|| {
-            self.agents
-                .generate_curriculum(&cctx, self.target.scenario, ccall)
-        });
-        let curriculum = match self.settle(
-            s,
-            Some(b),
-            c,
-            "the parent's curriculum (or the easiest tasks) is used",
-        )? {
-            Some(c) => self.restrict(c),
-            None => {
-                let prev = cctx.previous_curriculum.clone();
-                self.restrict(Curriculum { tasks: prev })
-            }
+        let curriculum = match cfg.method {
+            m if m.generates_curricula() => self.generate_curriculum(s, b, view, canalysis)?,
+            Method::CurriculumPpo => baselines::fixed_curriculum(&self.target.expert_curriculum()),
+            _ => baselines::fixed_curriculum(&self.target.target_tasks()),
         };
         self.memory
             .record_curriculum(self.run, s, b, 0, &curriculum)?;
@@ -844,6 +810,90 @@ impl<'a> Loop<'a> {
             curriculum,
             failure,
         })
+    }
+
+    /// The reward generator's script for a branch; on failure the parent's reward, or
+    /// no reward and the reason (the branch then fails).
+    fn generate_reward(
+        &self,
+        s: u32,
+        b: u32,
+        view: &RunView<'_>,
+        registry: &Registry,
+        analysis: &RewardAnalysis,
+        parent: Option<(u32, u32)>,
+    ) -> Result<(Option<GeneratedReward>, Option<String>), TrainError> {
+        let cfg = &self.cfg;
+        let mut call = Call::text(s, b, derive_seed(cfg.seed, s, b, 3));
+        call.key.item = 3;
+        let ctx = view.reward_generator(s, b, analysis)?;
+        let generated = self.timed(|| {
+            self.agents
+                .generate_reward(&ctx, registry, &cfg.limits, call)
+        });
+        let e = match generated {
+            Ok(a) => {
+                self.memory.record_exchanges(self.run, &a.exchanges, None)?;
+                return Ok((Some(a.value), None));
+            }
+            Err(e) => e,
+        };
+        self.memory.record_exchanges(self.run, &e.exchanges, None)?;
+        let fallback = match parent {
+            Some((ps, pb)) => self.memory.reward_script(self.run, ps, pb)?,
+            None => None,
+        };
+        let Some(script) = fallback else {
+            return Ok((None, Some(format!("no usable reward: {e}"))));
+        };
+        self.fault(
+            s,
+            Some(b),
+            "reward-generator-fallback",
+            format!("{e}; the parent's reward is reused"),
+        )?;
+        Ok(
+            match script_reward(&format!("stage{s}-branch{b}.rhai"), &script, registry, cfg) {
+                Ok(r) => (Some(r), None),
+                Err(err) => (
+                    None,
+                    Some(format!(
+                        "no usable reward: {e}; the parent's reward no longer compiles: {err}"
+                    )),
+                ),
+            },
+        )
+    }
+
+    /// The curriculum generator's curriculum for a branch; on failure the parent's (or
+    /// the easiest task).
+    fn generate_curriculum(
+        &self,
+        s: u32,
+        b: u32,
+        view: &RunView<'_>,
+        canalysis: &CurriculumAnalysis,
+    ) -> Result<Curriculum, TrainError> {
+        let mut ccall = Call::text(s, b, derive_seed(self.cfg.seed, s, b, 4));
+        ccall.key.item = 4;
+        let cctx = view.curriculum_generator(s, b, canalysis)?;
+        let c = self.timed(|| {
+            self.agents
+                .generate_curriculum(&cctx, self.target.scenario, ccall)
+        });
+        Ok(
+            match self.settle(
+                s,
+                Some(b),
+                c,
+                "the parent's curriculum (or the easiest tasks) is used",
+            )? {
+                Some(c) => self.restrict(c),
+                None => self.restrict(Curriculum {
+                    tasks: cctx.previous_curriculum.clone(),
+                }),
+            },
+        )
     }
 
     /// Files the variables a generated reward asked for as review requests. A variable
@@ -1020,7 +1070,10 @@ impl<'a> Loop<'a> {
                 };
                 return Err(why);
             }
-            if out.episodes >= next_curriculum && out.episodes < target {
+            if cfg.method.generates_curricula()
+                && out.episodes >= next_curriculum
+                && out.episodes < target
+            {
                 next_curriculum += cfg.schedule.curriculum_every;
                 seq += 1;
                 let t = Instant::now();
@@ -1059,10 +1112,12 @@ impl<'a> Loop<'a> {
         let t = Instant::now();
         let dir = self.rd.clips(s);
         std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        for (k, i) in trial::pick_clips(&out.test, cfg.clips_per_branch as usize)
-            .into_iter()
-            .enumerate()
-        {
+        let clips = if cfg.method.uses_clips() {
+            cfg.clips_per_branch as usize
+        } else {
+            0
+        };
+        for (k, i) in trial::pick_clips(&out.test, clips).into_iter().enumerate() {
             let ep = &out.test[i];
             let mut rec = ClipRecorder::new(cfg.clip_stride);
             let again = trial::play(
@@ -1202,11 +1257,15 @@ impl<'a> Loop<'a> {
             )?;
             return Ok((None, "every branch failed".into()));
         }
+        let fixed = !self.cfg.method.generates_rewards();
         let ctx = view.reflector(s, live)?;
-        let call = Call::text(s, 0, derive_seed(self.cfg.seed, s, 0, 300));
-        let a = self.timed(|| self.agents.reflect(&ctx, call));
-        let choice: Option<Reflection> =
-            self.settle(s, None, a, "the branch with the best success rate is kept")?;
+        let choice: Option<Reflection> = if fixed {
+            None
+        } else {
+            let call = Call::text(s, 0, derive_seed(self.cfg.seed, s, 0, 300));
+            let a = self.timed(|| self.agents.reflect(&ctx, call));
+            self.settle(s, None, a, "the branch with the best success rate is kept")?
+        };
         if let Some(r) = choice {
             if let Some(b) = ctx.branches.get(r.chosen as usize).map(|b| b.branch) {
                 return Ok((Some(b), format!("reflection: {}", r.reasons.join(" "))));
@@ -1241,7 +1300,12 @@ impl<'a> Loop<'a> {
                     .then(y.branch.cmp(&x.branch))
             })
             .map(|b| b.branch);
-        Ok((best, "fallback: best test success rate".into()))
+        let note = if fixed {
+            "no reflection agent in this method: best test success rate"
+        } else {
+            "fallback: best test success rate"
+        };
+        Ok((best, note.into()))
     }
 }
 
@@ -1270,4 +1334,23 @@ fn write_file(path: &Path, text: &str) -> Result<(), TrainError> {
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), TrainError> {
     let text = serde_json::to_string_pretty(value).map_err(|e| io(path, e))?;
     write_file(path, &text)
+}
+
+/// A script compiled against the registry, as the loop records rewards.
+fn script_reward(
+    origin: &str,
+    script: &str,
+    registry: &Registry,
+    cfg: &TrainConfig,
+) -> Result<GeneratedReward, ogr_sandbox::PrepareError> {
+    let src = ScriptSource::rhai(origin, script);
+    let p = RewardProgram::compile(&src, registry, &cfg.limits)?;
+    Ok(GeneratedReward {
+        hash: src.hash(),
+        components: p.components().to_vec(),
+        reads: p.reads().iter().map(|r| r.name.clone()).collect(),
+        script: script.to_string(),
+        origin: origin.to_string(),
+        reviews: Vec::new(),
+    })
 }

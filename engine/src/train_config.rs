@@ -86,6 +86,35 @@ impl Target {
             .collect()
     }
 
+    /// The target task distribution of the baselines without a curriculum: the hardest
+    /// density's tasks, equally weighted.
+    pub fn target_tasks(&self) -> Vec<(Task, f64)> {
+        let tasks = self.tasks_at(Density::High);
+        let w = 1.0 / tasks.len() as f64;
+        tasks.into_iter().map(|t| (t, w)).collect()
+    }
+
+    /// The paper's expert curriculum: densities empty : low : medium : high = 1:2:2:5,
+    /// second level (speed modes) 1:1:3; an intersection movement by density only.
+    pub fn expert_curriculum(&self) -> Vec<(Task, f64)> {
+        let density = [1.0, 2.0, 2.0, 5.0];
+        let second = [1.0, 1.0, 3.0];
+        let weights: Vec<(Task, f64)> = self
+            .tasks()
+            .into_iter()
+            .map(|t| {
+                let m = if self.turn.is_some() {
+                    1.0
+                } else {
+                    second[t.mode.index()]
+                };
+                (t, density[t.density.index()] * m)
+            })
+            .collect();
+        let total: f64 = weights.iter().map(|w| w.1).sum();
+        weights.into_iter().map(|(t, w)| (t, w / total)).collect()
+    }
+
     /// The scenario as the agents see it, restricted to this target's task set.
     pub fn info(&self, task_text: Option<&str>) -> ScenarioInfo {
         let text = match (task_text, self.turn) {
@@ -194,10 +223,93 @@ pub enum ControllerName {
     PurePursuit,
 }
 
+/// The training method: OGR, its ablation, or one of the paper's baselines (Table I),
+/// all run by the same loop with the same executor and episode budget.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// The full framework: orchestrator, generators, clips, scoring, reflection.
+    Ogr,
+    /// OGR without the orchestrator (the paper's ablation): a fixed plan.
+    OgrNoOrchestrator,
+    /// LearningFlow-style: reward and curriculum generated each stage from numbers and
+    /// text only — no orchestrator, no clips, no scoring.
+    LearningFlow,
+    /// AutoReward-style: a generated reward on the target task, no curriculum; every
+    /// stage is a complete training from scratch, and the next reward is generated
+    /// after reflecting on its result.
+    AutoReward,
+    /// PPO with the expert reward on the target task.
+    VanillaPpo,
+    /// PPO with the expert reward and the paper's expert curriculum (densities
+    /// 1:2:2:5, speed modes 1:1:3).
+    CurriculumPpo,
+}
+
+impl Method {
+    /// Every method, in Table I's order.
+    pub const ALL: [Method; 6] = [
+        Method::VanillaPpo,
+        Method::CurriculumPpo,
+        Method::AutoReward,
+        Method::LearningFlow,
+        Method::OgrNoOrchestrator,
+        Method::Ogr,
+    ];
+
+    /// The kebab-case name (as in `config.toml`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Ogr => "ogr",
+            Method::OgrNoOrchestrator => "ogr-no-orchestrator",
+            Method::LearningFlow => "learning-flow",
+            Method::AutoReward => "auto-reward",
+            Method::VanillaPpo => "vanilla-ppo",
+            Method::CurriculumPpo => "curriculum-ppo",
+        }
+    }
+
+    /// Whether the orchestrator plans the stages.
+    pub fn orchestrates(self) -> bool {
+        self == Method::Ogr
+    }
+
+    /// Whether agents generate the rewards (else the expert reward is used and no agent
+    /// is called at all).
+    pub fn generates_rewards(self) -> bool {
+        !matches!(self, Method::VanillaPpo | Method::CurriculumPpo)
+    }
+
+    /// Whether agents generate the curricula (else a fixed task distribution).
+    pub fn generates_curricula(self) -> bool {
+        matches!(
+            self,
+            Method::Ogr | Method::OgrNoOrchestrator | Method::LearningFlow
+        )
+    }
+
+    /// Whether test clips are rendered and scored.
+    pub fn uses_clips(self) -> bool {
+        matches!(self, Method::Ogr | Method::OgrNoOrchestrator)
+    }
+
+    /// Whether every stage trains from the untrained policy (a complete training).
+    pub fn restarts_each_stage(self) -> bool {
+        self == Method::AutoReward
+    }
+}
+
+fn default_method() -> Method {
+    Method::Ogr
+}
+
 /// Everything one run needs (serialised as the run directory's `config.toml`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
+    /// The method (OGR unless a baseline is asked for).
+    #[serde(default = "default_method")]
+    pub method: Method,
     /// Target name (see [`Target::NAMES`]).
     pub scenario: String,
     /// The task text the agents read; the scenario's default when absent.
@@ -242,6 +354,7 @@ impl TrainConfig {
     /// A preset's configuration on overtaking with seed 7.
     pub fn preset(p: Preset) -> TrainConfig {
         let base = TrainConfig {
+            method: Method::Ogr,
             scenario: "overtaking".into(),
             task_text: None,
             seed: 7,
@@ -447,6 +560,27 @@ mod tests {
         for n in Target::NAMES {
             assert_eq!(Target::parse(n).unwrap().name(), n);
         }
+    }
+
+    #[test]
+    fn expert_curriculum_has_the_paper_ratios() {
+        let t = Target::parse("overtaking").unwrap();
+        let c = t.expert_curriculum();
+        let w = |name: &str| c.iter().find(|(t, _)| t.to_string() == name).unwrap().1;
+        assert!((c.iter().map(|x| x.1).sum::<f64>() - 1.0).abs() < 1e-12);
+        assert!((w("high/mode2") / w("empty/mode0") - 15.0).abs() < 1e-9);
+        assert!((w("low/mode1") / w("low/mode0") - 1.0).abs() < 1e-9);
+        assert!((w("medium/mode0") / w("low/mode0") - 1.0).abs() < 1e-9);
+        let left = Target::parse("intersection-left")
+            .unwrap()
+            .expert_curriculum();
+        assert_eq!(left.len(), 4);
+        assert!((left[3].1 - 0.5).abs() < 1e-12);
+        assert_eq!(t.target_tasks().len(), 3);
+        assert!(t
+            .target_tasks()
+            .iter()
+            .all(|(t, _)| t.density == Density::High));
     }
 
     #[test]

@@ -123,33 +123,36 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     TrainConfig::from_toml(&text, &origin).map_err(|e| anyhow!(e))
 }
 
-fn backend(args: &TrainArgs) -> anyhow::Result<Box<dyn Vlm>> {
-    let inner: Box<dyn Vlm> = match args.vlm.as_str() {
+/// The backend named by `--vlm` (with `--replay` / `--record`).
+pub fn backend(
+    vlm: &str,
+    replay: Option<&PathBuf>,
+    record: Option<&PathBuf>,
+) -> anyhow::Result<Box<dyn Vlm>> {
+    let inner: Box<dyn Vlm> = match vlm {
         "heuristic" => Box::new(Heuristic),
         "openai" => Box::new(OpenAi::new(OpenAiConfig::from_env()?)?),
         "replay" => {
-            let path = args
-                .replay
-                .as_ref()
-                .ok_or_else(|| anyhow!("--vlm replay needs --replay FILE"))?;
+            let path = replay.ok_or_else(|| anyhow!("--vlm replay needs --replay FILE"))?;
             Box::new(Replay::open(path)?)
         }
         other => bail!("unknown --vlm `{other}`; expected heuristic, openai or replay"),
     };
-    Ok(match &args.record {
+    Ok(match record {
         Some(path) => Box::new(Record::new(inner, path.clone())?),
         None => inner,
     })
 }
 
 /// Progress bars per branch on a terminal, plain lines otherwise.
-struct Bars {
+pub struct Bars {
     mp: Option<MultiProgress>,
     bars: Mutex<Vec<ProgressBar>>,
 }
 
 impl Bars {
-    fn new() -> Bars {
+    /// Bars on stderr when it is a terminal.
+    pub fn new() -> Bars {
         Bars {
             mp: std::io::stderr().is_terminal().then(MultiProgress::new),
             bars: Mutex::new(Vec::new()),
@@ -224,7 +227,7 @@ impl Observer for Bars {
 
 /// Runs `ogr train`.
 pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
-    let vlm = backend(&args)?;
+    let vlm = backend(&args.vlm, args.replay.as_ref(), args.record.as_ref())?;
     let prompts = match &args.prompts {
         Some(dir) => Prompts::with_overrides(dir).map_err(|e| anyhow!("{e}"))?,
         None => Prompts::embedded(),

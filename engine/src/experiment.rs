@@ -1,0 +1,429 @@
+//! The paper's evaluation (section V) as runs of the same loop: Table I (OGR against
+//! the baselines), Table II (OGR after each stage), Table III (other scenarios),
+//! Table IV (learning algorithms) and Table V (executor time per decision).
+//!
+//! Every experiment writes its runs under `OUT/<experiment>/<run>/` (each a complete run
+//! directory with its `config.toml`) and a markdown table `OUT/<experiment>.md` holding
+//! the exact command and the mean ± standard deviation over seeds. A run directory that
+//! already holds a completed run is evaluated again, not retrained, so an interrupted
+//! experiment continues where it stopped.
+
+use crate::memory::Memory;
+use crate::run_dir::RunDir;
+use crate::stage_loop::{self, TrainError, TrainOptions};
+use crate::train_config::{Method, Preset, Target, TrainConfig};
+use crate::trial::{self, EvalTable};
+use ogr_policy::{Algorithm, Learner};
+use ogr_sim::Env as SimEnv;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// Which experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Experiment {
+    /// Table I: every method on one scenario.
+    Table1,
+    /// Table II: OGR's policy after each stage.
+    Evolution,
+    /// Table III: OGR on merging and the three intersection movements.
+    Generalization,
+    /// Table IV: vanilla PPO-style training and OGR with DQN, SAC and PPO.
+    Compat,
+    /// Table V: executor time per decision per scenario.
+    Timing,
+}
+
+impl Experiment {
+    /// Parses `table1`, `evolution`, `generalization`, `compat` or `timing`.
+    pub fn parse(name: &str) -> Result<Experiment, String> {
+        Ok(match name {
+            "table1" => Experiment::Table1,
+            "evolution" => Experiment::Evolution,
+            "generalization" => Experiment::Generalization,
+            "compat" => Experiment::Compat,
+            "timing" => Experiment::Timing,
+            _ => {
+                return Err(format!(
+                    "unknown experiment `{name}`; expected table1, evolution, generalization, compat or timing"
+                ))
+            }
+        })
+    }
+
+    /// The name `parse` reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            Experiment::Table1 => "table1",
+            Experiment::Evolution => "evolution",
+            Experiment::Generalization => "generalization",
+            Experiment::Compat => "compat",
+            Experiment::Timing => "timing",
+        }
+    }
+}
+
+/// What an experiment is run with.
+pub struct ExperimentSettings {
+    /// The size of every run.
+    pub preset: Preset,
+    /// Seeds per configuration (seeds `seed`, `seed + 1`, …).
+    pub seeds: u32,
+    /// The first seed.
+    pub seed: u64,
+    /// Evaluation episodes per density (the paper: 100).
+    pub eval_episodes: u32,
+    /// The scenario of Table I, II and IV.
+    pub scenario: String,
+    /// Where results go.
+    pub out: PathBuf,
+    /// The command line that started it (recorded beside the tables).
+    pub command: String,
+}
+
+/// Mean and standard deviation over seeds of SR / CR / TOR per density.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// Row label (method, stage, scenario, …).
+    pub label: String,
+    /// Per density (empty, low, medium, high): (SR, CR, TOR) as (mean, std) in percent.
+    pub cells: Vec<[(f64, f64); 3]>,
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len().max(1) as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n;
+    (m, var.sqrt())
+}
+
+/// Aggregates evaluation tables of several seeds into a row.
+pub fn row(label: &str, tables: &[EvalTable]) -> Row {
+    let densities = tables.first().map_or(0, |t| t.rows.len());
+    let cells = (0..densities)
+        .map(|d| {
+            let pick = |f: fn(&crate::context::TaskMetrics) -> f64| {
+                mean_std(
+                    &tables
+                        .iter()
+                        .map(|t| 100.0 * f(&t.rows[d]))
+                        .collect::<Vec<_>>(),
+                )
+            };
+            [
+                pick(|m| m.success_rate),
+                pick(|m| m.collision_rate),
+                pick(|m| m.timeout_rate),
+            ]
+        })
+        .collect();
+    Row {
+        label: label.to_string(),
+        cells,
+    }
+}
+
+/// Rows as a markdown table shaped like the paper's: SR / CR / TOR per density.
+pub fn markdown(first: &str, rows: &[Row], seeds: u32) -> String {
+    let densities = ["empty", "low", "medium", "high"];
+    let mut s = format!("| {first} |");
+    for d in densities {
+        let _ = write!(s, " {d} SR % | {d} CR % | {d} TOR % |");
+    }
+    s.push_str("\n|---|");
+    s.push_str(&"---:|".repeat(3 * densities.len()));
+    s.push('\n');
+    for r in rows {
+        let _ = write!(s, "| {} |", r.label);
+        for c in &r.cells {
+            for (m, sd) in c {
+                if seeds > 1 {
+                    let _ = write!(s, " {m:.1} ± {sd:.1} |");
+                } else {
+                    let _ = write!(s, " {m:.1} |");
+                }
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// A run's configuration in an experiment.
+fn config(
+    settings: &ExperimentSettings,
+    method: Method,
+    scenario: &str,
+    algorithm: Algorithm,
+    seed: u64,
+) -> TrainConfig {
+    let mut c = TrainConfig::preset(settings.preset);
+    c.method = method;
+    c.scenario = scenario.to_string();
+    c.algorithm = algorithm;
+    c.seed = seed;
+    c.eval_episodes = settings.eval_episodes;
+    if matches!(method, Method::VanillaPpo | Method::CurriculumPpo) {
+        // One branch: there is nothing to choose between.
+        c.branches = 1;
+    }
+    c
+}
+
+/// Trains `cfg` in `dir` unless a completed run is there; returns the run directory.
+fn ensure_run(dir: &Path, cfg: TrainConfig, opts: &TrainOptions<'_>) -> Result<RunDir, TrainError> {
+    let rd = RunDir::new(dir);
+    if rd.memory().exists() {
+        let memory = Memory::open(&rd.memory())?;
+        let run = stage_loop::the_run(&memory, dir)?;
+        if memory.last_completed_stage(run)? >= cfg.schedule.stages() {
+            opts.observer
+                .note(&format!("{}: already trained, evaluating", dir.display()));
+            return Ok(rd);
+        }
+        opts.observer.note(&format!("{}: resuming", dir.display()));
+        stage_loop::resume(dir, opts)?;
+        return Ok(rd);
+    }
+    opts.observer.note(&format!(
+        "{}: training {} on {} (seed {})",
+        dir.display(),
+        cfg.method.name(),
+        cfg.scenario,
+        cfg.seed
+    ));
+    stage_loop::start(dir, cfg, opts)?;
+    Ok(rd)
+}
+
+/// Evaluates the policy at `policy` on `target`.
+fn evaluate(
+    policy: &Path,
+    cfg: &TrainConfig,
+    target: &Target,
+    episodes: u32,
+) -> Result<EvalTable, TrainError> {
+    let mut p = Learner::load(policy).map_err(|e| TrainError::Policy(e.to_string()))?;
+    let mut sim = SimEnv::new(target.scenario, stage_loop::sim_config(cfg))
+        .map_err(|e| TrainError::Config(e.to_string()))?;
+    trial::evaluate(&mut p, &mut sim, target, episodes, cfg.seed).map_err(TrainError::Policy)
+}
+
+/// The chosen policy of each completed stage of a run, in stage order.
+fn stage_policies(rd: &RunDir) -> Result<Vec<(u32, PathBuf)>, TrainError> {
+    let memory = Memory::open(&rd.memory())?;
+    let run = stage_loop::the_run(&memory, rd.root())?;
+    let mut out = Vec::new();
+    for s in memory.stage_statuses(run)? {
+        if let (Some(_), Some(b)) = (&s.completed, s.chosen_branch) {
+            if let Some(p) = memory.policy_path(run, s.stage, b)? {
+                out.push((s.stage, rd.root().join(p)));
+            }
+        }
+    }
+    Ok(out)
+}
+
+fn final_policy(rd: &RunDir) -> Result<PathBuf, TrainError> {
+    let memory = Memory::open(&rd.memory())?;
+    let run = stage_loop::the_run(&memory, rd.root())?;
+    stage_loop::best_policy_path(&memory, run, rd)
+}
+
+fn write(settings: &ExperimentSettings, e: Experiment, body: &str) -> Result<PathBuf, TrainError> {
+    std::fs::create_dir_all(&settings.out).map_err(|x| TrainError::Io {
+        path: settings.out.display().to_string(),
+        message: x.to_string(),
+    })?;
+    let path = settings.out.join(format!("{}.md", e.name()));
+    let text = format!(
+        "# {}\n\nCommand: `{}`\n\nPreset `{:?}`, {} seed(s) from {}, {} evaluation episodes per density; run directories (each with its `config.toml`) under `{}/`.\n\n{body}",
+        e.name(),
+        settings.command,
+        settings.preset,
+        settings.seeds,
+        settings.seed,
+        settings.eval_episodes,
+        settings.out.join(e.name()).display()
+    );
+    std::fs::write(&path, text).map_err(|x| TrainError::Io {
+        path: path.display().to_string(),
+        message: x.to_string(),
+    })?;
+    Ok(path)
+}
+
+/// Runs `experiment`; returns the markdown file written and its table.
+pub fn run(
+    experiment: Experiment,
+    settings: &ExperimentSettings,
+    opts: &TrainOptions<'_>,
+) -> Result<(PathBuf, String), TrainError> {
+    let base = settings.out.join(experiment.name());
+    let seeds: Vec<u64> = (0..settings.seeds)
+        .map(|k| settings.seed + u64::from(k))
+        .collect();
+    let main = Target::parse(&settings.scenario).map_err(TrainError::Config)?;
+    let body = match experiment {
+        Experiment::Table1 => {
+            let mut rows = Vec::new();
+            for method in Method::ALL {
+                let mut finals = Vec::new();
+                let mut firsts = Vec::new();
+                for &seed in &seeds {
+                    let cfg = config(settings, method, &settings.scenario, Algorithm::Ppo, seed);
+                    let dir = base.join(format!("{}-s{seed}", method.name()));
+                    let rd = ensure_run(&dir, cfg.clone(), opts)?;
+                    finals.push(evaluate(
+                        &final_policy(&rd)?,
+                        &cfg,
+                        &main,
+                        settings.eval_episodes,
+                    )?);
+                    if method == Method::AutoReward {
+                        if let Some((_, p)) = stage_policies(&rd)?.first() {
+                            firsts.push(evaluate(p, &cfg, &main, settings.eval_episodes)?);
+                        }
+                    }
+                }
+                if method == Method::AutoReward {
+                    rows.push(row("auto-reward (iteration 0)", &firsts));
+                    let last = TrainConfig::preset(settings.preset).schedule.stages() - 1;
+                    rows.push(row(&format!("auto-reward (iteration {last})"), &finals));
+                } else {
+                    rows.push(row(method.name(), &finals));
+                }
+            }
+            markdown("method", &rows, settings.seeds)
+        }
+        Experiment::Evolution => {
+            let mut per_stage: Vec<Vec<EvalTable>> = Vec::new();
+            for &seed in &seeds {
+                let cfg = config(
+                    settings,
+                    Method::Ogr,
+                    &settings.scenario,
+                    Algorithm::Ppo,
+                    seed,
+                );
+                let dir = settings
+                    .out
+                    .join("table1")
+                    .join(format!("{}-s{seed}", Method::Ogr.name()));
+                let rd = ensure_run(&dir, cfg.clone(), opts)?;
+                for (i, (_, p)) in stage_policies(&rd)?.into_iter().enumerate() {
+                    if per_stage.len() <= i {
+                        per_stage.push(Vec::new());
+                    }
+                    per_stage[i].push(evaluate(&p, &cfg, &main, settings.eval_episodes)?);
+                }
+            }
+            let rows: Vec<Row> = per_stage
+                .iter()
+                .enumerate()
+                .map(|(i, t)| row(&format!("stage {}", i + 1), t))
+                .collect();
+            markdown("OGR after", &rows, settings.seeds)
+        }
+        Experiment::Generalization => {
+            let mut rows = Vec::new();
+            for name in [
+                "merging",
+                "intersection-left",
+                "intersection-straight",
+                "intersection-right",
+            ] {
+                let target = Target::parse(name).map_err(TrainError::Config)?;
+                let mut tables = Vec::new();
+                for &seed in &seeds {
+                    let cfg = config(settings, Method::Ogr, name, Algorithm::Ppo, seed);
+                    let rd = ensure_run(&base.join(format!("{name}-s{seed}")), cfg.clone(), opts)?;
+                    tables.push(evaluate(
+                        &final_policy(&rd)?,
+                        &cfg,
+                        &target,
+                        settings.eval_episodes,
+                    )?);
+                }
+                rows.push(row(name, &tables));
+            }
+            markdown("scenario (OGR)", &rows, settings.seeds)
+        }
+        Experiment::Compat => {
+            let mut rows = Vec::new();
+            for algorithm in [Algorithm::Dqn, Algorithm::Sac, Algorithm::Ppo] {
+                for method in [Method::VanillaPpo, Method::Ogr] {
+                    let mut tables = Vec::new();
+                    for &seed in &seeds {
+                        let cfg = config(settings, method, &settings.scenario, algorithm, seed);
+                        let dir = base.join(format!("{}-{algorithm}-s{seed}", method.name()));
+                        let rd = ensure_run(&dir, cfg.clone(), opts)?;
+                        tables.push(evaluate(
+                            &final_policy(&rd)?,
+                            &cfg,
+                            &main,
+                            settings.eval_episodes,
+                        )?);
+                    }
+                    let label = match method {
+                        Method::VanillaPpo => format!("vanilla {algorithm}"),
+                        _ => format!("OGR {algorithm}"),
+                    };
+                    rows.push(row(&label, &tables));
+                }
+            }
+            markdown("algorithm", &rows, settings.seeds)
+        }
+        Experiment::Timing => {
+            let mut s = String::from(
+                "| scenario | decisions | mean ms | max ms | min ms |\n|---|---:|---:|---:|---:|\n",
+            );
+            for name in Target::NAMES {
+                let target = Target::parse(name).map_err(TrainError::Config)?;
+                let cfg = config(settings, Method::Ogr, name, Algorithm::Ppo, settings.seed);
+                // An OGR policy of this scenario when an experiment trained one, else a
+                // fresh one of the same size: inference costs the same either way.
+                let trained = [
+                    settings
+                        .out
+                        .join("table1")
+                        .join(format!("ogr-s{}", settings.seed)),
+                    settings
+                        .out
+                        .join("generalization")
+                        .join(format!("{name}-s{}", settings.seed)),
+                ]
+                .into_iter()
+                .filter(|d| stage_loop::read_config(d).is_ok_and(|c| c.scenario == name))
+                .find_map(|d| final_policy(&RunDir::new(d)).ok());
+                let mut policy = match trained {
+                    Some(p) => Learner::load(&p).map_err(|e| TrainError::Policy(e.to_string()))?,
+                    None => stage_loop::new_policy(&cfg)?,
+                };
+                let mut sim = SimEnv::new(target.scenario, stage_loop::sim_config(&cfg))
+                    .map_err(|e| TrainError::Config(e.to_string()))?;
+                let t = trial::evaluate(
+                    &mut policy,
+                    &mut sim,
+                    &target,
+                    settings.eval_episodes,
+                    settings.seed,
+                )
+                .map_err(TrainError::Policy)?
+                .times;
+                let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
+                let _ = writeln!(
+                    s,
+                    "| {name} | {} | {:.3} | {:.3} | {:.3} |",
+                    t.count,
+                    ms(t.mean()),
+                    ms(t.max),
+                    ms(t.min.unwrap_or_default())
+                );
+            }
+            s.push_str("\nA decision is one policy inference (greedy, batch of one) plus one simulation step with its MPC solve; the paper reports 25 ms on average.\n");
+            s
+        }
+    };
+    let path = write(settings, experiment, &body)?;
+    Ok((path, body))
+}

@@ -1,0 +1,191 @@
+//! A tiny version of every experiment (the full ones are `ogr experiment` commands):
+//! each method behaves as its definition says, and the tables come out shaped like
+//! the paper's.
+
+use ogr_engine::backend::Heuristic;
+use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
+use ogr_engine::memory::Memory;
+use ogr_engine::prompts::Prompts;
+use ogr_engine::stage_loop::{self, Quiet, TrainOptions};
+use ogr_engine::train_config::{Method, Preset};
+use ogr_engine::Role;
+use ogr_policy::Learner;
+use ogr_sandbox::ReviewStore;
+use std::path::Path;
+use std::time::Duration;
+
+fn settings(out: &Path) -> ExperimentSettings {
+    ExperimentSettings {
+        preset: Preset::Tiny,
+        seeds: 1,
+        seed: 5,
+        eval_episodes: 1,
+        scenario: "overtaking".into(),
+        out: out.to_path_buf(),
+        command: "test".into(),
+    }
+}
+
+fn with_options<T>(out: &Path, f: impl FnOnce(&TrainOptions<'_>) -> T) -> T {
+    let prompts = Prompts::embedded();
+    let opts = TrainOptions {
+        registry_path: Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
+        reviews: ReviewStore::new(out.join("reviews")),
+        vlm: &Heuristic,
+        prompts: &prompts,
+        pause_for_review: false,
+        review_poll: Duration::from_millis(50),
+        observer: &Quiet,
+    };
+    f(&opts)
+}
+
+fn memory(dir: &Path) -> (Memory, ogr_engine::memory::RunId) {
+    let m = Memory::open(&dir.join("memory.sqlite")).unwrap();
+    let run = stage_loop::the_run(&m, dir).unwrap();
+    (m, run)
+}
+
+fn env_steps(dir: &Path, stage: u32) -> u64 {
+    let (m, run) = memory(dir);
+    let chosen = m
+        .stage_statuses(run)
+        .unwrap()
+        .into_iter()
+        .find(|s| s.stage == stage)
+        .and_then(|s| s.chosen_branch)
+        .unwrap();
+    let p = m.policy_path(run, stage, chosen).unwrap().unwrap();
+    Learner::load(&dir.join(p)).unwrap().env_steps()
+}
+
+#[test]
+fn table1_and_evolution_run_every_method_as_defined() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = settings(tmp.path());
+    let (path, table) =
+        with_options(tmp.path(), |o| experiment::run(Experiment::Table1, &s, o)).unwrap();
+    assert!(path.is_file());
+    for label in [
+        "vanilla-ppo",
+        "curriculum-ppo",
+        "auto-reward (iteration 0)",
+        "auto-reward (iteration 1)",
+        "learning-flow",
+        "ogr-no-orchestrator",
+        "| ogr |",
+    ] {
+        assert!(table.contains(label), "{label} missing:\n{table}");
+    }
+    assert!(table.contains("high SR %"));
+    let dir = |m: Method| tmp.path().join("table1").join(format!("{}-s5", m.name()));
+
+    // The baselines call no agent at all and train one branch with the expert reward.
+    for m in [Method::VanillaPpo, Method::CurriculumPpo] {
+        let (mem, run) = memory(&dir(m));
+        for role in Role::ALL {
+            assert_eq!(mem.call_count(run, role).unwrap(), 0, "{m:?} {role:?}");
+        }
+        let script = mem.reward_script(run, 1, 0).unwrap().unwrap();
+        assert_eq!(script, ogr_engine::baselines::EXPERT_REWARD);
+        assert!(mem.reward_script(run, 1, 1).unwrap().is_none());
+    }
+    let (mem, run) = memory(&dir(Method::VanillaPpo));
+    let c = mem.curriculum(run, 1, 0).unwrap();
+    assert!(c.iter().all(|t| t.task.starts_with("high/")), "{c:?}");
+    let (mem, run) = memory(&dir(Method::CurriculumPpo));
+    assert_eq!(mem.curriculum(run, 1, 0).unwrap().len(), 12);
+
+    // Without an orchestrator there is no plan call; LearningFlow also has no clips.
+    for (m, clips) in [
+        (Method::OgrNoOrchestrator, true),
+        (Method::LearningFlow, false),
+    ] {
+        let (mem, run) = memory(&dir(m));
+        assert_eq!(mem.call_count(run, Role::Orchestrator).unwrap(), 0, "{m:?}");
+        assert!(
+            mem.call_count(run, Role::RewardGenerator).unwrap() > 0,
+            "{m:?}"
+        );
+        assert_eq!(
+            mem.call_count(run, Role::Scorer).unwrap() > 0,
+            clips,
+            "{m:?}"
+        );
+        assert_eq!(mem.clips(run, 1, 0).unwrap().is_empty(), !clips, "{m:?}");
+    }
+    let (mem, run) = memory(&dir(Method::Ogr));
+    assert!(mem.call_count(run, Role::Orchestrator).unwrap() > 0);
+
+    // AutoReward trains from scratch each stage; OGR continues from the best policy.
+    let (a1, a2) = (
+        env_steps(&dir(Method::AutoReward), 1),
+        env_steps(&dir(Method::AutoReward), 2),
+    );
+    assert!(
+        a2 < a1 + a1 / 2,
+        "auto-reward stage 2 restarted: {a1} then {a2}"
+    );
+    let (o1, o2) = (
+        env_steps(&dir(Method::Ogr), 1),
+        env_steps(&dir(Method::Ogr), 2),
+    );
+    assert!(o2 > o1 + o1 / 2, "ogr stage 2 continued: {o1} then {o2}");
+
+    // Evolution evaluates the OGR run of table1 after every stage without retraining.
+    let (_, table) = with_options(tmp.path(), |o| {
+        experiment::run(Experiment::Evolution, &s, o)
+    })
+    .unwrap();
+    assert!(
+        table.contains("| stage 1 |") && table.contains("| stage 2 |"),
+        "{table}"
+    );
+}
+
+#[test]
+fn generalization_compat_and_timing_tables() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = settings(tmp.path());
+    let (_, table) = with_options(tmp.path(), |o| {
+        experiment::run(Experiment::Generalization, &s, o)
+    })
+    .unwrap();
+    for row in [
+        "| merging |",
+        "| intersection-left |",
+        "| intersection-straight |",
+        "| intersection-right |",
+    ] {
+        assert!(table.contains(row), "{row}:\n{table}");
+    }
+    let (_, table) =
+        with_options(tmp.path(), |o| experiment::run(Experiment::Compat, &s, o)).unwrap();
+    for row in [
+        "vanilla dqn",
+        "OGR dqn",
+        "vanilla sac",
+        "OGR sac",
+        "vanilla ppo",
+        "OGR ppo",
+    ] {
+        assert!(table.contains(row), "{row}:\n{table}");
+    }
+    let initial = tmp.path().join("compat/ogr-sac-s5/checkpoints/initial");
+    assert_eq!(
+        Learner::load(&initial).unwrap().algorithm().to_string(),
+        "sac"
+    );
+    let (path, table) =
+        with_options(tmp.path(), |o| experiment::run(Experiment::Timing, &s, o)).unwrap();
+    for name in ogr_engine::train_config::Target::NAMES {
+        let line = table
+            .lines()
+            .find(|l| l.starts_with(&format!("| {name} |")))
+            .unwrap_or_else(|| panic!("{name}:\n{table}"));
+        let mean: f64 = line.split('|').nth(3).unwrap().trim().parse().unwrap();
+        assert!(mean > 0.0 && mean < 25.0, "{line}");
+    }
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(text.contains("Command: `test`"));
+}

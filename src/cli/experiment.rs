@@ -1,0 +1,84 @@
+//! `ogr experiment table1|evolution|generalization|compat|timing`: the paper's tables as
+//! runs of the training loop, written as markdown under a results directory.
+
+use super::train::{backend, Bars};
+use super::Context;
+use anyhow::anyhow;
+use clap::Args;
+use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
+use ogr_engine::prompts::Prompts;
+use ogr_engine::stage_loop::TrainOptions;
+use ogr_engine::train_config::{Preset, Target};
+use ogr_sandbox::ReviewStore;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+/// `ogr experiment` arguments.
+#[derive(Args)]
+pub struct ExperimentArgs {
+    /// table1, evolution, generalization, compat or timing.
+    name: String,
+    /// Seeds per configuration.
+    #[arg(long, default_value_t = 1)]
+    seeds: u32,
+    /// The first seed.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Evaluation episodes per density.
+    #[arg(long, default_value_t = 100)]
+    eval_episodes: u32,
+    /// The size of every run: tiny, quick or paper.
+    #[arg(long, default_value = "quick")]
+    preset: String,
+    /// The scenario of table1, evolution and compat.
+    #[arg(long, default_value = "overtaking")]
+    scenario: String,
+    /// The VLM backend (as for `ogr train`).
+    #[arg(long, default_value = "heuristic")]
+    vlm: String,
+    /// The recording `--vlm replay` answers from.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    /// The results directory.
+    #[arg(long, default_value = "results")]
+    out: PathBuf,
+}
+
+/// Runs `ogr experiment`.
+pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
+    let experiment = Experiment::parse(&args.name).map_err(|e| anyhow!(e))?;
+    let preset = Preset::parse(&args.preset).map_err(|e| anyhow!(e))?;
+    Target::parse(&args.scenario).map_err(|e| anyhow!(e))?;
+    let vlm = backend(&args.vlm, args.replay.as_ref(), None)?;
+    let prompts = Prompts::embedded();
+    let bars = Bars::new();
+    // Experiments file their review requests beside their runs, not in the project's.
+    let opts = TrainOptions {
+        registry_path: ctx.registry.clone(),
+        reviews: ReviewStore::new(args.out.join("reviews")),
+        vlm: vlm.as_ref(),
+        prompts: &prompts,
+        pause_for_review: false,
+        review_poll: Duration::from_secs(2),
+        observer: &bars,
+    };
+    let settings = ExperimentSettings {
+        preset,
+        seeds: args.seeds.max(1),
+        seed: args.seed,
+        eval_episodes: args.eval_episodes.max(1),
+        scenario: args.scenario.clone(),
+        out: args.out.clone(),
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+    };
+    let t0 = Instant::now();
+    let (path, table) = experiment::run(experiment, &settings, &opts)?;
+    println!("\n{table}");
+    println!(
+        "{} written in {:.1} min",
+        path.display(),
+        t0.elapsed().as_secs_f64() / 60.0
+    );
+    Ok(ExitCode::SUCCESS)
+}
