@@ -1,0 +1,307 @@
+//! What a stage generates before training: the plan, each branch's reward and
+//! curriculum (with their fallbacks), review requests, and the curricula regenerated
+//! within a stage.
+
+use super::*;
+
+impl Loop<'_> {
+    pub(super) fn plan(&self, s: u32, view: &RunView<'_>) -> Result<Plan, TrainError> {
+        let previous = self
+            .memory
+            .stage_history(self.run)?
+            .into_iter()
+            .rev()
+            .find(|h| h.stage < s && !h.reward_objective.is_empty())
+            .map(|h| Plan {
+                reward_objective: h.reward_objective,
+                curriculum_objective: h.curriculum_objective,
+            });
+        if !self.cfg.method.orchestrates() {
+            return Ok(baselines::fixed_plan());
+        }
+        if let (false, Some(p)) = (self.cfg.schedule.orchestrates_at(s), &previous) {
+            return Ok(p.clone());
+        }
+        let frames = view.parent_frames(s, self.cfg.frames_per_clip * 2)?;
+        let (images, missing) = load_frames(&frames);
+        for m in missing {
+            self.fault(s, None, "frame-missing", m)?;
+        }
+        let ctx = view.orchestrator(s)?;
+        let mut call = Call::text(s, 0, derive_seed(self.cfg.seed, s, 0, 0));
+        call.images = &images;
+        let answer = self.timed(|| self.agents.orchestrate(&ctx, call));
+        let fallback = previous.unwrap_or_else(baselines::fixed_plan);
+        Ok(self
+            .settle(s, None, answer, "the previous plan is kept")?
+            .unwrap_or(fallback))
+    }
+
+    /// Generates one branch's reward and curriculum (with fallbacks) and records them.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn pair(
+        &self,
+        s: u32,
+        b: u32,
+        view: &RunView<'_>,
+        registry: &Registry,
+        analysis: &RewardAnalysis,
+        canalysis: &CurriculumAnalysis,
+        parent: Option<(u32, u32)>,
+    ) -> Result<BranchPlan, TrainError> {
+        let cfg = &self.cfg;
+        let seed = derive_seed(cfg.seed, s, b, 100);
+        let origin = format!("stage{s}-branch{b}.rhai");
+        let (reward, failure) = if cfg.method.generates_rewards() {
+            self.generate_reward(s, b, view, registry, analysis, parent)?
+        } else {
+            match script_reward(&origin, baselines::EXPERT_REWARD, registry, cfg) {
+                Ok(r) => (Some(r), None),
+                Err(e) => (
+                    None,
+                    Some(format!("the expert reward does not compile: {e}")),
+                ),
+            }
+        };
+        if let Some(r) = &reward {
+            let path = self.rd.reward(s, b);
+            write_file(&path, &r.script)?;
+            self.memory.record_reward(self.run, s, b, r)?;
+            self.file_reviews(s, b, &r.reviews, &path)?;
+        }
+        let curriculum = match cfg.method {
+            m if m.generates_curricula() => self.generate_curriculum(s, b, view, canalysis)?,
+            Method::CurriculumPpo => baselines::fixed_curriculum(&self.target.expert_curriculum()),
+            _ => baselines::fixed_curriculum(&self.target.target_tasks()),
+        };
+        self.memory
+            .record_curriculum(self.run, s, b, 0, &curriculum)?;
+        write_json(&self.rd.curriculum(s, b, 0), &curriculum.tasks)?;
+        self.memory
+            .record_branch(self.run, s, b, seed, parent, None)?;
+        Ok(BranchPlan {
+            branch: b,
+            seed,
+            reward: reward.map(|r| r.script),
+            curriculum,
+            failure,
+        })
+    }
+
+    /// The reward generator's script for a branch; on failure the parent's reward, or
+    /// no reward and the reason (the branch then fails).
+    pub(super) fn generate_reward(
+        &self,
+        s: u32,
+        b: u32,
+        view: &RunView<'_>,
+        registry: &Registry,
+        analysis: &RewardAnalysis,
+        parent: Option<(u32, u32)>,
+    ) -> Result<(Option<GeneratedReward>, Option<String>), TrainError> {
+        let cfg = &self.cfg;
+        let mut call = Call::text(s, b, derive_seed(cfg.seed, s, b, 3));
+        call.key.item = 3;
+        let ctx = view.reward_generator(s, b, analysis)?;
+        let generated = self.timed(|| {
+            self.agents
+                .generate_reward(&ctx, registry, &cfg.limits, call)
+        });
+        let e = match generated {
+            Ok(a) => {
+                self.memory.record_exchanges(self.run, &a.exchanges, None)?;
+                return Ok((Some(a.value), None));
+            }
+            Err(e) => e,
+        };
+        self.memory.record_exchanges(self.run, &e.exchanges, None)?;
+        let fallback = match parent {
+            Some((ps, pb)) => self.memory.reward_script(self.run, ps, pb)?,
+            None => None,
+        };
+        let Some(script) = fallback else {
+            return Ok((None, Some(format!("no usable reward: {e}"))));
+        };
+        self.fault(
+            s,
+            Some(b),
+            "reward-generator-fallback",
+            format!("{e}; the parent's reward is reused"),
+        )?;
+        Ok(
+            match script_reward(&format!("stage{s}-branch{b}.rhai"), &script, registry, cfg) {
+                Ok(r) => (Some(r), None),
+                Err(err) => (
+                    None,
+                    Some(format!(
+                        "no usable reward: {e}; the parent's reward no longer compiles: {err}"
+                    )),
+                ),
+            },
+        )
+    }
+
+    /// The curriculum generator's curriculum for a branch; on failure the parent's (or
+    /// the easiest task).
+    pub(super) fn generate_curriculum(
+        &self,
+        s: u32,
+        b: u32,
+        view: &RunView<'_>,
+        canalysis: &CurriculumAnalysis,
+    ) -> Result<Curriculum, TrainError> {
+        let mut ccall = Call::text(s, b, derive_seed(self.cfg.seed, s, b, 4));
+        ccall.key.item = 4;
+        let cctx = view.curriculum_generator(s, b, canalysis)?;
+        let c = self.timed(|| {
+            self.agents
+                .generate_curriculum(&cctx, self.target.scenario, ccall)
+        });
+        Ok(
+            match self.settle(
+                s,
+                Some(b),
+                c,
+                "the parent's curriculum (or the easiest tasks) is used",
+            )? {
+                Some(c) => self.restrict(c),
+                None => self.restrict(Curriculum {
+                    tasks: cctx.previous_curriculum.clone(),
+                }),
+            },
+        )
+    }
+
+    /// Files the variables a generated reward asked for as review requests. A variable
+    /// that already has a pending request is not filed again (a maintainer answers each
+    /// variable once); the branch's row points at the existing request.
+    pub(super) fn file_reviews(
+        &self,
+        s: u32,
+        b: u32,
+        drafts: &[ReviewDraft],
+        script: &Path,
+    ) -> Result<(), TrainError> {
+        if drafts.is_empty() {
+            return Ok(());
+        }
+        let store = &self.opts.reviews;
+        let err =
+            |e: ogr_sandbox::review::ReviewError| TrainError::Config(format!("review store: {e}"));
+        let pending = store.pending().map_err(err)?;
+        for d in drafts {
+            let id = match pending.iter().find(|r| r.variable == d.variable) {
+                Some(r) => r.id.clone(),
+                None => {
+                    let filed =
+                        file_reviews(store, std::slice::from_ref(d), &self.rd.relative(script))
+                            .map_err(err)?;
+                    filed
+                        .into_iter()
+                        .next()
+                        .map(|(r, _)| r.id)
+                        .unwrap_or_default()
+                }
+            };
+            self.memory.record_review(self.run, s, b, d, Some(&id))?;
+        }
+        Ok(())
+    }
+
+    /// Keeps the tasks of this run's target (renormalised); the easiest task when none
+    /// is left.
+    pub(super) fn restrict(&self, c: Curriculum) -> Curriculum {
+        let allowed: Vec<String> = self.target.tasks().iter().map(|t| t.to_string()).collect();
+        let mut tasks: Vec<TaskWeight> = c
+            .tasks
+            .into_iter()
+            .filter(|t| allowed.contains(&t.task) && t.weight > 0.0)
+            .collect();
+        let total: f64 = tasks.iter().map(|t| t.weight).sum();
+        if tasks.is_empty() {
+            tasks = vec![TaskWeight {
+                task: allowed[0].clone(),
+                weight: 1.0,
+            }];
+        } else {
+            tasks.iter_mut().for_each(|t| t.weight /= total);
+        }
+        Curriculum { tasks }
+    }
+
+    /// The curriculum of a branch regenerated mid-stage from its own recent episodes.
+    pub(super) fn regenerate_curriculum(
+        &self,
+        s: u32,
+        b: u32,
+        seq: u32,
+        current: &Curriculum,
+    ) -> Result<Option<Curriculum>, TrainError> {
+        let cfg = &self.cfg;
+        let metrics =
+            self.memory
+                .task_metrics(self.run, s, b, Some(cfg.schedule.curriculum_every))?;
+        let actx = CurriculumAnalystContext {
+            scenario: self.info.clone(),
+            stage: s,
+            objective: self
+                .memory
+                .stage_history(self.run)?
+                .into_iter()
+                .find(|h| h.stage == s)
+                .map(|h| h.curriculum_objective)
+                .unwrap_or_default(),
+            metrics: metrics.clone(),
+            previous_curriculum: current.tasks.clone(),
+            dialogue: Vec::new(),
+        };
+        let item = 10 * seq;
+        let mut call = Call::text(s, b, derive_seed(cfg.seed, s, b, item + 5));
+        call.key.item = item + 5;
+        let a = self
+            .agents
+            .analyse_curriculum(&actx, self.target.scenario, call);
+        let Some(analysis) = self.settle(s, Some(b), a, "the curriculum is kept")? else {
+            return Ok(None);
+        };
+        let gctx = CurriculumGeneratorContext {
+            scenario: self.info.clone(),
+            stage: s,
+            analysis,
+            metrics,
+            previous_curriculum: current.tasks.clone(),
+            dialogue: Vec::new(),
+        };
+        let mut call = Call::text(s, b, derive_seed(cfg.seed, s, b, item + 6));
+        call.key.item = item + 6;
+        let g = self
+            .agents
+            .generate_curriculum(&gctx, self.target.scenario, call);
+        let Some(c) = self.settle(s, Some(b), g, "the curriculum is kept")? else {
+            return Ok(None);
+        };
+        let c = self.restrict(c);
+        self.memory.record_curriculum(self.run, s, b, seq, &c)?;
+        write_json(&self.rd.curriculum(s, b, seq), &c.tasks)?;
+        Ok(Some(c))
+    }
+}
+
+/// A script compiled against the registry, as the loop records rewards.
+fn script_reward(
+    origin: &str,
+    script: &str,
+    registry: &Registry,
+    cfg: &TrainConfig,
+) -> Result<GeneratedReward, ogr_sandbox::PrepareError> {
+    let src = ScriptSource::rhai(origin, script);
+    let p = RewardProgram::compile(&src, registry, &cfg.limits)?;
+    Ok(GeneratedReward {
+        hash: src.hash(),
+        components: p.components().to_vec(),
+        reads: p.reads().iter().map(|r| r.name.clone()).collect(),
+        script: script.to_string(),
+        origin: origin.to_string(),
+        reviews: Vec::new(),
+    })
+}
