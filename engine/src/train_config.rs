@@ -476,14 +476,17 @@ impl TrainConfig {
     /// Parses a config file's text (`origin` names it in errors) and validates it.
     pub fn from_toml(text: &str, origin: &str) -> Result<TrainConfig, String> {
         let cfg: TrainConfig = toml::from_str(text).map_err(|e| {
+            // Name the line and quote it, so the field is visible in the message.
             let at = e
                 .span()
                 .map(|s| {
-                    let line = text[..s.start.min(text.len())].matches('\n').count() + 1;
-                    format!(":{line}")
+                    let start = s.start.min(text.len());
+                    let line = text[..start].matches('\n').count() + 1;
+                    let quoted = text.lines().nth(line - 1).unwrap_or("").trim();
+                    format!(":{line} (`{quoted}`)")
                 })
                 .unwrap_or_default();
-            format!("{origin}{at}: {}", e.message())
+            format!("{origin}{at}: {}", e.message().trim())
         })?;
         cfg.validate().map_err(|e| format!("{origin}: {e}"))?;
         Ok(cfg)
@@ -529,7 +532,10 @@ mod tests {
         text = text.replace("branches = 2", "branches = \"two\"");
         let e = TrainConfig::from_toml(&text, "run.toml").unwrap_err();
         assert!(e.starts_with("run.toml:"), "{e}");
-        assert!(e.contains("integer"), "{e}");
+        assert!(
+            e.contains("branches = \"two\"") && e.contains("expected u32"),
+            "{e}"
+        );
         let c = TrainConfig {
             schedule: Schedule {
                 total_episodes: 10,

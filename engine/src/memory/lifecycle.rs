@@ -33,14 +33,16 @@ pub struct StageStatus {
 }
 
 impl Memory {
-    /// Records episodes in one transaction (one per rollout, not one per episode).
+    /// Records episodes and their component sums in one transaction (one per rollout,
+    /// not one per episode); returns their row ids.
     pub fn record_episodes(
         &self,
         run: RunId,
         episodes: &[EpisodeSummary],
-    ) -> Result<(), MemoryError> {
+    ) -> Result<Vec<i64>, MemoryError> {
         let mut c = self.conn();
         let tx = c.transaction().map_err(|x| self.err(x))?;
+        let mut ids = Vec::with_capacity(episodes.len());
         {
             let mut ep = tx
                 .prepare_cached(
@@ -66,13 +68,15 @@ impl Memory {
                 ])
                 .map_err(|x| self.err(x))?;
                 let id = tx.last_insert_rowid();
+                ids.push(id);
                 for (name, total) in &e.components {
                     comp.execute(params![id, name, total])
                         .map_err(|x| self.err(x))?;
                 }
             }
         }
-        tx.commit().map_err(|x| self.err(x))
+        tx.commit().map_err(|x| self.err(x))?;
+        Ok(ids)
     }
 
     /// Records a fault.

@@ -554,23 +554,7 @@ impl Memory {
 
     /// Records one episode and its component sums in one transaction.
     pub fn record_episode(&self, run: RunId, e: &EpisodeSummary) -> Result<i64, MemoryError> {
-        let mut c = self.conn();
-        let tx = c.transaction().map_err(|x| self.err(x))?;
-        tx.execute(
-            "INSERT INTO episodes (run_id, stage, branch, episode, task, outcome, return, length, components) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
-            params![run.0, e.stage, e.branch, e.episode, e.task, e.outcome, e.ret, e.length, e.components.len() as i64],
-        )
-        .map_err(|x| self.err(x))?;
-        let id = tx.last_insert_rowid();
-        for (name, total) in &e.components {
-            tx.execute(
-                "INSERT INTO episode_components (episode_id, component, total) VALUES (?1, ?2, ?3)",
-                params![id, name, total],
-            )
-            .map_err(|x| self.err(x))?;
-        }
-        tx.commit().map_err(|x| self.err(x))?;
-        Ok(id)
+        Ok(self.record_episodes(run, std::slice::from_ref(e))?[0])
     }
 
     /// Number of episodes recorded for a branch.

@@ -28,7 +28,7 @@ impl Loop<'_> {
             self.fault(s, None, "frame-missing", m)?;
         }
         let ctx = view.orchestrator(s)?;
-        let mut call = Call::text(s, 0, derive_seed(self.cfg.seed, s, 0, 0));
+        let mut call = self.call(s, 0, 0);
         call.images = &images;
         let answer = self.timed(|| self.agents.orchestrate(&ctx, call));
         let fallback = previous.unwrap_or_else(baselines::fixed_plan);
@@ -100,8 +100,7 @@ impl Loop<'_> {
         parent: Option<(u32, u32)>,
     ) -> Result<(Option<GeneratedReward>, Option<String>), TrainError> {
         let cfg = &self.cfg;
-        let mut call = Call::text(s, b, derive_seed(cfg.seed, s, b, 3));
-        call.key.item = 3;
+        let call = self.call(s, b, 3);
         let ctx = view.reward_generator(s, b, analysis)?;
         let generated = self.timed(|| {
             self.agents
@@ -150,8 +149,7 @@ impl Loop<'_> {
         view: &RunView<'_>,
         canalysis: &CurriculumAnalysis,
     ) -> Result<Curriculum, TrainError> {
-        let mut ccall = Call::text(s, b, derive_seed(self.cfg.seed, s, b, 4));
-        ccall.key.item = 4;
+        let ccall = self.call(s, b, 4);
         let cctx = view.curriculum_generator(s, b, canalysis)?;
         let c = self.timed(|| {
             self.agents
@@ -256,8 +254,7 @@ impl Loop<'_> {
             dialogue: Vec::new(),
         };
         let item = 10 * seq;
-        let mut call = Call::text(s, b, derive_seed(cfg.seed, s, b, item + 5));
-        call.key.item = item + 5;
+        let call = self.call(s, b, item + 5);
         let a = self
             .agents
             .analyse_curriculum(&actx, self.target.scenario, call);
@@ -272,8 +269,7 @@ impl Loop<'_> {
             previous_curriculum: current.tasks.clone(),
             dialogue: Vec::new(),
         };
-        let mut call = Call::text(s, b, derive_seed(cfg.seed, s, b, item + 6));
-        call.key.item = item + 6;
+        let call = self.call(s, b, item + 6);
         let g = self
             .agents
             .generate_curriculum(&gctx, self.target.scenario, call);

@@ -435,6 +435,17 @@ impl<'a> Loop<'a> {
         }
     }
 
+    /// The call of (stage, branch, item): its key and its seed derived from the run's.
+    fn call(&self, stage: u32, branch: u32, item: u32) -> Call<'static> {
+        let mut c = Call::text(
+            stage,
+            branch,
+            derive_seed(self.cfg.seed, stage, branch, item),
+        );
+        c.key.item = item;
+        c
+    }
+
     fn timed<T>(&self, f: impl FnOnce() -> T) -> T {
         let t = Instant::now();
         let out = f();
@@ -545,16 +556,11 @@ impl<'a> Loop<'a> {
             &plan.reward_objective,
             &plan.curriculum_objective,
         )?;
-        let call = |branch: u32, item: u32| {
-            let mut c = Call::text(s, branch, derive_seed(cfg.seed, s, branch, item));
-            c.key.item = item;
-            c
-        };
         let method = cfg.method;
         let ra = if method.generates_rewards() {
             let a = self.timed(|| {
                 view.reward_analyst(s, &plan.reward_objective)
-                    .map(|ctx| self.agents.analyse_reward(&ctx, call(0, 1)))
+                    .map(|ctx| self.agents.analyse_reward(&ctx, self.call(s, 0, 1)))
             })?;
             self.settle(s, None, a, "the generators work from the objective alone")?
         } else {
@@ -568,8 +574,11 @@ impl<'a> Loop<'a> {
             let a = self.timed(|| {
                 view.curriculum_analyst(s, &plan.curriculum_objective)
                     .map(|ctx| {
-                        self.agents
-                            .analyse_curriculum(&ctx, self.target.scenario, call(0, 2))
+                        self.agents.analyse_curriculum(
+                            &ctx,
+                            self.target.scenario,
+                            self.call(s, 0, 2),
+                        )
                     })
             })?;
             self.settle(s, None, a, "the curriculum is held")?

@@ -30,8 +30,7 @@ impl Loop<'_> {
                 clip: ep.info.clone(),
             };
             let item = 200 + k as u32;
-            let mut call = Call::text(s, r.branch, derive_seed(self.cfg.seed, s, r.branch, item));
-            call.key.item = item;
+            let mut call = self.call(s, r.branch, item);
             call.images = &images;
             let a = self.timed(|| self.agents.score(&ctx, call));
             if let Some(score) = self.settle(s, Some(r.branch), a, "the clip goes unscored")? {
@@ -64,7 +63,7 @@ impl Loop<'_> {
         let choice: Option<Reflection> = if fixed {
             None
         } else {
-            let call = Call::text(s, 0, derive_seed(self.cfg.seed, s, 0, 300));
+            let call = self.call(s, 0, 300);
             let a = self.timed(|| self.agents.reflect(&ctx, call));
             self.settle(s, None, a, "the branch with the best success rate is kept")?
         };
