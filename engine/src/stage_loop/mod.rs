@@ -141,7 +141,7 @@ pub struct StageSummary {
     pub note: String,
     /// Every branch.
     pub branches: Vec<BranchSummary>,
-    /// Review requests raised this stage: (variable, request id).
+    /// Review requests raised this stage, each once: (variable, request id).
     pub reviews: Vec<(String, String)>,
     /// Faults recorded this stage.
     pub faults: usize,
@@ -684,13 +684,18 @@ impl<'a> Loop<'a> {
             self.memory.record_choice(self.run, s, c)?;
         }
         self.memory.record_choice_note(self.run, s, &note)?;
-        let reviews: Vec<(String, String)> = self
+        let mut reviews: Vec<(String, String)> = Vec::new();
+        for r in self
             .memory
             .reviews(self.run)?
             .into_iter()
             .filter(|r| r.stage == s)
-            .map(|r| (r.variable, r.request_id.unwrap_or_default()))
-            .collect();
+        {
+            let entry = (r.variable, r.request_id.unwrap_or_default());
+            if !reviews.contains(&entry) {
+                reviews.push(entry);
+            }
+        }
         let faults = self
             .memory
             .faults(self.run)?
