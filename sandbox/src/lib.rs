@@ -55,6 +55,7 @@ mod rhai_engine;
 pub mod rhai_runtime;
 pub mod script_log;
 pub mod source_text;
+mod wasm_bound;
 pub mod wasm_runtime;
 
 pub use analysis::ObsRead;

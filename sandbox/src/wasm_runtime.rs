@@ -13,8 +13,11 @@
 //! * `(export "reward" (func))` — computes one step's reward.
 //!
 //! Anything else imported is refused at compile time (no WASI, no other modules).
-//! Each evaluation gets a fresh fuel budget; linear memory and tables are capped; a
-//! trap leaves the host unhurt and the instance is rebuilt before the next call.
+//! Each evaluation gets a fresh fuel budget — unless the module's code is statically
+//! bounded within that budget (no loops, no recursion, no indirect calls; see
+//! `wasm_bound`), in which case it runs without fuel metering, since the budget could
+//! never run out; linear memory and tables are capped; a trap leaves the host unhurt
+//! and the instance is rebuilt before the next call.
 //! The imports are served by a generated bridge module (see [`WasmReward`]), so no
 //! host function runs during an evaluation.
 //!
@@ -127,6 +130,9 @@ pub(crate) struct ModuleShape {
     pub reads: Vec<ObsRead>,
     /// Component sinks, in import order.
     pub components: Vec<String>,
+    /// Whether evaluations run under fuel (false when the module's run time is
+    /// statically bounded within the budget, see `wasm_bound`).
+    pub metered: bool,
 }
 
 /// Compiles a module (`.wat` text or `.wasm` binary) and checks it against the ABI.
@@ -143,8 +149,18 @@ pub(crate) fn compile_module(
             limits.max_source_bytes
         )));
     }
-    let engine = wasm_engine(limits).map_err(fail)?;
-    let module = Module::new(&engine, bytes).map_err(|e| {
+    // Text is assembled here so the code can be read; anything that is not valid text
+    // is handed to wasmtime as it is, which names the problem.
+    let binary = wat::parse_bytes(bytes).unwrap_or(std::borrow::Cow::Borrowed(bytes));
+    let metered =
+        crate::wasm_bound::instruction_bound(&binary, ENTRY).is_none_or(|b| b > limits.wasm_fuel);
+    let engine = if metered {
+        wasm_engine(limits)
+    } else {
+        crate::compiled::fuel_free_engine(limits.wasm_stack_bytes)
+    }
+    .map_err(fail)?;
+    let module = Module::new(&engine, &binary).map_err(|e| {
         fail(format!(
             "not a valid WebAssembly module: {}",
             first_line(&e)
@@ -184,7 +200,14 @@ pub(crate) fn compile_module(
             )))
         }
     }
-    Ok((module, ModuleShape { reads, components }))
+    Ok((
+        module,
+        ModuleShape {
+            reads,
+            components,
+            metered,
+        },
+    ))
 }
 
 fn first_line(e: &wasmtime::Error) -> String {
@@ -305,6 +328,12 @@ impl WasmReward {
         &self.values
     }
 
+    /// Whether evaluations run under fuel (false for a module whose run time is bounded
+    /// within the budget by its code alone).
+    pub fn metered(&self) -> bool {
+        self.shape.metered
+    }
+
     /// Evaluates the reward on `frame`; returns the total.
     pub fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
         if self.poisoned {
@@ -318,10 +347,12 @@ impl WasmReward {
             slots[8 * k..8 * k + 8].copy_from_slice(&frame.values()[i].to_le_bytes());
         }
         slots[8 * reads..].fill(0);
-        self.live
-            .store
-            .set_fuel(self.limits.wasm_fuel)
-            .map_err(|e| EvalError::new(EvalErrorKind::Runtime, e.to_string()))?;
+        if self.shape.metered {
+            self.live
+                .store
+                .set_fuel(self.limits.wasm_fuel)
+                .map_err(|e| EvalError::new(EvalErrorKind::Runtime, e.to_string()))?;
+        }
         if let Err(e) = self.live.entry.call(&mut self.live.store, ()) {
             self.poisoned = true;
             return Err(map_trap(&e, self.live.store.data().denied));
@@ -361,9 +392,11 @@ fn new_instance(
     let mut store = Store::new(module.engine(), caps);
     store.limiter(|caps| caps);
     // Instantiation runs the start function and data segments: it gets a budget too.
-    store
-        .set_fuel(limits.wasm_fuel)
-        .map_err(|e| runtime(e.to_string()))?;
+    if shape.metered {
+        store
+            .set_fuel(limits.wasm_fuel)
+            .map_err(|e| runtime(e.to_string()))?;
+    }
     let bridge_instance = Instance::new(&mut store, bridge, &[])
         .map_err(|e| runtime(format!("the import bridge: {}", first_line(&e))))?;
     let memory = bridge_instance

@@ -45,6 +45,21 @@ fn infinite_loop_runs_out_of_fuel() {
 }
 
 #[test]
+fn loop_free_call_fan_out_past_the_budget_still_runs_out_of_fuel() {
+    // No loop and no recursion, but 10^7 calls: the static bound exceeds the budget, so
+    // this module keeps fuel metering (only modules bounded within it run without).
+    let mut wat = format!("(module {SINK} (func $f0 (nop))\n");
+    for k in 1..=7 {
+        wat.push_str(&format!(
+            "(func $f{k} {})\n",
+            format!("(call $f{}) ", k - 1).repeat(10)
+        ));
+    }
+    wat.push_str("(func (export \"reward\") (call $f7)))");
+    assert_eq!(eval(&wat).unwrap_err().kind, K::Budget);
+}
+
+#[test]
 fn memory_grow_bomb_hits_the_memory_cap() {
     let wat = format!(
         r#"(module {SINK} (memory 1)

@@ -53,6 +53,7 @@
 //! corrupted file is recompiled rather than loaded.
 
 mod cache;
+pub(crate) use cache::engine as fuel_free_engine;
 mod codegen;
 mod runtime;
 
