@@ -137,17 +137,7 @@ impl Memory {
         stage: u32,
         branch: u32,
     ) -> Result<Option<String>, MemoryError> {
-        use rusqlite::OptionalExtension;
-        Ok(self
-            .conn()
-            .query_row(
-                "SELECT failure FROM branches WHERE run_id = ?1 AND stage = ?2 AND branch = ?3",
-                params![run.0, stage, branch],
-                |r| r.get::<_, Option<String>>(0),
-            )
-            .optional()
-            .map_err(|e| self.err(e))?
-            .flatten())
+        self.branch_text(run, stage, branch, "failure")
     }
 
     /// Records how the stage's branch was chosen.

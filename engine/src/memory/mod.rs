@@ -350,10 +350,21 @@ impl Memory {
         stage: u32,
         branch: u32,
     ) -> Result<Option<String>, MemoryError> {
+        self.branch_text(run, stage, branch, "policy_path")
+    }
+
+    /// One nullable text column of a branch's row (None when the row or value is absent).
+    fn branch_text(
+        &self,
+        run: RunId,
+        stage: u32,
+        branch: u32,
+        column: &'static str,
+    ) -> Result<Option<String>, MemoryError> {
         Ok(self
             .conn()
             .query_row(
-                "SELECT policy_path FROM branches WHERE run_id = ?1 AND stage = ?2 AND branch = ?3",
+                &format!("SELECT {column} FROM branches WHERE run_id = ?1 AND stage = ?2 AND branch = ?3"),
                 params![run.0, stage, branch],
                 |r| r.get::<_, Option<String>>(0),
             )
