@@ -7,6 +7,11 @@
 //! curriculum with the reset seed, so a run depends on the master seed only. Nothing
 //! on the step path looks a variable up by name or allocates; finished episodes are
 //! kept (with per-component sums) until the loop drains them into the memory.
+//!
+//! A policy *decision* is held for [`DrivingEnv::decision_interval`] simulation steps
+//! (highway-env's `simulation_frequency / policy_frequency`): the MPC tracks the same
+//! waypoint and reference speed on every one of them, the reward is evaluated on every
+//! one of them and summed, and the episode ends at the first step that ends it.
 
 use crate::parse::Curriculum;
 use ogr_policy::{EnvError, StepOutcome};
@@ -23,7 +28,7 @@ pub struct FinishedEpisode {
     pub outcome: Outcome,
     /// Sum of the total reward.
     pub ret: f64,
-    /// Steps.
+    /// Simulation steps (not decisions).
     pub length: u32,
     /// Sum of each reward component, in the program's component order.
     pub components: Vec<f64>,
@@ -38,7 +43,7 @@ pub struct StepTimes {
     pub mpc: Duration,
     /// Frame filling and reward evaluation.
     pub reward: Duration,
-    /// Steps taken.
+    /// Simulation steps taken.
     pub steps: u64,
 }
 
@@ -79,6 +84,7 @@ pub struct DrivingEnv {
     times: StepTimes,
     failure: Option<RewardFailure>,
     mpc_seen: f64,
+    decision_interval: usize,
 }
 
 impl std::fmt::Debug for DrivingEnv {
@@ -116,7 +122,19 @@ impl DrivingEnv {
             times: StepTimes::default(),
             failure: None,
             mpc_seen: 0.0,
+            decision_interval: 1,
         })
+    }
+
+    /// Holds each decision for `steps` simulation steps (at least 1).
+    pub fn with_decision_interval(mut self, steps: usize) -> DrivingEnv {
+        self.decision_interval = steps.max(1);
+        self
+    }
+
+    /// Simulation steps each decision is held for.
+    pub fn decision_interval(&self) -> usize {
+        self.decision_interval
     }
 
     /// Changes the task distribution from the next reset on.
@@ -190,6 +208,37 @@ impl ogr_policy::Env for DrivingEnv {
             )));
         };
         let action = Action::from_indices([*a, *b, *c]).map_err(EnvError::new)?;
+        let mut reward = 0.0;
+        for _ in 0..self.decision_interval {
+            let (r, outcome) = self.sim_step(action, obs)?;
+            reward += r;
+            let (terminated, truncated) = match outcome {
+                None => continue,
+                Some(Outcome::Timeout) => (false, true),
+                Some(_) => (true, false),
+            };
+            return Ok(StepOutcome {
+                reward,
+                terminated,
+                truncated,
+            });
+        }
+        Ok(StepOutcome {
+            reward,
+            terminated: false,
+            truncated: false,
+        })
+    }
+}
+
+impl DrivingEnv {
+    /// One simulation step under `action`: the reward of that step and how the episode
+    /// ended, if it did (the finished episode is then recorded).
+    fn sim_step(
+        &mut self,
+        action: Action,
+        obs: &mut [f32],
+    ) -> Result<(f64, Option<Outcome>), EnvError> {
         let t0 = Instant::now();
         let step = self.sim.step(action, obs).map_err(EnvError::new)?;
         let t1 = Instant::now();
@@ -221,11 +270,6 @@ impl ogr_policy::Env for DrivingEnv {
             *s += v;
         }
         self.ret += reward;
-        let (terminated, truncated) = match step.outcome {
-            None => (false, false),
-            Some(Outcome::Timeout) => (false, true),
-            Some(_) => (true, false),
-        };
         if let (Some(outcome), Some(task)) = (step.outcome, self.task) {
             self.finished.push(FinishedEpisode {
                 task,
@@ -235,11 +279,7 @@ impl ogr_policy::Env for DrivingEnv {
                 components: self.sums.clone(),
             });
         }
-        Ok(StepOutcome {
-            reward,
-            terminated,
-            truncated,
-        })
+        Ok((reward, step.outcome))
     }
 }
 

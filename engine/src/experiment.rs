@@ -1,6 +1,6 @@
 //! The paper's evaluation (section V) as runs of the same loop: Table I (OGR against
 //! the baselines), Table II (OGR after each stage), Table III (other scenarios),
-//! Table IV (learning algorithms) and Table V (executor time per decision).
+//! Table IV (learning algorithms) and Table V (executor time per control step).
 //!
 //! Every experiment writes its runs under `OUT/<experiment>/<run>/` (each a complete run
 //! directory with its `config.toml`) and a markdown table `OUT/<experiment>.md` holding
@@ -29,7 +29,7 @@ pub enum Experiment {
     Generalization,
     /// Table IV: vanilla PPO-style training and OGR with DQN, SAC and PPO.
     Compat,
-    /// Table V: executor time per decision per scenario.
+    /// Table V: executor time per control step per scenario.
     Timing,
 }
 
@@ -205,7 +205,15 @@ fn evaluate(
     let mut p = Learner::load(policy).map_err(|e| TrainError::Policy(e.to_string()))?;
     let mut sim = SimEnv::new(target.scenario, stage_loop::sim_config(cfg))
         .map_err(|e| TrainError::Config(e.to_string()))?;
-    trial::evaluate(&mut p, &mut sim, target, episodes, cfg.seed).map_err(TrainError::Policy)
+    trial::evaluate(
+        &mut p,
+        &mut sim,
+        target,
+        episodes,
+        cfg.seed,
+        cfg.decision_interval,
+    )
+    .map_err(TrainError::Policy)
 }
 
 /// The chosen policy of each completed stage of a run, in stage order.
@@ -375,7 +383,7 @@ pub fn run(
         }
         Experiment::Timing => {
             let mut s = String::from(
-                "| scenario | decisions | mean ms | max ms | min ms |\n|---|---:|---:|---:|---:|\n",
+                "| scenario | control steps | mean ms | max ms | min ms |\n|---|---:|---:|---:|---:|\n",
             );
             for name in Target::NAMES {
                 let target = Target::parse(name).map_err(TrainError::Config)?;
@@ -407,6 +415,7 @@ pub fn run(
                     &target,
                     settings.eval_episodes,
                     settings.seed,
+                    cfg.decision_interval,
                 )
                 .map_err(TrainError::Policy)?
                 .times;
@@ -420,7 +429,7 @@ pub fn run(
                     ms(t.min.unwrap_or_default())
                 );
             }
-            s.push_str("\nA decision is one policy inference (greedy, batch of one) plus one simulation step with its MPC solve; the paper reports 25 ms on average.\n");
+            s.push_str("\nA control step is one simulation step with its MPC solve, plus one policy inference (greedy, batch of one) on the steps where the policy decides (every `decision_interval` steps); the paper, whose executor decides at every control step, reports 25 ms on average.\n");
             s
         }
     };

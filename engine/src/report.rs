@@ -58,7 +58,7 @@ fn render(
         let t = &fin.times;
         let _ = writeln!(
             md,
-            "Executor time per decision (policy inference + simulation step with the MPC): mean {:.3} ms, max {:.3} ms over {} decisions.\n",
+            "Executor time per control step (simulation step with the MPC, plus policy inference on the steps it decides): mean {:.3} ms, max {:.3} ms over {} steps.\n",
             t.mean().as_secs_f64() * 1e3,
             t.max.as_secs_f64() * 1e3,
             t.count

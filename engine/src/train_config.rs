@@ -195,7 +195,8 @@ pub enum Preset {
     Tiny,
     /// Minutes: the README's run (four stages, three branches).
     Quick,
-    /// The paper: 5 stages × 5 branches × 1,000 episodes, its PPO, 100-episode curricula.
+    /// The paper: 5 stages × 5 branches × 1,000 episodes, its PPO, 100-episode curricula;
+    /// the policy decides at 2 Hz (every 5 MPC steps), the controller runs at 10 Hz.
     Paper,
 }
 
@@ -303,6 +304,14 @@ fn default_method() -> Method {
     Method::Ogr
 }
 
+/// Configurations written before `decision_interval` existed decided every step.
+fn one() -> usize {
+    1
+}
+
+/// The longest a decision may be held for (5 s at 0.1 s per step).
+pub const MAX_DECISION_INTERVAL: usize = 50;
+
 /// Everything one run needs (serialised as the run directory's `config.toml`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -337,6 +346,11 @@ pub struct TrainConfig {
     pub eval_episodes: u32,
     /// Low-level controller.
     pub controller: ControllerName,
+    /// Simulation steps (of the MPC's `dt`, 0.1 s) each policy decision is held for:
+    /// the policy decides at 10 Hz / `decision_interval`, the controller still runs every
+    /// step (highway-env's `policy_frequency` against its `simulation_frequency`).
+    #[serde(default = "one")]
+    pub decision_interval: usize,
     /// Learning algorithm.
     pub algorithm: Algorithm,
     /// PPO hyperparameters (used when `algorithm = "ppo"`).
@@ -373,6 +387,7 @@ impl TrainConfig {
             clip_stride: 4,
             eval_episodes: 100,
             controller: ControllerName::Mpc,
+            decision_interval: 5,
             algorithm: Algorithm::Ppo,
             ppo: PpoConfig {
                 num_steps: 128,
@@ -397,6 +412,10 @@ impl TrainConfig {
                 test_episodes: 10,
                 clips_per_branch: 2,
                 eval_episodes: 40,
+                // Its small networks and 8 epochs learn per gradient step: deciding at
+                // 10 Hz gives them five times the updates of 2 Hz within the same
+                // episodes (high-density SR 67.5 % against 35–47.5 % at 2 Hz, measured).
+                decision_interval: 1,
                 ppo: PpoConfig {
                     actor_hidden: vec![64, 64],
                     critic_hidden: vec![64, 64],
@@ -423,6 +442,7 @@ impl TrainConfig {
                 clip_stride: 10,
                 eval_episodes: 2,
                 controller: ControllerName::PurePursuit,
+                decision_interval: 1,
                 ppo: PpoConfig {
                     actor_hidden: vec![16],
                     critic_hidden: vec![16],
@@ -452,11 +472,18 @@ impl TrainConfig {
             ("frames_per_clip", self.frames_per_clip),
             ("clip_stride", self.clip_stride),
             ("eval_episodes", self.eval_episodes as usize),
+            ("decision_interval", self.decision_interval),
         ];
         for (field, v) in positive {
             if v == 0 {
                 return Err(format!("{field} must be at least 1"));
             }
+        }
+        if self.decision_interval > MAX_DECISION_INTERVAL {
+            return Err(format!(
+                "decision_interval = {} exceeds {MAX_DECISION_INTERVAL} simulation steps",
+                self.decision_interval
+            ));
         }
         if self.clips_per_branch > self.test_episodes {
             return Err(format!(
@@ -553,6 +580,25 @@ mod tests {
         assert!(
             e.contains("roundabout") && e.contains("intersection-left"),
             "{e}"
+        );
+        for (held, why) in [(0, "at least 1"), (51, "exceeds 50")] {
+            let c = TrainConfig {
+                decision_interval: held,
+                ..TrainConfig::preset(Preset::Tiny)
+            };
+            let e = c.validate().unwrap_err();
+            assert!(e.contains("decision_interval") && e.contains(why), "{e}");
+        }
+        // A configuration written before the field existed decided every step.
+        let old = TrainConfig::preset(Preset::Paper)
+            .to_toml()
+            .unwrap()
+            .replace("decision_interval = 5\n", "");
+        assert_eq!(
+            TrainConfig::from_toml(&old, "old.toml")
+                .unwrap()
+                .decision_interval,
+            1
         );
     }
 

@@ -27,11 +27,13 @@ pub struct TrialEpisode {
     pub info: ClipInfo,
 }
 
-/// Executor time per decision: policy inference plus the simulator step (MPC included),
-/// as the paper's Table V measures it.
+/// Executor time per control step: the simulator step (MPC included) plus, on the steps
+/// where the policy decides, its inference — the paper's Table V (where every control
+/// step is a decision). With a `decision_interval` above 1, the mean spreads one
+/// inference over the steps its decision is held for, and the maximum includes one.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct DecisionTimes {
-    /// Decisions timed.
+    /// Control steps timed.
     pub count: u64,
     /// Summed time.
     pub total: Duration,
@@ -49,7 +51,7 @@ impl DecisionTimes {
         self.min = Some(self.min.map_or(d, |m| m.min(d)));
     }
 
-    /// Mean time per decision.
+    /// Mean time per control step.
     pub fn mean(&self) -> Duration {
         if self.count == 0 {
             Duration::ZERO
@@ -59,12 +61,14 @@ impl DecisionTimes {
     }
 }
 
-/// Plays one greedy episode of `task` from `seed`; renders into `recorder` when given.
+/// Plays one greedy episode of `task` from `seed`, the policy deciding every
+/// `decision_interval` simulation steps; renders into `recorder` when given.
 pub fn play(
     policy: &mut Learner,
     sim: &mut SimEnv,
     task: Task,
     seed: u64,
+    decision_interval: usize,
     mut recorder: Option<&mut ClipRecorder>,
     times: &mut DecisionTimes,
 ) -> Result<TrialEpisode, String> {
@@ -77,12 +81,18 @@ pub fn play(
     let (mut steps, mut speed_ratio, mut jerk, mut lane_changes) = (0u32, 0.0, 0.0, 0u32);
     let mut min_ttc = f64::INFINITY;
     let mut last = first;
+    let mut action = None;
     let outcome = loop {
         let t0 = Instant::now();
-        let a = policy
-            .act(&obs, ActMode::Greedy)
-            .map_err(|e| e.to_string())?;
-        let action = Action::from_indices([a[0], a[1], a[2]]).map_err(|e| e.to_string())?;
+        if (steps as usize).is_multiple_of(decision_interval.max(1)) {
+            let a = policy
+                .act(&obs, ActMode::Greedy)
+                .map_err(|e| e.to_string())?;
+            action = Some(Action::from_indices([a[0], a[1], a[2]]).map_err(|e| e.to_string())?);
+        }
+        let Some(action) = action else {
+            return Err("the policy made no decision on the first step".into());
+        };
         let step = sim.step(action, &mut obs).map_err(|e| e.to_string())?;
         times.add(t0.elapsed());
         if let Some(r) = recorder.as_deref_mut() {
@@ -159,7 +169,7 @@ pub struct EvalTable {
     pub target: String,
     /// Rows: density name and its metrics.
     pub rows: Vec<TaskMetrics>,
-    /// Executor time per decision over the whole evaluation.
+    /// Executor time per control step over the whole evaluation.
     pub times: DecisionTimes,
 }
 
@@ -188,13 +198,15 @@ pub fn eval_seed(base: u64, density: usize, i: u32) -> u64 {
     0xE7A1_0000_0000_0000 ^ base.wrapping_mul(1_000_003) ^ ((density as u64) << 32) ^ u64::from(i)
 }
 
-/// Evaluates `policy` on `target`: `episodes` per density spread over its tasks.
+/// Evaluates `policy` on `target`: `episodes` per density spread over its tasks, each
+/// decision held for `decision_interval` simulation steps.
 pub fn evaluate(
     policy: &mut Learner,
     sim: &mut SimEnv,
     target: &Target,
     episodes: u32,
     seed: u64,
+    decision_interval: usize,
 ) -> Result<EvalTable, String> {
     let mut rows = Vec::new();
     let mut times = DecisionTimes::default();
@@ -208,6 +220,7 @@ pub fn evaluate(
                 sim,
                 task,
                 eval_seed(seed, d.index(), i),
+                decision_interval,
                 None,
                 &mut times,
             )?);

@@ -74,6 +74,10 @@ pub struct EvalArgs {
     /// Seed of the evaluation episodes.
     #[arg(long, default_value_t = 7)]
     seed: u64,
+    /// Simulation steps each decision is held for (default: the run's; 1 for a bare
+    /// checkpoint).
+    #[arg(long)]
+    decision_interval: Option<usize>,
 }
 
 /// `ogr inspect` arguments.
@@ -320,13 +324,24 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
         .map_err(|e| anyhow!("{e}"))
         .with_context(|| format!("loading the policy {}", policy_path.display()))?;
     let mut sim = ogr_sim::Env::new(target.scenario, sim_cfg)?;
-    let table = trial::evaluate(&mut policy, &mut sim, &target, args.episodes, args.seed)
-        .map_err(|e| anyhow!(e))?;
+    let interval = args
+        .decision_interval
+        .or(cfg.as_ref().map(|c| c.decision_interval))
+        .unwrap_or(1);
+    let table = trial::evaluate(
+        &mut policy,
+        &mut sim,
+        &target,
+        args.episodes,
+        args.seed,
+        interval,
+    )
+    .map_err(|e| anyhow!(e))?;
     println!("{} — {}\n", target.name(), policy_path.display());
     println!("{}", table.markdown("density"));
     let t = &table.times;
     println!(
-        "executor time per decision (policy + MPC step): mean {:.3} ms, max {:.3} ms, min {:.3} ms over {} decisions",
+        "executor time per control step (MPC step, plus policy inference when it decides): mean {:.3} ms, max {:.3} ms, min {:.3} ms over {} steps",
         t.mean().as_secs_f64() * 1e3,
         t.max.as_secs_f64() * 1e3,
         t.min.unwrap_or_default().as_secs_f64() * 1e3,

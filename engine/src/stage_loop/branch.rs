@@ -86,7 +86,8 @@ impl Loop<'_> {
                 SimEnv::new(self.target.scenario, sim_config(cfg)).map_err(|e| e.to_string())?;
             envs.push(
                 DrivingEnv::new(sim, registry, program, plan.curriculum.clone())
-                    .map_err(|e| e.to_string())?,
+                    .map_err(|e| e.to_string())?
+                    .with_decision_interval(cfg.decision_interval),
             );
         }
         let components: Vec<String> = envs[0].components().to_vec();
@@ -187,6 +188,7 @@ impl Loop<'_> {
                 &mut sim,
                 task,
                 seed,
+                cfg.decision_interval,
                 None,
                 &mut times,
             )?);
@@ -208,6 +210,7 @@ impl Loop<'_> {
                 &mut sim,
                 ep.task,
                 ep.seed,
+                cfg.decision_interval,
                 Some(&mut rec),
                 &mut times,
             )?;

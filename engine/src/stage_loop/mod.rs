@@ -475,8 +475,15 @@ impl<'a> Loop<'a> {
         let mut sim = SimEnv::new(self.target.scenario, sim_config(&self.cfg))
             .map_err(|e| TrainError::Config(e.to_string()))?;
         let eval = |p: &mut Learner, sim: &mut SimEnv| {
-            trial::evaluate(p, sim, &self.target, self.cfg.eval_episodes, self.cfg.seed)
-                .map_err(TrainError::Policy)
+            trial::evaluate(
+                p,
+                sim,
+                &self.target,
+                self.cfg.eval_episodes,
+                self.cfg.seed,
+                self.cfg.decision_interval,
+            )
+            .map_err(TrainError::Policy)
         };
         let final_eval = eval(&mut best, &mut sim)?;
         let mut initial = Learner::load(&self.rd.initial_policy())

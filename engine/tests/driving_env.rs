@@ -1,0 +1,87 @@
+//! `DrivingEnv` on the real simulator, registry and sandbox: a decision held for k
+//! simulation steps is exactly k single steps under the same action.
+
+use ogr_engine::context::TaskWeight;
+use ogr_engine::driving_env::DrivingEnv;
+use ogr_engine::glue::sim_catalogue;
+use ogr_engine::parse::Curriculum;
+use ogr_policy::Env;
+use ogr_sandbox::{Limits, Registry, RewardProgram, ScriptSource};
+use ogr_sim::{Env as SimEnv, EnvConfig, Scenario, OBS_LEN};
+use std::path::Path;
+
+const REWARD: &str = "fn reward(obs) { #{ progress: obs.progress_step, speed: 0.1 * obs.speed_ratio, alive: -0.01 } }";
+
+fn env(interval: usize) -> DrivingEnv {
+    let registry = Registry::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
+        &sim_catalogue(),
+    )
+    .expect("the shipped registry loads");
+    let program = RewardProgram::compile(
+        &ScriptSource::rhai("held.rhai", REWARD),
+        &registry,
+        &Limits::default(),
+    )
+    .expect("the reward compiles");
+    let sim =
+        SimEnv::new(Scenario::Overtaking, EnvConfig::default()).expect("the simulator builds");
+    let curriculum = Curriculum {
+        tasks: vec![TaskWeight {
+            task: "low/mode0".into(),
+            weight: 1.0,
+        }],
+    };
+    DrivingEnv::new(sim, &registry, program, curriculum)
+        .expect("the frame builder builds")
+        .with_decision_interval(interval)
+}
+
+#[test]
+fn a_held_decision_is_the_sum_of_its_simulation_steps() {
+    let (mut held, mut single) = (env(3), env(1));
+    assert_eq!(held.decision_interval(), 3);
+    let (mut obs_h, mut obs_s) = (vec![0.0f32; OBS_LEN], vec![0.0f32; OBS_LEN]);
+    held.reset(11, &mut obs_h).unwrap();
+    single.reset(11, &mut obs_s).unwrap();
+    let mut decisions = 0;
+    'episode: loop {
+        // Accelerate along the lane, then keep going: the episode must end eventually.
+        let action = [2usize, 4, 1];
+        let h = held.step(&action, &mut obs_h).unwrap();
+        decisions += 1;
+        let mut sum = 0.0;
+        for _ in 0..3 {
+            let s = single.step(&action, &mut obs_s).unwrap();
+            sum += s.reward;
+            if s.terminated || s.truncated {
+                assert_eq!((h.terminated, h.truncated), (s.terminated, s.truncated));
+                assert!((h.reward - sum).abs() <= 1e-9 * sum.abs().max(1.0));
+                assert_eq!(obs_h, obs_s, "the final observations agree");
+                break 'episode;
+            }
+        }
+        assert!(
+            !h.terminated && !h.truncated,
+            "the held decision ended early"
+        );
+        assert!(
+            (h.reward - sum).abs() <= 1e-9 * sum.abs().max(1.0),
+            "{} vs {sum}",
+            h.reward
+        );
+        assert_eq!(
+            obs_h, obs_s,
+            "the observation after the decision is the third step's"
+        );
+        assert!(decisions < 10_000, "the episode never ended");
+    }
+    let (h, s) = (held.drain_finished(), single.drain_finished());
+    assert_eq!(h.len(), 1);
+    assert_eq!(
+        h, s,
+        "the same episode: length in simulation steps, return, component sums"
+    );
+    assert_eq!(held.take_times().steps, u64::from(h[0].length));
+    assert!(h[0].length > 3, "the episode lasted several decisions");
+}
