@@ -332,7 +332,7 @@ pub struct TrainConfig {
     pub branches: u32,
     /// Environments stepped together in each branch.
     pub envs_per_branch: usize,
-    /// Worker threads training branches at once (0: one per core).
+    /// Worker threads training branches at once (0: one per branch).
     pub threads: usize,
     /// M: in-training test episodes per branch, on its curriculum's hardest task.
     pub test_episodes: u32,
@@ -524,12 +524,16 @@ impl TrainConfig {
         toml::to_string_pretty(self).map_err(|e| e.to_string())
     }
 
-    /// Worker threads to use.
+    /// Worker threads to use: `threads`, or with 0 one per branch, whatever the core
+    /// count. A queue of N_G branches over fewer threads leaves cores idle at the end
+    /// of every stage when they do not divide evenly (5 branches on 2 cores: the fifth
+    /// trains alone, 3 rounds of work where 2.5 would do); the operating system
+    /// sharing the cores between all of them does not.
     pub fn worker_threads(&self) -> usize {
         if self.threads > 0 {
             self.threads
         } else {
-            std::thread::available_parallelism().map_or(1, |n| n.get())
+            self.branches.max(1) as usize
         }
     }
 }
