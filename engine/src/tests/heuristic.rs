@@ -316,6 +316,18 @@ fn the_curriculum_moves_along_the_task_set_by_success_rate() {
         same.tasks.iter().all(|t| !t.task.starts_with("medium")),
         "{same:?}"
     );
+    // Every lighter density is rehearsed a little (its easiest task), however far on
+    // the curriculum is: here the empty road, below low and medium traffic.
+    for c in [&up, &same] {
+        let empty: f64 = c
+            .tasks
+            .iter()
+            .filter(|t| t.task.starts_with("empty"))
+            .map(|t| t.weight)
+            .sum();
+        assert!(empty > 0.0 && empty < 0.1, "{c:?}");
+    }
+    assert!(up.tasks.iter().any(|t| t.task == "empty/mode0"), "{up:?}");
 }
 
 #[test]

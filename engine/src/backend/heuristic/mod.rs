@@ -551,6 +551,9 @@ fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
 
 // ---------------------------------------------------------------- curriculum generator
 
+/// Weight (before normalising) of each lighter density a curriculum rehearses.
+const REHEARSAL: f64 = 0.05;
+
 fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Helper<'_>) -> String {
     let current = ctx
         .previous_curriculum
@@ -637,6 +640,25 @@ fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Helper<'_>) -> 
     for t in &ctx.analysis.focus_tasks {
         if ctx.scenario.tasks.contains(t) && level(t).is_some_and(|l| l <= target) {
             add(t, h.vary(0.2), &mut weights);
+        }
+    }
+    // Rehearse every lighter traffic density a little (its easiest task), so what was
+    // learned there is not forgotten once the curriculum has moved on: a policy trained
+    // only in dense traffic was measured to stall on the empty road it once mastered.
+    let density = |t: &str| t.parse::<ogr_sim::Task>().ok().map(|t| t.density.index());
+    let densest = weights.iter().filter_map(|(t, _)| density(t)).max();
+    for t in &ctx.scenario.tasks {
+        let Some(d) = density(t) else { continue };
+        let covered = weights.iter().any(|(w, _)| density(w) == Some(d));
+        let easiest_of_density = ctx
+            .scenario
+            .tasks
+            .iter()
+            .filter(|x| density(x) == Some(d))
+            .min_by_key(|x| level(x).unwrap_or(usize::MAX))
+            == Some(t);
+        if densest.is_some_and(|m| d < m) && !covered && easiest_of_density {
+            add(t, REHEARSAL, &mut weights);
         }
     }
     let total: f64 = weights.iter().map(|(_, w)| w).sum();
