@@ -56,6 +56,7 @@ pub mod rhai_runtime;
 pub mod script_log;
 pub mod source_text;
 mod wasm_bound;
+mod wasm_page;
 pub mod wasm_runtime;
 
 pub use analysis::ObsRead;

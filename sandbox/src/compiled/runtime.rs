@@ -6,7 +6,7 @@ use crate::error::{EvalError, EvalErrorKind};
 use crate::frame::Frame;
 use crate::limits::Limits;
 use crate::lowered::Lowered;
-use std::ptr::NonNull;
+use crate::wasm_page::Page;
 use wasmtime::{Linker, Module, Store, StoreLimits, StoreLimitsBuilder, Trap, TypedFunc};
 
 /// A lowered Rhai reward compiled to WebAssembly, instantiated and ready.
@@ -23,62 +23,11 @@ pub(crate) struct CompiledReward {
     poisoned: bool,
 }
 
+/// One instantiation; `page` points into `store`'s memory (see [`Page`]).
 struct Live {
     store: Store<StoreLimits>,
     entry: TypedFunc<(), i32>,
     page: Page,
-}
-
-/// The instance's linear memory, read and written by the host between calls.
-///
-/// `Memory::data_mut` costs a store lookup per call (about 20 ns for the example
-/// reward's 14 reads and 8 components, more than the reward itself), so the host
-/// keeps the base pointer instead. This is sound because:
-///
-/// * the memory is one fixed page (minimum = maximum = 1; the code has no
-///   `memory.grow`), so it never moves or shrinks while its store lives, and `Page`
-///   lives in [`Live`] next to the store that owns the memory;
-/// * `instantiate` checks every slot index used lies inside the page;
-/// * the host touches it only from `&mut CompiledReward` methods, between calls, so
-///   no WebAssembly runs at the same time and no Rust reference to the bytes exists.
-#[derive(Clone, Copy)]
-struct Page {
-    base: NonNull<u8>,
-    slots: usize,
-}
-
-// SAFETY: the pointer is into memory owned by the store kept next to it in `Live`;
-// it crosses threads only together with that store (which is `Send` and `Sync`), and
-// it is only dereferenced through `&mut CompiledReward`.
-unsafe impl Send for Page {}
-// SAFETY: as above; shared references never dereference it.
-unsafe impl Sync for Page {}
-
-impl Page {
-    /// Writes f64 slot `k` (ignored outside the slots the module uses).
-    fn write(self, k: usize, v: f64) {
-        if k < self.slots {
-            // SAFETY: see the type's documentation; `k < slots` and `8 * slots` bytes
-            // lie inside the page (checked by `instantiate`).
-            unsafe {
-                self.base
-                    .as_ptr()
-                    .add(8 * k)
-                    .cast::<f64>()
-                    .write_unaligned(v)
-            }
-        }
-    }
-
-    /// Reads f64 slot `k` (NaN outside the slots the module uses).
-    fn read(self, k: usize) -> f64 {
-        if k < self.slots {
-            // SAFETY: as in `write`.
-            unsafe { self.base.as_ptr().add(8 * k).cast::<f64>().read_unaligned() }
-        } else {
-            f64::NAN
-        }
-    }
 }
 
 impl CompiledReward {
@@ -210,19 +159,11 @@ fn instantiate(module: &Module, memory_bytes: usize, slots: usize) -> Result<Liv
     let memory = instance
         .get_memory(&mut store, abi::MEMORY)
         .ok_or_else(|| runtime("the compiled module exports no memory".into()))?;
-    let fixed = memory.ty(&store).maximum() == Some(memory.ty(&store).minimum());
-    if !fixed || memory.data_size(&store) < 8 * slots {
-        return Err(runtime(format!(
-            "the compiled module's memory is not one fixed page holding {slots} slots"
-        )));
-    }
-    let base = NonNull::new(memory.data_ptr(&store))
-        .ok_or_else(|| runtime("the compiled module's memory has no address".into()))?;
-    Ok(Live {
-        store,
-        entry,
-        page: Page { base, slots },
-    })
+    // SAFETY: the page is kept in `Live` next to `store`, which owns the memory, and
+    // used only from `&mut CompiledReward` methods between calls.
+    let page = unsafe { Page::new(&memory, &store, slots) }
+        .map_err(|e| runtime(format!("the compiled module: {e}")))?;
+    Ok(Live { store, entry, page })
 }
 
 /// A trap of compiled code (only a native stack overflow is expected).
