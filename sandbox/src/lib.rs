@@ -57,6 +57,7 @@ pub mod script_log;
 pub mod source_text;
 mod wasm_bound;
 mod wasm_page;
+mod wasm_rewrite;
 pub mod wasm_runtime;
 
 pub use analysis::ObsRead;

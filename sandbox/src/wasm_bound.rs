@@ -17,7 +17,9 @@
 
 use wasmparser::{Operator, Parser, Payload};
 
-/// What a bridge import costs (a load or a load-add-store).
+/// What a call of an import counts for. Reward modules are bounded after the rewrite
+/// that inlines their imports (`wasm_rewrite`), so none is left in them; this only
+/// serves modules read as they are (as in the tests below).
 const IMPORT_COST: u64 = 4;
 
 /// The most instructions one call of the export `entry` (plus the start function) can
@@ -122,7 +124,7 @@ mod tests {
               (import "reward" "c" (func $c (param f64)))
               (func (export "reward") (call $c (f64.mul (call $v) (f64.const 2)))))"#,
         );
-        // 4 instructions + `end`, and two bridge calls.
+        // 4 instructions + `end`, and two import calls.
         assert_eq!(b, Some(5 + 2 * 4));
     }
 

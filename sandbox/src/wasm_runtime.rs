@@ -18,8 +18,6 @@
 //! `wasm_bound`), in which case it runs without fuel metering, since the budget could
 //! never run out; linear memory and tables are capped; a trap leaves the host unhurt
 //! and the instance is rebuilt before the next call.
-//! The imports are served by a generated bridge module (see [`WasmReward`]), so no
-//! host function runs during an evaluation.
 //!
 //! ```wat
 //! (module
@@ -28,6 +26,22 @@
 //!   (func (export "reward")
 //!     (call $progress (f64.mul (call $speed) (f64.const 0.1)))))
 //! ```
+//!
+//! # How the imports are served: the module is rewritten
+//!
+//! Entering wasmtime costs about 28 ns here, a call into the host about 20 ns and even
+//! a call into another instance about 2.4 ns: a reward with 14 observations and 8
+//! components would spend more on its imports than on its own arithmetic. So nothing
+//! is linked at all. At compile time, after the module is validated and checked against
+//! the ABI, it is rewritten to import nothing (the `wasm_rewrite` module): it gains one
+//! fixed page of memory of its own, exported as [`SLOTS_EXPORT`] (observation `k` at
+//! byte `8 k`, component `j` at `8 (reads + j)`); every direct call of a getter becomes
+//! a load from it and every direct call of a sink an add into it; the imports become
+//! defined functions with the same bodies at the same function indices, for tables,
+//! `ref.func` and exports. The host writes the step's observations into the page and
+//! zeroes the components before the call, and reads the components after it, through
+//! a raw pointer into the page. The static bound (`wasm_bound`) is taken on the
+//! rewritten code, which is what runs. The ABI the module sees does not change.
 
 use crate::analysis::ObsRead;
 use crate::error::{CompileError, EvalError, EvalErrorKind};
@@ -35,12 +49,12 @@ use crate::frame::Frame;
 use crate::limits::Limits;
 use crate::registry::Registry;
 use crate::source_text::LineCol;
+use crate::wasm_page::Page;
+use crate::wasm_rewrite::{self, Inline, MAX_SLOTS};
 use std::collections::HashMap;
 use std::sync::{Mutex, OnceLock};
-use wasmtime::{
-    Config, Engine, ExternType, Instance, Linker, Memory, Module, ResourceLimiter, Store, Trap,
-    TypedFunc, ValType,
-};
+use wasmparser::{ExternalKind, ValType};
+use wasmtime::{Config, Engine, Instance, Module, ResourceLimiter, Store, Trap, TypedFunc};
 
 /// The module name observation getters are imported from.
 pub const OBS_MODULE: &str = "obs";
@@ -48,6 +62,9 @@ pub const OBS_MODULE: &str = "obs";
 pub const REWARD_MODULE: &str = "reward";
 /// The exported entry point.
 pub const ENTRY: &str = "reward";
+/// The name the rewritten module exports its slot memory under (see the module
+/// documentation); a module that exports this name itself is refused.
+pub const SLOTS_EXPORT: &str = "__ogr_slots";
 
 /// A wasmtime engine configured for rewards; one per native-stack limit, shared.
 pub(crate) fn wasm_engine(limits: &Limits) -> Result<Engine, String> {
@@ -109,15 +126,16 @@ impl ResourceLimiter for Caps {
         Ok(true)
     }
 
-    // The reward module and its import bridge.
+    // The reward module, rewritten to import nothing.
     fn instances(&self) -> usize {
-        2
+        1
     }
 
     fn tables(&self) -> usize {
         4
     }
 
+    // The module's own memory (at most one) and the slot memory added by the rewrite.
     fn memories(&self) -> usize {
         2
     }
@@ -135,7 +153,8 @@ pub(crate) struct ModuleShape {
     pub metered: bool,
 }
 
-/// Compiles a module (`.wat` text or `.wasm` binary) and checks it against the ABI.
+/// Compiles a module (`.wat` text or `.wasm` binary): validates it, checks it against
+/// the ABI, rewrites it to import nothing (see `wasm_rewrite`) and compiles the result.
 pub(crate) fn compile_module(
     bytes: &[u8],
     origin: &str,
@@ -152,43 +171,41 @@ pub(crate) fn compile_module(
     // Text is assembled here so the code can be read; anything that is not valid text
     // is handed to wasmtime as it is, which names the problem.
     let binary = wat::parse_bytes(bytes).unwrap_or(std::borrow::Cow::Borrowed(bytes));
-    let metered =
-        crate::wasm_bound::instruction_bound(&binary, ENTRY).is_none_or(|b| b > limits.wasm_fuel);
-    let engine = if metered {
-        wasm_engine(limits)
-    } else {
-        crate::compiled::fuel_free_engine(limits.wasm_stack_bytes)
-    }
-    .map_err(fail)?;
-    let module = Module::new(&engine, &binary).map_err(|e| {
-        fail(format!(
-            "not a valid WebAssembly module: {}",
-            first_line(&e)
-        ))
-    })?;
+    let invalid = |m: String| fail(format!("not a valid WebAssembly module: {m}"));
+    Module::validate(&wasm_engine(limits).map_err(fail)?, &binary)
+        .map_err(|e| invalid(first_line(&e)))?;
+    let iface = wasm_rewrite::interface(&binary).map_err(invalid)?;
     let mut reads = Vec::new();
     let mut components = Vec::new();
-    for import in module.imports() {
-        let (m, n) = (import.module(), import.name());
-        let ExternType::Func(ty) = import.ty() else {
+    // Per function import: a read (`Ok`) or a component (`Err`), by position.
+    let mut kinds: Vec<Result<usize, usize>> = Vec::new();
+    for &(m, n, ty) in &iface.imports {
+        let Some(ty) = ty.and_then(|t| iface.func_type(t)) else {
             return Err(fail(format!("import `{m}.{n}` is not a function: a reward module imports only functions from `obs` and `reward`")));
         };
-        let params: Vec<ValType> = ty.params().collect();
-        let results: Vec<ValType> = ty.results().collect();
         let is_f64 = |v: &[ValType]| v.len() == 1 && matches!(v[0], ValType::F64);
+        let (params, results) = (ty.params(), ty.results());
         match m {
-            OBS_MODULE if params.is_empty() && is_f64(&results) => reads.push(ObsRead {
-                name: n.to_string(),
-                pos: LineCol::default(),
-            }),
+            OBS_MODULE if params.is_empty() && is_f64(results) => {
+                kinds.push(Ok(reads.len()));
+                reads.push(ObsRead {
+                    name: n.to_string(),
+                    pos: LineCol::default(),
+                });
+            }
             OBS_MODULE => return Err(fail(format!("import `obs.{n}` has the wrong signature: observation getters are `(func (result f64))`"))),
-            REWARD_MODULE if is_f64(&params) && results.is_empty() => components.push(n.to_string()),
+            REWARD_MODULE if is_f64(params) && results.is_empty() => {
+                kinds.push(Err(components.len()));
+                components.push(n.to_string());
+            }
             REWARD_MODULE => return Err(fail(format!("import `reward.{n}` has the wrong signature: component sinks are `(func (param f64))`"))),
             _ => return Err(fail(format!("import `{m}.{n}` is outside `obs` and `reward`: a reward module may import nothing else"))),
         }
     }
-    match module.get_export(ENTRY) {
-        Some(ExternType::Func(ty)) if ty.params().len() == 0 && ty.results().len() == 0 => {}
+    let entry = iface.exports.iter().find(|e| e.0 == ENTRY);
+    match entry.map(|&(_, kind, index)| (kind, iface.function_type(index))) {
+        Some((ExternalKind::Func | ExternalKind::FuncExact, Some(ty)))
+            if ty.params().is_empty() && ty.results().is_empty() => {}
         Some(_) => {
             return Err(fail(format!(
                 "export `{ENTRY}` must be a function with no parameters and no results"
@@ -200,6 +217,41 @@ pub(crate) fn compile_module(
             )))
         }
     }
+    if iface.exports.iter().any(|e| e.0 == SLOTS_EXPORT) {
+        return Err(fail(format!(
+            "export `{SLOTS_EXPORT}` is reserved: the sandbox exports the module's observation and component slots under that name"
+        )));
+    }
+    if reads.len() + components.len() > MAX_SLOTS {
+        return Err(fail(format!(
+            "the module imports more than {MAX_SLOTS} observations and components"
+        )));
+    }
+    let slot = |k: usize| (8 * k) as u32;
+    let inlines: Vec<Inline> = kinds
+        .iter()
+        .map(|k| match *k {
+            Ok(r) => Inline::Load(slot(r)),
+            Err(c) => Inline::Add(slot(reads.len() + c)),
+        })
+        .collect();
+    let rewritten = wasm_rewrite::rewrite(&binary, &iface, &inlines)
+        .map_err(|e| fail(format!("cannot inline the module's imports: {e}")))?;
+    // Bounded on the rewritten code, which is what runs (its imports are inlined).
+    let metered = crate::wasm_bound::instruction_bound(&rewritten, ENTRY)
+        .is_none_or(|b| b > limits.wasm_fuel);
+    let engine = if metered {
+        wasm_engine(limits)
+    } else {
+        crate::compiled::fuel_free_engine(limits.wasm_stack_bytes)
+    }
+    .map_err(fail)?;
+    let module = Module::new(&engine, &rewritten).map_err(|e| {
+        fail(format!(
+            "cannot compile the module once its imports are inlined: {}",
+            first_line(&e)
+        ))
+    })?;
     Ok((
         module,
         ModuleShape {
@@ -216,45 +268,22 @@ fn first_line(e: &wasmtime::Error) -> String {
 
 /// A compiled WebAssembly reward, ready to evaluate against frames.
 ///
-/// The `obs` and `reward` imports are not host functions: they are linked to a small
-/// generated *bridge* module in the same store, whose getters load the step's values
-/// from its memory and whose sinks add into it. The host writes the values before the
-/// call and reads the components after it, so an evaluation crosses into the host
-/// only once, not once per import.
+/// The module was rewritten at compile time to import nothing (see the module
+/// documentation): its getters and sinks read and add into a slot memory of its own.
+/// The host writes the observations there before the call and reads the components
+/// after it, through a raw pointer, so an evaluation is one call into WebAssembly and
+/// no other crossing.
 pub struct WasmReward {
     module: Module,
-    bridge: Module,
     live: Live,
     shape: ModuleShape,
     /// The frame position of each `obs` import, in import order.
     read_index: Vec<usize>,
     values: Vec<f64>,
     limits: Limits,
-    /// Whether the last evaluation trapped (the instances are rebuilt before the next).
+    /// Whether the last evaluation trapped (the instance is rebuilt before the next).
     poisoned: bool,
 }
-
-/// The bridge's memory layout: reads at `8 k`, components after them.
-fn bridge_wat(reads: usize, components: usize) -> String {
-    let mut wat = String::from("(module (memory (export \"mem\") 1)\n");
-    for k in 0..reads {
-        wat.push_str(&format!(
-            "(func (export \"r{k}\") (result f64) (f64.load (i32.const {})))\n",
-            8 * k
-        ));
-    }
-    for k in 0..components {
-        let at = 8 * (reads + k);
-        wat.push_str(&format!(
-            "(func (export \"c{k}\") (param f64) (f64.store (i32.const {at}) (f64.add (f64.load (i32.const {at})) (local.get 0))))\n"
-        ));
-    }
-    wat.push(')');
-    wat
-}
-
-/// The most reads plus components one bridge page holds.
-const BRIDGE_SLOTS: usize = 65536 / 8;
 
 impl WasmReward {
     /// Compiles `bytes` against `registry`; every `obs` import must be a registry variable.
@@ -268,7 +297,7 @@ impl WasmReward {
         Self::instantiate(module, shape, origin, registry, limits)
     }
 
-    /// Links an already compiled (or deserialised) module against `registry`.
+    /// Instantiates an already compiled (or deserialised) module against `registry`.
     pub(crate) fn instantiate(
         module: Module,
         shape: ModuleShape,
@@ -284,27 +313,11 @@ impl WasmReward {
                 .ok_or_else(|| fail(format!("`obs.{}` is not a registry variable", read.name)))?;
             read_index.push(index.0);
         }
-        if shape.reads.len() + shape.components.len() > BRIDGE_SLOTS {
-            return Err(fail(format!(
-                "the module imports more than {BRIDGE_SLOTS} observations and components"
-            )));
-        }
-        let bridge = Module::new(
-            module.engine(),
-            bridge_wat(shape.reads.len(), shape.components.len()),
-        )
-        .map_err(|e| {
-            fail(format!(
-                "cannot build the import bridge: {}",
-                first_line(&e)
-            ))
-        })?;
-        let live = new_instance(&module, &bridge, &shape, limits)
+        let live = new_instance(&module, &shape, limits)
             .map_err(|e| fail(format!("cannot instantiate the module: {}", e.message)))?;
         Ok(Self {
             values: vec![0.0; shape.components.len()],
             module,
-            bridge,
             live,
             shape,
             read_index,
@@ -337,16 +350,18 @@ impl WasmReward {
     /// Evaluates the reward on `frame`; returns the total.
     pub fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
         if self.poisoned {
-            self.live = new_instance(&self.module, &self.bridge, &self.shape, &self.limits)?;
+            self.live = new_instance(&self.module, &self.shape, &self.limits)?;
             self.poisoned = false;
         }
+        let page = self.live.page;
         let reads = self.read_index.len();
-        let slots =
-            &mut self.live.memory.data_mut(&mut self.live.store)[..8 * (reads + self.values.len())];
+        let obs = frame.values();
         for (k, &i) in self.read_index.iter().enumerate() {
-            slots[8 * k..8 * k + 8].copy_from_slice(&frame.values()[i].to_le_bytes());
+            page.write(k, obs.get(i).copied().unwrap_or(0.0));
         }
-        slots[8 * reads..].fill(0);
+        for k in 0..self.values.len() {
+            page.write(reads + k, 0.0);
+        }
         if self.shape.metered {
             self.live
                 .store
@@ -357,10 +372,9 @@ impl WasmReward {
             self.poisoned = true;
             return Err(map_trap(&e, self.live.store.data().denied));
         }
-        let slots = &self.live.memory.data(&self.live.store)[8 * reads..];
         let mut total = 0.0;
-        for (k, chunk) in slots.chunks_exact(8).take(self.values.len()).enumerate() {
-            let v = f64::from_le_bytes(chunk.try_into().expect("8 bytes"));
+        for (k, value) in self.values.iter_mut().enumerate() {
+            let v = page.read(reads + k);
             if !v.is_finite() {
                 let name = &self.shape.components[k];
                 return Err(EvalError::new(
@@ -369,20 +383,15 @@ impl WasmReward {
                 )
                 .in_component(name.as_str()));
             }
-            self.values[k] = v;
+            *value = v;
             total += v;
         }
         Ok(total)
     }
 }
 
-/// A fresh store with the bridge and the reward module instantiated and linked.
-fn new_instance(
-    module: &Module,
-    bridge: &Module,
-    shape: &ModuleShape,
-    limits: &Limits,
-) -> Result<Live, EvalError> {
+/// A fresh store with the (rewritten) reward module instantiated.
+fn new_instance(module: &Module, shape: &ModuleShape, limits: &Limits) -> Result<Live, EvalError> {
     let runtime = |m: String| EvalError::new(EvalErrorKind::Runtime, m);
     let caps = Caps {
         memory_bytes: limits.wasm_memory_bytes,
@@ -397,50 +406,27 @@ fn new_instance(
             .set_fuel(limits.wasm_fuel)
             .map_err(|e| runtime(e.to_string()))?;
     }
-    let bridge_instance = Instance::new(&mut store, bridge, &[])
-        .map_err(|e| runtime(format!("the import bridge: {}", first_line(&e))))?;
-    let memory = bridge_instance
-        .get_memory(&mut store, "mem")
-        .ok_or_else(|| runtime("the import bridge has no memory".into()))?;
-    let mut linker: Linker<Caps> = Linker::new(module.engine());
-    let imports = shape
-        .reads
-        .iter()
-        .enumerate()
-        .map(|(k, r)| (OBS_MODULE, r.name.as_str(), format!("r{k}")))
-        .chain(
-            shape
-                .components
-                .iter()
-                .enumerate()
-                .map(|(k, c)| (REWARD_MODULE, c.as_str(), format!("c{k}"))),
-        );
-    for (module_name, name, export) in imports {
-        let func = bridge_instance
-            .get_func(&mut store, &export)
-            .ok_or_else(|| runtime(format!("the import bridge lacks `{export}`")))?;
-        linker
-            .define(&store, module_name, name, func)
-            .map_err(|e| runtime(format!("cannot link `{module_name}.{name}`: {e}")))?;
-    }
-    let instance = linker
-        .instantiate(&mut store, module)
-        .map_err(|e| map_trap(&e, store.data().denied))?;
+    let instance =
+        Instance::new(&mut store, module, &[]).map_err(|e| map_trap(&e, store.data().denied))?;
     let entry = instance
         .get_typed_func::<(), ()>(&mut store, ENTRY)
         .map_err(|e| runtime(format!("export `{ENTRY}`: {e}")))?;
-    Ok(Live {
-        store,
-        entry,
-        memory,
-    })
+    let memory = instance
+        .get_memory(&mut store, SLOTS_EXPORT)
+        .ok_or_else(|| runtime("the rewritten module exports no slot memory".into()))?;
+    let slots = shape.reads.len() + shape.components.len();
+    // SAFETY: the page is kept in `Live` next to `store`, which owns the memory, and
+    // used only from `&mut WasmReward` methods between calls.
+    let page = unsafe { Page::new(&memory, &store, slots) }.map_err(runtime)?;
+    Ok(Live { store, entry, page })
 }
 
-/// One instantiation: the store, the reward's entry point, the bridge's memory.
+/// One instantiation: the store, the reward's entry point, and the slot memory (a
+/// pointer into `store`, see [`Page`]).
 struct Live {
     store: Store<Caps>,
     entry: TypedFunc<(), ()>,
-    memory: Memory,
+    page: Page,
 }
 
 /// Maps a wasmtime error (usually a trap) to the sandbox's error classes.
@@ -463,4 +449,43 @@ fn map_trap(e: &wasmtime::Error, memory_denied: bool) -> EvalError {
         _ => EvalErrorKind::Runtime,
     };
     EvalError::new(kind, first_line(e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::compile_module;
+    use crate::limits::Limits;
+
+    fn metered(wat: &str) -> bool {
+        compile_module(wat.as_bytes(), "test.wat", &Limits::default())
+            .unwrap()
+            .1
+            .metered
+    }
+
+    #[test]
+    fn the_bound_is_taken_on_the_rewritten_module() {
+        // Getters and sinks are inlined: straight-line code stays unmetered.
+        assert!(!metered(
+            r#"(module (import "obs" "v" (func $v (result f64)))
+              (import "reward" "c" (func $c (param f64)))
+              (func (export "reward") (call $c (call $v)) (call $c (call $v))))"#
+        ));
+        // Loops and indirect calls keep fuel.
+        assert!(metered(
+            r#"(module (import "reward" "c" (func $c (param f64)))
+              (func (export "reward") (loop $l (call $c (f64.const 1)) (br $l))))"#
+        ));
+        assert!(metered(
+            r#"(module (type $t (func (param f64))) (import "reward" "c" (func $c (type $t)))
+              (table 1 funcref) (elem (i32.const 0) func $c)
+              (func (export "reward") (call_indirect (type $t) (f64.const 1) (i32.const 0))))"#
+        ));
+    }
+
+    #[test]
+    fn the_overtaking_example_runs_without_fuel() {
+        let wat = include_str!("../../examples/rewards/overtaking.wat");
+        assert!(!metered(wat));
+    }
 }
