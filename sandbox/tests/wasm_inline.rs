@@ -167,3 +167,45 @@ fn a_module_that_imports_nothing_still_runs() {
     let wat = r#"(module (func (export "reward") (drop (f64.const 1))))"#;
     assert_eq!(eval(wat), (0.0, vec![]));
 }
+
+#[test]
+fn a_non_finite_component_is_named_and_later_components_keep_their_values() {
+    let wat = r#"(module
+      (import "obs" "speed" (func $speed (result f64)))
+      (import "obs" "collision" (func $collision (result f64)))
+      (import "reward" "a" (func $a (param f64)))
+      (import "reward" "b" (func $b (param f64)))
+      (import "reward" "c" (func $c (param f64)))
+      (func (export "reward")
+        (call $a (call $speed))
+        (call $b (if (result f64) (f64.ne (call $collision) (f64.const 0))
+          (then (f64.div (f64.const 0) (f64.const 0))) (else (f64.const 2))))
+        (call $c (f64.mul (call $speed) (f64.const 3)))))"#;
+    let mut p = compile(wat);
+    let r = common::registry();
+    let mut f = common::frame(&r);
+    assert_eq!(p.evaluate(&f).unwrap(), 42.0);
+    assert_eq!(p.values(), [10.0, 2.0, 30.0]);
+    f.set(r.index_of("speed").unwrap(), 20.0);
+    f.set(r.index_of("collision").unwrap(), 1.0);
+    let e = p.evaluate(&f).unwrap_err();
+    assert_eq!((e.kind, e.component.as_deref()), (K::NonFinite, Some("b")));
+    assert_eq!(e.message, "component `b` is NaN");
+    // Components before the non-finite one are updated, the others kept.
+    assert_eq!(p.values(), [20.0, 2.0, 30.0]);
+    f.set(r.index_of("collision").unwrap(), 0.0);
+    assert_eq!(p.evaluate(&f).unwrap(), 82.0);
+    assert_eq!(p.values(), [20.0, 2.0, 60.0]);
+}
+
+#[test]
+fn finite_components_whose_sum_overflows_are_not_an_error() {
+    let wat = r#"(module
+      (import "reward" "a" (func $a (param f64)))
+      (import "reward" "b" (func $b (param f64)))
+      (func (export "reward") (call $a (f64.const 1e308)) (call $b (f64.const 1e308))))"#;
+    let mut p = compile(wat);
+    let total = p.evaluate(&common::frame(&common::registry())).unwrap();
+    assert_eq!(total, f64::INFINITY);
+    assert_eq!(p.values(), [1e308, 1e308]);
+}
