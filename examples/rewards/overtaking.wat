@@ -30,23 +30,19 @@
   (func $clamp (param $x f64) (param $lo f64) (param $hi f64) (result f64)
     (f64.min (f64.max (local.get $x) (local.get $lo)) (local.get $hi)))
 
-  ;; exp(x) for |x| < 700: x = k ln2 + r, exp(r) by a degree-11 Taylor polynomial (Horner).
+  ;; exp(x) for |x| < 700: x = k ln2 + r, exp(r) by a degree-11 Taylor polynomial in
+  ;; Estrin's scheme (pairs c0 + c1 r, then r^2, r^4, r^8): four dependent steps where
+  ;; Horner's rule takes eleven, so the multiplies overlap.
   (func $exp (param $x f64) (result f64)
-    (local $k f64) (local $r f64) (local $p f64)
+    (local $k f64) (local $r f64) (local $p f64) (local $r2 f64) (local $r4 f64)
     (local.set $k (f64.nearest (f64.mul (local.get $x) (f64.const 1.4426950408889634))))
     (local.set $r (f64.sub (local.get $x) (f64.mul (local.get $k) (f64.const 0.6931471805599453))))
-    (local.set $p (f64.const 2.505210838544172e-8))
-    (local.set $p (f64.add (f64.const 2.755731922398589e-7) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 2.755731922398589e-6) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 2.48015873015873e-5) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 1.984126984126984e-4) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 1.388888888888889e-3) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 8.333333333333333e-3) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 4.1666666666666664e-2) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 0.16666666666666666) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 0.5) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 1) (f64.mul (local.get $p) (local.get $r))))
-    (local.set $p (f64.add (f64.const 1) (f64.mul (local.get $p) (local.get $r))))
+    (local.set $r2 (f64.mul (local.get $r) (local.get $r)))
+    (local.set $r4 (f64.mul (local.get $r2) (local.get $r2)))
+    (local.set $p (f64.add
+      (f64.add (f64.add (f64.add (f64.const 1) (f64.mul (f64.const 1) (local.get $r))) (f64.mul (f64.add (f64.const 0.5) (f64.mul (f64.const 0.16666666666666666) (local.get $r))) (local.get $r2)))
+               (f64.mul (f64.add (f64.add (f64.const 0.041666666666666664) (f64.mul (f64.const 0.008333333333333333) (local.get $r))) (f64.mul (f64.add (f64.const 0.001388888888888889) (f64.mul (f64.const 0.0001984126984126984) (local.get $r))) (local.get $r2))) (local.get $r4)))
+      (f64.mul (f64.add (f64.add (f64.const 2.48015873015873e-05) (f64.mul (f64.const 2.755731922398589e-06) (local.get $r))) (f64.mul (f64.add (f64.const 2.755731922398589e-07) (f64.mul (f64.const 2.505210838544172e-08) (local.get $r))) (local.get $r2))) (f64.mul (local.get $r4) (local.get $r4)))))
     ;; times 2^k, built from the exponent bits
     (f64.mul (local.get $p)
       (f64.reinterpret_i64 (i64.shl (i64.add (i64.trunc_f64_s (local.get $k)) (i64.const 1023)) (i64.const 52)))))
