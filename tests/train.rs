@@ -59,7 +59,7 @@ fn train_then_eval_then_inspect() {
     for row in ["| empty |", "| low |", "| medium |", "| high |"] {
         assert!(out.contains(row), "{out}");
     }
-    assert!(out.contains("executor time per decision"), "{out}");
+    assert!(out.contains("executor time per control step"), "{out}");
     let (code, out, err) = run(
         &[
             "eval",
