@@ -103,6 +103,29 @@ pub struct TaskMetrics {
     pub mean_return: f64,
 }
 
+impl TaskMetrics {
+    /// `rows` pooled under the name `task`, each rate weighted by its episodes (a row
+    /// of 0 episodes counts as one); `None` when `rows` is empty.
+    pub fn pooled(task: &str, rows: &[TaskMetrics]) -> Option<TaskMetrics> {
+        if rows.is_empty() {
+            return None;
+        }
+        let weight = |m: &TaskMetrics| f64::from(m.episodes.max(1));
+        let n: f64 = rows.iter().map(weight).sum();
+        let mean =
+            |f: fn(&TaskMetrics) -> f64| rows.iter().map(|m| f(m) * weight(m)).sum::<f64>() / n;
+        Some(TaskMetrics {
+            task: task.to_string(),
+            episodes: rows.iter().map(|m| m.episodes).sum(),
+            success_rate: mean(|m| m.success_rate),
+            collision_rate: mean(|m| m.collision_rate),
+            timeout_rate: mean(|m| m.timeout_rate),
+            off_road_rate: mean(|m| m.off_road_rate),
+            mean_return: mean(|m| m.mean_return),
+        })
+    }
+}
+
 /// A reward component over recent episodes (Eureka-style reward reflection).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ComponentTrajectory {
@@ -152,7 +175,8 @@ pub struct StageRecord {
     pub curriculum_objective: String,
     /// The chosen branch's curriculum.
     pub curriculum: Vec<TaskWeight>,
-    /// The chosen branch's test metrics.
+    /// The chosen branch's test metrics: its curriculum test, then its target test
+    /// (one row per target task) when the run has one.
     pub metrics: Vec<TaskMetrics>,
     /// The chosen branch's mean behaviour score.
     pub mean_score: Option<f64>,
@@ -293,6 +317,10 @@ pub struct BranchReport {
     pub branch: u32,
     /// Test metrics (on the hardest task of its curriculum).
     pub metrics: TaskMetrics,
+    /// Target-test metrics, one row per target task: the same episodes for every branch
+    /// of the stage (empty when the run has no target test).
+    #[serde(default)]
+    pub target: Vec<TaskMetrics>,
     /// Mean behaviour score over its N_S clips.
     pub mean_score: Option<f64>,
     /// The branch's reward components.

@@ -241,6 +241,7 @@ impl<'a> RunView<'a> {
                 branch: b,
                 metrics,
                 mean_score,
+                target: m.target_test(self.run, stage, Some(b))?,
                 components: m.reward_components(self.run, stage, b)?,
                 curriculum: m.curriculum(self.run, stage, b)?,
             });

@@ -251,6 +251,19 @@ pub fn run(
                             off_road_rate: 0.0,
                             mean_return: 10.0
                         },
+                        target: ["high/mode0", "high/mode1", "high/mode2"]
+                            .iter()
+                            .enumerate()
+                            .map(|(k, t)| TaskMetrics {
+                                task: (*t).into(),
+                                episodes: 10,
+                                success_rate: 0.6 - 0.2 * k as f64 + 0.1 * b as f64,
+                                collision_rate: 0.3 + 0.1 * k as f64 - 0.05 * b as f64,
+                                timeout_rate: 0.1,
+                                off_road_rate: 0.0,
+                                mean_return: 0.0
+                            })
+                            .collect(),
                         mean_score: Some(6.0 + b as f64 * 0.5),
                         components: vec!["progress".into(), "safety".into()],
                         curriculum: sample_curriculum()

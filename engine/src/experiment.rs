@@ -12,7 +12,7 @@ use crate::memory::Memory;
 use crate::run_dir::RunDir;
 use crate::stage_loop::{self, TrainError, TrainOptions};
 use crate::train_config::{Method, Preset, Target, TrainConfig};
-use crate::trial::{self, EvalTable};
+use crate::trial::{self, Driver, EvalTable};
 use ogr_policy::{Algorithm, Learner};
 use ogr_sim::Env as SimEnv;
 use std::fmt::Write as _;
@@ -203,10 +203,20 @@ fn evaluate(
     episodes: u32,
 ) -> Result<EvalTable, TrainError> {
     let mut p = Learner::load(policy).map_err(|e| TrainError::Policy(e.to_string()))?;
+    evaluate_driver(&mut Driver::Policy(&mut p), cfg, target, episodes)
+}
+
+/// Evaluates `driver` on `target` with `cfg`'s executor, decision rate and seeds.
+fn evaluate_driver(
+    driver: &mut Driver<'_>,
+    cfg: &TrainConfig,
+    target: &Target,
+    episodes: u32,
+) -> Result<EvalTable, TrainError> {
     let mut sim = SimEnv::new(target.scenario, stage_loop::sim_config(cfg))
         .map_err(|e| TrainError::Config(e.to_string()))?;
     trial::evaluate(
-        &mut p,
+        driver,
         &mut sim,
         target,
         episodes,
@@ -216,17 +226,27 @@ fn evaluate(
     .map_err(TrainError::Policy)
 }
 
-/// The chosen policy of each completed stage of a run, in stage order.
-fn stage_policies(rd: &RunDir) -> Result<Vec<(u32, PathBuf)>, TrainError> {
+/// The policy a run held after each completed stage, in stage order: the chosen
+/// branch's checkpoint, or — where the stage chose none (it kept the policy it started
+/// from, or every branch failed) — the one held before it (`true` in the third place).
+fn stage_policies(rd: &RunDir) -> Result<Vec<(u32, PathBuf, bool)>, TrainError> {
     let memory = Memory::open(&rd.memory())?;
     let run = stage_loop::the_run(&memory, rd.root())?;
     let mut out = Vec::new();
+    let mut held = rd.initial_policy();
     for s in memory.stage_statuses(run)? {
-        if let (Some(_), Some(b)) = (&s.completed, s.chosen_branch) {
-            if let Some(p) = memory.policy_path(run, s.stage, b)? {
-                out.push((s.stage, rd.root().join(p)));
-            }
+        if s.completed.is_none() {
+            continue;
         }
+        let chosen = match s.chosen_branch {
+            Some(b) => memory.policy_path(run, s.stage, b)?,
+            None => None,
+        };
+        let kept = chosen.is_none();
+        if let Some(p) = chosen {
+            held = rd.root().join(p);
+        }
+        out.push((s.stage, held.clone(), kept));
     }
     Ok(out)
 }
@@ -260,6 +280,9 @@ fn write(settings: &ExperimentSettings, e: Experiment, body: &str) -> Result<Pat
     Ok(path)
 }
 
+/// Table I's reference row: the simulator's lane-keeping rule, not a learned policy.
+pub const RULE_ROW: &str = "lane-keeping rule (reference, not learned)";
+
 /// Runs `experiment`; returns the markdown file written and its table.
 pub fn run(
     experiment: Experiment,
@@ -288,7 +311,7 @@ pub fn run(
                         settings.eval_episodes,
                     )?);
                     if method == Method::AutoReward {
-                        if let Some((_, p)) = stage_policies(&rd)?.first() {
+                        if let Some((_, p, _)) = stage_policies(&rd)?.first() {
                             firsts.push(evaluate(p, &cfg, &main, settings.eval_episodes)?);
                         }
                     }
@@ -301,10 +324,29 @@ pub fn run(
                     rows.push(row(method.name(), &finals));
                 }
             }
+            // Not a method: the simulator's lane-keeping rule on the same episodes, as a
+            // measure of what the executor achieves without any learning.
+            let mut rule = Vec::new();
+            for &seed in &seeds {
+                let cfg = config(
+                    settings,
+                    Method::VanillaPpo,
+                    &settings.scenario,
+                    Algorithm::Ppo,
+                    seed,
+                );
+                rule.push(evaluate_driver(
+                    &mut Driver::LaneKeepingRule,
+                    &cfg,
+                    &main,
+                    settings.eval_episodes,
+                )?);
+            }
+            rows.push(row(RULE_ROW, &rule));
             markdown("method", &rows, settings.seeds)
         }
         Experiment::Evolution => {
-            let mut per_stage: Vec<Vec<EvalTable>> = Vec::new();
+            let mut per_stage: Vec<(u32, Vec<EvalTable>, u32)> = Vec::new();
             for &seed in &seeds {
                 let cfg = config(
                     settings,
@@ -318,17 +360,26 @@ pub fn run(
                     .join("table1")
                     .join(format!("{}-s{seed}", Method::Ogr.name()));
                 let rd = ensure_run(&dir, cfg.clone(), opts)?;
-                for (i, (_, p)) in stage_policies(&rd)?.into_iter().enumerate() {
+                for (i, (stage, p, kept)) in stage_policies(&rd)?.into_iter().enumerate() {
                     if per_stage.len() <= i {
-                        per_stage.push(Vec::new());
+                        per_stage.push((stage, Vec::new(), 0));
                     }
-                    per_stage[i].push(evaluate(&p, &cfg, &main, settings.eval_episodes)?);
+                    per_stage[i]
+                        .1
+                        .push(evaluate(&p, &cfg, &main, settings.eval_episodes)?);
+                    per_stage[i].2 += u32::from(kept);
                 }
             }
             let rows: Vec<Row> = per_stage
                 .iter()
-                .enumerate()
-                .map(|(i, t)| row(&format!("stage {}", i + 1), t))
+                .map(|(stage, t, kept)| {
+                    let label = match (*kept, seeds.len()) {
+                        (0, _) => format!("stage {stage}"),
+                        (_, 1) => format!("stage {stage} (policy of the stage before kept)"),
+                        (k, n) => format!("stage {stage} (policy before kept in {k} of {n} seeds)"),
+                    };
+                    row(&label, t)
+                })
                 .collect();
             markdown("OGR after", &rows, settings.seeds)
         }
@@ -410,7 +461,7 @@ pub fn run(
                 let mut sim = SimEnv::new(target.scenario, stage_loop::sim_config(&cfg))
                     .map_err(|e| TrainError::Config(e.to_string()))?;
                 let t = trial::evaluate(
-                    &mut policy,
+                    &mut Driver::Policy(&mut policy),
                     &mut sim,
                     &target,
                     settings.eval_episodes,

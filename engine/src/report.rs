@@ -5,6 +5,7 @@
 //! The plots carry no text (the PNG backend needs no font that way); the report says
 //! what each axis and colour means.
 
+use crate::context::TaskMetrics;
 use crate::memory::{Memory, MemoryError, RunId};
 use crate::run_dir::RunDir;
 use crate::trial::EvalTable;
@@ -86,7 +87,7 @@ fn render(
         }
         let _ = writeln!(
             md,
-            "| branch | components | test task | SR % | CR % | TOR % | score | episodes | status |\n|---:|---|---|---:|---:|---:|---:|---:|---|"
+            "| branch | components | test task | SR % | CR % | TOR % | target SR % | target CR % | score | episodes | status |\n|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|"
         );
         let mut b = 0;
         loop {
@@ -98,6 +99,12 @@ fn render(
                 break;
             }
             let (m, score) = evals.last().cloned().unzip();
+            let target =
+                TaskMetrics::pooled("target", &memory.target_test(run, st.stage, Some(b))?);
+            let rate = |m: &Option<TaskMetrics>, f: fn(&TaskMetrics) -> f64| {
+                m.as_ref()
+                    .map_or("-".into(), |m| format!("{:.0}", 100.0 * f(m)))
+            };
             let status = match (&failure, st.chosen_branch == Some(b)) {
                 (Some(f), _) => format!("failed: {}", f.replace('|', "/")),
                 (None, true) => "**chosen**".into(),
@@ -105,15 +112,14 @@ fn render(
             };
             let _ = writeln!(
                 md,
-                "| {b} | {} | {} | {} | {} | {} | {} | {episodes} | {status} |",
+                "| {b} | {} | {} | {} | {} | {} | {} | {} | {} | {episodes} | {status} |",
                 components.join(", "),
                 m.as_ref().map_or("-".into(), |m| m.task.clone()),
-                m.as_ref()
-                    .map_or("-".into(), |m| format!("{:.0}", 100.0 * m.success_rate)),
-                m.as_ref()
-                    .map_or("-".into(), |m| format!("{:.0}", 100.0 * m.collision_rate)),
-                m.as_ref()
-                    .map_or("-".into(), |m| format!("{:.0}", 100.0 * m.timeout_rate)),
+                rate(&m, |m| m.success_rate),
+                rate(&m, |m| m.collision_rate),
+                rate(&m, |m| m.timeout_rate),
+                rate(&target, |m| m.success_rate),
+                rate(&target, |m| m.collision_rate),
                 score.flatten().map_or("-".into(), |s| format!("{s:.1}")),
             );
             b += 1;

@@ -86,6 +86,15 @@ impl Target {
             .collect()
     }
 
+    /// Every task, in the order the target test deals its episodes: the first task of
+    /// each density, then the second of each, and so on, so that even a few episodes
+    /// cover every density.
+    pub fn test_tasks(&self) -> Vec<Task> {
+        let mut tasks = self.tasks();
+        tasks.sort_by_key(|t| (t.mode.index(), t.density.index()));
+        tasks
+    }
+
     /// The target task distribution of the baselines without a curriculum: the hardest
     /// density's tasks, equally weighted.
     pub fn target_tasks(&self) -> Vec<(Task, f64)> {
@@ -312,6 +321,9 @@ fn one() -> usize {
 /// The longest a decision may be held for (5 s at 0.1 s per step).
 pub const MAX_DECISION_INTERVAL: usize = 50;
 
+/// The most target-test episodes a branch may play per stage.
+pub const MAX_TEST_EPISODES: u32 = 10_000;
+
 /// Everything one run needs (serialised as the run directory's `config.toml`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -336,6 +348,19 @@ pub struct TrainConfig {
     pub threads: usize,
     /// M: in-training test episodes per branch, on its curriculum's hardest task.
     pub test_episodes: u32,
+    /// Target-test episodes per branch: greedy episodes dealt in turn over every task of
+    /// the target ([`Target::test_tasks`], the tasks the final evaluation covers), from
+    /// seeds that depend on the stage only, so every branch of a stage (and the policy
+    /// it started from) plays the same episodes and the reflection compares them on one
+    /// scale. 0: no target test (the paper's loop, which tests each branch on its own
+    /// curriculum's hardest task only).
+    #[serde(default)]
+    pub target_test_episodes: u32,
+    /// Keep the policy a stage started from when it does better on the target test than
+    /// the branch the reflection chose (needs a target test; ignored by methods that
+    /// restart every stage). The paper's loop always hands on the chosen branch.
+    #[serde(default)]
+    pub keep_parent: bool,
     /// N_S: clips per branch shown to the scoring agent (failures first).
     pub clips_per_branch: u32,
     /// Frames sent to the agents per clip.
@@ -382,6 +407,8 @@ impl TrainConfig {
             envs_per_branch: 8,
             threads: 0,
             test_episodes: 20,
+            target_test_episodes: 60,
+            keep_parent: true,
             clips_per_branch: 3,
             frames_per_clip: 4,
             clip_stride: 4,
@@ -410,6 +437,7 @@ impl TrainConfig {
                 branches: 3,
                 envs_per_branch: 4,
                 test_episodes: 10,
+                target_test_episodes: 36,
                 clips_per_branch: 2,
                 eval_episodes: 40,
                 // Its small networks and 8 epochs learn per gradient step: deciding at
@@ -437,6 +465,7 @@ impl TrainConfig {
                 envs_per_branch: 2,
                 threads: 2,
                 test_episodes: 3,
+                target_test_episodes: 4,
                 clips_per_branch: 1,
                 frames_per_clip: 2,
                 clip_stride: 10,
@@ -484,6 +513,18 @@ impl TrainConfig {
                 "decision_interval = {} exceeds {MAX_DECISION_INTERVAL} simulation steps",
                 self.decision_interval
             ));
+        }
+        if self.target_test_episodes > MAX_TEST_EPISODES {
+            return Err(format!(
+                "target_test_episodes = {} exceeds {MAX_TEST_EPISODES}",
+                self.target_test_episodes
+            ));
+        }
+        if self.keep_parent && self.target_test_episodes == 0 {
+            return Err(
+                "keep_parent = true needs a target test: set target_test_episodes to at least 1"
+                    .into(),
+            );
         }
         if self.clips_per_branch > self.test_episodes {
             return Err(format!(
@@ -616,6 +657,18 @@ mod tests {
         for n in Target::NAMES {
             assert_eq!(Target::parse(n).unwrap().name(), n);
         }
+    }
+
+    #[test]
+    fn test_tasks_deal_every_density_before_a_second_mode() {
+        let t = Target::parse("overtaking").unwrap();
+        let names: Vec<String> = t.test_tasks().iter().map(|t| t.to_string()).collect();
+        assert_eq!(names.len(), t.tasks().len());
+        assert_eq!(
+            names[..5],
+            ["empty/mode0", "low/mode0", "medium/mode0", "high/mode0", "empty/mode1"]
+        );
+        assert_eq!(Target::parse("intersection-left").unwrap().test_tasks().len(), 4);
     }
 
     #[test]

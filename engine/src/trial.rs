@@ -1,6 +1,8 @@
 //! Trials of a policy without learning: the in-training test of each branch (paper
-//! IV-D: M episodes on the hardest task of its curriculum, clips of N_S of them) and the
-//! final evaluation table (SR / CR / TOR per density, the shape of the paper's tables).
+//! IV-D: M episodes on the hardest task of its curriculum, clips of N_S of them), the
+//! target test that compares every branch of a stage on the same episodes of the
+//! target's own tasks, and the final evaluation table (SR / CR / TOR per density, the
+//! shape of the paper's tables).
 //!
 //! A trial episode is a pure function of (policy, task, seed): actions are greedy, so an
 //! episode chosen for a clip is simply played again with a recorder attached.
@@ -9,9 +11,10 @@ use crate::context::{ClipInfo, TaskMetrics};
 use crate::driving_env::outcome_name;
 use crate::train_config::Target;
 use ogr_policy::{ActMode, Learner};
+use ogr_sim::env::lane_keeping_driver;
 use ogr_sim::render::ClipRecorder;
 use ogr_sim::scenario::Density;
-use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Task, OBS_LEN};
+use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Signals, Task, OBS_LEN};
 use std::time::{Duration, Instant};
 
 /// One played episode.
@@ -61,10 +64,36 @@ impl DecisionTimes {
     }
 }
 
-/// Plays one greedy episode of `task` from `seed`, the policy deciding every
+/// Who drives a trial episode.
+pub enum Driver<'a> {
+    /// A policy's greedy actions.
+    Policy(&'a mut Learner),
+    /// The simulator's built-in rule ([`lane_keeping_driver`]: keep the lane at the
+    /// limit, slow to the speed of a slower or close vehicle ahead, wait before an
+    /// occupied junction): a reference for what the executor achieves without learning.
+    LaneKeepingRule,
+}
+
+impl Driver<'_> {
+    /// The action for the observation `obs` whose signals are `signals`.
+    fn decide(&mut self, obs: &[f32], signals: &Signals) -> Result<Action, String> {
+        match self {
+            Driver::Policy(p) => {
+                let a = p.act(obs, ActMode::Greedy).map_err(|e| e.to_string())?;
+                match a.as_slice() {
+                    [w, s, l] => Action::from_indices([*w, *s, *l]).map_err(|e| e.to_string()),
+                    _ => Err(format!("the policy gave {} action heads, not 3", a.len())),
+                }
+            }
+            Driver::LaneKeepingRule => Ok(lane_keeping_driver(signals)),
+        }
+    }
+}
+
+/// Plays one episode of `task` from `seed`, the driver deciding every
 /// `decision_interval` simulation steps; renders into `recorder` when given.
 pub fn play(
-    policy: &mut Learner,
+    driver: &mut Driver<'_>,
     sim: &mut SimEnv,
     task: Task,
     seed: u64,
@@ -85,10 +114,7 @@ pub fn play(
     let outcome = loop {
         let t0 = Instant::now();
         if (steps as usize).is_multiple_of(decision_interval.max(1)) {
-            let a = policy
-                .act(&obs, ActMode::Greedy)
-                .map_err(|e| e.to_string())?;
-            action = Some(Action::from_indices([a[0], a[1], a[2]]).map_err(|e| e.to_string())?);
+            action = Some(driver.decide(&obs, &last)?);
         }
         let Some(action) = action else {
             return Err("the policy made no decision on the first step".into());
@@ -146,6 +172,44 @@ pub fn metrics(task: &str, episodes: &[TrialEpisode]) -> TaskMetrics {
     }
 }
 
+/// The target test: `episodes` greedy episodes spread in turn over `tasks`, episode `i`
+/// from `seed_of(i)`; one row of metrics per task, in `tasks` order (a task that got no
+/// episode has no row). With seeds that depend on the stage only, every policy tested
+/// in a stage plays the very same episodes.
+pub fn target_test(
+    driver: &mut Driver<'_>,
+    sim: &mut SimEnv,
+    tasks: &[Task],
+    episodes: u32,
+    seed_of: impl Fn(u32) -> u64,
+    decision_interval: usize,
+    times: &mut DecisionTimes,
+) -> Result<Vec<TaskMetrics>, String> {
+    if tasks.is_empty() {
+        return Err("the target has no task to test on".into());
+    }
+    let mut played: Vec<Vec<TrialEpisode>> = vec![Vec::new(); tasks.len()];
+    for i in 0..episodes {
+        let k = i as usize % tasks.len();
+        let ep = play(
+            driver,
+            sim,
+            tasks[k],
+            seed_of(i),
+            decision_interval,
+            None,
+            times,
+        )?;
+        played[k].push(ep);
+    }
+    Ok(tasks
+        .iter()
+        .zip(&played)
+        .filter(|(_, eps)| !eps.is_empty())
+        .map(|(t, eps)| metrics(&t.to_string(), eps))
+        .collect())
+}
+
 /// Which `n` of `episodes` become clips: failures first (collisions, off-road, then
 /// timeouts), then successes, each group in play order.
 pub fn pick_clips(episodes: &[TrialEpisode], n: usize) -> Vec<usize> {
@@ -198,10 +262,10 @@ pub fn eval_seed(base: u64, density: usize, i: u32) -> u64 {
     0xE7A1_0000_0000_0000 ^ base.wrapping_mul(1_000_003) ^ ((density as u64) << 32) ^ u64::from(i)
 }
 
-/// Evaluates `policy` on `target`: `episodes` per density spread over its tasks, each
+/// Evaluates `driver` on `target`: `episodes` per density spread over its tasks, each
 /// decision held for `decision_interval` simulation steps.
 pub fn evaluate(
-    policy: &mut Learner,
+    driver: &mut Driver<'_>,
     sim: &mut SimEnv,
     target: &Target,
     episodes: u32,
@@ -216,7 +280,7 @@ pub fn evaluate(
         for i in 0..episodes {
             let task = tasks[i as usize % tasks.len()];
             played.push(play(
-                policy,
+                driver,
                 sim,
                 task,
                 eval_seed(seed, d.index(), i),

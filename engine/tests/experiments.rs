@@ -7,10 +7,12 @@ use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
 use ogr_engine::memory::Memory;
 use ogr_engine::prompts::Prompts;
 use ogr_engine::stage_loop::{self, Quiet, TrainOptions};
-use ogr_engine::train_config::{Method, Preset};
+use ogr_engine::train_config::{Method, Preset, Target};
+use ogr_engine::trial::{self, DecisionTimes, Driver};
 use ogr_engine::Role;
 use ogr_policy::Learner;
 use ogr_sandbox::ReviewStore;
+use ogr_sim::{EnvConfig, Task};
 use std::path::Path;
 use std::time::Duration;
 
@@ -46,16 +48,11 @@ fn memory(dir: &Path) -> (Memory, ogr_engine::memory::RunId) {
     (m, run)
 }
 
+/// The environment steps behind branch 0's policy at the end of `stage` (every branch
+/// of a stage starts from the same policy).
 fn env_steps(dir: &Path, stage: u32) -> u64 {
     let (m, run) = memory(dir);
-    let chosen = m
-        .stage_statuses(run)
-        .unwrap()
-        .into_iter()
-        .find(|s| s.stage == stage)
-        .and_then(|s| s.chosen_branch)
-        .unwrap();
-    let p = m.policy_path(run, stage, chosen).unwrap().unwrap();
+    let p = m.policy_path(run, stage, 0).unwrap().unwrap();
     Learner::load(&dir.join(p)).unwrap().env_steps()
 }
 
@@ -74,6 +71,7 @@ fn table1_and_evolution_run_every_method_as_defined() {
         "learning-flow",
         "ogr-no-orchestrator",
         "| ogr |",
+        experiment::RULE_ROW,
     ] {
         assert!(table.contains(label), "{label} missing:\n{table}");
     }
@@ -138,9 +136,41 @@ fn table1_and_evolution_run_every_method_as_defined() {
     })
     .unwrap();
     assert!(
-        table.contains("| stage 1 |") && table.contains("| stage 2 |"),
+        table.contains("| stage 1") && table.contains("| stage 2"),
         "{table}"
     );
+}
+
+#[test]
+fn the_lane_keeping_rule_is_a_deterministic_reference_driver() {
+    // The real simulator with its MPC: the rule clears the empty road every time and
+    // plays the same target-test episodes twice over.
+    let target = Target::parse("overtaking").unwrap();
+    let tasks: Vec<Task> = ["empty/mode0", "high/mode0"]
+        .iter()
+        .map(|t| t.parse().unwrap())
+        .collect();
+    let test = || {
+        let mut sim = ogr_sim::Env::new(target.scenario, EnvConfig::default()).unwrap();
+        trial::target_test(
+            &mut Driver::LaneKeepingRule,
+            &mut sim,
+            &tasks,
+            4,
+            |i| 900 + u64::from(i),
+            1,
+            &mut DecisionTimes::default(),
+        )
+        .unwrap()
+    };
+    let rows = test();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(
+        (rows[0].task.as_str(), rows[0].episodes),
+        ("empty/mode0", 2)
+    );
+    assert_eq!(rows[0].success_rate, 1.0, "{rows:?}");
+    assert_eq!(rows, test());
 }
 
 #[test]

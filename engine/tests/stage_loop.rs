@@ -3,9 +3,10 @@
 //! the fault-injection run).
 
 use ogr_engine::backend::{Heuristic, OpenAi, OpenAiConfig};
+use ogr_engine::context::TaskMetrics;
 use ogr_engine::memory::Memory;
 use ogr_engine::prompts::Prompts;
-use ogr_engine::stage_loop::{self, Observer, Quiet, StageSummary, TrainOptions};
+use ogr_engine::stage_loop::{self, KeptParent, Observer, Quiet, StageSummary, TrainOptions};
 use ogr_engine::train_config::{Preset, TrainConfig};
 use ogr_engine::{Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_sandbox::{Registry, ReviewStatus, ReviewStore};
@@ -111,6 +112,17 @@ fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
             let evals = memory.evaluations(run, s, b).unwrap();
             assert_eq!(evals.len(), 1);
             assert_eq!(evals[0].0.episodes, cfg.test_episodes);
+            // The target test: the episodes dealt in turn over the tasks, densities first.
+            let target = memory.target_test(run, s, Some(b)).unwrap();
+            let tasks: Vec<&str> = target.iter().map(|t| t.task.as_str()).collect();
+            assert_eq!(
+                tasks,
+                ["empty/mode0", "low/mode0", "medium/mode0", "high/mode0"]
+            );
+            assert_eq!(
+                target.iter().map(|t| t.episodes).sum::<u32>(),
+                cfg.target_test_episodes
+            );
             let clips = memory.clips(run, s, b).unwrap();
             assert_eq!(clips.len() as u32, cfg.clips_per_branch);
             for c in &clips {
@@ -132,21 +144,53 @@ fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
             cfg.schedule.reward_every / cfg.schedule.curriculum_every
         );
     }
-    // The reflection's choice is consistent with the metrics: no other branch has a
-    // higher success rate and a lower collision rate and a higher score.
-    for st in memory.stage_statuses(run).unwrap() {
-        let chosen = st.chosen_branch.expect("a branch is chosen");
+    // The reflection's pick is consistent with the metrics: no other branch has a higher
+    // success rate and a lower collision rate on the target test and on its own test,
+    // and a higher score. Where the parent was kept instead, it beat the pick on the
+    // same target-test episodes, and nothing of the stage was chosen.
+    let pooled = |s: u32, b: Option<u32>| {
+        TaskMetrics::pooled("target", &memory.target_test(run, s, b).unwrap()).unwrap()
+    };
+    for (st, summary) in memory.stage_statuses(run).unwrap().iter().zip(&out.stages) {
         assert!(st.completed.is_some());
+        assert_eq!(st.chosen_branch, summary.chosen);
+        let pick = match (&summary.kept_parent, st.chosen_branch) {
+            (Some(k), None) => {
+                assert_eq!(k.parent, pooled(st.stage, None));
+                assert_eq!(k.pick, pooled(st.stage, Some(k.instead_of)));
+                assert!(KeptParent::parent_wins(&k.parent, &k.pick), "{k:?}");
+                k.instead_of
+            }
+            (None, Some(c)) => {
+                // The parent was tested on the same episodes and did not win.
+                let parent = pooled(st.stage, None);
+                assert!(!KeptParent::parent_wins(
+                    &parent,
+                    &pooled(st.stage, Some(c))
+                ));
+                c
+            }
+            other => panic!("stage {}: {other:?}", st.stage),
+        };
         let key = |b: u32| {
             let (m, score) = memory.evaluations(run, st.stage, b).unwrap().pop().unwrap();
-            (m.success_rate, m.collision_rate, score.unwrap_or(0.0))
+            let t = pooled(st.stage, Some(b));
+            (
+                [
+                    t.success_rate,
+                    -t.collision_rate,
+                    m.success_rate,
+                    -m.collision_rate,
+                ],
+                score.unwrap_or(0.0),
+            )
         };
-        let c = key(chosen);
+        let c = key(pick);
         for b in 0..cfg.branches {
             let o = key(b);
             assert!(
-                !(o.0 > c.0 && o.1 < c.1 && o.2 > c.2),
-                "stage {}: branch {b} {o:?} dominates the chosen {chosen} {c:?}",
+                !(o.0.iter().zip(&c.0).all(|(x, y)| x > y) && o.1 > c.1),
+                "stage {}: branch {b} {o:?} dominates the pick {pick} {c:?}",
                 st.stage
             );
         }
@@ -354,7 +398,7 @@ fn a_reward_that_blows_its_budget_mid_training_fails_its_branch_only() {
         let why = b0.failure.as_deref().expect("branch 0 fails");
         assert!(why.contains("budget"), "{why}");
         assert!(s.branches[1].failure.is_none());
-        assert_eq!(s.chosen, Some(1), "a failed branch cannot win");
+        assert_eq!(s.pick(), Some(1), "a failed branch cannot win");
     }
     let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
     let run = stage_loop::the_run(&memory, &dir).unwrap();
@@ -535,5 +579,5 @@ fn a_flaky_http_backend_is_survived_and_its_faults_recorded() {
         .unwrap();
     assert!(errors >= 3, "{errors}");
     // And the run still trained: later calls were answered, branches trained and one won.
-    assert!(out.stages.iter().all(|s| s.chosen.is_some()));
+    assert!(out.stages.iter().all(|s| s.pick().is_some()));
 }

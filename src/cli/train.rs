@@ -329,7 +329,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
         .or(cfg.as_ref().map(|c| c.decision_interval))
         .unwrap_or(1);
     let table = trial::evaluate(
-        &mut policy,
+        &mut trial::Driver::Policy(&mut policy),
         &mut sim,
         &target,
         args.episodes,

@@ -219,6 +219,7 @@ impl Memory {
             "reward_scripts",
             "curricula",
             "evaluations",
+            "target_tests",
             "clips",
             "review_requests",
             "faults",

@@ -20,7 +20,7 @@ mod lifecycle;
 pub use lifecycle::{Fault, StageStatus};
 
 /// The schema version this code writes; older files are migrated on open.
-pub const SCHEMA_VERSION: i64 = 2;
+pub const SCHEMA_VERSION: i64 = 3;
 
 const MIGRATIONS: &[&str] = &[
     // v1
@@ -85,7 +85,22 @@ const MIGRATIONS: &[&str] = &[
         stage INTEGER NOT NULL, branch INTEGER, kind TEXT NOT NULL, message TEXT NOT NULL,
         created TEXT NOT NULL);
     "#,
+    // v3: target tests (one row per target task; branch NULL: the policy the stage
+    // started from).
+    r#"
+    CREATE TABLE target_tests (
+        id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL REFERENCES runs(id),
+        stage INTEGER NOT NULL, branch INTEGER, task TEXT NOT NULL, episodes INTEGER NOT NULL,
+        success_rate REAL NOT NULL, collision_rate REAL NOT NULL, timeout_rate REAL NOT NULL,
+        off_road_rate REAL NOT NULL);
+    "#,
 ];
+
+/// The schema's migrations, oldest first (for tests that build an older file).
+#[cfg(test)]
+pub(crate) fn migrations() -> &'static [&'static str] {
+    MIGRATIONS
+}
 
 /// A memory store failure.
 #[derive(Debug, thiserror::Error)]
@@ -724,6 +739,61 @@ impl Memory {
         Ok(())
     }
 
+    /// Records a target test, one row per task: of `branch`, or with `None` of the
+    /// policy stage `stage` started from.
+    pub fn record_target_test(
+        &self,
+        run: RunId,
+        stage: u32,
+        branch: Option<u32>,
+        rows: &[TaskMetrics],
+    ) -> Result<(), MemoryError> {
+        let mut c = self.conn();
+        let tx = c.transaction().map_err(|e| self.err(e))?;
+        for m in rows {
+            tx.execute(
+                "INSERT INTO target_tests (run_id, stage, branch, task, episodes, success_rate, collision_rate, timeout_rate, off_road_rate)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                params![run.0, stage, branch, m.task, m.episodes, m.success_rate, m.collision_rate, m.timeout_rate, m.off_road_rate],
+            )
+            .map_err(|e| self.err(e))?;
+        }
+        tx.commit().map_err(|e| self.err(e))
+    }
+
+    /// The target test of `branch` at `stage` (with `None`: of the policy the stage
+    /// started from), one row per task in the order recorded; empty when none was run.
+    pub fn target_test(
+        &self,
+        run: RunId,
+        stage: u32,
+        branch: Option<u32>,
+    ) -> Result<Vec<TaskMetrics>, MemoryError> {
+        let c = self.conn();
+        let mut st = c
+            .prepare(
+                "SELECT task, episodes, success_rate, collision_rate, timeout_rate, off_road_rate
+                 FROM target_tests WHERE run_id = ?1 AND stage = ?2 AND branch IS ?3 ORDER BY id",
+            )
+            .map_err(|e| self.err(e))?;
+        let rows = st
+            .query_map(params![run.0, stage, branch], |r| {
+                Ok(TaskMetrics {
+                    task: r.get(0)?,
+                    episodes: r.get(1)?,
+                    success_rate: r.get(2)?,
+                    collision_rate: r.get(3)?,
+                    timeout_rate: r.get(4)?,
+                    off_road_rate: r.get(5)?,
+                    mean_return: 0.0,
+                })
+            })
+            .map_err(|e| self.err(e))?
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| self.err(e))?;
+        Ok(rows)
+    }
+
     /// A branch's test results (latest last) with their mean scores.
     pub fn evaluations(
         &self,
@@ -948,12 +1018,13 @@ impl Memory {
         };
         let mut out = Vec::new();
         for (stage, ro, co, chosen) in stages {
-            let (curriculum, evals) = match chosen {
+            let (curriculum, evals, target) = match chosen {
                 Some(b) => (
                     self.curriculum(run, stage, b)?,
                     self.evaluations(run, stage, b)?,
+                    self.target_test(run, stage, Some(b))?,
                 ),
-                None => (Vec::new(), Vec::new()),
+                None => (Vec::new(), Vec::new(), Vec::new()),
             };
             let mean_score = evals.iter().rev().find_map(|(_, s)| *s);
             out.push(StageRecord {
@@ -962,7 +1033,7 @@ impl Memory {
                 reward_objective: ro.unwrap_or_default(),
                 curriculum_objective: co.unwrap_or_default(),
                 curriculum,
-                metrics: evals.into_iter().map(|(m, _)| m).collect(),
+                metrics: evals.into_iter().map(|(m, _)| m).chain(target).collect(),
                 mean_score,
             });
         }

@@ -20,6 +20,8 @@ pub(super) struct BranchRun {
     pub(super) episodes: u32,
     pub(super) test: Vec<TrialEpisode>,
     pub(super) test_task: String,
+    /// The target test, one row per target task (empty without one).
+    pub(super) target_test: Vec<TaskMetrics>,
     pub(super) clips: Vec<(TrialEpisode, PathBuf, Vec<PathBuf>)>,
     pub(super) times: StepTimes,
     pub(super) policy_time: Duration,
@@ -30,6 +32,31 @@ pub(super) struct BranchRun {
 }
 
 impl Loop<'_> {
+    /// The target test of stage `s` (see [`trial::target_test`]) of `policy`: the same
+    /// episodes for every branch of the stage and for the policy it started from.
+    pub(super) fn target_test(
+        &self,
+        s: u32,
+        policy: &mut Learner,
+        sim: &mut SimEnv,
+        times: &mut DecisionTimes,
+    ) -> Result<Vec<TaskMetrics>, String> {
+        let cfg = &self.cfg;
+        if cfg.target_test_episodes == 0 {
+            return Ok(Vec::new());
+        }
+        let tasks = self.target.test_tasks();
+        trial::target_test(
+            &mut Driver::Policy(policy),
+            sim,
+            &tasks,
+            cfg.target_test_episodes,
+            |i| derive_seed(cfg.seed, s, TARGET_TEST_STREAM, i),
+            cfg.decision_interval,
+            times,
+        )
+    }
+
     /// Trains one branch from `best` and tests it (runs on a worker thread).
     pub(super) fn branch(
         &self,
@@ -45,6 +72,7 @@ impl Loop<'_> {
             episodes: 0,
             test: Vec::new(),
             test_task: String::new(),
+            target_test: Vec::new(),
             clips: Vec::new(),
             times: StepTimes::default(),
             policy_time: Duration::ZERO,
@@ -184,7 +212,7 @@ impl Loop<'_> {
         for i in 0..cfg.test_episodes {
             let seed = derive_seed(cfg.seed, s, b, 1000 + i);
             out.test.push(trial::play(
-                &mut policy,
+                &mut Driver::Policy(&mut policy),
                 &mut sim,
                 task,
                 seed,
@@ -193,6 +221,7 @@ impl Loop<'_> {
                 &mut times,
             )?);
         }
+        out.target_test = self.target_test(s, &mut policy, &mut sim, &mut times)?;
         out.test_time += t.elapsed();
         let t = Instant::now();
         let dir = self.rd.clips(s);
@@ -206,7 +235,7 @@ impl Loop<'_> {
             let ep = &out.test[i];
             let mut rec = ClipRecorder::new(cfg.clip_stride);
             let again = trial::play(
-                &mut policy,
+                &mut Driver::Policy(&mut policy),
                 &mut sim,
                 ep.task,
                 ep.seed,

@@ -25,7 +25,7 @@ use crate::parse::{Curriculum, Reflection};
 use crate::prompts::Prompts;
 use crate::run_dir::RunDir;
 use crate::train_config::{ControllerName, Method, Target, TrainConfig};
-use crate::trial::{self, DecisionTimes, EvalTable, TrialEpisode};
+use crate::trial::{self, DecisionTimes, Driver, EvalTable, TrialEpisode};
 use crate::vlm::Vlm;
 use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, VecEnv};
 use ogr_sandbox::{Registry, ReviewStore, RewardProgram, ScriptSource};
@@ -122,6 +122,8 @@ pub struct BranchSummary {
     pub branch: u32,
     /// Test metrics on its hardest task (None when it failed).
     pub test: Option<TaskMetrics>,
+    /// Its target test pooled over the target's tasks (None without one).
+    pub target: Option<TaskMetrics>,
     /// Mean clip score.
     pub mean_score: Option<f64>,
     /// Why it failed, when it did.
@@ -130,13 +132,37 @@ pub struct BranchSummary {
     pub episodes: u32,
 }
 
+/// Why a stage handed on the policy it started from (`keep_parent`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct KeptParent {
+    /// The reflection's pick, which was not kept.
+    pub instead_of: u32,
+    /// The pick's target test, pooled over the target's tasks.
+    pub pick: TaskMetrics,
+    /// The same for the policy the stage started from.
+    pub parent: TaskMetrics,
+}
+
+impl KeptParent {
+    /// Whether `parent` beats `pick` on the target test: a higher success rate, or the
+    /// same with fewer collisions.
+    pub fn parent_wins(parent: &TaskMetrics, pick: &TaskMetrics) -> bool {
+        parent.success_rate > pick.success_rate
+            || (parent.success_rate == pick.success_rate
+                && parent.collision_rate < pick.collision_rate)
+    }
+}
+
 /// A finished stage, as the one-line summary and the report show it.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StageSummary {
     /// Stage.
     pub stage: u32,
-    /// The chosen branch (None when every branch failed).
+    /// The chosen branch (None when every branch failed or the parent was kept).
     pub chosen: Option<u32>,
+    /// Set when the policy the stage started from was kept because it beat the
+    /// reflection's pick on the target test.
+    pub kept_parent: Option<KeptParent>,
     /// How the choice was made.
     pub note: String,
     /// Every branch.
@@ -150,6 +176,12 @@ pub struct StageSummary {
 }
 
 impl StageSummary {
+    /// The reflection's pick: the chosen branch, or the one the parent was kept over.
+    pub fn pick(&self) -> Option<u32> {
+        self.chosen
+            .or(self.kept_parent.as_ref().map(|k| k.instead_of))
+    }
+
     /// One line: stage, chosen branch and its test figures.
     pub fn line(&self) -> String {
         let chosen = self
@@ -173,10 +205,23 @@ impl StageSummary {
                     self.seconds
                 )
             }
-            None => format!(
-                "stage {}: every branch failed; the previous policy is kept ({} fault(s))",
-                self.stage, self.faults
-            ),
+            None => match &self.kept_parent {
+                Some(k) => format!(
+                    "stage {}: kept the policy it started from — target test SR {:.0}% CR {:.0}% against SR {:.0}% CR {:.0}% of branch {}, the reflection's pick ({} fault(s), {:.1} s)",
+                    self.stage,
+                    100.0 * k.parent.success_rate,
+                    100.0 * k.parent.collision_rate,
+                    100.0 * k.pick.success_rate,
+                    100.0 * k.pick.collision_rate,
+                    k.instead_of,
+                    self.faults,
+                    self.seconds
+                ),
+                None => format!(
+                    "stage {}: every branch failed; the previous policy is kept ({} fault(s))",
+                    self.stage, self.faults
+                ),
+            },
         }
     }
 }
@@ -222,6 +267,10 @@ pub struct RunOutcome {
     /// Wall time of the run (this process).
     pub seconds: f64,
 }
+
+/// The branch slot of [`derive_seed`] that target-test seeds use: no branch has it, so
+/// the target test's episodes depend on the stage only.
+pub const TARGET_TEST_STREAM: u32 = u32::MAX;
 
 /// A seed for (stage, branch, item) derived from the master seed.
 pub fn derive_seed(seed: u64, stage: u32, branch: u32, item: u32) -> u64 {
@@ -476,7 +525,7 @@ impl<'a> Loop<'a> {
             .map_err(|e| TrainError::Config(e.to_string()))?;
         let eval = |p: &mut Learner, sim: &mut SimEnv| {
             trial::evaluate(
-                p,
+                &mut Driver::Policy(p),
                 sim,
                 &self.target,
                 self.cfg.eval_episodes,
@@ -611,6 +660,11 @@ impl<'a> Loop<'a> {
             )?);
         }
         // Train and test every branch on worker threads.
+        let start = if method.restarts_each_stage() {
+            initial
+        } else {
+            best
+        };
         let next = AtomicUsize::new(0);
         let results: Mutex<Vec<BranchRun>> = Mutex::new(Vec::new());
         let threads = cfg.worker_threads().min(plans.len()).max(1);
@@ -619,11 +673,6 @@ impl<'a> Loop<'a> {
                 scope.spawn(|| loop {
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     let Some(p) = plans.get(i) else { break };
-                    let start = if method.restarts_each_stage() {
-                        initial
-                    } else {
-                        best
-                    };
                     let r = self.branch(s, p, &registry, start);
                     results.lock().unwrap_or_else(|e| e.into_inner()).push(r);
                 });
@@ -650,6 +699,7 @@ impl<'a> Loop<'a> {
             let mut summary = BranchSummary {
                 branch: r.branch,
                 test: None,
+                target: None,
                 mean_score: None,
                 failure: r.failure.clone(),
                 episodes: r.episodes,
@@ -677,7 +727,12 @@ impl<'a> Loop<'a> {
                     parent.map(|p| (p.stage, p.branch)),
                     Some(&self.rd.relative(&path)),
                 )?;
+                if !r.target_test.is_empty() {
+                    self.memory
+                        .record_target_test(self.run, s, Some(r.branch), &r.target_test)?;
+                }
                 summary.test = Some(metrics);
+                summary.target = TaskMetrics::pooled("target", &r.target_test);
                 summary.mean_score = mean_score;
                 live.push(r.branch);
             }
@@ -686,7 +741,19 @@ impl<'a> Loop<'a> {
                 .branch_finished(s, r.branch, &branch_line(&summary));
             summaries.push(summary);
         }
-        let (chosen, note) = self.reflect(s, &view, &live, &summaries)?;
+        let (mut chosen, mut note) = self.reflect(s, &view, &live, &summaries)?;
+        let kept_parent = self.keep_parent(s, start, chosen, &summaries)?;
+        if let Some(k) = &kept_parent {
+            note = format!(
+                "{note} — but the policy the stage started from did better on the target test (SR {:.0}% CR {:.0}% against {:.0}% / {:.0}% over {} episodes), so it is kept",
+                100.0 * k.parent.success_rate,
+                100.0 * k.parent.collision_rate,
+                100.0 * k.pick.success_rate,
+                100.0 * k.pick.collision_rate,
+                k.parent.episodes
+            );
+            chosen = None;
+        }
         if let Some(c) = chosen {
             self.memory.record_choice(self.run, s, c)?;
         }
@@ -719,6 +786,7 @@ impl<'a> Loop<'a> {
             StageSummary {
                 stage: s,
                 chosen,
+                kept_parent,
                 note,
                 branches: summaries,
                 reviews,

@@ -1,5 +1,7 @@
-//! After training: the scoring agent scores each branch's clips and the reflection
-//! agent picks the branch that seeds the next stage (or the fallback does).
+//! After training: the scoring agent scores each branch's clips, the reflection agent
+//! picks the branch that seeds the next stage (or the fallback does), and with
+//! `keep_parent` the policy the stage started from stays when the target test says it
+//! is better than the pick.
 
 use super::*;
 
@@ -41,7 +43,8 @@ impl Loop<'_> {
     }
 
     /// The reflection agent's choice among the live branches, or the fallback (best
-    /// success rate, then lowest collision rate, then best score).
+    /// target-test success rate, then lowest collision rate there, then the same on the
+    /// branch's own test, then best score).
     pub(super) fn reflect(
         &self,
         s: u32,
@@ -86,26 +89,76 @@ impl Loop<'_> {
             .iter()
             .filter(|b| live.contains(&b.branch))
             .max_by(|x, y| {
+                // The target test (the same episodes for every branch) first, then the
+                // branch's own test, then its score.
                 let key = |b: &BranchSummary| {
-                    let t = b.test.as_ref();
-                    (
+                    let (g, t) = (b.target.as_ref(), b.test.as_ref());
+                    [
+                        g.map_or(0.0, |g| g.success_rate),
+                        -g.map_or(0.0, |g| g.collision_rate),
                         t.map_or(0.0, |t| t.success_rate),
                         -t.map_or(1.0, |t| t.collision_rate),
                         b.mean_score.unwrap_or(0.0),
-                    )
+                    ]
                 };
                 let (a, b) = (key(x), key(y));
-                a.0.total_cmp(&b.0)
-                    .then(a.1.total_cmp(&b.1))
-                    .then(a.2.total_cmp(&b.2))
+                a.iter()
+                    .zip(&b)
+                    .map(|(p, q)| p.total_cmp(q))
+                    .find(|o| o.is_ne())
+                    .unwrap_or(std::cmp::Ordering::Equal)
                     .then(y.branch.cmp(&x.branch))
             })
             .map(|b| b.branch);
         let note = if fixed {
-            "no reflection agent in this method: best test success rate"
+            "no reflection agent in this method: best test success rate (target test first)"
         } else {
-            "fallback: best test success rate"
+            "fallback: best test success rate (target test first)"
         };
         Ok((best, note.into()))
+    }
+
+    /// With `keep_parent` (and a method that does not restart every stage): plays the
+    /// target test of `start`, the policy stage `s` started from, records it, and says
+    /// so when it beats the `chosen` branch there ([`KeptParent::parent_wins`]). Both
+    /// played the same episodes.
+    pub(super) fn keep_parent(
+        &self,
+        s: u32,
+        start: &Learner,
+        chosen: Option<u32>,
+        summaries: &[BranchSummary],
+    ) -> Result<Option<KeptParent>, TrainError> {
+        let cfg = &self.cfg;
+        if !cfg.keep_parent || cfg.method.restarts_each_stage() {
+            return Ok(None);
+        }
+        let Some((instead_of, pick)) = chosen
+            .and_then(|c| summaries.iter().find(|b| b.branch == c))
+            .and_then(|b| Some((b.branch, b.target.clone()?)))
+        else {
+            return Ok(None);
+        };
+        let t = Instant::now();
+        let mut policy = start
+            .try_clone()
+            .map_err(|e| TrainError::Policy(e.to_string()))?;
+        let mut sim = SimEnv::new(self.target.scenario, sim_config(cfg))
+            .map_err(|e| TrainError::Config(e.to_string()))?;
+        let rows = self
+            .target_test(s, &mut policy, &mut sim, &mut DecisionTimes::default())
+            .map_err(TrainError::Policy)?;
+        self.phases().testing += t.elapsed();
+        self.memory.record_target_test(self.run, s, None, &rows)?;
+        let Some(parent) = TaskMetrics::pooled("target", &rows) else {
+            return Ok(None);
+        };
+        Ok(
+            KeptParent::parent_wins(&parent, &pick).then_some(KeptParent {
+                instead_of,
+                pick,
+                parent,
+            }),
+        )
     }
 }

@@ -443,6 +443,7 @@ fn orchestrator_scorer_and_reflector_read_the_numbers() {
     let branch = |b: u32, m: TaskMetrics, s: f64| BranchReport {
         branch: b,
         metrics: m,
+        target: vec![],
         mean_score: Some(s),
         components: vec![],
         curriculum: vec![],
@@ -458,6 +459,39 @@ fn orchestrator_scorer_and_reflector_read_the_numbers() {
     };
     assert_eq!(
         a.reflect(&ctx, Call::text(2, 0, 0))
+            .expect("reflection")
+            .value
+            .chosen,
+        1
+    );
+    // With a target test, the branches are compared on it first: branch 0 tested
+    // itself on an easy task (100 %) but does worst on the target's own tasks.
+    let tested = |b: u32, own: TaskMetrics, target: [(f64, f64); 3]| BranchReport {
+        target: ["high/mode0", "high/mode1", "high/mode2"]
+            .iter()
+            .zip(target)
+            .map(|(t, (sr, cr))| metrics(t, sr, cr, 1.0 - sr - cr))
+            .collect(),
+        ..branch(b, own, 6.0)
+    };
+    let ctx = ReflectorContext {
+        scenario: scenario(Scenario::Overtaking),
+        stage: 3,
+        branches: vec![
+            tested(
+                0,
+                metrics("high/mode0", 1.0, 0.0, 0.0),
+                [(0.9, 0.1), (0.6, 0.4), (0.0, 1.0)],
+            ),
+            tested(
+                1,
+                metrics("high/mode2", 0.5, 0.5, 0.0),
+                [(0.9, 0.1), (0.7, 0.3), (0.5, 0.5)],
+            ),
+        ],
+    };
+    assert_eq!(
+        a.reflect(&ctx, Call::text(3, 0, 0))
             .expect("reflection")
             .value
             .chosen,

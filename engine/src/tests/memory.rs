@@ -233,6 +233,57 @@ fn rewards_curricula_and_reviews_round_trip() {
 }
 
 #[test]
+fn target_tests_round_trip_feed_the_history_and_are_discarded_with_their_stage() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.db");
+    // A file written by the schema before target tests (v2) gains the table on open.
+    {
+        let c = rusqlite::Connection::open(&path).unwrap();
+        for m in &crate::memory::migrations()[..2] {
+            c.execute_batch(m).unwrap();
+        }
+        c.pragma_update(None, "user_version", 2).unwrap();
+    }
+    let m = Memory::open(&path).unwrap();
+    let run = m.start_run("r", "overtaking", 7, "{}").unwrap();
+    let row = |task: &str, sr: f64, cr: f64| crate::context::TaskMetrics {
+        task: task.into(),
+        episodes: 10,
+        success_rate: sr,
+        collision_rate: cr,
+        timeout_rate: 1.0 - sr - cr,
+        off_road_rate: 0.0,
+        mean_return: 0.0,
+    };
+    let branch = vec![row("high/mode0", 0.9, 0.1), row("high/mode2", 0.3, 0.6)];
+    let parent = vec![row("high/mode0", 0.8, 0.2), row("high/mode2", 0.5, 0.5)];
+    for s in 1..=2 {
+        m.record_target_test(run, s, Some(0), &branch).unwrap();
+        m.record_target_test(run, s, None, &parent).unwrap();
+    }
+    assert_eq!(m.target_test(run, 1, Some(0)).unwrap(), branch);
+    assert_eq!(
+        m.target_test(run, 1, None).unwrap(),
+        parent,
+        "NULL: the parent"
+    );
+    assert!(m.target_test(run, 1, Some(1)).unwrap().is_empty());
+    // The chosen branch's history carries its curriculum test, then its target test.
+    m.record_evaluation(run, 1, 0, &row("low/mode0", 1.0, 0.0), Some(6.0))
+        .unwrap();
+    m.record_choice(run, 1, 0).unwrap();
+    m.complete_stage(run, 1).unwrap();
+    let history = m.stage_history(run).unwrap();
+    let tasks: Vec<&str> = history[0].metrics.iter().map(|t| t.task.as_str()).collect();
+    assert_eq!(tasks, ["low/mode0", "high/mode0", "high/mode2"]);
+    // Resuming after stage 1 forgets stage 2's target tests only.
+    m.discard_stages_after(run, 1).unwrap();
+    assert!(m.target_test(run, 2, Some(0)).unwrap().is_empty());
+    assert!(m.target_test(run, 2, None).unwrap().is_empty());
+    assert_eq!(m.target_test(run, 1, None).unwrap(), parent);
+}
+
+#[test]
 fn a_newer_schema_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.db");

@@ -147,23 +147,14 @@ fn context<T: DeserializeOwned>(req: &VlmRequest) -> Result<T, VlmError> {
 
 /// Episode-weighted SR, CR, TOR, off-road rate over `metrics` (zeros when empty).
 fn rates(metrics: &[TaskMetrics]) -> (f64, f64, f64, f64) {
-    let n: f64 = metrics.iter().map(|m| m.episodes.max(1) as f64).sum();
-    if n == 0.0 {
-        return (0.0, 0.0, 0.0, 0.0);
-    }
-    let w = |f: fn(&TaskMetrics) -> f64| {
-        metrics
-            .iter()
-            .map(|m| f(m) * m.episodes.max(1) as f64)
-            .sum::<f64>()
-            / n
-    };
-    (
-        w(|m| m.success_rate),
-        w(|m| m.collision_rate),
-        w(|m| m.timeout_rate),
-        w(|m| m.off_road_rate),
-    )
+    TaskMetrics::pooled("", metrics).map_or((0.0, 0.0, 0.0, 0.0), |m| {
+        (
+            m.success_rate,
+            m.collision_rate,
+            m.timeout_rate,
+            m.off_road_rate,
+        )
+    })
 }
 
 fn pct(x: f64) -> String {
@@ -735,16 +726,31 @@ fn score(ctx: &ScorerContext, h: &mut Helper<'_>) -> String {
 fn reflect(ctx: &ReflectorContext, h: &mut Helper<'_>) -> String {
     let mut best: Option<(f64, &BranchReport)> = None;
     let mut out = String::new();
+    let merit = |m: &TaskMetrics| m.success_rate - 1.5 * m.collision_rate - 0.5 * m.timeout_rate;
     for b in &ctx.branches {
         let m = &b.metrics;
         let difficulty = level(&m.task).unwrap_or(0) as f64;
-        let value = m.success_rate - 1.5 * m.collision_rate - 0.5 * m.timeout_rate
+        // The target test is the same episodes for every branch: it leads when present,
+        // and each branch's test on its own curriculum's hardest task breaks near-ties.
+        let target = TaskMetrics::pooled("the target test", &b.target);
+        let own_weight = if target.is_some() { 0.25 } else { 1.0 };
+        let value = target.as_ref().map_or(0.0, merit)
+            + own_weight * merit(m)
             + 0.05 * b.mean_score.unwrap_or(5.0)
             + 0.03 * difficulty
             + 0.001 * h.vary(1.0);
+        let on_target = target.as_ref().map_or(String::new(), |t| {
+            format!(
+                "; SR {}, CR {}, TOR {} on {}",
+                pct(t.success_rate),
+                pct(t.collision_rate),
+                pct(t.timeout_rate),
+                t.task
+            )
+        });
         let _ = writeln!(
             out,
-            "- branch {}: value {value:.3} (SR {}, CR {}, TOR {} on {})",
+            "- branch {}: value {value:.3} (SR {}, CR {}, TOR {} on {}{on_target})",
             b.branch,
             pct(m.success_rate),
             pct(m.collision_rate),
@@ -756,21 +762,25 @@ fn reflect(ctx: &ReflectorContext, h: &mut Helper<'_>) -> String {
         }
     }
     let (chosen, reasons) = match best {
-        Some((_, b)) => (
-            b.branch,
-            vec![
-                format!(
-                    "branch {} has the best balance of safety and success",
-                    b.branch
-                ),
-                format!(
-                    "SR {} with CR {} on {}",
-                    pct(b.metrics.success_rate),
-                    pct(b.metrics.collision_rate),
-                    b.metrics.task
-                ),
-            ],
-        ),
+        Some((_, b)) => {
+            let shown = TaskMetrics::pooled("the target test", &b.target)
+                .unwrap_or_else(|| b.metrics.clone());
+            (
+                b.branch,
+                vec![
+                    format!(
+                        "branch {} has the best balance of safety and success",
+                        b.branch
+                    ),
+                    format!(
+                        "SR {} with CR {} on {}",
+                        pct(shown.success_rate),
+                        pct(shown.collision_rate),
+                        shown.task
+                    ),
+                ],
+            )
+        }
         None => (0, vec!["no branch reported; defaulting to 0".to_string()]),
     };
     out.push('\n');
