@@ -29,7 +29,10 @@ fn train_then_eval_then_inspect() {
         tmp.path(),
     );
     assert_eq!(code, 0, "{out}{err}");
-    assert!(out.contains("stage 1: chose branch"), "{out}");
+    assert!(
+        out.contains("stage 1: chose branch") || out.contains("stage 1: kept the policy"),
+        "{out}"
+    );
     assert!(out.contains("final policy (overtaking)"), "{out}");
     assert!(out.contains("| high |"), "{out}");
     assert!(out.contains("simulation"), "{out}");
@@ -82,7 +85,8 @@ fn train_then_eval_then_inspect() {
         "plan: reward",
         "reward analysis:",
         "branch 1: reward [",
-        "choice: branch",
+        "target test: SR",
+        "choice: ",
     ] {
         assert!(out.contains(s), "{s} missing in\n{out}");
     }

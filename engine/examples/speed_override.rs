@@ -13,14 +13,21 @@ use std::error::Error;
 
 fn main() -> Result<(), Box<dyn Error>> {
     let args: Vec<String> = std::env::args().collect();
-    let path = args.get(1).ok_or("usage: speed_override POLICY_DIR [k] [episodes]")?;
+    let path = args
+        .get(1)
+        .ok_or("usage: speed_override POLICY_DIR [k] [episodes]")?;
     let k: usize = args.get(2).map_or(Ok(1), |a| a.parse())?.max(1);
     let n: u64 = args.get(3).map_or(Ok(30), |a| a.parse())?;
     let mut policy = Learner::load(std::path::Path::new(path))?;
     let mut env = Env::new(Scenario::Overtaking, EnvConfig::default())?;
     let mut obs = vec![0.0f32; OBS_LEN];
     println!("| driver | task | SR | CR | TOR |\n|---|---|---:|---:|---:|");
-    for mode in ["policy", "policy, lane kept", "policy, rule's speed", "rule"] {
+    for mode in [
+        "policy",
+        "policy, lane kept",
+        "policy, rule's speed",
+        "rule",
+    ] {
         for name in ["high/mode0", "high/mode1", "high/mode2"] {
             let task: Task = name.parse()?;
             let (mut success, mut crash, mut timeout) = (0, 0, 0);

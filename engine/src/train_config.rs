@@ -666,9 +666,21 @@ mod tests {
         assert_eq!(names.len(), t.tasks().len());
         assert_eq!(
             names[..5],
-            ["empty/mode0", "low/mode0", "medium/mode0", "high/mode0", "empty/mode1"]
+            [
+                "empty/mode0",
+                "low/mode0",
+                "medium/mode0",
+                "high/mode0",
+                "empty/mode1"
+            ]
         );
-        assert_eq!(Target::parse("intersection-left").unwrap().test_tasks().len(), 4);
+        assert_eq!(
+            Target::parse("intersection-left")
+                .unwrap()
+                .test_tasks()
+                .len(),
+            4
+        );
     }
 
     #[test]

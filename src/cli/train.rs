@@ -435,6 +435,17 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<ExitCode> {
                     score.map_or("-".into(), |s| format!("{s:.1}"))
                 );
             }
+            let target = memory.target_test(run, s, Some(b))?;
+            if let Some(t) = ogr_engine::context::TaskMetrics::pooled("target", &target) {
+                println!(
+                    "  target test: SR {:.0}% CR {:.0}% TOR {:.0}% over {} episodes of {} task(s)",
+                    100.0 * t.success_rate,
+                    100.0 * t.collision_rate,
+                    100.0 * t.timeout_rate,
+                    t.episodes,
+                    target.len()
+                );
+            }
             if let Some(f) = failure {
                 println!("  failed: {f}");
             }
