@@ -269,6 +269,9 @@ pub struct CurriculumGeneratorContext {
     pub analysis: CurriculumAnalysis,
     /// SR / CR / TOR per task of the chosen branch.
     pub metrics: Vec<TaskMetrics>,
+    /// The parent's target test, one row per target task (empty without one).
+    #[serde(default)]
+    pub target: Vec<TaskMetrics>,
     /// The curriculum used last stage.
     pub previous_curriculum: Vec<TaskWeight>,
     /// Previous round's dialogue of this role.

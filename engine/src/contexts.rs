@@ -29,6 +29,7 @@ pub struct RunView<'a> {
 struct ParentData {
     trajectories: Vec<ComponentTrajectory>,
     metrics: Vec<TaskMetrics>,
+    target: Vec<TaskMetrics>,
     script: Option<String>,
     curriculum: Vec<TaskWeight>,
 }
@@ -90,6 +91,7 @@ impl<'a> RunView<'a> {
                 self.trend_windows,
             )?,
             metrics: m.task_metrics(self.run, p.stage, p.branch, Some(self.recent_episodes))?,
+            target: m.target_test(self.run, p.stage, Some(p.branch))?,
             script: m.reward_script(self.run, p.stage, p.branch)?,
             curriculum: m.curriculum(self.run, p.stage, p.branch)?,
         })
@@ -201,6 +203,7 @@ impl<'a> RunView<'a> {
     ) -> Result<CurriculumGeneratorContext, MemoryError> {
         let ParentData {
             metrics,
+            target,
             curriculum: previous_curriculum,
             ..
         } = self.parent_data(stage)?;
@@ -209,6 +212,7 @@ impl<'a> RunView<'a> {
             stage,
             analysis: analysis.clone(),
             metrics,
+            target,
             previous_curriculum,
             dialogue: self.memory.previous_dialogue(
                 self.run,

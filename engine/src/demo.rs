@@ -212,6 +212,7 @@ pub fn run(
                     focus_tasks: vec!["low/mode1".into()]
                 },
                 metrics: sample_metrics(),
+                target: vec![],
                 previous_curriculum: sample_curriculum(),
                 dialogue: vec![]
             },

@@ -239,15 +239,14 @@ impl Loop<'_> {
         let metrics =
             self.memory
                 .task_metrics(self.run, s, b, Some(cfg.schedule.curriculum_every))?;
+        let history = self.memory.stage_history(self.run)?;
         let actx = CurriculumAnalystContext {
             scenario: self.info.clone(),
             stage: s,
-            objective: self
-                .memory
-                .stage_history(self.run)?
-                .into_iter()
+            objective: history
+                .iter()
                 .find(|h| h.stage == s)
-                .map(|h| h.curriculum_objective)
+                .map(|h| h.curriculum_objective.clone())
                 .unwrap_or_default(),
             metrics: metrics.clone(),
             previous_curriculum: current.tasks.clone(),
@@ -261,11 +260,22 @@ impl Loop<'_> {
         let Some(analysis) = self.settle(s, Some(b), a, "the curriculum is kept")? else {
             return Ok(None);
         };
+        // The parent's target test: of the last earlier stage that chose a branch.
+        let parent = history
+            .iter()
+            .filter(|h| h.stage < s)
+            .filter_map(|h| Some((h.stage, h.chosen_branch?)))
+            .next_back();
+        let target = match parent {
+            Some((stage, branch)) => self.memory.target_test(self.run, stage, Some(branch))?,
+            None => Vec::new(),
+        };
         let gctx = CurriculumGeneratorContext {
             scenario: self.info.clone(),
             stage: s,
             analysis,
             metrics,
+            target,
             previous_curriculum: current.tasks.clone(),
             dialogue: Vec::new(),
         };

@@ -249,6 +249,7 @@ fn the_curriculum_moves_along_the_task_set_by_success_rate() {
             stage: 2,
             analysis: an.clone(),
             metrics: m,
+            target: vec![],
             previous_curriculum: prev,
             dialogue: vec![],
         };
@@ -345,6 +346,7 @@ fn parallel_curricula_differ_by_seed() {
         stage: 3,
         analysis,
         metrics: vec![metrics("low/straight", 0.9, 0.0, 0.1)],
+        target: vec![],
         previous_curriculum: vec![TaskWeight {
             task: "low/straight".into(),
             weight: 1.0,
@@ -551,4 +553,54 @@ fn a_dominating_or_constant_component_is_turned_down() {
         skewed.diagnosis
     );
     assert_eq!(emphasis(&skewed, "safety"), emphasis(&balanced, "safety"));
+}
+
+#[test]
+fn the_weakest_target_task_of_dense_traffic_joins_a_dense_curriculum() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.0);
+    let sc = Scenario::Overtaking;
+    let target = vec![
+        metrics("empty/mode0", 1.0, 0.0, 0.0),
+        metrics("high/mode0", 0.9, 0.1, 0.0),
+        metrics("high/mode1", 0.7, 0.3, 0.0),
+        metrics("high/mode2", 0.1, 0.8, 0.1),
+    ];
+    let curriculum = |previous: &str| {
+        let ctx = CurriculumGeneratorContext {
+            scenario: scenario(sc),
+            stage: 4,
+            analysis: CurriculumAnalysis {
+                assessment: "still learning".into(),
+                verdict: Verdict::Hold,
+                focus_tasks: vec![],
+            },
+            metrics: vec![metrics(previous, 0.6, 0.4, 0.0)],
+            target: target.clone(),
+            previous_curriculum: vec![TaskWeight {
+                task: previous.into(),
+                weight: 1.0,
+            }],
+            dialogue: vec![],
+        };
+        a.generate_curriculum(&ctx, sc, Call::text(4, 0, 0))
+            .expect("curriculum")
+            .value
+    };
+    // Holding at high/mode1, the curriculum also trains high/mode2, a level beyond,
+    // because the target test fails there.
+    let dense = curriculum("high/mode1");
+    let w = |c: &crate::parse::Curriculum, t: &str| {
+        c.tasks.iter().find(|x| x.task == t).map(|x| x.weight)
+    };
+    assert!(
+        w(&dense, "high/mode2").is_some_and(|w| w > 0.1),
+        "{dense:?}"
+    );
+    // Still in medium traffic, it does not jump to high density.
+    let medium = curriculum("medium/mode1");
+    assert!(
+        medium.tasks.iter().all(|t| !t.task.starts_with("high")),
+        "{medium:?}"
+    );
 }

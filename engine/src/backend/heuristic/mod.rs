@@ -545,6 +545,26 @@ fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
 /// Weight (before normalising) of each lighter density a curriculum rehearses.
 const REHEARSAL: f64 = 0.05;
 
+/// Weight (before normalising) of the weakest target-test task of the densest traffic.
+const WEAKEST_TARGET: f64 = 0.25;
+
+/// The parent's weakest target-test task in the target's densest traffic (success rate
+/// below 80 %), when the curriculum's `main` tasks are in that traffic already and it
+/// is not one of them.
+fn weakest_target_task(ctx: &CurriculumGeneratorContext, main: &[String]) -> Option<String> {
+    let density = |t: &str| t.parse::<ogr_sim::Task>().ok().map(|t| t.density.index());
+    let densest = ctx.scenario.tasks.iter().filter_map(|t| density(t)).max()?;
+    if !main.iter().any(|t| density(t) == Some(densest)) {
+        return None;
+    }
+    ctx.target
+        .iter()
+        .filter(|m| density(&m.task) == Some(densest) && m.success_rate < 0.8)
+        .filter(|m| !main.contains(&m.task))
+        .min_by(|a, b| a.success_rate.total_cmp(&b.success_rate))
+        .map(|m| m.task.clone())
+}
+
 fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Helper<'_>) -> String {
     let current = ctx
         .previous_curriculum
@@ -632,6 +652,13 @@ fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Helper<'_>) -> 
         if ctx.scenario.tasks.contains(t) && level(t).is_some_and(|l| l <= target) {
             add(t, h.vary(0.2), &mut weights);
         }
+    }
+    // Train where the target test fails: once the main tasks are in the target's densest
+    // traffic, the weakest target task of that density gets a share even a level beyond
+    // (advancing one level at a time, no kept lineage ever trained on high density with
+    // slow vehicles ahead, the task its policies failed most).
+    if let Some(weak) = weakest_target_task(ctx, &main) {
+        add(&weak, h.vary(WEAKEST_TARGET), &mut weights);
     }
     // Rehearse every lighter traffic density a little (its easiest task), so what was
     // learned there is not forgotten once the curriculum has moved on: a policy trained
