@@ -4,14 +4,13 @@
 
 use crate::action::{build_reference, Action, Target, SPEED_FRACTIONS, WAYPOINT_TIME};
 use crate::error::SimError;
-use crate::geometry::{heading_vec, to_local, wrap_angle, Vec2};
+use crate::geometry::{heading_vec, to_local, Vec2};
 use crate::mpc::{Mpc, MpcConfig};
-use crate::observation::{self, OBS_LEN};
+use crate::observation::{self, Layout};
 use crate::road::LaneKind;
 use crate::scenario::{self, Scenario, ScenarioOptions, Task, LANE_WIDTH};
-use crate::signals::{Signal, Signals, GAP_NONE, NEARBY_RADIUS, TTC_MAX};
-use crate::vehicle::CAR_LENGTH;
-use crate::world::{Outcome, World, EGO_LENGTH};
+use crate::signals::{self, Signal, Signals, StepFacts};
+use crate::world::{Outcome, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -37,6 +36,12 @@ pub struct EnvConfig {
     pub max_steps: Option<usize>,
     /// False parks the ego off the map (traffic-only runs).
     pub ego_present: bool,
+    /// Which vehicles the observation shows ([`Layout`]).
+    pub observation: Layout,
+    /// Refuse a commanded lane change whose gap in the target lane is too short
+    /// ([`gap_accepted`]). Not the paper's executor, which changes lanes as told: off by
+    /// default.
+    pub lane_change_gap_check: bool,
 }
 
 impl Default for EnvConfig {
@@ -47,6 +52,8 @@ impl Default for EnvConfig {
             options: ScenarioOptions::default(),
             max_steps: None,
             ego_present: true,
+            observation: Layout::default(),
+            lane_change_gap_check: false,
         }
     }
 }
@@ -169,15 +176,33 @@ impl Env {
         &self.reference
     }
 
-    /// Starts an episode: builds the scenario for `task` from `seed`, writes the first
-    /// observation into `obs` (length [`OBS_LEN`]) and returns the initial signals.
-    pub fn reset(&mut self, seed: u64, task: Task, obs: &mut [f32]) -> Result<Signals, SimError> {
-        if obs.len() != OBS_LEN {
-            return Err(SimError::ObservationBuffer {
+    /// Length of the observation this environment writes (its layout's).
+    pub fn observation_len(&self) -> usize {
+        self.cfg.observation.len()
+    }
+
+    /// The observation layout.
+    pub fn observation_layout(&self) -> Layout {
+        self.cfg.observation
+    }
+
+    fn check_buffer(&self, obs: &[f32]) -> Result<(), SimError> {
+        let expected = self.observation_len();
+        if obs.len() == expected {
+            Ok(())
+        } else {
+            Err(SimError::ObservationBuffer {
                 got: obs.len(),
-                expected: OBS_LEN,
-            });
+                expected,
+            })
         }
+    }
+
+    /// Starts an episode: builds the scenario for `task` from `seed`, writes the first
+    /// observation into `obs` (length [`Env::observation_len`]) and returns the initial
+    /// signals.
+    pub fn reset(&mut self, seed: u64, task: Task, obs: &mut [f32]) -> Result<Signals, SimError> {
+        self.check_buffer(obs)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut layout = scenario::build(self.scenario, &task, &self.cfg.options, &mut rng)?;
         if let Some(m) = self.cfg.max_steps {
@@ -200,22 +225,17 @@ impl Env {
         self.decode(self.action);
         self.fill_signals(None, false, 0);
         if let Some(w) = &self.world {
-            observation::write(w, &self.target, obs);
+            observation::write(w, &self.target, self.cfg.observation, obs);
         }
         Ok(self.signals)
     }
 
-    /// Writes the current observation into `out` (length [`OBS_LEN`]).
+    /// Writes the current observation into `out` (length [`Env::observation_len`]).
     pub fn observe(&self, out: &mut [f32]) -> Result<(), SimError> {
-        if out.len() != OBS_LEN {
-            return Err(SimError::ObservationBuffer {
-                got: out.len(),
-                expected: OBS_LEN,
-            });
-        }
+        self.check_buffer(out)?;
         match &self.world {
             Some(w) => {
-                observation::write(w, &self.target, out);
+                observation::write(w, &self.target, self.cfg.observation, out);
                 Ok(())
             }
             None => Err(SimError::EpisodeNotRunning("no reset yet".into())),
@@ -235,6 +255,13 @@ impl Env {
         if k > m && !lane.is_some_and(|l| ok(l.left)) || k < m && !lane.is_some_and(|l| ok(l.right))
         {
             k = m;
+        }
+        // The optional gap check refuses a lane change into a gap that is too short.
+        if self.cfg.lane_change_gap_check && k != self.target_lane && k != m {
+            let centre_lane = (w.route_lat_centre / LANE_WIDTH).round() as i32;
+            if !gap_accepted(w, (k - centre_lane).clamp(-1, 1)) {
+                k = m;
+            }
         }
         self.target_lane = k;
         self.changing_lane = k != m;
@@ -257,12 +284,7 @@ impl Env {
 
     /// Advances one step with `action`; writes the next observation into `obs`.
     pub fn step(&mut self, action: Action, obs: &mut [f32]) -> Result<Step, SimError> {
-        if obs.len() != OBS_LEN {
-            return Err(SimError::ObservationBuffer {
-                got: obs.len(),
-                expected: OBS_LEN,
-            });
-        }
+        self.check_buffer(obs)?;
         let action = Action::from_indices(action.indices())?;
         match (&self.world, self.stats.outcome) {
             (None, _) => return Err(SimError::EpisodeNotRunning("no reset yet".into())),
@@ -303,7 +325,7 @@ impl Env {
         self.prev_progress = prev_progress;
         self.fill_signals(outcome, !mpc_ok, iters);
         if let Some(w) = &self.world {
-            observation::write(w, &self.target, obs);
+            observation::write(w, &self.target, self.cfg.observation, obs);
         }
         Ok(Step {
             signals: self.signals,
@@ -313,151 +335,43 @@ impl Env {
 
     fn fill_signals(&mut self, outcome: Option<Outcome>, mpc_failed: bool, iters: u32) {
         let Some(w) = &self.world else { return };
-        let s = &mut self.signals;
-        *s = Signals::default();
-        let dt = w.dt;
-        let ego = w.ego_pose();
-        let v = w.ego.v;
-        let lane = w.ego_lane();
-        let limit = lane
-            .map(|(l, _)| w.net.lanes[l].speed_limit)
-            .unwrap_or(10.0);
-        s.set(Signal::EgoSpeed, v);
-        s.set(Signal::SpeedLimit, limit);
-        s.set(Signal::TargetSpeed, self.target.speed);
-        s.set(Signal::EgoAccel, w.ego_input[0]);
-        s.set(Signal::EgoJerk, (w.ego_input[0] - self.prev_input[0]) / dt);
-        s.set(Signal::Steering, w.ego_input[1]);
-        s.set(
-            Signal::SteeringRate,
-            (w.ego_input[1] - self.prev_input[1]) / dt,
-        );
-        let yaw = w.ego.yaw_rate(w.ego_input[1], &w.limits);
-        s.set(Signal::YawRate, yaw);
-        s.set(Signal::LateralAccel, v * yaw);
-        let mut between = false;
-        if let Some((l, pr)) = lane {
-            let ln = &w.net.lanes[l];
-            s.set(Signal::HeadingError, wrap_angle(ego.psi - pr.heading));
-            s.set(Signal::LaneOffset, pr.lateral);
-            s.set(Signal::LaneIndex, ln.index_on_road as f64);
-            s.set(Signal::LaneCount, w.net.roads[ln.road].lane_count as f64);
-            s.set_bool(Signal::OnRamp, ln.kind == LaneKind::Ramp);
-            between = pr.lateral.abs() > 1.0;
-        }
-        let dir = self.action.lane_change_dir();
-        s.set_bool(
-            Signal::LaneChange,
-            dir != 0 || self.changing_lane || between,
-        );
-        s.set(Signal::LaneChangeCmd, dir as f64);
-        s.set(Signal::WaypointIndex, self.action.waypoint as f64);
-        s.set(Signal::SpeedIndex, self.action.speed as f64);
-        let progress = w.progress.max(0.0);
-        s.set(Signal::Progress, progress);
-        s.set(Signal::ProgressStep, w.progress - self.prev_progress);
-        s.set(
-            Signal::DistanceToGoal,
-            (w.route.goal_s - w.progress).max(0.0),
-        );
-        s.set(Signal::RouteLength, w.route.goal_s);
-        s.set(
-            Signal::WaypointDistance,
-            (self.target.pos - Vec2::new(w.ego.x, w.ego.y)).norm(),
-        );
-        // Neighbours in the ego frame.
-        let (mut fg, mut fv, mut rg, mut rv) = (GAP_NONE, v, GAP_NONE, v);
-        let mut ttc = TTC_MAX;
-        let mut nearest = GAP_NONE;
-        let mut nearby = 0;
-        let (mut left_busy, mut right_busy) = (false, false);
-        let ev = heading_vec(ego.psi) * v;
-        for (sv, p) in w.traffic.vehicles.iter().zip(w.traffic.poses.iter()) {
-            if !sv.active || !w.ego_present {
-                continue;
-            }
-            let d = p.pos - ego.pos;
-            let dist = d.norm();
-            nearest = nearest.min(dist);
-            if dist <= NEARBY_RADIUS {
-                nearby += 1;
-            }
-            if dist > 100.0 {
-                continue;
-            }
-            let l = to_local(d, ego.psi);
-            let half = 0.5 * (EGO_LENGTH + CAR_LENGTH);
-            if l.y.abs() < 2.0 {
-                if l.x > 0.0 && l.x - half < fg {
-                    fg = (l.x - half).max(0.0);
-                    fv = sv.v;
-                } else if l.x <= 0.0 && -l.x - half < rg {
-                    rg = (-l.x - half).max(0.0);
-                    rv = sv.v;
-                }
-            }
-            if l.x.abs() < 15.0 {
-                if l.y > 0.5 * LANE_WIDTH && l.y < 1.5 * LANE_WIDTH {
-                    left_busy = true;
-                } else if l.y < -0.5 * LANE_WIDTH && l.y > -1.5 * LANE_WIDTH {
-                    right_busy = true;
-                }
-            }
-            if dist < 50.0 && dist > 1e-6 {
-                let vr = heading_vec(p.psi) * sv.v - ev;
-                let closing = -d.dot(&vr) / dist;
-                if closing > 0.1 {
-                    ttc = ttc.min(((dist - EGO_LENGTH) / closing).max(0.0));
-                }
-            }
-        }
-        s.set(Signal::FrontGap, fg);
-        s.set(Signal::FrontSpeed, fv);
-        s.set(
-            Signal::FrontRelSpeed,
-            if fg < GAP_NONE { fv - v } else { 0.0 },
-        );
-        s.set(Signal::RearGap, rg);
-        s.set(Signal::RearSpeed, rv);
-        s.set(Signal::MinTtc, ttc);
-        s.set(Signal::NearestVehicleDistance, nearest);
-        s.set(Signal::VehiclesNearby, nearby as f64);
-        let lane_ok =
-            |id: Option<usize>| id.is_some_and(|i| w.net.lanes[i].kind != LaneKind::Connector);
-        let (has_left, has_right) = lane
-            .map(|(l, _)| (lane_ok(w.net.lanes[l].left), lane_ok(w.net.lanes[l].right)))
-            .unwrap_or((false, false));
-        s.set_bool(Signal::LeftLaneFree, has_left && !left_busy);
-        s.set_bool(Signal::RightLaneFree, has_right && !right_busy);
-        s.set(Signal::SpeedOverLimit, (v - limit).max(0.0));
-        let dj = w.ego_view().dist_to_connector;
-        s.set(
-            Signal::DistanceToJunction,
-            if dj.is_finite() {
-                dj.min(GAP_NONE)
-            } else {
-                GAP_NONE
-            },
-        );
-        s.set_bool(Signal::Collision, outcome == Some(Outcome::Collision));
-        s.set_bool(Signal::Success, outcome == Some(Outcome::Success));
-        s.set_bool(Signal::Timeout, outcome == Some(Outcome::Timeout));
-        s.set_bool(Signal::OffRoad, w.off_road());
-        s.set_bool(Signal::InIntersection, w.in_junction());
-        let occupied = w.net.junction.is_some_and(|j| {
-            w.traffic
-                .vehicles
-                .iter()
-                .zip(w.traffic.poses.iter())
-                .any(|(sv, p)| sv.active && j.contains(p.pos))
-        });
-        s.set_bool(Signal::JunctionOccupied, occupied);
-        s.set_bool(Signal::SvCollision, w.sv_collisions > 0);
-        s.set_bool(Signal::MpcFailed, mpc_failed);
-        s.set(Signal::MpcIterations, iters as f64);
-        s.set(Signal::Step, w.steps as f64);
-        s.set(Signal::Time, w.steps as f64 * dt);
+        // The target lane relative to the lane of the body centre (the observation's).
+        let centre_lane = (w.route_lat_centre / LANE_WIDTH).round() as i32;
+        let facts = StepFacts {
+            target: &self.target,
+            action: self.action,
+            prev_input: self.prev_input,
+            prev_progress: self.prev_progress,
+            changing_lane: self.changing_lane,
+            lane_change_side: (self.target_lane - centre_lane).clamp(-1, 1),
+            outcome,
+            mpc_failed,
+            mpc_iterations: iters,
+        };
+        signals::fill(&mut self.signals, w, &facts);
     }
+}
+
+/// Bumper gap (m) a lane change needs in the target lane at equal speeds, ahead and
+/// behind.
+pub const GAP_MIN: f64 = 3.0;
+/// Seconds of closing speed a lane change needs on top of [`GAP_MIN`].
+pub const GAP_TIME: f64 = 1.5;
+
+/// Whether the lane `side` lanes left of the ego's (−1 right, 1 left) has room for it:
+/// the gap to the vehicle ahead there and to the one behind each at least
+/// [`GAP_MIN`] plus [`GAP_TIME`] seconds of the speed at which it closes.
+pub fn gap_accepted(w: &World, side: i32) -> bool {
+    let lane = match side {
+        0 => return true,
+        s if s > 0 => 1,
+        _ => 2,
+    };
+    let around = observation::lane_neighbours(w);
+    [0, 1].into_iter().all(|k| {
+        around[observation::lane_slot_index(lane, k)]
+            .is_none_or(|n| n.gap >= GAP_MIN + GAP_TIME * n.closing.max(0.0))
+    })
 }
 
 /// Pure pursuit on the reference: steer toward the first reference point at least

@@ -48,7 +48,7 @@ pub enum SimError {
     ObservationBuffer {
         /// Length of the buffer given.
         got: usize,
-        /// Required length ([`crate::observation::OBS_LEN`]).
+        /// Required length (the layout's, [`crate::env::Env::observation_len`]).
         expected: usize,
     },
     /// A* found no route between two lanes.

@@ -4,6 +4,10 @@
 //! path never touches strings. Booleans are 0/1, integers whole numbers. The names are
 //! stable: reward registries refer to them. [`catalogue`] documents each one.
 
+mod fill;
+
+pub(crate) use fill::{fill, StepFacts};
+
 /// Gap reported when there is no vehicle ahead/behind (m).
 pub const GAP_NONE: f64 = 100.0;
 /// Largest reported time to collision (s).
@@ -104,6 +108,14 @@ pub enum Signal {
     RearGap,
     /// Speed of that vehicle (the ego's speed when none).
     RearSpeed,
+    /// Time to collision with the leader in the ego's lane at the current speeds (10 when none or not closing).
+    LeaderTtc,
+    /// Bumper gap to the nearest vehicle ahead in the lane the ego is moving into: the target lane during a lane change, else its own lane (100 when none).
+    TargetLaneFrontGap,
+    /// Bumper gap to the nearest vehicle behind in the lane the ego is moving into (100 when none).
+    TargetLaneRearGap,
+    /// How fast that vehicle behind closes in: its speed minus the ego's along the lane, positive when closing (0 when none).
+    TargetLaneRearClosing,
     /// Smallest time to collision with any vehicle within 50 m under constant velocities (10 when none).
     MinTtc,
     /// Centre-to-centre distance to the nearest surrounding vehicle (100 when none).
@@ -145,7 +157,7 @@ pub enum Signal {
 }
 
 /// Number of signals.
-pub const SIGNAL_COUNT: usize = 46;
+pub const SIGNAL_COUNT: usize = 50;
 
 impl Signal {
     /// Every signal in catalogue order.
@@ -177,6 +189,10 @@ impl Signal {
         Signal::FrontRelSpeed,
         Signal::RearGap,
         Signal::RearSpeed,
+        Signal::LeaderTtc,
+        Signal::TargetLaneFrontGap,
+        Signal::TargetLaneRearGap,
+        Signal::TargetLaneRearClosing,
         Signal::MinTtc,
         Signal::NearestVehicleDistance,
         Signal::VehiclesNearby,
@@ -245,6 +261,10 @@ static CATALOGUE: [SignalSpec; SIGNAL_COUNT] = [
     SignalSpec { name: "front_rel_speed", kind: SignalKind::Float, unit: "m/s", description: "Front vehicle speed minus ego speed (0 when none)." },
     SignalSpec { name: "rear_gap", kind: SignalKind::Float, unit: "m", description: "Bumper-to-bumper gap to the nearest vehicle behind in the ego's corridor (100 when none)." },
     SignalSpec { name: "rear_speed", kind: SignalKind::Float, unit: "m/s", description: "Speed of that vehicle (the ego's speed when none)." },
+    SignalSpec { name: "leader_ttc", kind: SignalKind::Float, unit: "s", description: "Time to collision with the leader in the ego's lane at the current speeds (10 when none or not closing)." },
+    SignalSpec { name: "target_lane_front_gap", kind: SignalKind::Float, unit: "m", description: "Bumper gap to the nearest vehicle ahead in the lane the ego is moving into: the target lane during a lane change, else its own lane (100 when none)." },
+    SignalSpec { name: "target_lane_rear_gap", kind: SignalKind::Float, unit: "m", description: "Bumper gap to the nearest vehicle behind in the lane the ego is moving into: the target lane during a lane change, else its own lane (100 when none)." },
+    SignalSpec { name: "target_lane_rear_closing", kind: SignalKind::Float, unit: "m/s", description: "Speed of that vehicle behind minus the ego's, along the lane: positive when it closes in (0 when none)." },
     SignalSpec { name: "min_ttc", kind: SignalKind::Float, unit: "s", description: "Smallest time to collision with any vehicle within 50 m under constant velocities (10 when none)." },
     SignalSpec { name: "nearest_vehicle_distance", kind: SignalKind::Float, unit: "m", description: "Centre-to-centre distance to the nearest surrounding vehicle (100 when none)." },
     SignalSpec { name: "vehicles_nearby", kind: SignalKind::Int, unit: "", description: "Number of surrounding vehicles within 30 m of the ego." },
@@ -360,6 +380,10 @@ mod tests {
             "front_rel_speed",
             "rear_gap",
             "rear_speed",
+            "leader_ttc",
+            "target_lane_front_gap",
+            "target_lane_rear_gap",
+            "target_lane_rear_closing",
             "min_ttc",
             "nearest_vehicle_distance",
             "vehicles_nearby",

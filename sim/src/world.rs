@@ -88,6 +88,8 @@ pub struct World {
     pub route_s_rear: f64,
     /// Lateral offset of the rear axle from the route (m, left positive).
     pub route_lat_rear: f64,
+    /// Lateral offset of the body centre from the route (m, left positive).
+    pub route_lat_centre: f64,
     hint_centre: usize,
     hint_rear: usize,
     /// Whether the ego overlaps an SV now.
@@ -130,6 +132,7 @@ impl World {
             progress: 0.0,
             route_s_rear: 0.0,
             route_lat_rear: 0.0,
+            route_lat_centre: 0.0,
             hint_centre: 0,
             hint_rear: 0,
             ego_collision: false,
@@ -168,6 +171,7 @@ impl World {
         self.progress = pc.s;
         self.route_s_rear = pr.s;
         self.route_lat_rear = pr.lateral;
+        self.route_lat_centre = pc.lateral;
         // Cache the ego's lane and whether it is on the road (both scan all lanes).
         let step = self.route.step_at(self.progress);
         let lane_at = |i: usize| self.route.steps.get(i).map(|s| s.lane);

@@ -3,7 +3,7 @@
 
 use ogr_sim::action::Action;
 use ogr_sim::env::{lane_keeping_driver, Env, EnvConfig};
-use ogr_sim::observation::{N_OBS, OBS_LEN, ROW};
+use ogr_sim::observation::{self, Layout, LANES_ROW, LANE_SLOTS, NEAREST_ROW, N_NEAREST, OBS_LEN};
 use ogr_sim::render::{render, render_demo_clip, ClipRecorder, HEIGHT, WIDTH};
 use ogr_sim::road::Transition;
 use ogr_sim::scenario::{Scenario, Task};
@@ -61,23 +61,143 @@ fn errors_instead_of_panics() {
 }
 
 #[test]
-fn observation_rows_are_nearest_first_and_zero_padded() {
-    let mut e = env(Scenario::Overtaking);
-    let mut obs = vec![0.0f32; OBS_LEN];
-    assert_eq!(OBS_LEN, (N_OBS + 1) * ROW);
+fn nearest_layout_rows_are_nearest_first_and_zero_padded() {
+    let cfg = EnvConfig {
+        observation: Layout::Nearest,
+        ..EnvConfig::default()
+    };
+    let mut e = Env::new(Scenario::Overtaking, cfg).expect("env");
+    let (row, n) = (NEAREST_ROW, N_NEAREST);
+    assert_eq!(e.observation_len(), (n + 1) * row);
+    let mut obs = vec![0.0f32; e.observation_len()];
     e.reset(3, task("empty/mode0"), &mut obs).expect("reset");
-    assert!(obs[ROW..].iter().all(|&v| v == 0.0), "no SVs: padding");
+    assert!(obs[row..].iter().all(|&v| v == 0.0), "no SVs: padding");
     assert!(obs[0] > 0.0, "target ahead of the ego");
     e.reset(3, task("high/mode1"), &mut obs).expect("reset");
-    let dist = |r: usize| (obs[r * ROW] as f64).hypot(obs[r * ROW + 1] as f64);
-    let rows: Vec<usize> = (1..=N_OBS)
-        .filter(|&r| obs[r * ROW..(r + 1) * ROW].iter().any(|&v| v != 0.0))
+    let dist = |r: usize| (obs[r * row] as f64).hypot(obs[r * row + 1] as f64);
+    let rows: Vec<usize> = (1..=n)
+        .filter(|&r| obs[r * row..(r + 1) * row].iter().any(|&v| v != 0.0))
         .collect();
     assert!(rows.len() >= 3, "dense traffic fills rows");
     for w in rows.windows(2) {
         assert!(dist(w[0]) <= dist(w[1]) + 1e-6, "rows sorted by distance");
     }
     assert!(obs.iter().all(|v| v.is_finite() && v.abs() < 5.0));
+}
+
+/// The vehicle rows of a lanes-layout observation.
+fn lane_rows(obs: &[f32]) -> Vec<&[f32]> {
+    obs.chunks(LANES_ROW).skip(1).collect()
+}
+
+#[test]
+fn an_empty_slot_is_distinguishable_from_a_vehicle() {
+    let mut e = env(Scenario::Overtaking);
+    assert_eq!(e.observation_len(), OBS_LEN);
+    let mut obs = vec![0.0f32; OBS_LEN];
+    // The middle lane of an empty road: every lane slot is empty, and the lanes exist.
+    e.reset(3, task("empty/mode0"), &mut obs).expect("reset");
+    for (k, r) in lane_rows(&obs).iter().enumerate().take(LANE_SLOTS) {
+        assert_eq!(r[4], 0.0, "slot {k}: empty, lane exists");
+        assert!(
+            r[0].abs() >= 1.5,
+            "slot {k}: an empty slot reads as far away: {r:?}"
+        );
+        assert_eq!(r[5], 0.0, "nothing closes on an empty slot");
+    }
+    // A vehicle sitting on the ego at its speed has Δx ≈ 0 and presence 1: never the
+    // same numbers as an empty slot.
+    let mut seen_vehicle = false;
+    for seed in 0..20 {
+        e.reset(seed, task("high/mode1"), &mut obs).expect("reset");
+        for r in lane_rows(&obs) {
+            if r[4] == 1.0 {
+                seen_vehicle = true;
+                assert!(
+                    r[0].abs() <= 80.0 / 50.0 + 1e-6 && r[1].abs() < 2.0,
+                    "{r:?}"
+                );
+            } else {
+                assert!(r[4] == 0.0 || r[4] == -1.0, "presence is 1, 0 or -1: {r:?}");
+                assert!(
+                    r[0] != 0.0 || r[4] == -1.0,
+                    "empty slots are far away: {r:?}"
+                );
+            }
+        }
+    }
+    assert!(seen_vehicle, "dense traffic fills slots");
+}
+
+#[test]
+fn lane_slots_hold_the_leader_and_follower_of_each_lane() {
+    let mut e = env(Scenario::Overtaking);
+    let mut obs = vec![0.0f32; OBS_LEN];
+    let mut checked = 0;
+    for seed in 0..30 {
+        e.reset(seed, task("high/mode2"), &mut obs).expect("reset");
+        let w = e.world().expect("world");
+        let slots = observation::slots(w, Layout::Lanes);
+        let rows = lane_rows(&obs);
+        for (k, slot) in slots.iter().enumerate().take(LANE_SLOTS) {
+            let r = rows[k];
+            let Some(i) = slot else { continue };
+            checked += 1;
+            assert_eq!(r[4], 1.0);
+            // Leaders (even slots) ahead, followers (odd) behind.
+            if k % 2 == 0 {
+                assert!(r[0] > 0.0, "slot {k} leader ahead: {r:?}");
+            } else {
+                assert!(r[0] <= 0.0, "slot {k} follower behind: {r:?}");
+            }
+            // Δy in lane widths: the ego lane ~0, the left lane ~+1, the right ~-1.
+            let lane_dy: f32 = [0.0, 1.0, -1.0][k / 2];
+            assert!((r[1] - lane_dy).abs() < 0.5, "slot {k} lane: {r:?}");
+            // No nearer vehicle of that lane and side is left out.
+            let me = to_lane_x(w, *i);
+            for j in 0..w.traffic.vehicles.len() {
+                let x = to_lane_x(w, j);
+                let same_lane = (lane_dy_of(w, j) - lane_dy as f64).abs() < 0.5;
+                if w.traffic.vehicles[j].active && same_lane && (x > 0.0) == (me > 0.0) {
+                    assert!(x.abs() + 1e-9 >= me.abs() || x.abs() > 80.0, "slot {k}");
+                }
+            }
+        }
+        // The ego starts in the middle of three lanes: both neighbours exist.
+        assert!(rows[..LANE_SLOTS].iter().all(|r| r[4] != -1.0));
+    }
+    assert!(checked > 60, "{checked}");
+    // The left lane of the leftmost lane does not exist: presence -1.
+    let cfg = EnvConfig {
+        options: ogr_sim::scenario::ScenarioOptions {
+            random_ego_lane: true,
+            ..Default::default()
+        },
+        ..EnvConfig::default()
+    };
+    let mut e = Env::new(Scenario::Overtaking, cfg).expect("env");
+    let mut walls = 0;
+    for seed in 0..20 {
+        e.reset(seed, task("empty/mode0"), &mut obs).expect("reset");
+        let idx = e.signals().get(Signal::LaneIndex);
+        let rows = lane_rows(&obs);
+        let (left, right) = (rows[2][4], rows[4][4]);
+        assert_eq!(left == -1.0, idx == 0.0, "seed {seed}: lane {idx}");
+        assert_eq!(right == -1.0, idx == 2.0, "seed {seed}: lane {idx}");
+        walls += usize::from(left == -1.0 || right == -1.0);
+    }
+    assert!(walls > 0);
+}
+
+/// A vehicle's offset along the ego's lane (straight road: world x) from the ego.
+fn to_lane_x(w: &ogr_sim::world::World, i: usize) -> f64 {
+    w.traffic.poses[i].pos.x - w.ego_pose().pos.x
+}
+
+/// A vehicle's lateral offset from the ego's lane centre, in lane widths.
+fn lane_dy_of(w: &ogr_sim::world::World, i: usize) -> f64 {
+    let lat = w.ego_lane().expect("lane").1.lateral;
+    (w.traffic.poses[i].pos.y - w.ego_pose().pos.y + lat) / ogr_sim::scenario::LANE_WIDTH
 }
 
 #[test]
@@ -347,4 +467,136 @@ fn env_is_send() {
             .get(Signal::Step)
     });
     assert_eq!(h.join().expect("thread"), 1.0);
+}
+
+#[test]
+fn target_lane_gaps_follow_the_commanded_lane() {
+    use ogr_sim::signals::{GAP_NONE, TTC_MAX};
+    let mut obs = vec![0.0f32; OBS_LEN];
+    let mut e = env(Scenario::Overtaking);
+    let keep = Action {
+        waypoint: 4,
+        speed: 3,
+        lane_change: 1,
+    };
+    let left = Action {
+        lane_change: 0,
+        ..keep
+    };
+    let mut compared = 0;
+    for seed in 0..40 {
+        let s0 = e.reset(seed, task("high/mode1"), &mut obs).expect("reset");
+        // Keeping the lane, the lane the ego moves into is its own.
+        let rows = lane_rows(&obs);
+        let gap_of = |r: &[f32]| {
+            if r[4] == 1.0 {
+                ((r[0] as f64 * observation::SV_POS_SCALE).abs()
+                    - 0.5 * (ogr_sim::world::EGO_LENGTH + ogr_sim::vehicle::CAR_LENGTH))
+                    .max(0.0)
+            } else {
+                GAP_NONE
+            }
+        };
+        assert!((s0.get(Signal::TargetLaneFrontGap) - gap_of(rows[0])).abs() < 0.05);
+        assert!((s0.get(Signal::TargetLaneRearGap) - gap_of(rows[1])).abs() < 0.05);
+        let ttc = s0.get(Signal::LeaderTtc);
+        assert!((0.0..=TTC_MAX).contains(&ttc));
+        // Commanding a lane change to the left: the left lane's leader and follower.
+        let st = e.step(left, &mut obs).expect("step");
+        if st.outcome.is_some() {
+            continue;
+        }
+        let rows = lane_rows(&obs);
+        assert_eq!(st.signals.get(Signal::LaneChange), 1.0);
+        assert!(
+            (st.signals.get(Signal::TargetLaneRearGap) - gap_of(rows[3])).abs() < 0.05,
+            "seed {seed}: {} vs {:?}",
+            st.signals.get(Signal::TargetLaneRearGap),
+            rows[3]
+        );
+        assert!((st.signals.get(Signal::TargetLaneFrontGap) - gap_of(rows[2])).abs() < 0.05);
+        if rows[3][4] == 1.0 {
+            compared += 1;
+            // Closing speed: the follower's speed minus the ego's (straight road).
+            let dv = -(rows[3][2] as f64) * 20.0;
+            let closing = st.signals.get(Signal::TargetLaneRearClosing);
+            assert!((closing + dv).abs() < 0.5, "seed {seed}: {closing} vs {dv}");
+        } else {
+            assert_eq!(st.signals.get(Signal::TargetLaneRearClosing), 0.0);
+        }
+        let _ = e.step(keep, &mut obs);
+    }
+    assert!(compared > 5, "{compared}");
+}
+
+#[test]
+fn the_gap_check_refuses_lane_changes_into_short_gaps() {
+    use ogr_sim::env::Controller;
+    let run = |check: bool| {
+        let cfg = EnvConfig {
+            controller: Controller::PurePursuit,
+            lane_change_gap_check: check,
+            ..EnvConfig::default()
+        };
+        let mut e = Env::new(Scenario::Overtaking, cfg).expect("env");
+        let mut obs = vec![0.0f32; OBS_LEN];
+        let (mut collisions, mut changes, mut steps) = (0, 0, 0);
+        for seed in 0..30 {
+            let mut sig = e.reset(seed, task("high/mode1"), &mut obs).expect("reset");
+            for k in 0.. {
+                // The rule's speed, and a lane change to one side or the other every 2 s.
+                let mut a = lane_keeping_driver(&sig);
+                if k % 20 == 0 {
+                    a.lane_change = if (k / 20 + seed as usize) % 2 == 0 {
+                        0
+                    } else {
+                        2
+                    };
+                }
+                let before = sig.get(Signal::LaneIndex);
+                let st = e.step(a, &mut obs).expect("step");
+                sig = st.signals;
+                steps += 1;
+                changes += usize::from(sig.get(Signal::LaneIndex) != before);
+                if let Some(o) = st.outcome {
+                    collisions += usize::from(o == Outcome::Collision);
+                    break;
+                }
+            }
+        }
+        (collisions, changes, steps)
+    };
+    let (free, free_changes, _) = run(false);
+    let (checked, checked_changes, _) = run(true);
+    assert!(
+        free >= 5,
+        "lane changes on command crash in dense traffic: {free}"
+    );
+    assert!(
+        checked * 3 <= free,
+        "the check prevents most: {checked} vs {free}"
+    );
+    assert!(checked_changes > 0 && checked_changes < free_changes);
+    // Without lane-change commands the check changes nothing.
+    let keep = |check: bool| {
+        let cfg = EnvConfig {
+            controller: Controller::PurePursuit,
+            lane_change_gap_check: check,
+            ..EnvConfig::default()
+        };
+        let mut e = Env::new(Scenario::Overtaking, cfg).expect("env");
+        let mut obs = vec![0.0f32; OBS_LEN];
+        let mut sig = e.reset(4, task("high/mode2"), &mut obs).expect("reset");
+        let mut trace = Vec::new();
+        for _ in 0..200 {
+            let st = e.step(lane_keeping_driver(&sig), &mut obs).expect("step");
+            sig = st.signals;
+            trace.push(sig);
+            if st.outcome.is_some() {
+                break;
+            }
+        }
+        trace
+    };
+    assert_eq!(keep(false), keep(true));
 }
