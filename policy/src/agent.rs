@@ -52,6 +52,8 @@ pub struct Progress<'a> {
     pub returns: &'a ReturnWindow,
     /// Algorithm-specific figures of the last update (losses, entropy, ε, α, ...).
     pub stats: &'a [(&'static str, f64)],
+    /// Time spent in gradient updates since the last report.
+    pub update_time: std::time::Duration,
 }
 
 impl Progress<'_> {

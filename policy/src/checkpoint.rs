@@ -56,6 +56,9 @@ pub struct CheckpointMeta {
     pub extra: BTreeMap<String, f64>,
     /// Position of the learner's RNG.
     pub rng: RngState,
+    /// Observation and return normalisation state, when the learner normalises.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normalizer: Option<crate::normalize::Normalizer>,
 }
 
 impl CheckpointMeta {
@@ -82,6 +85,7 @@ impl CheckpointMeta {
             optimizer_steps: BTreeMap::new(),
             extra: BTreeMap::new(),
             rng: RngState::of(rng),
+            normalizer: None,
         })
     }
 }

@@ -74,6 +74,15 @@ impl Learner {
         }
     }
 
+    /// Length of the observation the networks take.
+    pub fn observation_len(&self) -> usize {
+        match self {
+            Learner::Ppo(l) => l.observation_len(),
+            Learner::Dqn(l) => l.observation_len(),
+            Learner::Sac(l) => l.observation_len(),
+        }
+    }
+
     /// Environment steps trained so far.
     pub fn env_steps(&self) -> u64 {
         match self {

@@ -19,6 +19,7 @@ use crate::env::Env;
 use crate::error::{config_err, Result};
 use crate::gae::gae;
 use crate::nets::{host_matrix, layer_sizes, to_host_flat, Activation, Mlp};
+use crate::normalize::{NormalizeSettings, Normalizer};
 use crate::optim::{clip_factor, host_grads, Adam, AdamConfig};
 use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
 
@@ -72,6 +73,25 @@ pub struct PpoConfig {
     /// On a time-limit truncation, add `γ · V(final observation)` to the reward instead of
     /// treating the state as terminal (CleanRL treats it as terminal).
     pub bootstrap_truncated: bool,
+    /// Normalise observations by their running mean and variance ([`crate::normalize`]),
+    /// saved with the checkpoint.
+    #[serde(default)]
+    pub norm_obs: bool,
+    /// Divide rewards by the running standard deviation of the discounted return
+    /// ([`crate::normalize`]), so the critic learns returns of order one.
+    #[serde(default)]
+    pub norm_reward: bool,
+    /// Clip of normalised observations.
+    #[serde(default = "default_clip")]
+    pub clip_obs: f64,
+    /// Clip of scaled rewards.
+    #[serde(default = "default_clip")]
+    pub clip_reward: f64,
+}
+
+/// Stable-Baselines3's clip of normalised observations and rewards.
+fn default_clip() -> f64 {
+    10.0
 }
 
 impl PpoConfig {
@@ -120,6 +140,10 @@ impl PpoConfig {
             clip_per_network: true,
             target_kl: None,
             bootstrap_truncated: true,
+            norm_obs: false,
+            norm_reward: false,
+            clip_obs: default_clip(),
+            clip_reward: default_clip(),
         }
     }
 
@@ -154,11 +178,91 @@ impl PpoConfig {
                 "PPO learning rates and clip_coef must be positive"
             ));
         }
+        if !(self.clip_obs > 0.0 && self.clip_reward > 0.0) {
+            return Err(config_err!("PPO clip_obs and clip_reward must be positive"));
+        }
+        if self.target_kl.is_some_and(|k| !(k > 0.0)) {
+            return Err(config_err!("PPO target_kl must be positive when set"));
+        }
         Ok(())
+    }
+
+    /// The normalisation this config asks for.
+    pub fn normalize_settings(&self) -> NormalizeSettings {
+        NormalizeSettings {
+            obs: self.norm_obs,
+            reward: self.norm_reward,
+            clip_obs: self.clip_obs,
+            clip_reward: self.clip_reward,
+            gamma: self.gamma,
+        }
     }
 }
 
-/// A PPO actor-critic: the networks, their optimisers, the RNG and the step counts.
+/// What one update measured: means over the minibatches of its last epoch, and the
+/// rollout's explained variance.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct UpdateStats {
+    /// The clipped surrogate loss.
+    pub policy_loss: f64,
+    /// The value loss (half the mean squared error, clipped when `clip_vloss`).
+    pub value_loss: f64,
+    /// Mean entropy of the action heads (summed over heads).
+    pub entropy: f64,
+    /// Approximate KL divergence from the rollout's policy (k3 estimator).
+    pub approx_kl: f64,
+    /// Fraction of samples whose ratio left the clip range.
+    pub clipfrac: f64,
+    /// The actor's global gradient norm before clipping.
+    pub grad_norm: f64,
+    /// 1 − Var[return − value] / Var[return] of the rollout's values before the update
+    /// (1: the critic predicts the returns; 0: no better than their mean).
+    pub explained_variance: f64,
+    /// The actor's learning rate in this update.
+    pub actor_lr: f64,
+    /// Epochs run (fewer than `update_epochs` when `target_kl` stopped the update).
+    pub epochs: usize,
+    /// Wall time of the update (s).
+    pub seconds: f64,
+}
+
+impl UpdateStats {
+    /// The figures as (name, value) pairs, for logs and [`Progress::stats`].
+    pub fn named(&self) -> [(&'static str, f64); 10] {
+        [
+            ("policy_loss", self.policy_loss),
+            ("value_loss", self.value_loss),
+            ("entropy", self.entropy),
+            ("approx_kl", self.approx_kl),
+            ("clipfrac", self.clipfrac),
+            ("grad_norm", self.grad_norm),
+            ("explained_variance", self.explained_variance),
+            ("actor_lr", self.actor_lr),
+            ("epochs", self.epochs as f64),
+            ("update_seconds", self.seconds),
+        ]
+    }
+}
+
+/// 1 − Var[y − ŷ] / Var[y] (NaN when the targets do not vary).
+fn explained_variance(predicted: &[f32], target: &[f32]) -> f64 {
+    let n = target.len().max(1) as f64;
+    let var = |xs: &mut dyn Iterator<Item = f64>| {
+        let v: Vec<f64> = xs.collect();
+        let mean = v.iter().sum::<f64>() / n;
+        v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n
+    };
+    let var_y = var(&mut target.iter().map(|&y| y as f64));
+    let var_res = var(&mut target.iter().zip(predicted).map(|(&y, &p)| (y - p) as f64));
+    if var_y == 0.0 {
+        f64::NAN
+    } else {
+        1.0 - var_res / var_y
+    }
+}
+
+/// A PPO actor-critic: the networks, their optimisers, the RNG, the step counts and the
+/// normalisation state.
 #[derive(Debug)]
 pub struct Ppo {
     config: PpoConfig,
@@ -172,6 +276,9 @@ pub struct Ppo {
     env_steps: u64,
     updates: u64,
     returns: ReturnWindow,
+    normalizer: Normalizer,
+    /// Scratch for normalised observations (not part of the state).
+    scratch: Vec<f32>,
 }
 
 /// One rollout's transitions, time-major (`t * num_envs + e`).
@@ -224,6 +331,7 @@ impl Ppo {
         };
         let actor_opt = Adam::new(actor.params(), adam(config.actor_lr));
         let critic_opt = Adam::new(critic.params(), adam(config.critic_lr));
+        let normalizer = Normalizer::new(obs_len, &config.normalize_settings());
         Ok(Ppo {
             config,
             obs_len,
@@ -236,6 +344,8 @@ impl Ppo {
             env_steps: 0,
             updates: 0,
             returns: ReturnWindow::new(100),
+            normalizer,
+            scratch: Vec::new(),
         })
     }
 
@@ -293,14 +403,25 @@ impl Ppo {
             env_steps: self.env_steps,
             updates: self.updates,
             returns: self.returns.clone(),
+            normalizer: self.normalizer.clone(),
+            scratch: Vec::new(),
         })
+    }
+
+    /// The normalisation state (observation and return moments).
+    pub fn normalizer(&self) -> &Normalizer {
+        &self.normalizer
     }
 
     /// Chooses one action per observation row of `obs` (`(n, observation_len)` flat);
     /// returns `(n, heads)` flat.
     pub fn act(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
         let n = batch_rows(obs, self.obs_len)?;
-        let logits = to_host_flat(&self.actor.forward_host(obs, n)?)?;
+        let mut x = std::mem::take(&mut self.scratch);
+        self.normalizer.apply(obs, self.config.clip_obs, &mut x);
+        let logits = to_host_flat(&self.actor.forward_host(&x, n)?);
+        self.scratch = x;
+        let logits = logits?;
         let (heads, width) = (self.action_dims.len(), logits.len() / n);
         let mut actions = vec![0; n * heads];
         for (row, out) in logits.chunks(width).zip(actions.chunks_mut(heads)) {
@@ -314,10 +435,21 @@ impl Ppo {
         Ok(actions)
     }
 
-    /// The critic's value of each observation row.
+    /// The critic's value of each observation row (in the units of the scaled rewards
+    /// when `norm_reward` is on).
     pub fn values(&self, obs: &[f32]) -> Result<Vec<f32>> {
         let n = batch_rows(obs, self.obs_len)?;
-        to_host_flat(&self.critic.forward_host(obs, n)?)
+        if self.normalizer.normalizes_obs() {
+            let mut x = Vec::with_capacity(obs.len());
+            self.normalizer.apply(obs, self.config.clip_obs, &mut x);
+            return self.values_normalized(&x, n);
+        }
+        self.values_normalized(obs, n)
+    }
+
+    /// The critic's values of `n` rows that are already normalised.
+    fn values_normalized(&self, x: &[f32], n: usize) -> Result<Vec<f32>> {
+        to_host_flat(&self.critic.forward_host(x, n)?)
     }
 
     /// Trains on `envs` for up to `max_env_steps` environment steps (rounded up to whole
@@ -374,20 +506,20 @@ impl Ppo {
             );
 
             // 4. Optimise the clipped surrogate, value loss and entropy bonus over shuffled
-            //    minibatches for update_epochs passes.
-            let update_start = std::time::Instant::now();
-            let mut stats = self.update(&buf, &advantages, &returns)?;
-            stats.push(("update_seconds", update_start.elapsed().as_secs_f64()));
+            //    minibatches for update_epochs passes (fewer when target_kl is reached).
+            let stats = self.update(&buf, &advantages, &returns)?;
 
             // 5. Report and let the caller stop.
             let episodes = envs.drain_episodes();
             self.returns.extend(&episodes);
+            let named = stats.named();
             let progress = Progress {
                 env_steps: self.env_steps,
                 call_env_steps: self.env_steps - start_steps,
                 updates: self.updates,
                 returns: &self.returns,
-                stats: &stats,
+                stats: &named,
+                update_time: std::time::Duration::from_secs_f64(stats.seconds),
             };
             if let ControlFlow::Break(()) = callback(&progress) {
                 stopped_early = true;
@@ -402,7 +534,9 @@ impl Ppo {
         })
     }
 
-    /// Fills `buf` with one rollout of `num_steps` steps of every environment.
+    /// Fills `buf` with one rollout of `num_steps` steps of every environment: the
+    /// observations as the policy saw them (normalised when `norm_obs`), the rewards as
+    /// it learns from them (scaled when `norm_reward`).
     fn collect<E: Env>(
         &mut self,
         envs: &mut VecEnv<E>,
@@ -411,6 +545,7 @@ impl Ppo {
     ) -> Result<()> {
         let (n, heads, obs_len) = (envs.len(), self.action_dims.len(), self.obs_len);
         let gamma = self.config.gamma as f32;
+        let settings = self.config.normalize_settings();
         buf.obs.clear();
         buf.actions.clear();
         buf.log_probs.clear();
@@ -419,12 +554,17 @@ impl Ppo {
         buf.dones.clear();
         let mut actions = vec![0usize; n * heads];
         let mut truncated_rows = Vec::new();
+        let mut rewards = vec![0.0f64; n];
+        let mut dones = vec![false; n];
+        let mut x = std::mem::take(&mut self.scratch);
         for _ in 0..self.config.num_steps {
-            let obs = envs.observations();
-            buf.obs.extend_from_slice(obs);
+            // The observations, normalised by (and merged into) the running moments.
+            self.normalizer
+                .observe(envs.observations(), settings.clip_obs, &mut x);
+            buf.obs.extend_from_slice(&x);
             // Batched inference: one forward pass of each network for all environments.
-            let logits = to_host_flat(&self.actor.forward_host(obs, n)?)?;
-            let values = self.values(obs)?;
+            let logits = to_host_flat(&self.actor.forward_host(&x, n)?)?;
+            let values = self.values_normalized(&x, n)?;
             let width = logits.len() / n;
             for (row, out) in logits.chunks(width).zip(actions.chunks_mut(heads)) {
                 let lp = sample_heads(row, &self.action_dims, &mut self.rng, out);
@@ -436,12 +576,16 @@ impl Ppo {
             self.env_steps += n as u64;
             truncated_rows.clear();
             for (e, out) in step_out.outcomes.iter().enumerate() {
-                buf.rewards.push(out.reward as f32);
-                buf.dones.push(out.done());
+                rewards[e] = out.reward;
+                dones[e] = out.done();
                 if out.truncated && !out.terminated && self.config.bootstrap_truncated {
                     truncated_rows.push(e);
                 }
             }
+            self.normalizer
+                .scale_rewards(&mut rewards, &dones, &settings);
+            buf.rewards.extend(rewards.iter().map(|&r| r as f32));
+            buf.dones.extend_from_slice(&dones);
             // A time-limit cut is not a terminal state: bootstrap from the final observation.
             if !truncated_rows.is_empty() {
                 let mut rows = Vec::with_capacity(truncated_rows.len() * obs_len);
@@ -455,6 +599,7 @@ impl Ppo {
                 }
             }
         }
+        self.scratch = x;
         Ok(())
     }
 
@@ -464,7 +609,8 @@ impl Ppo {
         buf: &RolloutBuffer,
         advantages: &[f32],
         returns: &[f32],
-    ) -> Result<Vec<(&'static str, f64)>> {
+    ) -> Result<UpdateStats> {
+        let start = std::time::Instant::now();
         let c = &self.config;
         let (total, heads, obs_len) = (buf.values.len(), self.action_dims.len(), self.obs_len);
         let mb_size = total.div_ceil(c.num_minibatches);
@@ -472,9 +618,11 @@ impl Ppo {
         let (clip, dims) = (c.clip_coef, self.action_dims.clone());
         let mut sums = [0f64; 6];
         let mut count = 0usize;
+        let mut epochs = 0usize;
         let mut mb_obs = Vec::with_capacity(mb_size * obs_len);
         let mut mb_act = Vec::with_capacity(mb_size * heads);
         for epoch in 0..c.update_epochs {
+            epochs = epoch + 1;
             // Shuffle the rollout with the learner's RNG (Fisher–Yates).
             for i in (1..total).rev() {
                 order.swap(i, self.rng.random_range(0..=i));
@@ -573,23 +721,25 @@ impl Ppo {
             }
         }
         let k = count.max(1) as f64;
-        let names = [
-            "policy_loss",
-            "value_loss",
-            "entropy",
-            "approx_kl",
-            "clipfrac",
-            "grad_norm",
-        ];
-        let mut stats: Vec<(&'static str, f64)> =
-            names.iter().zip(sums).map(|(&n, s)| (n, s / k)).collect();
-        stats.push(("actor_lr", self.actor_opt.config.lr));
-        Ok(stats)
+        let [policy_loss, value_loss, entropy, approx_kl, clipfrac, grad_norm] =
+            sums.map(|s| s / k);
+        Ok(UpdateStats {
+            policy_loss,
+            value_loss,
+            entropy,
+            approx_kl,
+            clipfrac,
+            grad_norm,
+            explained_variance: explained_variance(&buf.values, returns),
+            actor_lr: self.actor_opt.config.lr,
+            epochs,
+            seconds: start.elapsed().as_secs_f64(),
+        })
     }
 
     /// Saves weights, optimiser state, config and counters into directory `dir`.
     pub fn save(&self, dir: &Path) -> Result<()> {
-        let meta = CheckpointMeta::new(
+        let mut meta = CheckpointMeta::new(
             Algorithm::Ppo,
             self.obs_len,
             &self.action_dims,
@@ -598,6 +748,10 @@ impl Ppo {
             &self.config,
             &self.rng,
         )?;
+        let s = self.config.normalize_settings();
+        if s.obs || s.reward {
+            meta.normalizer = Some(self.normalizer.clone());
+        }
         checkpoint::save(
             dir,
             meta,
@@ -630,6 +784,21 @@ impl Ppo {
         loaded.restore("actor", ppo.actor.params(), Some(&mut ppo.actor_opt))?;
         loaded.restore("critic", ppo.critic.params(), Some(&mut ppo.critic_opt))?;
         ppo.rng = loaded.rng()?;
+        let settings = ppo.config.normalize_settings();
+        if settings.obs || settings.reward {
+            let state = meta
+                .normalizer
+                .as_ref()
+                .filter(|n| n.fits(obs_len, &settings));
+            ppo.normalizer = state.cloned().ok_or_else(|| {
+                checkpoint::in_checkpoint(
+                    dir,
+                    config_err!(
+                        "the config normalises observations or rewards, but meta.json holds no normalisation state that fits it"
+                    ),
+                )
+            })?;
+        }
         ppo.env_steps = meta.env_steps;
         ppo.updates = meta.updates;
         Ok(ppo)

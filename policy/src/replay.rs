@@ -169,6 +169,7 @@ pub(crate) fn train_off_policy<L: OffPolicy, E: Env>(
     let mut out = StepBatch::default();
     let mut vector_steps = 0u64;
     let mut stopped_early = false;
+    let mut update_time = std::time::Duration::ZERO;
     envs.drain_episodes();
     while learner.state().env_steps - start_steps < max_env_steps {
         // 1. Act: uniformly at random until learning starts, then the behaviour policy.
@@ -208,9 +209,11 @@ pub(crate) fn train_off_policy<L: OffPolicy, E: Env>(
         if state.env_steps >= schedule.learning_starts
             && vector_steps.is_multiple_of(schedule.train_frequency.max(1))
         {
+            let t = std::time::Instant::now();
             for _ in 0..schedule.gradient_steps {
                 learner.learn()?;
             }
+            update_time += t.elapsed();
         }
         // 4. Record finished episodes and report.
         let episodes = envs.drain_episodes();
@@ -223,6 +226,7 @@ pub(crate) fn train_off_policy<L: OffPolicy, E: Env>(
                 updates: state.updates,
                 returns: &state.returns,
                 stats: &state.stats,
+                update_time: std::mem::take(&mut update_time),
             };
             if let ControlFlow::Break(()) = callback(&progress) {
                 stopped_early = true;

@@ -208,6 +208,11 @@ impl Sac {
         &self.config
     }
 
+    /// Observation length the networks take.
+    pub fn observation_len(&self) -> usize {
+        self.obs_len
+    }
+
     /// Environment steps trained so far.
     pub fn env_steps(&self) -> u64 {
         self.state.env_steps

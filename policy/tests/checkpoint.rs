@@ -56,6 +56,55 @@ fn ppo_round_trip_picks_the_same_actions_and_continues_identically() {
 }
 
 #[test]
+fn ppo_normalisation_state_round_trips_exactly() {
+    let config = PpoConfig {
+        num_steps: 16,
+        norm_obs: true,
+        norm_reward: true,
+        ..PpoConfig::cleanrl()
+    };
+    let mut ppo = Ppo::new(config, 4, &[2], 9).unwrap();
+    let mut envs = VecEnv::new(vec![CartPole::new(), CartPole::new()], 9).unwrap();
+    ppo.train(&mut envs, 96, &mut ogr_policy::agent::keep_going)
+        .unwrap();
+    let state = ppo.normalizer().clone();
+    let obs_rms = state.obs.as_ref().expect("observation moments");
+    assert!(obs_rms.count > 90.0, "moments track the observations seen");
+    assert!(state.ret.is_some() && state.returns.len() == 2);
+    let dir = tempfile::tempdir().unwrap();
+    ppo.save(dir.path()).unwrap();
+    let mut loaded = Ppo::load(dir.path()).unwrap();
+    assert_eq!(loaded.normalizer(), &state, "every moment bit-exact");
+    let obs = observations(64);
+    assert_eq!(
+        loaded.act(&obs, ActMode::Greedy).unwrap(),
+        ppo.act(&obs, ActMode::Greedy).unwrap()
+    );
+    assert_eq!(loaded.values(&obs).unwrap(), ppo.values(&obs).unwrap());
+    // Both continue identically (the moments keep moving the same way).
+    let mut e1 = VecEnv::new(vec![CartPole::new(), CartPole::new()], 5).unwrap();
+    let mut e2 = VecEnv::new(vec![CartPole::new(), CartPole::new()], 5).unwrap();
+    ppo.train(&mut e1, 32, &mut ogr_policy::agent::keep_going)
+        .unwrap();
+    loaded
+        .train(&mut e2, 32, &mut ogr_policy::agent::keep_going)
+        .unwrap();
+    assert_eq!(loaded.normalizer(), ppo.normalizer());
+    assert_eq!(
+        loaded.actor().params().to_host().unwrap(),
+        ppo.actor().params().to_host().unwrap()
+    );
+    // A meta.json without the state it needs is refused with its path named.
+    let meta_path = dir.path().join("meta.json");
+    let text = std::fs::read_to_string(&meta_path).unwrap();
+    let mut meta: serde_json::Value = serde_json::from_str(&text).unwrap();
+    meta.as_object_mut().unwrap().remove("normalizer");
+    std::fs::write(&meta_path, meta.to_string()).unwrap();
+    let e = Ppo::load(dir.path()).unwrap_err().to_string();
+    assert!(e.contains("normalisation state"), "{e}");
+}
+
+#[test]
 fn ppo_clone_is_exact_and_independent() {
     let mut ppo = trained_ppo();
     let mut copy = ppo.try_clone().unwrap();
