@@ -13,6 +13,7 @@
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue.
 //! * [`train_config`] — a run's configuration and presets; [`run_dir`] — its files.
 //! * [`baselines`] — the expert reward, fixed curricula and plan of the baselines.
+//! * [`audit`] — the outcome-ordering check of a reward on recorded reference episodes.
 //! * [`driving_env`] — the per-step glue: signals → frame → reward program → policy.
 //! * [`stage_loop`] — the OGR loop (orchestrate, generate, train, test, reflect), resume.
 //! * [`trial`] — in-training tests and the evaluation table; [`report`] — `report.md`.
@@ -37,6 +38,7 @@
 #![warn(missing_docs)]
 
 pub mod agents;
+pub mod audit;
 pub mod backend;
 pub mod baselines;
 pub mod context;

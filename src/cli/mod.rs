@@ -2,6 +2,7 @@
 //! the work itself lives in the library crates.
 
 pub mod agents;
+pub mod audit;
 pub mod experiment;
 pub mod registry;
 pub mod review;

@@ -32,6 +32,21 @@ pub enum RewardCommand {
         #[arg(long)]
         cases: PathBuf,
     },
+    /// Evaluate a reward on recorded reference episodes (the lane-keeping rule, random
+    /// actions, reckless, dawdling and stopped drivers) and check that its mean return
+    /// orders the outcomes success > timeout > stopped > collision; exit status 4 when
+    /// it does not.
+    Audit {
+        /// The script.
+        script: PathBuf,
+        /// The target whose tasks the reference episodes drive.
+        #[arg(long, default_value = "overtaking")]
+        scenario: String,
+        /// The controller of the reference episodes: mpc (the paper's executor) or
+        /// pure-pursuit (faster, a little different signals).
+        #[arg(long, default_value = "mpc")]
+        controller: String,
+    },
     /// Print nanoseconds per evaluation and the one-off compile time.
     Bench {
         /// The script.
@@ -51,15 +66,20 @@ pub fn run(ctx: &Context, cmd: RewardCommand) -> anyhow::Result<ExitCode> {
             origin,
         } => check_script(ctx, &script, request, &origin),
         RewardCommand::Test { script, cases } => test_script(ctx, &script, &cases),
+        RewardCommand::Audit {
+            script,
+            scenario,
+            controller,
+        } => super::audit::audit_script(ctx, &script, &scenario, &controller),
         RewardCommand::Bench { script, seconds } => bench_script(ctx, &script, seconds),
     }
 }
 
-fn load(script: &Path) -> anyhow::Result<ScriptSource> {
+pub(super) fn load(script: &Path) -> anyhow::Result<ScriptSource> {
     ScriptSource::load(script).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
-fn compile(
+pub(super) fn compile(
     source: &ScriptSource,
     registry: &Registry,
 ) -> anyhow::Result<Result<RewardProgram, String>> {
