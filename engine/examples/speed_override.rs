@@ -8,7 +8,7 @@
 use ogr_policy::{ActMode, Learner};
 use ogr_sim::env::{lane_keeping_driver, Env, EnvConfig};
 use ogr_sim::scenario::Scenario;
-use ogr_sim::{Action, Outcome, Task, OBS_LEN};
+use ogr_sim::{Action, Outcome, Task};
 use std::error::Error;
 
 fn main() -> Result<(), Box<dyn Error>> {
@@ -19,8 +19,14 @@ fn main() -> Result<(), Box<dyn Error>> {
     let k: usize = args.get(2).map_or(Ok(1), |a| a.parse())?.max(1);
     let n: u64 = args.get(3).map_or(Ok(30), |a| a.parse())?;
     let mut policy = Learner::load(std::path::Path::new(path))?;
-    let mut env = Env::new(Scenario::Overtaking, EnvConfig::default())?;
-    let mut obs = vec![0.0f32; OBS_LEN];
+    let layout = ogr_sim::observation::Layout::for_len(policy.observation_len())
+        .ok_or("the policy's input size matches no observation layout")?;
+    let cfg = EnvConfig {
+        observation: layout,
+        ..EnvConfig::default()
+    };
+    let mut env = Env::new(Scenario::Overtaking, cfg)?;
+    let mut obs = vec![0.0f32; env.observation_len()];
     println!("| driver | task | SR | CR | TOR |\n|---|---|---:|---:|---:|");
     for mode in [
         "policy",

@@ -16,7 +16,7 @@
 use crate::parse::Curriculum;
 use ogr_policy::{EnvError, StepOutcome};
 use ogr_sandbox::{EvalError, Frame, FrameBuilder, Registry, RewardProgram};
-use ogr_sim::{Action, Env as SimEnv, Outcome, Task, ACTION_DIMS, OBS_LEN};
+use ogr_sim::{Action, Env as SimEnv, Outcome, Task, ACTION_DIMS};
 use std::time::{Duration, Instant};
 
 /// One finished training episode.
@@ -180,7 +180,7 @@ pub fn unit_interval(seed: u64) -> f64 {
 
 impl ogr_policy::Env for DrivingEnv {
     fn observation_len(&self) -> usize {
-        OBS_LEN
+        self.sim.observation_len()
     }
 
     fn action_dims(&self) -> &[usize] {

@@ -233,6 +233,32 @@ pub enum ControllerName {
     PurePursuit,
 }
 
+/// Which vehicles the policy observes ([`ogr_sim::observation::Layout`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObservationName {
+    /// Leader and follower in the ego's lane and in each lane beside it, plus the nearest
+    /// others, with a presence flag and the inverse time to collision.
+    Lanes,
+    /// The six nearest vehicles, zeros when missing (the first layout).
+    Nearest,
+}
+
+impl ObservationName {
+    /// The simulator's layout.
+    pub fn layout(self) -> ogr_sim::observation::Layout {
+        match self {
+            ObservationName::Lanes => ogr_sim::observation::Layout::Lanes,
+            ObservationName::Nearest => ogr_sim::observation::Layout::Nearest,
+        }
+    }
+}
+
+/// Configurations written before `observation` existed observed the nearest vehicles.
+fn nearest_layout() -> ObservationName {
+    ObservationName::Nearest
+}
+
 /// The training method: OGR, its ablation, or one of the paper's baselines (Table I),
 /// all run by the same loop with the same executor and episode budget.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -371,6 +397,14 @@ pub struct TrainConfig {
     pub eval_episodes: u32,
     /// Low-level controller.
     pub controller: ControllerName,
+    /// Which vehicles the policy observes.
+    #[serde(default = "nearest_layout")]
+    pub observation: ObservationName,
+    /// The executor refuses a lane change into a gap that is too short
+    /// (`ogr_sim::env::gap_accepted`). Not the paper's executor: off in every preset, and
+    /// reported as its own row where it is on.
+    #[serde(default)]
+    pub lane_change_gap_check: bool,
     /// Simulation steps (of the MPC's `dt`, 0.1 s) each policy decision is held for:
     /// the policy decides at 10 Hz / `decision_interval`, the controller still runs every
     /// step (highway-env's `policy_frequency` against its `simulation_frequency`).
@@ -414,6 +448,8 @@ impl TrainConfig {
             clip_stride: 4,
             eval_episodes: 100,
             controller: ControllerName::Mpc,
+            observation: ObservationName::Lanes,
+            lane_change_gap_check: false,
             decision_interval: 5,
             algorithm: Algorithm::Ppo,
             ppo: PpoConfig {

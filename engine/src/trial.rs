@@ -14,7 +14,7 @@ use ogr_policy::{ActMode, Learner};
 use ogr_sim::env::lane_keeping_driver;
 use ogr_sim::render::ClipRecorder;
 use ogr_sim::scenario::Density;
-use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Signals, Task, OBS_LEN};
+use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Signals, Task};
 use std::time::{Duration, Instant};
 
 /// One played episode.
@@ -101,7 +101,7 @@ pub fn play(
     mut recorder: Option<&mut ClipRecorder>,
     times: &mut DecisionTimes,
 ) -> Result<TrialEpisode, String> {
-    let mut obs = vec![0.0f32; OBS_LEN];
+    let mut obs = vec![0.0f32; sim.observation_len()];
     let first = sim.reset(seed, task, &mut obs).map_err(|e| e.to_string())?;
     if let Some(r) = recorder.as_deref_mut() {
         r.record(sim);

@@ -319,10 +319,29 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
         .or(cfg.as_ref().map(|c| c.scenario.clone()))
         .unwrap_or_else(|| "overtaking".into());
     let target = Target::parse(&scenario).map_err(|e| anyhow!(e))?;
-    let sim_cfg = cfg.as_ref().map(stage_loop::sim_config).unwrap_or_default();
     let mut policy = Learner::load(&policy_path)
         .map_err(|e| anyhow!("{e}"))
         .with_context(|| format!("loading the policy {}", policy_path.display()))?;
+    let sim_cfg = match &cfg {
+        Some(c) => stage_loop::sim_config(c),
+        // A bare checkpoint: the layout its input size belongs to.
+        None => {
+            let n = policy.observation_len();
+            let layout = ogr_sim::observation::Layout::for_len(n).ok_or_else(|| {
+                anyhow!(
+                    "{}: the policy takes {n} observation values, which no observation layout has ({})",
+                    policy_path.display(),
+                    ogr_sim::observation::Layout::ALL
+                        .map(|l| format!("{} {}", l.name(), l.len()))
+                        .join(", ")
+                )
+            })?;
+            ogr_sim::EnvConfig {
+                observation: layout,
+                ..Default::default()
+            }
+        }
+    };
     let mut sim = ogr_sim::Env::new(target.scenario, sim_cfg)?;
     let interval = args
         .decision_interval

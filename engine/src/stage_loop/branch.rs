@@ -129,17 +129,13 @@ impl Loop<'_> {
         let mut next_curriculum = cfg.schedule.curriculum_every;
         while out.episodes < target {
             let t = Instant::now();
-            let mut update = 0.0;
+            let mut update = Duration::ZERO;
             let trained = policy.train(&mut envs, rollout, &mut |p| {
-                update += p
-                    .stats
-                    .iter()
-                    .find(|(k, _)| *k == "update_seconds")
-                    .map_or(0.0, |s| s.1);
+                update += p.update_time;
                 ControlFlow::Continue(())
             });
             let elapsed = t.elapsed();
-            out.update_time += Duration::from_secs_f64(update);
+            out.update_time += update;
             let mut finished: Vec<FinishedEpisode> = Vec::new();
             let mut env_time = Duration::ZERO;
             for e in envs.envs_mut() {

@@ -31,7 +31,7 @@ use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, VecEnv};
 use ogr_sandbox::{Registry, ReviewStore, RewardProgram, ScriptSource};
 use ogr_sim::env::Controller;
 use ogr_sim::render::ClipRecorder;
-use ogr_sim::{Env as SimEnv, EnvConfig, ACTION_DIMS, OBS_LEN};
+use ogr_sim::{Env as SimEnv, EnvConfig, ACTION_DIMS};
 use serde::Serialize;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
@@ -287,11 +287,12 @@ pub fn derive_seed(seed: u64, stage: u32, branch: u32, item: u32) -> u64 {
 /// A fresh policy for `cfg` (seeded by the run seed).
 pub fn new_policy(cfg: &TrainConfig) -> Result<Learner, TrainError> {
     let p = |e: PolicyError| TrainError::Policy(e.to_string());
+    let obs_len = cfg.observation.layout().len();
     Ok(match cfg.algorithm {
         Algorithm::Ppo => Learner::Ppo(Box::new(
-            Ppo::new(cfg.ppo.clone(), OBS_LEN, &ACTION_DIMS, cfg.seed).map_err(p)?,
+            Ppo::new(cfg.ppo.clone(), obs_len, &ACTION_DIMS, cfg.seed).map_err(p)?,
         )),
-        a => Learner::with_defaults(a, OBS_LEN, &ACTION_DIMS, cfg.seed).map_err(p)?,
+        a => Learner::with_defaults(a, obs_len, &ACTION_DIMS, cfg.seed).map_err(p)?,
     })
 }
 
@@ -302,6 +303,8 @@ pub fn sim_config(cfg: &TrainConfig) -> EnvConfig {
             ControllerName::Mpc => Controller::Mpc,
             ControllerName::PurePursuit => Controller::PurePursuit,
         },
+        observation: cfg.observation.layout(),
+        lane_change_gap_check: cfg.lane_change_gap_check,
         ..EnvConfig::default()
     }
 }
