@@ -3,6 +3,7 @@
 //! maximum) in closed loop, (c) full closed-loop steps per second (decode, MPC, world
 //! step, signals, observation). Single-threaded; wall-clock timing with `Instant`.
 
+use crate::clock::thread_cpu_seconds;
 use crate::env::{lane_keeping_driver, Env, EnvConfig};
 use crate::error::SimError;
 use crate::observation::OBS_LEN;
@@ -12,24 +13,6 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::fmt;
 use std::time::Instant;
-
-/// CPU time consumed by the calling thread (s); 0 where unsupported. Unlike wall time it
-/// excludes time the thread spent preempted, which dominates the tail on a loaded machine.
-pub fn thread_cpu_seconds() -> f64 {
-    #[cfg(unix)]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec; the call has no other effects.
-        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-        if rc == 0 {
-            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
-        }
-    }
-    0.0
-}
 
 /// Sorted-sample summary: (average, p50, p99, max).
 fn summary(v: &mut [f64]) -> (f64, f64, f64, f64) {

@@ -39,13 +39,15 @@
 //! [`vehicle::style`]; [`traffic`] surrounding vehicles and intersection yielding;
 //! [`scenario`] builders and the task set; [`collision`] oriented boxes (parry2d-f64);
 //! [`world`] one episode's state and step; [`action`] the multi-discrete action and its
-//! decoding; [`mpc`] the clarabel MPC; [`observation`] the matrix O_k; [`signals`] the
-//! catalogue; [`env`](mod@env) reset/step; [`render`] PNG frames and GIF clips; [`bench`](mod@bench) figures.
+//! decoding; [`mpc`] the MPC (dense active-set or clarabel QP); [`observation`] the matrix O_k; [`signals`] the
+//! catalogue; [`env`](mod@env) reset/step; [`render`] PNG frames and GIF clips; [`clock`] wall and thread-CPU clocks for
+//! timing figures; [`bench`](mod@bench) figures.
 
 #![warn(missing_docs)]
 
 pub mod action;
 pub mod bench;
+pub mod clock;
 pub mod collision;
 pub mod env;
 pub mod error;

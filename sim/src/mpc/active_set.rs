@@ -1,0 +1,364 @@
+//! A dense dual active-set QP solver (Goldfarb & Idnani, 1983) for the MPC's small,
+//! strictly convex problems: minimise ½ xᵀHx + qᵀx subject to aᵢᵀx ≤ bᵢ.
+//!
+//! The method starts at the unconstrained minimum −H⁻¹q and adds the most violated
+//! constraint at a time, dropping active constraints whose multiplier would turn
+//! negative, so every iterate is optimal for its active set and the multipliers stay
+//! dual feasible. It keeps J = U⁻¹ (from H = UᵀU) rotated so that its first columns span
+//! the active normals, and R, the triangular factor of the active normals in that basis;
+//! additions and drops update both with Givens rotations in O(n²). On problems with few
+//! active constraints — the usual MPC step — it costs about one Cholesky factorisation
+//! plus an O(n²) update per active constraint, and it solves to rounding error rather
+//! than to an interior-point tolerance.
+//!
+//! Constraint rows are sparse ([`ConstraintRows`]); all n×n matrices are column-major.
+
+// Index loops mirror the linear algebra (rows, columns) more clearly than iterators.
+#![allow(clippy::needless_range_loop)]
+
+use super::qp::ConstraintRows;
+use super::QpFailure;
+
+/// Machine epsilon, the scale of the method's zero tests.
+const EPS: f64 = f64::EPSILON;
+
+/// Workspace for one problem size; [`DualActiveSet::solve`] allocates nothing.
+#[derive(Debug, Clone)]
+pub(crate) struct DualActiveSet {
+    n: usize,
+    m: usize,
+    max_iter: u32,
+    /// Cholesky factor U (H = UᵀU), upper triangle.
+    chol: Vec<f64>,
+    /// J, initially U⁻¹; column k at `j[k n..(k + 1) n]`.
+    j: Vec<f64>,
+    /// R, upper triangular, iq × iq in use; column k at `r[k n..]`.
+    r: Vec<f64>,
+    d: Vec<f64>,
+    z: Vec<f64>,
+    /// R⁻¹ d over the active set: minus the multipliers' step direction.
+    rd: Vec<f64>,
+    /// Multipliers of the active constraints (plus the one being added).
+    u: Vec<f64>,
+    /// Rows in the active set, in R's column order (plus the one being added).
+    active: Vec<usize>,
+    is_active: Vec<bool>,
+    /// Slacks bᵢ − aᵢᵀx.
+    s: Vec<f64>,
+}
+
+/// What a successful solve did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct ActiveSetReport {
+    /// Constraint additions plus drops.
+    pub iterations: u32,
+    /// Active constraints at the solution.
+    pub active: usize,
+}
+
+impl DualActiveSet {
+    /// Workspace for `rows.n` variables and `rows.len()` constraints, stopping after
+    /// `max_iter` additions and drops.
+    pub(crate) fn new(rows: &ConstraintRows, max_iter: u32) -> DualActiveSet {
+        let n = rows.n;
+        let m = rows.len();
+        DualActiveSet {
+            n,
+            m,
+            max_iter,
+            chol: vec![0.0; n * n],
+            j: vec![0.0; n * n],
+            r: vec![0.0; n * n],
+            d: vec![0.0; n],
+            z: vec![0.0; n],
+            rd: vec![0.0; n + 1],
+            u: vec![0.0; n + 1],
+            active: vec![0; n + 1],
+            is_active: vec![false; m],
+            s: vec![0.0; m],
+        }
+    }
+
+    /// Minimises ½ xᵀHx + qᵀx subject to `rows` x ≤ `b`; H is n×n column-major and only
+    /// its upper triangle is read. Writes the minimiser into `x`.
+    pub(crate) fn solve(
+        &mut self,
+        h: &[f64],
+        q: &[f64],
+        rows: &ConstraintRows,
+        b: &[f64],
+        x: &mut [f64],
+    ) -> Result<ActiveSetReport, QpFailure> {
+        let n = self.n;
+        if rows.n != n || rows.len() != self.m || h.len() != n * n || q.len() != n {
+            return Err(QpFailure::Setup);
+        }
+        if b.len() != self.m || x.len() != n {
+            return Err(QpFailure::Setup);
+        }
+        // 1. H = UᵀU, J = U⁻¹, x = −H⁻¹q (the unconstrained minimum).
+        self.factor(h)?;
+        let c1: f64 = (0..n).map(|i| h[i * n + i]).sum();
+        let c2: f64 = (0..n).map(|i| self.j[i * n + i]).sum();
+        self.unconstrained(q, x);
+        let psi_tol = self.m as f64 * EPS * c1 * c2 * 100.0;
+        let mut iq = 0usize;
+        let mut r_norm = 1.0f64;
+        let mut iterations = 0u32;
+        self.is_active.fill(false);
+        loop {
+            // 2. Slacks; stop once the summed violation is at rounding level.
+            let mut psi = 0.0;
+            for i in 0..self.m {
+                let si = b[i] - rows.dot(i, x);
+                self.s[i] = si;
+                psi += si.min(0.0);
+            }
+            if !psi.is_finite() {
+                return Err(QpFailure::NonFinite);
+            }
+            if psi.abs() <= psi_tol {
+                break;
+            }
+            // 3. The most violated inactive constraint p.
+            let mut p = usize::MAX;
+            let mut worst = 0.0;
+            for i in 0..self.m {
+                if !self.is_active[i] && self.s[i] < worst {
+                    worst = self.s[i];
+                    p = i;
+                }
+            }
+            if p == usize::MAX {
+                break;
+            }
+            self.u[iq] = 0.0;
+            self.active[iq] = p;
+            // 4. Step toward satisfying p, dropping constraints that block the step.
+            loop {
+                iterations += 1;
+                if iterations > self.max_iter {
+                    return Err(QpFailure::IterationLimit);
+                }
+                self.directions(rows, p, iq);
+                // Dual (partial) step: the largest step keeping the multipliers ≥ 0.
+                let mut t1 = f64::INFINITY;
+                let mut drop = usize::MAX;
+                for k in 0..iq {
+                    if self.rd[k] > 0.0 && self.u[k] / self.rd[k] < t1 {
+                        t1 = self.u[k] / self.rd[k];
+                        drop = k;
+                    }
+                }
+                // Primal (full) step: the step that makes p active.
+                let zz: f64 = self.z.iter().map(|v| v * v).sum();
+                let t2 = if zz > EPS {
+                    // z·n_p with n_p = −a_p.
+                    let znp: f64 = rows.row(p).map(|(c, v)| -v * self.z[c]).sum();
+                    -self.s[p] / znp
+                } else {
+                    f64::INFINITY
+                };
+                let t = t1.min(t2);
+                if !t.is_finite() {
+                    // No primal and no dual step: the constraints are inconsistent.
+                    return Err(QpFailure::Infeasible);
+                }
+                for k in 0..iq {
+                    self.u[k] -= t * self.rd[k];
+                }
+                self.u[iq] += t;
+                if t2.is_finite() {
+                    for (xi, zi) in x.iter_mut().zip(&self.z) {
+                        *xi += t * zi;
+                    }
+                }
+                if t2.is_finite() && t2 <= t1 {
+                    // Full step: p joins the active set.
+                    if !self.add_constraint(iq, &mut r_norm) {
+                        return Err(QpFailure::Degenerate);
+                    }
+                    self.is_active[p] = true;
+                    iq += 1;
+                    break;
+                }
+                // Partial or dual-only step: drop the blocking constraint and go on.
+                self.is_active[self.active[drop]] = false;
+                self.delete_constraint(drop, iq);
+                iq -= 1;
+                self.s[p] = b[p] - rows.dot(p, x);
+            }
+        }
+        if x.iter().any(|v| !v.is_finite()) {
+            return Err(QpFailure::NonFinite);
+        }
+        Ok(ActiveSetReport {
+            iterations,
+            active: iq,
+        })
+    }
+
+    /// Cholesky factor U of H (upper, column-major) and J = U⁻¹.
+    fn factor(&mut self, h: &[f64]) -> Result<(), QpFailure> {
+        let n = self.n;
+        let u = &mut self.chol;
+        for jc in 0..n {
+            for i in 0..=jc {
+                let mut sum = h[jc * n + i];
+                for k in 0..i {
+                    sum -= u[i * n + k] * u[jc * n + k];
+                }
+                if i < jc {
+                    u[jc * n + i] = sum / u[i * n + i];
+                } else {
+                    if !(sum > 0.0 && sum.is_finite()) {
+                        return Err(QpFailure::NotConvex);
+                    }
+                    u[jc * n + jc] = sum.sqrt();
+                }
+            }
+        }
+        // Column c of J solves U y = e_c by back substitution, column by column of U.
+        self.j.fill(0.0);
+        for c in 0..n {
+            let y = &mut self.j[c * n..(c + 1) * n];
+            y[c] = 1.0;
+            for k in (0..=c).rev() {
+                y[k] /= u[k * n + k];
+                let yk = y[k];
+                let ucol = &u[k * n..k * n + k];
+                for (yi, ui) in y[..k].iter_mut().zip(ucol) {
+                    *yi -= yk * ui;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// x = −J Jᵀ q.
+    fn unconstrained(&mut self, q: &[f64], x: &mut [f64]) {
+        let n = self.n;
+        x.fill(0.0);
+        for c in 0..n {
+            let col = &self.j[c * n..c * n + c + 1];
+            let t: f64 = col.iter().zip(q).map(|(a, b)| a * b).sum();
+            for (xi, a) in x.iter_mut().zip(col) {
+                *xi -= t * a;
+            }
+        }
+    }
+
+    /// d = Jᵀ n_p, z = J₂ d₂ (the primal step direction), rd = R⁻¹ d₁ (minus the dual
+    /// step direction), for constraint p with normal n_p = −a_p and `iq` active rows.
+    fn directions(&mut self, rows: &ConstraintRows, p: usize, iq: usize) {
+        let n = self.n;
+        for i in 0..n {
+            let col = &self.j[i * n..(i + 1) * n];
+            self.d[i] = rows.row(p).map(|(c, v)| -v * col[c]).sum();
+        }
+        self.z.fill(0.0);
+        for k in iq..n {
+            let dk = self.d[k];
+            let col = &self.j[k * n..(k + 1) * n];
+            for (zi, jk) in self.z.iter_mut().zip(col) {
+                *zi += dk * jk;
+            }
+        }
+        for i in (0..iq).rev() {
+            let mut sum = self.d[i];
+            for k in i + 1..iq {
+                sum -= self.r[k * n + i] * self.rd[k];
+            }
+            self.rd[i] = sum / self.r[i * n + i];
+        }
+    }
+
+    /// Rotates J so that d's tail is zero and appends d's head to R as column `iq`.
+    /// False when the new normal is numerically dependent on the active ones.
+    fn add_constraint(&mut self, iq: usize, r_norm: &mut f64) -> bool {
+        let n = self.n;
+        for jc in (iq + 1..n).rev() {
+            let (mut cc, mut ss) = (self.d[jc - 1], self.d[jc]);
+            let h = (cc * cc + ss * ss).sqrt();
+            if h < EPS {
+                continue;
+            }
+            self.d[jc] = 0.0;
+            cc /= h;
+            ss /= h;
+            if cc < 0.0 {
+                cc = -cc;
+                ss = -ss;
+                self.d[jc - 1] = -h;
+            } else {
+                self.d[jc - 1] = h;
+            }
+            let xny = ss / (1.0 + cc);
+            let (left, right) = self.j.split_at_mut(jc * n);
+            let a = &mut left[(jc - 1) * n..];
+            let bcol = &mut right[..n];
+            for (ak, bk) in a.iter_mut().zip(bcol.iter_mut()) {
+                let (t1, t2) = (*ak, *bk);
+                *ak = t1 * cc + t2 * ss;
+                *bk = xny * (t1 + *ak) - t2;
+            }
+        }
+        let col = &mut self.r[iq * n..iq * n + iq + 1];
+        col.copy_from_slice(&self.d[..=iq]);
+        let diag = self.d[iq].abs();
+        if diag <= EPS * *r_norm {
+            return false;
+        }
+        *r_norm = r_norm.max(diag);
+        true
+    }
+
+    /// Removes the active constraint at position `pos` (of `iq`, with the constraint being
+    /// added at position `iq`) and restores R to triangular form, rotating J alike.
+    fn delete_constraint(&mut self, pos: usize, iq: usize) {
+        let n = self.n;
+        for i in pos..iq - 1 {
+            self.active[i] = self.active[i + 1];
+            self.u[i] = self.u[i + 1];
+            self.r.copy_within((i + 1) * n..(i + 2) * n, i * n);
+        }
+        self.active[iq - 1] = self.active[iq];
+        self.u[iq - 1] = self.u[iq];
+        self.active[iq] = 0;
+        self.u[iq] = 0.0;
+        self.r[(iq - 1) * n..iq * n].fill(0.0);
+        let iq = iq - 1;
+        for jc in pos..iq {
+            let (mut cc, mut ss) = (self.r[jc * n + jc], self.r[jc * n + jc + 1]);
+            let h = (cc * cc + ss * ss).sqrt();
+            if h < EPS {
+                continue;
+            }
+            cc /= h;
+            ss /= h;
+            self.r[jc * n + jc + 1] = 0.0;
+            if cc < 0.0 {
+                self.r[jc * n + jc] = -h;
+                cc = -cc;
+                ss = -ss;
+            } else {
+                self.r[jc * n + jc] = h;
+            }
+            let xny = ss / (1.0 + cc);
+            for k in jc + 1..iq {
+                let (t1, t2) = (self.r[k * n + jc], self.r[k * n + jc + 1]);
+                let nt1 = t1 * cc + t2 * ss;
+                self.r[k * n + jc] = nt1;
+                self.r[k * n + jc + 1] = xny * (t1 + nt1) - t2;
+            }
+            let (left, right) = self.j.split_at_mut((jc + 1) * n);
+            let a = &mut left[jc * n..];
+            let bcol = &mut right[..n];
+            for (ak, bk) in a.iter_mut().zip(bcol.iter_mut()) {
+                let (t1, t2) = (*ak, *bk);
+                *ak = t1 * cc + t2 * ss;
+                *bk = xny * (*ak + t1) - t2;
+            }
+        }
+    }
+}
