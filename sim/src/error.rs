@@ -75,6 +75,14 @@ pub enum SimError {
         /// What is allowed.
         reason: String,
     },
+    /// A recorded MPC problem file that does not parse.
+    #[error("MPC problem file, line {line}: {reason}")]
+    ProblemFile {
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong there.
+        reason: String,
+    },
     /// Writing a PNG or GIF failed.
     #[error("render output `{path}`: {message}")]
     Render {

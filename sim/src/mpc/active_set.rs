@@ -362,3 +362,179 @@ impl DualActiveSet {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::clarabel_qp::ClarabelQp;
+    use super::super::qp::DenseQp;
+    use super::super::MpcConfig;
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Largest violation of the optimality conditions of min ½xᵀHx + qᵀx, Ax ≤ b at x,
+    /// with multipliers recovered on the constraints that are active (|slack| ≤ 1e-9).
+    fn kkt_residual(qp: &DenseQp, rows: &ConstraintRows, x: &[f64]) -> f64 {
+        let n = qp.n;
+        let hx = |i: usize| -> f64 {
+            (0..n)
+                .map(|j| {
+                    let (r, c) = if i <= j { (i, j) } else { (j, i) };
+                    qp.h[c * n + r] * x[j]
+                })
+                .sum()
+        };
+        let grad: Vec<f64> = (0..n).map(|i| hx(i) + qp.q[i]).collect();
+        let mut worst: f64 = 0.0;
+        for r in 0..rows.len() {
+            worst = worst.max(rows.dot(r, x) - qp.b[r]);
+        }
+        // Stationarity: −grad must be a nonnegative combination of the active rows;
+        // solve for it by projected gradient on the (small) active set.
+        let active: Vec<usize> = (0..rows.len())
+            .filter(|&r| (qp.b[r] - rows.dot(r, x)).abs() <= 1e-9)
+            .collect();
+        let mut lam = vec![0.0; active.len()];
+        for _ in 0..3_000 {
+            for (k, &r) in active.iter().enumerate() {
+                // Coordinate descent on ‖grad + Aᵀλ‖², λ ≥ 0.
+                let mut res: Vec<f64> = grad.clone();
+                for (kk, &rr) in active.iter().enumerate() {
+                    for (c, v) in rows.row(rr) {
+                        res[c] += lam[kk] * v;
+                    }
+                }
+                let (mut num, mut den) = (0.0, 0.0);
+                for (c, v) in rows.row(r) {
+                    num += res[c] * v;
+                    den += v * v;
+                }
+                lam[k] = (lam[k] - num / den).max(0.0);
+            }
+        }
+        let mut res = grad;
+        for (k, &r) in active.iter().enumerate() {
+            for (c, v) in rows.row(r) {
+                res[c] += lam[k] * v;
+            }
+        }
+        res.iter().fold(worst, |w, v| w.max(v.abs()))
+    }
+
+    /// A random strictly convex QP over `n` variables with the MPC's constraint rows:
+    /// H = MᵀM + diag, b ≥ 0 (so x = 0 is feasible), some bounds at zero.
+    fn random_qp(rng: &mut ChaCha8Rng, n: usize) -> DenseQp {
+        let mut qp = DenseQp::new(n);
+        let mm: Vec<f64> = (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        for c in 0..n {
+            for r in 0..=c {
+                let mut s: f64 = (0..n).map(|k| mm[k * n + r] * mm[k * n + c]).sum();
+                if r == c {
+                    s += rng.random_range(0.01..1.0);
+                }
+                qp.h[c * n + r] = s;
+            }
+        }
+        for v in qp.q.iter_mut() {
+            *v = rng.random_range(-20.0..20.0);
+        }
+        for v in qp.b.iter_mut() {
+            *v = if rng.random_bool(0.15) {
+                0.0
+            } else {
+                rng.random_range(0.0..2.0)
+            };
+        }
+        qp
+    }
+
+    #[test]
+    fn box_constrained_minimum_is_exact() {
+        // min ½(x0² + x1²) − 3 x0 + 2 x1 subject to |x| ≤ 1 (rate rows loose): both bounds bind.
+        let rows = ConstraintRows::move_blocking(2);
+        let mut qp = DenseQp::new(2);
+        qp.h = vec![1.0, 0.0, 0.0, 1.0];
+        qp.q = vec![-3.0, 2.0];
+        qp.b = vec![1.0, 1.0, 1.0, 1.0, 10.0, 10.0, 10.0, 10.0];
+        let mut solver = DualActiveSet::new(&rows, 50);
+        let mut x = [0.0; 2];
+        let rep = solver
+            .solve(&qp.h, &qp.q, &rows, &qp.b, &mut x)
+            .expect("solve");
+        assert_eq!(x, [1.0, -1.0]);
+        assert_eq!(rep.active, 2);
+    }
+
+    #[test]
+    fn random_problems_meet_kkt_and_agree_with_clarabel() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let cfg = MpcConfig {
+            tol: 1e-10,
+            max_iter: 200,
+            iterative_refinement: true,
+            ..MpcConfig::default()
+        };
+        for trial in 0..200 {
+            let n = 2 * rng.random_range(1..=20usize);
+            let rows = ConstraintRows::move_blocking(n);
+            let qp = random_qp(&mut rng, n);
+            let mut solver = DualActiveSet::new(&rows, 500);
+            let mut x = vec![0.0; n];
+            solver
+                .solve(&qp.h, &qp.q, &rows, &qp.b, &mut x)
+                .unwrap_or_else(|e| panic!("trial {trial}: {e:?}"));
+            let res = kkt_residual(&qp, &rows, &x);
+            assert!(res < 1e-7, "trial {trial} (n = {n}): KKT residual {res:e}");
+            let mut xc = vec![0.0; n];
+            ClarabelQp::new(&cfg, &rows)
+                .solve(&qp, &mut xc)
+                .expect("clarabel");
+            let gap = x
+                .iter()
+                .zip(&xc)
+                .fold(0.0f64, |g, (a, b)| g.max((a - b).abs()));
+            assert!(
+                gap < 1e-5,
+                "trial {trial} (n = {n}): differs from clarabel by {gap:e}"
+            );
+        }
+    }
+
+    #[test]
+    fn bad_problems_are_errors_not_panics() {
+        let rows = ConstraintRows::move_blocking(2);
+        let mut solver = DualActiveSet::new(&rows, 50);
+        let mut x = [0.0; 2];
+        // Indefinite Hessian.
+        let h = [1.0, 0.0, 0.0, -1.0];
+        let b = [1.0; 8];
+        assert_eq!(
+            solver.solve(&h, &[0.0, 0.0], &rows, &b, &mut x),
+            Err(QpFailure::NotConvex)
+        );
+        // Non-finite data.
+        let h = [1.0, 0.0, 0.0, 1.0];
+        assert_eq!(
+            solver.solve(&h, &[f64::NAN, 0.0], &rows, &b, &mut x),
+            Err(QpFailure::NonFinite)
+        );
+        // Wrong sizes.
+        assert_eq!(
+            solver.solve(&h, &[0.0], &rows, &b, &mut x),
+            Err(QpFailure::Setup)
+        );
+        // Infeasible: x0 ≤ −1 and −x0 ≤ −1.
+        let b = [-1.0, 1.0, -1.0, 1.0, 9.0, 9.0, 9.0, 9.0];
+        assert_eq!(
+            solver.solve(&h, &[0.0, 0.0], &rows, &b, &mut x),
+            Err(QpFailure::Infeasible)
+        );
+        // An iteration cap of one cannot fix two violated bounds.
+        let mut capped = DualActiveSet::new(&rows, 1);
+        let b = [1.0, 1.0, 1.0, 1.0, 10.0, 10.0, 10.0, 10.0];
+        assert_eq!(
+            capped.solve(&h, &[-3.0, 3.0], &rows, &b, &mut x),
+            Err(QpFailure::IterationLimit)
+        );
+    }
+}

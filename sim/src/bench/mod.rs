@@ -3,6 +3,8 @@
 //! maximum) in closed loop, (c) full closed-loop steps per second (decode, MPC, world
 //! step, signals, observation). Single-threaded; wall-clock timing with `Instant`.
 
+pub mod mpc_table;
+
 use crate::clock::thread_cpu_seconds;
 use crate::env::{lane_keeping_driver, Env, EnvConfig};
 use crate::error::SimError;
