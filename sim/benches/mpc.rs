@@ -4,7 +4,8 @@
 //! `ogr_sim::bench::mpc_table`), and with `--closed-loop` the outcomes of lane-keeping
 //! episodes driven by each setting. `--only` keeps the settings whose name contains
 //! NAME; `--no-reference` skips the reference replay (cost excess then reads 0), e.g.
-//! for instruction counts of one setting under callgrind.
+//! for instruction counts of one setting under callgrind; `--record-only` stops after
+//! recording (and `--write`).
 //!
 //! Problems are recorded from the dense-traffic tasks of every scenario, `--seeds`
 //! (default 4) seeds each, or read from `--problems`; `--write` saves them (the input of
@@ -25,6 +26,7 @@ struct Args {
     closed_loop: Option<u64>,
     only: Option<String>,
     no_reference: bool,
+    record_only: bool,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -36,6 +38,7 @@ fn parse_args() -> Result<Args, String> {
         closed_loop: None,
         only: None,
         no_reference: false,
+        record_only: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -59,6 +62,7 @@ fn parse_args() -> Result<Args, String> {
             }
             "--only" => a.only = Some(value()?),
             "--no-reference" => a.no_reference = true,
+            "--record-only" => a.record_only = true,
             // cargo bench passes --bench to every bench binary.
             "--bench" => {}
             other => return Err(format!("unknown argument `{other}`")),
@@ -119,6 +123,9 @@ fn run() -> Result<(), String> {
     if let Some(p) = &args.write {
         std::fs::write(p, set.to_text()).map_err(|e| format!("{p}: {e}"))?;
         println!("wrote {} problems to {p}", set.len());
+    }
+    if args.record_only {
+        return Ok(());
     }
     println!(
         "{} problems from {} episodes (dense traffic, lane-keeping rule); load {}",

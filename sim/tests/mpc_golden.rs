@@ -1,8 +1,20 @@
 //! The MPC's arithmetic is pinned: closed loops of the controller on the bicycle model
 //! (a lane change, a stop, a curve, a saturating swerve, a slalom from rest) hash every
-//! command bit for bit, and the hashes were recorded with the code on `main` before the
-//! MPC was restructured. A change that alters any bit of any command fails here; one
-//! that only moves code or buffers does not.
+//! command bit for bit, for both QP methods at 5, 10 and 20 control moves. A change that
+//! alters any bit of any command fails here; one that only moves code or buffers does
+//! not. A deliberate change of the arithmetic records new hashes here and says so.
+//!
+//! The hashes include libm's sin, cos and tan, so they hold where they were recorded
+//! (x86-64 Linux, glibc); elsewhere the file compiles to nothing and only the
+//! in-process determinism tests apply.
+//!
+//! History: `main` before the MPC was split into steps hashed (clarabel, its only method)
+//! 5 moves 0xb98b_d736_4eb9_2a54, 10 moves 0x7099_56fd_9a83_71d4, 20 moves
+//! 0xdaf8_0b1e_39a7_0ad4; the split kept those bits (commit "sim: MPC solve in numbered
+//! steps"). The O(N m) condensing recursions that followed changed the rounding of H
+//! and q (agreement to 1e-12, `condense::tests`), hence the hashes below.
+
+#![cfg(all(target_arch = "x86_64", target_os = "linux"))]
 
 use ogr_sim::mpc::{Mpc, MpcConfig, QpMethod};
 use ogr_sim::vehicle::BicycleState;
@@ -115,23 +127,29 @@ fn fingerprint(cfg: &MpcConfig) -> u64 {
     h.0
 }
 
-/// The hashes of `main` before the restructuring (clarabel at tolerance 1e-4, the only
-/// method there was), for 5, 10 and 20 control moves.
-const MAIN_CLARABEL: [(usize, u64); 3] = [
-    (5, 0xb98b_d736_4eb9_2a54),
-    (10, 0x7099_56fd_9a83_71d4),
-    (20, 0xdaf8_0b1e_39a7_0ad4),
+/// (method, control moves, hash) of the current arithmetic.
+const PINNED: [(QpMethod, usize, u64); 6] = [
+    (QpMethod::ActiveSet, 5, 0x4d3c_a23c_a880_bdaf),
+    (QpMethod::ActiveSet, 10, 0x9aa5_ccc7_7d96_3e8a),
+    (QpMethod::ActiveSet, 20, 0x6f14_ff97_9e9e_d211),
+    (QpMethod::Clarabel, 5, 0x96a3_77ae_a1c4_2d3e),
+    (QpMethod::Clarabel, 10, 0xe3c9_d38b_dd06_7e32),
+    (QpMethod::Clarabel, 20, 0x004d_c7f1_fade_18c0),
 ];
 
 #[test]
-fn clarabel_commands_are_bit_identical_to_main() {
-    for (moves, want) in MAIN_CLARABEL {
+fn commands_are_bit_identical_to_the_pinned_arithmetic() {
+    let mut failed = Vec::new();
+    for (qp, moves, want) in PINNED {
         let cfg = MpcConfig {
             control_moves: moves,
-            qp: QpMethod::Clarabel,
+            qp,
             ..MpcConfig::default()
         };
         let got = fingerprint(&cfg);
-        assert_eq!(got, want, "{moves} moves: {got:#018x} != {want:#018x}");
+        if got != want {
+            failed.push(format!("({qp:?}, {moves}, {got:#018x}) != {want:#018x}"));
+        }
     }
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
 }

@@ -1,13 +1,17 @@
 //! Benchmarks behind `cargo bench -p ogr-sim` and `ogr bench sim`: (a) world steps per
 //! second at high density without the MPC, (b) MPC solve time (average, p50, p99,
-//! maximum) in closed loop, (c) full closed-loop steps per second (decode, MPC, world
-//! step, signals, observation). Single-threaded; wall-clock timing with `Instant`.
+//! maximum) in closed loop with its counters (solves, QP iterations, the time split
+//! between condensing and the QP), and the same closed loop for each QP method and
+//! number of control moves side by side, (c) full closed-loop steps per second (decode,
+//! MPC, world step, signals, observation). Single-threaded; wall clock and thread CPU
+//! time ([`crate::clock`]). The accuracy-versus-time table lives in [`mpc_table`].
 
 pub mod mpc_table;
 
 use crate::clock::thread_cpu_seconds;
 use crate::env::{lane_keeping_driver, Env, EnvConfig};
 use crate::error::SimError;
+use crate::mpc::{MpcStats, QpMethod};
 use crate::observation::OBS_LEN;
 use crate::scenario::{self, Scenario, ScenarioOptions, Task};
 use crate::world::World;
@@ -17,10 +21,11 @@ use std::fmt;
 use std::time::Instant;
 
 /// Sorted-sample summary: (average, p50, p99, max).
-fn summary(v: &mut [f64]) -> (f64, f64, f64, f64) {
+pub fn summary(v: &[f64]) -> (f64, f64, f64, f64) {
     if v.is_empty() {
         return (0.0, 0.0, 0.0, 0.0);
     }
+    let mut v = v.to_vec();
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
     let pick = |q: f64| v[((n as f64 - 1.0) * q).round() as usize];
@@ -112,9 +117,68 @@ pub struct BenchReport {
     pub mpc_cpu_p99_us: f64,
     /// Maximum CPU time (µs).
     pub mpc_cpu_max_us: f64,
-    /// Move-blocking comparison on the overtaking closed loop: (control moves, CPU avg,
-    /// p99, max in µs, failures).
-    pub mpc_variants: Vec<(usize, f64, f64, f64, u64)>,
+    /// QP method of the default controller.
+    pub mpc_method: QpMethod,
+    /// QP iterations: average and largest per solve.
+    pub mpc_iterations: (f64, u32),
+    /// Active-set solves finished by clarabel.
+    pub mpc_qp_fallbacks: u64,
+    /// Average wall time per solve of condensing (steps 1–5) and of the QP (step 6) (µs).
+    pub mpc_split_us: (f64, f64),
+    /// The overtaking closed loop for each QP method and number of control moves.
+    pub mpc_variants: Vec<MpcVariant>,
+}
+
+/// One QP method at one number of control moves on the overtaking closed loop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MpcVariant {
+    /// QP method.
+    pub method: QpMethod,
+    /// Control moves.
+    pub moves: usize,
+    /// Solves.
+    pub solves: u64,
+    /// CPU time per solve (µs): average, p99, max.
+    pub cpu_us: (f64, f64, f64),
+    /// Average QP iterations per solve.
+    pub iterations: f64,
+    /// Average wall time per solve of condensing and of the QP (µs).
+    pub split_us: (f64, f64),
+    /// Failed solves.
+    pub failures: u64,
+}
+
+/// Sums of an MPC's counters over episodes (they are zeroed at every reset).
+#[derive(Debug, Clone, Copy, Default)]
+struct MpcTotals {
+    solves: u64,
+    failures: u64,
+    fallbacks: u64,
+    iterations: u64,
+    max_iterations: u32,
+    condense_s: f64,
+    qp_s: f64,
+}
+
+impl MpcTotals {
+    fn add(&mut self, s: &MpcStats) {
+        self.solves += s.solves;
+        self.failures += s.failures;
+        self.fallbacks += s.qp_fallbacks;
+        self.iterations += s.iterations;
+        self.max_iterations = self.max_iterations.max(s.max_iterations);
+        self.condense_s += s.condense_s;
+        self.qp_s += s.qp_s;
+    }
+
+    fn per_solve_us(&self) -> (f64, f64) {
+        let n = self.solves.max(1) as f64;
+        (self.condense_s / n * 1e6, self.qp_s / n * 1e6)
+    }
+
+    fn avg_iterations(&self) -> f64 {
+        self.iterations as f64 / self.solves.max(1) as f64
+    }
 }
 
 fn high(sc: Scenario) -> Task {
@@ -130,7 +194,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
     let mut scenarios = Vec::new();
     let mut solve_times: Vec<f64> = Vec::new();
     let mut solve_cpu: Vec<f64> = Vec::new();
-    let mut failures = 0;
+    let mut totals = MpcTotals::default();
     let env_cfg = EnvConfig::default();
     for sc in Scenario::ALL {
         let task = high(sc);
@@ -189,7 +253,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
                     break;
                 }
             }
-            failures += env.stats().mpc_failures;
+            totals.add(&env.mpc_stats());
         }
         scenarios.push(ScenarioFigures {
             scenario: sc,
@@ -201,41 +265,24 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
             closed_loop_steps_per_cpu_s: steps as f64 / loop_cpu.max(1e-12),
         });
     }
-    // Move-blocking comparison: the same closed loop with 20 (no blocking), 10 and 5 moves.
+    // The same closed loop with each QP method at 20 (no blocking), 10 and 5 moves.
     let mut variants = Vec::new();
-    for moves in [20usize, 10, 5] {
-        let mut c = env_cfg.clone();
-        c.mpc.control_moves = moves;
-        let mut env = Env::new(Scenario::Overtaking, c)?;
-        let mut obs = vec![0.0f32; OBS_LEN];
-        let mut cpu = Vec::new();
-        let mut fails = 0;
-        let mut seed = cfg.seed;
-        let task = high(Scenario::Overtaking);
-        while cpu.len() < cfg.closed_loop_steps / 3 {
-            let mut sig = env.reset(seed, task, &mut obs)?;
-            seed += 1;
-            loop {
-                let st = env.step(lane_keeping_driver(&sig), &mut obs)?;
-                cpu.push(env.mpc_stats().last_solve_cpu_s * 1e6);
-                sig = st.signals;
-                if st.outcome.is_some() || cpu.len() >= cfg.closed_loop_steps / 3 {
-                    break;
-                }
-            }
-            fails += env.stats().mpc_failures;
+    for method in [QpMethod::ActiveSet, QpMethod::Clarabel] {
+        for moves in [20usize, 10, 5] {
+            let mut c = env_cfg.clone();
+            c.mpc.control_moves = moves;
+            c.mpc.qp = method;
+            variants.push(variant(c, cfg)?);
         }
-        let (a, _, p, m) = summary(&mut cpu);
-        variants.push((moves, a, p, m, fails));
     }
-    let (avg, p50, p99, max) = summary(&mut solve_times);
-    let (cavg, cp50, cp99, cmax) = summary(&mut solve_cpu);
+    let (avg, p50, p99, max) = summary(&solve_times);
+    let (cavg, cp50, cp99, cmax) = summary(&solve_cpu);
     Ok(BenchReport {
         scenarios,
         horizon: env_cfg.mpc.horizon,
         control_moves: env_cfg.mpc.control_moves,
         mpc_solves: solve_times.len(),
-        mpc_failures: failures,
+        mpc_failures: totals.failures,
         mpc_avg_us: avg,
         mpc_p50_us: p50,
         mpc_p99_us: p99,
@@ -244,7 +291,46 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchReport, SimError> {
         mpc_cpu_p50_us: cp50,
         mpc_cpu_p99_us: cp99,
         mpc_cpu_max_us: cmax,
+        mpc_method: env_cfg.mpc.qp,
+        mpc_iterations: (totals.avg_iterations(), totals.max_iterations),
+        mpc_qp_fallbacks: totals.fallbacks,
+        mpc_split_us: totals.per_solve_us(),
         mpc_variants: variants,
+    })
+}
+
+/// The overtaking closed loop (a third of `cfg.closed_loop_steps`) under `env_cfg`.
+fn variant(env_cfg: EnvConfig, cfg: &BenchConfig) -> Result<MpcVariant, SimError> {
+    let (method, moves) = (env_cfg.mpc.qp, env_cfg.mpc.control_moves);
+    let mut env = Env::new(Scenario::Overtaking, env_cfg)?;
+    let mut obs = vec![0.0f32; OBS_LEN];
+    let mut cpu = Vec::new();
+    let mut totals = MpcTotals::default();
+    let mut seed = cfg.seed;
+    let task = high(Scenario::Overtaking);
+    let steps = cfg.closed_loop_steps / 3;
+    while cpu.len() < steps {
+        let mut sig = env.reset(seed, task, &mut obs)?;
+        seed += 1;
+        loop {
+            let st = env.step(lane_keeping_driver(&sig), &mut obs)?;
+            cpu.push(env.mpc_stats().last_solve_cpu_s * 1e6);
+            sig = st.signals;
+            if st.outcome.is_some() || cpu.len() >= steps {
+                break;
+            }
+        }
+        totals.add(&env.mpc_stats());
+    }
+    let (a, _, p, m) = summary(&cpu);
+    Ok(MpcVariant {
+        method,
+        moves,
+        solves: totals.solves,
+        cpu_us: (a, p, m),
+        iterations: totals.avg_iterations(),
+        split_us: totals.per_solve_us(),
+        failures: totals.failures,
     })
 }
 
@@ -268,8 +354,15 @@ impl fmt::Display for BenchReport {
         }
         writeln!(
             f,
-            "(b) MPC solve, N = {}, {} control moves, {} solves, {} failures:",
-            self.horizon, self.control_moves, self.mpc_solves, self.mpc_failures
+            "(b) MPC solve, N = {}, {} control moves, {} QP: {} solves, {} failures, {} clarabel fallbacks, {:.2} QP iterations avg ({} max):",
+            self.horizon,
+            self.control_moves,
+            self.mpc_method.name(),
+            self.mpc_solves,
+            self.mpc_failures,
+            self.mpc_qp_fallbacks,
+            self.mpc_iterations.0,
+            self.mpc_iterations.1
         )?;
         writeln!(
             f,
@@ -281,11 +374,30 @@ impl fmt::Display for BenchReport {
             "    CPU:  avg {:.1} us, p50 {:.1} us, p99 {:.1} us, max {:.1} us",
             self.mpc_cpu_avg_us, self.mpc_cpu_p50_us, self.mpc_cpu_p99_us, self.mpc_cpu_max_us
         )?;
-        for (m, a, p, x, fl) in &self.mpc_variants {
+        writeln!(
+            f,
+            "    wall split per solve: condensing {:.1} us, QP {:.1} us",
+            self.mpc_split_us.0, self.mpc_split_us.1
+        )?;
+        writeln!(
+            f,
+            "    overtaking closed loop by QP method and control moves:"
+        )?;
+        for v in &self.mpc_variants {
             writeln!(
                 f,
-                "    {m:>2} moves ({:>2} QP variables), overtaking: CPU avg {a:.1} us, p99 {p:.1} us, max {x:.1} us, {fl} failures",
-                2 * m
+                "    {:<10} {:>2} moves ({:>2} QP variables): CPU avg {:.1} us, p99 {:.1} us, max {:.1} us; {:.2} iterations; split {:.1} / {:.1} us; {} solves, {} failures",
+                v.method.name(),
+                v.moves,
+                2 * v.moves,
+                v.cpu_us.0,
+                v.cpu_us.1,
+                v.cpu_us.2,
+                v.iterations,
+                v.split_us.0,
+                v.split_us.1,
+                v.solves,
+                v.failures
             )?;
         }
         writeln!(

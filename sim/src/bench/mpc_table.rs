@@ -9,6 +9,7 @@
 //! nonlinear predicted cost of the plan, and how far the plan breaks the input limits.
 //! [`closed_loop`] drives the same episodes with a setting and reports their outcomes.
 
+use super::summary;
 use crate::action::Action;
 use crate::clock::thread_cpu_seconds;
 use crate::env::{lane_keeping_driver, Env, EnvConfig};
@@ -17,7 +18,7 @@ use crate::geometry::wrap_angle;
 use crate::mpc::{Mpc, MpcConfig};
 use crate::observation::OBS_LEN;
 use crate::scenario::{Density, Scenario, Task};
-use crate::vehicle::BicycleState;
+use crate::vehicle::{BicycleLimits, BicycleState};
 use crate::world::Outcome;
 use std::fmt;
 
@@ -45,13 +46,23 @@ pub struct RecordedEpisode {
     pub problems: Vec<Problem>,
 }
 
-/// Recorded closed-loop problems.
+/// Recorded closed-loop problems and the cost and limits they were posed with.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProblemSet {
     /// Horizon N of every reference.
     pub horizon: usize,
     /// Step length (s).
     pub dt: f64,
+    /// State weights (x, y, ψ, v), as [`MpcConfig::q`].
+    pub q: [f64; 4],
+    /// Multiplier of `q` at the last stage.
+    pub terminal_factor: f64,
+    /// Input weights (acceleration, steering).
+    pub r: [f64; 2],
+    /// Input-rate weights per step.
+    pub s: [f64; 2],
+    /// Input boxes, rates and wheelbase.
+    pub limits: BicycleLimits,
     /// The episodes.
     pub episodes: Vec<RecordedEpisode>,
 }
@@ -94,11 +105,31 @@ impl ProblemSet {
                 }
             }
         }
+        let m = &cfg.mpc;
         Ok(ProblemSet {
-            horizon: cfg.mpc.horizon,
-            dt: cfg.mpc.dt,
+            horizon: m.horizon,
+            dt: m.dt,
+            q: m.q,
+            terminal_factor: m.terminal_factor,
+            r: m.r,
+            s: m.s,
+            limits: m.limits,
             episodes,
         })
+    }
+
+    /// `cfg` posed on this set's horizon, step, weights and limits.
+    pub fn posed(&self, cfg: &MpcConfig) -> MpcConfig {
+        MpcConfig {
+            horizon: self.horizon,
+            dt: self.dt,
+            q: self.q,
+            terminal_factor: self.terminal_factor,
+            r: self.r,
+            s: self.s,
+            limits: self.limits,
+            ..cfg.clone()
+        }
     }
 
     /// Number of problems.
@@ -111,10 +142,32 @@ impl ProblemSet {
         self.len() == 0
     }
 
-    /// Plain text, one problem per line (x y ψ v a_prev δ_prev, then N × (x y ψ v)), under
-    /// `episode SCENARIO TASK SEED COUNT` lines; numbers in Rust's shortest exact form.
+    /// Plain text: the header, `horizon N dt DT`, `cost q_x q_y q_ψ q_v terminal r_a r_δ
+    /// s_a s_δ`, `limits wheelbase a_min a_max δ_max jerk_max δ_rate_max`, then one problem
+    /// per line (x y ψ v a_prev δ_prev, then N × (x y ψ v)) under `episode SCENARIO TASK
+    /// SEED COUNT` lines; numbers in Rust's shortest exact form.
     pub fn to_text(&self) -> String {
-        let mut s = format!("{HEADER}\nhorizon {} dt {}\n", self.horizon, self.dt);
+        let l = &self.limits;
+        let mut s = format!(
+            "{HEADER}\nhorizon {} dt {}\ncost {} {} {} {} {} {} {} {} {}\nlimits {} {} {} {} {} {}\n",
+            self.horizon,
+            self.dt,
+            self.q[0],
+            self.q[1],
+            self.q[2],
+            self.q[3],
+            self.terminal_factor,
+            self.r[0],
+            self.r[1],
+            self.s[0],
+            self.s[1],
+            l.wheelbase,
+            l.accel_min,
+            l.accel_max,
+            l.steer_max,
+            l.jerk_max,
+            l.steer_rate_max
+        );
         for e in &self.episodes {
             s.push_str(&format!(
                 "episode {} {} {} {}\n",
@@ -160,6 +213,34 @@ impl ProblemSet {
         if horizon == 0 {
             return Err(bad(ln, "horizon must be at least 1".into()));
         }
+        let end = text.lines().count() + 1;
+        let mut numbers = |key: &str, count: usize| -> Result<Vec<f64>, SimError> {
+            let (ln, l) = lines
+                .next()
+                .ok_or_else(|| bad(end, format!("missing the `{key}` line")))?;
+            let f: Vec<&str> = l.split_whitespace().collect();
+            if f.first() != Some(&key) || f.len() != count + 1 {
+                return Err(bad(ln, format!("expected `{key}` and {count} numbers")));
+            }
+            f[1..]
+                .iter()
+                .map(|t| match t.parse::<f64>() {
+                    Ok(x) if x.is_finite() => Ok(x),
+                    _ => Err(bad(ln, format!("`{t}` is not a finite number"))),
+                })
+                .collect()
+        };
+        let c = numbers("cost", 9)?;
+        let lm = numbers("limits", 6)?;
+        let limits = BicycleLimits {
+            wheelbase: lm[0],
+            accel_min: lm[1],
+            accel_max: lm[2],
+            steer_max: lm[3],
+            jerk_max: lm[4],
+            steer_rate_max: lm[5],
+            ..BicycleLimits::default()
+        };
         let width = 6 + 4 * horizon;
         let mut episodes: Vec<RecordedEpisode> = Vec::new();
         let mut expected = 0usize;
@@ -238,6 +319,11 @@ impl ProblemSet {
         Ok(ProblemSet {
             horizon,
             dt,
+            q: [c[0], c[1], c[2], c[3]],
+            terminal_factor: c[4],
+            r: [c[5], c[6]],
+            s: [c[7], c[8]],
+            limits,
             episodes,
         })
     }
@@ -352,14 +438,10 @@ pub struct Replay {
     pub qp_s: f64,
 }
 
-/// Solves every problem of `set` in order with `cfg` (horizon and step from the set), a
-/// fresh warm start per episode.
+/// Solves every problem of `set` in order with `cfg`'s solver settings (posed with the
+/// set's horizon, weights and limits), a fresh warm start per episode.
 pub fn replay(set: &ProblemSet, cfg: &MpcConfig) -> Result<Replay, SimError> {
-    let cfg = MpcConfig {
-        horizon: set.horizon,
-        dt: set.dt,
-        ..cfg.clone()
-    };
+    let cfg = set.posed(cfg);
     let mut mpc = Mpc::new(cfg.clone())?;
     let mut out = Replay {
         cpu_s: Vec::with_capacity(set.len()),
@@ -400,23 +482,6 @@ pub fn replay(set: &ProblemSet, cfg: &MpcConfig) -> Result<Replay, SimError> {
     Ok(out)
 }
 
-/// Sorted-sample summary: (average, p50, p99, max).
-pub fn summary(v: &[f64]) -> (f64, f64, f64, f64) {
-    if v.is_empty() {
-        return (0.0, 0.0, 0.0, 0.0);
-    }
-    let mut v = v.to_vec();
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    let pick = |q: f64| v[((n as f64 - 1.0) * q).round() as usize];
-    (
-        v.iter().sum::<f64>() / n as f64,
-        pick(0.5),
-        pick(0.99),
-        v[n - 1],
-    )
-}
-
 /// A named controller setting.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Setting {
@@ -445,6 +510,8 @@ pub struct TableRow {
     pub cpu_us: (f64, f64, f64, f64),
     /// Average wall time of condensing and of the QP per solve (µs).
     pub split_us: (f64, f64),
+    /// Mean plan cost.
+    pub mean_cost: f64,
     /// Plan cost above the reference setting's on the same problem, relative: mean, p99
     /// and max of (J − J_ref) / J_ref (negative: cheaper than the reference).
     pub excess: (f64, f64, f64),
@@ -491,6 +558,7 @@ pub fn table_row(s: &Setting, r: &Replay, reference: &Replay) -> TableRow {
         iterations: (it_avg, it_max),
         cpu_us: (a * 1e6, p50 * 1e6, p99 * 1e6, mx * 1e6),
         split_us: (r.condense_s / n * 1e6, r.qp_s / n * 1e6),
+        mean_cost: r.scores.iter().map(|s| s.cost).sum::<f64>() / n,
         excess: (ex_avg, ex_p99, ex_max),
         violation: (viol_max, viol_share),
     }
@@ -503,13 +571,13 @@ impl fmt::Display for Table<'_> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "| setting | moves | solves | fail / QP fallback | iters avg / max | CPU µs avg / p50 / p99 / max | condense / QP µs | cost excess mean / p99 / max | violation max / share |"
+            "| setting | moves | solves | fail / QP fallback | iters avg / max | CPU µs avg / p50 / p99 / max | condense / QP µs | mean cost | cost excess mean / p99 / max | violation max / share |"
         )?;
-        writeln!(f, "|---|---:|---:|---:|---:|---:|---:|---:|---:|")?;
+        writeln!(f, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")?;
         for r in self.0 {
             writeln!(
                 f,
-                "| {} | {} | {} | {} / {} | {:.1} / {} | {:.1} / {:.1} / {:.1} / {:.1} | {:.1} / {:.1} | {:+.1e} / {:+.1e} / {:+.1e} | {:.1e} / {:.2}% |",
+                "| {} | {} | {} | {} / {} | {:.1} / {} | {:.1} / {:.1} / {:.1} / {:.1} | {:.1} / {:.1} | {:.6} | {:+.1e} / {:+.1e} / {:+.1e} | {:.1e} / {:.2}% |",
                 r.name,
                 r.moves,
                 r.solves,
@@ -523,6 +591,7 @@ impl fmt::Display for Table<'_> {
                 r.cpu_us.3,
                 r.split_us.0,
                 r.split_us.1,
+                r.mean_cost,
                 r.excess.0,
                 r.excess.1,
                 r.excess.2,
@@ -664,9 +733,15 @@ mod tests {
 
     #[test]
     fn problem_files_round_trip_exactly_and_reject_bad_lines() {
+        let c = MpcConfig::default();
         let set = ProblemSet {
             horizon: 2,
             dt: 0.1,
+            q: c.q,
+            terminal_factor: c.terminal_factor,
+            r: c.r,
+            s: [0.2, 1.0 / 3.0],
+            limits: c.limits,
             episodes: vec![RecordedEpisode {
                 scenario: Scenario::Merging,
                 task: "high/mode2".parse().expect("task"),
@@ -683,18 +758,27 @@ mod tests {
         let short = text.replace(" 8.000000000001", "");
         let err = ProblemSet::from_text(&short).unwrap_err();
         assert!(
-            matches!(&err, SimError::ProblemFile { line: 4, reason } if reason.contains("13 numbers")),
+            matches!(&err, SimError::ProblemFile { line: 6, reason } if reason.contains("13 numbers")),
             "{err}"
         );
         let nan = text.replace("0.3 ", "NaN ");
         assert!(matches!(
             ProblemSet::from_text(&nan),
+            Err(SimError::ProblemFile { line: 6, .. })
+        ));
+        let no_limits: String = text
+            .lines()
+            .filter(|l| !l.starts_with("limits"))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert!(matches!(
+            ProblemSet::from_text(&no_limits),
             Err(SimError::ProblemFile { line: 4, .. })
         ));
         let wrong_task = text.replace("high/mode2", "high/left");
         assert!(matches!(
             ProblemSet::from_text(&wrong_task),
-            Err(SimError::ProblemFile { line: 3, .. })
+            Err(SimError::ProblemFile { line: 5, .. })
         ));
         assert!(matches!(
             ProblemSet::from_text("hello"),

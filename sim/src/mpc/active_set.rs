@@ -22,6 +22,25 @@ use super::QpFailure;
 /// Machine epsilon, the scale of the method's zero tests.
 const EPS: f64 = f64::EPSILON;
 
+/// Σ aᵢbᵢ with four running sums (so the compiler can keep them in vector lanes).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ac
+        .remainder()
+        .iter()
+        .zip(bc.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    let mut acc = [0.0; 4];
+    for (x, y) in ac.zip(bc) {
+        for l in 0..4 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
 /// Workspace for one problem size; [`DualActiveSet::solve`] allocates nothing.
 #[derive(Debug, Clone)]
 pub(crate) struct DualActiveSet {
@@ -96,15 +115,17 @@ impl DualActiveSet {
         if b.len() != self.m || x.len() != n {
             return Err(QpFailure::Setup);
         }
-        // 1. H = UᵀU, J = U⁻¹, x = −H⁻¹q (the unconstrained minimum).
+        // 1. H = UᵀU and the unconstrained minimum x = −H⁻¹q; J = U⁻¹ only once a
+        //    constraint is violated there (often none is).
         self.factor(h)?;
-        let c1: f64 = (0..n).map(|i| h[i * n + i]).sum();
-        let c2: f64 = (0..n).map(|i| self.j[i * n + i]).sum();
         self.unconstrained(q, x);
+        let c1: f64 = (0..n).map(|i| h[i * n + i]).sum();
+        let c2: f64 = (0..n).map(|i| 1.0 / self.chol[i * n + i]).sum();
         let psi_tol = self.m as f64 * EPS * c1 * c2 * 100.0;
         let mut iq = 0usize;
         let mut r_norm = 1.0f64;
         let mut iterations = 0u32;
+        let mut have_j = false;
         self.is_active.fill(false);
         loop {
             // 2. Slacks; stop once the summed violation is at rounding level.
@@ -131,6 +152,10 @@ impl DualActiveSet {
             }
             if p == usize::MAX {
                 break;
+            }
+            if !have_j {
+                self.invert();
+                have_j = true;
             }
             self.u[iq] = 0.0;
             self.active[iq] = p;
@@ -198,16 +223,14 @@ impl DualActiveSet {
         })
     }
 
-    /// Cholesky factor U of H (upper, column-major) and J = U⁻¹.
+    /// Cholesky factor U of H (upper, column-major).
     fn factor(&mut self, h: &[f64]) -> Result<(), QpFailure> {
         let n = self.n;
         let u = &mut self.chol;
         for jc in 0..n {
             for i in 0..=jc {
-                let mut sum = h[jc * n + i];
-                for k in 0..i {
-                    sum -= u[i * n + k] * u[jc * n + k];
-                }
+                let (ci, cj) = (&u[i * n..i * n + i], &u[jc * n..jc * n + i]);
+                let sum = h[jc * n + i] - dot(ci, cj);
                 if i < jc {
                     u[jc * n + i] = sum / u[i * n + i];
                 } else {
@@ -218,7 +241,13 @@ impl DualActiveSet {
                 }
             }
         }
-        // Column c of J solves U y = e_c by back substitution, column by column of U.
+        Ok(())
+    }
+
+    /// J = U⁻¹: column c solves U y = e_c by back substitution, column by column of U.
+    fn invert(&mut self) {
+        let n = self.n;
+        let u = &self.chol;
         self.j.fill(0.0);
         for c in 0..n {
             let y = &mut self.j[c * n..(c + 1) * n];
@@ -232,18 +261,23 @@ impl DualActiveSet {
                 }
             }
         }
-        Ok(())
     }
 
-    /// x = −J Jᵀ q.
+    /// x = −H⁻¹q = −U⁻¹ U⁻ᵀ q by two triangular solves.
     fn unconstrained(&mut self, q: &[f64], x: &mut [f64]) {
         let n = self.n;
-        x.fill(0.0);
-        for c in 0..n {
-            let col = &self.j[c * n..c * n + c + 1];
-            let t: f64 = col.iter().zip(q).map(|(a, b)| a * b).sum();
-            for (xi, a) in x.iter_mut().zip(col) {
-                *xi -= t * a;
+        let u = &self.chol;
+        // Uᵀ y = −q, forward (row i of Uᵀ is column i of U).
+        for i in 0..n {
+            x[i] = (-q[i] - dot(&u[i * n..i * n + i], &x[..i])) / u[i * n + i];
+        }
+        // U x = y, backward, column by column.
+        for k in (0..n).rev() {
+            x[k] /= u[k * n + k];
+            let xk = x[k];
+            let (head, _) = x.split_at_mut(k);
+            for (xi, ui) in head.iter_mut().zip(&u[k * n..k * n + k]) {
+                *xi -= xk * ui;
             }
         }
     }

@@ -98,7 +98,7 @@ impl Default for MpcConfig {
             s: [0.2, 20.0],
             limits: BicycleLimits::default(),
             fallback_brake: -4.0,
-            qp: QpMethod::Clarabel,
+            qp: QpMethod::ActiveSet,
             active_set_max_iter: 200,
             max_iter: 40,
             tol: 1e-4,
@@ -460,11 +460,21 @@ pub fn straight_reference(
 mod tests {
     use super::*;
 
+    const METHODS: [QpMethod; 2] = [QpMethod::ActiveSet, QpMethod::Clarabel];
+
     /// Closed loop on the same model: drive toward a lateral offset of 3.5 m at 15 m/s
     /// from 8 m/s and check the target is reached and every constraint holds.
     #[test]
     fn reaches_target_pose_and_speed_within_constraints() {
-        let cfg = MpcConfig::default();
+        for qp in METHODS {
+            lane_change_within_constraints(MpcConfig {
+                qp,
+                ..MpcConfig::default()
+            });
+        }
+    }
+
+    fn lane_change_within_constraints(cfg: MpcConfig) {
         let lim = cfg.limits;
         let dt = cfg.dt;
         let mut mpc = Mpc::new(cfg.clone()).expect("mpc");
@@ -526,7 +536,15 @@ mod tests {
     /// Stopping from 15 m/s: the speed reaches zero and braking never exceeds the limit.
     #[test]
     fn brakes_to_a_stop_within_limits() {
-        let cfg = MpcConfig::default();
+        for qp in METHODS {
+            stop_within_limits(MpcConfig {
+                qp,
+                ..MpcConfig::default()
+            });
+        }
+    }
+
+    fn stop_within_limits(cfg: MpcConfig) {
         let lim = cfg.limits;
         let mut mpc = Mpc::new(cfg.clone()).expect("mpc");
         let mut x = BicycleState {
@@ -556,6 +574,36 @@ mod tests {
             "braked with {min_a}"
         );
         assert!(x.y.abs() < 0.05);
+    }
+
+    /// An active-set solve that hits its cap is finished by clarabel and counted; the
+    /// commands stay valid.
+    #[test]
+    fn capped_active_set_hands_over_to_clarabel() {
+        let cfg = MpcConfig {
+            qp: QpMethod::ActiveSet,
+            active_set_max_iter: 1,
+            ..MpcConfig::default()
+        };
+        let mut mpc = Mpc::new(cfg.clone()).expect("mpc");
+        let x = BicycleState {
+            v: 15.0,
+            ..Default::default()
+        };
+        // A full stop from 15 m/s with a sharp swerve activates several limits at once.
+        let r: Vec<[f64; 4]> = (1..=cfg.horizon)
+            .map(|k| [0.5 * k as f64, 4.0, 0.3, 0.0])
+            .collect();
+        let cmd = mpc.solve(&x, [0.0, 0.0], &r);
+        assert!(cmd.ok);
+        let st = mpc.stats();
+        assert_eq!((st.solves, st.failures, st.qp_fallbacks), (1, 0, 1));
+        assert!(cmd.accel >= -cfg.limits.jerk_max * cfg.dt - 1e-9);
+        assert!(Mpc::new(MpcConfig {
+            active_set_max_iter: 0,
+            ..MpcConfig::default()
+        })
+        .is_err());
     }
 
     #[test]
