@@ -161,7 +161,8 @@ class Formulation:
 
 
 class GaussNewton:
-    """Gauss-Newton SQP with qpOASES: H = JᵀJ, g = JᵀF, bounds shifted by the iterate."""
+    """Gauss-Newton SQP with qpOASES: H = JᵀJ, g = JᵀF, bounds shifted by the iterate (a
+    warm start that breaks a rate limit is pulled back inside by the first QP)."""
 
     def __init__(self, form, max_steps):
         self.form, self.max_steps = form, max_steps
@@ -181,9 +182,8 @@ class GaussNewton:
             H = J.T @ J
             grad = (J.T @ F).reshape(-1)
             g = g.reshape(-1)
-            sol = self.qp(h=H, g=grad, a=G,
-                          lbx=np.minimum(f.lbx - U, 0), ubx=np.maximum(f.ubx - U, 0),
-                          lba=np.minimum(f.lbg - g, 0), uba=np.maximum(f.ubg - g, 0))
+            sol = self.qp(h=H, g=grad, a=G, lbx=f.lbx - U, ubx=f.ubx - U,
+                          lba=f.lbg - g, uba=f.ubg - g)
             if not self.qp.stats()["success"]:
                 return None
             d = np.array(sol["x"]).reshape(-1)
@@ -197,7 +197,7 @@ class Nlp:
     """CasADi's nlpsol over the formulation, built once and called per problem."""
 
     def __init__(self, form, solver):
-        opts = {"print_time": False}
+        opts = {"print_time": False, "record_time": True}
         if solver == "ipopt":
             opts.update({"ipopt.print_level": 0, "ipopt.sb": "yes"})
         else:
@@ -210,7 +210,9 @@ class Nlp:
     def solve(self, U, p):
         f = self.form
         sol = self.s(x0=U, p=p, lbx=f.lbx, ubx=f.ubx, lbg=f.lbg, ubg=f.ubg)
-        if not self.s.stats()["success"]:
+        st = self.s.stats()
+        self.last_internal = st.get("t_wall_total", float("nan"))
+        if not st["success"]:
             return None
         return np.array(sol["x"]).reshape(-1)
 
@@ -249,18 +251,20 @@ def opti_solve(cfg, moves, x0, u_prev, ref, warm):
 def run(cfg, episodes, name, moves, solve, limit=None):
     """Solves the episodes in order (own warm start) and returns per-problem rows."""
     form = Formulation(cfg, moves)
-    times, scores, fails, done = [], [], 0, 0
+    times, cpu, internal, scores, fails, done = [], [], [], [], 0, 0
     for ep in episodes:
         U = None
         for x0, u_prev, ref in ep["problems"]:
             if limit is not None and done >= limit:
-                return times, scores, fails
+                return times, cpu, internal, scores, fails
             ref = unwrap_reference(x0, ref)
             warm = form.shifted(U, u_prev)
             p = form.param(x0, u_prev, ref)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             out = solve(form, warm, p, x0, u_prev, ref)
+            cpu.append(time.thread_time() - c0)
             times.append(time.perf_counter() - t0)
+            internal.append(getattr(solve, "internal", lambda: float("nan"))())
             done += 1
             if out is None:
                 fails += 1
@@ -269,7 +273,7 @@ def run(cfg, episodes, name, moves, solve, limit=None):
                 continue
             U = out
             scores.append(score(cfg, x0, u_prev, ref, form.plan(U)))
-    return times, scores, fails
+    return times, cpu, internal, scores, fails
 
 
 def main():
@@ -299,6 +303,7 @@ def main():
                 if key not in cache:
                     cache[key] = Nlp(form, "sqpmethod" if name.startswith("sqp") else "ipopt")
                 return cache[key].solve(warm, p)
+            f.internal = lambda: cache[(name, moves)].last_internal
         elif name == "opti-ipopt":
             def f(form, warm, p, x0, u_prev, ref):
                 return opti_solve(cfg, moves, x0, u_prev, ref, warm)
@@ -306,8 +311,8 @@ def main():
             sys.exit(f"unknown set-up {name}")
         return f
 
-    print("\n| set-up | moves | solves | failures | wall ms avg / p50 / p99 / max | mean cost | violation max |")
-    print("|---|---:|---:|---:|---:|---:|---:|")
+    print("\n| set-up | moves | solves | failures | CPU ms avg / p50 / p99 / max | wall ms avg / p50 | CasADi's own t_wall_total ms avg / p50 | mean cost | violation max |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
     for moves in [int(m) for m in args.moves.split(",")]:
         for name in args.setups.split(","):
             limit = args.opti_limit if name == "opti-ipopt" else args.limit
@@ -317,13 +322,16 @@ def main():
             form = Formulation(cfg, moves)
             f(form, form.shifted(None, u_prev), form.param(x0, u_prev, unwrap_reference(x0, ref)),
               x0, u_prev, ref)
-            times, scores, fails = run(cfg, episodes, name, moves, f, limit)
-            t = np.array(times) * 1e3
+            times, cpu, internal, scores, fails = run(cfg, episodes, name, moves, f, limit)
+            t, c, i = (np.array(v) * 1e3 for v in (times, cpu, internal))
             cost = np.mean([s[0] for s in scores])
             viol = max(s[1] for s in scores)
+            own = (f"{np.mean(i):.3f} / {np.percentile(i, 50):.3f}" if np.isfinite(i).all()
+                   else "n/a")
             print(f"| casadi {name} | {moves} | {len(times)} | {fails} | "
-                  f"{t.mean():.3f} / {np.percentile(t, 50):.3f} / {np.percentile(t, 99):.3f} / "
-                  f"{t.max():.3f} | {cost:.6f} | {viol:.1e} |", flush=True)
+                  f"{c.mean():.3f} / {np.percentile(c, 50):.3f} / {np.percentile(c, 99):.3f} / "
+                  f"{c.max():.3f} | {t.mean():.3f} / {np.percentile(t, 50):.3f} | {own} | "
+                  f"{cost:.6f} | {viol:.1e} |", flush=True)
     print(f"\nload {open('/proc/loadavg').read().split()[:3]}")
 
 

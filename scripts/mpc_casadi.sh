@@ -20,5 +20,5 @@ if [ ! -f "$problems" ]; then
     (cd "$root" && cargo bench -p ogr-sim --bench mpc -- --seeds 4 --write "$problems" --record-only)
 fi
 # qpOASES prints its licence banner on every build of a solver; keep the tables.
-"$venv/bin/python" "$root/scripts/mpc_casadi.py" "$problems" "$@" 2>&1 |
-    grep -v -E "^(qpOASES -- |Copyright \(C\)|Christian Kirches|qpOASES is distributed|GNU Lesser|useful, but|of MERCHANTABILITY|See the GNU|$)"
+"$venv/bin/python" -u "$root/scripts/mpc_casadi.py" "$problems" "$@" 2>&1 |
+    grep --line-buffered -v -E "^(qpOASES -- |Copyright \(C\)|Christian Kirches|qpOASES is distributed|GNU Lesser|useful, but|of MERCHANTABILITY|See the GNU|$)"

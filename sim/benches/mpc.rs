@@ -1,9 +1,9 @@
 //! `cargo bench -p ogr-sim --bench mpc -- [--seeds N] [--write FILE] [--problems FILE]
-//! [--moves 10,20] [--closed-loop SEEDS] [--only NAME] [--no-reference]`: the MPC's
+//! [--moves 10,20] [--closed-loop SEEDS] [--only NAMES] [--no-reference]`: the MPC's
 //! accuracy-versus-time table on recorded closed-loop problems (see
 //! `ogr_sim::bench::mpc_table`), and with `--closed-loop` the outcomes of lane-keeping
-//! episodes driven by each setting. `--only` keeps the settings whose name contains
-//! NAME; `--no-reference` skips the reference replay (cost excess then reads 0), e.g.
+//! episodes driven by each setting. `--only 'NAME[;NAME…]'` keeps the settings of those
+//! exact names; `--no-reference` skips the reference replay (cost excess then reads 0), e.g.
 //! for instruction counts of one setting under callgrind; `--record-only` stops after
 //! recording (and `--write`).
 //!
@@ -102,6 +102,10 @@ fn settings(moves: usize) -> Vec<Setting> {
         }),
         clarabel("clarabel 1e-4, max 12 iterations", &|c| c.max_iter = 12),
         clarabel("active-set", &|c| c.qp = QpMethod::ActiveSet),
+        clarabel("active-set, SQP to convergence (<= 10 rounds)", &|c| {
+            c.qp = QpMethod::ActiveSet;
+            c.sqp_iterations = 10;
+        }),
     ]
 }
 
@@ -136,7 +140,7 @@ fn run() -> Result<(), String> {
     let keep = |s: &Setting| {
         args.only
             .as_ref()
-            .is_none_or(|o| s.name.contains(o.as_str()))
+            .is_none_or(|o| o.split(';').any(|name| name == s.name))
     };
     let mut rows = Vec::new();
     for &moves in &args.moves {

@@ -2,10 +2,11 @@
 //!
 //! The paper's three scenarios (multi-lane overtaking, on-ramp merging, an unsignalized
 //! four-way intersection) on lane graphs with IDM/MOBIL traffic of mixed driving styles,
-//! an ego vehicle under a kinematic bicycle model driven by a clarabel MPC, the paper's
-//! multi-discrete action and observation matrix, a catalogue of named reward signals,
-//! oriented-box collisions and bird's-eye-view rendering. It knows nothing of rewards,
-//! sandboxes or policies: the engine maps [`signals`] to registry variables.
+//! an ego vehicle under a kinematic bicycle model driven by an MPC (a dense active-set QP,
+//! clarabel as its fallback), the paper's multi-discrete action and observation matrix,
+//! a catalogue of named reward signals, oriented-box collisions and bird's-eye-view
+//! rendering. It knows nothing of rewards, sandboxes or policies: the engine maps
+//! [`signals`] to registry variables.
 //!
 //! Every random draw comes from a `ChaCha8Rng` seeded by `reset`, so the same seed, task
 //! and actions give bit-identical trajectories.
@@ -39,9 +40,10 @@
 //! [`vehicle::style`]; [`traffic`] surrounding vehicles and intersection yielding;
 //! [`scenario`] builders and the task set; [`collision`] oriented boxes (parry2d-f64);
 //! [`world`] one episode's state and step; [`action`] the multi-discrete action and its
-//! decoding; [`mpc`] the MPC (dense active-set or clarabel QP); [`observation`] the matrix O_k; [`signals`] the
-//! catalogue; [`env`](mod@env) reset/step; [`render`] PNG frames and GIF clips; [`clock`] wall and thread-CPU clocks for
-//! timing figures; [`bench`](mod@bench) figures.
+//! decoding; [`mpc`] the MPC (dense active-set or clarabel QP); [`observation`] the
+//! matrix O_k; [`signals`] the catalogue; [`env`](mod@env) reset/step; [`render`] PNG
+//! frames and GIF clips; [`clock`] wall and thread-CPU clocks for timing figures;
+//! [`bench`](mod@bench) figures.
 
 #![warn(missing_docs)]
 

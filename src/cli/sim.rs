@@ -53,7 +53,8 @@ pub fn run(cmd: SimCommand) -> anyhow::Result<ExitCode> {
     }
 }
 
-/// `ogr bench sim [--quick]`: the world-step, MPC and closed-loop figures.
+/// `ogr bench sim [--quick]`: the world-step, MPC (counters: solves, QP iterations, the
+/// condensing / QP split; both QP methods at 5, 10 and 20 moves) and closed-loop figures.
 pub fn bench(quick: bool) -> anyhow::Result<ExitCode> {
     let cfg = if quick {
         ogr_sim::bench::BenchConfig::quick()

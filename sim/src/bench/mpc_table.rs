@@ -46,23 +46,12 @@ pub struct RecordedEpisode {
     pub problems: Vec<Problem>,
 }
 
-/// Recorded closed-loop problems and the cost and limits they were posed with.
+/// Recorded closed-loop problems and the controller they were posed for.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ProblemSet {
-    /// Horizon N of every reference.
-    pub horizon: usize,
-    /// Step length (s).
-    pub dt: f64,
-    /// State weights (x, y, ψ, v), as [`MpcConfig::q`].
-    pub q: [f64; 4],
-    /// Multiplier of `q` at the last stage.
-    pub terminal_factor: f64,
-    /// Input weights (acceleration, steering).
-    pub r: [f64; 2],
-    /// Input-rate weights per step.
-    pub s: [f64; 2],
-    /// Input boxes, rates and wheelbase.
-    pub limits: BicycleLimits,
+    /// The recording controller: its horizon, step, weights and limits define the
+    /// problems (its solver settings are not part of them).
+    pub mpc: MpcConfig,
     /// The episodes.
     pub episodes: Vec<RecordedEpisode>,
 }
@@ -105,8 +94,16 @@ impl ProblemSet {
                 }
             }
         }
-        let m = &cfg.mpc;
         Ok(ProblemSet {
+            mpc: cfg.mpc,
+            episodes,
+        })
+    }
+
+    /// `cfg`'s solver settings posed on this set's horizon, step, weights and limits.
+    pub fn posed(&self, cfg: &MpcConfig) -> MpcConfig {
+        let m = &self.mpc;
+        MpcConfig {
             horizon: m.horizon,
             dt: m.dt,
             q: m.q,
@@ -114,20 +111,6 @@ impl ProblemSet {
             r: m.r,
             s: m.s,
             limits: m.limits,
-            episodes,
-        })
-    }
-
-    /// `cfg` posed on this set's horizon, step, weights and limits.
-    pub fn posed(&self, cfg: &MpcConfig) -> MpcConfig {
-        MpcConfig {
-            horizon: self.horizon,
-            dt: self.dt,
-            q: self.q,
-            terminal_factor: self.terminal_factor,
-            r: self.r,
-            s: self.s,
-            limits: self.limits,
             ..cfg.clone()
         }
     }
@@ -147,20 +130,20 @@ impl ProblemSet {
     /// per line (x y ψ v a_prev δ_prev, then N × (x y ψ v)) under `episode SCENARIO TASK
     /// SEED COUNT` lines; numbers in Rust's shortest exact form.
     pub fn to_text(&self) -> String {
-        let l = &self.limits;
+        let (m, l) = (&self.mpc, &self.mpc.limits);
         let mut s = format!(
             "{HEADER}\nhorizon {} dt {}\ncost {} {} {} {} {} {} {} {} {}\nlimits {} {} {} {} {} {}\n",
-            self.horizon,
-            self.dt,
-            self.q[0],
-            self.q[1],
-            self.q[2],
-            self.q[3],
-            self.terminal_factor,
-            self.r[0],
-            self.r[1],
-            self.s[0],
-            self.s[1],
+            m.horizon,
+            m.dt,
+            m.q[0],
+            m.q[1],
+            m.q[2],
+            m.q[3],
+            m.terminal_factor,
+            m.r[0],
+            m.r[1],
+            m.s[0],
+            m.s[1],
             l.wheelbase,
             l.accel_min,
             l.accel_max,
@@ -317,13 +300,16 @@ impl ProblemSet {
             }
         }
         Ok(ProblemSet {
-            horizon,
-            dt,
-            q: [c[0], c[1], c[2], c[3]],
-            terminal_factor: c[4],
-            r: [c[5], c[6]],
-            s: [c[7], c[8]],
-            limits,
+            mpc: MpcConfig {
+                horizon,
+                dt,
+                q: [c[0], c[1], c[2], c[3]],
+                terminal_factor: c[4],
+                r: [c[5], c[6]],
+                s: [c[7], c[8]],
+                limits,
+                ..MpcConfig::default()
+            },
             episodes,
         })
     }
@@ -336,7 +322,7 @@ fn drive(
     task: Task,
     seed: u64,
     obs: &mut [f32],
-    mut each: impl FnMut(&Env, ([f64; 4], [f64; 2])) -> (),
+    mut each: impl FnMut(&Env, ([f64; 4], [f64; 2])),
 ) -> Result<Option<Outcome>, SimError> {
     let mut sig = env.reset(seed, task, obs)?;
     loop {
@@ -400,8 +386,8 @@ pub fn score_plan(
         let r = reference[k.min(reference.len() - 1)];
         let f = if k + 1 == n { cfg.terminal_factor } else { 1.0 };
         let e = [x.x - r[0], x.y - r[1], wrap_angle(x.psi - r[2]), x.v - r[3]];
-        for s in 0..4 {
-            cost += cfg.q[s] * f * e[s] * e[s];
+        for (q, e) in cfg.q.iter().zip(e) {
+            cost += q * f * e * e;
         }
         for ch in 0..2 {
             let du = u[ch] - prev[ch];
@@ -733,15 +719,12 @@ mod tests {
 
     #[test]
     fn problem_files_round_trip_exactly_and_reject_bad_lines() {
-        let c = MpcConfig::default();
         let set = ProblemSet {
-            horizon: 2,
-            dt: 0.1,
-            q: c.q,
-            terminal_factor: c.terminal_factor,
-            r: c.r,
-            s: [0.2, 1.0 / 3.0],
-            limits: c.limits,
+            mpc: MpcConfig {
+                horizon: 2,
+                s: [0.2, 1.0 / 3.0],
+                ..MpcConfig::default()
+            },
             episodes: vec![RecordedEpisode {
                 scenario: Scenario::Merging,
                 task: "high/mode2".parse().expect("task"),

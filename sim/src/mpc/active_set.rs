@@ -6,10 +6,11 @@
 //! negative, so every iterate is optimal for its active set and the multipliers stay
 //! dual feasible. It keeps J = U⁻¹ (from H = UᵀU) rotated so that its first columns span
 //! the active normals, and R, the triangular factor of the active normals in that basis;
-//! additions and drops update both with Givens rotations in O(n²). On problems with few
-//! active constraints — the usual MPC step — it costs about one Cholesky factorisation
-//! plus an O(n²) update per active constraint, and it solves to rounding error rather
-//! than to an interior-point tolerance.
+//! additions and drops update both with Givens rotations in O(n²); J is formed only when
+//! the unconstrained minimum violates a constraint. On problems with few active
+//! constraints — the usual MPC step — it costs about one Cholesky factorisation plus an
+//! O(n²) update per active constraint, and it solves to rounding error rather than to an
+//! interior-point tolerance.
 //!
 //! Constraint rows are sparse ([`ConstraintRows`]); all n×n matrices are column-major.
 

@@ -10,9 +10,11 @@
 //! ```
 //!
 //! with H = ΓᵀQΓ + R + DᵀSD. A solve runs in numbered steps: (1) nominal inputs,
-//! (2) linearisation ([`condense`]), (3) prediction matrix, (4) cost, (5) bounds, (6) the
-//! QP ([`QpMethod`]: a dense dual active-set method, or clarabel's interior point with
-//! the clarabel solver built once and then only updated), (7) the plan and the command.
+//! (2) linearisation, (3) prediction matrix, (4) cost, (5) bounds — these four in the
+//! module `condense` —, (6) the QP ([`QpMethod`]: a dense dual active-set method, or
+//! clarabel's interior point with the clarabel solver built once and then only updated),
+//! (7) the plan and the command; with [`MpcConfig::sqp_iterations`] > 1, steps 2–7
+//! repeat around the new plan.
 //! Every buffer is allocated when the controller is built. A failed solve yields a safe
 //! command (brake, hold steering) and is counted; it never panics.
 
@@ -29,6 +31,9 @@ use clarabel_qp::ClarabelQp;
 use condense::Condenser;
 use qp::{ConstraintRows, DenseQp};
 use std::time::Instant;
+
+/// Largest QP correction at which further SQP rounds stop.
+const SQP_STEP_TOL: f64 = 1e-9;
 
 /// Which method solves the condensed QP.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -74,6 +79,10 @@ pub struct MpcConfig {
     pub fallback_brake: f64,
     /// The QP method.
     pub qp: QpMethod,
+    /// Linearise-and-solve rounds per step: 1 is the real-time iteration (one QP per
+    /// step, warm-started by the shifted plan); more iterate a Gauss–Newton SQP toward the
+    /// nonlinear optimum, stopping early once no correction exceeds 1e-9.
+    pub sqp_iterations: u32,
     /// The active-set method's cap on constraint additions plus drops per solve.
     pub active_set_max_iter: u32,
     /// clarabel's interior-point iteration limit.
@@ -99,6 +108,7 @@ impl Default for MpcConfig {
             limits: BicycleLimits::default(),
             fallback_brake: -4.0,
             qp: QpMethod::ActiveSet,
+            sqp_iterations: 1,
             active_set_max_iter: 200,
             max_iter: 40,
             tol: 1e-4,
@@ -117,7 +127,8 @@ pub struct MpcCommand {
     pub steer: f64,
     /// False when the solver failed and the fallback was used.
     pub ok: bool,
-    /// QP iterations (interior-point iterations, or active-set additions plus drops).
+    /// QP iterations (interior-point iterations, or active-set additions plus drops),
+    /// summed over the SQP rounds.
     pub iterations: u32,
 }
 
@@ -216,6 +227,13 @@ impl Mpc {
                 field: "control_moves",
                 value: cfg.control_moves.to_string(),
                 reason: format!("must be in 1..={n} (the horizon)"),
+            });
+        }
+        if cfg.sqp_iterations == 0 || cfg.sqp_iterations > 100 {
+            return Err(SimError::Config {
+                field: "sqp_iterations",
+                value: cfg.sqp_iterations.to_string(),
+                reason: "must be in 1..=100".into(),
             });
         }
         if cfg.active_set_max_iter == 0 {
@@ -319,7 +337,6 @@ impl Mpc {
         {
             return self.fallback(u_prev);
         }
-        let t0 = Instant::now();
         let lim = self.cfg.limits;
         let dt = self.cfg.dt;
         let (u_lo, u_hi) = (
@@ -329,25 +346,36 @@ impl Mpc {
         let rate = [lim.jerk_max * dt, lim.steer_rate_max * dt];
         // 1. Nominal inputs: the previous plan shifted by one step (warm start).
         self.nominal_inputs(u_prev, u_lo, u_hi);
-        let c = &mut self.condenser;
-        // 2. Nominal rollout and linearisation along it.
-        c.linearise([x0.x, x0.y, x0.psi, x0.v], &self.u_nom, dt, lim.wheelbase);
-        // 3. Condensed prediction matrix Γ, summed over each control move.
-        c.predict();
-        // 4. Cost: H = ΓᵀQΓ + R + DᵀSD and the gradient.
-        c.cost(&self.cfg, reference, &self.u_nom, u_prev, &mut self.qp);
-        // 5. Constraint right-hand sides.
-        c.bounds(&self.u_nom, u_lo, u_hi, rate, &mut self.qp);
-        let t1 = Instant::now();
-        // 6. The QP.
-        let solved = self.solve_qp();
-        self.stats.condense_s += (t1 - t0).as_secs_f64();
-        self.stats.qp_s += t1.elapsed().as_secs_f64();
-        let Some(iterations) = solved else {
-            return self.fallback(u_prev);
-        };
-        // 7. The new plan; its first input is the command.
-        let cmd = self.apply_delta(u_prev, u_lo, u_hi, rate);
+        let mut cmd = self.u_nom[0];
+        let mut iterations = 0;
+        // Steps 2–7 once (real-time iteration), or again around the new plan with
+        // `sqp_iterations` > 1 until the correction vanishes.
+        for _ in 0..self.cfg.sqp_iterations {
+            let t0 = Instant::now();
+            let c = &mut self.condenser;
+            // 2. Nominal rollout and linearisation along it.
+            c.linearise([x0.x, x0.y, x0.psi, x0.v], &self.u_nom, dt, lim.wheelbase);
+            // 3. Condensed prediction matrix Γ, summed over each control move.
+            c.predict();
+            // 4. Cost: H = ΓᵀQΓ + R + DᵀSD and the gradient.
+            c.cost(&self.cfg, reference, &self.u_nom, u_prev, &mut self.qp);
+            // 5. Constraint right-hand sides.
+            c.bounds(&self.u_nom, u_lo, u_hi, rate, &mut self.qp);
+            let t1 = Instant::now();
+            // 6. The QP.
+            let solved = self.solve_qp();
+            self.stats.condense_s += (t1 - t0).as_secs_f64();
+            self.stats.qp_s += t1.elapsed().as_secs_f64();
+            let Some(it) = solved else {
+                return self.fallback(u_prev);
+            };
+            iterations += it;
+            // 7. The new plan; its first input is the command.
+            cmd = self.apply_delta(u_prev, u_lo, u_hi, rate);
+            if self.delta.iter().all(|d| d.abs() <= SQP_STEP_TOL) {
+                break;
+            }
+        }
         self.have_warm = true;
         MpcCommand {
             accel: cmd[0],
@@ -574,6 +602,47 @@ mod tests {
             "braked with {min_a}"
         );
         assert!(x.y.abs() < 0.05);
+    }
+
+    /// More SQP rounds lower the nonlinear plan cost on a sharp turn (the linearisation of
+    /// the shifted plan is poor there) and stop early once the correction vanishes.
+    #[test]
+    fn sqp_rounds_approach_the_nonlinear_optimum() {
+        use crate::bench::mpc_table::score_plan;
+        let x = BicycleState {
+            v: 10.0,
+            ..Default::default()
+        };
+        // A quarter circle of radius 15 m to the left.
+        let r: Vec<[f64; 4]> = (1..=20)
+            .map(|k| {
+                let a = k as f64 * 10.0 * 0.1 / 15.0;
+                [15.0 * a.sin(), 15.0 * (1.0 - a.cos()), a, 10.0]
+            })
+            .collect();
+        let cost = |rounds: u32| {
+            let cfg = MpcConfig {
+                control_moves: 20,
+                sqp_iterations: rounds,
+                ..MpcConfig::default()
+            };
+            let mut mpc = Mpc::new(cfg.clone()).expect("mpc");
+            let cmd = mpc.solve(&x, [0.0, 0.0], &r);
+            assert!(cmd.ok);
+            let x0 = [x.x, x.y, x.psi, x.v];
+            score_plan(&cfg, x0, [0.0, 0.0], &r, mpc.planned_inputs()).cost
+        };
+        let (one, many) = (cost(1), cost(30));
+        assert!(many < 0.9 * one, "1 round {one}, 30 rounds {many}");
+        assert!(
+            (cost(100) - many).abs() <= 1e-9 * many,
+            "converged by 30 rounds"
+        );
+        assert!(Mpc::new(MpcConfig {
+            sqp_iterations: 0,
+            ..MpcConfig::default()
+        })
+        .is_err());
     }
 
     /// An active-set solve that hits its cap is finished by clarabel and counted; the
