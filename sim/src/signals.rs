@@ -148,7 +148,7 @@ pub enum Signal {
     SvCollision,
     /// 1 when the MPC failed this step and the safe fallback command was used.
     MpcFailed,
-    /// Interior-point iterations of this step's MPC solve.
+    /// QP iterations of this step's MPC solve (active-set additions and drops; interior-point iterations with clarabel).
     MpcIterations,
     /// Step index within the episode (1 after the first step).
     Step,
@@ -281,7 +281,7 @@ static CATALOGUE: [SignalSpec; SIGNAL_COUNT] = [
     SignalSpec { name: "junction_occupied", kind: SignalKind::Bool, unit: "", description: "1 while some surrounding vehicle is inside the intersection area." },
     SignalSpec { name: "sv_collision", kind: SignalKind::Bool, unit: "", description: "1 when two surrounding vehicles overlap this step (a simulator health signal)." },
     SignalSpec { name: "mpc_failed", kind: SignalKind::Bool, unit: "", description: "1 when the MPC failed this step and the safe fallback command was used." },
-    SignalSpec { name: "mpc_iterations", kind: SignalKind::Int, unit: "", description: "Interior-point iterations of this step's MPC solve." },
+    SignalSpec { name: "mpc_iterations", kind: SignalKind::Int, unit: "", description: "QP iterations of this step's MPC solve (active-set additions and drops; interior-point iterations with clarabel)." },
     SignalSpec { name: "step", kind: SignalKind::Int, unit: "", description: "Step index within the episode (1 after the first step)." },
     SignalSpec { name: "time", kind: SignalKind::Float, unit: "s", description: "Simulated time since reset." },
 ];

@@ -29,7 +29,7 @@ pub(crate) struct StepFacts<'a> {
     pub outcome: Option<Outcome>,
     /// Whether the MPC failed this step (the fallback command was used).
     pub mpc_failed: bool,
-    /// The MPC's interior-point iterations this step.
+    /// The MPC's QP iterations this step.
     pub mpc_iterations: u32,
 }
 
