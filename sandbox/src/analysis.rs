@@ -203,8 +203,8 @@ pub(crate) fn expression_reads(ast: &AST) -> Vec<(String, LineCol)> {
 /// Whether the reward's body is "statements, then one map literal" with no early
 /// `return`: such a reward can be evaluated without calling a function or building
 /// a map (see `rhai_runtime`).
-pub(crate) fn straight_line_body(body: &[Stmt]) -> bool {
-    let Some(Stmt::Expr(last)) = body.last() else {
+pub(crate) fn straight_line_body(body: &[&Stmt]) -> bool {
+    let Some(Stmt::Expr(last)) = body.last().copied() else {
         return false;
     };
     if !matches!(**last, Expr::Map(..)) {

@@ -7,7 +7,7 @@
 //! * [`RegistryError`] / [`RegistryErrors`]: problems in `observation_registry.toml`,
 //!   each naming file, line and field; all of them are reported in one pass.
 
-use crate::source_text::{caret_excerpt, LineCol};
+use crate::source_text::{caret_excerpt, escaped, LineCol};
 use std::fmt;
 
 /// A reward script that cannot be compiled or does not have the shape of a reward.
@@ -128,7 +128,7 @@ impl fmt::Display for EvalError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{} error", self.kind)?;
         if let Some(c) = &self.component {
-            write!(f, " in component `{c}`")?;
+            write!(f, " in component `{}`", escaped(c))?;
         }
         if self.pos.is_known() {
             write!(f, " at line {}", self.pos)?;

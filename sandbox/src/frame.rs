@@ -11,7 +11,7 @@ use crate::error::{EvalError, EvalErrorKind};
 use crate::limits::Limits;
 use crate::lowered::{lower_value, Locals, LoweredValue};
 use crate::registry::{Derivation, Registry, VarIndex, VarType};
-use crate::rhai_runtime::{map_rhai_error, RhaiCore};
+use crate::rhai_engine::RhaiCore;
 use rhai::{Dynamic, Stmt};
 
 /// One step's value of every registry variable, in registry order.
@@ -155,10 +155,11 @@ impl FrameBuilder {
             if fixed.get(d.target.0).copied().unwrap_or(false) {
                 continue;
             }
-            self.core.begin();
-            let value = self.core.run(&d.stmts).map_err(|e| {
-                map_rhai_error(&e).in_component(format!("registry variable {}", d.name))
-            })?;
+            self.core.begin(0);
+            let value = self
+                .core
+                .run(&d.stmts)
+                .map_err(|e| e.in_component(format!("registry variable {}", d.name)))?;
             let v = number_of(&value, d.ty).ok_or_else(|| {
                 EvalError::new(
                     EvalErrorKind::Type,

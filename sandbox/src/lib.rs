@@ -41,10 +41,13 @@
 //! The sandbox knows neither the simulator nor the policy: the host passes in its
 //! [`SignalCatalogue`] and each step's signal values.
 
+#![warn(missing_docs)]
+
 pub mod analysis;
 pub mod cases;
 pub mod compiled;
 pub mod error;
+mod fn_bodies;
 pub mod frame;
 pub mod limits;
 mod lowered;
@@ -56,6 +59,7 @@ pub mod rhai_runtime;
 pub mod script_log;
 pub mod source_text;
 mod wasm_bound;
+mod wasm_clock;
 mod wasm_page;
 mod wasm_rewrite;
 pub mod wasm_runtime;

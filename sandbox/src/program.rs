@@ -2,9 +2,14 @@
 //!
 //! [`ScriptSource`] is a script as received (Rhai text, `.wat` text or a `.wasm`
 //! binary). [`check`] lists what it reads and which of those the registry lacks —
-//! a normal outcome from which review requests are made. [`RewardProgram::compile`]
-//! binds a script to a registry once; [`RewardProgram::evaluate`] then runs it per
-//! step without parsing, allocating or looking names up.
+//! a normal outcome from which review requests are made — and, when nothing is
+//! missing, evaluates the script once on the registry's defaults, so a script that
+//! cannot run (a name it never defines, a method on the wrong receiver, a start
+//! function that runs away) is a compile-time problem with its position.
+//! [`RewardProgram::compile`] binds a script to a registry once (from the same one
+//! parse); [`RewardProgram::evaluate`] then runs it per step without parsing,
+//! allocating or looking names up. A panic anywhere in an evaluation is caught and
+//! returned as an error of class `runtime`.
 //!
 //! A Rhai script runs in the fastest form it has: compiled to WebAssembly (see
 //! [`crate::compiled`]) when it lowers and compiles, else the lowered trees, else the
@@ -14,14 +19,17 @@
 
 use crate::analysis::ObsRead;
 use crate::compiled::CompiledReward;
-use crate::error::{CompileError, EvalError};
-use crate::frame::Frame;
+use crate::error::{CompileError, EvalError, EvalErrorKind};
+use crate::frame::{Frame, FrameBuilder};
 use crate::limits::Limits;
 use crate::registry::Registry;
-use crate::rhai_runtime::{analyse_source, RhaiReward};
-use crate::wasm_runtime::{compile_module, WasmReward};
+use crate::rhai_engine::panic_message;
+use crate::rhai_runtime::{analyse_source, Analysed as RhaiAnalysed, RhaiReward};
+use crate::source_text::escaped;
+use crate::wasm_runtime::{compile_module, ModuleShape, WasmReward};
 use sha2::{Digest, Sha256};
 use std::fmt;
+use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
 
 /// The language a reward script is written in.
@@ -133,26 +141,90 @@ pub struct ScriptCheck {
     pub missing: Vec<ObsRead>,
 }
 
-/// Compiles `source` far enough to list its reads, without binding it to the registry.
+/// A script parsed and checked once, before it is bound to a registry.
+enum Analysed {
+    Rhai(RhaiAnalysed),
+    Wasm(wasmtime::Module, ModuleShape),
+}
+
+impl Analysed {
+    fn reads(&self) -> &[ObsRead] {
+        match self {
+            Self::Rhai(a) => &a.reads,
+            Self::Wasm(_, shape) => &shape.reads,
+        }
+    }
+}
+
+fn analyse(source: &ScriptSource, limits: &Limits) -> Result<Analysed, CompileError> {
+    Ok(match source.kind {
+        ScriptKind::Rhai => {
+            Analysed::Rhai(analyse_source(source.rhai_text()?, &source.origin, limits)?)
+        }
+        ScriptKind::Wasm => {
+            let (module, shape) = compile_module(&source.bytes, &source.origin, limits)?;
+            Analysed::Wasm(module, shape)
+        }
+    })
+}
+
+/// The reads of `analysed` that `registry` lacks.
+fn missing_reads(analysed: &Analysed, registry: &Registry) -> Vec<ObsRead> {
+    analysed
+        .reads()
+        .iter()
+        .filter(|r| registry.index_of(&r.name).is_none())
+        .cloned()
+        .collect()
+}
+
+/// Lists what `source` reads and which of those `registry` lacks; when none is
+/// missing, binds the script and evaluates it once on the registry's defaults (its
+/// derived variables computed), within the limits. A failing evaluation is a
+/// [`CompileError`] at the failure's position.
 pub fn check(
     source: &ScriptSource,
     registry: &Registry,
     limits: &Limits,
 ) -> Result<ScriptCheck, CompileError> {
-    let reads = match source.kind {
-        ScriptKind::Rhai => analyse_source(source.rhai_text()?, &source.origin, limits)?.1,
-        ScriptKind::Wasm => {
-            compile_module(&source.bytes, &source.origin, limits)?
-                .1
-                .reads
+    let analysed = analyse(source, limits)?;
+    let reads = analysed.reads().to_vec();
+    let missing = missing_reads(&analysed, registry);
+    if missing.is_empty() {
+        let mut runtime = bind(analysed, source, registry, limits)?;
+        let mut frame = Frame::defaults(registry);
+        if let Ok(mut builder) = FrameBuilder::new(registry) {
+            // A derived variable that fails on the defaults keeps its default.
+            let _ = builder.compute_derived(&mut frame);
         }
-    };
-    let missing = reads
-        .iter()
-        .filter(|r| registry.index_of(&r.name).is_none())
-        .cloned()
-        .collect();
+        if let Err(e) = guarded(|| runtime.evaluate(&frame)) {
+            let component = e
+                .component
+                .as_deref()
+                .map(|c| format!(" (component `{}`)", escaped(c)))
+                .unwrap_or_default();
+            return Err(CompileError::new(
+                &source.origin,
+                e.pos,
+                format!(
+                    "evaluated once on the registry's defaults, the script fails{component}: {} error: {}",
+                    e.kind, e.message
+                ),
+            ));
+        }
+    }
     Ok(ScriptCheck { reads, missing })
+}
+
+/// Runs one evaluation, catching a panic as an error of class `runtime`: the last
+/// line of defence, should any runtime still panic on some input.
+fn guarded(f: impl FnOnce() -> Result<f64, EvalError>) -> Result<f64, EvalError> {
+    catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|p| {
+        Err(EvalError::new(
+            EvalErrorKind::Runtime,
+            format!("the evaluation failed: {}", panic_message(&p)),
+        ))
+    })
 }
 
 /// Why a script could not become a program.
@@ -162,7 +234,7 @@ pub enum PrepareError {
     #[error(transparent)]
     Compile(#[from] CompileError),
     /// It reads variables the registry lacks (file review requests for them).
-    #[error("{origin}: reads {} variable(s) the registry lacks: {}", missing.len(), missing.iter().map(|m| m.name.as_str()).collect::<Vec<_>>().join(", "))]
+    #[error("{origin}: reads {} variable(s) the registry lacks: {}", missing.len(), missing.iter().map(|m| escaped(&m.name).into_owned()).collect::<Vec<_>>().join(", "))]
     Missing {
         /// The script.
         origin: String,
@@ -202,37 +274,59 @@ fn compile_rhai(
     }
 }
 
+/// Binds an analysed script to `registry`: the runtime it runs in.
+fn bind(
+    analysed: Analysed,
+    source: &ScriptSource,
+    registry: &Registry,
+    limits: &Limits,
+) -> Result<Runtime, CompileError> {
+    Ok(match analysed {
+        Analysed::Rhai(a) => Runtime::Rhai(Box::new(RhaiReward::from_analysed(
+            a,
+            &source.origin,
+            registry,
+            limits,
+        )?)),
+        Analysed::Wasm(module, shape) => Runtime::Wasm(Box::new(WasmReward::instantiate(
+            module,
+            shape,
+            &source.origin,
+            registry,
+            limits,
+        )?)),
+    })
+}
+
+impl Runtime {
+    fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
+        match self {
+            Runtime::Rhai(r) => r.evaluate(frame),
+            Runtime::Wasm(w) => w.evaluate(frame),
+        }
+    }
+}
+
 impl RewardProgram {
-    /// Checks and compiles `source` against `registry`.
+    /// Checks and compiles `source` against `registry` (parsing it once; unlike
+    /// [`check`], without a trial evaluation).
     pub fn compile(
         source: &ScriptSource,
         registry: &Registry,
         limits: &Limits,
     ) -> Result<Self, PrepareError> {
-        let checked = check(source, registry, limits)?;
-        if !checked.missing.is_empty() {
+        let analysed = analyse(source, limits)?;
+        let missing = missing_reads(&analysed, registry);
+        if !missing.is_empty() {
             return Err(PrepareError::Missing {
                 origin: source.origin.clone(),
-                missing: checked.missing,
+                missing,
             });
         }
-        let (runtime, compiled, not_compiled) = match source.kind {
-            ScriptKind::Rhai => {
-                let rhai =
-                    RhaiReward::compile(source.rhai_text()?, &source.origin, registry, limits)?;
-                let (compiled, why) = compile_rhai(&rhai, limits);
-                (Runtime::Rhai(Box::new(rhai)), compiled, why)
-            }
-            ScriptKind::Wasm => (
-                Runtime::Wasm(Box::new(WasmReward::compile(
-                    &source.bytes,
-                    &source.origin,
-                    registry,
-                    limits,
-                )?)),
-                None,
-                None,
-            ),
+        let runtime = bind(analysed, source, registry, limits)?;
+        let (compiled, not_compiled) = match &runtime {
+            Runtime::Rhai(rhai) => compile_rhai(rhai, limits),
+            Runtime::Wasm(_) => (None, None),
         };
         Ok(Self {
             runtime,
@@ -245,13 +339,13 @@ impl RewardProgram {
 
     /// Evaluates one step: returns the total and leaves the components in [`RewardProgram::values`].
     pub fn evaluate(&mut self, frame: &Frame) -> Result<f64, EvalError> {
-        if let Some(c) = &mut self.compiled {
-            return c.evaluate(frame);
-        }
-        match &mut self.runtime {
-            Runtime::Rhai(r) => r.evaluate(frame),
-            Runtime::Wasm(w) => w.evaluate(frame),
-        }
+        let Self {
+            compiled, runtime, ..
+        } = self;
+        guarded(|| match compiled {
+            Some(c) => c.evaluate(frame),
+            None => runtime.evaluate(frame),
+        })
     }
 
     /// The component names, in the order of [`RewardProgram::values`]. For Rhai rewards

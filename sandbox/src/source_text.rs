@@ -3,7 +3,32 @@
 //! Every error a maintainer or a model sees names a place: `file:line:col`,
 //! followed by the offending line and a caret under the column.
 
+use std::borrow::Cow;
 use std::fmt;
+
+/// `name` safe to print on a terminal: control characters (escape sequences,
+/// newlines), bidirectional overrides and other invisible formatting characters are
+/// written as `\u{..}` escapes; anything else is unchanged.
+pub fn escaped(name: &str) -> Cow<'_, str> {
+    let unsafe_char = |c: char| {
+        c.is_control()
+            || matches!(c, '\u{200B}'..='\u{200F}' | '\u{202A}'..='\u{202E}' | '\u{2060}'..='\u{2069}' | '\u{061C}' | '\u{FEFF}')
+    };
+    if !name.chars().any(unsafe_char) {
+        return Cow::Borrowed(name);
+    }
+    Cow::Owned(
+        name.chars()
+            .map(|c| {
+                if unsafe_char(c) {
+                    format!("\\u{{{:x}}}", c as u32)
+                } else {
+                    c.to_string()
+                }
+            })
+            .collect(),
+    )
+}
 
 /// A 1-based line and column in a source text. Column 0 means "the whole line".
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Default)]
@@ -90,6 +115,14 @@ mod tests {
         assert_eq!(LineCol::of_offset(text, 3), LineCol::new(2, 1));
         assert_eq!(LineCol::of_offset(text, 7), LineCol::new(2, 4));
         assert_eq!(LineCol::of_offset(text, 8), LineCol::new(3, 1));
+    }
+
+    #[test]
+    fn control_characters_are_escaped() {
+        assert_eq!(escaped("speed"), "speed");
+        assert_eq!(escaped("a\u{1b}[31mred"), "a\\u{1b}[31mred");
+        assert_eq!(escaped("x\ny\u{202e}z"), "x\\u{a}y\\u{202e}z");
+        assert_eq!(escaped("é ∑"), "é ∑");
     }
 
     #[test]

@@ -14,6 +14,13 @@
 //! runs on an engine without fuel; every other module keeps fuel. The bound counts
 //! call fan-out exactly, so a module that calls a helper a thousand times from a helper
 //! called a thousand times is (correctly) judged unbounded for any sane budget.
+//!
+//! An instruction is not a unit of time when it works on a length: `memory.fill`,
+//! `memory.copy`, `memory.init`, `table.fill`, `table.copy`, `table.init` and
+//! `table.grow` touch as many bytes or elements as their operand says, and fuel counts
+//! each as one instruction too. A module with any of them is therefore not bounded
+//! here; it keeps fuel *and* the wall-clock deadline of metered engines (see
+//! `wasm_runtime`), which is what bounds a fan-out of large fills.
 
 use wasmparser::{Operator, Parser, Payload};
 
@@ -59,7 +66,14 @@ pub(crate) fn instruction_bound(binary: &[u8], entry: &str) -> Option<u64> {
                         | Operator::ReturnCall { .. }
                         | Operator::ReturnCallIndirect { .. }
                         | Operator::CallRef { .. }
-                        | Operator::ReturnCallRef { .. } => return None,
+                        | Operator::ReturnCallRef { .. }
+                        | Operator::MemoryFill { .. }
+                        | Operator::MemoryCopy { .. }
+                        | Operator::MemoryInit { .. }
+                        | Operator::TableFill { .. }
+                        | Operator::TableCopy { .. }
+                        | Operator::TableInit { .. }
+                        | Operator::TableGrow { .. } => return None,
                         Operator::Call { function_index } => calls.push(function_index),
                         _ => {}
                     }
@@ -155,6 +169,25 @@ mod tests {
             None
         );
         assert_eq!(bound(r#"(module (func (export "other")))"#), None);
+    }
+
+    #[test]
+    fn bulk_memory_and_table_operations_are_not_bounded() {
+        for op in [
+            "(memory.fill (i32.const 0) (i32.const 0) (i32.const 65536))",
+            "(memory.copy (i32.const 0) (i32.const 1) (i32.const 65535))",
+            "(memory.init $d (i32.const 0) (i32.const 0) (i32.const 1))",
+            "(table.fill $t (i32.const 0) (ref.null func) (i32.const 1))",
+            "(table.copy $t $t (i32.const 0) (i32.const 0) (i32.const 1))",
+            "(table.init $t $e (i32.const 0) (i32.const 0) (i32.const 1))",
+            "(drop (table.grow $t (ref.null func) (i32.const 1)))",
+        ] {
+            let wat = format!(
+                r#"(module (memory 1) (table $t 1 funcref) (data $d "x") (elem $e func $f)
+                  (func $f) (func (export "reward") {op}))"#
+            );
+            assert_eq!(bound(&wat), None, "{op}");
+        }
     }
 
     #[test]

@@ -1,5 +1,5 @@
 //! A fixed page of WebAssembly linear memory that the host reads and writes between
-//! calls, without going through the store.
+//! calls, without going through the store, and the layout both reward runtimes give it.
 //!
 //! `Memory::data_mut` costs a store lookup per call (about 20 ns for the example
 //! reward's 14 reads and 8 components, more than the reward itself), so both reward
@@ -8,6 +8,16 @@
 
 use std::ptr::NonNull;
 use wasmtime::{AsContext, Memory};
+
+/// The bytes of the one fixed page of slot memory (one WebAssembly page).
+pub(crate) const PAGE: usize = 65_536;
+
+/// The most f64 slots (observations and components together) the page holds.
+pub(crate) const MAX_SLOTS: usize = PAGE / 8;
+
+/// The name a rewritten hand-written module exports its slot page under (see
+/// `wasm_rewrite`); a module that exports this name itself is refused.
+pub const SLOTS_EXPORT: &str = "__ogr_slots";
 
 /// f64 slots in one fixed memory, addressed by slot number (byte `8 k`).
 ///

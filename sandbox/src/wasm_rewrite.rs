@@ -23,7 +23,7 @@
 //! Everything else is re-encoded as it is; of the custom sections only `name` is kept
 //! (copied as it is: function and local indices are unchanged).
 
-use crate::wasm_runtime::SLOTS_EXPORT;
+use crate::wasm_page::{PAGE, SLOTS_EXPORT};
 use std::collections::HashSet;
 use wasm_encoder::reencode::{utils, Error as ReencodeError, Reencode};
 use wasm_encoder::{
@@ -31,9 +31,6 @@ use wasm_encoder::{
     MemArgTarget, MemorySection, MemoryType, SectionId, ValType as EncValType,
 };
 use wasmparser::{ExternalKind, FuncType, Operator, Parser, Payload, TypeRef};
-
-/// The most observation and component slots the one slot page holds.
-pub(crate) const MAX_SLOTS: usize = 65_536 / 8;
 
 /// A module's imports, exports and function types, as the ABI checks need them.
 pub(crate) struct Interface<'a> {
@@ -150,7 +147,7 @@ pub(crate) fn rewrite(
         return Err("every import must be a function with a replacement".into());
     }
     if inlines.iter().any(|i| match i {
-        Inline::Load(at) | Inline::Add(at) => *at as usize + 8 > 65_536,
+        Inline::Load(at) | Inline::Add(at) => *at as usize + 8 > PAGE,
     }) {
         return Err("a slot lies outside the slot page".into());
     }

@@ -49,8 +49,10 @@ use crate::frame::Frame;
 use crate::limits::Limits;
 use crate::registry::Registry;
 use crate::source_text::LineCol;
-use crate::wasm_page::Page;
-use crate::wasm_rewrite::{self, Inline, MAX_SLOTS};
+use crate::wasm_clock;
+pub use crate::wasm_page::SLOTS_EXPORT;
+use crate::wasm_page::{Page, MAX_SLOTS};
+use crate::wasm_rewrite::{self, Inline};
 use std::collections::HashMap;
 use std::sync::{Mutex, OnceLock};
 use wasmparser::{ExternalKind, ValType};
@@ -62,9 +64,6 @@ pub const OBS_MODULE: &str = "obs";
 pub const REWARD_MODULE: &str = "reward";
 /// The exported entry point.
 pub const ENTRY: &str = "reward";
-/// The name the rewritten module exports its slot memory under (see the module
-/// documentation); a module that exports this name itself is refused.
-pub const SLOTS_EXPORT: &str = "__ogr_slots";
 
 /// A wasmtime engine configured for rewards; one per native-stack limit, shared.
 pub(crate) fn wasm_engine(limits: &Limits) -> Result<Engine, String> {
@@ -79,9 +78,11 @@ pub(crate) fn wasm_engine(limits: &Limits) -> Result<Engine, String> {
     let mut config = Config::new();
     config
         .consume_fuel(true)
+        .epoch_interruption(true)
         .max_wasm_stack(limits.wasm_stack_bytes)
         .cranelift_opt_level(wasmtime::OptLevel::Speed);
     let engine = Engine::new(&config).map_err(|e| format!("cannot configure wasmtime: {e}"))?;
+    wasm_clock::tick(&engine);
     engines.insert(limits.wasm_stack_bytes, engine.clone());
     Ok(engine)
 }
@@ -266,6 +267,21 @@ fn first_line(e: &wasmtime::Error) -> String {
     format!("{e:#}").lines().next().unwrap_or("").to_string()
 }
 
+/// What went wrong in a wasmtime run-time error: the trap's reason, or the innermost
+/// cause (the outer message is only "error while executing at wasm backtrace:").
+pub(crate) fn reason(e: &wasmtime::Error) -> String {
+    match e.downcast_ref::<Trap>() {
+        Some(trap) => trap.to_string(),
+        None => e
+            .root_cause()
+            .to_string()
+            .lines()
+            .next()
+            .unwrap_or("")
+            .to_string(),
+    }
+}
+
 /// A compiled WebAssembly reward, ready to evaluate against frames.
 ///
 /// The module was rewritten at compile time to import nothing (see the module
@@ -289,17 +305,6 @@ pub struct WasmReward {
 }
 
 impl WasmReward {
-    /// Compiles `bytes` against `registry`; every `obs` import must be a registry variable.
-    pub(crate) fn compile(
-        bytes: &[u8],
-        origin: &str,
-        registry: &Registry,
-        limits: &Limits,
-    ) -> Result<Self, CompileError> {
-        let (module, shape) = compile_module(bytes, origin, limits)?;
-        Self::instantiate(module, shape, origin, registry, limits)
-    }
-
     /// Instantiates an already compiled (or deserialised) module against `registry`.
     pub(crate) fn instantiate(
         module: Module,
@@ -371,6 +376,7 @@ impl WasmReward {
                 .store
                 .set_fuel(self.limits.wasm_fuel)
                 .map_err(|e| EvalError::new(EvalErrorKind::Runtime, e.to_string()))?;
+            wasm_clock::arm(&mut self.live.store, &self.limits);
         }
         if let Err(e) = self.live.entry.call(&mut self.live.store, ()) {
             self.poisoned = true;
@@ -412,11 +418,13 @@ fn new_instance(module: &Module, shape: &ModuleShape, limits: &Limits) -> Result
     };
     let mut store = Store::new(module.engine(), caps);
     store.limiter(|caps| caps);
-    // Instantiation runs the start function and data segments: it gets a budget too.
+    // Instantiation runs the start function and data segments: it gets the same fuel
+    // and wall-clock deadline as an evaluation.
     if shape.metered {
         store
             .set_fuel(limits.wasm_fuel)
             .map_err(|e| runtime(e.to_string()))?;
+        wasm_clock::arm(&mut store, limits);
     }
     let instance =
         Instance::new(&mut store, module, &[]).map_err(|e| map_trap(&e, store.data().denied))?;
@@ -444,10 +452,11 @@ struct Live {
 /// Maps a wasmtime error (usually a trap) to the sandbox's error classes.
 fn map_trap(e: &wasmtime::Error, memory_denied: bool) -> EvalError {
     if memory_denied {
-        return EvalError::new(EvalErrorKind::Memory, first_line(e));
+        return EvalError::new(EvalErrorKind::Memory, reason(e));
     }
     let kind = match e.downcast_ref::<Trap>() {
         Some(Trap::OutOfFuel) => EvalErrorKind::Budget,
+        Some(Trap::Interrupt) => EvalErrorKind::Timeout,
         Some(Trap::StackOverflow) => EvalErrorKind::StackDepth,
         Some(
             Trap::IntegerOverflow | Trap::IntegerDivisionByZero | Trap::BadConversionToInteger,
@@ -460,7 +469,7 @@ fn map_trap(e: &wasmtime::Error, memory_denied: bool) -> EvalError {
         }
         _ => EvalErrorKind::Runtime,
     };
-    EvalError::new(kind, first_line(e))
+    EvalError::new(kind, reason(e))
 }
 
 #[cfg(test)]

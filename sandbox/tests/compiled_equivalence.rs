@@ -661,12 +661,12 @@ fn after_an_error_the_compiled_program_evaluates_normally_again() {
 fn scripts_outside_the_subset_say_why_they_are_not_compiled() {
     for (src, why) in [
         (
-            "fn reward(obs) { let s = 0.0; for i in 0..3 { s += obs.speed; } #{ a: s } }",
-            "not in lowered form",
+            "fn reward(obs) { let s = 0.0; let i = 0; while i < 3 { s += obs.speed; i += 1; } #{ a: s } }",
+            "not in lowered form: a `while` loop at 1:42",
         ),
         (
-            "fn reward(obs) { if obs.collision { return #{ a: 1.0 }; } #{ a: 0.0 } }",
-            "not in lowered form",
+            "fn reward(obs) { let label = \"fast\"; #{ a: label.len() * 1.0 } }",
+            "not in lowered form: a string at 1:30",
         ),
     ] {
         let mut p = common::compile_rhai(src).unwrap();

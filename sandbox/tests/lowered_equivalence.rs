@@ -125,8 +125,8 @@ fn comparisons_logic_and_nan_agree() {
 fn unsupported_shapes_fall_back_to_the_interpreter_with_a_reason() {
     for (src, why) in [
         (
-            "fn reward(obs) { let s = 0.0; for i in 0..3 { s += obs.speed; } #{ a: s } }",
-            "not a `let`",
+            "fn reward(obs) { let s = 0.0; while s < 3.0 { s += obs.speed; } #{ a: s } }",
+            "a `while` loop",
         ),
         (
             "fn reward(obs) { #{ a: if obs.collision { 1.0 } else { 1 } } }",
@@ -137,7 +137,7 @@ fn unsupported_shapes_fall_back_to_the_interpreter_with_a_reason() {
             "outside the lowered subset",
         ),
         (
-            "fn reward(obs) { if obs.collision { return #{ a: 1.0 }; } #{ a: 0.0 } }",
+            "fn reward(obs) { for x in [1.0, 2.0] { if obs.collision { return #{ a: x }; } } #{ a: 0.0 } }",
             "early `return`",
         ),
     ] {

@@ -28,6 +28,8 @@ fn straight_line_and_call_plans_agree() {
     );
     let mut a = common::compile_rhai(straight).unwrap();
     let mut b = common::compile_rhai(&call).unwrap();
+    // Early returns compile too now; this test is about the interpreter's two plans.
+    b.force_interpreter();
     assert_eq!(a.runtime_name(), "rhai (compiled wasm)");
     assert_eq!(b.runtime_name(), "rhai (call)");
     let mut f = common::frame(&r);

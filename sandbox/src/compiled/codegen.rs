@@ -9,9 +9,10 @@
 //! compiles to; the transcendentals (and float `%`, `**`) are calls to host imports
 //! that run the same Rust `f64` functions as the interpreter.
 
-use super::abi;
+use super::abi::{self, Import};
 use crate::error::EvalErrorKind;
-use crate::lowered::{Cmp, FOp, IOp, Let, Lowered, Node, B, F, I};
+use crate::lowered::ir::{Cmp, FOp, FTest, IOp, ITest, Lowered, Output, Step, Unary, B, F, I};
+use crate::lowered::messages;
 use crate::source_text::LineCol;
 use std::collections::HashMap;
 use wasm_encoder::{
@@ -26,10 +27,10 @@ pub(crate) struct Site {
     /// The class of the failure.
     pub kind: EvalErrorKind,
     /// The message the lowered evaluator gives for it.
-    pub message: &'static str,
+    pub message: String,
     /// Where in the script.
     pub pos: LineCol,
-    /// The component being computed (`None` in the `let`s before the map literal).
+    /// The component being computed (`None` outside a component).
     pub component: Option<usize>,
 }
 
@@ -51,7 +52,7 @@ pub(crate) type Refused = String;
 
 /// Emits the module for `program`.
 pub(crate) fn generate(program: &Lowered) -> Result<Generated, Refused> {
-    let components: Vec<String> = program.components.iter().map(|c| c.name.clone()).collect();
+    let components: Vec<String> = program.outputs.iter().map(|o| o.name.clone()).collect();
     let slots = program.slots;
     let scratch_f = (slots.f + slots.i + slots.b) as u32;
     let layout = Locals {
@@ -60,8 +61,9 @@ pub(crate) fn generate(program: &Lowered) -> Result<Generated, Refused> {
         b: (slots.f + slots.i) as u32,
         sf: scratch_f,
         si: scratch_f + SCRATCH_F,
+        sb: scratch_f + SCRATCH_F + SCRATCH_I,
     };
-    let total_locals = u64::from(layout.si) + u64::from(SCRATCH_I);
+    let total_locals = u64::from(layout.sb) + u64::from(SCRATCH_B);
     if total_locals > MAX_LOCALS {
         return Err(format!(
             "{total_locals} locals; a compiled function may have {MAX_LOCALS}"
@@ -73,11 +75,13 @@ pub(crate) fn generate(program: &Lowered) -> Result<Generated, Refused> {
         (slots.b as u32, ValType::I32),
         (SCRATCH_F, ValType::F64),
         (SCRATCH_I, ValType::I64),
+        (SCRATCH_B, ValType::I32),
     ]);
     let mut g = Gen {
         sink: func.instructions(),
         l: layout,
         out_base: 8 * components.len() as u64,
+        outputs: &program.outputs,
         reads: Vec::new(),
         slot_of: HashMap::new(),
         sites: Vec::new(),
@@ -85,34 +89,7 @@ pub(crate) fn generate(program: &Lowered) -> Result<Generated, Refused> {
         depth: 0,
     };
     g.sink.block(BlockType::Result(ValType::I32));
-    for l in &program.prefix {
-        g.bind(l)?;
-    }
-    for (k, c) in program.components.iter().enumerate() {
-        g.component = Some(k);
-        g.sink.i32_const(0);
-        match &c.value {
-            Node::F(f) => g.f(f)?,
-            Node::I(i) => {
-                g.i(i)?;
-                g.sink.f64_convert_i64_s();
-            }
-            Node::B(_) | Node::Obs => {
-                return Err(format!("component `{}` is not a number", c.name))
-            }
-        }
-        let v = g.l.sf;
-        g.sink.local_tee(v);
-        g.sink.f64_store(mem(8 * k as u64));
-        // Not finite: |v| < inf is false for NaN and both infinities.
-        g.sink
-            .local_get(v)
-            .f64_abs()
-            .f64_const(f64::INFINITY.into())
-            .f64_lt()
-            .i32_eqz();
-        g.fail_if(EvalErrorKind::NonFinite, "non-finite component", c.pos);
-    }
+    g.steps(&program.steps)?;
     g.sink.i32_const(0).end().end();
     let (reads, sites) = (g.reads, g.sites);
     if 8 * (components.len() + reads.len()) > abi::PAGE {
@@ -140,14 +117,23 @@ fn module(func: &Function) -> Vec<u8> {
     types
         .ty()
         .function([ValType::F64, ValType::F64], [ValType::F64]); // 1: binary
-    types.ty().function([], [ValType::I32]); // 2: the entry point
+    types
+        .ty()
+        .function([ValType::I64, ValType::I64], [ValType::I64, ValType::I32]); // 2: ipow
+    types.ty().function([], [ValType::I32]); // 3: the entry point
     let mut imports = ImportSection::new();
-    for (name, arity) in abi::MATH {
-        let ty = if *arity == 1 { 0 } else { 1 };
-        imports.import(abi::MATH_MODULE, name, EntityType::Function(ty));
+    let mut count = 0u32;
+    for import in abi::imports() {
+        let ty = match import {
+            Import::Unary(_) => 0,
+            Import::Binary(_) => 1,
+            Import::IntPow => 2,
+        };
+        imports.import(abi::MATH_MODULE, import.name(), EntityType::Function(ty));
+        count += 1;
     }
     let mut functions = FunctionSection::new();
-    functions.function(2);
+    functions.function(3);
     let mut memories = MemorySection::new();
     memories.memory(MemoryType {
         minimum: 1,
@@ -157,7 +143,7 @@ fn module(func: &Function) -> Vec<u8> {
         page_size_log2: None,
     });
     let mut exports = ExportSection::new();
-    exports.export(abi::ENTRY, ExportKind::Func, abi::MATH.len() as u32);
+    exports.export(abi::ENTRY, ExportKind::Func, count);
     exports.export(abi::MEMORY, ExportKind::Memory, 0);
     let mut code = CodeSection::new();
     code.function(func);
@@ -174,6 +160,7 @@ fn module(func: &Function) -> Vec<u8> {
 /// Scratch locals of each type (used only between evaluating operands and pushing a result).
 const SCRATCH_F: u32 = 3;
 const SCRATCH_I: u32 = 3;
+const SCRATCH_B: u32 = 1;
 /// wasmtime's limit on the locals of one function.
 const MAX_LOCALS: u64 = 50_000;
 
@@ -185,6 +172,7 @@ struct Locals {
     b: u32,
     sf: u32,
     si: u32,
+    sb: u32,
 }
 
 fn mem(offset: u64) -> MemArg {
@@ -201,6 +189,7 @@ struct Gen<'a> {
     l: Locals,
     /// Byte offset of observation slot 0 (components come first).
     out_base: u64,
+    outputs: &'a [Output],
     reads: Vec<usize>,
     slot_of: HashMap<usize, u64>,
     sites: Vec<Site>,
@@ -224,22 +213,33 @@ impl Gen<'_> {
             .f64_load(mem(self.out_base + 8 * slot));
     }
 
-    /// Consumes an i32 condition; when it is true, leaves with the status of a new site.
-    fn fail_if(&mut self, kind: EvalErrorKind, message: &'static str, pos: LineCol) {
+    /// A new failure site of the current component; returns its status code.
+    fn site(
+        &mut self,
+        kind: EvalErrorKind,
+        message: &str,
+        pos: LineCol,
+        component: Option<usize>,
+    ) -> i32 {
         self.sites.push(Site {
             kind,
-            message,
+            message: message.to_string(),
             pos,
-            component: self.component,
+            component,
         });
-        let code = self.sites.len() as i32;
+        self.sites.len() as i32
+    }
+
+    /// Consumes an i32 condition; when it is true, leaves with the status of a new site.
+    fn fail_if(&mut self, kind: EvalErrorKind, message: &str, pos: LineCol) {
+        let code = self.site(kind, message, pos, self.component);
         self.sink.if_(BlockType::Empty);
         self.sink.i32_const(code).br(self.depth + 1).end();
     }
 
     /// Opens an `if` with a result (for branches and short-circuits).
-    fn open_if(&mut self, ty: ValType) {
-        self.sink.if_(BlockType::Result(ty));
+    fn open_if(&mut self, ty: BlockType) {
+        self.sink.if_(ty);
         self.depth += 1;
     }
 
@@ -248,26 +248,70 @@ impl Gen<'_> {
         self.depth -= 1;
     }
 
-    fn bind(&mut self, l: &Let) -> R {
-        match l {
-            Let::F(s, f) => {
+    fn steps(&mut self, steps: &[Step]) -> R {
+        for s in steps {
+            self.step(s)?;
+        }
+        Ok(())
+    }
+
+    fn step(&mut self, s: &Step) -> R {
+        match s {
+            Step::F(slot, f) => {
                 self.f(f)?;
-                self.sink.local_set(self.l.f + *s as u32);
+                self.sink.local_set(self.l.f + *slot as u32);
             }
-            Let::I(s, i) => {
+            Step::I(slot, i) => {
                 self.i(i)?;
-                self.sink.local_set(self.l.i + *s as u32);
+                self.sink.local_set(self.l.i + *slot as u32);
             }
-            Let::B(s, b) => {
+            Step::B(slot, b) => {
                 self.b(b)?;
-                self.sink.local_set(self.l.b + *s as u32);
+                self.sink.local_set(self.l.b + *slot as u32);
+            }
+            Step::If(c, a, b) => {
+                self.b(c)?;
+                self.open_if(BlockType::Empty);
+                self.steps(a)?;
+                self.sink.else_();
+                self.steps(b)?;
+                self.close_if();
+            }
+            Step::Fail(fault) => {
+                let code = self.site(fault.kind, &fault.message, fault.pos, self.component);
+                self.sink.i32_const(code).br(self.depth);
+            }
+            Step::Enter(k) => self.component = *k,
+            Step::Check(k) => {
+                let output = &self.outputs[*k];
+                let (slot, pos) = (output.slot, output.pos);
+                let v = self.l.sf;
+                self.sink
+                    .i32_const(0)
+                    .local_get(self.l.f + slot as u32)
+                    .local_tee(v)
+                    .f64_store(mem(8 * *k as u64));
+                // Not finite: |v| < inf is false for NaN and both infinities.
+                self.sink
+                    .local_get(v)
+                    .f64_abs()
+                    .f64_const(f64::INFINITY.into())
+                    .f64_lt()
+                    .i32_eqz();
+                let code = self.site(
+                    EvalErrorKind::NonFinite,
+                    "non-finite component",
+                    pos,
+                    Some(*k),
+                );
+                self.sink.if_(BlockType::Empty);
+                self.sink.i32_const(code).br(self.depth + 1).end();
             }
         }
         Ok(())
     }
 
     fn f(&mut self, n: &F) -> R {
-        let (a, b) = (self.l.sf, self.l.sf + 1);
         match n {
             F::Const(v) => {
                 self.sink.f64_const((*v).into());
@@ -292,33 +336,40 @@ impl Gen<'_> {
                     FOp::Sub => self.sink.f64_sub(),
                     FOp::Mul => self.sink.f64_mul(),
                     FOp::Div => self.sink.f64_div(),
-                    FOp::Rem => self.sink.call(abi::math_index("rem")),
-                    FOp::Pow => self.sink.call(abi::math_index("pow")),
+                    op => self.sink.call(abi::index(Import::Binary(*op))),
                 };
             }
-            F::Call1(name, _, x) => {
+            F::Call1(u, x) => {
                 self.f(x)?;
-                match *name {
-                    "abs" => {
+                match u {
+                    Unary::Abs => {
                         self.sink.f64_abs();
                     }
-                    "sqrt" => {
+                    Unary::Sqrt => {
                         self.sink.f64_sqrt();
                     }
-                    "floor" => {
+                    Unary::Floor => {
                         self.sink.f64_floor();
                     }
-                    "ceil" => {
+                    Unary::Ceil => {
                         self.sink.f64_ceil();
                     }
-                    "round" => self.round(),
-                    "exp" | "ln" | "sin" | "cos" | "tan" | "tanh" => {
-                        self.sink.call(abi::math_index(name));
+                    Unary::Trunc => {
+                        self.sink.f64_trunc();
                     }
-                    other => return Err(format!("no compiled form of `{other}`")),
+                    Unary::Round => self.round(),
+                    Unary::Fract => {
+                        // Rust's `fract`: `x - x.trunc()`.
+                        let x = self.l.sf;
+                        self.sink.local_tee(x).local_get(x).f64_trunc().f64_sub();
+                    }
+                    u => {
+                        self.sink.call(abi::index(Import::Unary(*u)));
+                    }
                 }
             }
             F::Min(x, y) | F::Max(x, y) => {
+                let (a, b) = (self.l.sf, self.l.sf + 1);
                 self.f(x)?;
                 self.f(y)?;
                 // Rhai: `if x <= y { x } else { y }` / `if x >= y { x } else { y }`.
@@ -345,17 +396,11 @@ impl Gen<'_> {
             }
             F::If(c, x, y) => {
                 self.b(c)?;
-                self.open_if(ValType::F64);
+                self.open_if(BlockType::Result(ValType::F64));
                 self.f(x)?;
                 self.sink.else_();
                 self.f(y)?;
                 self.close_if();
-            }
-            F::Block(lets, v) => {
-                for l in lets {
-                    self.bind(l)?;
-                }
-                self.f(v)?;
             }
         }
         Ok(())
@@ -453,7 +498,7 @@ impl Gen<'_> {
     }
 
     fn i(&mut self, n: &I) -> R {
-        let (a, b) = (self.l.si, self.l.si + 1);
+        let a = self.l.si;
         match n {
             I::Const(v) => {
                 self.sink.i64_const(*v);
@@ -469,24 +514,30 @@ impl Gen<'_> {
             I::Neg(x, pos) => {
                 self.i(x)?;
                 self.sink.local_tee(a).i64_const(i64::MIN).i64_eq();
-                self.fail_if(
-                    EvalErrorKind::Arithmetic,
-                    "integer overflow in negation",
-                    *pos,
-                );
+                self.fail_if(EvalErrorKind::Arithmetic, messages::NEGATION, *pos);
                 self.sink.i64_const(0).local_get(a).i64_sub();
             }
             I::Abs(x, pos) => {
                 self.i(x)?;
                 self.sink.local_tee(a).i64_const(i64::MIN).i64_eq();
-                self.fail_if(EvalErrorKind::Arithmetic, "integer overflow in abs", *pos);
+                self.fail_if(EvalErrorKind::Arithmetic, messages::ABS, *pos);
                 self.sink.i64_const(0).local_get(a).i64_sub().local_get(a);
                 self.sink.local_get(a).i64_const(0).i64_lt_s().select();
+            }
+            I::Bin(IOp::Pow, x, y, pos) => {
+                self.i(x)?;
+                self.i(y)?;
+                let ok = self.l.sb;
+                self.sink.call(abi::index(Import::IntPow));
+                self.sink.local_set(ok).local_set(a);
+                self.sink.local_get(ok).i32_eqz();
+                self.fail_if(EvalErrorKind::Arithmetic, messages::POWER, *pos);
+                self.sink.local_get(a);
             }
             I::Bin(op, x, y, pos) => {
                 self.i(x)?;
                 self.i(y)?;
-                self.sink.local_set(b).local_set(a);
+                self.sink.local_set(self.l.si + 1).local_set(a);
                 self.checked(*op, *pos);
             }
             I::Min(x, y) | I::Max(x, y) => {
@@ -502,19 +553,63 @@ impl Gen<'_> {
                 self.i(hi)?;
                 self.int_minmax(true);
             }
+            I::Sign(x) => {
+                // `signum`: (x > 0) - (x < 0).
+                self.i(x)?;
+                self.sink
+                    .local_tee(a)
+                    .i64_const(0)
+                    .i64_gt_s()
+                    .i64_extend_i32_u();
+                self.sink
+                    .local_get(a)
+                    .i64_const(0)
+                    .i64_lt_s()
+                    .i64_extend_i32_u();
+                self.sink.i64_sub();
+            }
+            I::SignF(x, pos) => {
+                // 0 for zeros, a fault for NaN, else 1 or -1.
+                let v = self.l.sf;
+                self.f(x)?;
+                self.sink.local_tee(v).local_get(v).f64_ne();
+                self.fail_if(EvalErrorKind::Arithmetic, messages::SIGN_OF_NAN, *pos);
+                self.sink.i64_const(1).i64_const(-1);
+                self.sink
+                    .local_get(v)
+                    .f64_const(0.0.into())
+                    .f64_gt()
+                    .select();
+                self.sink.i64_const(0);
+                self.sink
+                    .local_get(v)
+                    .f64_const(0.0.into())
+                    .f64_eq()
+                    .select();
+            }
+            I::ToInt(x, pos) => {
+                // A fault beyond the int range (NaN passes and becomes 0).
+                let v = self.l.sf;
+                self.f(x)?;
+                self.sink
+                    .local_tee(v)
+                    .f64_const((i64::MAX as f64).into())
+                    .f64_gt();
+                self.sink
+                    .local_get(v)
+                    .f64_const((i64::MIN as f64).into())
+                    .f64_lt()
+                    .i32_or();
+                self.fail_if(EvalErrorKind::Arithmetic, messages::TO_INT, *pos);
+                self.sink.local_get(v).f64_trunc().i64_trunc_sat_f64_s();
+            }
             I::If(c, x, y) => {
                 self.b(c)?;
-                self.open_if(ValType::I64);
+                self.open_if(BlockType::Result(ValType::I64));
                 self.i(x)?;
                 self.sink.else_();
                 self.i(y)?;
                 self.close_if();
-            }
-            I::Block(lets, v) => {
-                for l in lets {
-                    self.bind(l)?;
-                }
-                self.i(v)?;
             }
         }
         Ok(())
@@ -539,8 +634,10 @@ impl Gen<'_> {
     /// A checked integer operation on the scratch operands `a` and `b`; pushes the result.
     fn checked(&mut self, op: IOp, pos: LineCol) {
         let (a, b, r) = (self.l.si, self.l.si + 1, self.l.si + 2);
-        let overflow = "integer overflow";
+        let overflow = messages::OVERFLOW;
         match op {
+            // A host call (see `I::Bin(IOp::Pow, ..)`), never emitted here.
+            IOp::Pow => {}
             IOp::Add | IOp::Sub => {
                 self.sink.local_get(a).local_get(b);
                 if matches!(op, IOp::Add) {
@@ -578,9 +675,9 @@ impl Gen<'_> {
             }
             IOp::Div | IOp::Rem => {
                 let by_zero = if matches!(op, IOp::Div) {
-                    "integer division by zero"
+                    messages::DIVISION_BY_ZERO
                 } else {
-                    "integer modulo by zero"
+                    messages::MODULO_BY_ZERO
                 };
                 self.sink.local_get(b).i64_eqz();
                 self.fail_if(EvalErrorKind::Arithmetic, by_zero, pos);
@@ -621,14 +718,14 @@ impl Gen<'_> {
             }
             B::And(x, y) => {
                 self.b(x)?;
-                self.open_if(ValType::I32);
+                self.open_if(BlockType::Result(ValType::I32));
                 self.b(y)?;
                 self.sink.else_().i32_const(0);
                 self.close_if();
             }
             B::Or(x, y) => {
                 self.b(x)?;
-                self.open_if(ValType::I32);
+                self.open_if(BlockType::Result(ValType::I32));
                 self.sink.i32_const(1).else_();
                 self.b(y)?;
                 self.close_if();
@@ -650,28 +747,57 @@ impl Gen<'_> {
                     Cmp::Ge => self.sink.i64_ge_s(),
                 };
             }
-            B::BoolEq(eq, x, y) => {
+            B::CmpB(c, x, y) => {
                 self.b(x)?;
                 self.b(y)?;
-                if *eq {
-                    self.sink.i32_eq();
-                } else {
-                    self.sink.i32_ne();
+                match c {
+                    Cmp::Eq => self.sink.i32_eq(),
+                    Cmp::Ne => self.sink.i32_ne(),
+                    Cmp::Lt => self.sink.i32_lt_u(),
+                    Cmp::Le => self.sink.i32_le_u(),
+                    Cmp::Gt => self.sink.i32_gt_u(),
+                    Cmp::Ge => self.sink.i32_ge_u(),
+                };
+            }
+            B::TestF(t, x) => {
+                let v = self.l.sf;
+                self.f(x)?;
+                match t {
+                    FTest::IsNan => {
+                        self.sink.local_tee(v).local_get(v).f64_ne();
+                    }
+                    FTest::IsFinite => {
+                        self.sink.f64_abs().f64_const(f64::INFINITY.into()).f64_lt();
+                    }
+                    FTest::IsInfinite => {
+                        self.sink.f64_abs().f64_const(f64::INFINITY.into()).f64_eq();
+                    }
+                    FTest::IsZero => {
+                        self.sink.f64_const(0.0.into()).f64_eq();
+                    }
+                }
+            }
+            B::TestI(t, x) => {
+                self.i(x)?;
+                match t {
+                    ITest::IsZero => {
+                        self.sink.i64_eqz();
+                    }
+                    ITest::IsOdd => {
+                        self.sink.i64_const(2).i64_rem_s().i64_const(0).i64_ne();
+                    }
+                    ITest::IsEven => {
+                        self.sink.i64_const(2).i64_rem_s().i64_eqz();
+                    }
                 }
             }
             B::If(c, x, y) => {
                 self.b(c)?;
-                self.open_if(ValType::I32);
+                self.open_if(BlockType::Result(ValType::I32));
                 self.b(x)?;
                 self.sink.else_();
                 self.b(y)?;
                 self.close_if();
-            }
-            B::Block(lets, v) => {
-                for l in lets {
-                    self.bind(l)?;
-                }
-                self.b(v)?;
             }
         }
         Ok(())

@@ -62,30 +62,59 @@ pub(crate) use runtime::CompiledReward;
 
 /// The names and constants of the compiled-module ABI.
 pub(crate) mod abi {
+    use crate::lowered::ir::{FOp, Unary};
+
     /// The exported entry point: `(func (result i32))`, the status.
     pub const ENTRY: &str = "reward";
     /// The exported linear memory.
     pub const MEMORY: &str = "memory";
     /// The module the maths functions are imported from.
     pub const MATH_MODULE: &str = "math";
-    /// The bytes of the one page of memory.
-    pub const PAGE: usize = 65_536;
-    /// The imported maths functions and their arity, in import (function index) order.
-    pub const MATH: &[(&str, usize)] = &[
-        ("exp", 1),
-        ("ln", 1),
-        ("sin", 1),
-        ("cos", 1),
-        ("tan", 1),
-        ("tanh", 1),
-        ("pow", 2),
-        ("rem", 2),
-    ];
+    /// The bytes of the one page of memory (the slot page of `wasm_page`).
+    pub(crate) use crate::wasm_page::PAGE;
+    /// The import running Rhai's checked int power: `(i64, i64) -> (i64, i32)`, the
+    /// value and whether it is valid.
+    pub const IPOW: &str = "ipow";
 
-    /// The function index of the maths import `name` (one of [`MATH`]).
-    pub fn math_index(name: &str) -> u32 {
-        MATH.iter()
-            .position(|(n, _)| *n == name)
+    /// One imported maths function.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+    pub enum Import {
+        /// `(f64) -> f64`: a float function WebAssembly has no exact instruction for.
+        Unary(Unary),
+        /// `(f64, f64) -> f64`.
+        Binary(FOp),
+        /// [`IPOW`].
+        IntPow,
+    }
+
+    impl Import {
+        /// The import's name in [`MATH_MODULE`].
+        pub fn name(self) -> &'static str {
+            match self {
+                Self::Unary(u) => u.name(),
+                Self::Binary(op) => FOp::IMPORTED
+                    .iter()
+                    .find(|(o, _)| *o == op)
+                    .map_or("?", |(_, n)| n),
+                Self::IntPow => IPOW,
+            }
+        }
+    }
+
+    /// Every import, in import (function index) order.
+    pub fn imports() -> impl Iterator<Item = Import> {
+        Unary::ALL
+            .into_iter()
+            .filter(|u| !u.is_exact_in_wasm())
+            .map(Import::Unary)
+            .chain(FOp::IMPORTED.into_iter().map(|(op, _)| Import::Binary(op)))
+            .chain(std::iter::once(Import::IntPow))
+    }
+
+    /// The function index of `import`.
+    pub fn index(import: Import) -> u32 {
+        imports()
+            .position(|i| i == import)
             .map_or(u32::MAX, |i| i as u32)
     }
 }

@@ -1,11 +1,15 @@
 //! Running a compiled reward: one store and instance, reused for every evaluation.
 
+use super::abi::{self, Import};
+use super::cache;
 use super::codegen::{generate, Site};
-use super::{abi, cache};
 use crate::error::{EvalError, EvalErrorKind};
 use crate::frame::Frame;
 use crate::limits::Limits;
+use crate::lowered::int_op;
+use crate::lowered::ir::IOp;
 use crate::lowered::Lowered;
+use crate::source_text::LineCol;
 use crate::wasm_page::Page;
 use wasmtime::{Linker, Module, Store, StoreLimits, StoreLimitsBuilder, Trap, TypedFunc};
 
@@ -140,16 +144,20 @@ fn instantiate(module: &Module, memory_bytes: usize, slots: usize) -> Result<Liv
     let mut linker: Linker<StoreLimits> = Linker::new(module.engine());
     let m = abi::MATH_MODULE;
     let link = |e: wasmtime::Error| runtime(format!("cannot link the maths imports: {e}"));
-    linker.func_wrap(m, "exp", f64::exp).map_err(link)?;
-    linker.func_wrap(m, "ln", f64::ln).map_err(link)?;
-    linker.func_wrap(m, "sin", f64::sin).map_err(link)?;
-    linker.func_wrap(m, "cos", f64::cos).map_err(link)?;
-    linker.func_wrap(m, "tan", f64::tan).map_err(link)?;
-    linker.func_wrap(m, "tanh", f64::tanh).map_err(link)?;
-    linker.func_wrap(m, "pow", f64::powf).map_err(link)?;
-    linker
-        .func_wrap(m, "rem", |x: f64, y: f64| x % y)
+    for import in abi::imports() {
+        let name = import.name();
+        match import {
+            Import::Unary(u) => linker.func_wrap(m, name, move |x: f64| u.apply(x)),
+            Import::Binary(op) => linker.func_wrap(m, name, move |x: f64, y: f64| op.apply(x, y)),
+            Import::IntPow => linker.func_wrap(m, name, |x: i64, y: i64| {
+                match int_op(IOp::Pow, x, y, LineCol::default()) {
+                    Ok(v) => (v, 1i32),
+                    Err(_) => (0, 0),
+                }
+            }),
+        }
         .map_err(link)?;
+    }
     let instance = linker
         .instantiate(&mut store, module)
         .map_err(|e| map_trap(&e))?;
@@ -174,6 +182,5 @@ fn map_trap(e: &wasmtime::Error) -> EvalError {
         Some(Trap::MemoryOutOfBounds) => EvalErrorKind::Memory,
         _ => EvalErrorKind::Runtime,
     };
-    let text = format!("{e:#}");
-    EvalError::new(kind, text.lines().next().unwrap_or("").to_string())
+    EvalError::new(kind, crate::wasm_runtime::reason(e))
 }

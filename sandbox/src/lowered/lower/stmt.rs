@@ -1,0 +1,727 @@
+//! Statements: blocks, bindings and assignments, `if`, `switch`, unrolled `for`
+//! loops, and function bodies with early returns.
+
+use super::value::Val;
+use super::{fold, refuse, Lowerer, Ret, MAX_TRIPS, R};
+use crate::analysis::line_col;
+use crate::error::EvalErrorKind;
+use crate::lowered::ir::{Cmp, Step, B, I};
+use rhai::{
+    ASTFlags, ASTNode, BinaryExpr, Dynamic, Expr, FlowControl, Ident, OpAssignment, Position,
+};
+use rhai::{RangeCase, Stmt, SwitchCasesCollection};
+use std::hash::{BuildHasher, Hash, Hasher};
+
+/// The statements of a block, as references.
+pub(super) fn refs(stmts: &[Stmt]) -> Vec<&Stmt> {
+    stmts.iter().collect()
+}
+
+/// Whether `s` holds a `return` (not a `throw`) anywhere inside.
+fn has_return(s: &Stmt) -> bool {
+    let mut found = false;
+    s.walk(&mut Vec::new(), &mut |path: &[ASTNode]| {
+        if let Some(ASTNode::Stmt(Stmt::Return(_, flags, _))) = path.last() {
+            found |= !flags.contains(ASTFlags::BREAK);
+        }
+        !found
+    });
+    found
+}
+
+/// The rest of a block, for lowering what follows an `if` that may return.
+#[derive(Clone)]
+struct Frame<'a> {
+    stmts: Vec<&'a Stmt>,
+    next: usize,
+}
+
+impl<'a> Lowerer<'a> {
+    /// A block: its statements in a scope of their own; its value is the last one's
+    /// (computed only when `want`).
+    pub(super) fn block(&mut self, stmts: &[&'a Stmt], want: bool) -> R<Val> {
+        self.env.push();
+        let mut last = Val::Unit;
+        let result = (|| {
+            for (k, s) in stmts.iter().enumerate() {
+                last = self.stmt(s, want && k + 1 == stmts.len())?;
+            }
+            Ok(last)
+        })();
+        self.env.pop();
+        result
+    }
+
+    /// A value whose statement's value is not used: evaluated now, for its faults.
+    fn discard(&mut self, v: Val, want: bool) -> Val {
+        if want {
+            v
+        } else {
+            self.simple(v);
+            Val::Unit
+        }
+    }
+
+    /// One statement without a `return` inside; its value when `want`.
+    pub(super) fn stmt(&mut self, s: &'a Stmt, want: bool) -> R<Val> {
+        self.work(2, s.position())?;
+        Ok(match s {
+            Stmt::Noop(_) => Val::Unit,
+            Stmt::Var(x, _, pos) => {
+                let (name, e, _) = &**x;
+                let v = self.expr(e)?;
+                let v = self.simple(v);
+                self.check_variables(*pos)?;
+                self.env.bind(name.name.as_str(), v);
+                Val::Unit
+            }
+            Stmt::Assignment(x) => {
+                let (op, BinaryExpr { lhs, rhs }) = &**x;
+                self.assign(op, lhs, rhs)?;
+                Val::Unit
+            }
+            Stmt::FnCall(call, pos) => {
+                let v = self.call(call, *pos)?;
+                self.discard(v, want)
+            }
+            Stmt::Expr(e) => {
+                let v = self.expr(e)?;
+                self.discard(v, want)
+            }
+            Stmt::Block(b) => self.block(&refs(b.statements()), want)?,
+            Stmt::If(flow, pos) => self.if_stmt(flow, want, *pos)?,
+            Stmt::Switch(x, pos) => self.switch(&x.0, &x.1, want, *pos)?,
+            Stmt::For(x, pos) => {
+                let (var, counter, flow) = &**x;
+                self.for_loop(var, counter.as_ref(), flow, *pos)?;
+                Val::Unit
+            }
+            Stmt::While(x, pos) => {
+                let what = if matches!(x.expr, Expr::Unit(..) | Expr::BoolConstant(true, ..)) {
+                    "a `loop`"
+                } else {
+                    "a `while` loop"
+                };
+                return Err(refuse(what, *pos));
+            }
+            Stmt::Do(_, _, pos) => return Err(refuse("a `do` loop", *pos)),
+            Stmt::BreakLoop(_, flags, pos) => {
+                let what = if flags.contains(ASTFlags::BREAK) {
+                    "`break`"
+                } else {
+                    "`continue`"
+                };
+                return Err(refuse(what, *pos));
+            }
+            Stmt::Return(e, flags, pos) if flags.contains(ASTFlags::BREAK) => {
+                // `throw`: the value is evaluated, then the evaluation fails.
+                if let Some(e) = e {
+                    let v = self.expr(e)?;
+                    self.simple(v);
+                }
+                self.fail(EvalErrorKind::Runtime, "the script threw a value", *pos)
+            }
+            Stmt::Return(_, _, pos) => {
+                return Err(refuse(
+                    "an early `return` inside a loop, a `switch` case or an expression",
+                    *pos,
+                ))
+            }
+            Stmt::TryCatch(_, pos) => return Err(refuse("`try` / `catch`", *pos)),
+            other => {
+                return Err(refuse(
+                    "a statement outside the lowered subset",
+                    other.position(),
+                ))
+            }
+        })
+    }
+
+    fn if_stmt(&mut self, flow: &'a FlowControl, want: bool, pos: Position) -> R<Val> {
+        let c = self.cond(&flow.expr)?;
+        let (then, other) = (refs(flow.body.statements()), refs(flow.branch.statements()));
+        self.branch(
+            c,
+            want,
+            pos,
+            |me| me.block(&then, want),
+            |me| me.block(&other, want),
+        )
+    }
+
+    /// A condition: a bool (a path that already failed decides nothing).
+    pub(super) fn cond(&mut self, e: &'a Expr) -> R<B> {
+        match self.expr(e)? {
+            Val::B(b) => Ok(b),
+            Val::Never => Ok(B::Const(false)),
+            other => Err(refuse(
+                format!("a condition that is {}, not a bool", other.type_name()),
+                e.position(),
+            )),
+        }
+    }
+
+    /// `lhs = rhs` or `lhs op= rhs` (the right side is evaluated first, as in Rhai).
+    fn assign(&mut self, op: &OpAssignment, lhs: &'a Expr, rhs: &'a Expr) -> R<()> {
+        let pos = op.position();
+        let v = self.expr(rhs)?;
+        let update = |me: &mut Self, old: Val, v: Val| -> R<Val> {
+            let new = match op.get_op_assignment_info() {
+                Some((.., base)) => me.operator(base, vec![old, v], pos)?,
+                None => v,
+            };
+            Ok(me.simple(new))
+        };
+        match lhs {
+            Expr::Variable(x, _, vpos) => {
+                let name = x.1.as_str();
+                let old = match self.env.get(name) {
+                    Some(Val::Obs) => return Err(refuse("an assignment to `obs`", *vpos)),
+                    Some(old) => old.clone(),
+                    None => {
+                        return Err(refuse(
+                            format!("an assignment to the unknown variable `{name}`"),
+                            *vpos,
+                        ))
+                    }
+                };
+                let new = update(self, old, v)?;
+                if let Some(slot) = self.env.get_mut(name) {
+                    *slot = new;
+                }
+            }
+            Expr::Dot(x, _, dpos) | Expr::Index(x, _, dpos) => {
+                let Expr::Variable(var, _, vpos) = &x.lhs else {
+                    return Err(refuse(
+                        "an assignment to a nested property or element",
+                        *dpos,
+                    ));
+                };
+                let name = var.1.as_str();
+                let container = match self.env.get(name) {
+                    Some(Val::Map(m)) => Val::Map(m.clone()),
+                    Some(Val::Array(a)) => Val::Array(a.clone()),
+                    Some(other) => {
+                        return Err(refuse(
+                            format!(
+                                "an assignment to a property or element of `{name}`, which is {}",
+                                other.type_name()
+                            ),
+                            *vpos,
+                        ))
+                    }
+                    None => {
+                        return Err(refuse(
+                            format!("an assignment into the unknown variable `{name}`"),
+                            *vpos,
+                        ))
+                    }
+                };
+                let updated = match (container, &x.rhs, matches!(lhs, Expr::Dot(..))) {
+                    (Val::Map(mut m), Expr::Property(p, ppos), true) => {
+                        let key = p.2.as_str();
+                        let old = m.get(key).cloned();
+                        let new = match (old, op.is_op_assignment()) {
+                            (Some(old), true) => update(self, old, v)?,
+                            (None, true) => {
+                                return Err(refuse(
+                                    format!("`{key} op=` on a key the map does not have"),
+                                    *ppos,
+                                ))
+                            }
+                            (_, false) => self.simple(v),
+                        };
+                        m.insert(key.to_string(), new);
+                        self.check_map(&m, *ppos)?;
+                        Val::Map(m)
+                    }
+                    (Val::Map(mut m), Expr::StringConstant(key, kpos), false) => {
+                        let old = m.get(key.as_str()).cloned();
+                        let new = match (old, op.is_op_assignment()) {
+                            (Some(old), true) => update(self, old, v)?,
+                            (None, true) => {
+                                return Err(refuse(
+                                    format!("`[\"{key}\"] op=` on a key the map does not have"),
+                                    *kpos,
+                                ))
+                            }
+                            (_, false) => self.simple(v),
+                        };
+                        m.insert(key.to_string(), new);
+                        self.check_map(&m, *kpos)?;
+                        Val::Map(m)
+                    }
+                    (Val::Array(mut a), index, false) => {
+                        let i = self.expr(index)?;
+                        let Some(k) = self.const_index(&i, a.len(), index.position())? else {
+                            self.fail(
+                                EvalErrorKind::Runtime,
+                                "array index out of bounds",
+                                index.position(),
+                            );
+                            return Ok(());
+                        };
+                        let new = if op.is_op_assignment() {
+                            update(self, a[k].clone(), v)?
+                        } else {
+                            self.simple(v)
+                        };
+                        a[k] = new;
+                        Val::Array(a)
+                    }
+                    (_, other, _) => {
+                        return Err(refuse(
+                            "an assignment to this kind of property or element",
+                            other.position(),
+                        ))
+                    }
+                };
+                if let Some(slot) = self.env.get_mut(name) {
+                    *slot = updated;
+                }
+            }
+            Expr::ThisPtr(tpos) => return Err(refuse("an assignment to `this`", *tpos)),
+            other => return Err(refuse("an assignment to this expression", other.position())),
+        }
+        Ok(())
+    }
+
+    /// `for var in iterable { body }`, unrolled over a constant range or an array.
+    fn for_loop(
+        &mut self,
+        var: &'a Ident,
+        counter: Option<&'a Ident>,
+        flow: &'a FlowControl,
+        pos: Position,
+    ) -> R<()> {
+        let items = self.iteration(&flow.expr)?;
+        if items.len() > MAX_TRIPS {
+            return Err(refuse(
+                format!(
+                    "a `for` loop of {} iterations (at most {MAX_TRIPS} are unrolled)",
+                    items.len()
+                ),
+                pos,
+            ));
+        }
+        let body = refs(flow.body.statements());
+        for (k, item) in items.into_iter().enumerate() {
+            self.work(2, pos)?;
+            self.env.push();
+            self.check_variables(pos)?;
+            if let Some(c) = counter {
+                self.env.bind(c.name.as_str(), Val::I(I::Const(k as i64)));
+            }
+            self.env.bind(var.name.as_str(), item);
+            let r = self.block(&body, false);
+            self.env.pop();
+            r?;
+        }
+        Ok(())
+    }
+
+    /// The items a `for` loop visits: a range with constant ends, or an array.
+    fn iteration(&mut self, e: &'a Expr) -> R<Vec<Val>> {
+        let ints = |r: Vec<i64>| r.into_iter().map(|i| Val::I(I::Const(i))).collect();
+        if let Expr::DynamicConstant(d, _) = e {
+            if let Some(r) = d.read_lock::<std::ops::Range<i64>>() {
+                return Ok(ints(bounded(r.clone(), e.position())?));
+            }
+            if let Some(r) = d.read_lock::<std::ops::RangeInclusive<i64>>() {
+                return Ok(ints(bounded(r.clone(), e.position())?));
+            }
+        }
+        if let Expr::FnCall(call, _) = e {
+            let name = call.name.as_str();
+            if matches!(name, ".." | "..=" | "range") {
+                let args: Vec<&Expr> = call.args.iter().collect();
+                let vals = self.operands(&args)?;
+                let consts: Option<Vec<i64>> = vals
+                    .iter()
+                    .map(|v| match v {
+                        Val::I(I::Const(k)) => Some(*k),
+                        _ => None,
+                    })
+                    .collect();
+                let pos = e.position();
+                return match (name, consts.as_deref()) {
+                    ("..", Some(&[a, b])) | ("range", Some(&[a, b])) => {
+                        Ok(ints(bounded(a..b, pos)?))
+                    }
+                    ("..=", Some(&[a, b])) => Ok(ints(bounded(a..=b, pos)?)),
+                    ("range", Some(&[a, b, step])) if step > 0 => {
+                        Ok(ints(bounded((a..b).step_by(step as usize), pos)?))
+                    }
+                    _ => Err(refuse(
+                        "a `for` loop over a range whose ends are not constants",
+                        pos,
+                    )),
+                };
+            }
+        }
+        match self.expr(e)? {
+            Val::Array(items) => Ok(items),
+            other => Err(refuse(
+                format!("a `for` loop over {}", other.type_name()),
+                e.position(),
+            )),
+        }
+    }
+
+    /// `switch` on an int: constant cases (their conditions in order), then ranges in
+    /// order, then the default (or `()`), as Rhai matches them.
+    fn switch(
+        &mut self,
+        scrutinee: &'a Expr,
+        cases: &'a SwitchCasesCollection,
+        want: bool,
+        pos: Position,
+    ) -> R<Val> {
+        let v = self.expr(scrutinee)?;
+        let x = match self.simple(v) {
+            Val::I(x) => x,
+            Val::Never => return Ok(Val::Never),
+            other => {
+                return Err(refuse(
+                    format!("`switch` on {} (only ints are lowered)", other.type_name()),
+                    scrutinee.position(),
+                ))
+            }
+        };
+        let consts = int_cases(cases).ok_or_else(|| {
+            refuse(
+                format!("a `switch` whose cases are not all ints within ±{PROBE}"),
+                pos,
+            )
+        })?;
+        let sw = Switch {
+            x,
+            ranges: cases.ranges.iter().collect(),
+            default: cases.def_case,
+            exprs: &cases.expressions,
+            want,
+            pos,
+        };
+        self.switch_consts(&sw, &consts)
+    }
+
+    fn switch_consts(&mut self, sw: &Switch<'a>, consts: &[(i64, Vec<usize>)]) -> R<Val> {
+        let Some(((c, blocks), rest)) = consts.split_first() else {
+            return self.switch_ranges(sw, &sw.ranges);
+        };
+        let test = fold::cmp_i(Cmp::Eq, sw.x.clone(), I::Const(*c));
+        self.branch(
+            test,
+            sw.want,
+            sw.pos,
+            |me| me.switch_blocks(sw, blocks),
+            |me| me.switch_consts(sw, rest),
+        )
+    }
+
+    /// The blocks of the constant case that matched: the first whose condition holds;
+    /// when none does, the ranges.
+    fn switch_blocks(&mut self, sw: &Switch<'a>, blocks: &[usize]) -> R<Val> {
+        let Some((first, rest)) = blocks.split_first() else {
+            return self.switch_ranges(sw, &sw.ranges);
+        };
+        let case = &sw.exprs[*first];
+        if let Expr::BoolConstant(true, _) = case.lhs {
+            return self.case_body(&case.rhs, sw.want);
+        }
+        let c = self.cond(&case.lhs)?;
+        self.branch(
+            c,
+            sw.want,
+            sw.pos,
+            |me| me.case_body(&case.rhs, sw.want),
+            |me| me.switch_blocks(sw, rest),
+        )
+    }
+
+    fn switch_ranges(&mut self, sw: &Switch<'a>, ranges: &[&'a RangeCase]) -> R<Val> {
+        let Some((r, rest)) = ranges.split_first() else {
+            return match sw.default {
+                Some(d) => self.case_body(&sw.exprs[d].rhs, sw.want),
+                None => Ok(Val::Unit),
+            };
+        };
+        let x = sw.x.clone();
+        let (lo, hi, inclusive, index) = match r {
+            RangeCase::ExclusiveInt(r, i) => (r.start, r.end, false, *i),
+            RangeCase::InclusiveInt(r, i) => (*r.start(), *r.end(), true, *i),
+        };
+        let upper = if inclusive { Cmp::Le } else { Cmp::Lt };
+        let test = fold::b_and(
+            fold::cmp_i(Cmp::Le, I::Const(lo), x.clone()),
+            fold::cmp_i(upper, x, I::Const(hi)),
+        );
+        let case = &sw.exprs[index];
+        self.branch(
+            test,
+            sw.want,
+            sw.pos,
+            |me| {
+                if let Expr::BoolConstant(true, _) = case.lhs {
+                    return me.case_body(&case.rhs, sw.want);
+                }
+                let c = me.cond(&case.lhs)?;
+                me.branch(
+                    c,
+                    sw.want,
+                    sw.pos,
+                    |me| me.case_body(&case.rhs, sw.want),
+                    |me| me.switch_ranges(sw, rest),
+                )
+            },
+            |me| me.switch_ranges(sw, rest),
+        )
+    }
+
+    fn case_body(&mut self, e: &'a Expr, want: bool) -> R<Val> {
+        let v = self.expr(e)?;
+        Ok(self.discard(v, want))
+    }
+
+    /// A function body (`reward` in the call shape, or a helper): every path ends by
+    /// returning its value to [`Lowerer::ret`], and the value is returned here.
+    pub(super) fn body(&mut self, stmts: &[&'a Stmt]) -> R<Val> {
+        let end = stmts.last().map_or(Position::NONE, |s| s.position());
+        if !stmts.iter().any(|s| has_return(s)) {
+            let v = self.block(stmts, true)?;
+            return match self.ret {
+                Ret::Reward => self.ret(v, end).map(|()| Val::Unit),
+                Ret::Helper(_) => Ok(v),
+            };
+        }
+        self.env.push();
+        let frame = Frame {
+            stmts: stmts.to_vec(),
+            next: 0,
+        };
+        self.run(vec![frame], Val::Unit, end)?;
+        Ok(match &self.ret {
+            Ret::Helper(Some(shape)) => shape.clone(),
+            Ret::Helper(None) => Val::Never,
+            Ret::Reward => Val::Unit,
+        })
+    }
+
+    /// Lowers the statements left in `cont` (innermost block last) to the end of the
+    /// function. An `if` that may return lowers the rest once per branch, each branch
+    /// carrying on from its own scopes.
+    fn run(&mut self, mut cont: Vec<Frame<'a>>, mut last: Val, end: Position) -> R<()> {
+        loop {
+            let Some(top) = cont.last_mut() else {
+                return self.ret(last, end);
+            };
+            let Some(&s) = top.stmts.get(top.next) else {
+                cont.pop();
+                self.env.pop();
+                continue;
+            };
+            top.next += 1;
+            let want = cont.iter().all(|f| f.next == f.stmts.len());
+            if !has_return(s) {
+                last = self.stmt(s, want)?;
+                continue;
+            }
+            self.work(2, s.position())?;
+            match s {
+                Stmt::Return(e, _, pos) => {
+                    let v = match e {
+                        Some(e) => self.expr(e)?,
+                        None => Val::Unit,
+                    };
+                    return self.ret(v, *pos);
+                }
+                Stmt::Block(b) => {
+                    self.env.push();
+                    cont.push(Frame {
+                        stmts: refs(b.statements()),
+                        next: 0,
+                    });
+                    last = Val::Unit;
+                }
+                Stmt::If(flow, pos) => {
+                    let c = self.cond(&flow.expr)?;
+                    let arms = [refs(flow.body.statements()), refs(flow.branch.statements())];
+                    let arm = |cont: &Vec<Frame<'a>>, k: usize| {
+                        let mut cont = cont.clone();
+                        cont.push(Frame {
+                            stmts: arms[k].clone(),
+                            next: 0,
+                        });
+                        cont
+                    };
+                    if let B::Const(k) = c {
+                        cont = arm(&cont, usize::from(!k));
+                        self.env.push();
+                        last = Val::Unit;
+                        continue;
+                    }
+                    let saved = self.env.clone();
+                    let (then, other) = (arm(&cont, 0), arm(&cont, 1));
+                    let ((), sa) = self.sub(|me| {
+                        me.env.push();
+                        me.run(then, Val::Unit, end)
+                    })?;
+                    self.env = saved.clone();
+                    let ((), sb) = self.sub(|me| {
+                        me.env.push();
+                        me.run(other, Val::Unit, end)
+                    })?;
+                    self.env = saved;
+                    let _ = pos;
+                    self.emit(Step::If(c, sa, sb));
+                    return Ok(());
+                }
+                other => {
+                    return Err(refuse(
+                        "an early `return` inside a loop, a `switch` case or an expression",
+                        other.position(),
+                    ))
+                }
+            }
+        }
+    }
+
+    /// The function returns `v` on this path.
+    pub(super) fn ret(&mut self, v: Val, pos: Position) -> R<()> {
+        match &mut self.ret {
+            Ret::Reward => self.return_components(v, pos),
+            Ret::Helper(shape) => {
+                if v == Val::Never {
+                    return Ok(());
+                }
+                let shape = match shape.take() {
+                    Some(s) => s,
+                    None => self.shape_of(&v),
+                };
+                self.ret = Ret::Helper(Some(shape.clone()));
+                self.write(&shape, v, "the returned value", pos)
+            }
+        }
+    }
+
+    /// `reward` returns `v`: each key's value goes to its component's slot.
+    fn return_components(&mut self, v: Val, pos: Position) -> R<()> {
+        let map = match v {
+            Val::Never => return Ok(()),
+            Val::Map(m) => m,
+            other => {
+                return Err(refuse(
+                    format!(
+                        "`reward` returns {}, not a map of components",
+                        other.type_name()
+                    ),
+                    pos,
+                ))
+            }
+        };
+        for (key, value) in map {
+            let f = self.component(&key, value, pos)?;
+            let slot = match self.outputs.get(&key) {
+                Some(s) => *s,
+                None => {
+                    let s = self.slot_f();
+                    self.outputs.insert(key, s);
+                    s
+                }
+            };
+            if let Some(f) = f {
+                self.emit(Step::F(slot, f));
+            }
+        }
+        Ok(())
+    }
+
+    /// An index known at compile time, Rhai's way (negative counts from the end);
+    /// `None` when it is out of bounds.
+    pub(super) fn const_index(&self, i: &Val, len: usize, pos: Position) -> R<Option<usize>> {
+        let Val::I(I::Const(k)) = i else {
+            return Err(refuse(
+                format!("an index that is {} and not a constant", i.type_name()),
+                pos,
+            ));
+        };
+        let k = *k;
+        Ok(if k < 0 {
+            usize::try_from(k.unsigned_abs())
+                .ok()
+                .filter(|&a| a <= len && len > 0)
+                .map(|a| len - a)
+        } else {
+            usize::try_from(k).ok().filter(|&k| k < len)
+        })
+    }
+
+    /// Refuses a map Rhai would find too large.
+    pub(super) fn check_map(
+        &self,
+        m: &std::collections::BTreeMap<String, Val>,
+        pos: Position,
+    ) -> R<()> {
+        let max = self.bounds.max_map_len;
+        if max > 0 && m.len() > max {
+            return Err(refuse(format!("a map of more than {max} entries"), pos));
+        }
+        Ok(())
+    }
+}
+
+/// How far from zero the int cases of a `switch` are looked for.
+const PROBE: i64 = 4096;
+
+/// Rhai's hash of a `switch` value: a case matches when its constant hashes alike.
+fn switch_hash(v: &Dynamic) -> u64 {
+    let mut h = match rhai::config::hashing::get_hashing_seed() {
+        Some([a, b, c, d]) if (a | b | c | d) != 0 => {
+            ahash::RandomState::with_seeds(*a, *b, *c, *d).build_hasher()
+        }
+        _ => ahash::AHasher::default(),
+    };
+    v.hash(&mut h);
+    h.finish()
+}
+
+/// The constant cases of a `switch` as ints, with their blocks, sorted by value;
+/// `None` unless every case is an int within ±[`PROBE`].
+///
+/// The AST keeps only the hash of each case's constant (Rhai matches by it), so the
+/// ints are recovered by hashing every candidate as Rhai does: an int whose hash is a
+/// case's is exactly an int Rhai sends to that case.
+fn int_cases(cases: &SwitchCasesCollection) -> Option<Vec<(i64, Vec<usize>)>> {
+    let mut found = Vec::new();
+    if !cases.cases.is_empty() {
+        for x in -PROBE..=PROBE {
+            if let Some(list) = cases.cases.get(&switch_hash(&Dynamic::from_int(x))) {
+                found.push((x, list.blocks.to_vec()));
+            }
+        }
+    }
+    (found.len() == cases.cases.len()).then_some(found)
+}
+
+/// What a `switch` lowering carries from case to case.
+struct Switch<'a> {
+    x: I,
+    ranges: Vec<&'a RangeCase>,
+    default: Option<usize>,
+    exprs: &'a [BinaryExpr],
+    want: bool,
+    pos: Position,
+}
+
+/// The values of a constant range, or a refusal when it is too long to unroll.
+fn bounded(r: impl Iterator<Item = i64>, pos: Position) -> R<Vec<i64>> {
+    let items: Vec<i64> = r.take(MAX_TRIPS + 1).collect();
+    if items.len() > MAX_TRIPS {
+        return Err(refuse(
+            format!("a `for` loop of more than {MAX_TRIPS} iterations"),
+            pos,
+        ));
+    }
+    let _ = line_col(pos);
+    Ok(items)
+}

@@ -1,0 +1,149 @@
+//! What an expression lowers to ([`Val`]) and the lexical scopes that bind names to
+//! values ([`Env`]).
+
+use crate::lowered::ir::{B, F, I};
+use std::collections::BTreeMap;
+
+/// A lowered value: a typed tree, or a value with no tree of its own.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) enum Val {
+    F(F),
+    I(I),
+    B(B),
+    /// Rhai's `()`.
+    Unit,
+    /// The observation (only passed on to helpers, or read as `obs.<name>`).
+    Obs,
+    /// An object map with keys known at compile time, in Rhai's (sorted) order.
+    Map(BTreeMap<String, Val>),
+    /// An array of known length.
+    Array(Vec<Val>),
+    /// The value of a path that has already failed (any type).
+    Never,
+}
+
+impl Val {
+    /// Rhai's name for the value's type, for refusals.
+    pub(super) fn type_name(&self) -> &'static str {
+        match self {
+            Self::F(_) => "float",
+            Self::I(_) => "int",
+            Self::B(_) => "bool",
+            Self::Unit => "()",
+            Self::Obs => "the observation",
+            Self::Map(_) => "map",
+            Self::Array(_) => "array",
+            Self::Never => "(a failed path)",
+        }
+    }
+
+    /// Whether reading the value twice, or later, gives the same answer and cannot
+    /// fail: constants, observations and slots, or containers of them.
+    pub(super) fn is_simple(&self) -> bool {
+        match self {
+            Self::F(f) => matches!(f, F::Const(_) | F::Obs(_) | F::Local(_)),
+            Self::I(i) => matches!(i, I::Const(_) | I::Obs(_) | I::Local(_)),
+            Self::B(b) => matches!(b, B::Const(_) | B::Obs(_) | B::Local(_)),
+            Self::Unit | Self::Obs | Self::Never => true,
+            Self::Map(m) => m.values().all(Self::is_simple),
+            Self::Array(a) => a.iter().all(Self::is_simple),
+        }
+    }
+
+    /// Whether two simple values are certainly the same (constants compared by bits).
+    pub(super) fn same(&self, other: &Self) -> bool {
+        match (self, other) {
+            (Self::F(F::Const(a)), Self::F(F::Const(b))) => a.to_bits() == b.to_bits(),
+            (Self::Map(a), Self::Map(b)) => {
+                a.len() == b.len()
+                    && a.iter()
+                        .zip(b)
+                        .all(|((ka, va), (kb, vb))| ka == kb && va.same(vb))
+            }
+            (Self::Array(a), Self::Array(b)) => {
+                a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.same(y))
+            }
+            (a, b) => a == b,
+        }
+    }
+
+    /// The value as a float node, if it is a number (Rhai converts the int side of a
+    /// mixed operation).
+    pub(super) fn as_f(&self) -> Option<F> {
+        match self {
+            Self::F(f) => Some(f.clone()),
+            Self::I(i) => Some(F::FromInt(Box::new(i.clone()))),
+            _ => None,
+        }
+    }
+
+    /// Whether the value is a float or an int.
+    pub(super) fn is_number(&self) -> bool {
+        matches!(self, Self::F(_) | Self::I(_))
+    }
+}
+
+/// The names in scope: one list per nested block, innermost last, plus `this`.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Env {
+    scopes: Vec<Vec<(String, Val)>>,
+    /// The receiver of a method call, inside the method.
+    pub(super) this: Option<Val>,
+}
+
+impl Env {
+    /// A function's scope: its parameters bound to `params`.
+    pub(super) fn function(params: Vec<(String, Val)>, this: Option<Val>) -> Self {
+        Self {
+            scopes: vec![params],
+            this,
+        }
+    }
+
+    pub(super) fn push(&mut self) {
+        self.scopes.push(Vec::new());
+    }
+
+    pub(super) fn pop(&mut self) {
+        self.scopes.pop();
+    }
+
+    /// Binds `name` in the innermost scope (shadowing any outer one).
+    pub(super) fn bind(&mut self, name: &str, v: Val) {
+        if self.scopes.is_empty() {
+            self.push();
+        }
+        if let Some(s) = self.scopes.last_mut() {
+            s.push((name.to_string(), v));
+        }
+    }
+
+    /// The value `name` is bound to, innermost first.
+    pub(super) fn get(&self, name: &str) -> Option<&Val> {
+        self.scopes
+            .iter()
+            .rev()
+            .find_map(|s| s.iter().rev().find(|(n, _)| n == name).map(|(_, v)| v))
+    }
+
+    /// The binding of `name`, to assign to it.
+    pub(super) fn get_mut(&mut self, name: &str) -> Option<&mut Val> {
+        self.scopes
+            .iter_mut()
+            .rev()
+            .find_map(|s| s.iter_mut().rev().find(|(n, _)| n == name).map(|(_, v)| v))
+    }
+
+    /// How many variables are alive (shadowed ones included, as in Rhai's scope).
+    pub(super) fn len(&self) -> usize {
+        self.scopes.iter().map(Vec::len).sum()
+    }
+
+    /// Every binding, outermost first, for merging two branches' scopes.
+    pub(super) fn values_mut(&mut self) -> impl Iterator<Item = &mut Val> {
+        self.scopes
+            .iter_mut()
+            .flat_map(|s| s.iter_mut().map(|(_, v)| v))
+            .chain(self.this.iter_mut())
+    }
+}
