@@ -421,6 +421,16 @@ impl RewardProgram {
         }
     }
 
+    /// From now on, evaluate Rhai with the interpreter's call plan (`reward(obs)`
+    /// called, the returned map read by name), whatever the script's shape: for
+    /// comparisons of the interpreted plans. No effect on WebAssembly.
+    pub fn force_call_plan(&mut self) {
+        self.force_lowered();
+        if let Runtime::Rhai(r) = &mut self.runtime {
+            r.force_call_plan();
+        }
+    }
+
     /// From now on, evaluate a compiled Rhai program in its lowered form instead (for
     /// comparisons and benchmarks). No effect on programs that are not compiled.
     pub fn force_lowered(&mut self) {

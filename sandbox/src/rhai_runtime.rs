@@ -62,6 +62,10 @@ enum Plan {
 pub struct RhaiReward {
     core: RhaiCore,
     plan: Plan,
+    /// `reward(obs)` as statements, for the call plan.
+    call: Vec<Stmt>,
+    /// Where the body of `reward` starts (non-finite components of the call plan).
+    body_pos: LineCol,
     components: Vec<String>,
     values: Vec<f64>,
     reads: Vec<ObsRead>,
@@ -155,7 +159,7 @@ impl RhaiReward {
             .expect("a fixed, valid call")
             .statements()
             .to_vec();
-        let (plan, components, not_lowered) = {
+        let (plan, components, not_lowered, body_pos) = {
             let fns = helpers(&ast);
             let body = fns.get(&("reward", 1)).map(|h| h.body()).ok_or_else(|| {
                 CompileError::new(
@@ -164,12 +168,13 @@ impl RhaiReward {
                     "the script defines no `fn reward(obs)`",
                 )
             })?;
+            let pos = body
+                .first()
+                .map_or(LineCol::default(), |s| line_col(s.position()));
             let (interpreted, names) = if straight_line_body(body) {
                 straight_plan(body)
             } else {
-                let pos = body
-                    .first()
-                    .map_or(LineCol::default(), |s| line_col(s.position()));
+                let call = call.clone();
                 (Plan::Call { call, pos }, Vec::new())
             };
             match lower(&fns, registry, limits) {
@@ -180,14 +185,16 @@ impl RhaiReward {
                         program: Box::new(program),
                         interpreted: Box::new(interpreted),
                     };
-                    (plan, names, None)
+                    (plan, names, None, pos)
                 }
-                Err(why) => (interpreted, names, Some(why)),
+                Err(why) => (interpreted, names, Some(why), pos),
             }
         };
         Ok(Self {
             core,
             plan,
+            call,
+            body_pos,
             values: vec![0.0; components.len()],
             components,
             reads,
@@ -223,6 +230,19 @@ impl RhaiReward {
             Plan::Lowered { interpreted, .. } => *interpreted,
             other => other,
         };
+    }
+
+    /// Evaluates with the interpreter's call plan from now on (calling `reward(obs)`
+    /// and reading the returned map), whatever the shape: for comparisons of the two
+    /// interpreted plans. Components keep their names (values are matched by name).
+    pub fn force_call_plan(&mut self) {
+        self.force_interpreter();
+        if !matches!(self.plan, Plan::Call { .. }) {
+            self.plan = Plan::Call {
+                call: self.call.clone(),
+                pos: self.body_pos,
+            };
+        }
     }
 
     /// The variables the script reads.

@@ -9,212 +9,15 @@
 //! class and component; against the lowered form, the same message and position too.
 
 mod common;
+use common::differential::{run_forms, Rng, Tally};
+use common::shipped_registry;
 use ogr_sandbox::{
     EvalError, Frame, FrameBuilder, Limits, Registry, RewardProgram, ScriptSource, SignalCatalogue,
     SignalInfo, VarIndex, VarType,
 };
 use std::fmt::Write as _;
 
-/// A small deterministic generator (xorshift), so failures reproduce.
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn below(&mut self, n: usize) -> usize {
-        (self.next() % n as u64) as usize
-    }
-    fn pick<'a, T>(&mut self, xs: &'a [T]) -> &'a T {
-        &xs[self.below(xs.len())]
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() % 1_000_001) as f64 / 1_000_000.0
-    }
-}
-
-/// Edge values every float variable sometimes takes, whatever its range.
-const FLOAT_EDGES: [f64; 13] = [
-    0.0,
-    -0.0,
-    1.0,
-    -1.0,
-    0.5,
-    1e300,
-    -1e300,
-    1e-300,
-    -1e-300,
-    f64::MAX,
-    f64::MIN_POSITIVE,
-    f64::INFINITY,
-    f64::NAN,
-];
-
-/// Edge values of int variables: beyond any range, where arithmetic overflows.
-const INT_EDGES: [f64; 8] = [0.0, -1.0, 1.0, 9.0e15, -9.0e15, 1e19, -1e19, f64::NAN];
-
-/// A frame: mostly in range (range ends and signed zeros included), sometimes edges.
-fn random_frame(rng: &mut Rng, registry: &Registry, builder: &mut FrameBuilder) -> Frame {
-    let mut f = Frame::defaults(registry);
-    for (i, v) in registry.variables().iter().enumerate() {
-        let (lo, hi) = v.range.unwrap_or((-10.0, 10.0));
-        let x = match (v.ty, rng.below(40)) {
-            (VarType::Bool, _) => rng.below(2) as f64,
-            (VarType::Int, 0) => *rng.pick(&INT_EDGES),
-            (VarType::Int, _) => (lo + (rng.unit() * (hi - lo)).round()).clamp(lo, hi),
-            (VarType::Float, 0) => *rng.pick(&FLOAT_EDGES),
-            (VarType::Float, 1..=3) => lo,
-            (VarType::Float, 4..=6) => hi,
-            (VarType::Float, 7..=9) => -0.0,
-            (VarType::Float, _) => lo + rng.unit() * (hi - lo),
-        };
-        f.set(VarIndex(i), x);
-    }
-    // Derived variables take the value their expression gives (or keep the draw).
-    let _ = builder.compute_derived(&mut f);
-    f
-}
-
-/// Compares two outcomes; `strict` also compares messages and positions.
-fn differs(
-    a: &Result<f64, EvalError>,
-    pa: &RewardProgram,
-    b: &Result<f64, EvalError>,
-    pb: &RewardProgram,
-    strict: bool,
-) -> Option<String> {
-    match (a, b) {
-        (Ok(x), Ok(y)) => {
-            let bits =
-                |p: &RewardProgram| p.values().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-            if x.to_bits() != y.to_bits() || bits(pa) != bits(pb) {
-                return Some(format!(
-                    "total {x:e} vs {y:e}, components {:?} vs {:?}",
-                    pa.values(),
-                    pb.values()
-                ));
-            }
-            None
-        }
-        (Err(x), Err(y)) => {
-            let same = (x.kind, &x.component) == (y.kind, &y.component)
-                && (!strict || (x.pos, &x.message) == (y.pos, &y.message));
-            (!same).then(|| format!("{x} vs {y}"))
-        }
-        (x, y) => Some(format!("{x:?} vs {y:?}")),
-    }
-}
-
-/// Mismatches of the compiled form against the lowered form and the interpreter.
-#[derive(Debug, Default)]
-struct Tally {
-    scripts: usize,
-    refused: usize,
-    frames: usize,
-    failures: usize,
-    mismatches: usize,
-    first: Vec<String>,
-}
-
-fn run_script(src: &str, registry: &Registry, frames: usize, seed: u64, tally: &mut Tally) {
-    let source = ScriptSource::rhai("generated.rhai", src);
-    let compile = || RewardProgram::compile(&source, registry, &Limits::default()).unwrap();
-    // A script Rhai itself refuses (nested too deeply, say) is not part of the test.
-    if RewardProgram::compile(&source, registry, &Limits::default()).is_err() {
-        tally.refused += 1;
-        return;
-    }
-    let mut compiled = compile();
-    if compiled.runtime_name() != "rhai (compiled wasm)" {
-        tally.mismatches += 1;
-        tally.first.push(format!(
-            "not compiled ({}): {:?}\n{src}",
-            compiled.runtime_name(),
-            compiled.not_compiled()
-        ));
-        return;
-    }
-    let mut lowered = compile();
-    lowered.force_lowered();
-    assert_eq!(lowered.runtime_name(), "rhai (lowered)");
-    let mut interpreted = compile();
-    interpreted.force_interpreter();
-    assert_eq!(interpreted.runtime_name(), "rhai (straight line)");
-    let mut builder = FrameBuilder::new(registry).unwrap();
-    let mut rng = Rng(seed | 1);
-    tally.scripts += 1;
-    for n in 0..frames {
-        let f = random_frame(&mut rng, registry, &mut builder);
-        let c = compiled.evaluate(&f);
-        let l = lowered.evaluate(&f);
-        let i = interpreted.evaluate(&f);
-        tally.frames += 1;
-        tally.failures += usize::from(c.is_err());
-        let problems = [
-            differs(&c, &compiled, &l, &lowered, true).map(|d| format!("vs lowered: {d}")),
-            differs(&c, &compiled, &i, &interpreted, false).map(|d| format!("vs interpreter: {d}")),
-        ];
-        for p in problems.into_iter().flatten() {
-            tally.mismatches += 1;
-            if tally.first.len() < 5 {
-                tally
-                    .first
-                    .push(format!("frame {n} {:?}: {p}\n{src}", f.values()));
-            }
-        }
-    }
-}
-
-fn assert_clean(what: &str, tally: &Tally) {
-    eprintln!(
-        "{what}: {} scripts ({} refused by Rhai), {} evaluations ({} failing alike), {} mismatches",
-        tally.scripts, tally.refused, tally.frames, tally.failures, tally.mismatches
-    );
-    assert_eq!(
-        tally.mismatches,
-        0,
-        "{what}: {} mismatches; first:\n{}",
-        tally.mismatches,
-        tally.first.join("\n---\n")
-    );
-}
-
 // ---------------------------------------------------------------- the examples
-
-/// The shipped registry, with a catalogue built from its own `source` fields (the
-/// simulator's catalogue is not a dependency of the sandbox), plus `lateral_accel`
-/// for the example that asks for it.
-fn shipped_registry() -> Registry {
-    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
-    let mut text = std::fs::read_to_string(format!("{root}/observation_registry.toml")).unwrap();
-    text.push_str("\n[[variable]]\nname = \"lateral_accel\"\ntype = \"float\"\nunit = \"m/s^2\"\nrange = [-15.0, 15.0]\ndescription = \"Lateral acceleration.\"\ndefault = 0.0\nsource = \"lateral_accel\"\n");
-    let table: toml::Table = text.parse().unwrap();
-    let signals = table["variable"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|v| {
-            let source = v.get("source")?.as_str()?;
-            let ty = match v["type"].as_str()? {
-                "float" => VarType::Float,
-                "int" => VarType::Int,
-                _ => VarType::Bool,
-            };
-            Some(SignalInfo {
-                name: source.into(),
-                ty,
-                unit: v["unit"].as_str()?.into(),
-            })
-        });
-    Registry::parse(
-        &text,
-        "observation_registry.toml",
-        &SignalCatalogue::new(signals),
-    )
-    .unwrap()
-}
 
 #[test]
 fn every_example_reward_is_compiled_and_agrees_on_10000_frames() {
@@ -230,7 +33,7 @@ fn every_example_reward_is_compiled_and_agrees_on_10000_frames() {
     let mut tally = Tally::default();
     for (k, path) in paths.iter().enumerate() {
         let src = std::fs::read_to_string(path).unwrap();
-        run_script(
+        run_forms(
             &src,
             &registry,
             10_000,
@@ -239,7 +42,8 @@ fn every_example_reward_is_compiled_and_agrees_on_10000_frames() {
         );
     }
     assert_eq!(tally.scripts, paths.len(), "{:?}", tally.first);
-    assert_clean("examples", &tally);
+    tally.assert_clean("examples");
+    assert_eq!(tally.compiled, tally.scripts, "every example is compiled");
 }
 
 // ---------------------------------------------------------- random scripts
@@ -596,7 +400,7 @@ fn random_scripts_of_the_subset_are_compiled_and_agree() {
                 s.spawn(move || {
                     let mut tally = Tally::default();
                     for (k, src) in scripts.iter().enumerate().filter(|(k, _)| k % 2 == w) {
-                        run_script(src, registry, RANDOM_FRAMES, 1000 + k as u64, &mut tally);
+                        run_forms(src, registry, RANDOM_FRAMES, 1000 + k as u64, &mut tally);
                     }
                     tally
                 })
@@ -606,14 +410,13 @@ fn random_scripts_of_the_subset_are_compiled_and_agree() {
     });
     let mut tally = Tally::default();
     for t in tallies {
-        tally.scripts += t.scripts;
-        tally.refused += t.refused;
-        tally.frames += t.frames;
-        tally.failures += t.failures;
-        tally.mismatches += t.mismatches;
-        tally.first.extend(t.first);
+        tally.add(t);
     }
-    assert_clean("random scripts", &tally);
+    tally.assert_clean("random scripts");
+    assert_eq!(
+        tally.compiled, tally.scripts,
+        "every script of the subset is compiled"
+    );
     assert!(tally.scripts >= RANDOM_SCRIPTS, "{tally:?}");
     // The generator must exercise both outcomes, or the comparison proves little.
     assert!(tally.failures > tally.frames / 100, "{tally:?}");

@@ -574,13 +574,14 @@ impl Gen<'_> {
                 self.f(x)?;
                 self.sink.local_tee(v).local_get(v).f64_ne();
                 self.fail_if(EvalErrorKind::Arithmetic, messages::SIGN_OF_NAN, *pos);
+                // select(a, b, c) is `if c { a } else { b }`.
+                self.sink.i64_const(0);
                 self.sink.i64_const(1).i64_const(-1);
                 self.sink
                     .local_get(v)
                     .f64_const(0.0.into())
                     .f64_gt()
                     .select();
-                self.sink.i64_const(0);
                 self.sink
                     .local_get(v)
                     .f64_const(0.0.into())

@@ -1,6 +1,8 @@
 //! A small registry for the sandbox's own tests (the shipped one needs the simulator's catalogue).
 #![allow(dead_code)]
 
+pub mod differential;
+
 use ogr_sandbox::{
     Frame, Limits, Registry, RewardProgram, ScriptSource, SignalCatalogue, SignalInfo, VarType,
 };
@@ -104,4 +106,90 @@ pub fn compile_wat(src: &str) -> Result<RewardProgram, ogr_sandbox::PrepareError
         &registry(),
         &Limits::default(),
     )
+}
+
+/// The shipped registry, with a catalogue built from its own `source` fields (the
+/// simulator's catalogue is not a dependency of the sandbox), plus `lateral_accel`
+/// for the example that asks for it.
+pub fn shipped_registry() -> Registry {
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let mut text = std::fs::read_to_string(format!("{root}/observation_registry.toml")).unwrap();
+    text.push_str("\n[[variable]]\nname = \"lateral_accel\"\ntype = \"float\"\nunit = \"m/s^2\"\nrange = [-15.0, 15.0]\ndescription = \"Lateral acceleration.\"\ndefault = 0.0\nsource = \"lateral_accel\"\n");
+    let table: toml::Table = text.parse().unwrap();
+    let signals = table["variable"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|v| {
+            let source = v.get("source")?.as_str()?;
+            let ty = match v["type"].as_str()? {
+                "float" => VarType::Float,
+                "int" => VarType::Int,
+                _ => VarType::Bool,
+            };
+            Some(SignalInfo {
+                name: source.into(),
+                ty,
+                unit: v["unit"].as_str()?.into(),
+            })
+        });
+    Registry::parse(
+        &text,
+        "observation_registry.toml",
+        &SignalCatalogue::new(signals),
+    )
+    .unwrap()
+}
+
+/// Rhai's own answer for `src` on `frame`: the script run by a plain `rhai::Engine`
+/// with its standard packages (not the sandbox's engine), `obs` an object map of the
+/// frame's values typed as the registry says, `reward(obs)` called directly. The
+/// components, sorted by name, or the error's text.
+pub fn rhai_reference(
+    src: &str,
+    registry: &Registry,
+    frame: &Frame,
+) -> Result<Vec<(String, f64)>, String> {
+    let mut engine = rhai::Engine::new();
+    let limits = Limits::default();
+    engine.set_max_call_levels(limits.max_call_depth);
+    engine.set_max_operations(limits.max_operations);
+    engine.set_max_expr_depths(limits.max_expr_depth, limits.max_fn_expr_depth);
+    engine.register_fn("clamp", |x: f64, lo: f64, hi: f64| x.max(lo).min(hi));
+    engine.register_fn("ceil", |x: f64| x.ceil());
+    let ast = engine.compile(src).map_err(|e| e.to_string())?;
+    let mut obs = rhai::Map::new();
+    for (i, v) in registry.variables().iter().enumerate() {
+        let x = frame.get(ogr_sandbox::VarIndex(i));
+        let value = match v.ty {
+            VarType::Float => rhai::Dynamic::from_float(x),
+            VarType::Int => rhai::Dynamic::from_int(x as i64),
+            VarType::Bool => rhai::Dynamic::from_bool(x != 0.0),
+        };
+        obs.insert(v.name.as_str().into(), value);
+    }
+    let map: rhai::Map = engine
+        .call_fn(&mut rhai::Scope::new(), &ast, "reward", (obs,))
+        .map_err(|e| e.to_string())?;
+    map.into_iter()
+        .map(|(k, v)| {
+            let x = v
+                .as_float()
+                .or_else(|_| v.as_int().map(|i| i as f64))
+                .map_err(|t| format!("component {k} is {t}"))?;
+            Ok((k.to_string(), x))
+        })
+        .collect()
+}
+
+/// A program's components, sorted by name.
+pub fn named_values(p: &RewardProgram) -> Vec<(String, f64)> {
+    let mut v: Vec<(String, f64)> = p
+        .components()
+        .iter()
+        .cloned()
+        .zip(p.values().iter().copied())
+        .collect();
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
 }

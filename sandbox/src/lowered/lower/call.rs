@@ -13,6 +13,13 @@ impl<'a> Lowerer<'a> {
     /// native function.
     pub(super) fn call(&mut self, call: &'a FnCallExpr, pos: Position) -> R<Val> {
         let name = call.name.as_str();
+        if matches!(name, "print" | "debug") && !self.helpers.contains_key(&(name, call.args.len()))
+        {
+            return Err(refuse(
+                format!("`{name}` (the lowered forms keep no log)"),
+                pos,
+            ));
+        }
         let args: Vec<&Expr> = call.args.iter().collect();
         let vals = self.operands(&args)?;
         if call.op_token.is_some() {

@@ -23,12 +23,14 @@ impl<'a> Lowerer<'a> {
                 let name = v.1.as_str();
                 match self.env.get(name) {
                     Some(val) => val.clone(),
-                    None => return Err(refuse(
-                        format!(
+                    None => {
+                        return Err(refuse(
+                            format!(
                             "`{name}`, which is not a variable here (Rhai fails on it at run time)"
                         ),
-                        *pos,
-                    )),
+                            *pos,
+                        ))
+                    }
                 }
             }
             Expr::ThisPtr(pos) => match &self.env.this {

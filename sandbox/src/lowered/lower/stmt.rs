@@ -114,8 +114,12 @@ impl<'a> Lowerer<'a> {
                 return Err(refuse(what, *pos));
             }
             Stmt::Return(e, flags, pos) if flags.contains(ASTFlags::BREAK) => {
-                // `throw`: the value is evaluated, then the evaluation fails.
-                if let Some(e) = e {
+                // `throw`: the value is evaluated (for its faults), then the evaluation
+                // fails; a string constant cannot fault.
+                if let Some(e) = e
+                    .as_deref()
+                    .filter(|e| !matches!(e, Expr::StringConstant(..)))
+                {
                     let v = self.expr(e)?;
                     self.simple(v);
                 }
@@ -692,15 +696,23 @@ fn switch_hash(v: &Dynamic) -> u64 {
 /// ints are recovered by hashing every candidate as Rhai does: an int whose hash is a
 /// case's is exactly an int Rhai sends to that case.
 fn int_cases(cases: &SwitchCasesCollection) -> Option<Vec<(i64, Vec<usize>)>> {
+    // Range cases are entered too, by the hash of the range itself (they match a
+    // scrutinee that is that range, never an int).
+    let of_ranges: Vec<usize> = cases.ranges.iter().map(RangeCase::index).collect();
+    let constants = cases
+        .cases
+        .values()
+        .filter(|l| !l.blocks.iter().all(|b| of_ranges.contains(b)))
+        .count();
     let mut found = Vec::new();
-    if !cases.cases.is_empty() {
+    if constants > 0 {
         for x in -PROBE..=PROBE {
             if let Some(list) = cases.cases.get(&switch_hash(&Dynamic::from_int(x))) {
                 found.push((x, list.blocks.to_vec()));
             }
         }
     }
-    (found.len() == cases.cases.len()).then_some(found)
+    (found.len() == constants).then_some(found)
 }
 
 /// What a `switch` lowering carries from case to case.
