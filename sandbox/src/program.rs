@@ -457,3 +457,17 @@ impl RewardProgram {
         &self.hash
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::guarded;
+    use crate::error::EvalErrorKind;
+
+    #[test]
+    fn a_panic_in_an_evaluation_is_a_runtime_error() {
+        let e = guarded(|| panic!("the runtime broke")).unwrap_err();
+        assert_eq!(e.kind, EvalErrorKind::Runtime);
+        assert!(e.message.contains("the runtime broke"), "{}", e.message);
+        assert_eq!(guarded(|| Ok(1.5)), Ok(1.5));
+    }
+}

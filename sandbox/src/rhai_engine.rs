@@ -344,3 +344,34 @@ pub(crate) fn map_rhai_error(err: &EvalAltResult) -> EvalError {
     };
     EvalError::new(kind, err.to_string()).at(line_col(pos))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::RhaiCore;
+    use crate::error::EvalErrorKind;
+    use crate::limits::Limits;
+    use crate::registry::{Registry, SignalCatalogue, SignalInfo, VarType};
+
+    #[test]
+    fn a_panic_inside_the_interpreter_is_a_runtime_error_and_the_core_carries_on() {
+        let signals = SignalCatalogue::new([SignalInfo {
+            name: "v".into(),
+            ty: VarType::Float,
+            unit: "-".into(),
+        }]);
+        let text = "[[variable]]\nname = \"v\"\ntype = \"float\"\nunit = \"-\"\nrange = [0.0, 1.0]\ndescription = \"v\"\nsource = \"v\"\n";
+        let registry = Registry::parse(text, "r.toml", &signals).unwrap();
+        let mut core = RhaiCore::new(&registry, &Limits::default());
+        core.engine
+            .register_fn("explode", |_: f64| -> i64 { panic!("boom") });
+        // Not foldable at compile time (the optimiser runs natives on constants).
+        let boom = core.engine.compile("explode(obs.v)").unwrap();
+        core.begin(0);
+        let e = core.run(boom.statements()).unwrap_err();
+        assert_eq!(e.kind, EvalErrorKind::Runtime);
+        assert!(e.message.contains("boom"), "{}", e.message);
+        let fine = core.engine.compile("40 + 2").unwrap();
+        core.begin(0);
+        assert_eq!(core.run(fine.statements()).unwrap().as_int(), Ok(42));
+    }
+}

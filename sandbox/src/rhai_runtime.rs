@@ -34,7 +34,7 @@ use crate::registry::Registry;
 pub use crate::rhai_engine::ObsValues;
 use crate::rhai_engine::{panic_message, sandboxed_engine, RhaiCore};
 use crate::script_log::ScriptLog;
-use crate::source_text::LineCol;
+use crate::source_text::{escaped, LineCol};
 use rhai::{Dynamic, Expr, Map, OptimizationLevel, Scope, Stmt, AST};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::{Arc, Mutex};
@@ -149,9 +149,18 @@ impl RhaiReward {
             ));
         }
         let mut core = RhaiCore::new(registry, limits);
-        let ast = core
-            .engine
-            .optimize_ast(&Scope::new(), ast, OptimizationLevel::Full);
+        // The optimiser runs native functions on constant arguments: guarded too.
+        let ast = catch_unwind(AssertUnwindSafe(|| {
+            core.engine
+                .optimize_ast(&Scope::new(), ast, OptimizationLevel::Full)
+        }))
+        .map_err(|p| {
+            CompileError::new(
+                origin,
+                LineCol::default(),
+                format!("the optimiser failed: {}", panic_message(&p)),
+            )
+        })?;
         core.link(&ast);
         let call = core
             .engine
@@ -369,7 +378,8 @@ fn component_number(value: &Dynamic, name: &str, pos: LineCol) -> Result<f64, Ev
         return Err(EvalError::new(
             EvalErrorKind::BadReturn,
             format!(
-                "component `{name}` is a {}, not a number",
+                "component `{}` is a {}, not a number",
+                escaped(name),
                 value.type_name()
             ),
         )
@@ -381,7 +391,7 @@ fn component_number(value: &Dynamic, name: &str, pos: LineCol) -> Result<f64, Ev
     } else {
         Err(EvalError::new(
             EvalErrorKind::NonFinite,
-            format!("component `{name}` is {v}"),
+            format!("component `{}` is {v}", escaped(name)),
         )
         .in_component(name)
         .at(pos))

@@ -48,7 +48,7 @@ use crate::error::{CompileError, EvalError, EvalErrorKind};
 use crate::frame::Frame;
 use crate::limits::Limits;
 use crate::registry::Registry;
-use crate::source_text::LineCol;
+use crate::source_text::{escaped, LineCol};
 use crate::wasm_clock;
 pub use crate::wasm_page::SLOTS_EXPORT;
 use crate::wasm_page::{Page, MAX_SLOTS};
@@ -181,8 +181,10 @@ pub(crate) fn compile_module(
     // Per function import: a read (`Ok`) or a component (`Err`), by position.
     let mut kinds: Vec<Result<usize, usize>> = Vec::new();
     for &(m, n, ty) in &iface.imports {
+        // Names as they may be printed (a name is any UTF-8, escape sequences included).
+        let (em, en) = (escaped(m), escaped(n));
         let Some(ty) = ty.and_then(|t| iface.func_type(t)) else {
-            return Err(fail(format!("import `{m}.{n}` is not a function: a reward module imports only functions from `obs` and `reward`")));
+            return Err(fail(format!("import `{em}.{en}` is not a function: a reward module imports only functions from `obs` and `reward`")));
         };
         let is_f64 = |v: &[ValType]| v.len() == 1 && matches!(v[0], ValType::F64);
         let (params, results) = (ty.params(), ty.results());
@@ -194,13 +196,13 @@ pub(crate) fn compile_module(
                     pos: LineCol::default(),
                 });
             }
-            OBS_MODULE => return Err(fail(format!("import `obs.{n}` has the wrong signature: observation getters are `(func (result f64))`"))),
+            OBS_MODULE => return Err(fail(format!("import `obs.{en}` has the wrong signature: observation getters are `(func (result f64))`"))),
             REWARD_MODULE if is_f64(params) && results.is_empty() => {
                 kinds.push(Err(components.len()));
                 components.push(n.to_string());
             }
-            REWARD_MODULE => return Err(fail(format!("import `reward.{n}` has the wrong signature: component sinks are `(func (param f64))`"))),
-            _ => return Err(fail(format!("import `{m}.{n}` is outside `obs` and `reward`: a reward module may import nothing else"))),
+            REWARD_MODULE => return Err(fail(format!("import `reward.{en}` has the wrong signature: component sinks are `(func (param f64))`"))),
+            _ => return Err(fail(format!("import `{em}.{en}` is outside `obs` and `reward`: a reward module may import nothing else"))),
         }
     }
     let entry = iface.exports.iter().find(|e| e.0 == ENTRY);
@@ -316,9 +318,12 @@ impl WasmReward {
         let fail = |m: String| CompileError::new(origin, LineCol::default(), m);
         let mut read_index = Vec::new();
         for read in &shape.reads {
-            let index = registry
-                .index_of(&read.name)
-                .ok_or_else(|| fail(format!("`obs.{}` is not a registry variable", read.name)))?;
+            let index = registry.index_of(&read.name).ok_or_else(|| {
+                fail(format!(
+                    "`obs.{}` is not a registry variable",
+                    escaped(&read.name)
+                ))
+            })?;
             read_index.push(index.0);
         }
         let live = new_instance(&module, &shape, limits)
@@ -398,7 +403,7 @@ impl WasmReward {
                 let (name, v) = (&self.shape.components[k], self.spare[k]);
                 return Err(EvalError::new(
                     EvalErrorKind::NonFinite,
-                    format!("component `{name}` is {v}"),
+                    format!("component `{}` is {v}", escaped(name)),
                 )
                 .in_component(name.as_str()));
             }

@@ -117,7 +117,7 @@ impl CompiledReward {
         let message = match (site.kind, site.component) {
             (EvalErrorKind::NonFinite, Some(k)) => format!(
                 "component `{}` is {}",
-                name.map_or("?", |s| s.as_str()),
+                crate::source_text::escaped(name.map_or("?", |s| s.as_str())),
                 value(k)
             ),
             _ => site.message.to_string(),

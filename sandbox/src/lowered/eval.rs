@@ -6,7 +6,7 @@ use super::ir::{
     Cmp, FTest, Fault, IOp, ITest, Lowered, LoweredValue, Output, Slots, Step, Value, B, F, I,
 };
 use crate::error::{EvalError, EvalErrorKind};
-use crate::source_text::LineCol;
+use crate::source_text::{escaped, LineCol};
 
 /// The locals of one evaluation.
 #[derive(Debug, Default)]
@@ -83,7 +83,7 @@ fn check(output: &Output, v: f64) -> R<f64> {
     } else {
         Err(EvalError::new(
             EvalErrorKind::NonFinite,
-            format!("component `{}` is {v}", output.name),
+            format!("component `{}` is {v}", escaped(&output.name)),
         )
         .in_component(output.name.as_str())
         .at(output.pos))

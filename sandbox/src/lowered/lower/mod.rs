@@ -30,7 +30,7 @@ use crate::error::EvalErrorKind;
 use crate::fn_bodies::function_body;
 use crate::limits::Limits;
 use crate::registry::Registry;
-use crate::source_text::LineCol;
+use crate::source_text::{escaped, LineCol};
 use rhai::{Expr, Position, Stmt, AST};
 use std::collections::{BTreeMap, HashMap};
 use value::{Env, Val};
@@ -271,7 +271,11 @@ impl<'a> Lowerer<'a> {
             Val::Never => Ok(None),
             v => v.as_f().map(Some).ok_or_else(|| {
                 refuse(
-                    format!("component `{name}` is {}, not a number", v.type_name()),
+                    format!(
+                        "component `{}` is {}, not a number",
+                        escaped(name),
+                        v.type_name()
+                    ),
                     pos,
                 )
             }),
