@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod differential;
+pub mod grammar;
 
 use ogr_sandbox::{
     Frame, Limits, Registry, RewardProgram, ScriptSource, SignalCatalogue, SignalInfo, VarType,

@@ -70,14 +70,11 @@ impl<'a> Lowerer<'a> {
             }
             Expr::Dot(x, flags, _) => {
                 let base = self.expr(&x.lhs)?;
-                self.chain(base, &x.rhs, *flags)?
+                self.chain(base, Link::Dot, &x.rhs, *flags)?
             }
-            Expr::Index(x, flags, pos) => {
+            Expr::Index(x, flags, _) => {
                 let base = self.expr(&x.lhs)?;
-                if flags.contains(ASTFlags::NEGATED) && base == Val::Unit {
-                    return Ok(Val::Unit);
-                }
-                self.index(base, &x.rhs, *pos)?
+                self.chain(base, Link::Index, &x.rhs, *flags)?
             }
             Expr::StringConstant(_, pos) | Expr::InterpolatedString(_, pos) => {
                 return Err(refuse("a string", *pos))
@@ -127,26 +124,38 @@ impl<'a> Lowerer<'a> {
         })
     }
 
-    /// The rest of a `.` chain applied to `base`.
-    fn chain(&mut self, base: Val, rhs: &'a Expr, flags: ASTFlags) -> R<Val> {
+    /// The rest of a chain applied to `base`, in Rhai's encoding: a `.` link's right
+    /// side is a property or method, or a `Dot` / `Index` whose left side is one and
+    /// whose right side continues the chain; an index link's right side is the index
+    /// when `BREAK` ends the chain there, else a `Dot` / `Index` whose left side is the
+    /// index and whose right side continues. `?.` / `?[` (`NEGATED`) give `()` on `()`.
+    fn chain(&mut self, base: Val, link: Link, rhs: &'a Expr, flags: ASTFlags) -> R<Val> {
         if flags.contains(ASTFlags::NEGATED) && base == Val::Unit {
             return Ok(Val::Unit);
         }
+        if link == Link::Index && flags.contains(ASTFlags::BREAK) {
+            return self.step(base, link, rhs);
+        }
         match rhs {
-            Expr::Property(p, pos) => self.property(base, p.2.as_str(), *pos),
-            Expr::MethodCall(call, pos) => self.method(base, call, *pos),
             Expr::Dot(x, inner, _) => {
-                let v = self.chain(base, &x.lhs, flags)?;
-                self.chain(v, &x.rhs, *inner)
+                let v = self.step(base, link, &x.lhs)?;
+                self.chain(v, Link::Dot, &x.rhs, *inner)
             }
-            Expr::Index(x, inner, pos) => {
-                let v = self.chain(base, &x.lhs, flags)?;
-                if inner.contains(ASTFlags::NEGATED) && v == Val::Unit {
-                    return Ok(Val::Unit);
-                }
-                self.index(v, &x.rhs, *pos)
+            Expr::Index(x, inner, _) => {
+                let v = self.step(base, link, &x.lhs)?;
+                self.chain(v, Link::Index, &x.rhs, *inner)
             }
-            other => Err(refuse("this `.` chain", other.position())),
+            last => self.step(base, link, last),
+        }
+    }
+
+    /// One link: `base.term` (a property or a method call) or `base[term]`.
+    fn step(&mut self, base: Val, link: Link, term: &'a Expr) -> R<Val> {
+        match (link, term) {
+            (Link::Dot, Expr::Property(p, pos)) => self.property(base, p.2.as_str(), *pos),
+            (Link::Dot, Expr::MethodCall(call, pos)) => self.method(base, call, *pos),
+            (Link::Dot, other) => Err(refuse("this `.` chain", other.position())),
+            (Link::Index, index) => self.index(base, index, index.position()),
         }
     }
 
@@ -301,6 +310,15 @@ impl<'a> Lowerer<'a> {
         all.extend(vals);
         self.native(name, all, pos, false)
     }
+}
+
+/// How one step of a chain reaches into its base.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Link {
+    /// `base.term`
+    Dot,
+    /// `base[term]`
+    Index,
 }
 
 /// A constant the optimiser folded, as a value.

@@ -194,8 +194,13 @@ impl<'a> Lowerer<'a> {
                     *slot = new;
                 }
             }
-            Expr::Dot(x, _, dpos) | Expr::Index(x, _, dpos) => {
-                let Expr::Variable(var, _, vpos) = &x.lhs else {
+            Expr::Dot(x, flags, dpos) | Expr::Index(x, flags, dpos) => {
+                // One level only: `var.prop` or `var[index]` (an index ends its chain).
+                let nested = match lhs {
+                    Expr::Dot(..) => !matches!(x.rhs, Expr::Property(..)),
+                    _ => !flags.contains(ASTFlags::BREAK),
+                };
+                let (Expr::Variable(var, _, vpos), false) = (&x.lhs, nested) else {
                     return Err(refuse(
                         "an assignment to a nested property or element",
                         *dpos,
