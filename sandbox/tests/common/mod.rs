@@ -3,6 +3,7 @@
 
 pub mod differential;
 pub mod grammar;
+pub mod wasm_fuzz;
 
 use ogr_sandbox::{
     Frame, Limits, Registry, RewardProgram, ScriptSource, SignalCatalogue, SignalInfo, VarType,
