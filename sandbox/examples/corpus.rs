@@ -9,7 +9,6 @@
 //! and interpreted; then the share compiled and the medians.
 
 #[path = "../tests/common/mod.rs"]
-#[allow(dead_code)]
 mod common;
 
 use ogr_sandbox::{Frame, FrameBuilder, Limits, RewardProgram, ScriptSource};

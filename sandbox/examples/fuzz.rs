@@ -14,7 +14,6 @@
 //! `fuzz-failures`) and exits with status 1 if there was one.
 
 #[path = "../tests/common/mod.rs"]
-#[allow(dead_code)]
 mod common;
 
 use common::differential::{run_forms, Rng, Tally};
@@ -86,7 +85,7 @@ fn main() {
     let mut turn = 0u64;
     while Instant::now() < deadline {
         turn += 1;
-        if a.rhai && (turn % 2 == 0 || !a.wasm) {
+        if a.rhai && (turn.is_multiple_of(2) || !a.wasm) {
             let case_seed = rng.next();
             let src = rich_script(&mut Rng(case_seed | 1));
             let before = tally.mismatches;

@@ -23,6 +23,7 @@ use crate::error::EvalErrorKind;
 use crate::frame::{Frame, FrameBuilder};
 use crate::program::RewardProgram;
 use crate::registry::{Derivation, Registry, VarType};
+use crate::source_text::escaped;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use toml::Value;
@@ -171,12 +172,17 @@ fn run_case(program: &mut RewardProgram, registry: &Registry, case: &Case) -> Ca
                 match report.values.iter().find(|(n, _)| n == name) {
                     Some((_, v)) => {
                         if let Err(why) = expectation.check(*v) {
-                            report.failures.push(format!("{name}: {why}"));
+                            report.failures.push(format!("{}: {why}", escaped(name)));
                         }
                     }
                     None => report.failures.push(format!(
                         "{name}: the reward has no component `{name}` (it has: {})",
-                        program.components().join(", ")
+                        program
+                            .components()
+                            .iter()
+                            .map(|c| escaped(c).into_owned())
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     )),
                 }
             }

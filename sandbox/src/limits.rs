@@ -31,7 +31,8 @@ pub struct Limits {
     pub max_variables: usize,
     /// Both: size of the script source (or module binary), in bytes.
     pub max_source_bytes: usize,
-    /// Rhai: wall-clock time of one evaluation, in milliseconds.
+    /// Both: wall-clock time of one evaluation (and, for WebAssembly that is metered,
+    /// of one instantiation), in milliseconds.
     pub wall_clock_ms: u64,
     /// Both: lines kept from `print` / `debug` (later lines are counted, not kept).
     pub max_log_lines: usize,

@@ -20,7 +20,7 @@
 use crate::analysis::ObsRead;
 use crate::compiled::CompiledReward;
 use crate::error::{CompileError, EvalError, EvalErrorKind};
-use crate::frame::{Frame, FrameBuilder};
+use crate::frame::Frame;
 use crate::limits::Limits;
 use crate::registry::Registry;
 use crate::rhai_engine::panic_message;
@@ -179,8 +179,8 @@ fn missing_reads(analysed: &Analysed, registry: &Registry) -> Vec<ObsRead> {
 }
 
 /// Lists what `source` reads and which of those `registry` lacks; when none is
-/// missing, binds the script and evaluates it once on the registry's defaults (its
-/// derived variables computed), within the limits. A failing evaluation is a
+/// missing, binds the script and evaluates it once on the registry's defaults
+/// ([`Frame::defaults`]), within the limits. A failing evaluation is a
 /// [`CompileError`] at the failure's position.
 pub fn check(
     source: &ScriptSource,
@@ -192,11 +192,8 @@ pub fn check(
     let missing = missing_reads(&analysed, registry);
     if missing.is_empty() {
         let mut runtime = bind(analysed, source, registry, limits)?;
-        let mut frame = Frame::defaults(registry);
-        if let Ok(mut builder) = FrameBuilder::new(registry) {
-            // A derived variable that fails on the defaults keeps its default.
-            let _ = builder.compute_derived(&mut frame);
-        }
+        // Exactly the frame the engine's reward generator evaluates a new script on.
+        let frame = Frame::defaults(registry);
         if let Err(e) = guarded(|| runtime.evaluate(&frame)) {
             let component = e
                 .component

@@ -13,11 +13,14 @@
 //! * `(export "reward" (func))` — computes one step's reward.
 //!
 //! Anything else imported is refused at compile time (no WASI, no other modules).
-//! Each evaluation gets a fresh fuel budget — unless the module's code is statically
-//! bounded within that budget (no loops, no recursion, no indirect calls; see
-//! `wasm_bound`), in which case it runs without fuel metering, since the budget could
-//! never run out; linear memory and tables are capped; a trap leaves the host unhurt
-//! and the instance is rebuilt before the next call.
+//! Each evaluation gets a fresh fuel budget and a wall-clock deadline (see
+//! `wasm_clock`; fuel alone does not bound the time of bulk operations) — unless the
+//! module's code is statically bounded within that budget (no loops, no recursion, no
+//! indirect calls, no bulk memory or table operations; see `wasm_bound`), in which
+//! case it runs without metering, since the budget could never run out. A start
+//! function runs under the same fuel and deadline when the module is instantiated.
+//! Linear memory and tables are capped; a trap leaves the host unhurt, its message is
+//! wasmtime's reason, and the instance is rebuilt before the next call.
 //!
 //! ```wat
 //! (module

@@ -12,11 +12,6 @@ mod common;
 use common::differential::{run_forms, Rng, Tally};
 use common::grammar::{random_registry, random_script};
 use common::shipped_registry;
-use ogr_sandbox::{
-    EvalError, Frame, FrameBuilder, Limits, Registry, RewardProgram, ScriptSource, SignalCatalogue,
-    SignalInfo, VarIndex, VarType,
-};
-use std::fmt::Write as _;
 
 // ---------------------------------------------------------------- the examples
 

@@ -16,7 +16,7 @@ const FRAMES: usize = 400;
 #[test]
 fn random_scripts_of_the_whole_grammar_agree_in_every_form() {
     let registry = random_registry();
-    let mut rng = Rng(0x5EED_0F_6A11_u64);
+    let mut rng = Rng(0x5E_ED0F_6A11_u64);
     let scripts: Vec<String> = (0..SCRIPTS).map(|_| rich_script(&mut rng)).collect();
     let tallies: Vec<(Tally, Vec<String>)> = std::thread::scope(|s| {
         let workers: Vec<_> = (0..2)

@@ -11,8 +11,11 @@ use common::differential::{run_forms, Tally};
 use common::{named_values, registry, rhai_reference};
 use ogr_sandbox::{EvalErrorKind as K, RewardProgram};
 
-/// Every form of `src`, each evaluated on the default frame: (form, outcome, values).
-fn every_form(src: &str) -> Vec<(&'static str, Result<Vec<(String, f64)>, K>)> {
+/// Components by name, or the class of the failure.
+type Outcome = Result<Vec<(String, f64)>, K>;
+
+/// Every form of `src`, each evaluated on the default frame: (form, outcome).
+fn every_form(src: &str) -> Vec<(&'static str, Outcome)> {
     let r = registry();
     let f = common::frame(&r);
     let forms: [fn(&mut RewardProgram); 4] = [

@@ -5,6 +5,7 @@ use anyhow::Context as _;
 use clap::Subcommand;
 use ogr_sandbox::cases::{parse_cases, run_cases};
 use ogr_sandbox::review::proposals;
+use ogr_sandbox::source_text::escaped;
 use ogr_sandbox::{check, Frame, Limits, Registry, ReviewStore, RewardProgram, ScriptSource};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -99,7 +100,11 @@ fn check_script(
         source.kind,
         &source.hash()[..16]
     );
-    let names: Vec<&str> = checked.reads.iter().map(|r| r.name.as_str()).collect();
+    let names: Vec<String> = checked
+        .reads
+        .iter()
+        .map(|r| escaped(&r.name).into_owned())
+        .collect();
     println!(
         "reads:    {}",
         if names.is_empty() {
@@ -112,7 +117,11 @@ fn check_script(
         println!("missing:  none");
         match compile(&source, &registry)? {
             Ok(program) => {
-                let comps = program.components();
+                let comps: Vec<String> = program
+                    .components()
+                    .iter()
+                    .map(|c| escaped(c).into_owned())
+                    .collect();
                 println!(
                     "components: {}",
                     if comps.is_empty() {
@@ -142,7 +151,7 @@ fn check_script(
         for m in &checked.missing {
             println!(
                 "missing:  {} (first read at {}) is not in {}",
-                m.name,
+                escaped(&m.name),
                 m.pos,
                 registry.file()
             );
@@ -192,7 +201,7 @@ fn test_script(ctx: &Context, script: &Path, cases: &Path) -> anyhow::Result<Exi
             let shown: Vec<String> = r
                 .values
                 .iter()
-                .map(|(n, v)| format!("{n}={v:.4}"))
+                .map(|(n, v)| format!("{}={v:.4}", escaped(n)))
                 .collect();
             println!("PASS  {}  [{}]", r.name, shown.join(" "));
         } else {

@@ -748,7 +748,7 @@ impl Gen<'_> {
                     Cmp::Ge => self.sink.i64_ge_s(),
                 };
             }
-            B::CmpB(c, x, y) => {
+            B::CmpBool(c, x, y) => {
                 self.b(x)?;
                 self.b(y)?;
                 match c {
@@ -764,16 +764,16 @@ impl Gen<'_> {
                 let v = self.l.sf;
                 self.f(x)?;
                 match t {
-                    FTest::IsNan => {
+                    FTest::Nan => {
                         self.sink.local_tee(v).local_get(v).f64_ne();
                     }
-                    FTest::IsFinite => {
+                    FTest::Finite => {
                         self.sink.f64_abs().f64_const(f64::INFINITY.into()).f64_lt();
                     }
-                    FTest::IsInfinite => {
+                    FTest::Infinite => {
                         self.sink.f64_abs().f64_const(f64::INFINITY.into()).f64_eq();
                     }
-                    FTest::IsZero => {
+                    FTest::Zero => {
                         self.sink.f64_const(0.0.into()).f64_eq();
                     }
                 }
@@ -781,13 +781,13 @@ impl Gen<'_> {
             B::TestI(t, x) => {
                 self.i(x)?;
                 match t {
-                    ITest::IsZero => {
+                    ITest::Zero => {
                         self.sink.i64_eqz();
                     }
-                    ITest::IsOdd => {
+                    ITest::Odd => {
                         self.sink.i64_const(2).i64_rem_s().i64_const(0).i64_ne();
                     }
-                    ITest::IsEven => {
+                    ITest::Even => {
                         self.sink.i64_const(2).i64_rem_s().i64_eqz();
                     }
                 }

@@ -1,11 +1,11 @@
 //! Rhai rewards compiled to WebAssembly.
 //!
-//! A Rhai reward that lowers (see the lowered plan of [`crate::rhai_runtime`]: `let`s,
-//! arithmetic, comparisons, `&&` / `||` / `!`, `if` / `else`, maths functions, pure
-//! helpers inlined, then a map literal) is compiled once more: its typed trees become
-//! one WebAssembly function, which wasmtime compiles to native code. The lowered
-//! trees define the subset and its exact semantics; a script that does not lower is
-//! simply not compiled, and [`crate::RewardProgram::not_compiled`] says why.
+//! A Rhai reward that lowers (see `lowered`: statements, early returns, maps and
+//! arrays, unrolled loops, `switch`, methods, maths functions, helpers inlined) is
+//! compiled once more: its typed steps and trees become one WebAssembly function,
+//! which wasmtime compiles to native code. The lowered form defines the subset and
+//! its exact semantics; a script that does not lower is simply not compiled, and
+//! [`crate::RewardProgram::not_compiled`] says why.
 //!
 //! # The ABI of compiled modules
 //!
@@ -18,25 +18,29 @@
 //!   script reads, in the order the code first reads them; the host copies only those.
 //! * `(export "reward" (func (result i32)))`: the status. `0` is success (the
 //!   components are in memory); `k > 0` names failure site `k - 1` — an integer
-//!   overflow or division by zero (class `arithmetic`) or a non-finite component
-//!   (class `non-finite`), with the message, position and component of the lowered
-//!   evaluator. Checks are emitted inline and branch out; nothing traps on script input.
-//! * imports, all from module `math`: `exp ln sin cos tan tanh: (f64) -> f64`,
-//!   `pow rem: (f64, f64) -> f64`. They are host functions running the very Rust
-//!   `f64` functions (`f64::exp`, `f64::powf`, `%`, ...) the interpreter calls, so
-//!   results are bit-identical; a polynomial in WebAssembly would be faster only by a
-//!   few nanoseconds and would differ from the platform's libm in the last bits.
-//!   Exact IEEE operations (`sqrt`, `floor`, `ceil`, `abs`) are WebAssembly
-//!   instructions; `round`, `min`, `max`, `clamp` and Rhai's relative-epsilon float
-//!   comparisons are emitted as the comparisons and selects their Rust code performs.
+//!   fault (class `arithmetic`), a non-finite component (class `non-finite`), or a
+//!   path Rhai fails on (calls nested too deep, an index out of bounds, `throw`),
+//!   with the message, position and component of the lowered evaluator. Checks are
+//!   emitted inline and branch out; nothing traps on script input.
+//! * imports, all from module `math` (see [`abi::imports`]): the float functions
+//!   WebAssembly has no exact instruction for, `(f64) -> f64`; `pow rem atan2 hypot
+//!   log: (f64, f64) -> f64`; `ipow: (i64, i64) -> (i64, i32)`, Rhai's checked int
+//!   power. They are host functions running the very Rust functions (`f64::exp`,
+//!   `f64::powf`, `%`, `i64::checked_pow`, ...) the interpreter calls, so results are
+//!   bit-identical; a polynomial in WebAssembly would be faster only by a few
+//!   nanoseconds and would differ from the platform's libm in the last bits. Exact
+//!   IEEE operations (`sqrt`, `floor`, `ceil`, `trunc`, `abs`) are WebAssembly
+//!   instructions; `round`, `fract`, `min`, `max`, `clamp`, `sign`, `to_int` and Rhai's
+//!   relative-epsilon float comparisons are emitted as the comparisons and selects
+//!   their Rust code performs.
 //!
 //! # Why no fuel
 //!
-//! The generated code has no loops (no `loop` instruction is ever emitted), no
-//! recursion (helpers are inlined; the only calls are to the leaf host functions
-//! above) and no `memory.grow`: every instruction runs at most once per evaluation,
-//! so an evaluation is bounded by the size of the code, which the lowering bounds
-//! (at most 20 000 nodes after inlining). Fuel would only slow every evaluation, so
+//! The generated code has no loops (no `loop` instruction is ever emitted: loops are
+//! unrolled), no recursion (helpers are inlined; the only calls are to the leaf host
+//! functions above) and no `memory.grow`: every instruction runs at most once per
+//! evaluation, so an evaluation is bounded by the size of the code, which the
+//! lowering bounds (60 000 units of work after unrolling and inlining). Fuel would only slow every evaluation, so
 //! compiled modules run on their own wasmtime engine without fuel; the native stack
 //! limit (`Limits::wasm_stack_bytes`) and a memory cap still apply, and a trap (a
 //! stack overflow on absurdly deep code) is mapped to an error class and the instance

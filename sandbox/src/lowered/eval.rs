@@ -174,19 +174,19 @@ pub(crate) fn sign_f(x: f64, pos: LineCol) -> R<i64> {
 /// A float test.
 pub(crate) fn test_f(t: FTest, x: f64) -> bool {
     match t {
-        FTest::IsNan => x.is_nan(),
-        FTest::IsFinite => x.is_finite(),
-        FTest::IsInfinite => x.is_infinite(),
-        FTest::IsZero => x == 0.0,
+        FTest::Nan => x.is_nan(),
+        FTest::Finite => x.is_finite(),
+        FTest::Infinite => x.is_infinite(),
+        FTest::Zero => x == 0.0,
     }
 }
 
 /// An int test.
 pub(crate) fn test_i(t: ITest, x: i64) -> bool {
     match t {
-        ITest::IsZero => x == 0,
-        ITest::IsOdd => x % 2 != 0,
-        ITest::IsEven => x % 2 == 0,
+        ITest::Zero => x == 0,
+        ITest::Odd => x % 2 != 0,
+        ITest::Even => x % 2 == 0,
     }
 }
 
@@ -326,7 +326,7 @@ impl Cx<'_> {
                 let (x, y) = (self.i(a)?, self.i(b)?);
                 c.of(x, y)
             }
-            B::CmpB(c, a, b) => {
+            B::CmpBool(c, a, b) => {
                 let (x, y) = (self.b(a)?, self.b(b)?);
                 c.of(x, y)
             }

@@ -290,7 +290,7 @@ pub(crate) enum B {
     CmpF(Cmp, Box<F>, Box<F>),
     CmpI(Cmp, Box<I>, Box<I>),
     /// Comparisons of bools (`false < true`).
-    CmpB(Cmp, Box<B>, Box<B>),
+    CmpBool(Cmp, Box<B>, Box<B>),
     /// `is_nan`, `is_finite`, `is_infinite`, `is_zero` of a float.
     TestF(FTest, Box<F>),
     /// `is_zero`, `is_odd`, `is_even` of an int.
@@ -326,18 +326,18 @@ impl Cmp {
 /// A test of a float.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum FTest {
-    IsNan,
-    IsFinite,
-    IsInfinite,
-    IsZero,
+    Nan,
+    Finite,
+    Infinite,
+    Zero,
 }
 
 /// A test of an int.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum ITest {
-    IsZero,
-    IsOdd,
-    IsEven,
+    Zero,
+    Odd,
+    Even,
 }
 
 /// One thing done in order.

@@ -38,7 +38,7 @@ impl<'a> Lowerer<'a> {
     /// arithmetic with the int side converted, relative-epsilon float comparisons.
     pub(super) fn operator(&mut self, name: &str, args: Vec<Val>, pos: Position) -> R<Val> {
         let at = line_col(pos);
-        if args.iter().any(|a| *a == Val::Never) {
+        if args.contains(&Val::Never) {
             return Ok(Val::Never);
         }
         let cmp = match name {
@@ -138,7 +138,7 @@ impl<'a> Lowerer<'a> {
         getter: bool,
     ) -> R<Val> {
         let at = line_col(pos);
-        if args.iter().any(|a| *a == Val::Never) {
+        if args.contains(&Val::Never) {
             return Ok(Val::Never);
         }
         let f = |v: &F| Box::new(v.clone());
@@ -200,13 +200,13 @@ impl<'a> Lowerer<'a> {
             ("to_float", [Val::I(a)]) => Val::F(fold::f_from_int(a.clone())),
             ("to_int", [Val::I(a)]) => Val::I(a.clone()),
             ("to_int", [Val::F(a)]) => Val::I(I::ToInt(f(a), at)),
-            ("is_nan", [Val::F(a)]) => Val::B(B::TestF(FTest::IsNan, f(a))),
-            ("is_finite", [Val::F(a)]) => Val::B(B::TestF(FTest::IsFinite, f(a))),
-            ("is_infinite", [Val::F(a)]) => Val::B(B::TestF(FTest::IsInfinite, f(a))),
-            ("is_zero", [Val::F(a)]) => Val::B(B::TestF(FTest::IsZero, f(a))),
-            ("is_zero", [Val::I(a)]) => Val::B(B::TestI(ITest::IsZero, i(a))),
-            ("is_odd", [Val::I(a)]) => Val::B(B::TestI(ITest::IsOdd, i(a))),
-            ("is_even", [Val::I(a)]) => Val::B(B::TestI(ITest::IsEven, i(a))),
+            ("is_nan", [Val::F(a)]) => Val::B(B::TestF(FTest::Nan, f(a))),
+            ("is_finite", [Val::F(a)]) => Val::B(B::TestF(FTest::Finite, f(a))),
+            ("is_infinite", [Val::F(a)]) => Val::B(B::TestF(FTest::Infinite, f(a))),
+            ("is_zero", [Val::F(a)]) => Val::B(B::TestF(FTest::Zero, f(a))),
+            ("is_zero", [Val::I(a)]) => Val::B(B::TestI(ITest::Zero, i(a))),
+            ("is_odd", [Val::I(a)]) => Val::B(B::TestI(ITest::Odd, i(a))),
+            ("is_even", [Val::I(a)]) => Val::B(B::TestI(ITest::Even, i(a))),
             ("PI", []) => Val::F(F::Const(std::f64::consts::PI)),
             ("E", []) => Val::F(F::Const(std::f64::consts::E)),
             ("len", [Val::Array(a)]) => Val::I(I::Const(a.len() as i64)),
@@ -244,7 +244,7 @@ impl<'a> Lowerer<'a> {
         this: Option<Val>,
         pos: Position,
     ) -> R<Val> {
-        if args.iter().any(|a| *a == Val::Never) {
+        if args.contains(&Val::Never) {
             return Ok(Val::Never);
         }
         self.work(4, pos)?;

@@ -95,6 +95,6 @@ pub(super) fn cmp_i(c: Cmp, a: I, b: I) -> B {
 pub(super) fn cmp_b(c: Cmp, a: B, b: B) -> B {
     match (&a, &b) {
         (B::Const(x), B::Const(y)) => B::Const(c.of(x, y)),
-        _ => B::CmpB(c, Box::new(a), Box::new(b)),
+        _ => B::CmpBool(c, Box::new(a), Box::new(b)),
     }
 }
