@@ -273,11 +273,12 @@ fn reward_check_and_bench_report_the_compiled_form() {
     assert!(out.contains("runtime:  rhai (compiled wasm)"), "{out}");
     assert!(out.contains("compiled: yes"), "{out}");
 
-    // A loop keeps a script out of the subset: it runs, and says why it is not compiled.
+    // A `while` loop keeps a script out of the subset: it runs, and says why it is not
+    // compiled (loops over constant ranges are unrolled and compiled).
     let looping = dir.path().join("looping.rhai");
     std::fs::write(
         &looping,
-        "fn reward(obs) {\n    let s = 0.0;\n    for i in 0..3 { s += obs.ego_speed; }\n    #{ a: s }\n}\n",
+        "fn reward(obs) {\n    let s = 0.0;\n    while s < 3.0 { s += 1.0 + obs.ego_speed; }\n    #{ a: s }\n}\n",
     )
     .unwrap();
     let (code, out, err) = ogr(&["reward", "check", looping.to_str().unwrap()], dir.path());

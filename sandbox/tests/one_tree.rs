@@ -59,11 +59,8 @@ fn all_forms_agree(src: &str, expected: Result<Vec<(&str, f64)>, K>) {
     tally.assert_clean("random frames");
 }
 
-#[test]
-fn a_comment_ended_by_a_lone_carriage_return_runs_what_follows() {
-    // Rhai ends a `//` comment at a lone `\r`: the `return` is code.
-    let src = "fn reward(obs) {\n    // tuned by hand\r return #{ a: 1000.0 };\n    #{ a: obs.speed }\n}\n";
-    all_forms_agree(src, Ok(vec![("a", 1000.0)]));
+/// Asserts that `src` runs compiled to WebAssembly.
+fn assert_compiled(src: &str) {
     let p = common::compile_rhai(src).unwrap();
     assert_eq!(
         p.runtime_name(),
@@ -71,6 +68,14 @@ fn a_comment_ended_by_a_lone_carriage_return_runs_what_follows() {
         "{:?}",
         p.not_compiled()
     );
+}
+
+#[test]
+fn a_comment_ended_by_a_lone_carriage_return_runs_what_follows() {
+    // Rhai ends a `//` comment at a lone `\r`: the `return` is code.
+    let src = "fn reward(obs) {\n    // tuned by hand\r return #{ a: 1000.0 };\n    #{ a: obs.speed }\n}\n";
+    all_forms_agree(src, Ok(vec![("a", 1000.0)]));
+    assert_compiled(src);
 }
 
 #[test]
@@ -96,26 +101,14 @@ fn a_script_that_redefines_a_built_in_calls_its_own() {
     // function without parameters, so it finds the native one.
     let src = "fn abs(x) { 42.0 }\nfn reward(obs) { #{ a: abs(-1.0), b: (-1.0).abs(), c: abs(obs.speed - 100.0) } }";
     all_forms_agree(src, Ok(vec![("a", 42.0), ("b", 1.0), ("c", 42.0)]));
-    let p = common::compile_rhai(src).unwrap();
-    assert_eq!(
-        p.runtime_name(),
-        "rhai (compiled wasm)",
-        "{:?}",
-        p.not_compiled()
-    );
+    assert_compiled(src);
 }
 
 #[test]
 fn this_in_a_helper_called_as_a_method_is_the_receiver() {
     let src = "fn half() { this / 2.0 }\nfn scaled(k) { this * k }\nfn reward(obs) { #{ a: obs.speed.half(), b: obs.gap.scaled(0.1) } }";
     all_forms_agree(src, Ok(vec![("a", 5.0), ("b", 5.0)]));
-    let p = common::compile_rhai(src).unwrap();
-    assert_eq!(
-        p.runtime_name(),
-        "rhai (compiled wasm)",
-        "{:?}",
-        p.not_compiled()
-    );
+    assert_compiled(src);
 }
 
 #[test]

@@ -127,27 +127,46 @@ impl ScriptGen<'_> {
     }
 
     fn expr(&mut self, ty: Ty, depth: u32) -> String {
-        let leaf = depth == 0 || self.rng.below(4) == 0;
+        if depth == 0 || self.rng.below(4) == 0 {
+            return self.leaf(ty);
+        }
+        let d = depth - 1;
+        // One node in 4 (floats), 5 (ints) or 6 (bools) from the rich grammar.
+        let rich_odds = match ty {
+            Ty::F => 4,
+            Ty::I => 5,
+            Ty::B => 6,
+        };
+        if self.rich && self.rng.below(rich_odds) == 0 {
+            return match ty {
+                Ty::F => self.rich_float(d),
+                Ty::I => self.rich_int(d),
+                Ty::B => self.rich_bool(d),
+            };
+        }
         match ty {
-            Ty::F => self.float(depth, leaf),
-            Ty::I => self.int(depth, leaf),
-            Ty::B => self.boolean(depth, leaf),
+            Ty::F => self.float(d),
+            Ty::I => self.int(d),
+            Ty::B => self.boolean(d),
         }
     }
 
-    fn float(&mut self, depth: u32, leaf: bool) -> String {
-        if leaf {
-            return match self.rng.below(4) {
-                0 => self.rng.pick(&FLOAT_LITS).to_string(),
-                1 => self.local(Ty::F).unwrap_or_else(|| "0.25".into()),
-                _ if self.this => "this".into(),
-                _ => format!("obs.{}", self.rng.pick(&FLOATS)),
-            };
+    /// A literal, a local, or an observation (`this` in a method) of type `ty`.
+    fn leaf(&mut self, ty: Ty) -> String {
+        let (literals, no_local, in_method, vars): (&[&str], &str, &str, &[&str]) = match ty {
+            Ty::F => (&FLOAT_LITS, "0.25", "this", &FLOATS),
+            Ty::I => (&INT_LITS, "2", "3", &INTS),
+            Ty::B => (&["true", "false"], "obs.b1", "(this > 0.5)", &BOOLS),
+        };
+        match self.rng.below(4) {
+            0 => self.rng.pick(literals).to_string(),
+            1 => self.local(ty).unwrap_or_else(|| no_local.into()),
+            _ if self.this => in_method.into(),
+            _ => format!("obs.{}", self.rng.pick(vars)),
         }
-        let d = depth - 1;
-        if self.rich && self.rng.below(4) == 0 {
-            return self.rich_float(d);
-        }
+    }
+
+    fn float(&mut self, d: u32) -> String {
         match self.rng.below(16) {
             0..=2 => {
                 let op = *self.rng.pick(&["+", "-", "*", "/", "%", "**"]);
@@ -216,19 +235,7 @@ impl ScriptGen<'_> {
         }
     }
 
-    fn int(&mut self, depth: u32, leaf: bool) -> String {
-        if leaf {
-            return match self.rng.below(4) {
-                0 => self.rng.pick(&INT_LITS).to_string(),
-                1 => self.local(Ty::I).unwrap_or_else(|| "2".into()),
-                _ if self.this => "3".into(),
-                _ => format!("obs.{}", self.rng.pick(&INTS)),
-            };
-        }
-        let d = depth - 1;
-        if self.rich && self.rng.below(5) == 0 {
-            return self.rich_int(d);
-        }
+    fn int(&mut self, d: u32) -> String {
         match self.rng.below(12) {
             0..=3 => {
                 let op = *self.rng.pick(&["+", "-", "*", "/", "%"]);
@@ -260,19 +267,7 @@ impl ScriptGen<'_> {
         }
     }
 
-    fn boolean(&mut self, depth: u32, leaf: bool) -> String {
-        if leaf {
-            return match self.rng.below(4) {
-                0 => self.rng.pick(&["true", "false"]).to_string(),
-                1 => self.local(Ty::B).unwrap_or_else(|| "obs.b1".into()),
-                _ if self.this => "(this > 0.5)".into(),
-                _ => format!("obs.{}", self.rng.pick(&BOOLS)),
-            };
-        }
-        let d = depth - 1;
-        if self.rich && self.rng.below(6) == 0 {
-            return self.rich_bool(d);
-        }
+    fn boolean(&mut self, d: u32) -> String {
         let cmp = *self.rng.pick(&["==", "!=", "<", "<=", ">", ">="]);
         match self.rng.below(10) {
             0 => format!("!({})", self.expr(Ty::B, d)),

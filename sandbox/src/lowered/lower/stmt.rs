@@ -226,41 +226,32 @@ impl<'a> Lowerer<'a> {
                         ))
                     }
                 };
-                let updated = match (container, &x.rhs, matches!(lhs, Expr::Dot(..))) {
-                    (Val::Map(mut m), Expr::Property(p, ppos), true) => {
-                        let key = p.2.as_str();
+                // A map's key: `m.key` or `m["key"]`.
+                let key = match (&x.rhs, matches!(lhs, Expr::Dot(..))) {
+                    (Expr::Property(p, pos), true) => Some((p.2.as_str(), *pos)),
+                    (Expr::StringConstant(k, pos), false) => Some((k.as_str(), *pos)),
+                    _ => None,
+                };
+                let updated = match (container, key, &x.rhs) {
+                    (Val::Map(mut m), Some((key, kpos)), _) => {
                         let old = m.get(key).cloned();
                         let new = match (old, op.is_op_assignment()) {
                             (Some(old), true) => update(self, old, v)?,
                             (None, true) => {
                                 return Err(refuse(
-                                    format!("`{key} op=` on a key the map does not have"),
-                                    *ppos,
+                                    format!(
+                                        "`op=` on the key `{key}`, which the map does not have"
+                                    ),
+                                    kpos,
                                 ))
                             }
                             (_, false) => self.simple(v),
                         };
                         m.insert(key.to_string(), new);
-                        self.check_map(&m, *ppos)?;
+                        self.check_map(&m, kpos)?;
                         Val::Map(m)
                     }
-                    (Val::Map(mut m), Expr::StringConstant(key, kpos), false) => {
-                        let old = m.get(key.as_str()).cloned();
-                        let new = match (old, op.is_op_assignment()) {
-                            (Some(old), true) => update(self, old, v)?,
-                            (None, true) => {
-                                return Err(refuse(
-                                    format!("`[\"{key}\"] op=` on a key the map does not have"),
-                                    *kpos,
-                                ))
-                            }
-                            (_, false) => self.simple(v),
-                        };
-                        m.insert(key.to_string(), new);
-                        self.check_map(&m, *kpos)?;
-                        Val::Map(m)
-                    }
-                    (Val::Array(mut a), index, false) => {
+                    (Val::Array(mut a), None, index) => {
                         let i = self.expr(index)?;
                         let Some(k) = self.const_index(&i, a.len(), index.position())? else {
                             self.fail(
@@ -278,7 +269,7 @@ impl<'a> Lowerer<'a> {
                         a[k] = new;
                         Val::Array(a)
                     }
-                    (_, other, _) => {
+                    (_, _, other) => {
                         return Err(refuse(
                             "an assignment to this kind of property or element",
                             other.position(),
@@ -434,7 +425,16 @@ impl<'a> Lowerer<'a> {
         let Some((first, rest)) = blocks.split_first() else {
             return self.switch_ranges(sw, &sw.ranges);
         };
-        let case = &sw.exprs[*first];
+        self.guarded_case(sw, &sw.exprs[*first], |me| me.switch_blocks(sw, rest))
+    }
+
+    /// A case whose value matched: its body when its guard holds, else `otherwise`.
+    fn guarded_case(
+        &mut self,
+        sw: &Switch<'a>,
+        case: &'a BinaryExpr,
+        otherwise: impl FnOnce(&mut Self) -> R<Val>,
+    ) -> R<Val> {
         if let Expr::BoolConstant(true, _) = case.lhs {
             return self.case_body(&case.rhs, sw.want);
         }
@@ -444,7 +444,7 @@ impl<'a> Lowerer<'a> {
             sw.want,
             sw.pos,
             |me| me.case_body(&case.rhs, sw.want),
-            |me| me.switch_blocks(sw, rest),
+            otherwise,
         )
     }
 
@@ -470,19 +470,7 @@ impl<'a> Lowerer<'a> {
             test,
             sw.want,
             sw.pos,
-            |me| {
-                if let Expr::BoolConstant(true, _) = case.lhs {
-                    return me.case_body(&case.rhs, sw.want);
-                }
-                let c = me.cond(&case.lhs)?;
-                me.branch(
-                    c,
-                    sw.want,
-                    sw.pos,
-                    |me| me.case_body(&case.rhs, sw.want),
-                    |me| me.switch_ranges(sw, rest),
-                )
-            },
+            |me| me.guarded_case(sw, case, |me| me.switch_ranges(sw, rest)),
             |me| me.switch_ranges(sw, rest),
         )
     }
