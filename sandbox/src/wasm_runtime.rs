@@ -13,11 +13,14 @@
 //! * `(export "reward" (func))` — computes one step's reward.
 //!
 //! Anything else imported is refused at compile time (no WASI, no other modules).
-//! Each evaluation gets a fresh fuel budget — unless the module's code is statically
-//! bounded within that budget (no loops, no recursion, no indirect calls; see
-//! `wasm_bound`), in which case it runs without fuel metering, since the budget could
-//! never run out; linear memory and tables are capped; a trap leaves the host unhurt
-//! and the instance is rebuilt before the next call.
+//! Each evaluation gets a fresh fuel budget and a wall-clock deadline (see
+//! `wasm_clock`; fuel alone does not bound the time of bulk operations) — unless the
+//! module's code is statically bounded within that budget (no loops, no recursion, no
+//! indirect calls, no bulk memory or table operations; see `wasm_bound`), in which
+//! case it runs without metering, since the budget could never run out. A start
+//! function runs under the same fuel and deadline when the module is instantiated.
+//! Linear memory and tables are capped; a trap leaves the host unhurt, its message is
+//! wasmtime's reason, and the instance is rebuilt before the next call.
 //!
 //! ```wat
 //! (module
@@ -48,9 +51,11 @@ use crate::error::{CompileError, EvalError, EvalErrorKind};
 use crate::frame::Frame;
 use crate::limits::Limits;
 use crate::registry::Registry;
-use crate::source_text::LineCol;
-use crate::wasm_page::Page;
-use crate::wasm_rewrite::{self, Inline, MAX_SLOTS};
+use crate::source_text::{escaped, LineCol};
+use crate::wasm_clock;
+pub use crate::wasm_page::SLOTS_EXPORT;
+use crate::wasm_page::{Page, MAX_SLOTS};
+use crate::wasm_rewrite::{self, Inline};
 use std::collections::HashMap;
 use std::sync::{Mutex, OnceLock};
 use wasmparser::{ExternalKind, ValType};
@@ -62,9 +67,6 @@ pub const OBS_MODULE: &str = "obs";
 pub const REWARD_MODULE: &str = "reward";
 /// The exported entry point.
 pub const ENTRY: &str = "reward";
-/// The name the rewritten module exports its slot memory under (see the module
-/// documentation); a module that exports this name itself is refused.
-pub const SLOTS_EXPORT: &str = "__ogr_slots";
 
 /// A wasmtime engine configured for rewards; one per native-stack limit, shared.
 pub(crate) fn wasm_engine(limits: &Limits) -> Result<Engine, String> {
@@ -79,9 +81,11 @@ pub(crate) fn wasm_engine(limits: &Limits) -> Result<Engine, String> {
     let mut config = Config::new();
     config
         .consume_fuel(true)
+        .epoch_interruption(true)
         .max_wasm_stack(limits.wasm_stack_bytes)
         .cranelift_opt_level(wasmtime::OptLevel::Speed);
     let engine = Engine::new(&config).map_err(|e| format!("cannot configure wasmtime: {e}"))?;
+    wasm_clock::tick(&engine);
     engines.insert(limits.wasm_stack_bytes, engine.clone());
     Ok(engine)
 }
@@ -180,8 +184,10 @@ pub(crate) fn compile_module(
     // Per function import: a read (`Ok`) or a component (`Err`), by position.
     let mut kinds: Vec<Result<usize, usize>> = Vec::new();
     for &(m, n, ty) in &iface.imports {
+        // Names as they may be printed (a name is any UTF-8, escape sequences included).
+        let (em, en) = (escaped(m), escaped(n));
         let Some(ty) = ty.and_then(|t| iface.func_type(t)) else {
-            return Err(fail(format!("import `{m}.{n}` is not a function: a reward module imports only functions from `obs` and `reward`")));
+            return Err(fail(format!("import `{em}.{en}` is not a function: a reward module imports only functions from `obs` and `reward`")));
         };
         let is_f64 = |v: &[ValType]| v.len() == 1 && matches!(v[0], ValType::F64);
         let (params, results) = (ty.params(), ty.results());
@@ -193,13 +199,13 @@ pub(crate) fn compile_module(
                     pos: LineCol::default(),
                 });
             }
-            OBS_MODULE => return Err(fail(format!("import `obs.{n}` has the wrong signature: observation getters are `(func (result f64))`"))),
+            OBS_MODULE => return Err(fail(format!("import `obs.{en}` has the wrong signature: observation getters are `(func (result f64))`"))),
             REWARD_MODULE if is_f64(params) && results.is_empty() => {
                 kinds.push(Err(components.len()));
                 components.push(n.to_string());
             }
-            REWARD_MODULE => return Err(fail(format!("import `reward.{n}` has the wrong signature: component sinks are `(func (param f64))`"))),
-            _ => return Err(fail(format!("import `{m}.{n}` is outside `obs` and `reward`: a reward module may import nothing else"))),
+            REWARD_MODULE => return Err(fail(format!("import `reward.{en}` has the wrong signature: component sinks are `(func (param f64))`"))),
+            _ => return Err(fail(format!("import `{em}.{en}` is outside `obs` and `reward`: a reward module may import nothing else"))),
         }
     }
     let entry = iface.exports.iter().find(|e| e.0 == ENTRY);
@@ -266,6 +272,21 @@ fn first_line(e: &wasmtime::Error) -> String {
     format!("{e:#}").lines().next().unwrap_or("").to_string()
 }
 
+/// What went wrong in a wasmtime run-time error: the trap's reason, or the innermost
+/// cause (the outer message is only "error while executing at wasm backtrace:").
+pub(crate) fn reason(e: &wasmtime::Error) -> String {
+    match e.downcast_ref::<Trap>() {
+        Some(trap) => trap.to_string(),
+        None => e
+            .root_cause()
+            .to_string()
+            .lines()
+            .next()
+            .unwrap_or("")
+            .to_string(),
+    }
+}
+
 /// A compiled WebAssembly reward, ready to evaluate against frames.
 ///
 /// The module was rewritten at compile time to import nothing (see the module
@@ -289,17 +310,6 @@ pub struct WasmReward {
 }
 
 impl WasmReward {
-    /// Compiles `bytes` against `registry`; every `obs` import must be a registry variable.
-    pub(crate) fn compile(
-        bytes: &[u8],
-        origin: &str,
-        registry: &Registry,
-        limits: &Limits,
-    ) -> Result<Self, CompileError> {
-        let (module, shape) = compile_module(bytes, origin, limits)?;
-        Self::instantiate(module, shape, origin, registry, limits)
-    }
-
     /// Instantiates an already compiled (or deserialised) module against `registry`.
     pub(crate) fn instantiate(
         module: Module,
@@ -311,9 +321,12 @@ impl WasmReward {
         let fail = |m: String| CompileError::new(origin, LineCol::default(), m);
         let mut read_index = Vec::new();
         for read in &shape.reads {
-            let index = registry
-                .index_of(&read.name)
-                .ok_or_else(|| fail(format!("`obs.{}` is not a registry variable", read.name)))?;
+            let index = registry.index_of(&read.name).ok_or_else(|| {
+                fail(format!(
+                    "`obs.{}` is not a registry variable",
+                    escaped(&read.name)
+                ))
+            })?;
             read_index.push(index.0);
         }
         let live = new_instance(&module, &shape, limits)
@@ -371,6 +384,7 @@ impl WasmReward {
                 .store
                 .set_fuel(self.limits.wasm_fuel)
                 .map_err(|e| EvalError::new(EvalErrorKind::Runtime, e.to_string()))?;
+            wasm_clock::arm(&mut self.live.store, &self.limits);
         }
         if let Err(e) = self.live.entry.call(&mut self.live.store, ()) {
             self.poisoned = true;
@@ -392,7 +406,7 @@ impl WasmReward {
                 let (name, v) = (&self.shape.components[k], self.spare[k]);
                 return Err(EvalError::new(
                     EvalErrorKind::NonFinite,
-                    format!("component `{name}` is {v}"),
+                    format!("component `{}` is {v}", escaped(name)),
                 )
                 .in_component(name.as_str()));
             }
@@ -412,11 +426,13 @@ fn new_instance(module: &Module, shape: &ModuleShape, limits: &Limits) -> Result
     };
     let mut store = Store::new(module.engine(), caps);
     store.limiter(|caps| caps);
-    // Instantiation runs the start function and data segments: it gets a budget too.
+    // Instantiation runs the start function and data segments: it gets the same fuel
+    // and wall-clock deadline as an evaluation.
     if shape.metered {
         store
             .set_fuel(limits.wasm_fuel)
             .map_err(|e| runtime(e.to_string()))?;
+        wasm_clock::arm(&mut store, limits);
     }
     let instance =
         Instance::new(&mut store, module, &[]).map_err(|e| map_trap(&e, store.data().denied))?;
@@ -444,10 +460,11 @@ struct Live {
 /// Maps a wasmtime error (usually a trap) to the sandbox's error classes.
 fn map_trap(e: &wasmtime::Error, memory_denied: bool) -> EvalError {
     if memory_denied {
-        return EvalError::new(EvalErrorKind::Memory, first_line(e));
+        return EvalError::new(EvalErrorKind::Memory, reason(e));
     }
     let kind = match e.downcast_ref::<Trap>() {
         Some(Trap::OutOfFuel) => EvalErrorKind::Budget,
+        Some(Trap::Interrupt) => EvalErrorKind::Timeout,
         Some(Trap::StackOverflow) => EvalErrorKind::StackDepth,
         Some(
             Trap::IntegerOverflow | Trap::IntegerDivisionByZero | Trap::BadConversionToInteger,
@@ -460,7 +477,7 @@ fn map_trap(e: &wasmtime::Error, memory_denied: bool) -> EvalError {
         }
         _ => EvalErrorKind::Runtime,
     };
-    EvalError::new(kind, first_line(e))
+    EvalError::new(kind, reason(e))
 }
 
 #[cfg(test)]
