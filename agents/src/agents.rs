@@ -3,10 +3,10 @@
 //! repair round. Every call made is returned (as [`Exchange`]s) for the memory store,
 //! on success and on failure alike.
 
-use crate::backend::heuristic::REPAIR_TAG;
 use crate::context::*;
-use crate::parse::{self, Curriculum, Reflection, RewardReply, Score, VariableProposal};
-use crate::prompts::{PromptError, Prompts, RenderedPrompt};
+use crate::parse::{self, Reflection, RewardReply, Score, VariableProposal};
+use crate::prompts::{PromptError, Prompts, RenderedPrompt, REPAIR_TAG};
+use crate::tasks::Curriculum;
 use crate::vlm::{
     CallKey, Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse,
 };

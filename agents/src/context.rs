@@ -1,8 +1,9 @@
 //! What each role reads: plain, serialisable context shapes. Context builders (in the
-//! training loop, from [`crate::memory::Memory`]) fill them; templates render them; the
-//! same JSON goes into every prompt as its data block, so a VLM and the heuristic
-//! backend read the same numbers.
+//! training loop, from its memory) fill them; templates render them; the same JSON goes
+//! into every prompt as its data block, so a VLM and the heuristic backend read the
+//! same numbers.
 
+use crate::tasks::{TaskMetrics, TaskWeight};
 use ogr_sandbox::Registry;
 use ogr_sim::{Scenario, Task};
 use serde::{Deserialize, Serialize};
@@ -82,50 +83,6 @@ pub fn variables_of(registry: &Registry) -> Vec<VariableInfo> {
         .collect()
 }
 
-/// Success / collision / timeout rates on one task.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TaskMetrics {
-    /// The task, `density/second`.
-    pub task: String,
-    /// Episodes counted.
-    pub episodes: u32,
-    /// Success rate SR in [0, 1].
-    pub success_rate: f64,
-    /// Collision rate CR in [0, 1].
-    pub collision_rate: f64,
-    /// Timeout rate TOR in [0, 1].
-    pub timeout_rate: f64,
-    /// Off-road rate in [0, 1].
-    #[serde(default)]
-    pub off_road_rate: f64,
-    /// Mean episode return.
-    #[serde(default)]
-    pub mean_return: f64,
-}
-
-impl TaskMetrics {
-    /// `rows` pooled under the name `task`, each rate weighted by its episodes (a row
-    /// of 0 episodes counts as one); `None` when `rows` is empty.
-    pub fn pooled(task: &str, rows: &[TaskMetrics]) -> Option<TaskMetrics> {
-        if rows.is_empty() {
-            return None;
-        }
-        let weight = |m: &TaskMetrics| f64::from(m.episodes.max(1));
-        let n: f64 = rows.iter().map(weight).sum();
-        let mean =
-            |f: fn(&TaskMetrics) -> f64| rows.iter().map(|m| f(m) * weight(m)).sum::<f64>() / n;
-        Some(TaskMetrics {
-            task: task.to_string(),
-            episodes: rows.iter().map(|m| m.episodes).sum(),
-            success_rate: mean(|m| m.success_rate),
-            collision_rate: mean(|m| m.collision_rate),
-            timeout_rate: mean(|m| m.timeout_rate),
-            off_road_rate: mean(|m| m.off_road_rate),
-            mean_return: mean(|m| m.mean_return),
-        })
-    }
-}
-
 /// A reward component over recent episodes (Eureka-style reward reflection).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ComponentTrajectory {
@@ -151,15 +108,6 @@ pub struct Turn {
     pub prompt: String,
     /// The reply.
     pub reply: String,
-}
-
-/// A task and its sampling weight in a curriculum.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TaskWeight {
-    /// The task, `density/second`.
-    pub task: String,
-    /// Weight (normalised to sum 1 by the parser).
-    pub weight: f64,
 }
 
 /// One finished stage as the orchestrator reads it.

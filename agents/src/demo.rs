@@ -4,6 +4,7 @@
 use crate::agents::{Agents, Call};
 use crate::context::*;
 use crate::prompts::{PromptError, Prompts};
+use crate::tasks::{TaskMetrics, TaskWeight};
 use crate::vlm::{Role, Vlm};
 use ogr_sandbox::{Limits, Registry};
 use ogr_sim::Scenario;

@@ -2,7 +2,8 @@
 //! check it. They never panic; a garbled reply gives a [`ParseError`] that says what
 //! was wrong, phrased so it can be sent back to the model in a repair round.
 
-use crate::context::{CurriculumAnalysis, Plan, RewardAnalysis, TaskWeight};
+use crate::context::{CurriculumAnalysis, Plan, RewardAnalysis};
+use crate::tasks::{Curriculum, TaskWeight};
 use ogr_sim::{Scenario, Task};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -245,46 +246,6 @@ fn task_of(scenario: Scenario, s: &str) -> Result<Task, String> {
     let task: Task = s.parse().map_err(|e: ogr_sim::SimError| e.to_string())?;
     scenario.check_task(&task).map_err(|e| e.to_string())?;
     Ok(task)
-}
-
-/// A validated curriculum: task weights over t_ij, normalised to sum 1.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Curriculum {
-    /// Tasks and weights, in the order given, weights summing to 1.
-    pub tasks: Vec<TaskWeight>,
-}
-
-impl Curriculum {
-    /// The tasks as simulator values with their weights.
-    pub fn weighted_tasks(&self) -> Vec<(Task, f64)> {
-        self.tasks
-            .iter()
-            .filter_map(|tw| tw.task.parse().ok().map(|t| (t, tw.weight)))
-            .collect()
-    }
-
-    /// The hardest task with positive weight (density first, then second level): the
-    /// in-training test runs on it.
-    pub fn hardest(&self) -> Option<Task> {
-        self.weighted_tasks()
-            .into_iter()
-            .filter(|(_, w)| *w > 0.0)
-            .map(|(t, _)| t)
-            .max_by_key(|t| (t.density.index(), t.mode.index()))
-    }
-
-    /// The task for a uniform draw `u` in [0, 1) (inverse CDF over the weights).
-    pub fn pick(&self, u: f64) -> Option<Task> {
-        let tasks = self.weighted_tasks();
-        let mut acc = 0.0;
-        for (t, w) in &tasks {
-            acc += w;
-            if u < acc {
-                return Some(*t);
-            }
-        }
-        tasks.last().map(|(t, _)| *t)
-    }
 }
 
 #[derive(Deserialize)]

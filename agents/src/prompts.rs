@@ -38,6 +38,9 @@ pub const EMBEDDED: [(Role, &str); 7] = [
 /// The tag of the data block every user prompt ends with.
 pub const CONTEXT_TAG: &str = "context";
 
+/// The tag of the data block a repair request ends with (`{"error": ..., "missing": [...]}`).
+pub const REPAIR_TAG: &str = "repair";
+
 /// A template that does not load or render.
 #[derive(Debug, thiserror::Error)]
 pub enum PromptError {

@@ -3,8 +3,8 @@
 //! distributions (the target task; the paper's expert curriculum) and the fixed plan of
 //! the methods without an orchestrator.
 
-use crate::context::{Plan, TaskWeight};
-use crate::parse::Curriculum;
+use ogr_agents::context::Plan;
+use ogr_agents::tasks::{Curriculum, TaskWeight};
 use ogr_sim::Task;
 
 /// The expert reward's text.
@@ -45,7 +45,7 @@ mod tests {
     fn the_expert_reward_passes_its_unit_cases() {
         let registry = Registry::load(
             &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
-            &crate::glue::sim_catalogue(),
+            &ogr_agents::glue::sim_catalogue(),
         )
         .unwrap();
         let src = ScriptSource::rhai("expert.rhai", EXPERT_REWARD);

@@ -13,7 +13,7 @@
 //! waypoint and reference speed on every one of them, the reward is evaluated on every
 //! one of them and summed, and the episode ends at the first step that ends it.
 
-use crate::parse::Curriculum;
+use ogr_agents::tasks::Curriculum;
 use ogr_policy::{EnvError, StepOutcome};
 use ogr_sandbox::{EvalError, Frame, FrameBuilder, Registry, RewardProgram};
 use ogr_sim::{Action, Env as SimEnv, Outcome, Task, ACTION_DIMS, OBS_LEN};

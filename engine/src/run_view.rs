@@ -3,9 +3,10 @@
 //! reflection agent chose in the latest earlier stage: its metrics, component
 //! trajectories, reward and curriculum are what the next round reads.
 
-use crate::context::*;
 use crate::memory::{Memory, MemoryError, RunId};
-use crate::vlm::Role;
+use ogr_agents::context::*;
+use ogr_agents::tasks::{TaskMetrics, TaskWeight};
+use ogr_agents::Role;
 
 /// A read-only view of one run for building contexts.
 #[derive(Debug)]

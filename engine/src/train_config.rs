@@ -11,7 +11,7 @@
 //! assert_eq!(TrainConfig::from_toml(&text, "quick.toml").unwrap(), quick);
 //! ```
 
-use crate::context::ScenarioInfo;
+use ogr_agents::context::ScenarioInfo;
 use ogr_policy::{Algorithm, PpoConfig};
 use ogr_sandbox::Limits;
 use ogr_sim::scenario::{Density, TaskMode, Turn};

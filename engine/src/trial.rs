@@ -7,9 +7,10 @@
 //! A trial episode is a pure function of (policy, task, seed): actions are greedy, so an
 //! episode chosen for a clip is simply played again with a recorder attached.
 
-use crate::context::{ClipInfo, TaskMetrics};
 use crate::driving_env::outcome_name;
 use crate::train_config::Target;
+use ogr_agents::context::ClipInfo;
+use ogr_agents::tasks::TaskMetrics;
 use ogr_policy::{ActMode, Learner};
 use ogr_sim::env::lane_keeping_driver;
 use ogr_sim::render::ClipRecorder;

@@ -1,10 +1,9 @@
 //! `DrivingEnv` on the real simulator, registry and sandbox: a decision held for k
 //! simulation steps is exactly k single steps under the same action.
 
-use ogr_engine::context::TaskWeight;
+use ogr_agents::glue::sim_catalogue;
+use ogr_agents::tasks::{Curriculum, TaskWeight};
 use ogr_engine::driving_env::DrivingEnv;
-use ogr_engine::glue::sim_catalogue;
-use ogr_engine::parse::Curriculum;
 use ogr_policy::Env;
 use ogr_sandbox::{Limits, Registry, RewardProgram, ScriptSource};
 use ogr_sim::{Env as SimEnv, EnvConfig, Scenario, OBS_LEN};

@@ -2,14 +2,14 @@
 //! each method behaves as its definition says, and the tables come out shaped like
 //! the paper's.
 
-use ogr_engine::backend::Heuristic;
+use ogr_agents::backend::Heuristic;
+use ogr_agents::prompts::Prompts;
+use ogr_agents::Role;
 use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
 use ogr_engine::memory::Memory;
-use ogr_engine::prompts::Prompts;
 use ogr_engine::stage_loop::{self, Quiet, TrainOptions};
 use ogr_engine::train_config::{Method, Preset, Target};
 use ogr_engine::trial::{self, DecisionTimes, Driver};
-use ogr_engine::Role;
 use ogr_policy::Learner;
 use ogr_sandbox::ReviewStore;
 use ogr_sim::{EnvConfig, Task};

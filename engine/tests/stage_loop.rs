@@ -2,13 +2,13 @@
 //! a real SQLite file, the embedded heuristic backend (and a loopback HTTP server for
 //! the fault-injection run).
 
-use ogr_engine::backend::{Heuristic, OpenAi, OpenAiConfig};
-use ogr_engine::context::TaskMetrics;
+use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig};
+use ogr_agents::prompts::Prompts;
+use ogr_agents::tasks::TaskMetrics;
+use ogr_agents::{Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_engine::memory::Memory;
-use ogr_engine::prompts::Prompts;
 use ogr_engine::stage_loop::{self, KeptParent, Observer, Quiet, StageSummary, TrainOptions};
 use ogr_engine::train_config::{Preset, TrainConfig};
-use ogr_engine::{Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_sandbox::{Registry, ReviewStatus, ReviewStore};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpListener;
@@ -288,7 +288,7 @@ impl Maintainer {
         let mut text = std::fs::read_to_string(&self.registry).unwrap();
         text.push_str("\n[[variable]]\nname = \"lateral_accel\"\ntype = \"float\"\nunit = \"m/s^2\"\nrange = [-20.0, 20.0]\ndescription = \"Lateral acceleration of the ego.\"\ndefault = 0.0\nsource = \"lateral_accel\"\n");
         std::fs::write(&self.registry, text).unwrap();
-        let registry = Registry::load(&self.registry, &ogr_engine::glue::sim_catalogue()).unwrap();
+        let registry = Registry::load(&self.registry, &ogr_agents::glue::sim_catalogue()).unwrap();
         let store = ReviewStore::new(&self.reviews);
         for r in store.pending().unwrap() {
             store.accept(&r.id, &registry, Some("added")).unwrap();

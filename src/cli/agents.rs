@@ -2,9 +2,9 @@
 
 use super::Context;
 use clap::Subcommand;
-use ogr_engine::backend::Heuristic;
-use ogr_engine::prompts::Prompts;
-use ogr_engine::Role;
+use ogr_agents::backend::Heuristic;
+use ogr_agents::prompts::Prompts;
+use ogr_agents::Role;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -41,7 +41,7 @@ pub fn run(ctx: &Context, cmd: AgentsCommand) -> anyhow::Result<ExitCode> {
                 Some(dir) => Prompts::with_overrides(&dir).map_err(|e| anyhow::anyhow!("{e}"))?,
                 None => Prompts::embedded(),
             };
-            let round = ogr_engine::demo::run(role, &Heuristic, &prompts, &registry, seed)
+            let round = ogr_agents::demo::run(role, &Heuristic, &prompts, &registry, seed)
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
             println!(
                 "== system\n{}\n\n== user\n{}\n\n== reply\n{}\n",

@@ -5,14 +5,14 @@ use super::Context;
 use anyhow::{anyhow, bail, Context as _};
 use clap::Args;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use ogr_engine::backend::{Heuristic, OpenAi, OpenAiConfig, Record, Replay};
+use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig, Record, Replay};
+use ogr_agents::prompts::Prompts;
+use ogr_agents::{Role, Vlm};
 use ogr_engine::memory::Memory;
-use ogr_engine::prompts::Prompts;
 use ogr_engine::run_dir::RunDir;
 use ogr_engine::stage_loop::{self, Observer, StageSummary, TrainOptions};
 use ogr_engine::train_config::{Preset, Target, TrainConfig};
 use ogr_engine::trial;
-use ogr_engine::{Role, Vlm};
 use ogr_policy::Learner;
 use ogr_sandbox::ReviewStore;
 use std::io::IsTerminal;
@@ -436,7 +436,7 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<ExitCode> {
                 );
             }
             let target = memory.target_test(run, s, Some(b))?;
-            if let Some(t) = ogr_engine::context::TaskMetrics::pooled("target", &target) {
+            if let Some(t) = ogr_agents::tasks::TaskMetrics::pooled("target", &target) {
                 println!(
                     "  target test: SR {:.0}% CR {:.0}% TOR {:.0}% over {} episodes of {} task(s)",
                     100.0 * t.success_rate,

@@ -2,6 +2,7 @@
 
 use crate::context::*;
 use crate::glue::sim_catalogue;
+use crate::tasks::TaskMetrics;
 use crate::vlm::{Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_sandbox::Registry;
 use ogr_sim::Scenario;

@@ -6,6 +6,7 @@ use crate::agents::{AgentSettings, Agents, Call};
 use crate::backend::Heuristic;
 use crate::context::*;
 use crate::prompts::Prompts;
+use crate::tasks::{TaskMetrics, TaskWeight};
 use ogr_sandbox::{Frame, Limits, RewardProgram, ScriptSource};
 use ogr_sim::Scenario;
 
@@ -590,7 +591,7 @@ fn the_weakest_target_task_of_dense_traffic_joins_a_dense_curriculum() {
     // Holding at high/mode1, the curriculum also trains high/mode2, a level beyond,
     // because the target test fails there.
     let dense = curriculum("high/mode1");
-    let w = |c: &crate::parse::Curriculum, t: &str| {
+    let w = |c: &crate::tasks::Curriculum, t: &str| {
         c.tasks.iter().find(|x| x.task == t).map(|x| x.weight)
     };
     assert!(

@@ -1,12 +1,15 @@
-//! The paper's evaluation (section V) as runs of the same loop: Table I (OGR against
-//! the baselines), Table II (OGR after each stage), Table III (other scenarios),
-//! Table IV (learning algorithms) and Table V (executor time per control step).
+//! What runs tell: [`report`] writes one run's `report.md`, and this module runs the
+//! paper's evaluation (section V) as runs of the same loop: Table I (OGR against the
+//! baselines), Table II (OGR after each stage), Table III (other scenarios), Table IV
+//! (learning algorithms) and Table V (executor time per control step).
 //!
 //! Every experiment writes its runs under `OUT/<experiment>/<run>/` (each a complete run
 //! directory with its `config.toml`) and a markdown table `OUT/<experiment>.md` holding
 //! the exact command and the mean ± standard deviation over seeds. A run directory that
 //! already holds a completed run is evaluated again, not retrained, so an interrupted
 //! experiment continues where it stopped.
+
+pub mod report;
 
 use crate::memory::Memory;
 use crate::run_dir::RunDir;
@@ -101,7 +104,7 @@ pub fn row(label: &str, tables: &[EvalTable]) -> Row {
     let densities = tables.first().map_or(0, |t| t.rows.len());
     let cells = (0..densities)
         .map(|d| {
-            let pick = |f: fn(&crate::context::TaskMetrics) -> f64| {
+            let pick = |f: fn(&ogr_agents::tasks::TaskMetrics) -> f64| {
                 mean_std(
                     &tables
                         .iter()

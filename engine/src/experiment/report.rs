@@ -5,10 +5,10 @@
 //! The plots carry no text (the PNG backend needs no font that way); the report says
 //! what each axis and colour means.
 
-use crate::context::TaskMetrics;
 use crate::memory::{Memory, MemoryError, RunId};
 use crate::run_dir::RunDir;
 use crate::trial::EvalTable;
+use ogr_agents::tasks::TaskMetrics;
 use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;

@@ -242,7 +242,7 @@ impl Memory {
         &self,
         run: RunId,
         stage: u32,
-        role: crate::vlm::Role,
+        role: ogr_agents::Role,
     ) -> Result<Vec<(u32, u32, serde_json::Value)>, MemoryError> {
         let c = self.conn();
         let mut st = c

@@ -7,10 +7,10 @@
 //! back the half-done transaction, so an episode is either there with all of its
 //! component sums or not there at all.
 
-use crate::agents::{Exchange, GeneratedReward, ReviewDraft};
-use crate::context::{ComponentTrajectory, StageRecord, TaskMetrics, TaskWeight, Turn};
-use crate::parse::Curriculum;
-use crate::vlm::{Part, Role};
+use ogr_agents::agents::{Exchange, GeneratedReward, ReviewDraft};
+use ogr_agents::context::{ComponentTrajectory, StageRecord, Turn};
+use ogr_agents::tasks::{Curriculum, TaskMetrics, TaskWeight};
+use ogr_agents::{Part, Role};
 use rusqlite::{params, Connection, OptionalExtension, TransactionBehavior};
 use std::collections::BTreeMap;
 use std::path::Path;

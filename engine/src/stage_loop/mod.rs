@@ -12,21 +12,22 @@
 //! parent's artefact, or a neutral default) and the fault is recorded; a reward that
 //! fails mid-training stops its branch, which is marked failed and cannot win.
 
-use crate::agents::{
-    file_reviews, AgentError, AgentSettings, Agents, Answer, Call, GeneratedReward, ReviewDraft,
-};
 use crate::baselines;
-use crate::context::*;
-use crate::contexts::{load_frames, RunView};
 use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, StepTimes};
-use crate::glue::sim_catalogue;
 use crate::memory::{ClipRecord, EpisodeSummary, Fault, Memory, MemoryError, RunId};
-use crate::parse::{Curriculum, Reflection};
-use crate::prompts::Prompts;
 use crate::run_dir::RunDir;
+use crate::run_view::{load_frames, RunView};
 use crate::train_config::{ControllerName, Method, Target, TrainConfig};
 use crate::trial::{self, DecisionTimes, Driver, EvalTable, TrialEpisode};
-use crate::vlm::Vlm;
+use ogr_agents::agents::{
+    file_reviews, AgentError, AgentSettings, Agents, Answer, Call, GeneratedReward, ReviewDraft,
+};
+use ogr_agents::context::*;
+use ogr_agents::glue::sim_catalogue;
+use ogr_agents::parse::Reflection;
+use ogr_agents::prompts::Prompts;
+use ogr_agents::tasks::{Curriculum, TaskMetrics, TaskWeight};
+use ogr_agents::Vlm;
 use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, VecEnv};
 use ogr_sandbox::{Registry, ReviewStore, RewardProgram, ScriptSource};
 use ogr_sim::env::Controller;
@@ -515,7 +516,7 @@ impl<'a> Loop<'a> {
             }
             self.opts.observer.stage_finished(&summary);
             summaries.push(summary);
-            crate::report::write(&self.rd, &self.memory, self.run, None)
+            crate::experiment::report::write(&self.rd, &self.memory, self.run, None)
                 .map_err(|e| io(&self.rd.report(), e))?;
             if stage < stages {
                 self.wait_for_reviews()?;
@@ -538,7 +539,7 @@ impl<'a> Loop<'a> {
         let mut initial = Learner::load(&self.rd.initial_policy())
             .map_err(|e| TrainError::Policy(e.to_string()))?;
         let initial_eval = eval(&mut initial, &mut sim)?;
-        crate::report::write(
+        crate::experiment::report::write(
             &self.rd,
             &self.memory,
             self.run,

@@ -1,13 +1,12 @@
 //! The SQLite memory on a real file: writes, the context queries, reopening, and a
 //! writer killed at random points.
 
-use crate::agents::{Agents, Call};
-use crate::backend::Heuristic;
-use crate::context::TaskWeight;
 use crate::memory::*;
-use crate::parse::Curriculum;
-use crate::prompts::Prompts;
-use crate::vlm::Role;
+use ogr_agents::agents::{Agents, Call};
+use ogr_agents::backend::Heuristic;
+use ogr_agents::prompts::Prompts;
+use ogr_agents::tasks::{Curriculum, TaskWeight};
+use ogr_agents::Role;
 use ogr_sim::Scenario;
 use std::time::Duration;
 
@@ -93,7 +92,7 @@ fn writes_survive_reopening_and_feed_the_context_queries() {
         m.record_choice(run, 1, 0).unwrap();
 
         let agents = Agents::new(&Heuristic, &prompts);
-        let ctx = crate::context::OrchestratorContext {
+        let ctx = ogr_agents::context::OrchestratorContext {
             scenario: super::fixtures::scenario(Scenario::Overtaking),
             stage: 1,
             history: vec![],
@@ -173,7 +172,7 @@ fn rewards_curricula_and_reviews_round_trip() {
     let dir = tempfile::tempdir().unwrap();
     let m = Memory::open(&dir.path().join("m.db")).unwrap();
     let run = m.start_run("r", "merging", 1, "{}").unwrap();
-    let reward = crate::agents::GeneratedReward {
+    let reward = ogr_agents::agents::GeneratedReward {
         script: "fn reward(obs) { #{ a: 1.0 } }\n".into(),
         origin: "stage1-branch0.rhai".into(),
         hash: "abc".into(),
@@ -211,7 +210,7 @@ fn rewards_curricula_and_reviews_round_trip() {
         "low/mode1",
         "the latest regeneration"
     );
-    let draft = crate::agents::ReviewDraft {
+    let draft = ogr_agents::agents::ReviewDraft {
         variable: "gap_left".into(),
         proposal: Default::default(),
         compute: Some("distance".into()),
@@ -246,7 +245,7 @@ fn target_tests_round_trip_feed_the_history_and_are_discarded_with_their_stage()
     }
     let m = Memory::open(&path).unwrap();
     let run = m.start_run("r", "overtaking", 7, "{}").unwrap();
-    let row = |task: &str, sr: f64, cr: f64| crate::context::TaskMetrics {
+    let row = |task: &str, sr: f64, cr: f64| ogr_agents::tasks::TaskMetrics {
         task: task.into(),
         episodes: 10,
         success_rate: sr,

@@ -1,12 +1,12 @@
 //! Context builders over a real memory file, and one heuristic stage on top of them.
 
-use super::fixtures::*;
-use crate::agents::{Agents, Call};
-use crate::backend::Heuristic;
-use crate::context::variables_of;
-use crate::contexts::{load_frames, BranchRef, RunView};
+use super::fixtures::{registry, scenario};
 use crate::memory::{ClipRecord, EpisodeSummary, Memory};
-use crate::prompts::Prompts;
+use crate::run_view::{load_frames, BranchRef, RunView};
+use ogr_agents::agents::{Agents, Call};
+use ogr_agents::backend::Heuristic;
+use ogr_agents::context::variables_of;
+use ogr_agents::prompts::Prompts;
 use ogr_sandbox::Limits;
 use ogr_sim::Scenario;
 
@@ -169,26 +169,8 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
         .analyse_reward(&ra, Call::text(2, 0, 0))
         .unwrap()
         .value;
-    let e = |a: &crate::context::RewardAnalysis, n: &str| {
+    let e = |a: &ogr_agents::context::RewardAnalysis, n: &str| {
         a.terms.iter().find(|t| t.name == n).unwrap().emphasis
     };
     assert!(e(&a2, "safety") > 1.5 * e(&analysis, "safety"), "{a2:?}");
-}
-
-#[test]
-fn pooled_metrics_weigh_each_row_by_its_episodes() {
-    use crate::context::TaskMetrics;
-    assert_eq!(TaskMetrics::pooled("none", &[]), None);
-    let mut few = metrics("high/mode0", 1.0, 0.0, 0.0);
-    few.episodes = 10;
-    let mut many = metrics("high/mode2", 0.2, 0.8, 0.0);
-    many.episodes = 30;
-    let p = TaskMetrics::pooled("target", &[few, many.clone()]).unwrap();
-    assert_eq!((p.task.as_str(), p.episodes), ("target", 40));
-    assert!((p.success_rate - 0.4).abs() < 1e-12, "{p:?}");
-    assert!((p.collision_rate - 0.6).abs() < 1e-12, "{p:?}");
-    // A row of no episodes still counts once instead of vanishing or dividing by zero.
-    many.episodes = 0;
-    let p = TaskMetrics::pooled("target", &[many]).unwrap();
-    assert_eq!((p.episodes, p.success_rate), (0, 0.2));
 }

@@ -1,0 +1,85 @@
+//! The heuristic curriculum analyst: advance, hold or retreat from the success rate on
+//! the last curriculum's hardest task, and the tasks to focus on.
+
+use super::{json_block, level, pct, rates, toward};
+use crate::context::{CurriculumAnalysis, CurriculumAnalystContext, Verdict};
+use crate::tasks::{TaskMetrics, TaskWeight};
+
+pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
+    let trained: Vec<&TaskWeight> = ctx
+        .previous_curriculum
+        .iter()
+        .filter(|t| t.weight > 0.0)
+        .collect();
+    let easiest: Vec<String> = ctx.scenario.tasks.iter().take(2).cloned().collect();
+    if ctx.metrics.is_empty() || trained.is_empty() {
+        let a = CurriculumAnalysis {
+            assessment: "No curriculum has been trained yet; begin with the easiest tasks.".into(),
+            verdict: Verdict::Hold,
+            focus_tasks: easiest,
+        };
+        return format!(
+            "{}\n\n{}",
+            a.assessment,
+            json_block(&serde_json::to_value(&a).unwrap_or_default())
+        );
+    }
+    let hardest = trained
+        .iter()
+        .max_by_key(|t| level(&t.task).unwrap_or(0))
+        .map(|t| t.task.clone())
+        .unwrap_or_default();
+    let hard_metrics = ctx.metrics.iter().find(|m| m.task == hardest);
+    let (sr, cr, tor, _) = rates(&ctx.metrics);
+    let hard_sr = hard_metrics.map_or(sr, |m| m.success_rate);
+    let verdict = if hard_sr >= 0.8 && cr < 0.15 {
+        Verdict::Advance
+    } else if sr < 0.3 {
+        Verdict::Retreat
+    } else {
+        Verdict::Hold
+    };
+    let mut worst: Vec<&TaskMetrics> = ctx.metrics.iter().collect();
+    worst.sort_by(|a, b| a.success_rate.total_cmp(&b.success_rate));
+    let focus: Vec<String> = match verdict {
+        Verdict::Hold => worst.iter().take(2).map(|m| m.task.clone()).collect(),
+        Verdict::Advance | Verdict::Retreat => {
+            let current = level(&hardest).unwrap_or(0) as i64;
+            let target = if verdict == Verdict::Advance {
+                current + 1
+            } else {
+                current - 1
+            }
+            .max(0) as usize;
+            ctx.scenario
+                .tasks
+                .iter()
+                .filter(|t| level(t) == Some(target) && toward(&hardest, t, verdict))
+                .cloned()
+                .collect()
+        }
+    };
+    let assessment = format!(
+        "On the last curriculum the policy reached SR {}, CR {}, TOR {} overall and SR {} on its hardest task {}. {}",
+        pct(sr),
+        pct(cr),
+        pct(tor),
+        pct(hard_sr),
+        hardest,
+        match verdict {
+            Verdict::Advance => "It has mastered this difficulty: advance.",
+            Verdict::Retreat => "The difficulty is beyond it: retreat to easier tasks.",
+            Verdict::Hold => "It is still learning this difficulty: hold and focus on the weakest tasks.",
+        }
+    );
+    let a = CurriculumAnalysis {
+        assessment,
+        verdict,
+        focus_tasks: focus,
+    };
+    format!(
+        "{}\n\n{}",
+        a.assessment,
+        json_block(&serde_json::to_value(&a).unwrap_or_default())
+    )
+}

@@ -1,0 +1,50 @@
+//! # ogr-agents
+//!
+//! The agents of OGR (paper section IV) and what they talk through. It knows nothing
+//! of SQLite, runs or policies: a context goes in, a checked answer and every exchange
+//! it took come out, and the caller (the training loop in `ogr-engine`) stores them.
+//!
+//! * [`vlm`] — the one VLM interface ([`Vlm`], [`VlmRequest`], [`VlmResponse`]).
+//! * [`backend`] — the embedded [`backend::Heuristic`] expert (the default, no network),
+//!   the OpenAI-compatible HTTP client, and record / replay.
+//! * [`prompts`] — one minijinja template per role, embedded, overridable.
+//! * [`context`] — what each role reads; [`parse`] — what it writes, checked;
+//!   [`tasks`] — task weights, curricula and per-task metrics, which both speak of.
+//! * [`agents`] — the seven roles with the parse-and-repair loop.
+//! * [`demo`] — one round per role on a sample context.
+//! * [`glue`] — the simulator's signals as the sandbox's catalogue.
+//!
+//! ```
+//! use ogr_agents::{agents::{Agents, Call}, backend::Heuristic, context::*, prompts::Prompts};
+//! use ogr_sim::Scenario;
+//!
+//! let prompts = Prompts::embedded();
+//! let agents = Agents::new(&Heuristic, &prompts);
+//! let ctx = OrchestratorContext {
+//!     scenario: ScenarioInfo::new(Scenario::Overtaking, ScenarioInfo::default_text(Scenario::Overtaking)),
+//!     stage: 1,
+//!     history: vec![],
+//!     dialogue: vec![],
+//! };
+//! let plan = agents.orchestrate(&ctx, Call::text(1, 0, 7)).unwrap();
+//! assert!(plan.value.curriculum_objective.contains("easiest"));
+//! ```
+
+#![warn(missing_docs)]
+
+pub mod agents;
+pub mod backend;
+pub mod context;
+pub mod demo;
+pub mod glue;
+pub mod parse;
+pub mod prompts;
+pub mod tasks;
+pub mod vlm;
+
+#[cfg(test)]
+mod tests;
+
+pub use vlm::{
+    CallKey, Message, Part, Role, Sampling, Speaker, Usage, Vlm, VlmError, VlmRequest, VlmResponse,
+};

@@ -1,0 +1,100 @@
+//! Tasks as the agents and the loop both speak of them: a task's sampling weight, a
+//! curriculum of such weights (what the curriculum generator writes and the training
+//! environment draws from), and the success / collision / timeout rates on one task
+//! (what the tests measure and the analysts read).
+
+use ogr_sim::Task;
+use serde::{Deserialize, Serialize};
+
+/// A task and its sampling weight in a curriculum.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskWeight {
+    /// The task, `density/second`.
+    pub task: String,
+    /// Weight (normalised to sum 1 by the parser).
+    pub weight: f64,
+}
+
+/// A validated curriculum: task weights over t_ij, normalised to sum 1.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Curriculum {
+    /// Tasks and weights, in the order given, weights summing to 1.
+    pub tasks: Vec<TaskWeight>,
+}
+
+impl Curriculum {
+    /// The tasks as simulator values with their weights.
+    pub fn weighted_tasks(&self) -> Vec<(Task, f64)> {
+        self.tasks
+            .iter()
+            .filter_map(|tw| tw.task.parse().ok().map(|t| (t, tw.weight)))
+            .collect()
+    }
+
+    /// The hardest task with positive weight (density first, then second level): the
+    /// in-training test runs on it.
+    pub fn hardest(&self) -> Option<Task> {
+        self.weighted_tasks()
+            .into_iter()
+            .filter(|(_, w)| *w > 0.0)
+            .map(|(t, _)| t)
+            .max_by_key(|t| (t.density.index(), t.mode.index()))
+    }
+
+    /// The task for a uniform draw `u` in [0, 1) (inverse CDF over the weights).
+    pub fn pick(&self, u: f64) -> Option<Task> {
+        let tasks = self.weighted_tasks();
+        let mut acc = 0.0;
+        for (t, w) in &tasks {
+            acc += w;
+            if u < acc {
+                return Some(*t);
+            }
+        }
+        tasks.last().map(|(t, _)| *t)
+    }
+}
+
+/// Success / collision / timeout rates on one task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskMetrics {
+    /// The task, `density/second`.
+    pub task: String,
+    /// Episodes counted.
+    pub episodes: u32,
+    /// Success rate SR in [0, 1].
+    pub success_rate: f64,
+    /// Collision rate CR in [0, 1].
+    pub collision_rate: f64,
+    /// Timeout rate TOR in [0, 1].
+    pub timeout_rate: f64,
+    /// Off-road rate in [0, 1].
+    #[serde(default)]
+    pub off_road_rate: f64,
+    /// Mean episode return.
+    #[serde(default)]
+    pub mean_return: f64,
+}
+
+impl TaskMetrics {
+    /// `rows` pooled under the name `task`, each rate weighted by its episodes (a row
+    /// of 0 episodes counts as one); `None` when `rows` is empty.
+    pub fn pooled(task: &str, rows: &[TaskMetrics]) -> Option<TaskMetrics> {
+        if rows.is_empty() {
+            return None;
+        }
+        let weight = |m: &TaskMetrics| f64::from(m.episodes.max(1));
+        let n: f64 = rows.iter().map(weight).sum();
+        let mean =
+            |f: fn(&TaskMetrics) -> f64| rows.iter().map(|m| f(m) * weight(m)).sum::<f64>() / n;
+        Some(TaskMetrics {
+            task: task.to_string(),
+            episodes: rows.iter().map(|m| m.episodes).sum(),
+            success_rate: mean(|m| m.success_rate),
+            collision_rate: mean(|m| m.collision_rate),
+            timeout_rate: mean(|m| m.timeout_rate),
+            off_road_rate: mean(|m| m.off_road_rate),
+            mean_return: mean(|m| m.mean_return),
+        })
+    }
+}

@@ -1,0 +1,10 @@
+//! Tests over the whole crate (one test binary keeps link time down).
+
+mod fixtures;
+mod heuristic;
+mod openai;
+mod parse;
+mod prompts;
+mod repair;
+mod replay;
+mod tasks;
