@@ -2,6 +2,7 @@
 //! `ogr agents demo --role <role>` shows (the rendered prompt and the reply).
 
 use crate::agents::{Agents, Call};
+use crate::backend::heuristic::core_names;
 use crate::context::*;
 use crate::prompts::{PromptError, Prompts};
 use crate::tasks::{TaskMetrics, TaskWeight};
@@ -95,24 +96,15 @@ pub fn run(
     let variables = variables_of(registry);
     let analysis = RewardAnalysis {
         diagnosis: "Collisions are the main failure: safety and headway get more weight.".into(),
-        terms: [
-            "progress",
-            "speed",
-            "safety",
-            "headway",
-            "lane_keeping",
-            "comfort",
-            "terminal",
-        ]
-        .iter()
-        .map(|n| TermSpec {
-            name: n.to_string(),
-            meaning: String::new(),
-            kind: "dense".into(),
-            range: [-1.0, 1.0],
-            emphasis: if *n == "safety" { 2.0 } else { 1.0 },
-        })
-        .collect(),
+        terms: core_names()
+            .map(|n| TermSpec {
+                name: n.to_string(),
+                meaning: String::new(),
+                kind: "dense".into(),
+                range: [-1.0, 1.0],
+                emphasis: if n == "safety" { 2.0 } else { 1.0 },
+            })
+            .collect(),
     };
     macro_rules! round {
         ($ctx:expr, $answer:expr) => {{

@@ -1,5 +1,6 @@
 //! Shared test inputs: the real registry and contexts for each role.
 
+use crate::backend::heuristic::core_names;
 use crate::context::*;
 use crate::glue::sim_catalogue;
 use crate::tasks::TaskMetrics;
@@ -33,26 +34,17 @@ pub fn metrics(task: &str, sr: f64, cr: f64, tor: f64) -> TaskMetrics {
 }
 
 pub fn trajectories() -> Vec<ComponentTrajectory> {
-    [
-        "progress",
-        "speed",
-        "safety",
-        "headway",
-        "lane_keeping",
-        "comfort",
-        "terminal",
-    ]
-    .iter()
-    .enumerate()
-    .map(|(i, n)| ComponentTrajectory {
-        name: n.to_string(),
-        mean: 1.0 + i as f64,
-        min: 0.0,
-        max: 2.0 + i as f64,
-        episodes: 50,
-        trend: vec![0.5, 1.0 + i as f64],
-    })
-    .collect()
+    core_names()
+        .enumerate()
+        .map(|(i, n)| ComponentTrajectory {
+            name: n.to_string(),
+            mean: 1.0 + i as f64,
+            min: 0.0,
+            max: 2.0 + i as f64,
+            episodes: 50,
+            trend: vec![0.5, 1.0 + i as f64],
+        })
+        .collect()
 }
 
 pub fn reward_analyst(s: Scenario, m: Vec<TaskMetrics>) -> RewardAnalystContext {

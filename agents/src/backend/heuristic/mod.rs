@@ -17,7 +17,7 @@ mod reward_generator;
 mod scorer;
 mod terms;
 
-pub use terms::{Term, Variant, TERMS};
+pub use terms::{core_names, Term, Variant, TERMS};
 
 use crate::context::Verdict;
 use crate::parse::code_blocks;

@@ -23,15 +23,7 @@ pub(super) fn analyse_reward(ctx: &RewardAnalystContext) -> String {
         );
     }
     let total_abs: f64 = ctx.trajectories.iter().map(|c| c.mean.abs()).sum();
-    let mut names: Vec<&str> = vec![
-        "progress",
-        "speed",
-        "safety",
-        "headway",
-        "lane_keeping",
-        "comfort",
-        "terminal",
-    ];
+    let mut names: Vec<&str> = terms::core_names().collect();
     if ctx.scenario.name == "intersection" {
         names.push("yielding");
     } else {

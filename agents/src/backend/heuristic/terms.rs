@@ -22,6 +22,9 @@ pub struct Term {
     pub range: [f64; 2],
     /// Weight at emphasis 1.
     pub base_weight: f64,
+    /// In every blueprint the analyst writes (the others join for one kind of scenario,
+    /// or once driving is refined).
+    pub core: bool,
     /// Alternatives.
     pub variants: &'static [Variant],
     /// A variable the registry may lack that an ideal form of this term needs, with its
@@ -37,6 +40,7 @@ pub const TERMS: &[Term] = &[
         kind: "dense",
         range: [-1.0, 1.0],
         base_weight: 1.0,
+        core: true,
         variants: &[
             Variant { expr: "{w} * clamp(obs.progress_step / 2.5, -1.0, 1.0)", reads: &["progress_step"] },
             Variant { expr: "{w} * tanh(obs.progress_step / 2.0)", reads: &["progress_step"] },
@@ -49,6 +53,7 @@ pub const TERMS: &[Term] = &[
         kind: "dense",
         range: [-1.0, 1.0],
         base_weight: 0.5,
+        core: true,
         variants: &[
             Variant {
                 expr: "if obs.speed_ratio <= 1.0 { {w} * obs.speed_ratio } else { {w} * (1.0 - 3.0 * (obs.speed_ratio - 1.0)) }",
@@ -64,6 +69,7 @@ pub const TERMS: &[Term] = &[
         kind: "dense",
         range: [-10.0, 0.0],
         base_weight: 1.0,
+        core: true,
         variants: &[
             Variant {
                 expr: "if obs.collision { -{w10} } else { -{w} * exp(-clamp(obs.min_ttc, 0.0, 10.0) / 1.5) }",
@@ -86,6 +92,7 @@ pub const TERMS: &[Term] = &[
         kind: "dense",
         range: [-1.0, 0.0],
         base_weight: 0.5,
+        core: true,
         variants: &[
             Variant {
                 expr: "if obs.front_gap / max(obs.ego_speed, 1.0) < 2.0 { -{w} * (2.0 - obs.front_gap / max(obs.ego_speed, 1.0)) / 2.0 } else { 0.0 }",
@@ -104,6 +111,7 @@ pub const TERMS: &[Term] = &[
         kind: "dense",
         range: [-1.0, 0.0],
         base_weight: 0.3,
+        core: true,
         variants: &[
             Variant {
                 expr: "-{w} * (min(abs(obs.lane_offset), 2.0) / 2.0 + abs(obs.heading_error))",
@@ -122,6 +130,7 @@ pub const TERMS: &[Term] = &[
         kind: "dense",
         range: [-1.0, 0.0],
         base_weight: 0.2,
+        core: true,
         variants: &[
             Variant {
                 expr: "-{w} * (min(abs(obs.ego_jerk), 20.0) / 20.0 + min(abs(obs.steering_rate), 2.0) / 4.0)",
@@ -140,6 +149,7 @@ pub const TERMS: &[Term] = &[
         kind: "dense",
         range: [-1.0, 0.0],
         base_weight: 0.2,
+        core: false,
         variants: &[Variant { expr: "-{w} * min(abs(obs.lateral_accel), 5.0) / 5.0", reads: &["lateral_accel"] }],
         wants: Some([
             "lateral_accel",
@@ -155,6 +165,7 @@ pub const TERMS: &[Term] = &[
         kind: "dense",
         range: [-1.0, 0.0],
         base_weight: 0.1,
+        core: false,
         variants: &[
             Variant { expr: "if obs.lane_change { -{w} } else { 0.0 }", reads: &["lane_change"] },
             Variant { expr: "if obs.lane_change && obs.front_gap > 60.0 { -{w} } else { 0.0 }", reads: &["lane_change", "front_gap"] },
@@ -167,6 +178,7 @@ pub const TERMS: &[Term] = &[
         kind: "dense",
         range: [-1.0, 0.0],
         base_weight: 0.5,
+        core: false,
         variants: &[Variant {
             expr: "if obs.in_intersection && obs.min_ttc < 2.5 { -{w} * (2.5 - obs.min_ttc) / 2.5 } else { 0.0 }",
             reads: &["in_intersection", "min_ttc"],
@@ -179,6 +191,7 @@ pub const TERMS: &[Term] = &[
         kind: "terminal",
         range: [-10.0, 10.0],
         base_weight: 1.0,
+        core: true,
         variants: &[Variant {
             expr: "if obs.success { {w10} } else if obs.collision || obs.off_road { -{w10} } else if obs.timeout { -{t5} } else { -{t001} }",
             reads: &["success", "collision", "off_road", "timeout"],
@@ -186,6 +199,11 @@ pub const TERMS: &[Term] = &[
         wants: None,
     },
 ];
+
+/// The names of the [`Term::core`] terms, in library order.
+pub fn core_names() -> impl Iterator<Item = &'static str> {
+    TERMS.iter().filter(|t| t.core).map(|t| t.name)
+}
 
 /// The term called `name`.
 pub fn term(name: &str) -> Option<&'static Term> {
