@@ -3,7 +3,7 @@
 //! reflection agent chose in the latest earlier stage: its metrics, component
 //! trajectories, reward and curriculum are what the next round reads.
 
-use crate::memory::{Memory, MemoryError, RunId};
+use crate::memory::{BranchId, Memory, MemoryError, RunId};
 use ogr_agents::context::*;
 use ogr_agents::tasks::{TaskMetrics, TaskWeight};
 use ogr_agents::Role;
@@ -35,15 +35,6 @@ struct ParentData {
     curriculum: Vec<TaskWeight>,
 }
 
-/// A stage and branch.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct BranchRef {
-    /// Stage.
-    pub stage: u32,
-    /// Branch.
-    pub branch: u32,
-}
-
 impl<'a> RunView<'a> {
     /// A view with 200 recent episodes and a 5-window trend.
     pub fn new(
@@ -63,19 +54,8 @@ impl<'a> RunView<'a> {
     }
 
     /// The chosen branch of the latest stage before `stage`.
-    pub fn parent(&self, stage: u32) -> Result<Option<BranchRef>, MemoryError> {
-        Ok(self
-            .memory
-            .stage_history(self.run)?
-            .into_iter()
-            .filter(|s| s.stage < stage)
-            .filter_map(|s| {
-                s.chosen_branch.map(|b| BranchRef {
-                    stage: s.stage,
-                    branch: b,
-                })
-            })
-            .next_back())
+    pub fn parent(&self, stage: u32) -> Result<Option<BranchId>, MemoryError> {
+        self.memory.parent_of(self.run, stage)
     }
 
     fn parent_data(&self, stage: u32) -> Result<ParentData, MemoryError> {

@@ -12,11 +12,53 @@
 //! ```
 
 use ogr_agents::context::ScenarioInfo;
-use ogr_policy::{Algorithm, PpoConfig};
+use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, PpoConfig};
 use ogr_sandbox::Limits;
+use ogr_sim::env::Controller;
 use ogr_sim::scenario::{Density, TaskMode, Turn};
-use ogr_sim::{Scenario, Task};
+use ogr_sim::{EnvConfig, Scenario, Task, ACTION_DIMS, OBS_LEN};
 use serde::{Deserialize, Serialize};
+
+/// A configuration that does not parse or that a run cannot start with.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// A target name [`Target::parse`] does not know.
+    #[error("unknown scenario `{0}`; expected one of {names}", names = Target::NAMES.join(", "))]
+    UnknownScenario(String),
+    /// A preset name [`Preset::parse`] does not know.
+    #[error("unknown preset `{0}`; expected tiny, quick or paper")]
+    UnknownPreset(String),
+    /// A value a run cannot start with (the message names the field and the bound).
+    #[error("{0}")]
+    Invalid(String),
+    /// A configuration file that is not TOML of a [`TrainConfig`].
+    #[error("{origin}{at}: {message}", message = source.message().trim())]
+    Parse {
+        /// The file, as the caller named it.
+        origin: String,
+        /// `:line (`the line`)` where the parser points, else empty.
+        at: String,
+        /// The parser's error.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// A configuration file whose values a run cannot start with.
+    #[error("{origin}: {source}")]
+    InFile {
+        /// The file, as the caller named it.
+        origin: String,
+        /// What is wrong with it.
+        #[source]
+        source: Box<ConfigError>,
+    },
+    /// The configuration does not serialise as TOML.
+    #[error(transparent)]
+    Write(#[from] toml::ser::Error),
+}
+
+fn invalid(message: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid(message.into())
+}
 
 /// What is trained: a scenario, and for the intersection one movement (the paper trains
 /// left, straight and right separately).
@@ -39,7 +81,7 @@ impl Target {
     ];
 
     /// Parses `overtaking`, `merging` or `intersection-<left|straight|right>`.
-    pub fn parse(name: &str) -> Result<Target, String> {
+    pub fn parse(name: &str) -> Result<Target, ConfigError> {
         let n = name.trim().to_ascii_lowercase();
         let (scenario, turn) = match n.as_str() {
             "overtaking" => (Scenario::Overtaking, None),
@@ -47,12 +89,7 @@ impl Target {
             "intersection-left" => (Scenario::Intersection, Some(Turn::Left)),
             "intersection-straight" => (Scenario::Intersection, Some(Turn::Straight)),
             "intersection-right" => (Scenario::Intersection, Some(Turn::Right)),
-            _ => {
-                return Err(format!(
-                    "unknown scenario `{name}`; expected one of {}",
-                    Self::NAMES.join(", ")
-                ))
-            }
+            _ => return Err(ConfigError::UnknownScenario(name.to_string())),
         };
         Ok(Target { scenario, turn })
     }
@@ -170,28 +207,28 @@ impl Schedule {
         start.is_multiple_of(self.orchestrate_every)
     }
 
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<(), ConfigError> {
         let s = self;
         if s.reward_every == 0 || s.curriculum_every == 0 || s.orchestrate_every == 0 {
-            return Err("schedule: every `*_every` must be at least 1".into());
+            return Err(invalid("schedule: every `*_every` must be at least 1"));
         }
         if s.total_episodes == 0 || !s.total_episodes.is_multiple_of(s.reward_every) {
-            return Err(format!(
+            return Err(invalid(format!(
                 "schedule.total_episodes = {} must be a positive multiple of reward_every = {}",
                 s.total_episodes, s.reward_every
-            ));
+            )));
         }
         if !s.orchestrate_every.is_multiple_of(s.reward_every) {
-            return Err(format!(
+            return Err(invalid(format!(
                 "schedule.orchestrate_every = {} must be a multiple of reward_every = {} (the orchestrator plans at stage boundaries)",
                 s.orchestrate_every, s.reward_every
-            ));
+            )));
         }
         if !s.reward_every.is_multiple_of(s.curriculum_every) {
-            return Err(format!(
+            return Err(invalid(format!(
                 "schedule.reward_every = {} must be a multiple of curriculum_every = {}",
                 s.reward_every, s.curriculum_every
-            ));
+            )));
         }
         Ok(())
     }
@@ -211,14 +248,12 @@ pub enum Preset {
 
 impl Preset {
     /// Parses `tiny`, `quick` or `paper`.
-    pub fn parse(name: &str) -> Result<Preset, String> {
+    pub fn parse(name: &str) -> Result<Preset, ConfigError> {
         match name.trim().to_ascii_lowercase().as_str() {
             "tiny" => Ok(Preset::Tiny),
             "quick" => Ok(Preset::Quick),
             "paper" => Ok(Preset::Paper),
-            _ => Err(format!(
-                "unknown preset `{name}`; expected tiny, quick or paper"
-            )),
+            _ => Err(ConfigError::UnknownPreset(name.to_string())),
         }
     }
 }
@@ -486,12 +521,12 @@ impl TrainConfig {
     }
 
     /// The target this run trains.
-    pub fn target(&self) -> Result<Target, String> {
+    pub fn target(&self) -> Result<Target, ConfigError> {
         Target::parse(&self.scenario)
     }
 
     /// Checks the values a run cannot start with.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         self.target()?;
         self.schedule.check()?;
         let positive = [
@@ -505,47 +540,46 @@ impl TrainConfig {
         ];
         for (field, v) in positive {
             if v == 0 {
-                return Err(format!("{field} must be at least 1"));
+                return Err(invalid(format!("{field} must be at least 1")));
             }
         }
         if self.decision_interval > MAX_DECISION_INTERVAL {
-            return Err(format!(
+            return Err(invalid(format!(
                 "decision_interval = {} exceeds {MAX_DECISION_INTERVAL} simulation steps",
                 self.decision_interval
-            ));
+            )));
         }
         if self.target_test_episodes > MAX_TEST_EPISODES {
-            return Err(format!(
+            return Err(invalid(format!(
                 "target_test_episodes = {} exceeds {MAX_TEST_EPISODES}",
                 self.target_test_episodes
-            ));
+            )));
         }
         if self.keep_parent && self.target_test_episodes == 0 {
-            return Err(
-                "keep_parent = true needs a target test: set target_test_episodes to at least 1"
-                    .into(),
-            );
+            return Err(invalid(
+                "keep_parent = true needs a target test: set target_test_episodes to at least 1",
+            ));
         }
         if self.clips_per_branch > self.test_episodes {
-            return Err(format!(
+            return Err(invalid(format!(
                 "clips_per_branch = {} exceeds test_episodes = {}",
                 self.clips_per_branch, self.test_episodes
-            ));
+            )));
         }
         if !(self.temperature.is_finite() && self.temperature >= 0.0) {
-            return Err(format!(
+            return Err(invalid(format!(
                 "temperature = {} is not a non-negative number",
                 self.temperature
-            ));
+            )));
         }
         Ok(())
     }
 
     /// Parses a config file's text (`origin` names it in errors) and validates it.
-    pub fn from_toml(text: &str, origin: &str) -> Result<TrainConfig, String> {
-        let cfg: TrainConfig = toml::from_str(text).map_err(|e| {
+    pub fn from_toml(text: &str, origin: &str) -> Result<TrainConfig, ConfigError> {
+        let cfg: TrainConfig = toml::from_str(text).map_err(|source| {
             // Name the line and quote it, so the field is visible in the message.
-            let at = e
+            let at = source
                 .span()
                 .map(|s| {
                     let start = s.start.min(text.len());
@@ -554,15 +588,47 @@ impl TrainConfig {
                     format!(":{line} (`{quoted}`)")
                 })
                 .unwrap_or_default();
-            format!("{origin}{at}: {}", e.message().trim())
+            ConfigError::Parse {
+                origin: origin.to_string(),
+                at,
+                source,
+            }
         })?;
-        cfg.validate().map_err(|e| format!("{origin}: {e}"))?;
+        cfg.validate().map_err(|e| ConfigError::InFile {
+            origin: origin.to_string(),
+            source: Box::new(e),
+        })?;
         Ok(cfg)
     }
 
     /// The TOML text of this configuration.
-    pub fn to_toml(&self) -> Result<String, String> {
-        toml::to_string_pretty(self).map_err(|e| e.to_string())
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        Ok(toml::to_string_pretty(self)?)
+    }
+
+    /// A fresh policy of this run's algorithm (PPO with the configured hyperparameters,
+    /// DQN and SAC with their defaults), seeded by the run seed.
+    pub fn new_policy(&self) -> Result<Learner, PolicyError> {
+        Ok(match self.algorithm {
+            Algorithm::Ppo => Learner::Ppo(Box::new(Ppo::new(
+                self.ppo.clone(),
+                OBS_LEN,
+                &ACTION_DIMS,
+                self.seed,
+            )?)),
+            a => Learner::with_defaults(a, OBS_LEN, &ACTION_DIMS, self.seed)?,
+        })
+    }
+
+    /// The simulator configuration of this run (its low-level controller).
+    pub fn sim_config(&self) -> EnvConfig {
+        EnvConfig {
+            controller: match self.controller {
+                ControllerName::Mpc => Controller::Mpc,
+                ControllerName::PurePursuit => Controller::PurePursuit,
+            },
+            ..EnvConfig::default()
+        }
     }
 
     /// Worker threads to use: `threads`, or with 0 one per branch, whatever the core
@@ -602,7 +668,9 @@ mod tests {
     fn bad_files_name_the_line_and_field() {
         let mut text = TrainConfig::preset(Preset::Tiny).to_toml().unwrap();
         text = text.replace("branches = 2", "branches = \"two\"");
-        let e = TrainConfig::from_toml(&text, "run.toml").unwrap_err();
+        let e = TrainConfig::from_toml(&text, "run.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.starts_with("run.toml:"), "{e}");
         assert!(
             e.contains("branches = \"two\"") && e.contains("expected u32"),
@@ -617,11 +685,13 @@ mod tests {
             },
             ..TrainConfig::preset(Preset::Tiny)
         };
-        let e = c.validate().unwrap_err();
+        let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("total_episodes"), "{e}");
         let mut text = TrainConfig::preset(Preset::Tiny).to_toml().unwrap();
         text = text.replace("scenario = \"overtaking\"", "scenario = \"roundabout\"");
-        let e = TrainConfig::from_toml(&text, "run.toml").unwrap_err();
+        let e = TrainConfig::from_toml(&text, "run.toml")
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("roundabout") && e.contains("intersection-left"),
             "{e}"
@@ -631,7 +701,7 @@ mod tests {
                 decision_interval: held,
                 ..TrainConfig::preset(Preset::Tiny)
             };
-            let e = c.validate().unwrap_err();
+            let e = c.validate().unwrap_err().to_string();
             assert!(e.contains("decision_interval") && e.contains(why), "{e}");
         }
         // A configuration written before the field existed decided every step.

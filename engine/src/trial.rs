@@ -11,12 +11,32 @@ use crate::driving_env::outcome_name;
 use crate::train_config::Target;
 use ogr_agents::context::ClipInfo;
 use ogr_agents::tasks::TaskMetrics;
-use ogr_policy::{ActMode, Learner};
+use ogr_policy::{ActMode, Learner, PolicyError};
 use ogr_sim::env::lane_keeping_driver;
 use ogr_sim::render::ClipRecorder;
 use ogr_sim::scenario::Density;
-use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Signals, Task, OBS_LEN};
+use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Signals, SimError, Task, OBS_LEN};
 use std::time::{Duration, Instant};
+
+/// Why a trial could not be played.
+#[derive(Debug, thiserror::Error)]
+pub enum TrialError {
+    /// The policy failed to act.
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    /// The simulator refused a reset, a step or an action.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The policy's action has the wrong number of heads.
+    #[error("the policy gave {0} action heads, not 3")]
+    Heads(usize),
+    /// The driver made no decision on the first step.
+    #[error("the policy made no decision on the first step")]
+    NoDecision,
+    /// A target test over no task.
+    #[error("the target has no task to test on")]
+    NoTask,
+}
 
 /// One played episode.
 #[derive(Debug, Clone, PartialEq)]
@@ -77,13 +97,13 @@ pub enum Driver<'a> {
 
 impl Driver<'_> {
     /// The action for the observation `obs` whose signals are `signals`.
-    fn decide(&mut self, obs: &[f32], signals: &Signals) -> Result<Action, String> {
+    fn decide(&mut self, obs: &[f32], signals: &Signals) -> Result<Action, TrialError> {
         match self {
             Driver::Policy(p) => {
-                let a = p.act(obs, ActMode::Greedy).map_err(|e| e.to_string())?;
+                let a = p.act(obs, ActMode::Greedy)?;
                 match a.as_slice() {
-                    [w, s, l] => Action::from_indices([*w, *s, *l]).map_err(|e| e.to_string()),
-                    _ => Err(format!("the policy gave {} action heads, not 3", a.len())),
+                    [w, s, l] => Ok(Action::from_indices([*w, *s, *l])?),
+                    _ => Err(TrialError::Heads(a.len())),
                 }
             }
             Driver::LaneKeepingRule => Ok(lane_keeping_driver(signals)),
@@ -101,9 +121,9 @@ pub fn play(
     decision_interval: usize,
     mut recorder: Option<&mut ClipRecorder>,
     times: &mut DecisionTimes,
-) -> Result<TrialEpisode, String> {
+) -> Result<TrialEpisode, TrialError> {
     let mut obs = vec![0.0f32; OBS_LEN];
-    let first = sim.reset(seed, task, &mut obs).map_err(|e| e.to_string())?;
+    let first = sim.reset(seed, task, &mut obs)?;
     if let Some(r) = recorder.as_deref_mut() {
         r.record(sim);
     }
@@ -118,9 +138,9 @@ pub fn play(
             action = Some(driver.decide(&obs, &last)?);
         }
         let Some(action) = action else {
-            return Err("the policy made no decision on the first step".into());
+            return Err(TrialError::NoDecision);
         };
-        let step = sim.step(action, &mut obs).map_err(|e| e.to_string())?;
+        let step = sim.step(action, &mut obs)?;
         times.add(t0.elapsed());
         if let Some(r) = recorder.as_deref_mut() {
             r.record(sim);
@@ -185,9 +205,9 @@ pub fn target_test(
     seed_of: impl Fn(u32) -> u64,
     decision_interval: usize,
     times: &mut DecisionTimes,
-) -> Result<Vec<TaskMetrics>, String> {
+) -> Result<Vec<TaskMetrics>, TrialError> {
     if tasks.is_empty() {
-        return Err("the target has no task to test on".into());
+        return Err(TrialError::NoTask);
     }
     let mut played: Vec<Vec<TrialEpisode>> = vec![Vec::new(); tasks.len()];
     for i in 0..episodes {
@@ -272,7 +292,7 @@ pub fn evaluate(
     episodes: u32,
     seed: u64,
     decision_interval: usize,
-) -> Result<EvalTable, String> {
+) -> Result<EvalTable, TrialError> {
     let mut rows = Vec::new();
     let mut times = DecisionTimes::default();
     for d in Density::ALL {

@@ -319,7 +319,10 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
         .or(cfg.as_ref().map(|c| c.scenario.clone()))
         .unwrap_or_else(|| "overtaking".into());
     let target = Target::parse(&scenario).map_err(|e| anyhow!(e))?;
-    let sim_cfg = cfg.as_ref().map(stage_loop::sim_config).unwrap_or_default();
+    let sim_cfg = cfg
+        .as_ref()
+        .map(TrainConfig::sim_config)
+        .unwrap_or_default();
     let mut policy = Learner::load(&policy_path)
         .map_err(|e| anyhow!("{e}"))
         .with_context(|| format!("loading the policy {}", policy_path.display()))?;

@@ -38,18 +38,14 @@ pub enum Experiment {
 
 impl Experiment {
     /// Parses `table1`, `evolution`, `generalization`, `compat` or `timing`.
-    pub fn parse(name: &str) -> Result<Experiment, String> {
+    pub fn parse(name: &str) -> Result<Experiment, UnknownExperiment> {
         Ok(match name {
             "table1" => Experiment::Table1,
             "evolution" => Experiment::Evolution,
             "generalization" => Experiment::Generalization,
             "compat" => Experiment::Compat,
             "timing" => Experiment::Timing,
-            _ => {
-                return Err(format!(
-                    "unknown experiment `{name}`; expected table1, evolution, generalization, compat or timing"
-                ))
-            }
+            _ => return Err(UnknownExperiment(name.to_string())),
         })
     }
 
@@ -64,6 +60,11 @@ impl Experiment {
         }
     }
 }
+
+/// A name [`Experiment::parse`] does not know.
+#[derive(Debug, thiserror::Error)]
+#[error("unknown experiment `{0}`; expected table1, evolution, generalization, compat or timing")]
+pub struct UnknownExperiment(pub String);
 
 /// What an experiment is run with.
 pub struct ExperimentSettings {
@@ -205,7 +206,7 @@ fn evaluate(
     target: &Target,
     episodes: u32,
 ) -> Result<EvalTable, TrainError> {
-    let mut p = Learner::load(policy).map_err(|e| TrainError::Policy(e.to_string()))?;
+    let mut p = Learner::load(policy)?;
     evaluate_driver(&mut Driver::Policy(&mut p), cfg, target, episodes)
 }
 
@@ -216,17 +217,15 @@ fn evaluate_driver(
     target: &Target,
     episodes: u32,
 ) -> Result<EvalTable, TrainError> {
-    let mut sim = SimEnv::new(target.scenario, stage_loop::sim_config(cfg))
-        .map_err(|e| TrainError::Config(e.to_string()))?;
-    trial::evaluate(
+    let mut sim = SimEnv::new(target.scenario, cfg.sim_config())?;
+    Ok(trial::evaluate(
         driver,
         &mut sim,
         target,
         episodes,
         cfg.seed,
         cfg.decision_interval,
-    )
-    .map_err(TrainError::Policy)
+    )?)
 }
 
 /// The policy a run held after each completed stage, in stage order: the chosen
@@ -261,9 +260,9 @@ fn final_policy(rd: &RunDir) -> Result<PathBuf, TrainError> {
 }
 
 fn write(settings: &ExperimentSettings, e: Experiment, body: &str) -> Result<PathBuf, TrainError> {
-    std::fs::create_dir_all(&settings.out).map_err(|x| TrainError::Io {
+    std::fs::create_dir_all(&settings.out).map_err(|source| TrainError::Io {
         path: settings.out.display().to_string(),
-        message: x.to_string(),
+        source,
     })?;
     let path = settings.out.join(format!("{}.md", e.name()));
     let text = format!(
@@ -276,9 +275,9 @@ fn write(settings: &ExperimentSettings, e: Experiment, body: &str) -> Result<Pat
         settings.eval_episodes,
         settings.out.join(e.name()).display()
     );
-    std::fs::write(&path, text).map_err(|x| TrainError::Io {
+    std::fs::write(&path, text).map_err(|source| TrainError::Io {
         path: path.display().to_string(),
-        message: x.to_string(),
+        source,
     })?;
     Ok(path)
 }
@@ -296,7 +295,7 @@ pub fn run(
     let seeds: Vec<u64> = (0..settings.seeds)
         .map(|k| settings.seed + u64::from(k))
         .collect();
-    let main = Target::parse(&settings.scenario).map_err(TrainError::Config)?;
+    let main = Target::parse(&settings.scenario)?;
     let body = match experiment {
         Experiment::Table1 => {
             let mut rows = Vec::new();
@@ -394,7 +393,7 @@ pub fn run(
                 "intersection-straight",
                 "intersection-right",
             ] {
-                let target = Target::parse(name).map_err(TrainError::Config)?;
+                let target = Target::parse(name)?;
                 let mut tables = Vec::new();
                 for &seed in &seeds {
                     let cfg = config(settings, Method::Ogr, name, Algorithm::Ppo, seed);
@@ -440,7 +439,7 @@ pub fn run(
                 "| scenario | control steps | mean ms | max ms | min ms |\n|---|---:|---:|---:|---:|\n",
             );
             for name in Target::NAMES {
-                let target = Target::parse(name).map_err(TrainError::Config)?;
+                let target = Target::parse(name)?;
                 let cfg = config(settings, Method::Ogr, name, Algorithm::Ppo, settings.seed);
                 // An OGR policy of this scenario when an experiment trained one, else a
                 // fresh one of the same size: inference costs the same either way.
@@ -458,11 +457,10 @@ pub fn run(
                 .filter(|d| stage_loop::read_config(d).is_ok_and(|c| c.scenario == name))
                 .find_map(|d| final_policy(&RunDir::new(d)).ok());
                 let mut policy = match trained {
-                    Some(p) => Learner::load(&p).map_err(|e| TrainError::Policy(e.to_string()))?,
-                    None => stage_loop::new_policy(&cfg)?,
+                    Some(p) => Learner::load(&p)?,
+                    None => cfg.new_policy()?,
                 };
-                let mut sim = SimEnv::new(target.scenario, stage_loop::sim_config(&cfg))
-                    .map_err(|e| TrainError::Config(e.to_string()))?;
+                let mut sim = SimEnv::new(target.scenario, cfg.sim_config())?;
                 let t = trial::evaluate(
                     &mut Driver::Policy(&mut policy),
                     &mut sim,
@@ -470,8 +468,7 @@ pub fn run(
                     settings.eval_episodes,
                     settings.seed,
                     cfg.decision_interval,
-                )
-                .map_err(TrainError::Policy)?
+                )?
                 .times;
                 let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
                 let _ = writeln!(

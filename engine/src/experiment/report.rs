@@ -13,6 +13,26 @@ use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// Why `report.md` could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// The memory could not be read.
+    #[error(transparent)]
+    Memory(#[from] MemoryError),
+    /// The file could not be written.
+    #[error("{}: {source}", path.display())]
+    Write {
+        /// `report.md`.
+        path: std::path::PathBuf,
+        /// What failed.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// A plot that could not be drawn (its message goes into the report instead).
+type PlotError = DrawingAreaErrorKind<<BitMapBackend<'static> as DrawingBackend>::ErrorType>;
+
 /// Writes `report.md` and `plots/*.png` from the memory; `eval` adds the final table
 /// (final policy, untrained policy).
 pub fn write(
@@ -20,9 +40,10 @@ pub fn write(
     memory: &Memory,
     run: RunId,
     eval: Option<(&EvalTable, &EvalTable)>,
-) -> Result<(), String> {
-    let text = render(rd, memory, run, eval).map_err(|e| e.to_string())?;
-    std::fs::write(rd.report(), text).map_err(|e| e.to_string())
+) -> Result<(), ReportError> {
+    let text = render(rd, memory, run, eval)?;
+    let path = rd.report();
+    std::fs::write(&path, text).map_err(|source| ReportError::Write { path, source })
 }
 
 /// The stage's chosen-branch figures used by the plots.
@@ -257,7 +278,7 @@ const COLOUR_NAMES: [&str; 8] = [
 
 /// Draws each series as a line over x = 1..n; the y range is `range`, or spans all
 /// series and 0.
-fn line_plot(path: &Path, series: &[Vec<f64>], range: Option<(f64, f64)>) -> Result<(), String> {
+fn line_plot(path: &Path, series: &[Vec<f64>], range: Option<(f64, f64)>) -> Result<(), PlotError> {
     let n = series.iter().map(Vec::len).max().unwrap_or(0);
     let (mut lo, mut hi) = range.unwrap_or((0.0, 0.0));
     if range.is_none() {
@@ -270,30 +291,25 @@ fn line_plot(path: &Path, series: &[Vec<f64>], range: Option<(f64, f64)>) -> Res
         hi = lo + 1.0;
     }
     let root = BitMapBackend::new(path, (640, 360)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    root.fill(&WHITE)?;
     let mut chart = ChartBuilder::on(&root)
         .margin(16)
-        .build_cartesian_2d(0.8f64..(n as f64 + 0.2).max(1.2), lo..hi)
-        .map_err(|e| e.to_string())?;
+        .build_cartesian_2d(0.8f64..(n as f64 + 0.2).max(1.2), lo..hi)?;
     // Grid: one vertical line per stage, horizontal quarters.
     for x in 1..=n {
         let x = x as f64;
-        chart
-            .draw_series(LineSeries::new([(x, lo), (x, hi)], RGBColor(225, 225, 225)))
-            .map_err(|e| e.to_string())?;
+        chart.draw_series(LineSeries::new([(x, lo), (x, hi)], RGBColor(225, 225, 225)))?;
     }
     for q in 0..=4 {
         let y = lo + (hi - lo) * f64::from(q) / 4.0;
-        chart
-            .draw_series(LineSeries::new(
-                [(0.8, y), (n as f64 + 0.2, y)],
-                if q == 0 || q == 4 {
-                    RGBColor(160, 160, 160)
-                } else {
-                    RGBColor(225, 225, 225)
-                },
-            ))
-            .map_err(|e| e.to_string())?;
+        chart.draw_series(LineSeries::new(
+            [(0.8, y), (n as f64 + 0.2, y)],
+            if q == 0 || q == 4 {
+                RGBColor(160, 160, 160)
+            } else {
+                RGBColor(225, 225, 225)
+            },
+        ))?;
     }
     for (i, s) in series.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
@@ -302,12 +318,8 @@ fn line_plot(path: &Path, series: &[Vec<f64>], range: Option<(f64, f64)>) -> Res
             .enumerate()
             .map(|(k, v)| (k as f64 + 1.0, if v.is_finite() { *v } else { 0.0 }))
             .collect();
-        chart
-            .draw_series(LineSeries::new(pts.clone(), c.stroke_width(3)))
-            .map_err(|e| e.to_string())?;
-        chart
-            .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))
-            .map_err(|e| e.to_string())?;
+        chart.draw_series(LineSeries::new(pts.clone(), c.stroke_width(3)))?;
+        chart.draw_series(pts.into_iter().map(|p| Circle::new(p, 4, c.filled())))?;
     }
-    root.present().map_err(|e| e.to_string())
+    root.present()
 }

@@ -1,9 +1,9 @@
 //! The stage loop's bookkeeping in the memory: which stages are complete (what resume
 //! continues after), which branches failed and why, the faults a run met (agent
-//! fallbacks, reward errors), episodes written in batches, and discarding the rows of
-//! a stage that a killed process left half done.
+//! fallbacks, reward errors), and discarding the rows of a stage that a killed process
+//! left half done.
 
-use super::{EpisodeSummary, Memory, MemoryError, RunId};
+use super::{Memory, MemoryError, RunId};
 use rusqlite::params;
 
 /// Something that went wrong and was handled, as the memory keeps it.
@@ -33,84 +33,28 @@ pub struct StageStatus {
 }
 
 impl Memory {
-    /// Records episodes and their component sums in one transaction (one per rollout,
-    /// not one per episode); returns their row ids.
-    pub fn record_episodes(
-        &self,
-        run: RunId,
-        episodes: &[EpisodeSummary],
-    ) -> Result<Vec<i64>, MemoryError> {
-        let mut c = self.conn();
-        let tx = c.transaction().map_err(|x| self.err(x))?;
-        let mut ids = Vec::with_capacity(episodes.len());
-        {
-            let mut ep = tx
-                .prepare_cached(
-                    "INSERT INTO episodes (run_id, stage, branch, episode, task, outcome, return, length, components) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
-                )
-                .map_err(|x| self.err(x))?;
-            let mut comp = tx
-                .prepare_cached(
-                    "INSERT INTO episode_components (episode_id, component, total) VALUES (?1, ?2, ?3)",
-                )
-                .map_err(|x| self.err(x))?;
-            for e in episodes {
-                ep.execute(params![
-                    run.0,
-                    e.stage,
-                    e.branch,
-                    e.episode,
-                    e.task,
-                    e.outcome,
-                    e.ret,
-                    e.length,
-                    e.components.len() as i64
-                ])
-                .map_err(|x| self.err(x))?;
-                let id = tx.last_insert_rowid();
-                ids.push(id);
-                for (name, total) in &e.components {
-                    comp.execute(params![id, name, total])
-                        .map_err(|x| self.err(x))?;
-                }
-            }
-        }
-        tx.commit().map_err(|x| self.err(x))?;
-        Ok(ids)
-    }
-
     /// Records a fault.
     pub fn record_fault(&self, run: RunId, f: &Fault) -> Result<(), MemoryError> {
-        self.conn()
-            .execute(
-                "INSERT INTO faults (run_id, stage, branch, kind, message, created) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-                params![run.0, f.stage, f.branch, f.kind, f.message, super::now()],
-            )
-            .map_err(|e| self.err(e))?;
-        Ok(())
+        self.execute(
+            "INSERT INTO faults (run_id, stage, branch, kind, message, created) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            params![run.0, f.stage, f.branch, f.kind, f.message, super::now()],
+        )
     }
 
     /// The run's faults, in the order they happened.
     pub fn faults(&self, run: RunId) -> Result<Vec<Fault>, MemoryError> {
-        let c = self.conn();
-        let mut st = c
-            .prepare(
-                "SELECT stage, branch, kind, message FROM faults WHERE run_id = ?1 ORDER BY id",
-            )
-            .map_err(|e| self.err(e))?;
-        let rows = st
-            .query_map(params![run.0], |r| {
+        self.rows(
+            "SELECT stage, branch, kind, message FROM faults WHERE run_id = ?1 ORDER BY id",
+            params![run.0],
+            |r| {
                 Ok(Fault {
                     stage: r.get(0)?,
                     branch: r.get(1)?,
                     kind: r.get(2)?,
                     message: r.get(3)?,
                 })
-            })
-            .map_err(|e| self.err(e))?
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| self.err(e));
-        rows
+            },
+        )
     }
 
     /// Marks a branch failed (it cannot be chosen).
@@ -121,13 +65,10 @@ impl Memory {
         branch: u32,
         why: &str,
     ) -> Result<(), MemoryError> {
-        self.conn()
-            .execute(
-                "UPDATE branches SET failure = ?4 WHERE run_id = ?1 AND stage = ?2 AND branch = ?3",
-                params![run.0, stage, branch, why],
-            )
-            .map_err(|e| self.err(e))?;
-        Ok(())
+        self.execute(
+            "UPDATE branches SET failure = ?4 WHERE run_id = ?1 AND stage = ?2 AND branch = ?3",
+            params![run.0, stage, branch, why],
+        )
     }
 
     /// A branch's failure, if it failed.
@@ -147,45 +88,34 @@ impl Memory {
         stage: u32,
         note: &str,
     ) -> Result<(), MemoryError> {
-        self.conn()
-            .execute(
-                "UPDATE stages SET choice_note = ?3 WHERE run_id = ?1 AND stage = ?2",
-                params![run.0, stage, note],
-            )
-            .map_err(|e| self.err(e))?;
-        Ok(())
+        self.execute(
+            "UPDATE stages SET choice_note = ?3 WHERE run_id = ?1 AND stage = ?2",
+            params![run.0, stage, note],
+        )
     }
 
     /// Marks a stage complete: its choice and checkpoints are final.
     pub fn complete_stage(&self, run: RunId, stage: u32) -> Result<(), MemoryError> {
-        self.conn()
-            .execute(
-                "UPDATE stages SET completed = ?3 WHERE run_id = ?1 AND stage = ?2",
-                params![run.0, stage, super::now()],
-            )
-            .map_err(|e| self.err(e))?;
-        Ok(())
+        self.execute(
+            "UPDATE stages SET completed = ?3 WHERE run_id = ?1 AND stage = ?2",
+            params![run.0, stage, super::now()],
+        )
     }
 
     /// Every stage's lifecycle state, in stage order.
     pub fn stage_statuses(&self, run: RunId) -> Result<Vec<StageStatus>, MemoryError> {
-        let c = self.conn();
-        let mut st = c
-            .prepare("SELECT stage, chosen_branch, choice_note, completed FROM stages WHERE run_id = ?1 ORDER BY stage")
-            .map_err(|e| self.err(e))?;
-        let rows = st
-            .query_map(params![run.0], |r| {
-                Ok(StageStatus {
-                    stage: r.get(0)?,
-                    chosen_branch: r.get(1)?,
-                    choice_note: r.get(2)?,
-                    completed: r.get(3)?,
-                })
+        self.rows(
+            "SELECT stage, chosen_branch, choice_note, completed FROM stages WHERE run_id = ?1 ORDER BY stage",
+            params![run.0],
+            |r| {
+            Ok(StageStatus {
+                stage: r.get(0)?,
+                chosen_branch: r.get(1)?,
+                choice_note: r.get(2)?,
+                completed: r.get(3)?,
             })
-            .map_err(|e| self.err(e))?
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| self.err(e));
-        rows
+            },
+        )
     }
 
     /// The last completed stage (0 when none).
@@ -234,39 +164,5 @@ impl Memory {
         }
         tx.commit().map_err(|x| self.err(x))?;
         Ok(episodes as u64)
-    }
-
-    /// The parsed answers of `role` in `stage`: (branch, item, parsed JSON), in call
-    /// order (what `ogr inspect` tells).
-    pub fn parsed_answers(
-        &self,
-        run: RunId,
-        stage: u32,
-        role: ogr_agents::Role,
-    ) -> Result<Vec<(u32, u32, serde_json::Value)>, MemoryError> {
-        let c = self.conn();
-        let mut st = c
-            .prepare(
-                "SELECT branch, item, parsed FROM agent_calls WHERE run_id = ?1 AND stage = ?2 AND role = ?3 AND parsed IS NOT NULL ORDER BY id",
-            )
-            .map_err(|e| self.err(e))?;
-        let rows = st
-            .query_map(params![run.0, stage, role.name()], |r| {
-                Ok((
-                    r.get::<_, u32>(0)?,
-                    r.get::<_, u32>(1)?,
-                    r.get::<_, String>(2)?,
-                ))
-            })
-            .map_err(|e| self.err(e))?
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| self.err(e))?;
-        rows.into_iter()
-            .map(|(b, i, text)| {
-                serde_json::from_str(&text)
-                    .map(|v| (b, i, v))
-                    .map_err(|e| self.corrupt("agent_calls.parsed", e))
-            })
-            .collect()
     }
 }

@@ -1,7 +1,65 @@
-//! One branch on its worker thread: training from a copy of the best policy on the
-//! branch's reward and curriculum, then the in-training test and its clips.
+//! The branches on their worker threads: each trains from a copy of the best policy on
+//! its reward and curriculum, then plays the in-training test, the target test and its
+//! clips.
 
-use super::*;
+use super::{derive_seed, CallItem, Loop, TrainError, TARGET_TEST_STREAM};
+use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
+use crate::memory::{EpisodeSummary, MemoryError};
+use crate::trial::{self, DecisionTimes, Driver, TrialEpisode, TrialError};
+use ogr_agents::tasks::{Curriculum, TaskMetrics};
+use ogr_policy::{Learner, PolicyError, VecEnv};
+use ogr_sandbox::{EvalError, PrepareError, Registry, RewardProgram, ScriptSource};
+use ogr_sim::render::ClipRecorder;
+use ogr_sim::{Env as SimEnv, SimError};
+use std::ops::ControlFlow;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// Why a branch failed (its text is the branch's recorded failure).
+#[derive(Debug, thiserror::Error)]
+pub(super) enum BranchError {
+    /// The reward does not compile against the registry.
+    #[error(transparent)]
+    Reward(#[from] PrepareError),
+    /// The training environment could not be built (the reward fails on a default frame).
+    #[error(transparent)]
+    Env(#[from] EvalError),
+    /// The simulator could not be built, or a clip not written.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// The policy could not be copied or its environments batched.
+    #[error(transparent)]
+    Policy(#[from] PolicyError),
+    /// The memory store failed.
+    #[error(transparent)]
+    Memory(#[from] MemoryError),
+    /// The reward program failed mid-training.
+    #[error("reward program failed: {0}")]
+    RewardFailed(RewardFailure),
+    /// Training failed for another reason.
+    #[error("training failed: {0}")]
+    Training(#[source] PolicyError),
+    /// Regenerating the curriculum failed.
+    #[error(transparent)]
+    Curriculum(Box<TrainError>),
+    /// The curriculum and the target have no task to test on.
+    #[error("the target has no task")]
+    NoTask,
+    /// A test episode could not be played.
+    #[error(transparent)]
+    Trial(#[from] TrialError),
+    /// The clip directory could not be created.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The directory.
+        path: PathBuf,
+        /// What failed.
+        #[source]
+        source: std::io::Error,
+    },
+}
 
 /// One branch's pair, ready to train.
 pub(super) struct BranchPlan {
@@ -40,7 +98,7 @@ impl Loop<'_> {
         policy: &mut Learner,
         sim: &mut SimEnv,
         times: &mut DecisionTimes,
-    ) -> Result<Vec<TaskMetrics>, String> {
+    ) -> Result<Vec<TaskMetrics>, TrialError> {
         let cfg = &self.cfg;
         if cfg.target_test_episodes == 0 {
             return Ok(Vec::new());
@@ -51,10 +109,44 @@ impl Loop<'_> {
             sim,
             &tasks,
             cfg.target_test_episodes,
-            |i| derive_seed(cfg.seed, s, TARGET_TEST_STREAM, i),
+            |i| {
+                derive_seed(
+                    cfg.seed,
+                    s,
+                    TARGET_TEST_STREAM,
+                    CallItem::TargetTestEpisode(i),
+                )
+            },
             cfg.decision_interval,
             times,
         )
+    }
+
+    /// Trains and tests every branch of `plans` from `start` on worker threads; the
+    /// results in branch order.
+    pub(super) fn train(
+        &self,
+        s: u32,
+        plans: &[BranchPlan],
+        registry: &Registry,
+        start: &Learner,
+    ) -> Vec<BranchRun> {
+        let next = AtomicUsize::new(0);
+        let results: Mutex<Vec<BranchRun>> = Mutex::new(Vec::new());
+        let threads = self.cfg.worker_threads().min(plans.len()).max(1);
+        std::thread::scope(|scope| {
+            for _ in 0..threads {
+                scope.spawn(|| loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(p) = plans.get(i) else { break };
+                    let r = self.branch(s, p, registry, start);
+                    results.lock().unwrap_or_else(|e| e.into_inner()).push(r);
+                });
+            }
+        });
+        let mut runs = results.into_inner().unwrap_or_else(|e| e.into_inner());
+        runs.sort_by_key(|r| r.branch);
+        runs
     }
 
     /// Trains one branch from `best` and tests it (runs on a worker thread).
@@ -89,7 +181,7 @@ impl Loop<'_> {
         };
         match self.train_branch(s, plan, script, registry, best, &mut out) {
             Ok(policy) => out.policy = Some(policy),
-            Err(why) => out.failure = Some(why),
+            Err(why) => out.failure = Some(why.to_string()),
         }
         out
     }
@@ -102,26 +194,22 @@ impl Loop<'_> {
         registry: &Registry,
         best: &Learner,
         out: &mut BranchRun,
-    ) -> Result<Learner, String> {
+    ) -> Result<Learner, BranchError> {
         let cfg = &self.cfg;
         let b = plan.branch;
         let src = ScriptSource::rhai(format!("stage{s}-branch{b}.rhai"), script.to_string());
         let mut envs = Vec::new();
         for _ in 0..cfg.envs_per_branch {
-            let program =
-                RewardProgram::compile(&src, registry, &cfg.limits).map_err(|e| e.to_string())?;
-            let sim =
-                SimEnv::new(self.target.scenario, sim_config(cfg)).map_err(|e| e.to_string())?;
+            let program = RewardProgram::compile(&src, registry, &cfg.limits)?;
             envs.push(
-                DrivingEnv::new(sim, registry, program, plan.curriculum.clone())
-                    .map_err(|e| e.to_string())?
+                DrivingEnv::new(self.sim()?, registry, program, plan.curriculum.clone())?
                     .with_decision_interval(cfg.decision_interval),
             );
         }
         let components: Vec<String> = envs[0].components().to_vec();
-        let mut policy = best.try_clone().map_err(|e| e.to_string())?;
+        let mut policy = best.try_clone()?;
         policy.reseed(plan.seed);
-        let mut envs = VecEnv::new(envs, plan.seed).map_err(|e| e.to_string())?;
+        let mut envs = VecEnv::new(envs, plan.seed)?;
         let rollout = (cfg.ppo.num_steps * cfg.envs_per_branch) as u64;
         let target = cfg.schedule.reward_every;
         let mut curriculum = plan.curriculum.clone();
@@ -169,18 +257,15 @@ impl Loop<'_> {
                     }
                 })
                 .collect();
-            self.memory
-                .record_episodes(self.run, &rows)
-                .map_err(|e| e.to_string())?;
+            self.memory.record_episodes(self.run, &rows)?;
             self.opts
                 .observer
                 .branch_progress(s, b, out.episodes.min(target), target);
             if let Err(e) = trained {
-                let why = match envs.envs_mut().find_map(|e| e.failure().cloned()) {
-                    Some(f) => format!("reward program failed: {f}"),
-                    None => format!("training failed: {e}"),
-                };
-                return Err(why);
+                return Err(match envs.envs_mut().find_map(|e| e.failure().cloned()) {
+                    Some(f) => BranchError::RewardFailed(f),
+                    None => BranchError::Training(e),
+                });
             }
             if cfg.method.generates_curricula()
                 && out.episodes >= next_curriculum
@@ -191,7 +276,7 @@ impl Loop<'_> {
                 let t = Instant::now();
                 let regen = self.regenerate_curriculum(s, b, seq, &curriculum);
                 out.agent_time += t.elapsed();
-                if let Some(c) = regen.map_err(|e| e.to_string())? {
+                if let Some(c) = regen.map_err(|e| BranchError::Curriculum(Box::new(e)))? {
                     curriculum = c;
                     for e in envs.envs_mut() {
                         e.set_curriculum(curriculum.clone());
@@ -204,13 +289,12 @@ impl Loop<'_> {
         let task = curriculum
             .hardest()
             .or_else(|| self.target.tasks().first().copied())
-            .ok_or("the target has no task")?;
+            .ok_or(BranchError::NoTask)?;
         out.test_task = task.to_string();
-        let mut sim =
-            SimEnv::new(self.target.scenario, sim_config(cfg)).map_err(|e| e.to_string())?;
+        let mut sim = self.sim()?;
         let mut times = DecisionTimes::default();
         for i in 0..cfg.test_episodes {
-            let seed = derive_seed(cfg.seed, s, b, 1000 + i);
+            let seed = self.seed(s, b, CallItem::TestEpisode(i));
             out.test.push(trial::play(
                 &mut Driver::Policy(&mut policy),
                 &mut sim,
@@ -225,7 +309,10 @@ impl Loop<'_> {
         out.test_time += t.elapsed();
         let t = Instant::now();
         let dir = self.rd.clips(s);
-        std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        std::fs::create_dir_all(&dir).map_err(|source| BranchError::Io {
+            path: dir.clone(),
+            source,
+        })?;
         let clips = if cfg.method.uses_clips() {
             cfg.clips_per_branch as usize
         } else {
@@ -244,12 +331,11 @@ impl Loop<'_> {
                 &mut times,
             )?;
             let gif = dir.join(format!("branch{b}-clip{k}.gif"));
-            rec.save_gif(&gif, (cfg.clip_stride * 10).min(u16::MAX as usize) as u16)
-                .map_err(|e| e.to_string())?;
+            rec.save_gif(&gif, (cfg.clip_stride * 10).min(u16::MAX as usize) as u16)?;
             let mut frames = Vec::new();
             for (j, f) in rec.key_frames(cfg.frames_per_clip).into_iter().enumerate() {
                 let png = dir.join(format!("branch{b}-clip{k}-frame{j}.png"));
-                f.save_png(&png).map_err(|e| e.to_string())?;
+                f.save_png(&png)?;
                 frames.push(png);
             }
             let mut again = again;

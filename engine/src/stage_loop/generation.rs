@@ -1,8 +1,21 @@
-//! What a stage generates before training: the plan, each branch's reward and
-//! curriculum (with their fallbacks), review requests, and the curricula regenerated
-//! within a stage.
+//! What a stage generates before training: the plan, the reward and curriculum
+//! analyses, each branch's reward and curriculum (with their fallbacks), review
+//! requests, and the curricula regenerated within a stage.
 
-use super::*;
+use super::branch::BranchPlan;
+use super::{write_file, write_json, CallItem, Loop, TrainError};
+use crate::baselines;
+use crate::memory::BranchId;
+use crate::run_view::{load_frames, RunView};
+use crate::train_config::{Method, TrainConfig};
+use ogr_agents::agents::{file_reviews, GeneratedReward, ReviewDraft};
+use ogr_agents::context::{
+    CurriculumAnalysis, CurriculumAnalystContext, CurriculumGeneratorContext, Plan, RewardAnalysis,
+    Verdict,
+};
+use ogr_agents::tasks::{Curriculum, TaskWeight};
+use ogr_sandbox::{Registry, RewardProgram, ScriptSource};
+use std::path::Path;
 
 impl Loop<'_> {
     pub(super) fn plan(&self, s: u32, view: &RunView<'_>) -> Result<Plan, TrainError> {
@@ -28,13 +41,61 @@ impl Loop<'_> {
             self.fault(s, None, "frame-missing", m)?;
         }
         let ctx = view.orchestrator(s)?;
-        let mut call = self.call(s, 0, 0);
+        let mut call = self.call(s, 0, CallItem::Plan);
         call.images = &images;
         let answer = self.timed(|| self.agents.orchestrate(&ctx, call));
         let fallback = previous.unwrap_or_else(baselines::fixed_plan);
         Ok(self
             .settle(s, None, answer, "the previous plan is kept")?
             .unwrap_or(fallback))
+    }
+
+    /// The reward analysis and the curriculum analysis of stage `s` (each skipped by a
+    /// method that does not generate what it analyses, and replaced by the plan's
+    /// objective or a hold when the agent gives no usable answer).
+    pub(super) fn analyse(
+        &self,
+        s: u32,
+        view: &RunView<'_>,
+        plan: &Plan,
+    ) -> Result<(RewardAnalysis, CurriculumAnalysis), TrainError> {
+        let method = self.cfg.method;
+        let ra = if method.generates_rewards() {
+            let a = self.timed(|| {
+                view.reward_analyst(s, &plan.reward_objective).map(|ctx| {
+                    self.agents
+                        .analyse_reward(&ctx, self.call(s, 0, CallItem::RewardAnalysis))
+                })
+            })?;
+            self.settle(s, None, a, "the generators work from the objective alone")?
+        } else {
+            None
+        };
+        let analysis = ra.unwrap_or_else(|| RewardAnalysis {
+            diagnosis: plan.reward_objective.clone(),
+            terms: Vec::new(),
+        });
+        let ca = if method.generates_curricula() {
+            let a = self.timed(|| {
+                view.curriculum_analyst(s, &plan.curriculum_objective)
+                    .map(|ctx| {
+                        self.agents.analyse_curriculum(
+                            &ctx,
+                            self.target.scenario,
+                            self.call(s, 0, CallItem::CurriculumAnalysis),
+                        )
+                    })
+            })?;
+            self.settle(s, None, a, "the curriculum is held")?
+        } else {
+            None
+        };
+        let canalysis = ca.unwrap_or_else(|| CurriculumAnalysis {
+            assessment: "No analysis: hold the curriculum.".into(),
+            verdict: Verdict::Hold,
+            focus_tasks: Vec::new(),
+        });
+        Ok((analysis, canalysis))
     }
 
     /// Generates one branch's reward and curriculum (with fallbacks) and records them.
@@ -47,10 +108,10 @@ impl Loop<'_> {
         registry: &Registry,
         analysis: &RewardAnalysis,
         canalysis: &CurriculumAnalysis,
-        parent: Option<(u32, u32)>,
+        parent: Option<BranchId>,
     ) -> Result<BranchPlan, TrainError> {
         let cfg = &self.cfg;
-        let seed = derive_seed(cfg.seed, s, b, 100);
+        let seed = self.seed(s, b, CallItem::Branch);
         let origin = format!("stage{s}-branch{b}.rhai");
         let (reward, failure) = if cfg.method.generates_rewards() {
             self.generate_reward(s, b, view, registry, analysis, parent)?
@@ -97,10 +158,10 @@ impl Loop<'_> {
         view: &RunView<'_>,
         registry: &Registry,
         analysis: &RewardAnalysis,
-        parent: Option<(u32, u32)>,
+        parent: Option<BranchId>,
     ) -> Result<(Option<GeneratedReward>, Option<String>), TrainError> {
         let cfg = &self.cfg;
-        let call = self.call(s, b, 3);
+        let call = self.call(s, b, CallItem::Reward);
         let ctx = view.reward_generator(s, b, analysis)?;
         let generated = self.timed(|| {
             self.agents
@@ -115,7 +176,7 @@ impl Loop<'_> {
         };
         self.memory.record_exchanges(self.run, &e.exchanges, None)?;
         let fallback = match parent {
-            Some((ps, pb)) => self.memory.reward_script(self.run, ps, pb)?,
+            Some(p) => self.memory.reward_script(self.run, p.stage, p.branch)?,
             None => None,
         };
         let Some(script) = fallback else {
@@ -149,7 +210,7 @@ impl Loop<'_> {
         view: &RunView<'_>,
         canalysis: &CurriculumAnalysis,
     ) -> Result<Curriculum, TrainError> {
-        let ccall = self.call(s, b, 4);
+        let ccall = self.call(s, b, CallItem::Curriculum);
         let cctx = view.curriculum_generator(s, b, canalysis)?;
         let c = self.timed(|| {
             self.agents
@@ -184,16 +245,13 @@ impl Loop<'_> {
             return Ok(());
         }
         let store = &self.opts.reviews;
-        let err =
-            |e: ogr_sandbox::review::ReviewError| TrainError::Config(format!("review store: {e}"));
-        let pending = store.pending().map_err(err)?;
+        let pending = store.pending()?;
         for d in drafts {
             let id = match pending.iter().find(|r| r.variable == d.variable) {
                 Some(r) => r.id.clone(),
                 None => {
                     let filed =
-                        file_reviews(store, std::slice::from_ref(d), &self.rd.relative(script))
-                            .map_err(err)?;
+                        file_reviews(store, std::slice::from_ref(d), &self.rd.relative(script))?;
                     filed
                         .into_iter()
                         .next()
@@ -252,8 +310,7 @@ impl Loop<'_> {
             previous_curriculum: current.tasks.clone(),
             dialogue: Vec::new(),
         };
-        let item = 10 * seq;
-        let call = self.call(s, b, item + 5);
+        let call = self.call(s, b, CallItem::RegeneratedAnalysis(seq));
         let a = self
             .agents
             .analyse_curriculum(&actx, self.target.scenario, call);
@@ -261,13 +318,8 @@ impl Loop<'_> {
             return Ok(None);
         };
         // The parent's target test: of the last earlier stage that chose a branch.
-        let parent = history
-            .iter()
-            .filter(|h| h.stage < s)
-            .filter_map(|h| Some((h.stage, h.chosen_branch?)))
-            .next_back();
-        let target = match parent {
-            Some((stage, branch)) => self.memory.target_test(self.run, stage, Some(branch))?,
+        let target = match self.memory.parent_of(self.run, s)? {
+            Some(p) => self.memory.target_test(self.run, p.stage, Some(p.branch))?,
             None => Vec::new(),
         };
         let gctx = CurriculumGeneratorContext {
@@ -279,7 +331,7 @@ impl Loop<'_> {
             previous_curriculum: current.tasks.clone(),
             dialogue: Vec::new(),
         };
-        let call = self.call(s, b, item + 6);
+        let call = self.call(s, b, CallItem::RegeneratedCurriculum(seq));
         let g = self
             .agents
             .generate_curriculum(&gctx, self.target.scenario, call);

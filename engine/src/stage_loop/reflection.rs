@@ -1,11 +1,126 @@
-//! After training: the scoring agent scores each branch's clips, the reflection agent
-//! picks the branch that seeds the next stage (or the fallback does), and with
-//! `keep_parent` the policy the stage started from stays when the target test says it
-//! is better than the pick.
+//! After training: each branch's outcome is recorded (its test, its clips scored by the
+//! scoring agent, its checkpoint, or its failure), the reflection agent picks the branch
+//! that seeds the next stage (or the fallback does), and with `keep_parent` the policy
+//! the stage started from stays when the target test says it is better than the pick.
 
-use super::*;
+use super::branch::{BranchPlan, BranchRun};
+use super::summary::branch_line;
+use super::{BranchSummary, CallItem, KeptParent, Loop, TrainError};
+use crate::driving_env::outcome_name;
+use crate::memory::{BranchId, ClipRecord};
+use crate::run_view::{load_frames, RunView};
+use crate::trial::{self, DecisionTimes};
+use ogr_agents::context::ScorerContext;
+use ogr_agents::parse::Reflection;
+use ogr_agents::tasks::TaskMetrics;
+use ogr_policy::Learner;
+use std::time::Instant;
 
 impl Loop<'_> {
+    /// Records every branch of stage `s`: its times, its failure, or its test, scored
+    /// clips, checkpoint and target test. Returns the branches' summaries in branch
+    /// order (a branch with a test is live: it can be chosen).
+    pub(super) fn record(
+        &self,
+        s: u32,
+        runs: &mut [BranchRun],
+        plans: &[BranchPlan],
+        parent: Option<BranchId>,
+    ) -> Result<Vec<BranchSummary>, TrainError> {
+        let mut summaries = Vec::new();
+        for r in runs {
+            {
+                let mut ph = self.phases();
+                ph.simulation += r.times.sim;
+                ph.mpc += r.times.mpc;
+                ph.reward += r.times.reward;
+                ph.steps += r.times.steps;
+                ph.policy_inference += r.policy_time.saturating_sub(r.update_time);
+                ph.policy_updates += r.update_time;
+                ph.agents += r.agent_time;
+                ph.testing += r.test_time;
+                ph.rendering += r.render_time;
+            }
+            let mut summary = BranchSummary {
+                branch: r.branch,
+                test: None,
+                target: None,
+                mean_score: None,
+                failure: r.failure.clone(),
+                episodes: r.episodes,
+            };
+            if let Some(why) = &r.failure {
+                self.memory
+                    .record_branch_failure(self.run, s, r.branch, why)?;
+                self.fault(s, Some(r.branch), "branch-failed", why.clone())?;
+            }
+            if let (None, Some(policy)) = (&r.failure, &r.policy) {
+                let metrics = trial::metrics(&r.test_task, &r.test);
+                let mean_score = self.score_clips(s, r)?;
+                self.memory
+                    .record_evaluation(self.run, s, r.branch, &metrics, mean_score)?;
+                let path = self.rd.policy(s, r.branch);
+                policy.save(&path)?;
+                let plan = &plans[r.branch as usize];
+                self.memory.record_branch(
+                    self.run,
+                    s,
+                    r.branch,
+                    plan.seed,
+                    parent,
+                    Some(&self.rd.relative(&path)),
+                )?;
+                if !r.target_test.is_empty() {
+                    self.memory
+                        .record_target_test(self.run, s, Some(r.branch), &r.target_test)?;
+                }
+                summary.test = Some(metrics);
+                summary.target = TaskMetrics::pooled("target", &r.target_test);
+                summary.mean_score = mean_score;
+            }
+            self.opts
+                .observer
+                .branch_finished(s, r.branch, &branch_line(&summary));
+            summaries.push(summary);
+        }
+        Ok(summaries)
+    }
+
+    /// The choice of stage `s` among its live branches, recorded with its note: the
+    /// reflection's pick (or the fallback's), or none when every branch failed or the
+    /// policy the stage started from (`start`) is kept over the pick.
+    pub(super) fn choose(
+        &self,
+        s: u32,
+        view: &RunView<'_>,
+        start: &Learner,
+        summaries: &[BranchSummary],
+    ) -> Result<(Option<u32>, Option<KeptParent>, String), TrainError> {
+        let live: Vec<u32> = summaries
+            .iter()
+            .filter(|b| b.test.is_some())
+            .map(|b| b.branch)
+            .collect();
+        let (mut chosen, mut note) = self.reflect(s, view, &live, summaries)?;
+        let kept_parent = self.keep_parent(s, start, chosen, summaries)?;
+        if let Some(k) = &kept_parent {
+            note = format!(
+                "{note} — but the policy the stage started from did better on the target test (SR {:.0}% CR {:.0}% against {:.0}% / {:.0}% over {} episodes), so it is kept",
+                100.0 * k.parent.success_rate,
+                100.0 * k.parent.collision_rate,
+                100.0 * k.pick.success_rate,
+                100.0 * k.pick.collision_rate,
+                k.parent.episodes
+            );
+            chosen = None;
+        }
+        if let Some(c) = chosen {
+            self.memory.record_choice(self.run, s, c)?;
+        }
+        self.memory.record_choice_note(self.run, s, &note)?;
+        Ok((chosen, kept_parent, note))
+    }
+
     /// Records a branch's clips, scores each, and returns the mean score.
     pub(super) fn score_clips(&self, s: u32, r: &BranchRun) -> Result<Option<f64>, TrainError> {
         let mut scores = Vec::new();
@@ -31,8 +146,7 @@ impl Loop<'_> {
                 stage: s,
                 clip: ep.info.clone(),
             };
-            let item = 200 + k as u32;
-            let mut call = self.call(s, r.branch, item);
+            let mut call = self.call(s, r.branch, CallItem::Score(k as u32));
             call.images = &images;
             let a = self.timed(|| self.agents.score(&ctx, call));
             if let Some(score) = self.settle(s, Some(r.branch), a, "the clip goes unscored")? {
@@ -66,7 +180,7 @@ impl Loop<'_> {
         let choice: Option<Reflection> = if fixed {
             None
         } else {
-            let call = self.call(s, 0, 300);
+            let call = self.call(s, 0, CallItem::Reflection);
             let a = self.timed(|| self.agents.reflect(&ctx, call));
             self.settle(s, None, a, "the branch with the best success rate is kept")?
         };
@@ -140,14 +254,9 @@ impl Loop<'_> {
             return Ok(None);
         };
         let t = Instant::now();
-        let mut policy = start
-            .try_clone()
-            .map_err(|e| TrainError::Policy(e.to_string()))?;
-        let mut sim = SimEnv::new(self.target.scenario, sim_config(cfg))
-            .map_err(|e| TrainError::Config(e.to_string()))?;
-        let rows = self
-            .target_test(s, &mut policy, &mut sim, &mut DecisionTimes::default())
-            .map_err(TrainError::Policy)?;
+        let mut policy = start.try_clone()?;
+        let mut sim = self.sim()?;
+        let rows = self.target_test(s, &mut policy, &mut sim, &mut DecisionTimes::default())?;
         self.phases().testing += t.elapsed();
         self.memory.record_target_test(self.run, s, None, &rows)?;
         let Some(parent) = TaskMetrics::pooled("target", &rows) else {

@@ -1,8 +1,8 @@
 //! Context builders over a real memory file, and one heuristic stage on top of them.
 
 use super::fixtures::{registry, scenario};
-use crate::memory::{ClipRecord, EpisodeSummary, Memory};
-use crate::run_view::{load_frames, BranchRef, RunView};
+use crate::memory::{BranchId, ClipRecord, EpisodeSummary, Memory};
+use crate::run_view::{load_frames, RunView};
 use ogr_agents::agents::{Agents, Call};
 use ogr_agents::backend::Heuristic;
 use ogr_agents::context::variables_of;
@@ -142,7 +142,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     // Stage 2 reads branch 1 of stage 1.
     assert_eq!(
         view.parent(2).unwrap(),
-        Some(BranchRef {
+        Some(BranchId {
             stage: 1,
             branch: 1
         })

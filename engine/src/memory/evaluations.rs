@@ -1,0 +1,130 @@
+//! The `evaluations` and `target_tests` tables: each branch's in-training test (on its
+//! curriculum's hardest task, with the mean clip score) and the target tests (one row
+//! per target task, of a branch or of the policy a stage started from).
+
+use super::{Memory, MemoryError, RunId};
+use ogr_agents::tasks::TaskMetrics;
+use rusqlite::{params, Row};
+
+/// The columns [`metrics_of`] reads, in its order.
+const METRICS: &str = "task, episodes, success_rate, collision_rate, timeout_rate, off_road_rate";
+
+/// The metrics in a row that starts with the [`METRICS`] columns (`mean_return` 0: a
+/// target test does not record returns).
+fn metrics_of(r: &Row<'_>) -> rusqlite::Result<TaskMetrics> {
+    Ok(TaskMetrics {
+        task: r.get(0)?,
+        episodes: r.get(1)?,
+        success_rate: r.get(2)?,
+        collision_rate: r.get(3)?,
+        timeout_rate: r.get(4)?,
+        off_road_rate: r.get(5)?,
+        mean_return: 0.0,
+    })
+}
+
+impl Memory {
+    /// Records a branch's in-training test result.
+    pub fn record_evaluation(
+        &self,
+        run: RunId,
+        stage: u32,
+        branch: u32,
+        m: &TaskMetrics,
+        mean_score: Option<f64>,
+    ) -> Result<(), MemoryError> {
+        self.execute(
+            &format!(
+                "INSERT INTO evaluations (run_id, stage, branch, {METRICS}, mean_return, mean_score)
+                 VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)"
+            ),
+            params![
+                run.0,
+                stage,
+                branch,
+                m.task,
+                m.episodes,
+                m.success_rate,
+                m.collision_rate,
+                m.timeout_rate,
+                m.off_road_rate,
+                m.mean_return,
+                mean_score
+            ],
+        )
+    }
+
+    /// A branch's test results (latest last) with their mean scores.
+    pub fn evaluations(
+        &self,
+        run: RunId,
+        stage: u32,
+        branch: u32,
+    ) -> Result<Vec<(TaskMetrics, Option<f64>)>, MemoryError> {
+        self.rows(
+            &format!(
+                "SELECT {METRICS}, mean_return, mean_score
+                 FROM evaluations WHERE run_id = ?1 AND stage = ?2 AND branch = ?3 ORDER BY id"
+            ),
+            params![run.0, stage, branch],
+            |r| {
+                let metrics = TaskMetrics {
+                    mean_return: r.get(6)?,
+                    ..metrics_of(r)?
+                };
+                Ok((metrics, r.get(7)?))
+            },
+        )
+    }
+
+    /// Records a target test, one row per task: of `branch`, or with `None` of the
+    /// policy stage `stage` started from.
+    pub fn record_target_test(
+        &self,
+        run: RunId,
+        stage: u32,
+        branch: Option<u32>,
+        rows: &[TaskMetrics],
+    ) -> Result<(), MemoryError> {
+        let mut c = self.conn();
+        let tx = c.transaction().map_err(|e| self.err(e))?;
+        for m in rows {
+            tx.execute(
+                &format!(
+                    "INSERT INTO target_tests (run_id, stage, branch, {METRICS})
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)"
+                ),
+                params![
+                    run.0,
+                    stage,
+                    branch,
+                    m.task,
+                    m.episodes,
+                    m.success_rate,
+                    m.collision_rate,
+                    m.timeout_rate,
+                    m.off_road_rate
+                ],
+            )
+            .map_err(|e| self.err(e))?;
+        }
+        tx.commit().map_err(|e| self.err(e))
+    }
+
+    /// The target test of `branch` at `stage` (with `None`: of the policy the stage
+    /// started from), one row per task in the order recorded; empty when none was run.
+    pub fn target_test(
+        &self,
+        run: RunId,
+        stage: u32,
+        branch: Option<u32>,
+    ) -> Result<Vec<TaskMetrics>, MemoryError> {
+        self.rows(
+            &format!(
+                "SELECT {METRICS} FROM target_tests WHERE run_id = ?1 AND stage = ?2 AND branch IS ?3 ORDER BY id"
+            ),
+            params![run.0, stage, branch],
+            metrics_of,
+        )
+    }
+}

@@ -1,0 +1,105 @@
+//! The `runs` and `stages` tables: a run's identity, each stage's plan and chosen
+//! branch, and the stage history the orchestrator reads.
+
+use super::{now, BranchId, Memory, MemoryError, RunId};
+use ogr_agents::context::StageRecord;
+use rusqlite::params;
+
+impl Memory {
+    /// Starts a run.
+    pub fn start_run(
+        &self,
+        name: &str,
+        scenario: &str,
+        seed: u64,
+        config: &str,
+    ) -> Result<RunId, MemoryError> {
+        let c = self.conn();
+        c.execute(
+            "INSERT INTO runs (name, scenario, seed, config, started) VALUES (?1, ?2, ?3, ?4, ?5)",
+            params![name, scenario, seed as i64, config, now()],
+        )
+        .map_err(|e| self.err(e))?;
+        Ok(RunId(c.last_insert_rowid()))
+    }
+
+    /// The runs, oldest first: (id, name, scenario).
+    pub fn runs(&self) -> Result<Vec<(RunId, String, String)>, MemoryError> {
+        self.rows("SELECT id, name, scenario FROM runs ORDER BY id", [], |r| {
+            Ok((RunId(r.get(0)?), r.get(1)?, r.get(2)?))
+        })
+    }
+
+    /// Records a stage's plan (creating the stage row on first use).
+    pub fn record_plan(
+        &self,
+        run: RunId,
+        stage: u32,
+        reward_objective: &str,
+        curriculum_objective: &str,
+    ) -> Result<(), MemoryError> {
+        self.execute(
+            "INSERT INTO stages (run_id, stage, reward_objective, curriculum_objective, started) VALUES (?1, ?2, ?3, ?4, ?5)
+             ON CONFLICT(run_id, stage) DO UPDATE SET reward_objective = excluded.reward_objective, curriculum_objective = excluded.curriculum_objective",
+            params![run.0, stage, reward_objective, curriculum_objective, now()],
+        )
+    }
+
+    /// Records the reflection agent's choice for a stage.
+    pub fn record_choice(&self, run: RunId, stage: u32, branch: u32) -> Result<(), MemoryError> {
+        self.execute(
+            "INSERT INTO stages (run_id, stage, chosen_branch, started) VALUES (?1, ?2, ?3, ?4)
+             ON CONFLICT(run_id, stage) DO UPDATE SET chosen_branch = excluded.chosen_branch",
+            params![run.0, stage, branch, now()],
+        )
+    }
+
+    /// The stage history for the orchestrator: each stage's plan, chosen branch, its
+    /// curriculum, test metrics and mean score.
+    pub fn stage_history(&self, run: RunId) -> Result<Vec<StageRecord>, MemoryError> {
+        type StageRow = (u32, Option<String>, Option<String>, Option<u32>);
+        let stages: Vec<StageRow> = self.rows(
+            "SELECT stage, reward_objective, curriculum_objective, chosen_branch FROM stages WHERE run_id = ?1 ORDER BY stage",
+            params![run.0],
+            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)),
+        )?;
+        let mut out = Vec::new();
+        for (stage, ro, co, chosen) in stages {
+            let (curriculum, evals, target) = match chosen {
+                Some(b) => (
+                    self.curriculum(run, stage, b)?,
+                    self.evaluations(run, stage, b)?,
+                    self.target_test(run, stage, Some(b))?,
+                ),
+                None => (Vec::new(), Vec::new(), Vec::new()),
+            };
+            let mean_score = evals.iter().rev().find_map(|(_, s)| *s);
+            out.push(StageRecord {
+                stage,
+                chosen_branch: chosen,
+                reward_objective: ro.unwrap_or_default(),
+                curriculum_objective: co.unwrap_or_default(),
+                curriculum,
+                metrics: evals.into_iter().map(|(m, _)| m).chain(target).collect(),
+                mean_score,
+            });
+        }
+        Ok(out)
+    }
+
+    /// The branch chosen in the latest stage before `stage` that chose one (the parent
+    /// the next round reads), if any.
+    pub fn parent_of(&self, run: RunId, stage: u32) -> Result<Option<BranchId>, MemoryError> {
+        Ok(self
+            .stage_history(run)?
+            .into_iter()
+            .filter(|s| s.stage < stage)
+            .filter_map(|s| {
+                s.chosen_branch.map(|branch| BranchId {
+                    stage: s.stage,
+                    branch,
+                })
+            })
+            .next_back())
+    }
+}

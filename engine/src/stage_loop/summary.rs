@@ -1,0 +1,159 @@
+//! What a stage and a run report: each branch's test figures, the stage's choice (and
+//! why the parent was kept, when it was), the one-line summaries the CLI prints, and
+//! where the time went.
+
+use ogr_agents::tasks::TaskMetrics;
+use serde::Serialize;
+use std::time::Duration;
+
+/// One branch of a finished stage.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BranchSummary {
+    /// Branch index.
+    pub branch: u32,
+    /// Test metrics on its hardest task (None when it failed).
+    pub test: Option<TaskMetrics>,
+    /// Its target test pooled over the target's tasks (None without one).
+    pub target: Option<TaskMetrics>,
+    /// Mean clip score.
+    pub mean_score: Option<f64>,
+    /// Why it failed, when it did.
+    pub failure: Option<String>,
+    /// Training episodes recorded.
+    pub episodes: u32,
+}
+
+/// Why a stage handed on the policy it started from (`keep_parent`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct KeptParent {
+    /// The reflection's pick, which was not kept.
+    pub instead_of: u32,
+    /// The pick's target test, pooled over the target's tasks.
+    pub pick: TaskMetrics,
+    /// The same for the policy the stage started from.
+    pub parent: TaskMetrics,
+}
+
+impl KeptParent {
+    /// Whether `parent` beats `pick` on the target test: a higher success rate, or the
+    /// same with fewer collisions.
+    pub fn parent_wins(parent: &TaskMetrics, pick: &TaskMetrics) -> bool {
+        parent.success_rate > pick.success_rate
+            || (parent.success_rate == pick.success_rate
+                && parent.collision_rate < pick.collision_rate)
+    }
+}
+
+/// A finished stage, as the one-line summary and the report show it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StageSummary {
+    /// Stage.
+    pub stage: u32,
+    /// The chosen branch (None when every branch failed or the parent was kept).
+    pub chosen: Option<u32>,
+    /// Set when the policy the stage started from was kept because it beat the
+    /// reflection's pick on the target test.
+    pub kept_parent: Option<KeptParent>,
+    /// How the choice was made.
+    pub note: String,
+    /// Every branch.
+    pub branches: Vec<BranchSummary>,
+    /// Review requests raised this stage, each once: (variable, request id).
+    pub reviews: Vec<(String, String)>,
+    /// Faults recorded this stage.
+    pub faults: usize,
+    /// Wall time of the stage.
+    pub seconds: f64,
+}
+
+impl StageSummary {
+    /// The reflection's pick: the chosen branch, or the one the parent was kept over.
+    pub fn pick(&self) -> Option<u32> {
+        self.chosen
+            .or(self.kept_parent.as_ref().map(|k| k.instead_of))
+    }
+
+    /// One line: stage, chosen branch and its test figures.
+    pub fn line(&self) -> String {
+        let chosen = self
+            .chosen
+            .and_then(|c| self.branches.iter().find(|b| b.branch == c));
+        match chosen {
+            Some(b) => {
+                let t = b.test.as_ref();
+                format!(
+                    "stage {}: chose branch {} — test on {}: SR {:.0}% CR {:.0}% TOR {:.0}%, score {} ({} failed, {} review request(s), {} fault(s), {:.1} s)",
+                    self.stage,
+                    b.branch,
+                    t.map_or("-", |t| t.task.as_str()),
+                    100.0 * t.map_or(0.0, |t| t.success_rate),
+                    100.0 * t.map_or(0.0, |t| t.collision_rate),
+                    100.0 * t.map_or(0.0, |t| t.timeout_rate),
+                    b.mean_score.map_or("-".into(), |s| format!("{s:.1}")),
+                    self.branches.iter().filter(|b| b.failure.is_some()).count(),
+                    self.reviews.len(),
+                    self.faults,
+                    self.seconds
+                )
+            }
+            None => match &self.kept_parent {
+                Some(k) => format!(
+                    "stage {}: kept the policy it started from — target test SR {:.0}% CR {:.0}% against SR {:.0}% CR {:.0}% of branch {}, the reflection's pick ({} fault(s), {:.1} s)",
+                    self.stage,
+                    100.0 * k.parent.success_rate,
+                    100.0 * k.parent.collision_rate,
+                    100.0 * k.pick.success_rate,
+                    100.0 * k.pick.collision_rate,
+                    k.instead_of,
+                    self.faults,
+                    self.seconds
+                ),
+                None => format!(
+                    "stage {}: every branch failed; the previous policy is kept ({} fault(s))",
+                    self.stage, self.faults
+                ),
+            },
+        }
+    }
+}
+
+/// Where the time of a run went, by phase (summed over threads, so it can exceed the
+/// wall time on several cores).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PhaseTimes {
+    /// Simulation steps of training, MPC included.
+    pub simulation: Duration,
+    /// Of which MPC solves.
+    pub mpc: Duration,
+    /// Frame filling and reward evaluation.
+    pub reward: Duration,
+    /// Policy inference during rollouts (the learners' `train` minus environment steps
+    /// and updates; for DQN and SAC, whose updates are not timed apart, all of it).
+    pub policy_inference: Duration,
+    /// PPO updates (the epochs over each rollout).
+    pub policy_updates: Duration,
+    /// Agent calls.
+    pub agents: Duration,
+    /// In-training test episodes.
+    pub testing: Duration,
+    /// Replaying the clip episodes with rendering, writing GIFs and key frames.
+    pub rendering: Duration,
+    /// Environment steps of training.
+    pub steps: u64,
+}
+
+/// One line of a finished branch: its episodes and test figures, or why it failed.
+pub(super) fn branch_line(b: &BranchSummary) -> String {
+    match (&b.failure, &b.test) {
+        (Some(f), _) => format!("failed: {f}"),
+        (None, Some(t)) => format!(
+            "{} episodes; test {}: SR {:.0}% CR {:.0}% TOR {:.0}%",
+            b.episodes,
+            t.task,
+            100.0 * t.success_rate,
+            100.0 * t.collision_rate,
+            100.0 * t.timeout_rate
+        ),
+        (None, None) => "no test".into(),
+    }
+}
