@@ -66,7 +66,26 @@ enum BenchCommand {
     },
 }
 
+/// Lets a closed pipe end the process quietly, as it ends any Unix tool
+/// (`ogr inspect RUN | head`). A Rust program starts with SIGPIPE ignored, so a write
+/// to a pipe whose reader has gone fails with `BrokenPipe`, and `println!` panics on
+/// that; with the default action the kernel ends the process at that write instead.
+#[cfg(unix)]
+fn end_quietly_on_closed_pipes() {
+    // SAFETY: sound because (1) it runs first in `main`, before any thread is started,
+    // so no other thread changes a signal disposition at the same time; (2) `SIG_DFL`
+    // is a valid disposition for `SIGPIPE` and no handler function is installed; (3) no
+    // write of this process relies on `SIGPIPE` being ignored except those to stdout
+    // and stderr, which should end it: sockets (the OpenAI client) are written with
+    // `MSG_NOSIGNAL` / `SO_NOSIGPIPE` by the standard library, which never raise it.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 fn main() -> ExitCode {
+    #[cfg(unix)]
+    end_quietly_on_closed_pipes();
     // Branches train on their own threads; candle's matrix products would otherwise
     // start a thread pool per core under each of them.
     if std::env::var_os("RAYON_NUM_THREADS").is_none() {

@@ -152,6 +152,26 @@ pub struct Group<'a> {
     pub optimizer: Option<&'a Adam>,
 }
 
+impl<'a> Group<'a> {
+    /// A network trained by `optimizer`, whose moments are saved with it.
+    pub fn trained(name: &'a str, params: &'a ParamSet, optimizer: &'a Adam) -> Self {
+        Group {
+            name,
+            params,
+            optimizer: Some(optimizer),
+        }
+    }
+
+    /// A network without an optimiser (a target network).
+    pub fn fixed(name: &'a str, params: &'a ParamSet) -> Self {
+        Group {
+            name,
+            params,
+            optimizer: None,
+        }
+    }
+}
+
 fn moment_name(group: &str, kind: &str, param: &str) -> String {
     format!("optim.{group}.{kind}.{param}")
 }

@@ -15,16 +15,14 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{batch_rows, ActMode, Algorithm, Callback, TrainSummary};
-use crate::checkpoint::{self, CheckpointMeta, Group};
+use crate::checkpoint::{self, Group};
 use crate::distributions::{argmax, JointAction};
 use crate::env::Env;
 use crate::error::{config_err, Result};
 use crate::nets::{host_matrix, layer_sizes, to_host_flat, Activation, Mlp};
 use crate::optim::{clip_factor, host_grads, Adam, AdamConfig};
-use crate::replay::{
-    train_off_policy, OffPolicy, OffPolicyState, ReplayBatch, ReplayBuffer, Schedule,
-};
-use crate::rollout::{ReturnWindow, VecEnv};
+use crate::replay::{train_off_policy, OffPolicy, OffPolicyState, ReplayBatch, Schedule};
+use crate::rollout::VecEnv;
 
 /// Every DQN hyperparameter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -102,6 +100,14 @@ impl DqnConfig {
         }
     }
 
+    fn schedule(&self) -> Schedule {
+        Schedule {
+            learning_starts: self.learning_starts,
+            train_frequency: self.train_frequency,
+            gradient_steps: self.gradient_steps,
+        }
+    }
+
     fn validate(&self) -> Result<()> {
         if self.batch_size == 0 || self.buffer_size == 0 || self.lr <= 0.0 {
             return Err(config_err!(
@@ -125,12 +131,13 @@ impl DqnConfig {
     }
 }
 
+/// The networks a DQN checkpoint holds (the names of [`Dqn::groups`]).
+const NETS: [&str; 2] = ["q", "q_target"];
+
 /// A double-DQN learner.
 #[derive(Debug)]
 pub struct Dqn {
     config: DqnConfig,
-    obs_len: usize,
-    joint: JointAction,
     q: Mlp,
     target: Mlp,
     opt: Adam,
@@ -159,18 +166,9 @@ impl Dqn {
                 ..AdamConfig::with_lr(config.lr)
             },
         );
-        let state = OffPolicyState {
-            replay: ReplayBuffer::new(config.buffer_size, obs_len),
-            rng,
-            env_steps: 0,
-            updates: 0,
-            returns: ReturnWindow::new(100),
-            stats: Vec::new(),
-        };
+        let state = OffPolicyState::new(obs_len, joint, config.schedule(), config.buffer_size, rng);
         Ok(Dqn {
             config,
-            obs_len,
-            joint,
             q,
             target,
             opt,
@@ -206,14 +204,14 @@ impl Dqn {
 
     /// Q-values of each observation row, `(n, joint actions)` flat.
     pub fn q_values(&self, obs: &[f32]) -> Result<Vec<f32>> {
-        let n = batch_rows(obs, self.obs_len)?;
+        let n = batch_rows(obs, self.state.obs_len)?;
         to_host_flat(&self.q.forward_host(obs, n)?)
     }
 
     fn joint_actions(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
         let q = self.q_values(obs)?;
         let eps = self.config.epsilon(self.state.env_steps);
-        let size = self.joint.size();
+        let size = self.state.joint.size();
         Ok(q.chunks(size)
             .map(|row| {
                 if mode == ActMode::Sample && self.state.rng.random::<f64>() < eps {
@@ -228,12 +226,7 @@ impl Dqn {
     /// One action per observation row, `(n, heads)` flat: greedy in Q, or ε-greedy.
     pub fn act(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
         let joint = self.joint_actions(obs, mode)?;
-        let heads = self.joint.dims().len();
-        let mut out = vec![0; joint.len() * heads];
-        for (j, o) in joint.iter().zip(out.chunks_mut(heads)) {
-            self.joint.decode(*j, o);
-        }
-        Ok(out)
+        Ok(self.state.heads(&joint))
     }
 
     /// Trains on `envs` for up to `max_env_steps` environment steps.
@@ -250,8 +243,6 @@ impl Dqn {
     pub fn try_clone(&self) -> Result<Self> {
         Ok(Dqn {
             config: self.config.clone(),
-            obs_len: self.obs_len,
-            joint: self.joint.clone(),
             q: self.q.try_clone()?,
             target: self.target.try_clone()?,
             opt: self.opt.clone(),
@@ -260,33 +251,18 @@ impl Dqn {
         })
     }
 
+    /// The checkpoint's parameter groups: the Q-network with its optimiser, the target.
+    fn groups(&self) -> [Group<'_>; 2] {
+        [
+            Group::trained("q", self.q.params(), &self.opt),
+            Group::fixed("q_target", self.target.params()),
+        ]
+    }
+
     /// Saves networks, optimiser state, config and counters (not the replay buffer).
     pub fn save(&self, dir: &Path) -> Result<()> {
-        let meta = CheckpointMeta::new(
-            Algorithm::Dqn,
-            self.obs_len,
-            self.joint.dims(),
-            self.state.env_steps,
-            self.state.updates,
-            &self.config,
-            &self.state.rng,
-        )?;
-        checkpoint::save(
-            dir,
-            meta,
-            &[
-                Group {
-                    name: "q",
-                    params: self.q.params(),
-                    optimizer: Some(&self.opt),
-                },
-                Group {
-                    name: "q_target",
-                    params: self.target.params(),
-                    optimizer: None,
-                },
-            ],
-        )
+        let meta = self.state.meta(Algorithm::Dqn, &self.config)?;
+        checkpoint::save(dir, meta, &self.groups())
     }
 
     /// Loads a checkpoint written by [`Dqn::save`] (with an empty replay buffer).
@@ -298,15 +274,14 @@ impl Dqn {
         let joint =
             JointAction::new(&meta.action_dims).map_err(|e| checkpoint::in_checkpoint(dir, e))?;
         let sizes = layer_sizes(meta.observation_len, &config.hidden, joint.size());
-        loaded.expect_mlp("q", &sizes)?;
-        loaded.expect_mlp("q_target", &sizes)?;
+        for net in NETS {
+            loaded.expect_mlp(net, &sizes)?;
+        }
         let mut dqn = Dqn::new(config, meta.observation_len, &meta.action_dims, 0)
             .map_err(|e| checkpoint::in_checkpoint(dir, e))?;
         loaded.restore("q", dqn.q.params(), Some(&mut dqn.opt))?;
         loaded.restore("q_target", dqn.target.params(), None)?;
-        dqn.state.rng = loaded.rng()?;
-        dqn.state.env_steps = meta.env_steps;
-        dqn.state.updates = meta.updates;
+        dqn.state.restore(&loaded)?;
         Ok(dqn)
     }
 }
@@ -316,29 +291,13 @@ impl OffPolicy for Dqn {
         &mut self.state
     }
 
-    fn observation_len(&self) -> usize {
-        self.obs_len
-    }
-
-    fn joint(&self) -> &JointAction {
-        &self.joint
-    }
-
-    fn schedule(&self) -> Schedule {
-        Schedule {
-            learning_starts: self.config.learning_starts,
-            train_frequency: self.config.train_frequency,
-            gradient_steps: self.config.gradient_steps,
-        }
-    }
-
-    fn behave(&mut self, obs: &[f32], _n: usize) -> Result<Vec<usize>> {
+    fn behave(&mut self, obs: &[f32]) -> Result<Vec<usize>> {
         self.joint_actions(obs, ActMode::Sample)
     }
 
     fn learn(&mut self) -> Result<()> {
         let c = &self.config;
-        let (b, l, a) = (c.batch_size, self.obs_len, self.joint.size());
+        let (b, l, a) = (c.batch_size, self.state.obs_len, self.state.joint.size());
         self.state
             .replay
             .sample(b, &mut self.state.rng, &mut self.batch);

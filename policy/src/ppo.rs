@@ -328,17 +328,7 @@ impl Ppo {
         max_env_steps: u64,
         callback: Callback<'_>,
     ) -> Result<TrainSummary> {
-        if envs.observation_len() != self.obs_len
-            || envs.action_dims() != self.action_dims.as_slice()
-        {
-            return Err(config_err!(
-                "environments have observation length {} and actions {:?}, the policy {} and {:?}",
-                envs.observation_len(),
-                envs.action_dims(),
-                self.obs_len,
-                self.action_dims
-            ));
-        }
+        envs.check_shapes(self.obs_len, &self.action_dims)?;
         let c = self.config.clone();
         let n = envs.len();
         let batch = n * c.num_steps;

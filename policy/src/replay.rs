@@ -1,14 +1,18 @@
-//! The replay buffer and the off-policy training loop shared by DQN and discrete SAC.
+//! The replay buffer and what DQN and discrete SAC share besides it: the state every
+//! off-policy learner keeps beside its networks (shapes, schedule, RNG, counters, and
+//! what of it a checkpoint records), and the off-policy training loop.
 
 use std::ops::ControlFlow;
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
 
-use crate::agent::{Callback, Progress, TrainSummary};
+use crate::agent::{Algorithm, Callback, Progress, TrainSummary};
+use crate::checkpoint::{CheckpointMeta, Loaded};
 use crate::distributions::JointAction;
 use crate::env::Env;
-use crate::error::{config_err, Result};
+use crate::error::Result;
 use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
 
 /// A fixed-capacity ring of transitions `(obs, joint action, reward, next obs, terminated)`.
@@ -121,6 +125,12 @@ pub(crate) struct Schedule {
 /// State every off-policy learner keeps beside its networks.
 #[derive(Debug, Clone)]
 pub(crate) struct OffPolicyState {
+    /// Observation length the networks take.
+    pub obs_len: usize,
+    /// The joint action over the heads.
+    pub joint: JointAction,
+    /// When it collects and learns.
+    pub schedule: Schedule,
     pub replay: ReplayBuffer,
     pub rng: ChaCha8Rng,
     pub env_steps: u64,
@@ -129,14 +139,66 @@ pub(crate) struct OffPolicyState {
     pub stats: Vec<(&'static str, f64)>,
 }
 
+impl OffPolicyState {
+    /// A fresh state: an empty replay buffer of `buffer_size`, no steps, no updates.
+    pub fn new(
+        obs_len: usize,
+        joint: JointAction,
+        schedule: Schedule,
+        buffer_size: usize,
+        rng: ChaCha8Rng,
+    ) -> Self {
+        OffPolicyState {
+            obs_len,
+            joint,
+            schedule,
+            replay: ReplayBuffer::new(buffer_size, obs_len),
+            rng,
+            env_steps: 0,
+            updates: 0,
+            returns: ReturnWindow::new(100),
+            stats: Vec::new(),
+        }
+    }
+
+    /// One action per head for each joint action, `(n, heads)` flat.
+    pub fn heads(&self, joint_actions: &[usize]) -> Vec<usize> {
+        let heads = self.joint.dims().len();
+        let mut out = vec![0; joint_actions.len() * heads];
+        for (j, o) in joint_actions.iter().zip(out.chunks_mut(heads)) {
+            self.joint.decode(*j, o);
+        }
+        out
+    }
+
+    /// The checkpoint metadata of a learner of `algorithm` with `config` in this state.
+    pub fn meta<C: Serialize>(&self, algorithm: Algorithm, config: &C) -> Result<CheckpointMeta> {
+        CheckpointMeta::new(
+            algorithm,
+            self.obs_len,
+            self.joint.dims(),
+            self.env_steps,
+            self.updates,
+            config,
+            &self.rng,
+        )
+    }
+
+    /// Takes the RNG position and counters of a loaded checkpoint (its replay buffer
+    /// stays empty: checkpoints do not record it).
+    pub fn restore(&mut self, loaded: &Loaded) -> Result<()> {
+        self.rng = loaded.rng()?;
+        self.env_steps = loaded.meta.env_steps;
+        self.updates = loaded.meta.updates;
+        Ok(())
+    }
+}
+
 /// The algorithm-specific half of an off-policy learner.
 pub(crate) trait OffPolicy {
     fn state(&mut self) -> &mut OffPolicyState;
-    fn observation_len(&self) -> usize;
-    fn joint(&self) -> &JointAction;
-    fn schedule(&self) -> Schedule;
-    /// Joint actions for `n` observation rows (behaviour policy).
-    fn behave(&mut self, obs: &[f32], n: usize) -> Result<Vec<usize>>;
+    /// Joint actions for the observation rows `obs` (the behaviour policy).
+    fn behave(&mut self, obs: &[f32]) -> Result<Vec<usize>>;
     /// One gradient step from the replay buffer.
     fn learn(&mut self) -> Result<()>;
 }
@@ -149,19 +211,11 @@ pub(crate) fn train_off_policy<L: OffPolicy, E: Env>(
     max_env_steps: u64,
     callback: Callback<'_>,
 ) -> Result<TrainSummary> {
-    let joint = learner.joint().clone();
-    let obs_len = learner.observation_len();
-    if envs.observation_len() != obs_len || envs.action_dims() != joint.dims() {
-        return Err(config_err!(
-            "environments have observation length {} and actions {:?}, the policy {obs_len} and {:?}",
-            envs.observation_len(),
-            envs.action_dims(),
-            joint.dims()
-        ));
-    }
+    let state = learner.state();
+    let (joint, obs_len, schedule) = (state.joint.clone(), state.obs_len, state.schedule);
+    envs.check_shapes(obs_len, joint.dims())?;
     let n = envs.len();
     let heads = joint.dims().len();
-    let schedule = learner.schedule();
     let start_steps = learner.state().env_steps;
     let start_episodes = learner.state().returns.episodes();
     let mut prev_obs = vec![0.0; n * obs_len];
@@ -177,7 +231,7 @@ pub(crate) fn train_off_policy<L: OffPolicy, E: Env>(
             let rng = &mut learner.state().rng;
             (0..n).map(|_| rng.random_range(0..joint.size())).collect()
         } else {
-            learner.behave(&prev_obs, n)?
+            learner.behave(&prev_obs)?
         };
         for (j, out) in joint_actions.iter().zip(head_actions.chunks_mut(heads)) {
             joint.decode(*j, out);

@@ -136,6 +136,20 @@ impl<E: Env> VecEnv<E> {
         &self.action_dims
     }
 
+    /// Fails unless these environments have the observation length and action heads of
+    /// a policy built for `obs_len` and `action_dims` (every learner checks before it
+    /// trains).
+    pub(crate) fn check_shapes(&self, obs_len: usize, action_dims: &[usize]) -> Result<()> {
+        if self.obs_len != obs_len || self.action_dims != action_dims {
+            return Err(config_err!(
+                "environments have observation length {} and actions {:?}, the policy {obs_len} and {action_dims:?}",
+                self.obs_len,
+                self.action_dims
+            ));
+        }
+        Ok(())
+    }
+
     /// Current observations, `(N, observation_len)` row-major.
     pub fn observations(&self) -> &[f32] {
         &self.obs

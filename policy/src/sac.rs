@@ -14,16 +14,14 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{batch_rows, ActMode, Algorithm, Callback, TrainSummary};
-use crate::checkpoint::{self, CheckpointMeta, Group};
+use crate::checkpoint::{self, Group};
 use crate::distributions::{argmax, sample_heads, JointAction};
 use crate::env::Env;
 use crate::error::{config_err, Result};
 use crate::nets::{host_matrix, layer_sizes, to_host_flat, Activation, Mlp, ParamSet};
 use crate::optim::{clip_factor, host_grads, Adam, AdamConfig};
-use crate::replay::{
-    train_off_policy, OffPolicy, OffPolicyState, ReplayBatch, ReplayBuffer, Schedule,
-};
-use crate::rollout::{ReturnWindow, VecEnv};
+use crate::replay::{train_off_policy, OffPolicy, OffPolicyState, ReplayBatch, Schedule};
+use crate::rollout::VecEnv;
 
 /// Every discrete-SAC hyperparameter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -110,6 +108,14 @@ impl SacConfig {
         }
     }
 
+    fn schedule(&self) -> Schedule {
+        Schedule {
+            learning_starts: self.learning_starts,
+            train_frequency: self.train_frequency,
+            gradient_steps: self.gradient_steps,
+        }
+    }
+
     fn validate(&self) -> Result<()> {
         if self.batch_size == 0
             || self.buffer_size == 0
@@ -132,12 +138,13 @@ impl SacConfig {
     }
 }
 
+/// The networks a SAC checkpoint holds (the network names among [`Sac::groups`]).
+const NETS: [&str; 5] = ["actor", "q1", "q2", "q1_target", "q2_target"];
+
 /// A discrete-SAC learner.
 #[derive(Debug)]
 pub struct Sac {
     config: SacConfig,
-    obs_len: usize,
-    joint: JointAction,
     actor: Mlp,
     q1: Mlp,
     q2: Mlp,
@@ -176,22 +183,13 @@ impl Sac {
             eps: config.adam_eps,
             ..AdamConfig::with_lr(lr)
         };
-        let state = OffPolicyState {
-            replay: ReplayBuffer::new(config.buffer_size, obs_len),
-            rng,
-            env_steps: 0,
-            updates: 0,
-            returns: ReturnWindow::new(100),
-            stats: Vec::new(),
-        };
+        let state = OffPolicyState::new(obs_len, joint, config.schedule(), config.buffer_size, rng);
         Ok(Sac {
             actor_opt: Adam::new(actor.params(), adam(config.policy_lr)),
             q1_opt: Adam::new(q1.params(), adam(config.q_lr)),
             q2_opt: Adam::new(q2.params(), adam(config.q_lr)),
             alpha_opt: Adam::new(&log_alpha, adam(config.alpha_lr)),
             config,
-            obs_len,
-            joint,
             actor,
             q1,
             q2,
@@ -234,9 +232,9 @@ impl Sac {
     }
 
     fn joint_actions(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
-        let n = batch_rows(obs, self.obs_len)?;
+        let n = batch_rows(obs, self.state.obs_len)?;
         let logits = to_host_flat(&self.actor.forward_host(obs, n)?)?;
-        let size = self.joint.size();
+        let size = self.state.joint.size();
         let mut choice = [0usize];
         Ok(logits
             .chunks(size)
@@ -253,12 +251,7 @@ impl Sac {
     /// One action per observation row, `(n, heads)` flat: the most likely, or a draw.
     pub fn act(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
         let joint = self.joint_actions(obs, mode)?;
-        let heads = self.joint.dims().len();
-        let mut out = vec![0; joint.len() * heads];
-        for (j, o) in joint.iter().zip(out.chunks_mut(heads)) {
-            self.joint.decode(*j, o);
-        }
-        Ok(out)
+        Ok(self.state.heads(&joint))
     }
 
     /// Trains on `envs` for up to `max_env_steps` environment steps.
@@ -275,8 +268,6 @@ impl Sac {
     pub fn try_clone(&self) -> Result<Self> {
         Ok(Sac {
             config: self.config.clone(),
-            obs_len: self.obs_len,
-            joint: self.joint.clone(),
             actor: self.actor.try_clone()?,
             q1: self.q1.try_clone()?,
             q2: self.q2.try_clone()?,
@@ -292,53 +283,23 @@ impl Sac {
         })
     }
 
+    /// The checkpoint's parameter groups: the actor and the twin Q-networks with their
+    /// optimisers, the target Q-networks, and α with its optimiser.
+    fn groups(&self) -> [Group<'_>; 6] {
+        [
+            Group::trained("actor", self.actor.params(), &self.actor_opt),
+            Group::trained("q1", self.q1.params(), &self.q1_opt),
+            Group::trained("q2", self.q2.params(), &self.q2_opt),
+            Group::fixed("q1_target", self.q1_target.params()),
+            Group::fixed("q2_target", self.q2_target.params()),
+            Group::trained("alpha", &self.log_alpha, &self.alpha_opt),
+        ]
+    }
+
     /// Saves networks, optimiser state, α, config and counters (not the replay buffer).
     pub fn save(&self, dir: &Path) -> Result<()> {
-        let meta = CheckpointMeta::new(
-            Algorithm::Sac,
-            self.obs_len,
-            self.joint.dims(),
-            self.state.env_steps,
-            self.state.updates,
-            &self.config,
-            &self.state.rng,
-        )?;
-        checkpoint::save(
-            dir,
-            meta,
-            &[
-                Group {
-                    name: "actor",
-                    params: self.actor.params(),
-                    optimizer: Some(&self.actor_opt),
-                },
-                Group {
-                    name: "q1",
-                    params: self.q1.params(),
-                    optimizer: Some(&self.q1_opt),
-                },
-                Group {
-                    name: "q2",
-                    params: self.q2.params(),
-                    optimizer: Some(&self.q2_opt),
-                },
-                Group {
-                    name: "q1_target",
-                    params: self.q1_target.params(),
-                    optimizer: None,
-                },
-                Group {
-                    name: "q2_target",
-                    params: self.q2_target.params(),
-                    optimizer: None,
-                },
-                Group {
-                    name: "alpha",
-                    params: &self.log_alpha,
-                    optimizer: Some(&self.alpha_opt),
-                },
-            ],
-        )
+        let meta = self.state.meta(Algorithm::Sac, &self.config)?;
+        checkpoint::save(dir, meta, &self.groups())
     }
 
     /// Loads a checkpoint written by [`Sac::save`] (with an empty replay buffer).
@@ -350,7 +311,7 @@ impl Sac {
         let joint =
             JointAction::new(&meta.action_dims).map_err(|e| checkpoint::in_checkpoint(dir, e))?;
         let sizes = layer_sizes(meta.observation_len, &config.hidden, joint.size());
-        for net in ["actor", "q1", "q2", "q1_target", "q2_target"] {
+        for net in NETS {
             loaded.expect_mlp(net, &sizes)?;
         }
         let mut sac = Sac::new(config, meta.observation_len, &meta.action_dims, 0)
@@ -361,9 +322,7 @@ impl Sac {
         loaded.restore("q1_target", sac.q1_target.params(), None)?;
         loaded.restore("q2_target", sac.q2_target.params(), None)?;
         loaded.restore("alpha", &sac.log_alpha, Some(&mut sac.alpha_opt))?;
-        sac.state.rng = loaded.rng()?;
-        sac.state.env_steps = meta.env_steps;
-        sac.state.updates = meta.updates;
+        sac.state.restore(&loaded)?;
         Ok(sac)
     }
 }
@@ -373,29 +332,13 @@ impl OffPolicy for Sac {
         &mut self.state
     }
 
-    fn observation_len(&self) -> usize {
-        self.obs_len
-    }
-
-    fn joint(&self) -> &JointAction {
-        &self.joint
-    }
-
-    fn schedule(&self) -> Schedule {
-        Schedule {
-            learning_starts: self.config.learning_starts,
-            train_frequency: self.config.train_frequency,
-            gradient_steps: self.config.gradient_steps,
-        }
-    }
-
-    fn behave(&mut self, obs: &[f32], _n: usize) -> Result<Vec<usize>> {
+    fn behave(&mut self, obs: &[f32]) -> Result<Vec<usize>> {
         self.joint_actions(obs, ActMode::Sample)
     }
 
     fn learn(&mut self) -> Result<()> {
         let c = self.config.clone();
-        let (b, l) = (c.batch_size, self.obs_len);
+        let (b, l) = (c.batch_size, self.state.obs_len);
         self.state
             .replay
             .sample(b, &mut self.state.rng, &mut self.batch);
@@ -453,7 +396,7 @@ impl OffPolicy for Sac {
         // 4. Temperature: minimise -log α · (H_target - H(π(·|s))) on the policy's entropy.
         let entropy =
             to_host_flat(&(&p * &logp)?.sum(1)?.neg()?.mean_all()?.reshape(1)?)?[0] as f64;
-        let target_entropy = c.target_entropy_scale * (self.joint.size() as f64).ln();
+        let target_entropy = c.target_entropy_scale * (self.state.joint.size() as f64).ln();
         if c.autotune {
             // d/d log α of -log α · (H_target - H) is -(H_target - H) = H - H_target.
             let grad = vec![vec![(entropy - target_entropy) as f32]];
