@@ -40,7 +40,7 @@ pub enum ConfigError {
         at: String,
         /// The parser's error.
         #[source]
-        source: toml::de::Error,
+        source: Box<toml::de::Error>,
     },
     /// A configuration file whose values a run cannot start with.
     #[error("{origin}: {source}")]
@@ -591,7 +591,7 @@ impl TrainConfig {
             ConfigError::Parse {
                 origin: origin.to_string(),
                 at,
-                source,
+                source: Box::new(source),
             }
         })?;
         cfg.validate().map_err(|e| ConfigError::InFile {
