@@ -41,6 +41,11 @@ impl ScenarioInfo {
         }
     }
 
+    /// The info for `scenario` with its [default task text](ScenarioInfo::default_text).
+    pub fn with_default_text(scenario: Scenario) -> Self {
+        Self::new(scenario, Self::default_text(scenario))
+    }
+
     /// A short default task text for `scenario`.
     pub fn default_text(scenario: Scenario) -> &'static str {
         match scenario {

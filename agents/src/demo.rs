@@ -23,10 +23,6 @@ pub struct DemoRound {
     pub parsed: Result<String, String>,
 }
 
-fn info(s: Scenario) -> ScenarioInfo {
-    ScenarioInfo::new(s, ScenarioInfo::default_text(s))
-}
-
 fn sample_metrics() -> Vec<TaskMetrics> {
     vec![
         TaskMetrics {
@@ -143,7 +139,7 @@ pub fn run(
     match role {
         Role::Orchestrator => round!(
             OrchestratorContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 history: vec![StageRecord {
                     stage: 1,
@@ -160,7 +156,7 @@ pub fn run(
         ),
         Role::RewardAnalyst => round!(
             RewardAnalystContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 objective: "Reduce collisions: strengthen safety and headway.".into(),
                 variables,
@@ -173,7 +169,7 @@ pub fn run(
         ),
         Role::CurriculumAnalyst => round!(
             CurriculumAnalystContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 objective: "Hold the difficulty.".into(),
                 metrics: sample_metrics(),
@@ -184,7 +180,7 @@ pub fn run(
         ),
         Role::RewardGenerator => round!(
             RewardGeneratorContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 variables,
                 analysis,
@@ -197,7 +193,7 @@ pub fn run(
         ),
         Role::CurriculumGenerator => round!(
             CurriculumGeneratorContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 analysis: CurriculumAnalysis {
                     assessment: "Still learning low density.".into(),
@@ -213,7 +209,7 @@ pub fn run(
         ),
         Role::Scorer => round!(
             ScorerContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 clip: ClipInfo {
                     branch: 0,
@@ -231,7 +227,7 @@ pub fn run(
         ),
         Role::Reflector => round!(
             ReflectorContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 branches: (0..3)
                     .map(|b| BranchReport {

@@ -1,7 +1,9 @@
-//! Glue between the simulator and the sandbox.
+//! Glue between the simulator and the sandbox: the simulator's signals as the
+//! catalogue registry `source = ...` entries resolve against.
 
-use ogr_sandbox::{SignalCatalogue, SignalInfo, VarType};
+use ogr_sandbox::{Registry, RegistryErrors, SignalCatalogue, SignalInfo, VarType};
 use ogr_sim::SignalKind;
+use std::path::Path;
 
 /// The simulator's signal catalogue as the sandbox sees it (registry `source = ...`
 /// entries resolve against it).
@@ -15,4 +17,9 @@ pub fn sim_catalogue() -> SignalCatalogue {
         },
         unit: s.unit.to_string(),
     }))
+}
+
+/// The registry file at `path`, validated against the simulator's signals.
+pub fn load_registry(path: &Path) -> Result<Registry, RegistryErrors> {
+    Registry::load(path, &sim_catalogue())
 }

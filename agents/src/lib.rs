@@ -21,7 +21,7 @@
 //! let prompts = Prompts::embedded();
 //! let agents = Agents::new(&Heuristic, &prompts);
 //! let ctx = OrchestratorContext {
-//!     scenario: ScenarioInfo::new(Scenario::Overtaking, ScenarioInfo::default_text(Scenario::Overtaking)),
+//!     scenario: ScenarioInfo::with_default_text(Scenario::Overtaking),
 //!     stage: 1,
 //!     history: vec![],
 //!     dialogue: vec![],

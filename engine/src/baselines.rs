@@ -39,13 +39,12 @@ pub fn fixed_plan() -> Plan {
 mod tests {
     use super::*;
     use ogr_sandbox::cases::{parse_cases, run_cases};
-    use ogr_sandbox::{Limits, Registry, RewardProgram, ScriptSource};
+    use ogr_sandbox::{Limits, RewardProgram, ScriptSource};
 
     #[test]
     fn the_expert_reward_passes_its_unit_cases() {
-        let registry = Registry::load(
+        let registry = ogr_agents::glue::load_registry(
             &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
-            &ogr_agents::glue::sim_catalogue(),
         )
         .unwrap();
         let src = ScriptSource::rhai("expert.rhai", EXPERT_REWARD);

@@ -1,22 +1,20 @@
 //! `DrivingEnv` on the real simulator, registry and sandbox: a decision held for k
 //! simulation steps is exactly k single steps under the same action.
 
-use ogr_agents::glue::sim_catalogue;
+use ogr_agents::glue::load_registry;
 use ogr_agents::tasks::{Curriculum, TaskWeight};
 use ogr_engine::driving_env::DrivingEnv;
 use ogr_policy::Env;
-use ogr_sandbox::{Limits, Registry, RewardProgram, ScriptSource};
+use ogr_sandbox::{Limits, RewardProgram, ScriptSource};
 use ogr_sim::{Env as SimEnv, EnvConfig, Scenario, OBS_LEN};
 use std::path::Path;
 
 const REWARD: &str = "fn reward(obs) { #{ progress: obs.progress_step, speed: 0.1 * obs.speed_ratio, alive: -0.01 } }";
 
 fn env(interval: usize) -> DrivingEnv {
-    let registry = Registry::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
-        &sim_catalogue(),
-    )
-    .expect("the shipped registry loads");
+    let registry =
+        load_registry(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"))
+            .expect("the shipped registry loads");
     let program = RewardProgram::compile(
         &ScriptSource::rhai("held.rhai", REWARD),
         &registry,

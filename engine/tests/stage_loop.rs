@@ -9,7 +9,7 @@ use ogr_agents::{Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmReque
 use ogr_engine::memory::Memory;
 use ogr_engine::stage_loop::{self, KeptParent, Observer, Quiet, StageSummary, TrainOptions};
 use ogr_engine::train_config::{Preset, TrainConfig};
-use ogr_sandbox::{Registry, ReviewStatus, ReviewStore};
+use ogr_sandbox::{ReviewStatus, ReviewStore};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
@@ -288,7 +288,7 @@ impl Maintainer {
         let mut text = std::fs::read_to_string(&self.registry).unwrap();
         text.push_str("\n[[variable]]\nname = \"lateral_accel\"\ntype = \"float\"\nunit = \"m/s^2\"\nrange = [-20.0, 20.0]\ndescription = \"Lateral acceleration of the ego.\"\ndefault = 0.0\nsource = \"lateral_accel\"\n");
         std::fs::write(&self.registry, text).unwrap();
-        let registry = Registry::load(&self.registry, &ogr_agents::glue::sim_catalogue()).unwrap();
+        let registry = ogr_agents::glue::load_registry(&self.registry).unwrap();
         let store = ReviewStore::new(&self.reviews);
         for r in store.pending().unwrap() {
             store.accept(&r.id, &registry, Some("added")).unwrap();

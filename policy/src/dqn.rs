@@ -14,15 +14,15 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::agent::{batch_rows, ActMode, Algorithm, Callback, TrainSummary};
-use crate::checkpoint::{self, Group};
+use crate::agent::{batch_rows, ActMode, Algorithm};
+use crate::checkpoint::Group;
 use crate::distributions::{argmax, JointAction};
-use crate::env::Env;
 use crate::error::{config_err, Result};
 use crate::nets::{host_matrix, layer_sizes, to_host_flat, Activation, Mlp};
 use crate::optim::{clip_factor, host_grads, Adam, AdamConfig};
-use crate::replay::{train_off_policy, OffPolicy, OffPolicyState, ReplayBatch, Schedule};
-use crate::rollout::VecEnv;
+use crate::replay::{
+    load_checked, off_policy_methods, OffPolicy, OffPolicyState, ReplayBatch, Schedule,
+};
 
 /// Every DQN hyperparameter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -100,14 +100,6 @@ impl DqnConfig {
         }
     }
 
-    fn schedule(&self) -> Schedule {
-        Schedule {
-            learning_starts: self.learning_starts,
-            train_frequency: self.train_frequency,
-            gradient_steps: self.gradient_steps,
-        }
-    }
-
     fn validate(&self) -> Result<()> {
         if self.batch_size == 0 || self.buffer_size == 0 || self.lr <= 0.0 {
             return Err(config_err!(
@@ -146,6 +138,8 @@ pub struct Dqn {
 }
 
 impl Dqn {
+    off_policy_methods!(Algorithm::Dqn);
+
     /// A fresh learner for observations of `obs_len` and these action heads.
     pub fn new(
         config: DqnConfig,
@@ -166,7 +160,12 @@ impl Dqn {
                 ..AdamConfig::with_lr(config.lr)
             },
         );
-        let state = OffPolicyState::new(obs_len, joint, config.schedule(), config.buffer_size, rng);
+        let schedule = Schedule::new(
+            config.learning_starts,
+            config.train_frequency,
+            config.gradient_steps,
+        );
+        let state = OffPolicyState::new(obs_len, joint, schedule, config.buffer_size, rng);
         Ok(Dqn {
             config,
             q,
@@ -182,61 +181,15 @@ impl Dqn {
         &self.config
     }
 
-    /// Environment steps trained so far.
-    pub fn env_steps(&self) -> u64 {
-        self.state.env_steps
-    }
-
-    /// Gradient steps so far.
-    pub fn updates(&self) -> u64 {
-        self.state.updates
-    }
-
     /// The online Q-network (observation → one value per joint action).
     pub fn q_network(&self) -> &Mlp {
         &self.q
-    }
-
-    /// Reseeds the exploration RNG.
-    pub fn reseed(&mut self, seed: u64) {
-        self.state.rng = ChaCha8Rng::seed_from_u64(seed);
     }
 
     /// Q-values of each observation row, `(n, joint actions)` flat.
     pub fn q_values(&self, obs: &[f32]) -> Result<Vec<f32>> {
         let n = batch_rows(obs, self.state.obs_len)?;
         to_host_flat(&self.q.forward_host(obs, n)?)
-    }
-
-    fn joint_actions(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
-        let q = self.q_values(obs)?;
-        let eps = self.config.epsilon(self.state.env_steps);
-        let size = self.state.joint.size();
-        Ok(q.chunks(size)
-            .map(|row| {
-                if mode == ActMode::Sample && self.state.rng.random::<f64>() < eps {
-                    self.state.rng.random_range(0..size)
-                } else {
-                    argmax(row)
-                }
-            })
-            .collect())
-    }
-
-    /// One action per observation row, `(n, heads)` flat: greedy in Q, or ε-greedy.
-    pub fn act(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
-        let joint = self.joint_actions(obs, mode)?;
-        Ok(self.state.heads(&joint))
-    }
-
-    /// Trains on `envs` for up to `max_env_steps` environment steps.
-    pub fn train<E: Env>(
-        &mut self,
-        envs: &mut VecEnv<E>,
-        max_env_steps: u64,
-        callback: Callback<'_>,
-    ) -> Result<TrainSummary> {
-        train_off_policy(self, envs, max_env_steps, callback)
     }
 
     /// An exact, independent copy (networks, optimiser, replay buffer, RNG, counters).
@@ -259,26 +212,15 @@ impl Dqn {
         ]
     }
 
-    /// Saves networks, optimiser state, config and counters (not the replay buffer).
-    pub fn save(&self, dir: &Path) -> Result<()> {
-        let meta = self.state.meta(Algorithm::Dqn, &self.config)?;
-        checkpoint::save(dir, meta, &self.groups())
-    }
-
     /// Loads a checkpoint written by [`Dqn::save`] (with an empty replay buffer).
     pub fn load(dir: &Path) -> Result<Self> {
-        let loaded = checkpoint::load(dir, Algorithm::Dqn)?;
-        let config: DqnConfig = loaded.config()?;
-        let meta = &loaded.meta;
-        // Check the shapes against the file before allocating anything from the metadata.
-        let joint =
-            JointAction::new(&meta.action_dims).map_err(|e| checkpoint::in_checkpoint(dir, e))?;
-        let sizes = layer_sizes(meta.observation_len, &config.hidden, joint.size());
-        for net in NETS {
-            loaded.expect_mlp(net, &sizes)?;
-        }
-        let mut dqn = Dqn::new(config, meta.observation_len, &meta.action_dims, 0)
-            .map_err(|e| checkpoint::in_checkpoint(dir, e))?;
+        let (loaded, mut dqn) = load_checked(
+            dir,
+            Algorithm::Dqn,
+            &NETS,
+            |c: &DqnConfig| &c.hidden,
+            Dqn::new,
+        )?;
         loaded.restore("q", dqn.q.params(), Some(&mut dqn.opt))?;
         loaded.restore("q_target", dqn.target.params(), None)?;
         dqn.state.restore(&loaded)?;
@@ -291,8 +233,19 @@ impl OffPolicy for Dqn {
         &mut self.state
     }
 
-    fn behave(&mut self, obs: &[f32]) -> Result<Vec<usize>> {
-        self.joint_actions(obs, ActMode::Sample)
+    fn joint_actions(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
+        let q = self.q_values(obs)?;
+        let eps = self.config.epsilon(self.state.env_steps);
+        let size = self.state.joint.size();
+        Ok(q.chunks(size)
+            .map(|row| {
+                if mode == ActMode::Sample && self.state.rng.random::<f64>() < eps {
+                    self.state.rng.random_range(0..size)
+                } else {
+                    argmax(row)
+                }
+            })
+            .collect())
     }
 
     fn learn(&mut self) -> Result<()> {

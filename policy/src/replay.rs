@@ -6,13 +6,15 @@ use std::ops::ControlFlow;
 
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use serde::de::DeserializeOwned;
 use serde::Serialize;
 
-use crate::agent::{Algorithm, Callback, Progress, TrainSummary};
-use crate::checkpoint::{CheckpointMeta, Loaded};
+use crate::agent::{ActMode, Algorithm, Callback, Progress, TrainSummary};
+use crate::checkpoint::{self, CheckpointMeta, Loaded};
 use crate::distributions::JointAction;
 use crate::env::Env;
 use crate::error::Result;
+use crate::nets::layer_sizes;
 use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
 
 /// A fixed-capacity ring of transitions `(obs, joint action, reward, next obs, terminated)`.
@@ -122,6 +124,18 @@ pub(crate) struct Schedule {
     pub gradient_steps: usize,
 }
 
+impl Schedule {
+    /// Random actions for `learning_starts` environment steps, then `gradient_steps`
+    /// gradient steps after every `train_frequency` steps of all environments.
+    pub fn new(learning_starts: u64, train_frequency: u64, gradient_steps: usize) -> Self {
+        Schedule {
+            learning_starts,
+            train_frequency,
+            gradient_steps,
+        }
+    }
+}
+
 /// State every off-policy learner keeps beside its networks.
 #[derive(Debug, Clone)]
 pub(crate) struct OffPolicyState {
@@ -194,11 +208,85 @@ impl OffPolicyState {
     }
 }
 
+/// Reads the checkpoint of an off-policy learner of `algorithm` in `dir` and builds a
+/// fresh learner from its recorded config and shapes with `build` (`new`), to restore
+/// the weights into. First it checks that the file holds each of `nets` as an MLP of
+/// the sizes the config (`hidden` of it) makes, so a corrupt metadata file cannot make
+/// it allocate more than the weights file holds.
+pub(crate) fn load_checked<C: DeserializeOwned, L>(
+    dir: &std::path::Path,
+    algorithm: Algorithm,
+    nets: &[&str],
+    hidden: impl Fn(&C) -> &[usize],
+    build: impl FnOnce(C, usize, &[usize], u64) -> Result<L>,
+) -> Result<(Loaded, L)> {
+    let loaded = checkpoint::load(dir, algorithm)?;
+    let config: C = loaded.config()?;
+    let meta = &loaded.meta;
+    let joint =
+        JointAction::new(&meta.action_dims).map_err(|e| checkpoint::in_checkpoint(dir, e))?;
+    let sizes = layer_sizes(meta.observation_len, hidden(&config), joint.size());
+    for net in nets {
+        loaded.expect_mlp(net, &sizes)?;
+    }
+    let learner = build(config, meta.observation_len, &meta.action_dims, 0)
+        .map_err(|e| checkpoint::in_checkpoint(dir, e))?;
+    Ok((loaded, learner))
+}
+
+/// The public methods every off-policy learner has in the same form (over its `state`
+/// and `config` fields and its `groups` method), written once for [`crate::Dqn`] and
+/// [`crate::Sac`]: `impl Dqn { off_policy_methods!(Algorithm::Dqn); … }`.
+macro_rules! off_policy_methods {
+    ($algorithm:expr) => {
+        /// Environment steps trained so far.
+        pub fn env_steps(&self) -> u64 {
+            self.state.env_steps
+        }
+
+        /// Gradient steps so far.
+        pub fn updates(&self) -> u64 {
+            self.state.updates
+        }
+
+        /// Reseeds the RNG behind exploration and minibatches (e.g. so that branches
+        /// copied from one policy explore differently).
+        pub fn reseed(&mut self, seed: u64) {
+            self.state.rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed);
+        }
+
+        /// One action per observation row, `(n, heads)` flat: the greedy one, or one of
+        /// the behaviour policy (ε-greedy for DQN, a draw from the actor for SAC).
+        pub fn act(&mut self, obs: &[f32], mode: crate::ActMode) -> crate::Result<Vec<usize>> {
+            let joint = crate::replay::OffPolicy::joint_actions(self, obs, mode)?;
+            Ok(self.state.heads(&joint))
+        }
+
+        /// Saves networks, optimiser state, config and counters (not the replay buffer).
+        pub fn save(&self, dir: &std::path::Path) -> crate::Result<()> {
+            let meta = self.state.meta($algorithm, &self.config)?;
+            crate::checkpoint::save(dir, meta, &self.groups())
+        }
+
+        /// Trains on `envs` for up to `max_env_steps` environment steps.
+        pub fn train<E: crate::Env>(
+            &mut self,
+            envs: &mut crate::VecEnv<E>,
+            max_env_steps: u64,
+            callback: crate::agent::Callback<'_>,
+        ) -> crate::Result<crate::TrainSummary> {
+            crate::replay::train_off_policy(self, envs, max_env_steps, callback)
+        }
+    };
+}
+pub(crate) use off_policy_methods;
+
 /// The algorithm-specific half of an off-policy learner.
 pub(crate) trait OffPolicy {
     fn state(&mut self) -> &mut OffPolicyState;
-    /// Joint actions for the observation rows `obs` (the behaviour policy).
-    fn behave(&mut self, obs: &[f32]) -> Result<Vec<usize>>;
+    /// One joint action per observation row of `obs`: the greedy one, or one of the
+    /// behaviour policy.
+    fn joint_actions(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>>;
     /// One gradient step from the replay buffer.
     fn learn(&mut self) -> Result<()>;
 }
@@ -231,7 +319,7 @@ pub(crate) fn train_off_policy<L: OffPolicy, E: Env>(
             let rng = &mut learner.state().rng;
             (0..n).map(|_| rng.random_range(0..joint.size())).collect()
         } else {
-            learner.behave(&prev_obs)?
+            learner.joint_actions(&prev_obs, ActMode::Sample)?
         };
         for (j, out) in joint_actions.iter().zip(head_actions.chunks_mut(heads)) {
             joint.decode(*j, out);

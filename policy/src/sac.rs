@@ -13,15 +13,15 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use crate::agent::{batch_rows, ActMode, Algorithm, Callback, TrainSummary};
-use crate::checkpoint::{self, Group};
+use crate::agent::{batch_rows, ActMode, Algorithm};
+use crate::checkpoint::Group;
 use crate::distributions::{argmax, sample_heads, JointAction};
-use crate::env::Env;
 use crate::error::{config_err, Result};
 use crate::nets::{host_matrix, layer_sizes, to_host_flat, Activation, Mlp, ParamSet};
 use crate::optim::{clip_factor, host_grads, Adam, AdamConfig};
-use crate::replay::{train_off_policy, OffPolicy, OffPolicyState, ReplayBatch, Schedule};
-use crate::rollout::VecEnv;
+use crate::replay::{
+    load_checked, off_policy_methods, OffPolicy, OffPolicyState, ReplayBatch, Schedule,
+};
 
 /// Every discrete-SAC hyperparameter.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -108,14 +108,6 @@ impl SacConfig {
         }
     }
 
-    fn schedule(&self) -> Schedule {
-        Schedule {
-            learning_starts: self.learning_starts,
-            train_frequency: self.train_frequency,
-            gradient_steps: self.gradient_steps,
-        }
-    }
-
     fn validate(&self) -> Result<()> {
         if self.batch_size == 0
             || self.buffer_size == 0
@@ -160,6 +152,8 @@ pub struct Sac {
 }
 
 impl Sac {
+    off_policy_methods!(Algorithm::Sac);
+
     /// A fresh learner for observations of `obs_len` and these action heads.
     pub fn new(
         config: SacConfig,
@@ -183,7 +177,12 @@ impl Sac {
             eps: config.adam_eps,
             ..AdamConfig::with_lr(lr)
         };
-        let state = OffPolicyState::new(obs_len, joint, config.schedule(), config.buffer_size, rng);
+        let schedule = Schedule::new(
+            config.learning_starts,
+            config.train_frequency,
+            config.gradient_steps,
+        );
+        let state = OffPolicyState::new(obs_len, joint, schedule, config.buffer_size, rng);
         Ok(Sac {
             actor_opt: Adam::new(actor.params(), adam(config.policy_lr)),
             q1_opt: Adam::new(q1.params(), adam(config.q_lr)),
@@ -206,16 +205,6 @@ impl Sac {
         &self.config
     }
 
-    /// Environment steps trained so far.
-    pub fn env_steps(&self) -> u64 {
-        self.state.env_steps
-    }
-
-    /// Gradient steps so far.
-    pub fn updates(&self) -> u64 {
-        self.state.updates
-    }
-
     /// The current temperature α.
     pub fn alpha(&self) -> Result<f64> {
         Ok(f64::from(self.log_alpha.to_host()?[0][0]).exp())
@@ -224,44 +213,6 @@ impl Sac {
     /// The actor network (observation → logits over joint actions).
     pub fn actor(&self) -> &Mlp {
         &self.actor
-    }
-
-    /// Reseeds the sampling RNG.
-    pub fn reseed(&mut self, seed: u64) {
-        self.state.rng = ChaCha8Rng::seed_from_u64(seed);
-    }
-
-    fn joint_actions(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
-        let n = batch_rows(obs, self.state.obs_len)?;
-        let logits = to_host_flat(&self.actor.forward_host(obs, n)?)?;
-        let size = self.state.joint.size();
-        let mut choice = [0usize];
-        Ok(logits
-            .chunks(size)
-            .map(|row| match mode {
-                ActMode::Greedy => argmax(row),
-                ActMode::Sample => {
-                    sample_heads(row, &[size], &mut self.state.rng, &mut choice);
-                    choice[0]
-                }
-            })
-            .collect())
-    }
-
-    /// One action per observation row, `(n, heads)` flat: the most likely, or a draw.
-    pub fn act(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
-        let joint = self.joint_actions(obs, mode)?;
-        Ok(self.state.heads(&joint))
-    }
-
-    /// Trains on `envs` for up to `max_env_steps` environment steps.
-    pub fn train<E: Env>(
-        &mut self,
-        envs: &mut VecEnv<E>,
-        max_env_steps: u64,
-        callback: Callback<'_>,
-    ) -> Result<TrainSummary> {
-        train_off_policy(self, envs, max_env_steps, callback)
     }
 
     /// An exact, independent copy (networks, optimisers, α, replay buffer, RNG, counters).
@@ -296,26 +247,15 @@ impl Sac {
         ]
     }
 
-    /// Saves networks, optimiser state, α, config and counters (not the replay buffer).
-    pub fn save(&self, dir: &Path) -> Result<()> {
-        let meta = self.state.meta(Algorithm::Sac, &self.config)?;
-        checkpoint::save(dir, meta, &self.groups())
-    }
-
     /// Loads a checkpoint written by [`Sac::save`] (with an empty replay buffer).
     pub fn load(dir: &Path) -> Result<Self> {
-        let loaded = checkpoint::load(dir, Algorithm::Sac)?;
-        let config: SacConfig = loaded.config()?;
-        let meta = &loaded.meta;
-        // Check the shapes against the file before allocating anything from the metadata.
-        let joint =
-            JointAction::new(&meta.action_dims).map_err(|e| checkpoint::in_checkpoint(dir, e))?;
-        let sizes = layer_sizes(meta.observation_len, &config.hidden, joint.size());
-        for net in NETS {
-            loaded.expect_mlp(net, &sizes)?;
-        }
-        let mut sac = Sac::new(config, meta.observation_len, &meta.action_dims, 0)
-            .map_err(|e| checkpoint::in_checkpoint(dir, e))?;
+        let (loaded, mut sac) = load_checked(
+            dir,
+            Algorithm::Sac,
+            &NETS,
+            |c: &SacConfig| &c.hidden,
+            Sac::new,
+        )?;
         loaded.restore("actor", sac.actor.params(), Some(&mut sac.actor_opt))?;
         loaded.restore("q1", sac.q1.params(), Some(&mut sac.q1_opt))?;
         loaded.restore("q2", sac.q2.params(), Some(&mut sac.q2_opt))?;
@@ -332,8 +272,21 @@ impl OffPolicy for Sac {
         &mut self.state
     }
 
-    fn behave(&mut self, obs: &[f32]) -> Result<Vec<usize>> {
-        self.joint_actions(obs, ActMode::Sample)
+    fn joint_actions(&mut self, obs: &[f32], mode: ActMode) -> Result<Vec<usize>> {
+        let n = batch_rows(obs, self.state.obs_len)?;
+        let logits = to_host_flat(&self.actor.forward_host(obs, n)?)?;
+        let size = self.state.joint.size();
+        let mut choice = [0usize];
+        Ok(logits
+            .chunks(size)
+            .map(|row| match mode {
+                ActMode::Greedy => argmax(row),
+                ActMode::Sample => {
+                    sample_heads(row, &[size], &mut self.state.rng, &mut choice);
+                    choice[0]
+                }
+            })
+            .collect())
     }
 
     fn learn(&mut self) -> Result<()> {

@@ -2,7 +2,7 @@
 
 use crate::backend::heuristic::core_names;
 use crate::context::*;
-use crate::glue::sim_catalogue;
+use crate::glue::load_registry;
 use crate::tasks::TaskMetrics;
 use crate::vlm::{Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_sandbox::Registry;
@@ -12,13 +12,12 @@ use std::sync::Mutex;
 
 /// The shipped registry, loaded against the simulator's catalogue.
 pub fn registry() -> Registry {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml");
-    Registry::load(&path, &sim_catalogue())
+    load_registry(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"))
         .expect("the shipped registry loads against the simulator's catalogue")
 }
 
 pub fn scenario(s: Scenario) -> ScenarioInfo {
-    ScenarioInfo::new(s, ScenarioInfo::default_text(s))
+    ScenarioInfo::with_default_text(s)
 }
 
 pub fn metrics(task: &str, sr: f64, cr: f64, tor: f64) -> TaskMetrics {

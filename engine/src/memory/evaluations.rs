@@ -4,7 +4,8 @@
 
 use super::{Memory, MemoryError, RunId};
 use ogr_agents::tasks::TaskMetrics;
-use rusqlite::{params, Row};
+use rusqlite::types::ToSql;
+use rusqlite::{params, params_from_iter, Row};
 
 /// The columns [`metrics_of`] reads, in its order.
 const METRICS: &str = "task, episodes, success_rate, collision_rate, timeout_rate, off_road_rate";
@@ -23,6 +24,26 @@ fn metrics_of(r: &Row<'_>) -> rusqlite::Result<TaskMetrics> {
     })
 }
 
+/// A row's run, stage and branch, then the values of the [`METRICS`] columns of `m`.
+fn metric_values<'a>(
+    run: &'a i64,
+    stage: &'a u32,
+    branch: &'a dyn ToSql,
+    m: &'a TaskMetrics,
+) -> Vec<&'a dyn ToSql> {
+    vec![
+        run,
+        stage,
+        branch,
+        &m.task,
+        &m.episodes,
+        &m.success_rate,
+        &m.collision_rate,
+        &m.timeout_rate,
+        &m.off_road_rate,
+    ]
+}
+
 impl Memory {
     /// Records a branch's in-training test result.
     pub fn record_evaluation(
@@ -38,19 +59,11 @@ impl Memory {
                 "INSERT INTO evaluations (run_id, stage, branch, {METRICS}, mean_return, mean_score)
                  VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)"
             ),
-            params![
-                run.0,
-                stage,
-                branch,
-                m.task,
-                m.episodes,
-                m.success_rate,
-                m.collision_rate,
-                m.timeout_rate,
-                m.off_road_rate,
-                m.mean_return,
-                mean_score
-            ],
+            params_from_iter(
+                metric_values(&run.0, &stage, &branch, m)
+                    .into_iter()
+                    .chain([&m.mean_return as &dyn ToSql, &mean_score]),
+            ),
         )
     }
 
@@ -94,17 +107,7 @@ impl Memory {
                     "INSERT INTO target_tests (run_id, stage, branch, {METRICS})
                      VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)"
                 ),
-                params![
-                    run.0,
-                    stage,
-                    branch,
-                    m.task,
-                    m.episodes,
-                    m.success_rate,
-                    m.collision_rate,
-                    m.timeout_rate,
-                    m.off_road_rate
-                ],
+                params_from_iter(metric_values(&run.0, &stage, &branch, m)),
             )
             .map_err(|e| self.err(e))?;
         }

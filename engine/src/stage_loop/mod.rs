@@ -21,7 +21,7 @@ use crate::train_config::{ConfigError, Target, TrainConfig};
 use crate::trial::{self, Driver, EvalTable, TrialError};
 use ogr_agents::agents::{AgentError, AgentSettings, Agents, Answer, Call};
 use ogr_agents::context::{variables_of, ScenarioInfo};
-use ogr_agents::glue::sim_catalogue;
+use ogr_agents::glue::load_registry;
 use ogr_agents::prompts::Prompts;
 use ogr_agents::Vlm;
 use ogr_policy::{Learner, PolicyError};
@@ -62,15 +62,6 @@ pub enum TrainError {
         /// What failed.
         #[source]
         source: std::io::Error,
-    },
-    /// A JSON file of the run could not be encoded.
-    #[error("{path}: {source}")]
-    Encode {
-        /// The file.
-        path: String,
-        /// What failed.
-        #[source]
-        source: serde_json::Error,
     },
     /// The memory store failed.
     #[error(transparent)]
@@ -169,7 +160,7 @@ pub fn start(
         return Err(TrainError::Occupied(dir.to_path_buf()));
     }
     // A registry that does not load stops the run before anything is written.
-    Registry::load(&opts.registry_path, &sim_catalogue())?;
+    load_registry(&opts.registry_path)?;
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
     let text = cfg.to_toml()?;
     std::fs::write(rd.config(), &text).map_err(|e| io(&rd.config(), e))?;
@@ -427,7 +418,7 @@ impl<'a> Loop<'a> {
     }
 
     fn load_registry(&self) -> Result<Registry, TrainError> {
-        Ok(Registry::load(&self.opts.registry_path, &sim_catalogue())?)
+        Ok(load_registry(&self.opts.registry_path)?)
     }
 
     /// One stage, phase by phase; returns its summary and the chosen branch's policy.
@@ -531,9 +522,6 @@ fn write_file(path: &Path, text: &str) -> Result<(), TrainError> {
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), TrainError> {
-    let text = serde_json::to_string_pretty(value).map_err(|source| TrainError::Encode {
-        path: path.display().to_string(),
-        source,
-    })?;
+    let text = serde_json::to_string_pretty(value).map_err(|e| io(path, e.into()))?;
     write_file(path, &text)
 }

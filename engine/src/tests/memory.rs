@@ -93,7 +93,7 @@ fn writes_survive_reopening_and_feed_the_context_queries() {
 
         let agents = Agents::new(&Heuristic, &prompts);
         let ctx = ogr_agents::context::OrchestratorContext {
-            scenario: super::fixtures::scenario(Scenario::Overtaking),
+            scenario: ogr_agents::context::ScenarioInfo::with_default_text(Scenario::Overtaking),
             stage: 1,
             history: vec![],
             dialogue: vec![],

@@ -1,11 +1,11 @@
 //! Context builders over a real memory file, and one heuristic stage on top of them.
 
-use super::fixtures::{registry, scenario};
+use super::fixtures::registry;
 use crate::memory::{BranchId, ClipRecord, EpisodeSummary, Memory};
 use crate::run_view::{load_frames, RunView};
 use ogr_agents::agents::{Agents, Call};
 use ogr_agents::backend::Heuristic;
-use ogr_agents::context::variables_of;
+use ogr_agents::context::{variables_of, ScenarioInfo};
 use ogr_agents::prompts::Prompts;
 use ogr_sandbox::Limits;
 use ogr_sim::Scenario;
@@ -19,7 +19,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     let view = RunView::new(
         &m,
         run,
-        scenario(Scenario::Overtaking),
+        ScenarioInfo::with_default_text(Scenario::Overtaking),
         variables_of(&registry),
     );
     let prompts = Prompts::embedded();
