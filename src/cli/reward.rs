@@ -59,18 +59,15 @@ fn load(script: &Path) -> anyhow::Result<ScriptSource> {
     ScriptSource::load(script).map_err(|e| anyhow::anyhow!("{e}"))
 }
 
-fn compile(
-    source: &ScriptSource,
-    registry: &Registry,
-) -> anyhow::Result<Result<RewardProgram, String>> {
-    Ok(
-        RewardProgram::compile(source, registry, &Limits::default()).map_err(|e| {
-            match (&e, source.text()) {
-                (ogr_sandbox::PrepareError::Compile(c), Some(text)) => c.render(text),
-                _ => format!("error: {e}\n"),
-            }
-        }),
-    )
+/// The program of `source`, or the diagnostic to print (a compile error with its caret
+/// excerpt).
+fn compile(source: &ScriptSource, registry: &Registry) -> Result<RewardProgram, String> {
+    RewardProgram::compile(source, registry, &Limits::default()).map_err(|e| {
+        match (&e, source.text()) {
+            (ogr_sandbox::PrepareError::Compile(c), Some(text)) => c.render(text),
+            _ => format!("error: {e}\n"),
+        }
+    })
 }
 
 fn check_script(
@@ -110,7 +107,7 @@ fn check_script(
     );
     if checked.missing.is_empty() {
         println!("missing:  none");
-        match compile(&source, &registry)? {
+        match compile(&source, &registry) {
             Ok(program) => {
                 let comps = program.components();
                 println!(
@@ -175,7 +172,7 @@ fn check_script(
 fn test_script(ctx: &Context, script: &Path, cases: &Path) -> anyhow::Result<ExitCode> {
     let registry = ctx.load_registry()?;
     let source = load(script)?;
-    let mut program = match compile(&source, &registry)? {
+    let mut program = match compile(&source, &registry) {
         Ok(p) => p,
         Err(msg) => {
             eprint!("{msg}");
@@ -233,7 +230,7 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
     let mut program = None;
     for k in 0..5 {
         let t = Instant::now();
-        let p = match compile(&source, &registry)? {
+        let p = match compile(&source, &registry) {
             Ok(p) => p,
             Err(msg) => {
                 eprint!("{msg}");

@@ -41,12 +41,12 @@ impl Memory {
             "SELECT task, outcome, path, frames FROM clips WHERE run_id = ?1 AND stage = ?2 AND branch = ?3 ORDER BY id",
             params![run.0, stage, branch],
             |r| {
-            Ok((
-                r.get::<_, String>(0)?,
-                r.get::<_, String>(1)?,
-                r.get::<_, String>(2)?,
-                r.get::<_, String>(3)?,
-            ))
+                Ok((
+                    r.get::<_, String>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                    r.get::<_, String>(3)?,
+                ))
             },
         )?;
         rows.into_iter()

@@ -108,12 +108,12 @@ impl Memory {
             "SELECT stage, chosen_branch, choice_note, completed FROM stages WHERE run_id = ?1 ORDER BY stage",
             params![run.0],
             |r| {
-            Ok(StageStatus {
-                stage: r.get(0)?,
-                chosen_branch: r.get(1)?,
-                choice_note: r.get(2)?,
-                completed: r.get(3)?,
-            })
+                Ok(StageStatus {
+                    stage: r.get(0)?,
+                    chosen_branch: r.get(1)?,
+                    choice_note: r.get(2)?,
+                    completed: r.get(3)?,
+                })
             },
         )
     }

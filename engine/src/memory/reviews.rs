@@ -51,12 +51,12 @@ impl Memory {
             "SELECT stage, branch, variable, request_id FROM review_requests WHERE run_id = ?1 ORDER BY stage, branch, variable",
             params![run.0],
             |r| {
-            Ok(ReviewRow {
-                stage: r.get(0)?,
-                branch: r.get(1)?,
-                variable: r.get(2)?,
-                request_id: r.get(3)?,
-            })
+                Ok(ReviewRow {
+                    stage: r.get(0)?,
+                    branch: r.get(1)?,
+                    variable: r.get(2)?,
+                    request_id: r.get(3)?,
+                })
             },
         )
     }
