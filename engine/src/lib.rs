@@ -4,6 +4,7 @@
 //! learners and the agents of `ogr-agents`, and keeps everything in one SQLite memory.
 //!
 //! * [`train_config`] — a run's configuration and presets; [`run_dir`] — its files.
+//! * [`audit`] — the outcome-ordering check of a reward on recorded reference episodes.
 //! * [`driving_env`] — the per-step glue: signals → frame → reward program → policy.
 //! * [`memory`] — the SQLite memory module, one file per table group;
 //!   [`run_view`] — each role's context built from it.
@@ -16,6 +17,7 @@
 
 #![warn(missing_docs)]
 
+pub mod audit;
 pub mod baselines;
 pub mod driving_env;
 pub mod experiment;

@@ -15,7 +15,7 @@ use ogr_policy::{ActMode, Learner, PolicyError};
 use ogr_sim::env::lane_keeping_driver;
 use ogr_sim::render::ClipRecorder;
 use ogr_sim::scenario::Density;
-use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Signals, SimError, Task, OBS_LEN};
+use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Signals, SimError, Task};
 use std::time::{Duration, Instant};
 
 /// Why a trial could not be played.
@@ -122,7 +122,7 @@ pub fn play(
     mut recorder: Option<&mut ClipRecorder>,
     times: &mut DecisionTimes,
 ) -> Result<TrialEpisode, TrialError> {
-    let mut obs = vec![0.0f32; OBS_LEN];
+    let mut obs = vec![0.0f32; sim.observation_len()];
     let first = sim.reset(seed, task, &mut obs)?;
     if let Some(r) = recorder.as_deref_mut() {
         r.record(sim);

@@ -181,6 +181,11 @@ impl Dqn {
         &self.config
     }
 
+    /// Observation length the networks take.
+    pub fn observation_len(&self) -> usize {
+        self.state.obs_len
+    }
+
     /// The online Q-network (observation → one value per joint action).
     pub fn q_network(&self) -> &Mlp {
         &self.q

@@ -205,6 +205,11 @@ impl Sac {
         &self.config
     }
 
+    /// Observation length the networks take.
+    pub fn observation_len(&self) -> usize {
+        self.state.obs_len
+    }
+
     /// The current temperature α.
     pub fn alpha(&self) -> Result<f64> {
         Ok(f64::from(self.log_alpha.to_host()?[0][0]).exp())

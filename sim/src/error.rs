@@ -48,7 +48,7 @@ pub enum SimError {
     ObservationBuffer {
         /// Length of the buffer given.
         got: usize,
-        /// Required length ([`crate::observation::OBS_LEN`]).
+        /// Required length (the layout's, [`crate::env::Env::observation_len`]).
         expected: usize,
     },
     /// A* found no route between two lanes.
@@ -73,6 +73,14 @@ pub enum SimError {
         /// The value given.
         value: String,
         /// What is allowed.
+        reason: String,
+    },
+    /// A recorded MPC problem file that does not parse.
+    #[error("MPC problem file, line {line}: {reason}")]
+    ProblemFile {
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong there.
         reason: String,
     },
     /// Writing a PNG or GIF failed.
