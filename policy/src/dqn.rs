@@ -21,7 +21,7 @@ use crate::error::{config_err, Result};
 use crate::nets::{host_matrix, layer_sizes, to_host_flat, Activation, Mlp};
 use crate::optim::{clip_factor, host_grads, Adam, AdamConfig};
 use crate::replay::{
-    load_checked, off_policy_methods, OffPolicy, OffPolicyState, ReplayBatch, Schedule,
+    load_checked, off_policy_methods, OffPolicy, OffPolicyConfig, OffPolicyState, ReplayBatch,
 };
 
 /// Every DQN hyperparameter.
@@ -35,30 +35,16 @@ pub struct DqnConfig {
     pub lr: f64,
     /// Adam epsilon.
     pub adam_eps: f64,
-    /// Replay capacity (transitions).
-    pub buffer_size: usize,
-    /// Minibatch size.
-    pub batch_size: usize,
-    /// Discount factor γ.
-    pub gamma: f64,
-    /// Target update rate (1.0: hard copy).
-    pub tau: f64,
-    /// Update the target network every this many gradient steps.
-    pub target_update_interval: u64,
+    /// Replay, minibatch, discount, target updates and when it learns (`tau` 1.0: a
+    /// hard copy of the Q-network).
+    #[serde(flatten)]
+    pub off_policy: OffPolicyConfig,
     /// ε at the start.
     pub start_epsilon: f64,
     /// ε after the schedule.
     pub end_epsilon: f64,
     /// Environment steps over which ε falls linearly.
     pub exploration_steps: u64,
-    /// Environment steps of random actions before learning.
-    pub learning_starts: u64,
-    /// Learn after every this many steps of all environments.
-    pub train_frequency: u64,
-    /// Gradient steps each time it learns.
-    pub gradient_steps: usize,
-    /// Gradient-norm limit (≤ 0: none).
-    pub max_grad_norm: f64,
     /// Double DQN target (false: the classic max over the target network).
     pub double: bool,
 }
@@ -74,18 +60,20 @@ impl DqnConfig {
             activation: Activation::Relu,
             lr: 2.5e-4,
             adam_eps: 1e-8,
-            buffer_size: 10_000,
-            batch_size: 128,
-            gamma: 0.99,
-            tau: 1.0,
-            target_update_interval: 50,
+            off_policy: OffPolicyConfig {
+                buffer_size: 10_000,
+                batch_size: 128,
+                gamma: 0.99,
+                tau: 1.0,
+                target_update_interval: 50,
+                learning_starts: 10_000,
+                train_frequency: 10,
+                gradient_steps: 1,
+                max_grad_norm: 10.0,
+            },
             start_epsilon: 1.0,
             end_epsilon: 0.05,
             exploration_steps: 100_000,
-            learning_starts: 10_000,
-            train_frequency: 10,
-            gradient_steps: 1,
-            max_grad_norm: 10.0,
             double: true,
         }
     }
@@ -93,20 +81,25 @@ impl DqnConfig {
     /// The values the CartPole learning test uses: [`DqnConfig::cleanrl`] with one
     /// environment's schedule compressed for a 200,000-step budget.
     pub fn cartpole() -> Self {
+        let c = Self::cleanrl();
         DqnConfig {
             exploration_steps: 50_000,
-            learning_starts: 5_000,
-            ..Self::cleanrl()
+            off_policy: OffPolicyConfig {
+                learning_starts: 5_000,
+                ..c.off_policy
+            },
+            ..c
         }
     }
 
     fn validate(&self) -> Result<()> {
-        if self.batch_size == 0 || self.buffer_size == 0 || self.lr <= 0.0 {
+        let o = &self.off_policy;
+        if o.batch_size == 0 || o.buffer_size == 0 || self.lr <= 0.0 {
             return Err(config_err!(
                 "DQN needs a positive batch size, buffer size and lr"
             ));
         }
-        if !(0.0..=1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.tau) {
+        if !(0.0..=1.0).contains(&o.gamma) || !(0.0..=1.0).contains(&o.tau) {
             return Err(config_err!("DQN gamma and tau must lie in [0, 1]"));
         }
         Ok(())
@@ -160,12 +153,7 @@ impl Dqn {
                 ..AdamConfig::with_lr(config.lr)
             },
         );
-        let schedule = Schedule::new(
-            config.learning_starts,
-            config.train_frequency,
-            config.gradient_steps,
-        );
-        let state = OffPolicyState::new(obs_len, joint, schedule, config.buffer_size, rng);
+        let state = OffPolicyState::new(obs_len, joint, &config.off_policy, rng);
         Ok(Dqn {
             config,
             q,
@@ -255,7 +243,8 @@ impl OffPolicy for Dqn {
 
     fn learn(&mut self) -> Result<()> {
         let c = &self.config;
-        let (b, l, a) = (c.batch_size, self.state.obs_len, self.state.joint.size());
+        let o = &c.off_policy;
+        let (b, l, a) = (o.batch_size, self.state.obs_len, self.state.joint.size());
         self.state
             .replay
             .sample(b, &mut self.state.rng, &mut self.batch);
@@ -275,7 +264,7 @@ impl OffPolicy for Dqn {
                     Some(online) => row_t[argmax(&online[i * a..(i + 1) * a])],
                     None => row_t[argmax(row_t)],
                 };
-                batch.rewards[i] + c.gamma as f32 * (1.0 - batch.terminated[i]) * best
+                batch.rewards[i] + o.gamma as f32 * (1.0 - batch.terminated[i]) * best
             })
             .collect();
         // Regress Q(s, a) on the target (mean squared error).
@@ -286,21 +275,21 @@ impl OffPolicy for Dqn {
         let loss = (q - target)?.sqr()?.mean_all()?;
         let grads = loss.backward()?;
         let g = host_grads(self.q.params(), &grads)?;
-        let (scale, _) = clip_factor(&[&g], c.max_grad_norm);
+        let (scale, _) = clip_factor(&[&g], o.max_grad_norm);
         self.opt.step(self.q.params(), &g, scale)?;
         self.state.updates += 1;
         // Refresh the target network.
         if self
             .state
             .updates
-            .is_multiple_of(c.target_update_interval.max(1))
+            .is_multiple_of(o.target_update_interval.max(1))
         {
-            if c.tau >= 1.0 {
+            if o.tau >= 1.0 {
                 self.target.params().copy_from(self.q.params())?;
             } else {
                 self.target
                     .params()
-                    .soft_update_from(self.q.params(), c.tau)?;
+                    .soft_update_from(self.q.params(), o.tau)?;
             }
         }
         self.state.stats = vec![

@@ -70,5 +70,6 @@ pub use env::{Env, StepOutcome};
 pub use error::{EnvError, PolicyError, Result};
 pub use learner::Learner;
 pub use ppo::{Ppo, PpoConfig, UpdateStats};
+pub use replay::OffPolicyConfig;
 pub use rollout::{EpisodeRecord, VecEnv};
 pub use sac::{Sac, SacConfig};

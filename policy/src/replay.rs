@@ -7,7 +7,7 @@ use std::ops::ControlFlow;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::de::DeserializeOwned;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::agent::{ActMode, Algorithm, Callback, Progress, TrainSummary};
 use crate::checkpoint::{self, CheckpointMeta, Loaded};
@@ -124,14 +124,39 @@ pub(crate) struct Schedule {
     pub gradient_steps: usize,
 }
 
-impl Schedule {
-    /// Random actions for `learning_starts` environment steps, then `gradient_steps`
-    /// gradient steps after every `train_frequency` steps of all environments.
-    pub fn new(learning_starts: u64, train_frequency: u64, gradient_steps: usize) -> Self {
+/// The settings every off-policy learner has beside its networks and its algorithm's
+/// own: the replay buffer and minibatch, the discount, the target networks' updates and
+/// when it collects and learns (flattened into [`crate::DqnConfig`] and
+/// [`crate::SacConfig`], so their files read as before).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OffPolicyConfig {
+    /// Replay capacity (transitions).
+    pub buffer_size: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Discount factor γ.
+    pub gamma: f64,
+    /// Target update rate (1.0: a hard copy).
+    pub tau: f64,
+    /// Update the targets every this many gradient steps.
+    pub target_update_interval: u64,
+    /// Environment steps of random actions before learning.
+    pub learning_starts: u64,
+    /// Learn after every this many steps of all environments.
+    pub train_frequency: u64,
+    /// Gradient steps each time it learns.
+    pub gradient_steps: usize,
+    /// Gradient-norm limit (≤ 0: none).
+    pub max_grad_norm: f64,
+}
+
+impl OffPolicyConfig {
+    /// When a learner with these settings collects and learns.
+    fn schedule(&self) -> Schedule {
         Schedule {
-            learning_starts,
-            train_frequency,
-            gradient_steps,
+            learning_starts: self.learning_starts,
+            train_frequency: self.train_frequency,
+            gradient_steps: self.gradient_steps,
         }
     }
 }
@@ -154,19 +179,19 @@ pub(crate) struct OffPolicyState {
 }
 
 impl OffPolicyState {
-    /// A fresh state: an empty replay buffer of `buffer_size`, no steps, no updates.
+    /// A fresh state: an empty replay buffer of the configured size, no steps, no
+    /// updates.
     pub fn new(
         obs_len: usize,
         joint: JointAction,
-        schedule: Schedule,
-        buffer_size: usize,
+        config: &OffPolicyConfig,
         rng: ChaCha8Rng,
     ) -> Self {
         OffPolicyState {
             obs_len,
             joint,
-            schedule,
-            replay: ReplayBuffer::new(buffer_size, obs_len),
+            schedule: config.schedule(),
+            replay: ReplayBuffer::new(config.buffer_size, obs_len),
             rng,
             env_steps: 0,
             updates: 0,

@@ -20,7 +20,7 @@ use crate::error::{config_err, Result};
 use crate::nets::{host_matrix, layer_sizes, to_host_flat, Activation, Mlp, ParamSet};
 use crate::optim::{clip_factor, host_grads, Adam, AdamConfig};
 use crate::replay::{
-    load_checked, off_policy_methods, OffPolicy, OffPolicyState, ReplayBatch, Schedule,
+    load_checked, off_policy_methods, OffPolicy, OffPolicyConfig, OffPolicyState, ReplayBatch,
 };
 
 /// Every discrete-SAC hyperparameter.
@@ -38,30 +38,16 @@ pub struct SacConfig {
     pub alpha_lr: f64,
     /// Adam epsilon.
     pub adam_eps: f64,
-    /// Replay capacity (transitions).
-    pub buffer_size: usize,
-    /// Minibatch size.
-    pub batch_size: usize,
-    /// Discount factor γ.
-    pub gamma: f64,
-    /// Polyak rate of the target Q-networks.
-    pub tau: f64,
-    /// Update the targets every this many gradient steps.
-    pub target_update_interval: u64,
+    /// Replay, minibatch, discount, target updates (`tau`: the Polyak rate of the target
+    /// Q-networks) and when it learns; the gradient-norm limit holds for each network.
+    #[serde(flatten)]
+    pub off_policy: OffPolicyConfig,
     /// Learn α (else keep `initial_alpha`).
     pub autotune: bool,
     /// α at the start (and throughout without autotuning).
     pub initial_alpha: f64,
     /// Target entropy as a fraction of the maximum, `ln |A|`.
     pub target_entropy_scale: f64,
-    /// Environment steps of random actions before learning.
-    pub learning_starts: u64,
-    /// Learn after every this many steps of all environments.
-    pub train_frequency: u64,
-    /// Gradient steps each time it learns.
-    pub gradient_steps: usize,
-    /// Gradient-norm limit for each network (≤ 0: none).
-    pub max_grad_norm: f64,
 }
 
 impl SacConfig {
@@ -76,18 +62,20 @@ impl SacConfig {
             q_lr: 3e-4,
             alpha_lr: 3e-4,
             adam_eps: 1e-8,
-            buffer_size: 100_000,
-            batch_size: 128,
-            gamma: 0.99,
-            tau: 0.005,
-            target_update_interval: 1,
+            off_policy: OffPolicyConfig {
+                buffer_size: 100_000,
+                batch_size: 128,
+                gamma: 0.99,
+                tau: 0.005,
+                target_update_interval: 1,
+                learning_starts: 2_000,
+                train_frequency: 1,
+                gradient_steps: 1,
+                max_grad_norm: 0.0,
+            },
             autotune: true,
             initial_alpha: 1.0,
             target_entropy_scale: 0.5,
-            learning_starts: 2_000,
-            train_frequency: 1,
-            gradient_steps: 1,
-            max_grad_norm: 0.0,
         }
     }
 
@@ -95,31 +83,32 @@ impl SacConfig {
     /// every 8,000 steps, target entropy 0.89 · ln |A|, learning every 4 steps from step
     /// 20,000) with the paper's 256×128 networks.
     pub fn cleanrl() -> Self {
+        let c = Self::cartpole();
         SacConfig {
             hidden: vec![256, 128],
-            buffer_size: 1_000_000,
-            batch_size: 64,
-            tau: 1.0,
-            target_update_interval: 2_000,
+            off_policy: OffPolicyConfig {
+                buffer_size: 1_000_000,
+                batch_size: 64,
+                tau: 1.0,
+                target_update_interval: 2_000,
+                learning_starts: 20_000,
+                train_frequency: 4,
+                ..c.off_policy
+            },
             target_entropy_scale: 0.89,
-            learning_starts: 20_000,
-            train_frequency: 4,
-            ..Self::cartpole()
+            ..c
         }
     }
 
     fn validate(&self) -> Result<()> {
-        if self.batch_size == 0
-            || self.buffer_size == 0
-            || self.policy_lr <= 0.0
-            || self.q_lr <= 0.0
-        {
+        let o = &self.off_policy;
+        if o.batch_size == 0 || o.buffer_size == 0 || self.policy_lr <= 0.0 || self.q_lr <= 0.0 {
             return Err(config_err!(
                 "SAC needs positive batch size, buffer size and learning rates"
             ));
         }
-        if !(0.0..=1.0).contains(&self.gamma)
-            || !(0.0..=1.0).contains(&self.tau)
+        if !(0.0..=1.0).contains(&o.gamma)
+            || !(0.0..=1.0).contains(&o.tau)
             || self.initial_alpha <= 0.0
         {
             return Err(config_err!(
@@ -177,12 +166,7 @@ impl Sac {
             eps: config.adam_eps,
             ..AdamConfig::with_lr(lr)
         };
-        let schedule = Schedule::new(
-            config.learning_starts,
-            config.train_frequency,
-            config.gradient_steps,
-        );
-        let state = OffPolicyState::new(obs_len, joint, schedule, config.buffer_size, rng);
+        let state = OffPolicyState::new(obs_len, joint, &config.off_policy, rng);
         Ok(Sac {
             actor_opt: Adam::new(actor.params(), adam(config.policy_lr)),
             q1_opt: Adam::new(q1.params(), adam(config.q_lr)),
@@ -296,7 +280,8 @@ impl OffPolicy for Sac {
 
     fn learn(&mut self) -> Result<()> {
         let c = self.config.clone();
-        let (b, l) = (c.batch_size, self.state.obs_len);
+        let o = &c.off_policy;
+        let (b, l) = (o.batch_size, self.state.obs_len);
         self.state
             .replay
             .sample(b, &mut self.state.rng, &mut self.batch);
@@ -316,7 +301,7 @@ impl OffPolicy for Sac {
         let soft_v = (next_p * (q_next - (next_logp * alpha)?)?)?.sum(1)?;
         let soft_v = to_host_flat(&soft_v)?;
         let targets: Vec<f32> = (0..b)
-            .map(|i| batch.rewards[i] + c.gamma as f32 * (1.0 - batch.terminated[i]) * soft_v[i])
+            .map(|i| batch.rewards[i] + o.gamma as f32 * (1.0 - batch.terminated[i]) * soft_v[i])
             .collect();
         let target = Tensor::from_vec(targets, b, dev)?;
 
@@ -334,8 +319,8 @@ impl OffPolicy for Sac {
         let grads = q_loss.backward()?;
         let g1 = host_grads(self.q1.params(), &grads)?;
         let g2 = host_grads(self.q2.params(), &grads)?;
-        let (s1, _) = clip_factor(&[&g1], c.max_grad_norm);
-        let (s2, _) = clip_factor(&[&g2], c.max_grad_norm);
+        let (s1, _) = clip_factor(&[&g1], o.max_grad_norm);
+        let (s2, _) = clip_factor(&[&g2], o.max_grad_norm);
 
         // 3. Actor: minimise Σ_a π(a|s) [α log π(a|s) - min Q(s, a)] with Q held fixed.
         //    The Q-values are those computed before this step's critic update (CleanRL
@@ -346,7 +331,7 @@ impl OffPolicy for Sac {
         let actor_loss = (&p * ((&logp * alpha)? - min_q)?)?.sum(1)?.mean_all()?;
         let grads = actor_loss.backward()?;
         let ga = host_grads(self.actor.params(), &grads)?;
-        let (sa, _) = clip_factor(&[&ga], c.max_grad_norm);
+        let (sa, _) = clip_factor(&[&ga], o.max_grad_norm);
         self.q1_opt.step(self.q1.params(), &g1, s1)?;
         self.q2_opt.step(self.q2.params(), &g2, s2)?;
         self.actor_opt.step(self.actor.params(), &ga, sa)?;
@@ -366,14 +351,14 @@ impl OffPolicy for Sac {
         if self
             .state
             .updates
-            .is_multiple_of(c.target_update_interval.max(1))
+            .is_multiple_of(o.target_update_interval.max(1))
         {
             self.q1_target
                 .params()
-                .soft_update_from(self.q1.params(), c.tau)?;
+                .soft_update_from(self.q1.params(), o.tau)?;
             self.q2_target
                 .params()
-                .soft_update_from(self.q2.params(), c.tau)?;
+                .soft_update_from(self.q2.params(), o.tau)?;
         }
         self.state.stats = vec![
             ("q_loss", q_loss.to_scalar::<f32>()? as f64),

@@ -199,9 +199,9 @@ fn cartpoles(n: usize, seed: u64) -> VecEnv<CartPole> {
 #[test]
 fn dqn_round_trip_and_clone() {
     let mut config = ogr_policy::DqnConfig::cartpole();
-    config.learning_starts = 100;
-    config.batch_size = 16;
-    config.train_frequency = 1;
+    config.off_policy.learning_starts = 100;
+    config.off_policy.batch_size = 16;
+    config.off_policy.train_frequency = 1;
     let mut dqn = ogr_policy::Dqn::new(config, 4, &[2], 4).unwrap();
     dqn.train(
         &mut cartpoles(2, 4),
@@ -243,8 +243,8 @@ fn dqn_round_trip_and_clone() {
 #[test]
 fn sac_round_trip_and_clone() {
     let mut config = ogr_policy::SacConfig::cartpole();
-    config.learning_starts = 100;
-    config.batch_size = 16;
+    config.off_policy.learning_starts = 100;
+    config.off_policy.batch_size = 16;
     let mut sac = ogr_policy::Sac::new(config, 4, &[2], 6).unwrap();
     sac.train(
         &mut cartpoles(2, 6),
