@@ -33,7 +33,7 @@ pub fn audit_script(
     };
     let registry = ctx.load_registry()?;
     let source = load(script)?;
-    let mut program = match compile(&source, &registry)? {
+    let mut program = match compile(&source, &registry) {
         Ok(p) => p,
         Err(msg) => {
             eprint!("{msg}");

@@ -2,8 +2,10 @@
 //! `ogr agents demo --role <role>` shows (the rendered prompt and the reply).
 
 use crate::agents::{Agents, Call};
+use crate::backend::heuristic::core_names;
 use crate::context::*;
 use crate::prompts::{PromptError, Prompts};
+use crate::tasks::{TaskMetrics, TaskWeight};
 use crate::vlm::{Role, Vlm};
 use ogr_sandbox::{Limits, Registry};
 use ogr_sim::Scenario;
@@ -19,10 +21,6 @@ pub struct DemoRound {
     pub reply: String,
     /// The parsed output as pretty JSON, or the error.
     pub parsed: Result<String, String>,
-}
-
-fn info(s: Scenario) -> ScenarioInfo {
-    ScenarioInfo::new(s, ScenarioInfo::default_text(s))
 }
 
 fn sample_metrics() -> Vec<TaskMetrics> {
@@ -94,24 +92,15 @@ pub fn run(
     let variables = variables_of(registry);
     let analysis = RewardAnalysis {
         diagnosis: "Collisions are the main failure: safety and headway get more weight.".into(),
-        terms: [
-            "progress",
-            "speed",
-            "safety",
-            "headway",
-            "lane_keeping",
-            "comfort",
-            "terminal",
-        ]
-        .iter()
-        .map(|n| TermSpec {
-            name: n.to_string(),
-            meaning: String::new(),
-            kind: "dense".into(),
-            range: [-1.0, 1.0],
-            emphasis: if *n == "safety" { 2.0 } else { 1.0 },
-        })
-        .collect(),
+        terms: core_names()
+            .map(|n| TermSpec {
+                name: n.to_string(),
+                meaning: String::new(),
+                kind: "dense".into(),
+                range: [-1.0, 1.0],
+                emphasis: if n == "safety" { 2.0 } else { 1.0 },
+            })
+            .collect(),
     };
     macro_rules! round {
         ($ctx:expr, $answer:expr) => {{
@@ -150,7 +139,7 @@ pub fn run(
     match role {
         Role::Orchestrator => round!(
             OrchestratorContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 history: vec![StageRecord {
                     stage: 1,
@@ -167,7 +156,7 @@ pub fn run(
         ),
         Role::RewardAnalyst => round!(
             RewardAnalystContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 objective: "Reduce collisions: strengthen safety and headway.".into(),
                 variables,
@@ -180,7 +169,7 @@ pub fn run(
         ),
         Role::CurriculumAnalyst => round!(
             CurriculumAnalystContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 objective: "Hold the difficulty.".into(),
                 metrics: sample_metrics(),
@@ -191,7 +180,7 @@ pub fn run(
         ),
         Role::RewardGenerator => round!(
             RewardGeneratorContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 variables,
                 analysis,
@@ -204,7 +193,7 @@ pub fn run(
         ),
         Role::CurriculumGenerator => round!(
             CurriculumGeneratorContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 analysis: CurriculumAnalysis {
                     assessment: "Still learning low density.".into(),
@@ -220,7 +209,7 @@ pub fn run(
         ),
         Role::Scorer => round!(
             ScorerContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 clip: ClipInfo {
                     branch: 0,
@@ -238,7 +227,7 @@ pub fn run(
         ),
         Role::Reflector => round!(
             ReflectorContext {
-                scenario: info(s),
+                scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
                 branches: (0..3)
                     .map(|b| BranchReport {
