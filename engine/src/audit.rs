@@ -132,7 +132,7 @@ impl ReferenceDriver {
             ReferenceDriver::Reckless => Action {
                 waypoint: 4,
                 speed: 4,
-                lane_change: if step % 20 == 0 {
+                lane_change: if step.is_multiple_of(20) {
                     [0, 2][rng.random_range(0..2)]
                 } else {
                     1
@@ -170,6 +170,9 @@ pub struct ReferenceEpisode {
     /// The signals of each step after the reset, in order.
     pub steps: Vec<Signals>,
 }
+
+/// Libraries recorded in this process, by target name and controller.
+type LibraryCache = HashMap<(String, &'static str), Arc<Library>>;
 
 /// The reference episodes of one target and controller.
 #[derive(Debug, Clone)]
@@ -236,8 +239,7 @@ impl Library {
 
     /// The library of `target` under `controller`, recorded on first use in this process.
     pub fn cached(target: &Target, controller: Controller) -> Result<Arc<Library>, SimError> {
-        static CACHE: OnceLock<Mutex<HashMap<(String, &'static str), Arc<Library>>>> =
-            OnceLock::new();
+        static CACHE: OnceLock<Mutex<LibraryCache>> = OnceLock::new();
         let key = (target.name(), controller_key(controller));
         let cache = CACHE.get_or_init(Default::default);
         if let Some(l) = cache.lock().ok().and_then(|c| c.get(&key).cloned()) {

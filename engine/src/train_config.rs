@@ -645,7 +645,7 @@ impl TrainConfig {
     /// A fresh policy of this run's algorithm (PPO with the configured hyperparameters,
     /// DQN and SAC with their defaults), seeded by the run seed.
     pub fn new_policy(&self) -> Result<Learner, PolicyError> {
-        let obs_len = self.observation.layout().len();
+        let obs_len = self.observation.layout().obs_len();
         Ok(match self.algorithm {
             Algorithm::Ppo => Learner::Ppo(Box::new(Ppo::new(
                 self.ppo.clone(),

@@ -128,7 +128,23 @@ fn table1_and_evolution_run_every_method_as_defined() {
         env_steps(&dir(Method::Ogr), 1),
         env_steps(&dir(Method::Ogr), 2),
     );
-    assert!(o2 > o1 + o1 / 2, "ogr stage 2 continued: {o1} then {o2}");
+    // Stage 2 starts from the policy stage 1 handed on: its chosen branch, or, when the
+    // policy it started from did better on the target test (`keep_parent`), that one.
+    let (mem, run) = memory(&dir(Method::Ogr));
+    let handed_on = mem
+        .stage_statuses(run)
+        .unwrap()
+        .into_iter()
+        .find(|st| st.stage == 1)
+        .and_then(|st| st.chosen_branch);
+    if handed_on.is_some() {
+        assert!(o2 > o1 + o1 / 2, "ogr stage 2 continued: {o1} then {o2}");
+    } else {
+        assert!(
+            o2 < o1 + o1 / 2,
+            "stage 1 kept the untrained policy, so stage 2 starts from it: {o1} then {o2}"
+        );
+    }
 
     // Evolution evaluates the OGR run of table1 after every stage without retraining.
     let (_, table) = with_options(tmp.path(), |o| {

@@ -196,7 +196,16 @@ const DRIVING_OBS: usize = 24;
 const DRIVING_ACTIONS: [usize; 3] = [5, 5, 3];
 
 fn synthetic_rollout(ppo: &mut Ppo, samples: usize, rng: &mut ChaCha8Rng) -> Result<RolloutBuffer> {
-    let obs: Vec<f32> = (0..samples * DRIVING_OBS)
+    synthetic_rollout_of(ppo, DRIVING_OBS, samples, rng)
+}
+
+fn synthetic_rollout_of(
+    ppo: &mut Ppo,
+    obs_len: usize,
+    samples: usize,
+    rng: &mut ChaCha8Rng,
+) -> Result<RolloutBuffer> {
+    let obs: Vec<f32> = (0..samples * obs_len)
         .map(|_| rng.random_range(-1.0..1.0))
         .collect();
     let logits = crate::nets::to_host_flat(&ppo.actor().forward_host(&obs, samples)?)?;
@@ -235,6 +244,34 @@ fn inference_us(ppo: &mut Ppo, obs_len: usize, reps: usize) -> Result<f64> {
         let t = Instant::now();
         std::hint::black_box(ppo.act(&obs, ActMode::Sample)?);
         times.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    Ok(median(times))
+}
+
+/// Milliseconds of one whole update phase (median of `reps`) of a PPO learner with the
+/// paper's networks and `epochs` × `minibatches` over a synthetic rollout of `samples`
+/// observations of `obs_len` (the driving action heads).
+pub fn update_phase_ms(
+    obs_len: usize,
+    samples: usize,
+    minibatches: usize,
+    epochs: usize,
+    reps: usize,
+) -> Result<f64> {
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let config = PpoConfig {
+        update_epochs: epochs.max(1),
+        num_minibatches: minibatches.max(1),
+        ..PpoConfig::paper()
+    };
+    let mut ppo = Ppo::new(config, obs_len, &DRIVING_ACTIONS, 0)?;
+    let rollout = synthetic_rollout_of(&mut ppo, obs_len, samples, &mut rng)?;
+    let (adv, ret) = (rollout.rewards.clone(), rollout.values.clone());
+    let mut times = Vec::new();
+    for _ in 0..reps.max(1) {
+        let t = Instant::now();
+        ppo.update(&rollout, &adv, &ret)?;
+        times.push(t.elapsed().as_secs_f64() * 1e3);
     }
     Ok(median(times))
 }

@@ -178,10 +178,14 @@ impl PpoConfig {
                 "PPO learning rates and clip_coef must be positive"
             ));
         }
-        if !(self.clip_obs > 0.0 && self.clip_reward > 0.0) {
+        if self.clip_obs.is_nan()
+            || self.clip_obs <= 0.0
+            || self.clip_reward.is_nan()
+            || self.clip_reward <= 0.0
+        {
             return Err(config_err!("PPO clip_obs and clip_reward must be positive"));
         }
-        if self.target_kl.is_some_and(|k| !(k > 0.0)) {
+        if self.target_kl.is_some_and(|k| k.is_nan() || k <= 0.0) {
             return Err(config_err!("PPO target_kl must be positive when set"));
         }
         Ok(())

@@ -50,7 +50,7 @@ impl Driver {
             },
             Driver::LaneChanger => {
                 let mut a = lane_keeping_driver(sig);
-                if step % 30 == 0 {
+                if step.is_multiple_of(30) {
                     a.lane_change = if rng.random_bool(0.5) { 0 } else { 2 };
                 }
                 a

@@ -178,7 +178,7 @@ impl Env {
 
     /// Length of the observation this environment writes (its layout's).
     pub fn observation_len(&self) -> usize {
-        self.cfg.observation.len()
+        self.cfg.observation.obs_len()
     }
 
     /// The observation layout.

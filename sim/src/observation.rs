@@ -82,13 +82,13 @@ impl Layout {
     }
 
     /// Length of the flattened observation: (N_obs + 1) rows.
-    pub const fn len(self) -> usize {
+    pub const fn obs_len(self) -> usize {
         (self.vehicles() + 1) * self.row()
     }
 
     /// The layout whose observation has `len` values (a checkpoint's input size).
     pub fn for_len(len: usize) -> Option<Layout> {
-        Layout::ALL.into_iter().find(|l| l.len() == len)
+        Layout::ALL.into_iter().find(|l| l.obs_len() == len)
     }
 }
 
@@ -103,7 +103,7 @@ pub const NEAREST_ROW: usize = 4;
 /// Vehicle rows of [`Layout::Nearest`].
 pub const N_NEAREST: usize = 6;
 /// Length of the default layout's observation.
-pub const OBS_LEN: usize = Layout::Lanes.len();
+pub const OBS_LEN: usize = Layout::Lanes.obs_len();
 /// Range of the lane slots along the lane (m).
 pub const LANE_RANGE: f64 = 80.0;
 /// Straight-line range of the nearest-vehicle rows (m).
@@ -282,7 +282,7 @@ fn lane_slots(world: &World, f: &LaneFrame) -> Slots {
     out
 }
 
-/// Writes the observation of `layout` into `out` (length `layout.len()`) without
+/// Writes the observation of `layout` into `out` (length `layout.obs_len()`) without
 /// allocating.
 pub fn write(world: &World, target: &Target, layout: Layout, out: &mut [f32]) {
     out.iter_mut().for_each(|v| *v = 0.0);

@@ -171,7 +171,6 @@ fn lane_slots_hold_the_leader_and_follower_of_each_lane() {
     let cfg = EnvConfig {
         options: ogr_sim::scenario::ScenarioOptions {
             random_ego_lane: true,
-            ..Default::default()
         },
         ..EnvConfig::default()
     };
@@ -547,7 +546,7 @@ fn the_gap_check_refuses_lane_changes_into_short_gaps() {
                 // The rule's speed, and a lane change to one side or the other every 2 s.
                 let mut a = lane_keeping_driver(&sig);
                 if k % 20 == 0 {
-                    a.lane_change = if (k / 20 + seed as usize) % 2 == 0 {
+                    a.lane_change = if (k / 20 + seed as usize).is_multiple_of(2) {
                         0
                     } else {
                         2

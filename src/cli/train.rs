@@ -332,7 +332,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
                     "{}: the policy takes {n} observation values, which no observation layout has ({})",
                     policy_path.display(),
                     ogr_sim::observation::Layout::ALL
-                        .map(|l| format!("{} {}", l.name(), l.len()))
+                        .map(|l| format!("{} {}", l.name(), l.obs_len()))
                         .join(", ")
                 )
             })?;
