@@ -108,6 +108,45 @@ pub enum AgentErrorKind {
         /// The last reply's problem.
         problem: String,
     },
+    /// Replies compiled, but a [`RewardJudge`] rejected the last one after every repair
+    /// round (the caller fails the branch rather than reuse an older reward).
+    #[error(
+        "the reward judge rejected every reply ({attempts} attempt(s)); last verdict: {problem}"
+    )]
+    Rejected {
+        /// Calls made.
+        attempts: u32,
+        /// The last verdict.
+        problem: String,
+    },
+}
+
+/// A judge's reason to send a compiled reward back: a text for the generator (with the
+/// evidence) and data for the repair block's `judge` field.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rejection {
+    /// What is wrong, with the evidence (e.g. a table of returns by outcome).
+    pub problem: String,
+    /// The same as data (e.g. `{"violations": [{"better": "timeout", "worse": "stopped"}]}`).
+    pub data: serde_json::Value,
+}
+
+/// A check a generated reward must pass once it compiles and evaluates, before it may
+/// train a branch (the engine's outcome-ordering audit is one). A rejected reward goes
+/// back to the generator as a repair round.
+pub trait RewardJudge: Sync {
+    /// `Ok` to accept `program`, or why not.
+    fn judge(&self, program: &mut RewardProgram) -> Result<(), Rejection>;
+}
+
+/// A judge that accepts every reward.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct AcceptAll;
+
+impl RewardJudge for AcceptAll {
+    fn judge(&self, _: &mut RewardProgram) -> Result<(), Rejection> {
+        Ok(())
+    }
 }
 
 /// A role that could not produce a usable answer: the caller falls back (e.g. keeps
@@ -164,6 +203,8 @@ enum Step<T> {
     Done(T),
     /// Fix the reply (counts against `repair_rounds`).
     Fix(String),
+    /// A judge rejected the reply (counts against `repair_rounds`).
+    Judged(Rejection),
     /// Do without these missing variables (one round).
     DoWithout(String, Vec<String>),
 }
@@ -297,6 +338,7 @@ impl<'a> Agents<'a> {
         ctx: &RewardGeneratorContext,
         registry: &Registry,
         limits: &Limits,
+        judge: &dyn RewardJudge,
         call: Call<'_>,
     ) -> Result<Answer<GeneratedReward>, AgentError> {
         let origin = format!("stage{}-branch{}.rhai", call.key.stage, call.key.branch);
@@ -359,6 +401,9 @@ impl<'a> Agents<'a> {
                 return Step::Fix(format!(
                     "The script fails when evaluated on a frame of default values: {e}"
                 ));
+            }
+            if let Err(r) = judge.judge(&mut program) {
+                return Step::Judged(r);
             }
             Step::Done(GeneratedReward {
                 origin: origin.clone(),
@@ -477,6 +522,7 @@ impl<'a> Agents<'a> {
                 }
             };
             let step = accept(&text);
+            let mut judge_data = None;
             let (problem, repair, missing) = match step {
                 Step::Done(value) => {
                     exchanges.push(Exchange {
@@ -492,6 +538,12 @@ impl<'a> Agents<'a> {
                     let out_of_rounds = fixes > self.settings.repair_rounds;
                     (p, !out_of_rounds, Vec::new())
                 }
+                Step::Judged(r) => {
+                    fixes += 1;
+                    let out_of_rounds = fixes > self.settings.repair_rounds;
+                    judge_data = Some(r.data);
+                    (r.problem, !out_of_rounds, Vec::new())
+                }
                 Step::DoWithout(p, names) => {
                     let first = !did_without;
                     did_without = true;
@@ -505,26 +557,32 @@ impl<'a> Agents<'a> {
                 backend: backend.clone(),
             });
             if !repair {
-                return Err(self.error(
-                    role,
-                    call.key,
-                    AgentErrorKind::Unusable {
-                        attempts: attempt + 1,
-                        problem,
-                    },
-                    exchanges,
-                ));
+                let attempts = attempt + 1;
+                let kind = if judge_data.is_some() {
+                    AgentErrorKind::Rejected { attempts, problem }
+                } else {
+                    AgentErrorKind::Unusable { attempts, problem }
+                };
+                return Err(self.error(role, call.key, kind, exchanges));
             }
             messages.push(Message::assistant(text));
-            messages.push(Message::user(repair_message(&problem, &missing)));
+            messages.push(Message::user(repair_message(
+                &problem,
+                &missing,
+                judge_data.as_ref(),
+            )));
         }
         unreachable!("the repair loop returns")
     }
 }
 
-fn repair_message(problem: &str, missing: &[String]) -> String {
+fn repair_message(problem: &str, missing: &[String], judge: Option<&serde_json::Value>) -> String {
     let mut s = String::new();
-    if missing.is_empty() {
+    if judge.is_some() {
+        s.push_str("Your reward compiles, but it was evaluated on recorded reference episodes and rewards the wrong outcomes:\n\n");
+        s.push_str(problem);
+        s.push_str("\n\nWrite the reward again so that a success returns more than a timeout, a timeout more than standing still, and standing still more than a collision (for example: make the collision cost exceed what a whole successful episode earns, and keep per-step shaping small against progress).\n");
+    } else if missing.is_empty() {
         s.push_str("Your reply could not be used:\n\n");
         s.push_str(problem);
         s.push_str("\n\nAnswer again in the required format, fixing this problem.\n");
@@ -534,7 +592,10 @@ fn repair_message(problem: &str, missing: &[String]) -> String {
             missing.join(", ")
         ));
     }
-    let data = serde_json::json!({"error": problem, "missing": missing});
+    let data = match judge {
+        Some(j) => serde_json::json!({"error": problem, "missing": missing, "judge": j}),
+        None => serde_json::json!({"error": problem, "missing": missing}),
+    };
     s.push_str(&format!("\n```json {REPAIR_TAG}\n{data}\n```\n"));
     s
 }

@@ -1,7 +1,7 @@
 //! A sample context for each role and one heuristic round on it: what
 //! `ogr agents demo --role <role>` shows (the rendered prompt and the reply).
 
-use crate::agents::{Agents, Call};
+use crate::agents::{AcceptAll, Agents, Call};
 use crate::backend::heuristic::core_names;
 use crate::context::*;
 use crate::prompts::{PromptError, Prompts};
@@ -189,7 +189,7 @@ pub fn run(
                 previous_script: None,
                 dialogue: vec![]
             },
-            |c| agents.generate_reward(c, registry, &Limits::default(), call)
+            |c| agents.generate_reward(c, registry, &Limits::default(), &AcceptAll, call)
         ),
         Role::CurriculumGenerator => round!(
             CurriculumGeneratorContext {

@@ -24,6 +24,7 @@
 //! recorded once per process for each scenario, movement and controller ([`Library::cached`]).
 
 use crate::train_config::Target;
+use ogr_agents::agents::{Rejection, RewardJudge};
 use ogr_sandbox::{EvalError, Frame, FrameBuilder, Registry, RewardProgram};
 use ogr_sim::env::{lane_keeping_driver, Controller};
 use ogr_sim::{Action, Env as SimEnv, EnvConfig, Outcome, Signal, Signals, SimError, Task};
@@ -442,6 +443,42 @@ pub fn audit(
         classes,
         violations,
     })
+}
+
+/// The audit as the judge of generated rewards: a reward whose outcomes are out of order
+/// goes back to the generator with the table ([`Audit::markdown`]) and the violations.
+pub struct AuditJudge<'a> {
+    /// The registry the rewards compile against.
+    pub registry: &'a Registry,
+    /// The reference episodes of the run's target and controller.
+    pub library: Arc<Library>,
+}
+
+impl RewardJudge for AuditJudge<'_> {
+    fn judge(&self, program: &mut RewardProgram) -> Result<(), Rejection> {
+        match audit(program, self.registry, &self.library) {
+            Ok(a) if a.ordered() => Ok(()),
+            Ok(a) => Err(Rejection {
+                problem: a.markdown(),
+                data: serde_json::json!({
+                    "violations": a
+                        .violations
+                        .iter()
+                        .map(|v| serde_json::json!({
+                            "better": v.better.name(),
+                            "worse": v.worse.name(),
+                            "better_mean": v.better_mean,
+                            "worse_mean": v.worse_mean,
+                        }))
+                        .collect::<Vec<_>>(),
+                }),
+            }),
+            Err(e) => Err(Rejection {
+                problem: format!("the reward fails on a recorded reference episode: {e}"),
+                data: serde_json::json!({ "violations": [] }),
+            }),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -440,6 +440,12 @@ pub struct TrainConfig {
     /// reported as its own row where it is on.
     #[serde(default)]
     pub lane_change_gap_check: bool,
+    /// Audit every generated reward's outcome order on reference episodes before it
+    /// trains (`ogr_engine::audit`): a reward that pays crashing or waiting goes back to
+    /// the generator, and fails its branch if the repairs do not fix it. Configurations
+    /// written before the field existed ran without it.
+    #[serde(default)]
+    pub reward_audit: bool,
     /// Simulation steps (of the MPC's `dt`, 0.1 s) each policy decision is held for:
     /// the policy decides at 10 Hz / `decision_interval`, the controller still runs every
     /// step (highway-env's `policy_frequency` against its `simulation_frequency`).
@@ -485,6 +491,7 @@ impl TrainConfig {
             controller: ControllerName::Mpc,
             observation: ObservationName::Lanes,
             lane_change_gap_check: false,
+            reward_audit: true,
             decision_interval: 5,
             algorithm: Algorithm::Ppo,
             ppo: PpoConfig {

@@ -2,7 +2,7 @@
 //! in the real sandbox against the shipped registry, and the answers adapt to the input.
 
 use super::fixtures::*;
-use crate::agents::{AgentSettings, Agents, Call};
+use crate::agents::{AcceptAll, AgentSettings, Agents, Call};
 use crate::backend::Heuristic;
 use crate::context::*;
 use crate::prompts::Prompts;
@@ -94,6 +94,7 @@ fn every_generated_reward_compiles_against_the_shipped_registry() {
                         &ctx,
                         &registry,
                         &Limits::default(),
+                        &AcceptAll,
                         Call::text(2, seed as u32, seed),
                     )
                     .expect("reward");
@@ -105,7 +106,7 @@ fn every_generated_reward_compiles_against_the_shipped_registry() {
                 );
                 assert!(r.value.components.len() >= 5, "{:?}", r.value.components);
                 assert!(
-                    r.value.components.iter().any(|c| c == "safety")
+                    r.value.components.iter().any(|c| c == "collision")
                         && r.value.components.iter().any(|c| c == "progress")
                 );
                 n += 1;
@@ -134,7 +135,8 @@ fn collisions_strengthen_safety_and_timeouts_strengthen_progress() {
         Scenario::Overtaking,
         vec![metrics("low/mode1", 0.2, 0.05, 0.7)],
     );
-    assert!(emphasis(&crashy, "safety") > 2.0 * emphasis(&base, "safety"));
+    assert!(emphasis(&crashy, "collision") > 2.0 * emphasis(&base, "collision"));
+    assert!(emphasis(&crashy, "leader_safety") > 2.0 * emphasis(&base, "leader_safety"));
     assert!(emphasis(&stally, "progress") > 2.0 * emphasis(&base, "progress"));
     assert!((emphasis(&crashy, "progress") - emphasis(&base, "progress")).abs() < 0.2);
     assert!(crashy.diagnosis.contains("Collisions") && stally.diagnosis.contains("Timeouts"));
@@ -142,25 +144,118 @@ fn collisions_strengthen_safety_and_timeouts_strengthen_progress() {
     let registry = registry();
     let script = |an: &RewardAnalysis| {
         let ctx = reward_generator(Scenario::Overtaking, an.clone(), vec![]);
-        a.generate_reward(&ctx, &registry, &Limits::default(), Call::text(2, 0, 3))
-            .expect("reward")
-            .value
-            .script
+        a.generate_reward(
+            &ctx,
+            &registry,
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(2, 0, 3),
+        )
+        .expect("reward")
+        .value
+        .script
     };
     let (sb, sc, st) = (script(&base), script(&crashy), script(&stally));
-    let near = [("min_ttc", 1.0), ("ego_speed", 10.0), ("front_gap", 50.0)];
+    // The leader's time to collision weighs more (the shaping budget bounds both), and a
+    // collision costs half as much again.
+    let near = [
+        ("leader_ttc", 1.0),
+        ("ego_speed", 10.0),
+        ("front_gap", 50.0),
+    ];
     assert!(
-        component(&sc, "safety", &near) < 2.0 * component(&sb, "safety", &near),
+        component(&sc, "leader_safety", &near) < component(&sb, "leader_safety", &near),
         "{sc}\n---\n{sb}"
     );
     assert!(
-        component(&sc, "safety", &[("collision", 1.0)])
-            < component(&sb, "safety", &[("collision", 1.0)])
+        component(&sc, "collision", &[("collision", 1.0)])
+            < 1.5 * component(&sb, "collision", &[("collision", 1.0)])
     );
-    let moving = [("progress_step", 1.0)];
-    assert!(component(&st, "progress", &moving) > 2.0 * component(&sb, "progress", &moving));
+    // Timeouts raise the progress weight (up to its cap of twice the nominal weight; the
+    // base sample is itself jittered around the nominal).
+    let moving = [("progress_step", 1.0), ("route_length", 100.0)];
+    let (pt, pb) = (
+        component(&st, "progress", &moving),
+        component(&sb, "progress", &moving),
+    );
+    assert!(pt > 1.2 * pb, "{pt} vs {pb}\n{st}\n---\n{sb}");
     let timeout = [("timeout", 1.0)];
     assert!(component(&st, "terminal", &timeout) < component(&sb, "terminal", &timeout));
+}
+
+#[test]
+fn the_safety_terms_ask_for_the_variables_of_the_lanes_that_matter() {
+    // A registry without the leader's time to collision and the target lane's gaps: the
+    // generator proposes each for review and writes the fallback forms meanwhile.
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
+    )
+    .unwrap();
+    let wanted = [
+        "leader_ttc",
+        "target_lane_front_gap",
+        "target_lane_rear_gap",
+        "target_lane_rear_closing",
+    ];
+    let mut reduced = text.clone();
+    for name in wanted {
+        let start = reduced.find(&format!("name = \"{name}\"")).unwrap();
+        let block_start = reduced[..start].rfind("[[variable]]").unwrap();
+        let block_end = start + reduced[start..].find("[[variable]]").unwrap();
+        reduced = format!("{}{}", &reduced[..block_start], &reduced[block_end..]);
+    }
+    let small =
+        ogr_sandbox::Registry::parse(&reduced, "reduced.toml", &crate::glue::sim_catalogue())
+            .unwrap();
+    let full = registry();
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.0);
+    let an = analysis(
+        &a,
+        Scenario::Overtaking,
+        vec![metrics("high/mode1", 0.5, 0.4, 0.1)],
+    );
+    let gen = |reg: &ogr_sandbox::Registry| {
+        let mut ctx = reward_generator(Scenario::Overtaking, an.clone(), vec![]);
+        ctx.variables = variables_of(reg);
+        a.generate_reward(
+            &ctx,
+            reg,
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(2, 0, 5),
+        )
+        .expect("reward")
+        .value
+    };
+    let without = gen(&small);
+    let asked: Vec<&str> = without
+        .reviews
+        .iter()
+        .map(|d| d.variable.as_str())
+        .collect();
+    for name in wanted {
+        assert!(asked.contains(&name), "{name} proposed: {asked:?}");
+        assert!(!without.reads.iter().any(|r| r == name));
+    }
+    assert!(without.components.contains(&"leader_safety".to_string()));
+    assert!(
+        without.reads.contains(&"front_rel_speed".to_string()),
+        "{}",
+        without.script
+    );
+    // Once a maintainer has added them (the shipped registry), the best forms are used
+    // and nothing more is asked.
+    let with = gen(&full);
+    for name in wanted {
+        assert!(
+            with.reads.iter().any(|r| r == name),
+            "{name}: {}",
+            with.script
+        );
+        assert!(!with.reviews.iter().any(|d| d.variable == name));
+    }
+    assert!(with.components.contains(&"gap_acceptance".to_string()));
 }
 
 #[test]
@@ -175,10 +270,16 @@ fn parallel_samples_differ_by_seed_and_repeat_for_the_same_seed() {
     );
     let ctx = reward_generator(Scenario::Merging, an, vec![]);
     let gen = |seed| {
-        a.generate_reward(&ctx, &registry, &Limits::default(), Call::text(2, 0, seed))
-            .expect("reward")
-            .value
-            .script
+        a.generate_reward(
+            &ctx,
+            &registry,
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(2, 0, seed),
+        )
+        .expect("reward")
+        .value
+        .script
     };
     let scripts: Vec<String> = (0..5).map(gen).collect();
     let mut distinct = scripts.clone();
@@ -203,7 +304,13 @@ fn a_wanted_variable_the_registry_lacks_becomes_a_review_draft() {
     assert!(an.terms.iter().any(|t| t.name == "lateral_comfort"));
     let ctx = reward_generator(Scenario::Overtaking, an, vec![]);
     let r = a
-        .generate_reward(&ctx, &registry, &Limits::default(), Call::text(3, 1, 0))
+        .generate_reward(
+            &ctx,
+            &registry,
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(3, 1, 0),
+        )
         .expect("reward")
         .value;
     assert!(!r.components.contains(&"lateral_comfort".to_string()));
@@ -553,7 +660,10 @@ fn a_dominating_or_constant_component_is_turned_down() {
         "{}",
         skewed.diagnosis
     );
-    assert_eq!(emphasis(&skewed, "safety"), emphasis(&balanced, "safety"));
+    assert_eq!(
+        emphasis(&skewed, "leader_safety"),
+        emphasis(&balanced, "leader_safety")
+    );
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! The parse-and-repair loop, driven by a scripted test double.
 
 use super::fixtures::*;
-use crate::agents::{AgentErrorKind, AgentSettings, Agents, Call};
+use crate::agents::{AcceptAll, AgentErrorKind, AgentSettings, Agents, Call};
 use crate::context::{RewardAnalysis, TermSpec};
 use crate::prompts::Prompts;
 use crate::vlm::{Role, Speaker};
@@ -33,7 +33,13 @@ fn a_compile_error_goes_back_with_the_caret_excerpt_and_the_fix_is_used() {
     let vlm = Scripted::new(&[BROKEN, GOOD]);
     let a = Agents::new(&vlm, &prompts);
     let out = a
-        .generate_reward(&ctx(), &registry(), &Limits::default(), Call::text(1, 2, 9))
+        .generate_reward(
+            &ctx(),
+            &registry(),
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(1, 2, 9),
+        )
         .expect("repaired");
     assert_eq!(out.value.components, ["progress", "time"]);
     assert_eq!(out.exchanges.len(), 2);
@@ -64,7 +70,13 @@ fn repair_rounds_are_bounded_and_the_failure_is_typed() {
     let vlm = Scripted::new(&[BROKEN, BROKEN, BROKEN, GOOD]);
     let a = Agents::new(&vlm, &prompts);
     let err = a
-        .generate_reward(&ctx(), &registry(), &Limits::default(), Call::text(1, 0, 0))
+        .generate_reward(
+            &ctx(),
+            &registry(),
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(1, 0, 0),
+        )
         .unwrap_err();
     assert_eq!(err.role, Role::RewardGenerator);
     assert!(
@@ -83,7 +95,13 @@ fn repair_rounds_are_bounded_and_the_failure_is_typed() {
         },
     };
     assert!(a
-        .generate_reward(&ctx(), &registry(), &Limits::default(), Call::text(1, 0, 0))
+        .generate_reward(
+            &ctx(),
+            &registry(),
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(1, 0, 0)
+        )
         .is_err());
 }
 
@@ -93,7 +111,13 @@ fn missing_variables_become_review_drafts_and_one_request_to_do_without() {
     let vlm = Scripted::new(&[MISSING, GOOD]);
     let a = Agents::new(&vlm, &prompts);
     let out = a
-        .generate_reward(&ctx(), &registry(), &Limits::default(), Call::text(1, 0, 0))
+        .generate_reward(
+            &ctx(),
+            &registry(),
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(1, 0, 0),
+        )
         .expect("done without");
     assert_eq!(out.value.reviews.len(), 1);
     let d = &out.value.reviews[0];
@@ -114,7 +138,13 @@ fn missing_variables_become_review_drafts_and_one_request_to_do_without() {
     let vlm = Scripted::new(&[MISSING, MISSING, GOOD]);
     let a = Agents::new(&vlm, &prompts);
     let err = a
-        .generate_reward(&ctx(), &registry(), &Limits::default(), Call::text(1, 0, 0))
+        .generate_reward(
+            &ctx(),
+            &registry(),
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(1, 0, 0),
+        )
         .unwrap_err();
     assert_eq!(err.exchanges.len(), 2);
 }
@@ -216,7 +246,13 @@ fn the_heuristic_does_without_a_variable_the_registry_turns_out_to_lack() {
         .value;
     let ctx = reward_generator(Scenario::Intersection, analysis, vec![]);
     let out = a
-        .generate_reward(&ctx, &small, &Limits::default(), Call::text(1, 0, 4))
+        .generate_reward(
+            &ctx,
+            &small,
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(1, 0, 4),
+        )
         .expect("done without");
     assert_eq!(out.exchanges.len(), 2, "one do-without round");
     assert!(out.exchanges[0]
@@ -230,8 +266,8 @@ fn the_heuristic_does_without_a_variable_the_registry_turns_out_to_lack() {
         "yielding needs min_ttc"
     );
     assert!(
-        out.value.components.contains(&"safety".to_string()),
-        "safety falls back to distance: {}",
+        out.value.components.contains(&"leader_safety".to_string()),
+        "the leader's time to collision does not need min_ttc: {}",
         out.value.script
     );
     assert_eq!(

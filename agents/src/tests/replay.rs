@@ -1,7 +1,7 @@
 //! Record → replay gives identical parsed outputs; a miss fails clearly.
 
 use super::fixtures::*;
-use crate::agents::{Agents, Call};
+use crate::agents::{AcceptAll, Agents, Call};
 use crate::backend::{Heuristic, Record, Replay};
 use crate::prompts::Prompts;
 use crate::vlm::{Role, VlmError};
@@ -31,6 +31,7 @@ fn record_then_replay_gives_the_same_parsed_outputs() {
                     &reward_generator(Scenario::Overtaking, an.clone(), vec![]),
                     &registry,
                     &Limits::default(),
+                    &AcceptAll,
                     Call::text(2, b, 100 + b as u64),
                 )
                 .unwrap()
@@ -138,6 +139,7 @@ fn agents_run_the_parallel_branches_on_threads() {
                             ctx,
                             registry,
                             &Limits::default(),
+                            &AcceptAll,
                             Call::text(1, b, b as u64),
                         )
                         .unwrap()
@@ -155,6 +157,7 @@ fn agents_run_the_parallel_branches_on_threads() {
                     &ctx,
                     &registry,
                     &Limits::default(),
+                    &AcceptAll,
                     Call::text(1, b, b as u64),
                 )
                 .unwrap()

@@ -4,11 +4,14 @@
 
 use super::branch::BranchPlan;
 use super::{write_file, write_json, CallItem, Loop, TrainError};
+use crate::audit::{AuditJudge, Library};
 use crate::baselines;
 use crate::memory::BranchId;
 use crate::run_view::{load_frames, RunView};
 use crate::train_config::{Method, TrainConfig};
-use ogr_agents::agents::{file_reviews, GeneratedReward, ReviewDraft};
+use ogr_agents::agents::{
+    file_reviews, AcceptAll, AgentErrorKind, GeneratedReward, ReviewDraft, RewardJudge,
+};
 use ogr_agents::context::{
     CurriculumAnalysis, CurriculumAnalystContext, CurriculumGeneratorContext, Plan, RewardAnalysis,
     Verdict,
@@ -163,9 +166,19 @@ impl Loop<'_> {
         let cfg = &self.cfg;
         let call = self.call(s, b, CallItem::Reward);
         let ctx = view.reward_generator(s, b, analysis)?;
+        let audit = if cfg.reward_audit {
+            let library = Library::cached(&self.target, cfg.sim_config().controller)?;
+            Some(AuditJudge { registry, library })
+        } else {
+            None
+        };
+        let judge: &dyn RewardJudge = match &audit {
+            Some(a) => a,
+            None => &AcceptAll,
+        };
         let generated = self.timed(|| {
             self.agents
-                .generate_reward(&ctx, registry, &cfg.limits, call)
+                .generate_reward(&ctx, registry, &cfg.limits, judge, call)
         });
         let e = match generated {
             Ok(a) => {
@@ -175,6 +188,13 @@ impl Loop<'_> {
             Err(e) => e,
         };
         self.memory.record_exchanges(self.run, &e.exchanges, None)?;
+        // A reward the audit kept rejecting fails its branch: an older reward is no
+        // answer to a plan that asked for a new one, and training on a reward that pays
+        // crashing is worse than not training.
+        if let AgentErrorKind::Rejected { .. } = e.kind {
+            self.fault(s, Some(b), "reward-audit", e.to_string())?;
+            return Ok((None, Some(format!("no reward passed the audit: {e}"))));
+        }
         let fallback = match parent {
             Some(p) => self.memory.reward_script(self.run, p.stage, p.branch)?,
             None => None,

@@ -1,5 +1,6 @@
 //! Tests over the whole crate (one test binary keeps link time down).
 
+mod audit_judge;
 mod fixtures;
 mod memory;
 mod run_view;

@@ -3,7 +3,7 @@
 use super::fixtures::registry;
 use crate::memory::{BranchId, ClipRecord, EpisodeSummary, Memory};
 use crate::run_view::{load_frames, RunView};
-use ogr_agents::agents::{Agents, Call};
+use ogr_agents::agents::{AcceptAll, Agents, Call};
 use ogr_agents::backend::Heuristic;
 use ogr_agents::context::{variables_of, ScenarioInfo};
 use ogr_agents::prompts::Prompts;
@@ -52,6 +52,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
                 &view.reward_generator(1, b, &analysis).unwrap(),
                 &registry,
                 &Limits::default(),
+                &AcceptAll,
                 Call::text(1, b, b as u64),
             )
             .unwrap();
@@ -87,7 +88,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
                 .map(|n| {
                     (
                         n.clone(),
-                        if n == "safety" && outcome == "collision" {
+                        if n == "leader_safety" && outcome == "collision" {
                             -20.0
                         } else {
                             1.0
@@ -133,7 +134,9 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     let refl = view.reflector(1, &[0, 1]).unwrap();
     assert_eq!(refl.branches[1].metrics.collision_rate, 0.5);
     assert_eq!(refl.branches[0].mean_score, Some(7.0));
-    assert!(refl.branches[0].components.contains(&"safety".to_string()));
+    assert!(refl.branches[0]
+        .components
+        .contains(&"leader_safety".to_string()));
     let choice = agents.reflect(&refl, Call::text(1, 0, 0)).unwrap().value;
     assert_eq!(choice.chosen, 0, "the safe branch");
     // Pretend the reflection preferred the crashing branch, to see the next stage read it.
@@ -152,7 +155,11 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     assert_eq!(o.history[0].mean_score, Some(3.0));
     assert_eq!(o.dialogue.len(), 1, "the previous plan's exchange");
     let ra = view.reward_analyst(2, "x").unwrap();
-    let safety = ra.trajectories.iter().find(|t| t.name == "safety").unwrap();
+    let safety = ra
+        .trajectories
+        .iter()
+        .find(|t| t.name == "leader_safety")
+        .unwrap();
     assert_eq!((safety.min, safety.max, safety.mean), (-20.0, 1.0, -9.5));
     assert_eq!(ra.previous_script, m.reward_script(run, 1, 1).unwrap());
     assert_eq!(ra.metrics[0].collision_rate, 0.5);
@@ -172,5 +179,8 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     let e = |a: &ogr_agents::context::RewardAnalysis, n: &str| {
         a.terms.iter().find(|t| t.name == n).unwrap().emphasis
     };
-    assert!(e(&a2, "safety") > 1.5 * e(&analysis, "safety"), "{a2:?}");
+    assert!(
+        e(&a2, "leader_safety") > 1.5 * e(&analysis, "leader_safety"),
+        "{a2:?}"
+    );
 }

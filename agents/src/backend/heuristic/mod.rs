@@ -34,10 +34,13 @@ use std::time::Instant;
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Heuristic;
 
+/// A repair block (`{"error": ..., "missing": [...], "judge": {...}}`).
 #[derive(Debug, Default, Deserialize)]
 struct RepairData {
     #[serde(default)]
     missing: Vec<String>,
+    #[serde(default)]
+    judge: Option<reward_generator::Judgement>,
 }
 
 impl Vlm for Heuristic {
@@ -56,10 +59,16 @@ impl Vlm for Heuristic {
             Role::RewardAnalyst => reward_analyst::analyse_reward(&context(req)?),
             Role::CurriculumAnalyst => curriculum_analyst::analyse_curriculum(&context(req)?),
             Role::RewardGenerator => {
-                let repair: RepairData = block(req, REPAIR_TAG).unwrap_or_default();
+                // Every repair of this conversation: the variables to do without and the
+                // judge's verdicts on earlier replies.
+                let repairs: Vec<RepairData> = blocks(req, REPAIR_TAG);
+                let missing: Vec<String> = repairs.iter().flat_map(|r| r.missing.clone()).collect();
+                let judged: Vec<reward_generator::Judgement> =
+                    repairs.into_iter().filter_map(|r| r.judge).collect();
                 reward_generator::generate_reward(
                     &context(req)?,
-                    &repair.missing,
+                    &missing,
+                    &judged,
                     req.sampling.seed,
                     &mut h,
                 )
@@ -104,24 +113,20 @@ impl Helper<'_> {
     }
 }
 
-fn block<T: DeserializeOwned>(req: &VlmRequest, tag: &str) -> Option<T> {
-    for m in req
-        .messages
-        .iter()
-        .rev()
-        .filter(|m| m.role == Speaker::User)
-    {
-        if let Ok(blocks) = code_blocks(&m.text()) {
-            if let Some(b) = blocks
-                .iter()
-                .rev()
-                .find(|b| b.lang == "json" && b.tag == tag)
-            {
-                return serde_json::from_str(&b.body).ok();
-            }
+/// Every ```` ```json TAG ```` block of the user messages that parses, oldest first.
+fn blocks<T: DeserializeOwned>(req: &VlmRequest, tag: &str) -> Vec<T> {
+    let mut out = Vec::new();
+    for m in req.messages.iter().filter(|m| m.role == Speaker::User) {
+        if let Ok(found) = code_blocks(&m.text()) {
+            out.extend(
+                found
+                    .iter()
+                    .filter(|b| b.lang == "json" && b.tag == tag)
+                    .filter_map(|b| serde_json::from_str(&b.body).ok()),
+            );
         }
     }
-    None
+    out
 }
 
 fn context<T: DeserializeOwned>(req: &VlmRequest) -> Result<T, VlmError> {

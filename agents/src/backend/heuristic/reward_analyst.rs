@@ -27,7 +27,9 @@ pub(super) fn analyse_reward(ctx: &RewardAnalystContext) -> String {
     if ctx.scenario.name == "intersection" {
         names.push("yielding");
     } else {
+        // Multi-lane roads: lane changes are purposeful and accept only safe gaps.
         names.push("lane_change");
+        names.push("gap_acceptance");
     }
     if sr >= 0.8 || mentions(&["comfort", "smooth"]) {
         names.push("lateral_comfort");
@@ -43,7 +45,7 @@ pub(super) fn analyse_reward(ctx: &RewardAnalystContext) -> String {
                     e *= 1.3;
                 }
             }
-            "safety" | "headway" | "yielding" => {
+            "collision" | "leader_safety" | "headway" | "yielding" | "gap_acceptance" => {
                 e *= 1.0 + 3.0 * cr;
                 if mentions(&["collision", "safety", "safe"]) {
                     e *= 1.3;
@@ -80,7 +82,7 @@ pub(super) fn analyse_reward(ctx: &RewardAnalystContext) -> String {
         terms_out.push(TermSpec {
             name: name.into(),
             meaning: t.meaning.into(),
-            kind: t.kind.into(),
+            kind: t.kind.name().into(),
             range: [
                 t.range[0] * t.base_weight * e,
                 t.range[1] * t.base_weight * e,
@@ -90,7 +92,7 @@ pub(super) fn analyse_reward(ctx: &RewardAnalystContext) -> String {
         });
     }
     if cr >= 0.25 {
-        diagnosis.push_str("Collisions are the main failure: safety, headway and the collision penalty get more weight. ");
+        diagnosis.push_str("Collisions are the main failure: the collision cost, the leader's time to collision, headway and gap acceptance get more weight. ");
     }
     if tor >= 0.25 {
         diagnosis.push_str("Timeouts show the policy stalls: progress, speed and the timeout penalty get more weight. ");
