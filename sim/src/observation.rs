@@ -18,11 +18,6 @@
 //!   "nobody there" reads as "far away", never as a vehicle on the ego — and −1 for a lane
 //!   that does not exist. *closing* is the inverse time to collision, closing speed over
 //!   bumper gap, clipped to 2 s⁻¹ and halved: 1 means a collision within half a second.
-//!   The last row is the task's clock: the share of the time limit left, the share of the
-//!   route left, the speed limit / 20 m/s, the average speed the rest of the route needs
-//!   over the limit (halved, clipped to 1), and the route distance to the intersection /
-//!   100 m (1 when there is none). A timeout is a failure of the task, so the policy
-//!   sees how much time it has (Pardo et al., "Time limits in reinforcement learning").
 //! * [`Layout::Nearest`]: the first layout, kept to compare against. Row 0 as above but
 //!   with four columns; rows 1–6 the six vehicles nearest by straight-line distance
 //!   within 60 m, nearest first, (Δx, Δy) in the ego frame / 50 m, Δv / 20 m/s,
@@ -86,18 +81,9 @@ impl Layout {
         }
     }
 
-    /// Rows after the vehicles' (the task row of [`Layout::Lanes`]).
-    pub const fn task_rows(self) -> usize {
-        match self {
-            Layout::Lanes => 1,
-            Layout::Nearest => 0,
-        }
-    }
-
-    /// Length of the flattened observation: the ego row, the vehicle rows and the task
-    /// rows.
+    /// Length of the flattened observation: (N_obs + 1) rows.
     pub const fn obs_len(self) -> usize {
-        (1 + self.vehicles() + self.task_rows()) * self.row()
+        (self.vehicles() + 1) * self.row()
     }
 
     /// The layout whose observation has `len` values (a checkpoint's input size).
@@ -130,8 +116,6 @@ pub const SV_POS_SCALE: f64 = 50.0;
 pub const SPEED_SCALE: f64 = 20.0;
 /// Scale of the ego's lateral speed (m/s).
 pub const LATERAL_SPEED_SCALE: f64 = 2.0;
-/// Scale of the route distance to the intersection (m).
-pub const JUNCTION_SCALE: f64 = 100.0;
 /// Largest inverse time to collision shown (1/s), mapped to 1.
 pub const CLOSING_MAX: f64 = 2.0;
 /// A vehicle counts for a lane slot when its heading is within this of the lane's (rad).
@@ -339,33 +323,7 @@ fn closing_feature(closing: f64, gap: f64) -> f32 {
     ((closing / gap.max(0.5)).min(CLOSING_MAX) / CLOSING_MAX) as f32
 }
 
-/// The task row of [`Layout::Lanes`]: time and route left, the limit, the speed the rest
-/// of the route needs, the distance to the intersection.
-fn write_task_row(world: &World, o: &mut [f32]) {
-    let limit_s = world.max_steps as f64 * world.dt;
-    let time_left = (1.0 - world.steps as f64 / world.max_steps.max(1) as f64).clamp(0.0, 1.0);
-    let route = world.route.goal_s.max(1e-6);
-    let to_go = (route - world.progress).clamp(0.0, route);
-    let limit = world
-        .ego_lane()
-        .map_or(10.0, |(l, _)| world.net.lanes[l].speed_limit)
-        .max(1.0);
-    let needed = to_go / (time_left * limit_s).max(world.dt) / limit;
-    let dj = world.ego_view().dist_to_connector;
-    o[0] = time_left as f32;
-    o[1] = (to_go / route) as f32;
-    o[2] = (limit / SPEED_SCALE) as f32;
-    o[3] = (0.5 * needed).min(1.0) as f32;
-    o[4] = if dj.is_finite() {
-        (dj / JUNCTION_SCALE).min(1.0) as f32
-    } else {
-        1.0
-    };
-}
-
 fn write_lanes(world: &World, out: &mut [f32]) {
-    let n = out.len();
-    write_task_row(world, &mut out[n - LANES_ROW..]);
     let f = lane_frame(world);
     let ego = world.ego_pose();
     let v_ego = world.ego.v;

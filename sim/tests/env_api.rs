@@ -87,43 +87,7 @@ fn nearest_layout_rows_are_nearest_first_and_zero_padded() {
 
 /// The vehicle rows of a lanes-layout observation.
 fn lane_rows(obs: &[f32]) -> Vec<&[f32]> {
-    obs.chunks(LANES_ROW)
-        .skip(1)
-        .take(Layout::Lanes.vehicles())
-        .collect()
-}
-
-#[test]
-fn the_task_row_shows_the_clock_and_the_route_left() {
-    let mut e = env(Scenario::Overtaking);
-    let mut obs = vec![0.0f32; OBS_LEN];
-    e.reset(5, task("low/mode0"), &mut obs).expect("reset");
-    let task_row = |obs: &[f32]| obs[OBS_LEN - LANES_ROW..].to_vec();
-    let t0 = task_row(&obs);
-    assert_eq!(t0[0], 1.0, "the whole time limit left");
-    assert!((t0[1] - 1.0).abs() < 0.02, "the whole route left: {t0:?}");
-    assert!((t0[2] - 1.0).abs() < 1e-6, "limit 20 m/s");
-    // 300 m in 40 s at a 20 m/s limit: 0.375 of the limit, halved.
-    assert!((t0[3] - 0.1875).abs() < 0.01, "{t0:?}");
-    assert_eq!(t0[4], 1.0, "no intersection");
-    for _ in 0..100 {
-        e.step(Action::CRUISE, &mut obs).expect("step");
-    }
-    let t = task_row(&obs);
-    assert!((t[0] - 0.75).abs() < 1e-6, "100 of 400 steps: {t:?}");
-    assert!(t[1] < t0[1] - 0.2, "progress shrinks the route left: {t:?}");
-    // Standing still, the speed the rest of the route needs grows.
-    let mut e = env(Scenario::Overtaking);
-    e.reset(5, task("empty/mode0"), &mut obs).expect("reset");
-    let stop = Action {
-        waypoint: 0,
-        speed: 0,
-        lane_change: 1,
-    };
-    for _ in 0..300 {
-        e.step(stop, &mut obs).expect("step");
-    }
-    assert!(task_row(&obs)[3] > 0.6, "{:?}", task_row(&obs));
+    obs.chunks(LANES_ROW).skip(1).collect()
 }
 
 #[test]
