@@ -494,9 +494,19 @@ impl TrainConfig {
             reward_audit: true,
             decision_interval: 5,
             algorithm: Algorithm::Ppo,
+            // The paper's stated PPO settings (256×128 networks, learning rates 5e-4 and
+            // 1e-3, γ 0.99, clip 0.2, 50 epochs) and three it does not state: running
+            // observation and return normalisation (saved with the checkpoint) and no
+            // value clipping (clipping the value to ±0.2 around the old one only slows
+            // the critic). Measured on the quick preset, vanilla PPO, five seeds:
+            // high-density SR 73.6 ± 5.9 % against 59.2 ± 10.8 % without them
+            // (docs/RESULTS.md, "What made the driver learn").
             ppo: PpoConfig {
                 num_steps: 128,
                 num_minibatches: 8,
+                clip_vloss: false,
+                norm_obs: true,
+                norm_reward: true,
                 ..PpoConfig::paper()
             },
             limits: Limits::default(),

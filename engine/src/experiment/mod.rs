@@ -282,6 +282,9 @@ fn write(settings: &ExperimentSettings, e: Experiment, body: &str) -> Result<Pat
     Ok(path)
 }
 
+/// Table I's row of OGR trained and evaluated with the executor's lane-change gap check.
+pub const GAP_CHECK_ROW: &str = "ogr + lane-change gap check (executor option)";
+
 /// Table I's reference row: the simulator's lane-keeping rule, not a learned policy.
 pub const RULE_ROW: &str = "lane-keeping rule (reference, not learned)";
 
@@ -326,6 +329,28 @@ pub fn run(
                     rows.push(row(method.name(), &finals));
                 }
             }
+            // OGR with the executor's lane-change gap check: a change of the executor, not
+            // of the method, so it is its own row and off in every other.
+            let mut gap = Vec::new();
+            for &seed in &seeds {
+                let mut cfg = config(
+                    settings,
+                    Method::Ogr,
+                    &settings.scenario,
+                    Algorithm::Ppo,
+                    seed,
+                );
+                cfg.lane_change_gap_check = true;
+                let dir = base.join(format!("{}-gap-check-s{seed}", Method::Ogr.name()));
+                let rd = ensure_run(&dir, cfg.clone(), opts)?;
+                gap.push(evaluate(
+                    &final_policy(&rd)?,
+                    &cfg,
+                    &main,
+                    settings.eval_episodes,
+                )?);
+            }
+            rows.push(row(GAP_CHECK_ROW, &gap));
             // Not a method: the simulator's lane-keeping rule on the same episodes, as a
             // measure of what the executor achieves without any learning.
             let mut rule = Vec::new();
