@@ -1,5 +1,10 @@
 // A hand-written reward for multi-lane overtaking: the shape a generator writes.
 // Components are what the reward analyst reads, so each one is named for a behaviour.
+// Its dense terms outweigh its outcomes: `ogr reward audit` shows a timeout returning less
+// than stopping, the kind of reward the loop sends back to its generator (compare
+// engine/rewards/expert.rhai, whose outcomes are ordered). It is kept as the example of a
+// full script with a helper and a WebAssembly twin (overtaking.wat), not as a reward to
+// train with.
 
 fn headway_term(obs) {
     // Penalise closing in on the vehicle ahead; nothing beyond two seconds of gap.
