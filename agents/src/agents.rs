@@ -234,10 +234,11 @@ impl<'a> Agents<'a> {
         self.prompts.render(role, ctx)
     }
 
-    /// The orchestrator: the stage's plan.
+    /// The orchestrator: the stage's plan over `scenario`'s task set.
     pub fn orchestrate(
         &self,
         ctx: &OrchestratorContext,
+        scenario: Scenario,
         call: Call<'_>,
     ) -> Result<Answer<Plan>, AgentError> {
         self.structured(
@@ -246,7 +247,7 @@ impl<'a> Agents<'a> {
             &ctx.dialogue,
             call,
             parse::schema::plan(),
-            parse::parse_plan,
+            |t| parse::parse_plan(t, scenario),
         )
     }
 
@@ -312,20 +313,21 @@ impl<'a> Agents<'a> {
         )
     }
 
-    /// The reflection agent: the branch that seeds the next stage.
+    /// The reflection agent: the branch that seeds the next stage, by its id (an id
+    /// not among `ctx.branches` goes back in a repair round that lists the valid ones).
     pub fn reflect(
         &self,
         ctx: &ReflectorContext,
         call: Call<'_>,
     ) -> Result<Answer<Reflection>, AgentError> {
-        let n = ctx.branches.len();
+        let offered: Vec<u32> = ctx.branches.iter().map(|b| b.branch).collect();
         self.structured(
             Role::Reflector,
             ctx,
             &[],
             call,
             parse::schema::reflection(),
-            |t| parse::parse_reflection(t, n),
+            |t| parse::parse_reflection(t, &offered),
         )
     }
 

@@ -3,6 +3,7 @@
 //! into every prompt as its data block, so a VLM and the heuristic backend read the
 //! same numbers.
 
+use crate::behaviour::BehaviourSummary;
 use crate::tasks::{TaskMetrics, TaskWeight};
 use ogr_sandbox::Registry;
 use ogr_sim::{Scenario, Task};
@@ -144,6 +145,13 @@ pub struct OrchestratorContext {
     pub stage: u32,
     /// Finished stages, oldest first.
     pub history: Vec<StageRecord>,
+    /// Reward-component trajectories of the last chosen branch (empty on the first
+    /// stage).
+    #[serde(default)]
+    pub components: Vec<ComponentTrajectory>,
+    /// The last chosen branch's test clips, each with its behaviour summary.
+    #[serde(default)]
+    pub clips: Vec<ClipInfo>,
     /// Previous round's dialogue of this role.
     #[serde(default)]
     pub dialogue: Vec<Turn>,
@@ -158,6 +166,9 @@ pub struct RewardAnalystContext {
     pub stage: u32,
     /// The orchestrator's reward objective.
     pub objective: String,
+    /// The stage's whole plan (without an orchestrator, the fixed plan: no directives).
+    #[serde(default)]
+    pub plan: Plan,
     /// The registry variables.
     pub variables: Vec<VariableInfo>,
     /// Reward-component trajectories of the chosen branch.
@@ -180,6 +191,9 @@ pub struct CurriculumAnalystContext {
     pub stage: u32,
     /// The orchestrator's curriculum objective.
     pub objective: String,
+    /// The stage's whole plan (without an orchestrator, the fixed plan: no directives).
+    #[serde(default)]
+    pub plan: Plan,
     /// SR / CR / TOR per task of the chosen branch.
     pub metrics: Vec<TaskMetrics>,
     /// The curriculum used last stage.
@@ -200,6 +214,9 @@ pub struct RewardGeneratorContext {
     pub variables: Vec<VariableInfo>,
     /// The reward analyst's blueprint.
     pub analysis: RewardAnalysis,
+    /// The stage's plan, whose reward changes the reward must carry out.
+    #[serde(default)]
+    pub plan: Plan,
     /// Reward-component trajectories of the chosen branch.
     pub trajectories: Vec<ComponentTrajectory>,
     /// Metrics of the chosen branch.
@@ -220,6 +237,9 @@ pub struct CurriculumGeneratorContext {
     pub stage: u32,
     /// The curriculum analyst's assessment.
     pub analysis: CurriculumAnalysis,
+    /// The stage's plan, whose pace and focus tasks the curriculum must carry out.
+    #[serde(default)]
+    pub plan: Plan,
     /// SR / CR / TOR per task of the chosen branch.
     pub metrics: Vec<TaskMetrics>,
     /// The parent's target test, one row per target task (empty without one).
@@ -253,6 +273,9 @@ pub struct ClipInfo {
     pub lane_changes: u32,
     /// Fraction of the route completed.
     pub progress_ratio: f64,
+    /// What the clip shows beyond the outcome (computed from its recorded steps).
+    #[serde(default)]
+    pub behaviour: BehaviourSummary,
 }
 
 /// Scorer context: one clip (its frames go as images).
@@ -264,12 +287,15 @@ pub struct ScorerContext {
     pub stage: u32,
     /// The clip's summary numbers.
     pub clip: ClipInfo,
+    /// The clip's behaviour summary as sentences (what the prompt shows).
+    #[serde(default)]
+    pub behaviour_text: String,
 }
 
 /// One branch as the reflection agent reads it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BranchReport {
-    /// Branch index.
+    /// Branch id (the number the reflection answers with).
     pub branch: u32,
     /// Test metrics (on the hardest task of its curriculum).
     pub metrics: TaskMetrics,
@@ -298,13 +324,53 @@ pub struct ReflectorContext {
 
 // ---- parsed outputs (also read by later roles' contexts) ----
 
-/// The orchestrator's plan.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The orchestrator's plan: the contract of a stage. The objectives say it in words;
+/// the diagnosis, the reward changes, the pace and the focus tasks are what the
+/// analysts and generators act on. A plan without directives (the fixed plan of the
+/// methods without an orchestrator) leaves each analyst to its own reading.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Plan {
     /// Reward generation objective g^(r).
     pub reward_objective: String,
     /// Curriculum generation objective g^(c).
     pub curriculum_objective: String,
+    /// The failure the plan addresses (e.g. "collisions during lane changes in dense
+    /// traffic").
+    #[serde(default)]
+    pub diagnosis: String,
+    /// Reward terms to strengthen (factor > 1) or weaken (factor < 1).
+    #[serde(default)]
+    pub reward_changes: Vec<TermChange>,
+    /// The curriculum's pace.
+    #[serde(default)]
+    pub pace: Option<Verdict>,
+    /// Tasks the curriculum must give a share.
+    #[serde(default)]
+    pub focus_tasks: Vec<String>,
+}
+
+impl Plan {
+    /// Whether the plan directs the analysts (any change, pace or focus task).
+    pub fn directs(&self) -> bool {
+        !self.reward_changes.is_empty() || self.pace.is_some() || !self.focus_tasks.is_empty()
+    }
+
+    /// The factor the plan sets on reward term `term`, if it names it.
+    pub fn factor(&self, term: &str) -> Option<f64> {
+        self.reward_changes
+            .iter()
+            .find(|c| c.term == term)
+            .map(|c| c.factor)
+    }
+}
+
+/// One reward change of a plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TermChange {
+    /// The reward term (component name).
+    pub term: String,
+    /// Its emphasis relative to now: > 1 stronger, < 1 weaker (0.25..=4).
+    pub factor: f64,
 }
 
 /// One reward term of the analyst's blueprint.
@@ -329,6 +395,9 @@ pub struct RewardAnalysis {
     pub diagnosis: String,
     /// The terms the next reward should have.
     pub terms: Vec<TermSpec>,
+    /// How the blueprint serves the plan (empty without plan directives).
+    #[serde(default)]
+    pub serves_plan: String,
 }
 
 /// The curriculum analyst's verdict on difficulty.
@@ -352,4 +421,7 @@ pub struct CurriculumAnalysis {
     pub verdict: Verdict,
     /// Tasks the next curriculum should weight most.
     pub focus_tasks: Vec<String>,
+    /// How the verdict and focus serve the plan (empty without plan directives).
+    #[serde(default)]
+    pub serves_plan: String,
 }

@@ -3,6 +3,7 @@
 
 use crate::agents::{AcceptAll, Agents, Call};
 use crate::backend::heuristic::core_names;
+use crate::behaviour::{BehaviourSummary, LaneChange};
 use crate::context::*;
 use crate::prompts::{PromptError, Prompts};
 use crate::tasks::{TaskMetrics, TaskWeight};
@@ -101,7 +102,9 @@ pub fn run(
                 emphasis: if n == "safety" { 2.0 } else { 1.0 },
             })
             .collect(),
+        serves_plan: String::new(),
     };
+    let plan = sample_plan();
     macro_rules! round {
         ($ctx:expr, $answer:expr) => {{
             let ctx = $ctx;
@@ -150,15 +153,18 @@ pub fn run(
                     metrics: sample_metrics(),
                     mean_score: Some(5.5),
                 }],
+                components: sample_trajectories(),
+                clips: vec![sample_clip()],
                 dialogue: vec![],
             },
-            |c| agents.orchestrate(c, call)
+            |c| agents.orchestrate(c, s, call)
         ),
         Role::RewardAnalyst => round!(
             RewardAnalystContext {
                 scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
-                objective: "Reduce collisions: strengthen safety and headway.".into(),
+                objective: plan.reward_objective.clone(),
+                plan: plan.clone(),
                 variables,
                 trajectories: sample_trajectories(),
                 metrics: sample_metrics(),
@@ -171,7 +177,8 @@ pub fn run(
             CurriculumAnalystContext {
                 scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
-                objective: "Hold the difficulty.".into(),
+                objective: plan.curriculum_objective.clone(),
+                plan: plan.clone(),
                 metrics: sample_metrics(),
                 previous_curriculum: sample_curriculum(),
                 dialogue: vec![]
@@ -184,6 +191,7 @@ pub fn run(
                 stage: 2,
                 variables,
                 analysis,
+                plan: plan.clone(),
                 trajectories: sample_trajectories(),
                 metrics: sample_metrics(),
                 previous_script: None,
@@ -198,8 +206,10 @@ pub fn run(
                 analysis: CurriculumAnalysis {
                     assessment: "Still learning low density.".into(),
                     verdict: Verdict::Hold,
-                    focus_tasks: vec!["low/mode1".into()]
+                    focus_tasks: vec!["low/mode1".into()],
+                    serves_plan: String::new(),
                 },
+                plan: plan.clone(),
                 metrics: sample_metrics(),
                 target: vec![],
                 previous_curriculum: sample_curriculum(),
@@ -211,17 +221,8 @@ pub fn run(
             ScorerContext {
                 scenario: ScenarioInfo::with_default_text(s),
                 stage: 2,
-                clip: ClipInfo {
-                    branch: 0,
-                    task: "low/mode1".into(),
-                    outcome: "success".into(),
-                    steps: 412,
-                    mean_speed_ratio: 0.83,
-                    min_ttc: 2.4,
-                    mean_abs_jerk: 1.7,
-                    lane_changes: 2,
-                    progress_ratio: 1.0
-                }
+                behaviour_text: sample_clip().behaviour.describe(),
+                clip: sample_clip(),
             },
             |c| agents.score(c, call)
         ),
@@ -262,5 +263,51 @@ pub fn run(
             },
             |c| agents.reflect(c, call)
         ),
+    }
+}
+
+/// A plan of the kind the orchestrator writes after collisions in lane changes.
+fn sample_plan() -> Plan {
+    Plan {
+        reward_objective: "Address collisions during lane changes: strengthen gap_acceptance ×2.".into(),
+        curriculum_objective: "Hold the difficulty and give low/mode1 its share.".into(),
+        diagnosis: "collisions during lane changes in low traffic".into(),
+        reward_changes: vec![TermChange {
+            term: "gap_acceptance".into(),
+            factor: 2.0,
+        }],
+        pace: Some(Verdict::Hold),
+        focus_tasks: vec!["low/mode1".into()],
+    }
+}
+
+/// A successful clip with one lane change and a short near miss.
+fn sample_clip() -> ClipInfo {
+    ClipInfo {
+        branch: 0,
+        task: "low/mode1".into(),
+        outcome: "success".into(),
+        steps: 412,
+        mean_speed_ratio: 0.83,
+        min_ttc: 1.2,
+        mean_abs_jerk: 1.7,
+        lane_changes: 1,
+        progress_ratio: 1.0,
+        behaviour: BehaviourSummary {
+            duration: 41.2,
+            near_miss_seconds: 0.8,
+            min_front_gap: 6.5,
+            mean_speed_vs_leader: 1.9,
+            hesitation_seconds: 0.0,
+            lane_changes: vec![LaneChange {
+                t: 12.3,
+                rear_gap: 14.0,
+                rear_closing: 1.2,
+                front_gap: 35.0,
+                reversal: false,
+            }],
+            collision_cause: None,
+            frames: Vec::new(),
+        },
     }
 }

@@ -8,6 +8,9 @@
 //! * [`backend`] — the embedded [`backend::Heuristic`] expert (the default, no network),
 //!   the OpenAI-compatible HTTP client, and record / replay.
 //! * [`prompts`] — one minijinja template per role, embedded, overridable.
+//! * [`branch_choice`] — the reflection's stated rule: target-test merit, the
+//!   behaviour score within the noise.
+//! * [`behaviour`] — what a test clip shows of the ego's driving, as numbers.
 //! * [`context`] — what each role reads; [`parse`] — what it writes, checked;
 //!   [`tasks`] — task weights, curricula and per-task metrics, which both speak of.
 //! * [`agents`] — the seven roles with the parse-and-repair loop.
@@ -24,9 +27,11 @@
 //!     scenario: ScenarioInfo::with_default_text(Scenario::Overtaking),
 //!     stage: 1,
 //!     history: vec![],
+//!     components: vec![],
+//!     clips: vec![],
 //!     dialogue: vec![],
 //! };
-//! let plan = agents.orchestrate(&ctx, Call::text(1, 0, 7)).unwrap();
+//! let plan = agents.orchestrate(&ctx, Scenario::Overtaking, Call::text(1, 0, 7)).unwrap();
 //! assert!(plan.value.curriculum_objective.contains("easiest"));
 //! ```
 
@@ -34,6 +39,8 @@
 
 pub mod agents;
 pub mod backend;
+pub mod behaviour;
+pub mod branch_choice;
 pub mod context;
 pub mod demo;
 pub mod glue;

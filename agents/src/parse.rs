@@ -186,12 +186,54 @@ fn non_empty(field: &str, s: &str) -> Result<(), ParseError> {
     Ok(())
 }
 
-/// Parse_O: the orchestrator's plan.
-pub fn parse_plan(text: &str) -> Result<Plan, ParseError> {
+/// The range a plan's reward-change factor must lie in.
+pub const PLAN_FACTOR_RANGE: std::ops::RangeInclusive<f64> = 0.25..=4.0;
+
+/// Parse_O: the orchestrator's plan over `scenario`'s task set: non-empty objectives;
+/// reward changes that name identifiers with a factor in [`PLAN_FACTOR_RANGE`], each
+/// term once; focus tasks of the task set.
+pub fn parse_plan(text: &str, scenario: Scenario) -> Result<Plan, ParseError> {
     let plan: Plan = typed(text)?;
     non_empty("reward_objective", &plan.reward_objective)?;
     non_empty("curriculum_objective", &plan.curriculum_objective)?;
+    check_plan_directives(&plan, scenario)?;
     Ok(plan)
+}
+
+/// The checks of a plan's directives (its reward changes and focus tasks).
+fn check_plan_directives(plan: &Plan, scenario: Scenario) -> Result<(), ParseError> {
+    for (i, c) in plan.reward_changes.iter().enumerate() {
+        if !ogr_sandbox::registry::is_identifier(&c.term) {
+            return Err(ParseError::Invalid {
+                field: format!("reward_changes[{i}].term"),
+                message: format!("`{}` is not an identifier", c.term),
+            });
+        }
+        if plan.reward_changes[..i].iter().any(|d| d.term == c.term) {
+            return Err(ParseError::Invalid {
+                field: format!("reward_changes[{i}].term"),
+                message: format!("`{}` is listed twice", c.term),
+            });
+        }
+        if !(c.factor.is_finite() && PLAN_FACTOR_RANGE.contains(&c.factor)) {
+            return Err(ParseError::Invalid {
+                field: format!("reward_changes[{i}].factor"),
+                message: format!(
+                    "{} is outside [{}, {}]",
+                    c.factor,
+                    PLAN_FACTOR_RANGE.start(),
+                    PLAN_FACTOR_RANGE.end()
+                ),
+            });
+        }
+    }
+    for (i, t) in plan.focus_tasks.iter().enumerate() {
+        task_of(scenario, t).map_err(|message| ParseError::Invalid {
+            field: format!("focus_tasks[{i}]"),
+            message,
+        })?;
+    }
+    Ok(())
 }
 
 /// The reward analyst's blueprint: at least one term, identifiers as names, finite
@@ -326,23 +368,32 @@ pub fn parse_score(text: &str) -> Result<Score, ParseError> {
 /// Parse_R: the reflection agent's choice.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Reflection {
-    /// Index of the chosen branch.
+    /// The id of the chosen branch (as the prompt lists it).
     pub chosen: u32,
     /// Why.
     pub reasons: Vec<String>,
+    /// Why that branch, in one sentence.
+    #[serde(default)]
+    pub why: String,
 }
 
-/// Parses a choice among `branches` branches.
-pub fn parse_reflection(text: &str, branches: usize) -> Result<Reflection, ParseError> {
+/// Parses a choice among the branches `offered` (their ids, as the prompt lists them):
+/// an id not offered is an error that lists the valid ones.
+pub fn parse_reflection(text: &str, offered: &[u32]) -> Result<Reflection, ParseError> {
     let r: Reflection = typed(text)?;
-    if (r.chosen as usize) >= branches {
+    if !offered.contains(&r.chosen) {
+        let ids: Vec<String> = offered.iter().map(u32::to_string).collect();
         return Err(ParseError::Invalid {
             field: "chosen".into(),
-            message: format!(
-                "branch {} does not exist: there are {branches} (0..{})",
-                r.chosen,
-                branches.saturating_sub(1)
-            ),
+            message: if offered.is_empty() {
+                format!("branch {} was not offered: no branch is", r.chosen)
+            } else {
+                format!(
+                    "branch {} was not offered; answer with one of the branch ids {}",
+                    r.chosen,
+                    ids.join(", ")
+                )
+            },
         });
     }
     Ok(r)
@@ -434,15 +485,20 @@ pub fn parse_reward_reply(text: &str) -> Result<RewardReply, ParseError> {
 pub mod schema {
     use serde_json::{json, Value};
 
-    /// Plan: reward objective + curriculum objective.
+    /// Plan: objectives, diagnosis, reward changes, pace and focus tasks.
     pub fn plan() -> Value {
-        json!({"type": "object", "required": ["reward_objective", "curriculum_objective"],
-            "properties": {"reward_objective": {"type": "string"}, "curriculum_objective": {"type": "string"}}})
+        json!({"type": "object", "required": ["reward_objective", "curriculum_objective", "diagnosis", "reward_changes", "pace", "focus_tasks"],
+            "properties": {"reward_objective": {"type": "string"}, "curriculum_objective": {"type": "string"},
+                "diagnosis": {"type": "string"},
+                "reward_changes": {"type": "array", "items": {"type": "object", "required": ["term", "factor"],
+                    "properties": {"term": {"type": "string"}, "factor": {"type": "number", "minimum": 0.25, "maximum": 4}}}},
+                "pace": {"type": "string", "enum": ["advance", "hold", "retreat"]},
+                "focus_tasks": {"type": "array", "items": {"type": "string"}}}})
     }
     /// Reward analysis: diagnosis + terms.
     pub fn reward_analysis() -> Value {
         json!({"type": "object", "required": ["diagnosis", "terms"], "properties": {
-            "diagnosis": {"type": "string"},
+            "diagnosis": {"type": "string"}, "serves_plan": {"type": "string"},
             "terms": {"type": "array", "items": {"type": "object",
                 "required": ["name", "meaning", "kind", "range", "emphasis"],
                 "properties": {"name": {"type": "string"}, "meaning": {"type": "string"},
@@ -453,7 +509,7 @@ pub mod schema {
     /// Curriculum analysis: assessment, verdict, focus tasks.
     pub fn curriculum_analysis() -> Value {
         json!({"type": "object", "required": ["assessment", "verdict", "focus_tasks"], "properties": {
-            "assessment": {"type": "string"},
+            "assessment": {"type": "string"}, "serves_plan": {"type": "string"},
             "verdict": {"type": "string", "enum": ["advance", "hold", "retreat"]},
             "focus_tasks": {"type": "array", "items": {"type": "string"}}}})
     }
@@ -469,10 +525,10 @@ pub mod schema {
             "score": {"type": "number", "minimum": 0, "maximum": 10},
             "reasons": {"type": "array", "items": {"type": "string"}}}})
     }
-    /// Reflection: chosen branch index with reasons.
+    /// Reflection: the chosen branch's id with reasons and a one-sentence why.
     pub fn reflection() -> Value {
-        json!({"type": "object", "required": ["chosen", "reasons"], "properties": {
-            "chosen": {"type": "integer", "minimum": 0},
+        json!({"type": "object", "required": ["chosen", "reasons", "why"], "properties": {
+            "chosen": {"type": "integer", "minimum": 0}, "why": {"type": "string"},
             "reasons": {"type": "array", "items": {"type": "string"}}}})
     }
 }

@@ -48,6 +48,7 @@ pub fn trajectories() -> Vec<ComponentTrajectory> {
 
 pub fn reward_analyst(s: Scenario, m: Vec<TaskMetrics>) -> RewardAnalystContext {
     RewardAnalystContext {
+        plan: Plan::default(),
         scenario: scenario(s),
         stage: 2,
         objective: "Balance progress and safety.".into(),
@@ -65,6 +66,7 @@ pub fn reward_generator(
     m: Vec<TaskMetrics>,
 ) -> RewardGeneratorContext {
     RewardGeneratorContext {
+        plan: Plan::default(),
         scenario: scenario(s),
         stage: 2,
         variables: variables_of(&registry()),

@@ -4,6 +4,7 @@
 use super::fixtures::*;
 use crate::agents::{AcceptAll, AgentSettings, Agents, Call};
 use crate::backend::Heuristic;
+use crate::behaviour::BehaviourSummary;
 use crate::context::*;
 use crate::prompts::Prompts;
 use crate::tasks::{TaskMetrics, TaskWeight};
@@ -341,6 +342,7 @@ fn the_curriculum_moves_along_the_task_set_by_success_rate() {
     let sc = Scenario::Overtaking;
     let run = |prev: Vec<TaskWeight>, m: Vec<TaskMetrics>| {
         let actx = CurriculumAnalystContext {
+            plan: Plan::default(),
             scenario: scenario(sc),
             stage: 2,
             objective: "x".into(),
@@ -353,6 +355,7 @@ fn the_curriculum_moves_along_the_task_set_by_success_rate() {
             .expect("analysis")
             .value;
         let gctx = CurriculumGeneratorContext {
+            plan: Plan::default(),
             scenario: scenario(sc),
             stage: 2,
             analysis: an.clone(),
@@ -445,11 +448,13 @@ fn parallel_curricula_differ_by_seed() {
     let a = agents(&prompts, 0.7);
     let sc = Scenario::Intersection;
     let analysis = CurriculumAnalysis {
+        serves_plan: String::new(),
         assessment: "mastered".into(),
         verdict: Verdict::Advance,
         focus_tasks: vec![],
     };
     let ctx = CurriculumGeneratorContext {
+        plan: Plan::default(),
         scenario: scenario(sc),
         stage: 3,
         analysis,
@@ -501,12 +506,14 @@ fn orchestrator_scorer_and_reflector_read_the_numbers() {
     };
     let plan = |h: Vec<StageRecord>| {
         let ctx = OrchestratorContext {
+            components: vec![],
+            clips: vec![],
             scenario: scenario(Scenario::Overtaking),
             stage: 2,
             history: h,
             dialogue: vec![],
         };
-        a.orchestrate(&ctx, Call::text(2, 0, 0))
+        a.orchestrate(&ctx, Scenario::Overtaking, Call::text(2, 0, 0))
             .expect("plan")
             .value
     };
@@ -529,12 +536,17 @@ fn orchestrator_scorer_and_reflector_read_the_numbers() {
         mean_abs_jerk: 1.0,
         lane_changes: 2,
         progress_ratio: if outcome == "success" { 1.0 } else { 0.4 },
+        behaviour: BehaviourSummary {
+            near_miss_seconds: if ttc < 1.5 { 1.0 } else { 0.0 },
+            ..BehaviourSummary::default()
+        },
     };
     let score = |c: ClipInfo| {
         a.score(
             &ScorerContext {
                 scenario: scenario(Scenario::Overtaking),
                 stage: 2,
+                behaviour_text: c.behaviour.describe(),
                 clip: c,
             },
             Call::text(2, 0, 0),
@@ -679,9 +691,11 @@ fn the_weakest_target_task_of_dense_traffic_joins_a_dense_curriculum() {
     ];
     let curriculum = |previous: &str| {
         let ctx = CurriculumGeneratorContext {
+            plan: Plan::default(),
             scenario: scenario(sc),
             stage: 4,
             analysis: CurriculumAnalysis {
+                serves_plan: String::new(),
                 assessment: "still learning".into(),
                 verdict: Verdict::Hold,
                 focus_tasks: vec![],

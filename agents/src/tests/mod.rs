@@ -4,6 +4,7 @@ mod fixtures;
 mod heuristic;
 mod openai;
 mod parse;
+mod plan_contract;
 mod prompts;
 mod repair;
 mod replay;

@@ -32,6 +32,10 @@ fn every_role_renders_with_its_context_block() {
     assert_eq!(back, ctx);
 
     let plan = OrchestratorContext {
+
+        components: vec![],
+
+        clips: vec![],
         scenario: scenario(Scenario::Overtaking),
         stage: 1,
         history: vec![],
@@ -63,11 +67,13 @@ fn overrides_replace_and_broken_ones_name_the_file() {
         mean_abs_jerk: 0.0,
         lane_changes: 0,
         progress_ratio: 1.0,
+        behaviour: Default::default(),
     };
     let r = p
         .render(
             Role::Scorer,
             &ScorerContext {
+                behaviour_text: String::new(),
                 scenario: scenario(Scenario::Overtaking),
                 stage: 1,
                 clip,

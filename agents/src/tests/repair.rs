@@ -10,6 +10,7 @@ use ogr_sim::Scenario;
 
 fn ctx() -> crate::context::RewardGeneratorContext {
     let analysis = RewardAnalysis {
+        serves_plan: String::new(),
         diagnosis: "start".into(),
         terms: vec![TermSpec {
             name: "progress".into(),
@@ -163,9 +164,42 @@ fn structured_roles_repair_bad_json_and_reject_out_of_range_choices() {
         "{\"chosen\": 0, \"reasons\": []}",
     ]);
     let a = Agents::new(&vlm, &prompts);
-    // With no branches even 0 is out of range: every answer fails.
+    // With no branches even 0 is not offered: every answer fails.
     let err = a.reflect(&ctx, Call::text(1, 0, 0)).unwrap_err();
-    assert!(err.to_string().contains("does not exist"), "{err}");
+    assert!(err.to_string().contains("was not offered"), "{err}");
+
+    // Branch 1 failed: the survivors are 0 and 2. An answer with the position of branch
+    // 2 among them (1) names a branch not offered: the repair round lists the valid ids,
+    // and the id then given is the branch chosen.
+    let report = |b: u32| crate::context::BranchReport {
+        branch: b,
+        metrics: metrics("low/mode0", 0.5, 0.2, 0.3),
+        target: vec![],
+        mean_score: None,
+        components: vec![],
+        curriculum: vec![],
+    };
+    let ctx = crate::context::ReflectorContext {
+        scenario: scenario(Scenario::Merging),
+        stage: 1,
+        branches: vec![report(0), report(2)],
+    };
+    let vlm = Scripted::new(&[
+        "{\"chosen\": 1, \"reasons\": []}",
+        "{\"chosen\": 2, \"reasons\": [\"ok\"], \"why\": \"it is safest\"}",
+    ]);
+    let a = Agents::new(&vlm, &prompts);
+    let r = a.reflect(&ctx, Call::text(1, 0, 0)).expect("repaired");
+    assert_eq!(r.value.chosen, 2);
+    assert_eq!(r.value.why, "it is safest");
+    assert_eq!(r.exchanges.len(), 2);
+    let repair = vlm.seen.lock().unwrap()[1].last_user_text();
+    assert!(
+        repair.contains("branch 1 was not offered") && repair.contains("ids 0, 2"),
+        "{repair}"
+    );
+    let prompt = &vlm.seen.lock().unwrap()[0].last_user_text();
+    assert!(prompt.contains("branch 0") && prompt.contains("branch 2"), "{prompt}");
 
     let vlm = Scripted::new(&[
         "{\"score\": \"great\"}",
@@ -182,8 +216,10 @@ fn structured_roles_repair_bad_json_and_reject_out_of_range_choices() {
         mean_abs_jerk: 0.0,
         lane_changes: 0,
         progress_ratio: 1.0,
+        behaviour: Default::default(),
     };
     let sctx = crate::context::ScorerContext {
+        behaviour_text: String::new(),
         scenario: scenario(Scenario::Merging),
         stage: 1,
         clip,

@@ -74,6 +74,7 @@ fn scorer_calls_for_different_clips_replay_separately() {
     let file = dir.path().join("scores.jsonl");
     let prompts = Prompts::embedded();
     let clip = |outcome: &str| crate::context::ScorerContext {
+        behaviour_text: String::new(),
         scenario: scenario(Scenario::Overtaking),
         stage: 1,
         clip: crate::context::ClipInfo {
@@ -86,6 +87,7 @@ fn scorer_calls_for_different_clips_replay_separately() {
             mean_abs_jerk: 0.5,
             lane_changes: 1,
             progress_ratio: 0.5,
+            behaviour: Default::default(),
         },
     };
     let call = |item| Call {
@@ -198,6 +200,7 @@ fn a_recorded_failure_replays_as_a_failure_and_images_do_not_change_heuristic_re
     // The heuristic reads numbers, not pixels.
     let prompts = Prompts::embedded();
     let ctx = crate::context::ScorerContext {
+        behaviour_text: String::new(),
         scenario: scenario(Scenario::Overtaking),
         stage: 1,
         clip: crate::context::ClipInfo {
@@ -210,6 +213,7 @@ fn a_recorded_failure_replays_as_a_failure_and_images_do_not_change_heuristic_re
             mean_abs_jerk: 0.5,
             lane_changes: 1,
             progress_ratio: 1.0,
+            behaviour: Default::default(),
         },
     };
     let user = prompts.render(Role::Scorer, &ctx).unwrap().user;

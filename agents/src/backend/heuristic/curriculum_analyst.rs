@@ -1,5 +1,7 @@
-//! The heuristic curriculum analyst: advance, hold or retreat from the success rate on
-//! the last curriculum's hardest task, and the tasks to focus on.
+//! The heuristic curriculum analyst: advance, hold or retreat, and the tasks to focus
+//! on. With a plan that sets a pace (an orchestrator's), the verdict is that pace and
+//! the plan's focus tasks lead the focus; without one (the ablation), the verdict is its
+//! own reading of the success rate on the last curriculum's hardest task.
 
 use super::{json_block, level, pct, rates, toward};
 use crate::context::{CurriculumAnalysis, CurriculumAnalystContext, Verdict};
@@ -12,11 +14,41 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
         .filter(|t| t.weight > 0.0)
         .collect();
     let easiest: Vec<String> = ctx.scenario.tasks.iter().take(2).cloned().collect();
+    let plan = &ctx.plan;
+    let planned_focus: Vec<String> = plan
+        .focus_tasks
+        .iter()
+        .filter(|t| ctx.scenario.tasks.contains(t))
+        .cloned()
+        .collect();
+    let serves = |verdict: Verdict| {
+        if plan.directs() {
+            format!(
+                "The verdict {verdict:?} follows the plan's pace{}{}.",
+                if plan.diagnosis.is_empty() {
+                    String::new()
+                } else {
+                    format!(" against {}", plan.diagnosis)
+                },
+                if planned_focus.is_empty() {
+                    String::new()
+                } else {
+                    format!(", and its focus tasks {} lead", planned_focus.join(", "))
+                }
+            )
+        } else {
+            String::new()
+        }
+    };
     if ctx.metrics.is_empty() || trained.is_empty() {
+        let verdict = plan.pace.unwrap_or(Verdict::Hold);
+        let mut focus_tasks = planned_focus.clone();
+        focus_tasks.extend(easiest.into_iter().filter(|t| !planned_focus.contains(t)));
         let a = CurriculumAnalysis {
             assessment: "No curriculum has been trained yet; begin with the easiest tasks.".into(),
-            verdict: Verdict::Hold,
-            focus_tasks: easiest,
+            verdict,
+            focus_tasks,
+            serves_plan: serves(verdict),
         };
         return format!(
             "{}\n\n{}",
@@ -32,13 +64,14 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
     let hard_metrics = ctx.metrics.iter().find(|m| m.task == hardest);
     let (sr, cr, tor, _) = rates(&ctx.metrics);
     let hard_sr = hard_metrics.map_or(sr, |m| m.success_rate);
-    let verdict = if hard_sr >= 0.8 && cr < 0.15 {
+    let own = if hard_sr >= 0.8 && cr < 0.15 {
         Verdict::Advance
     } else if sr < 0.3 {
         Verdict::Retreat
     } else {
         Verdict::Hold
     };
+    let verdict = plan.pace.unwrap_or(own);
     let mut worst: Vec<&TaskMetrics> = ctx.metrics.iter().collect();
     worst.sort_by(|a, b| a.success_rate.total_cmp(&b.success_rate));
     let focus: Vec<String> = match verdict {
@@ -59,6 +92,8 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
                 .collect()
         }
     };
+    let mut focus_tasks = planned_focus.clone();
+    focus_tasks.extend(focus.into_iter().filter(|t| !planned_focus.contains(t)));
     let assessment = format!(
         "On the last curriculum the policy reached SR {}, CR {}, TOR {} overall and SR {} on its hardest task {}. {}",
         pct(sr),
@@ -75,7 +110,8 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
     let a = CurriculumAnalysis {
         assessment,
         verdict,
-        focus_tasks: focus,
+        focus_tasks,
+        serves_plan: serves(verdict),
     };
     format!(
         "{}\n\n{}",

@@ -1,12 +1,17 @@
-//! The heuristic curriculum generator: task weights at the verdict's difficulty level,
-//! with the level below kept, the focus tasks, the weakest target task and a little
-//! rehearsal of every lighter density.
+//! The heuristic curriculum generator: task weights at the verdict's difficulty level
+//! (the plan's pace when it sets one, else the analyst's verdict), with the level below
+//! kept, the analyst's focus tasks, the plan's focus tasks (each its share at any
+//! level: the orchestrator chose them), the weakest target task and a little rehearsal
+//! of every lighter density.
 
 use super::{json_block, level, toward, Helper};
 use crate::context::{CurriculumGeneratorContext, Verdict};
 
 /// Weight (before normalising) of each lighter density a curriculum rehearses.
 const REHEARSAL: f64 = 0.05;
+
+/// Weight (before normalising) of each of the plan's focus tasks.
+const PLAN_FOCUS: f64 = 0.3;
 
 /// Weight (before normalising) of the weakest target-test task of the densest traffic.
 const WEAKEST_TARGET: f64 = 0.25;
@@ -42,7 +47,8 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
         .filter_map(|t| level(t))
         .max()
         .unwrap_or(0);
-    let target = match (current, ctx.analysis.verdict) {
+    let verdict = ctx.plan.pace.unwrap_or(ctx.analysis.verdict);
+    let target = match (current, verdict) {
         (None, _) => 0,
         (Some(c), Verdict::Advance) => (c + 1).min(max_level),
         (Some(c), Verdict::Hold) => c,
@@ -76,7 +82,7 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
     if let Some(h) = &hardest {
         let near: Vec<String> = main
             .iter()
-            .filter(|t| toward(h, t, ctx.analysis.verdict))
+            .filter(|t| toward(h, t, verdict))
             .cloned()
             .collect();
         if !near.is_empty() {
@@ -116,6 +122,11 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
             add(t, h.vary(0.2), &mut weights);
         }
     }
+    for t in &ctx.plan.focus_tasks {
+        if ctx.scenario.tasks.contains(t) {
+            add(t, h.vary(PLAN_FOCUS), &mut weights);
+        }
+    }
     // Train where the target test fails: once the main tasks are in the target's densest
     // traffic, the weakest target task of that density gets a share even a level beyond
     // (advancing one level at a time, no kept lineage ever trained on high density with
@@ -148,8 +159,13 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
         .map(|(t, w)| serde_json::json!({"task": t, "weight": ((w / total) * 1000.0).round() / 1000.0}))
         .collect();
     let mut out = format!(
-        "Verdict {:?}: the next stage trains at difficulty level {target} (density index + second-level index), with some weight on the level below to keep earlier skills.\n\n",
-        ctx.analysis.verdict
+        "Verdict {verdict:?}{}: the next stage trains at difficulty level {target} (density index + second-level index), with some weight on the level below to keep earlier skills{}.\n\n",
+        if ctx.plan.pace.is_some() { " (the plan's pace)" } else { "" },
+        if ctx.plan.focus_tasks.is_empty() {
+            String::new()
+        } else {
+            format!(" and a share for the plan's focus tasks {}", ctx.plan.focus_tasks.join(", "))
+        }
     );
     out.push_str(&json_block(&serde_json::json!({ "tasks": tasks })));
     out

@@ -3,7 +3,7 @@
 //! It reads exactly what a VLM is sent — the prompt text — and works from the
 //! ```` ```json context ```` block every prompt ends with (the numbers: metrics, component
 //! trajectories, variables, task set). It does **not** look at images: clip frames are
-//! ignored, and the scorer judges a clip by its summary numbers instead. It answers in the
+//! ignored, and the scorer judges a clip by its behaviour summary instead. It answers in the
 //! same form a model would (reasoning text plus a fenced Rhai script or JSON block), so
 //! the shared parsers run on its replies. The same request and seed give the same reply;
 //! different seeds give the N_G parallel samples their diversity, scaled by temperature.
@@ -76,8 +76,8 @@ impl Vlm for Heuristic {
             Role::CurriculumGenerator => {
                 curriculum_generator::generate_curriculum(&context(req)?, &mut h)
             }
-            Role::Scorer => scorer::score(&context(req)?, &mut h),
-            Role::Reflector => reflector::reflect(&context(req)?, &mut h),
+            Role::Scorer => scorer::score(&context(req)?),
+            Role::Reflector => reflector::reflect(&context(req)?),
         };
         Ok(VlmResponse {
             text,

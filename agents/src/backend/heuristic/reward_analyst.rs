@@ -1,5 +1,9 @@
-//! The heuristic reward analyst: a blueprint of terms from the term library, each
-//! emphasised by the failure it addresses and damped when it dominates or never varies.
+//! The heuristic reward analyst: a blueprint of terms from the term library. With a
+//! plan that directs (an orchestrator's), each term's emphasis is the plan's factor for
+//! it (1 when the plan does not name it, damped then when it dominates or never
+//! varies), and every term the plan names joins the blueprint. Without one (the
+//! ablation), it works from its own reading of the outcomes: each term emphasised by
+//! the failure it addresses, and damped when it dominates or never varies.
 
 use super::{json_block, pct, rates, terms};
 use crate::context::{RewardAnalysis, RewardAnalystContext, TermSpec};
@@ -34,11 +38,22 @@ pub(super) fn analyse_reward(ctx: &RewardAnalystContext) -> String {
     if sr >= 0.8 || mentions(&["comfort", "smooth"]) {
         names.push("lateral_comfort");
     }
+    let plan = &ctx.plan;
+    let directed = plan.directs();
+    for c in &plan.reward_changes {
+        if let Some(t) = terms::term(&c.term) {
+            if !names.contains(&t.name) {
+                names.push(t.name);
+            }
+        }
+    }
     let mut terms_out = Vec::new();
     for name in names {
         let Some(t) = terms::term(name) else { continue };
-        let mut e: f64 = 1.0;
+        let planned = plan.factor(name);
+        let mut e: f64 = planned.unwrap_or(1.0);
         match name {
+            _ if directed => {}
             "progress" | "speed" => {
                 e *= 1.0 + 2.0 * tor;
                 if mentions(&["stall", "progress", "timeout"]) {
@@ -58,7 +73,11 @@ pub(super) fn analyse_reward(ctx: &RewardAnalystContext) -> String {
             "terminal" => e *= 1.0 + tor + cr,
             _ => {}
         }
-        if let Some(c) = ctx.trajectories.iter().find(|c| c.name == name) {
+        if let Some(c) = ctx
+            .trajectories
+            .iter()
+            .find(|c| c.name == name && planned.is_none())
+        {
             let share = if total_abs > 0.0 {
                 c.mean.abs() / total_abs
             } else {
@@ -91,18 +110,47 @@ pub(super) fn analyse_reward(ctx: &RewardAnalystContext) -> String {
             emphasis: (e.clamp(0.1, 10.0) * 100.0).round() / 100.0,
         });
     }
-    if cr >= 0.25 {
+    if directed {
+        let _ = write!(
+            diagnosis,
+            "The plan diagnoses {}; its reward changes set the emphases. ",
+            if plan.diagnosis.is_empty() {
+                "no failure by name"
+            } else {
+                &plan.diagnosis
+            }
+        );
+    } else if cr >= 0.25 {
         diagnosis.push_str("Collisions are the main failure: the collision cost, the leader's time to collision, headway and gap acceptance get more weight. ");
     }
-    if tor >= 0.25 {
+    if tor >= 0.25 && !directed {
         diagnosis.push_str("Timeouts show the policy stalls: progress, speed and the timeout penalty get more weight. ");
     }
-    if off >= 0.2 {
+    if off >= 0.2 && !directed {
         diagnosis.push_str("The ego leaves the road: lane keeping gets more weight. ");
     }
+    let serves_plan = if directed {
+        let carried: Vec<String> = plan
+            .reward_changes
+            .iter()
+            .filter(|c| terms_out.iter().any(|t| t.name == c.term))
+            .map(|c| format!("{} ×{}", c.term, c.factor))
+            .collect();
+        format!(
+            "It carries the plan's changes ({}); the terms the plan does not name keep emphasis 1.",
+            if carried.is_empty() {
+                "none".to_string()
+            } else {
+                carried.join(", ")
+            }
+        )
+    } else {
+        String::new()
+    };
     let analysis = RewardAnalysis {
         diagnosis: diagnosis.trim().to_string(),
         terms: terms_out,
+        serves_plan,
     };
     let mut out = format!("Objective: {}\n\n{}\n\n", ctx.objective, analysis.diagnosis);
     out.push_str(&json_block(

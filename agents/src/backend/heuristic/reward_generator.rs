@@ -3,10 +3,11 @@
 //! scale ([`terms::Scales`]), so that it orders the outcomes by construction; proposing
 //! the variables the best form of a term would need; and, when a judge sends the reward
 //! back because its outcomes are out of order, moving the scales the way the violation
-//! asks.
+//! asks. The plan's reward changes are carried out on the blueprint first
+//! ([`with_plan`]), so the term weights move as the plan says within that scheme.
 
 use super::{json_block, terms, Helper, Variant};
-use crate::context::{RewardGeneratorContext, TermSpec};
+use crate::context::{Plan, RewardGeneratorContext, TermSpec};
 use serde::Deserialize;
 use std::fmt::Write as _;
 
@@ -64,6 +65,34 @@ fn emphasis(terms: &[TermSpec], name: &str) -> f64 {
         .map_or(1.0, |t| t.emphasis)
 }
 
+/// The blueprint `terms` with `plan`'s reward changes carried out: a term the plan
+/// strengthens gets at least its factor as emphasis, one it weakens at most its factor,
+/// and a library term the plan names but the blueprint lacks joins at the plan's factor.
+fn with_plan(terms: &[TermSpec], plan: &Plan) -> Vec<TermSpec> {
+    let mut out = terms.to_vec();
+    for c in &plan.reward_changes {
+        match out.iter_mut().find(|t| t.name == c.term) {
+            Some(t) => {
+                if (c.factor > 1.0 && t.emphasis < c.factor) || (c.factor < 1.0 && t.emphasis > c.factor) {
+                    t.emphasis = c.factor;
+                }
+            }
+            None => {
+                if let Some(term) = terms::term(&c.term) {
+                    out.push(TermSpec {
+                        name: term.name.into(),
+                        meaning: term.meaning.into(),
+                        kind: term.kind.name().into(),
+                        range: term.range.map(|x| x * term.base_weight * c.factor),
+                        emphasis: c.factor,
+                    });
+                }
+            }
+        }
+    }
+    out
+}
+
 pub(super) fn generate_reward(
     ctx: &RewardGeneratorContext,
     missing: &[String],
@@ -75,7 +104,7 @@ pub(super) fn generate_reward(
         |v: &str| ctx.variables.iter().any(|x| x.name == v) && !missing.iter().any(|m| m == v);
     let known = |v: &str| ctx.variables.iter().any(|x| x.name == v);
     let (fix_collision, fix_progress, fix_timeout, fix_shaping) = corrections(judgements);
-    let spec = &ctx.analysis.terms;
+    let spec = &with_plan(&ctx.analysis.terms, &ctx.plan);
     let scales = terms::Scales::new(
         h.vary(emphasis(spec, "progress")) * fix_progress,
         emphasis(spec, "terminal") * fix_timeout,
@@ -152,6 +181,24 @@ pub(super) fn generate_reward(
         terms::lit(scales.collision),
         fit
     );
+    if !ctx.plan.reward_changes.is_empty() {
+        let moves: Vec<String> = ctx
+            .plan
+            .reward_changes
+            .iter()
+            .map(|c| format!("{} ×{}", c.term, c.factor))
+            .collect();
+        let _ = writeln!(
+            out,
+            "The plan ({}) asks for {}; the weights below carry it out.",
+            if ctx.plan.diagnosis.is_empty() {
+                "no diagnosis"
+            } else {
+                &ctx.plan.diagnosis
+            },
+            moves.join(", ")
+        );
+    }
     if !judgements.is_empty() {
         out.push_str("The last reward ordered the outcomes wrongly, so I moved the scales as the violations ask.\n");
     }

@@ -1,0 +1,443 @@
+//! Issue 17 in the agents: the plan is the contract the analysts and generators follow
+//! (and without it the two sides can pull apart), the scorer judges behaviour beyond
+//! the outcome, and the reflection's rule lets the score break ties within the noise.
+
+use super::fixtures::*;
+use crate::agents::{AcceptAll, AgentSettings, Agents, Call};
+use crate::backend::Heuristic;
+use crate::behaviour::{BehaviourSummary, CollisionCause, LaneChange};
+use crate::branch_choice;
+use crate::context::*;
+use crate::prompts::Prompts;
+use crate::tasks::{TaskMetrics, TaskWeight};
+use ogr_sandbox::{Frame, Limits, RewardProgram, ScriptSource};
+use ogr_sim::Scenario;
+
+fn agents(prompts: &Prompts) -> Agents<'_> {
+    Agents {
+        vlm: &Heuristic,
+        prompts,
+        settings: AgentSettings {
+            temperature: 0.0,
+            ..AgentSettings::default()
+        },
+    }
+}
+
+fn plan(changes: &[(&str, f64)], pace: Verdict, focus: &[&str]) -> Plan {
+    Plan {
+        reward_objective: "r".into(),
+        curriculum_objective: "c".into(),
+        diagnosis: "a test diagnosis".into(),
+        reward_changes: changes
+            .iter()
+            .map(|(t, f)| TermChange {
+                term: (*t).into(),
+                factor: *f,
+            })
+            .collect(),
+        pace: Some(pace),
+        focus_tasks: focus.iter().map(|t| (*t).to_string()).collect(),
+    }
+}
+
+/// Every component of `script` on a frame built by `set`, by name.
+fn components(script: &str, set: &[(&str, f64)]) -> Vec<(String, f64)> {
+    let registry = registry();
+    let mut p = RewardProgram::compile(
+        &ScriptSource::rhai("t.rhai", script),
+        &registry,
+        &Limits::default(),
+    )
+    .expect("compiles");
+    let mut frame = Frame::defaults(&registry);
+    for (name, v) in set {
+        frame.set(registry.index_of(name).expect(name), *v);
+    }
+    p.evaluate(&frame).expect("evaluates");
+    p.components()
+        .iter()
+        .cloned()
+        .zip(p.values().iter().copied())
+        .collect()
+}
+
+fn value(c: &[(String, f64)], name: &str) -> f64 {
+    c.iter()
+        .find(|(n, _)| n == name)
+        .map_or(0.0, |(_, v)| *v)
+}
+
+#[test]
+fn the_plan_changes_what_the_generators_write() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts);
+    let registry = registry();
+    let analysis = a
+        .analyse_reward(
+            &reward_analyst(Scenario::Overtaking, vec![metrics("low/mode1", 0.5, 0.3, 0.2)]),
+            Call::text(2, 0, 1),
+        )
+        .expect("analysis")
+        .value;
+    // Same context, two plans: one against tailgating, one against dawdling.
+    let safety = plan(&[("leader_safety", 3.0), ("speed", 0.5)], Verdict::Hold, &[]);
+    let pace = plan(&[("speed", 3.0), ("leader_safety", 0.5)], Verdict::Hold, &[]);
+    let script = |p: &Plan| {
+        let mut ctx =
+            reward_generator(Scenario::Overtaking, analysis.clone(), vec![]);
+        ctx.plan = p.clone();
+        a.generate_reward(&ctx, &registry, &Limits::default(), &AcceptAll, Call::text(2, 0, 5))
+            .expect("reward")
+            .value
+            .script
+    };
+    let (s_safety, s_pace) = (script(&safety), script(&pace));
+    assert_ne!(s_safety, s_pace);
+    // Closing fast on the leader, well below the limit: both terms bite.
+    let frame = [
+        ("front_gap", 6.0),
+        ("front_rel_speed", -6.0),
+        ("leader_ttc", 1.0),
+        ("speed_ratio", 0.3),
+        ("ego_speed", 6.0),
+    ];
+    let (c_safety, c_pace) = (components(&s_safety, &frame), components(&s_pace, &frame));
+    let ratio = |c: &[(String, f64)]| value(c, "leader_safety") / value(c, "speed");
+    assert!(
+        ratio(&c_safety) > 4.0 * ratio(&c_pace),
+        "safety plan {c_safety:?} / pace plan {c_pace:?}"
+    );
+    // A term the plan names that the blueprint lacks joins the reward.
+    let lane = plan(&[("lane_change", 2.0)], Verdict::Hold, &[]);
+    let mut thin = analysis.clone();
+    thin.terms.retain(|t| t.name != "lane_change");
+    let mut ctx = reward_generator(Scenario::Overtaking, thin, vec![]);
+    ctx.plan = lane;
+    let r = a
+        .generate_reward(&ctx, &registry, &Limits::default(), &AcceptAll, Call::text(2, 0, 5))
+        .expect("reward")
+        .value;
+    assert!(r.components.iter().any(|c| c == "lane_change"), "{:?}", r.components);
+
+    // Curricula: the plan's pace and focus tasks decide.
+    let canalysis = CurriculumAnalysis {
+        assessment: "a".into(),
+        verdict: Verdict::Hold,
+        focus_tasks: vec![],
+        serves_plan: String::new(),
+    };
+    let curriculum = |p: &Plan| {
+        let ctx = CurriculumGeneratorContext {
+            scenario: scenario(Scenario::Overtaking),
+            stage: 3,
+            analysis: canalysis.clone(),
+            plan: p.clone(),
+            metrics: vec![metrics("low/mode1", 0.9, 0.05, 0.05)],
+            target: vec![],
+            previous_curriculum: vec![TaskWeight {
+                task: "low/mode1".into(),
+                weight: 1.0,
+            }],
+            dialogue: vec![],
+        };
+        a.generate_curriculum(&ctx, Scenario::Overtaking, Call::text(3, 0, 2))
+            .expect("curriculum")
+            .value
+    };
+    let weight = |c: &crate::tasks::Curriculum, t: &str| {
+        c.tasks.iter().find(|w| w.task == t).map_or(0.0, |w| w.weight)
+    };
+    let forward = curriculum(&plan(&[], Verdict::Advance, &["high/mode2"]));
+    let back = curriculum(&plan(&[], Verdict::Retreat, &["empty/mode0"]));
+    assert_ne!(forward, back);
+    assert!(weight(&forward, "high/mode2") >= 0.15, "{forward:?}");
+    assert_eq!(weight(&back, "high/mode2"), 0.0, "{back:?}");
+    assert!(weight(&back, "empty/mode0") >= 0.15, "{back:?}");
+    let level = |c: &crate::tasks::Curriculum| {
+        c.tasks
+            .iter()
+            .filter(|w| w.task != "high/mode2" && w.task != "empty/mode0")
+            .map(|w| {
+                let t: ogr_sim::Task = w.task.parse().unwrap();
+                t.density.index() + t.mode.index()
+            })
+            .max()
+            .unwrap_or(0)
+    };
+    assert!(level(&forward) > level(&back), "{forward:?} {back:?}");
+}
+
+/// The parent of the ablation test: it masters its curriculum's hardest task (so a
+/// curriculum analyst on its own advances) while stalling elsewhere (so a reward analyst
+/// on its own pushes speed and progress).
+fn split_history() -> (Vec<TaskMetrics>, Vec<TaskWeight>) {
+    (
+        vec![
+            metrics("low/mode1", 0.9, 0.05, 0.05),
+            metrics("low/mode0", 0.35, 0.05, 0.6),
+            metrics("medium/mode1", 0.3, 0.1, 0.6),
+        ],
+        vec![TaskWeight {
+            task: "low/mode1".into(),
+            weight: 1.0,
+        }],
+    )
+}
+
+#[test]
+fn without_the_orchestrator_the_analysts_pull_apart_and_with_it_they_follow_one_plan() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts);
+    let (rows, curriculum) = split_history();
+    let analyse = |p: Plan| {
+        let mut rctx = reward_analyst(Scenario::Overtaking, rows.clone());
+        rctx.plan = p.clone();
+        let ra = a.analyse_reward(&rctx, Call::text(2, 0, 1)).expect("ra").value;
+        let cctx = CurriculumAnalystContext {
+            scenario: scenario(Scenario::Overtaking),
+            stage: 2,
+            objective: p.curriculum_objective.clone(),
+            plan: p,
+            metrics: rows.clone(),
+            previous_curriculum: curriculum.clone(),
+            dialogue: vec![],
+        };
+        let ca = a
+            .analyse_curriculum(&cctx, Scenario::Overtaking, Call::text(2, 0, 2))
+            .expect("ca")
+            .value;
+        (ra, ca)
+    };
+    let emphasis = |ra: &RewardAnalysis, t: &str| {
+        ra.terms.iter().find(|x| x.name == t).map_or(1.0, |x| x.emphasis)
+    };
+    // The ablation: a plan without directives. The reward side pushes speed while the
+    // curriculum side advances into denser traffic.
+    let (ra, ca) = analyse(Plan {
+        reward_objective: "Reach the goal safely.".into(),
+        curriculum_objective: "Advance as the success rate allows.".into(),
+        ..Plan::default()
+    });
+    assert!(emphasis(&ra, "speed") > 1.3, "{ra:?}");
+    assert_eq!(ca.verdict, Verdict::Advance, "{ca:?}");
+    assert!(ra.serves_plan.is_empty() && ca.serves_plan.is_empty());
+    // With the orchestrator: its plan from the same history, which both follow.
+    let octx = OrchestratorContext {
+        scenario: scenario(Scenario::Overtaking),
+        stage: 2,
+        history: vec![StageRecord {
+            stage: 1,
+            chosen_branch: Some(0),
+            reward_objective: "r".into(),
+            curriculum_objective: "c".into(),
+            curriculum: curriculum.clone(),
+            metrics: rows.clone(),
+            mean_score: Some(4.0),
+        }],
+        components: vec![],
+        clips: vec![],
+        dialogue: vec![],
+    };
+    let p = a
+        .orchestrate(&octx, Scenario::Overtaking, Call::text(2, 0, 0))
+        .expect("plan")
+        .value;
+    assert!(p.diagnosis.contains("stalling"), "{p:?}");
+    assert_eq!(p.pace, Some(Verdict::Hold));
+    let (ra, ca) = analyse(p.clone());
+    assert_eq!(Some(ca.verdict), p.pace);
+    for c in &p.reward_changes {
+        assert_eq!(emphasis(&ra, &c.term), c.factor, "{c:?} in {ra:?}");
+    }
+    for t in &p.focus_tasks {
+        assert!(ca.focus_tasks.contains(t), "{t} in {ca:?}");
+    }
+    assert!(!ra.serves_plan.is_empty() && !ca.serves_plan.is_empty());
+}
+
+#[test]
+fn the_orchestrator_reads_who_caused_the_collisions_in_the_clips() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts);
+    let clip = |cause: CollisionCause| ClipInfo {
+        branch: 0,
+        task: "high/mode1".into(),
+        outcome: "collision".into(),
+        steps: 120,
+        mean_speed_ratio: 0.7,
+        min_ttc: 0.0,
+        mean_abs_jerk: 1.0,
+        lane_changes: 1,
+        progress_ratio: 0.3,
+        behaviour: BehaviourSummary {
+            collision_cause: Some(cause),
+            ..BehaviourSummary::default()
+        },
+    };
+    let plan_for = |cause: CollisionCause| {
+        let ctx = OrchestratorContext {
+            scenario: scenario(Scenario::Overtaking),
+            stage: 2,
+            history: vec![StageRecord {
+                stage: 1,
+                chosen_branch: Some(0),
+                reward_objective: "r".into(),
+                curriculum_objective: "c".into(),
+                curriculum: vec![],
+                metrics: vec![metrics("high/mode1", 0.4, 0.4, 0.2)],
+                mean_score: Some(2.0),
+            }],
+            components: vec![],
+            clips: vec![clip(cause), clip(cause)],
+            dialogue: vec![],
+        };
+        a.orchestrate(&ctx, Scenario::Overtaking, Call::text(2, 0, 0))
+            .expect("plan")
+            .value
+    };
+    let cut_in = plan_for(CollisionCause::DuringLaneChange);
+    let rear = plan_for(CollisionCause::RearEndedKeepingLane);
+    assert!(cut_in.diagnosis.contains("lane changes in high traffic"), "{cut_in:?}");
+    assert_eq!(cut_in.reward_changes[0].term, "gap_acceptance");
+    assert!(rear.reward_changes.iter().any(|c| c.term == "speed" && c.factor > 1.0), "{rear:?}");
+    assert_eq!(cut_in.focus_tasks, vec!["high/mode1".to_string()]);
+    assert_eq!(cut_in.pace, Some(Verdict::Hold));
+}
+
+fn scored(a: &Agents<'_>, outcome: &str, progress: f64, b: BehaviourSummary) -> (f64, Vec<String>) {
+    let clip = ClipInfo {
+        branch: 0,
+        task: "medium/mode1".into(),
+        outcome: outcome.into(),
+        steps: 300,
+        mean_speed_ratio: 0.8,
+        min_ttc: if b.near_miss_seconds > 0.0 { 1.0 } else { 5.0 },
+        mean_abs_jerk: 1.0,
+        lane_changes: b.lane_changes.len() as u32,
+        progress_ratio: progress,
+        behaviour: b,
+    };
+    let ctx = ScorerContext {
+        scenario: scenario(Scenario::Overtaking),
+        stage: 2,
+        behaviour_text: clip.behaviour.describe(),
+        clip,
+    };
+    let s = a.score(&ctx, Call::text(2, 0, 3)).expect("score").value;
+    (s.score, s.reasons)
+}
+
+#[test]
+fn the_scorer_judges_who_caused_a_collision_and_how_a_success_was_driven() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts);
+    let change = |rear_gap: f64, reversal: bool| LaneChange {
+        t: 5.0,
+        rear_gap,
+        rear_closing: 2.0,
+        front_gap: 40.0,
+        reversal,
+    };
+    let clean = scored(&a, "success", 1.0, BehaviourSummary::default());
+    let near = scored(
+        &a,
+        "success",
+        1.0,
+        BehaviourSummary {
+            near_miss_seconds: 1.5,
+            ..BehaviourSummary::default()
+        },
+    );
+    let zigzag = scored(
+        &a,
+        "success",
+        1.0,
+        BehaviourSummary {
+            lane_changes: vec![change(30.0, false), change(30.0, true), change(30.0, true)],
+            ..BehaviourSummary::default()
+        },
+    );
+    let hesitant = scored(
+        &a,
+        "timeout",
+        0.6,
+        BehaviourSummary {
+            hesitation_seconds: 12.0,
+            ..BehaviourSummary::default()
+        },
+    );
+    let crash = |cause: CollisionCause, gap: f64| {
+        scored(
+            &a,
+            "collision",
+            0.5,
+            BehaviourSummary {
+                collision_cause: Some(cause),
+                lane_changes: vec![change(gap, false)],
+                ..BehaviourSummary::default()
+            },
+        )
+    };
+    let rear_ended = crash(CollisionCause::RearEndedKeepingLane, 40.0);
+    let cut_in = crash(CollisionCause::DuringLaneChange, 3.0);
+    assert!(clean.0 > near.0 && near.0 > rear_ended.0, "{clean:?} {near:?} {rear_ended:?}");
+    assert!(clean.0 > zigzag.0, "{zigzag:?}");
+    assert!(rear_ended.0 > cut_in.0 && cut_in.0 >= 0.0, "{rear_ended:?} {cut_in:?}");
+    assert!(cut_in.0 > 0.0, "a collision clip is no longer clamped to 0: {cut_in:?}");
+    assert!(near.1.iter().any(|r| r.contains("near misses")), "{near:?}");
+    assert!(cut_in.1.iter().any(|r| r.contains("cut in")), "{cut_in:?}");
+    assert!(hesitant.1.iter().any(|r| r.contains("held back")), "{hesitant:?}");
+    // A judge, not a dice roll: the same clip at another seed scores the same.
+    assert_eq!(clean, scored(&a, "success", 1.0, BehaviourSummary::default()));
+}
+
+fn report(b: u32, sr: f64, cr: f64, n: u32, score: Option<f64>) -> BranchReport {
+    let mut m = metrics("high/mode1", sr, cr, 1.0 - sr - cr);
+    m.episodes = n;
+    BranchReport {
+        branch: b,
+        metrics: metrics("low/mode0", 1.0, 0.0, 0.0),
+        target: vec![m],
+        mean_score: score,
+        components: vec![],
+        curriculum: vec![],
+    }
+}
+
+#[test]
+fn the_reflection_breaks_ties_within_the_noise_by_the_behaviour_score() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts);
+    let reflect = |branches: Vec<BranchReport>| {
+        let ctx = ReflectorContext {
+            scenario: scenario(Scenario::Overtaking),
+            stage: 2,
+            branches,
+        };
+        a.reflect(&ctx, Call::text(2, 0, 0)).expect("reflection").value
+    };
+    // 20 episodes: SR 55 % against 50 % is within one standard error (about 0.16 on
+    // the difference); the better-driving branch wins.
+    let r = reflect(vec![
+        report(0, 0.55, 0.2, 20, Some(3.0)),
+        report(3, 0.5, 0.2, 20, Some(6.5)),
+    ]);
+    assert_eq!(r.chosen, 3, "{r:?}");
+    assert!(r.why.contains("within one standard error"), "{r:?}");
+    // 400 episodes: the same rates are beyond the noise; merit decides.
+    let r = reflect(vec![
+        report(0, 0.75, 0.1, 400, Some(3.0)),
+        report(3, 0.6, 0.1, 400, Some(6.5)),
+    ]);
+    assert_eq!(r.chosen, 0, "{r:?}");
+    assert!(r.why.contains("beyond the noise"), "{r:?}");
+    // Without scores the tie goes to the merit.
+    let c = branch_choice::choose(&[
+        report(0, 0.55, 0.2, 20, None),
+        report(3, 0.5, 0.2, 20, None),
+    ])
+    .unwrap();
+    assert_eq!((c.chosen, c.by_score), (0, false));
+    assert_eq!(c.tied, vec![0, 3]);
+}
