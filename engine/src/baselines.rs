@@ -27,11 +27,14 @@ pub fn fixed_curriculum(weights: &[(Task, f64)]) -> Curriculum {
 }
 
 /// The plan of every stage of a method without an orchestrator (and the fallback when
-/// the orchestrator gives no usable answer on the first stage).
+/// the orchestrator gives no usable answer on the first stage): objectives in words,
+/// no diagnosis, reward changes, pace or focus tasks.
 pub fn fixed_plan() -> Plan {
     Plan {
         reward_objective: "Reach the goal safely and efficiently: progress, safe gaps, no collisions, smooth control.".into(),
         curriculum_objective: "Start on the easiest tasks and advance as the success rate allows.".into(),
+        // No directives: each analyst works from its own reading of the metrics.
+        ..Plan::default()
     }
 }
 

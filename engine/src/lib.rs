@@ -10,7 +10,8 @@
 //!   [`run_view`] — each role's context built from it.
 //! * [`baselines`] — the expert reward, fixed curricula and plan of the baselines.
 //! * [`stage_loop`] — the OGR loop (orchestrate, generate, train, test, reflect), resume.
-//! * [`trial`] — in-training tests and the evaluation table.
+//! * [`trial`] — in-training tests, the target test, clip choice and the evaluation table;
+//!   [`behaviour_summary`] — what a clip shows of the ego's driving, from its steps.
 //! * [`experiment`] — `report.md` of a run, and the paper's Tables I–V as runs of the loop.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue (from `ogr-agents`,
 //!   which needs it too; every registry the loop loads goes through it).
@@ -19,6 +20,7 @@
 
 pub mod audit;
 pub mod baselines;
+pub mod behaviour_summary;
 pub mod driving_env;
 pub mod experiment;
 pub mod memory;

@@ -78,7 +78,9 @@ impl<'a> RunView<'a> {
         })
     }
 
-    /// The orchestrator's context for `stage`: every earlier stage and its previous dialogue.
+    /// The orchestrator's context for `stage`: every earlier stage, the last chosen
+    /// branch's reward components and clips (with their behaviour summaries), and its
+    /// previous dialogue.
     pub fn orchestrator(&self, stage: u32) -> Result<OrchestratorContext, MemoryError> {
         let history = self
             .memory
@@ -86,21 +88,24 @@ impl<'a> RunView<'a> {
             .into_iter()
             .filter(|s| s.stage < stage && s.chosen_branch.is_some())
             .collect();
+        let ParentData { trajectories, .. } = self.parent_data(stage)?;
         Ok(OrchestratorContext {
             scenario: self.scenario.clone(),
             stage,
             history,
+            components: trajectories,
+            clips: self.parent_clips(stage)?,
             dialogue: self
                 .memory
                 .previous_dialogue(self.run, Role::Orchestrator, stage, 0)?,
         })
     }
 
-    /// The reward analyst's context: the plan's reward objective and the parent's data.
+    /// The reward analyst's context: the stage's plan and the parent's data.
     pub fn reward_analyst(
         &self,
         stage: u32,
-        objective: &str,
+        plan: &Plan,
     ) -> Result<RewardAnalystContext, MemoryError> {
         let ParentData {
             trajectories,
@@ -111,7 +116,8 @@ impl<'a> RunView<'a> {
         Ok(RewardAnalystContext {
             scenario: self.scenario.clone(),
             stage,
-            objective: objective.to_string(),
+            objective: plan.reward_objective.clone(),
+            plan: plan.clone(),
             variables: self.variables.clone(),
             trajectories,
             metrics,
@@ -122,11 +128,11 @@ impl<'a> RunView<'a> {
         })
     }
 
-    /// The curriculum analyst's context: the plan's curriculum objective and the parent's data.
+    /// The curriculum analyst's context: the stage's plan and the parent's data.
     pub fn curriculum_analyst(
         &self,
         stage: u32,
-        objective: &str,
+        plan: &Plan,
     ) -> Result<CurriculumAnalystContext, MemoryError> {
         let ParentData {
             metrics,
@@ -136,7 +142,8 @@ impl<'a> RunView<'a> {
         Ok(CurriculumAnalystContext {
             scenario: self.scenario.clone(),
             stage,
-            objective: objective.to_string(),
+            objective: plan.curriculum_objective.clone(),
+            plan: plan.clone(),
             metrics,
             previous_curriculum,
             dialogue: self
@@ -145,12 +152,14 @@ impl<'a> RunView<'a> {
         })
     }
 
-    /// The reward generator's context for one branch.
+    /// The reward generator's context for one branch: the analysis and the plan it
+    /// carries out.
     pub fn reward_generator(
         &self,
         stage: u32,
         branch: u32,
         analysis: &RewardAnalysis,
+        plan: &Plan,
     ) -> Result<RewardGeneratorContext, MemoryError> {
         let ParentData {
             trajectories,
@@ -163,6 +172,7 @@ impl<'a> RunView<'a> {
             stage,
             variables: self.variables.clone(),
             analysis: analysis.clone(),
+            plan: plan.clone(),
             trajectories,
             metrics,
             previous_script,
@@ -175,12 +185,14 @@ impl<'a> RunView<'a> {
         })
     }
 
-    /// The curriculum generator's context for one branch.
+    /// The curriculum generator's context for one branch: the analysis and the plan it
+    /// carries out.
     pub fn curriculum_generator(
         &self,
         stage: u32,
         branch: u32,
         analysis: &CurriculumAnalysis,
+        plan: &Plan,
     ) -> Result<CurriculumGeneratorContext, MemoryError> {
         let ParentData {
             metrics,
@@ -192,6 +204,7 @@ impl<'a> RunView<'a> {
             scenario: self.scenario.clone(),
             stage,
             analysis: analysis.clone(),
+            plan: plan.clone(),
             metrics,
             target,
             previous_curriculum,
@@ -238,6 +251,20 @@ impl<'a> RunView<'a> {
         })
     }
 
+    /// The parent's test clips with their behaviour summaries (read from beside each
+    /// clip's GIF; a clip whose summary file is missing or unreadable is left out).
+    pub fn parent_clips(&self, stage: u32) -> Result<Vec<ClipInfo>, MemoryError> {
+        let Some(p) = self.parent(stage)? else {
+            return Ok(Vec::new());
+        };
+        Ok(self
+            .memory
+            .clips(self.run, p.stage, p.branch)?
+            .iter()
+            .filter_map(|c| read_clip_summary(std::path::Path::new(&c.path)))
+            .collect())
+    }
+
     /// Up to `max` sampled frame paths of the parent's test clips (empty on the first
     /// stage: text only until the first feedback loop).
     pub fn parent_frames(&self, stage: u32, max: usize) -> Result<Vec<String>, MemoryError> {
@@ -260,4 +287,16 @@ pub fn load_frames(paths: &[String]) -> (Vec<Vec<u8>>, Vec<String>) {
         }
     }
     (ok, missing)
+}
+
+/// Where a clip's summary numbers and behaviour summary are kept: beside its GIF, with
+/// the extension `json`.
+pub fn clip_summary_path(gif: &std::path::Path) -> std::path::PathBuf {
+    gif.with_extension("json")
+}
+
+/// The summary kept beside the clip `gif`, if it is there and reads.
+pub fn read_clip_summary(gif: &std::path::Path) -> Option<ClipInfo> {
+    let text = std::fs::read_to_string(clip_summary_path(gif)).ok()?;
+    serde_json::from_str(&text).ok()
 }

@@ -303,6 +303,10 @@ pub enum Method {
     Ogr,
     /// OGR without the orchestrator (the paper's ablation): a fixed plan.
     OgrNoOrchestrator,
+    /// OGR without clip scores: clips are recorded and their behaviour summaries reach
+    /// the orchestrator, but no scorer is called and the reflection decides on the
+    /// metrics alone (separates the scores' effect from the orchestrator's).
+    OgrNoClipScores,
     /// LearningFlow-style: reward and curriculum generated each stage from numbers and
     /// text only — no orchestrator, no clips, no scoring.
     LearningFlow,
@@ -319,20 +323,33 @@ pub enum Method {
 
 impl Method {
     /// Every method, in Table I's order.
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 7] = [
         Method::VanillaPpo,
         Method::CurriculumPpo,
         Method::AutoReward,
         Method::LearningFlow,
         Method::OgrNoOrchestrator,
+        Method::OgrNoClipScores,
         Method::Ogr,
     ];
+
+    /// The method named `name` (its kebab-case name), or the names there are.
+    pub fn parse(name: &str) -> Result<Method, String> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+                format!("unknown method `{name}`; expected one of {}", names.join(", "))
+            })
+    }
 
     /// The kebab-case name (as in `config.toml`).
     pub fn name(self) -> &'static str {
         match self {
             Method::Ogr => "ogr",
             Method::OgrNoOrchestrator => "ogr-no-orchestrator",
+            Method::OgrNoClipScores => "ogr-no-clip-scores",
             Method::LearningFlow => "learning-flow",
             Method::AutoReward => "auto-reward",
             Method::VanillaPpo => "vanilla-ppo",
@@ -342,7 +359,7 @@ impl Method {
 
     /// Whether the orchestrator plans the stages.
     pub fn orchestrates(self) -> bool {
-        self == Method::Ogr
+        matches!(self, Method::Ogr | Method::OgrNoClipScores)
     }
 
     /// Whether agents generate the rewards (else the expert reward is used and no agent
@@ -355,12 +372,20 @@ impl Method {
     pub fn generates_curricula(self) -> bool {
         matches!(
             self,
-            Method::Ogr | Method::OgrNoOrchestrator | Method::LearningFlow
+            Method::Ogr | Method::OgrNoOrchestrator | Method::OgrNoClipScores | Method::LearningFlow
         )
     }
 
-    /// Whether test clips are rendered and scored.
+    /// Whether test clips are rendered (with their behaviour summaries).
     pub fn uses_clips(self) -> bool {
+        matches!(
+            self,
+            Method::Ogr | Method::OgrNoOrchestrator | Method::OgrNoClipScores
+        )
+    }
+
+    /// Whether the rendered clips are scored by the scoring agent.
+    pub fn uses_clip_scores(self) -> bool {
         matches!(self, Method::Ogr | Method::OgrNoOrchestrator)
     }
 

@@ -5,8 +5,12 @@
 //! shape of the paper's tables).
 //!
 //! A trial episode is a pure function of (policy, task, seed): actions are greedy, so an
-//! episode chosen for a clip is simply played again with a recorder attached.
+//! episode chosen for a clip is simply played again with a recorder attached. The clips
+//! of a branch come from its target test — the same seeds for every branch of a stage —
+//! stratified by outcome ([`pick_clips`]); every episode carries its behaviour summary
+//! ([`crate::behaviour_summary`]).
 
+use crate::behaviour_summary::{key_frame_steps, BehaviourRecorder};
 use crate::driving_env::outcome_name;
 use crate::train_config::Target;
 use ogr_agents::context::ClipInfo;
@@ -111,24 +115,36 @@ impl Driver<'_> {
     }
 }
 
+/// A clip being recorded: the recorder, the step stride it records at, and how many
+/// key frames will be taken of it (the behaviour summary describes those instants).
+pub struct Capture<'a> {
+    /// The recorder.
+    pub recorder: &'a mut ClipRecorder,
+    /// Record every `stride`-th simulation step (as the recorder was made).
+    pub stride: usize,
+    /// Key frames sent to the agents.
+    pub key_frames: usize,
+}
+
 /// Plays one episode of `task` from `seed`, the driver deciding every
-/// `decision_interval` simulation steps; renders into `recorder` when given.
+/// `decision_interval` simulation steps; renders into `capture` when given.
 pub fn play(
     driver: &mut Driver<'_>,
     sim: &mut SimEnv,
     task: Task,
     seed: u64,
     decision_interval: usize,
-    mut recorder: Option<&mut ClipRecorder>,
+    mut capture: Option<Capture<'_>>,
     times: &mut DecisionTimes,
 ) -> Result<TrialEpisode, TrialError> {
     let mut obs = vec![0.0f32; sim.observation_len()];
     let first = sim.reset(seed, task, &mut obs)?;
-    if let Some(r) = recorder.as_deref_mut() {
-        r.record(sim);
+    if let Some(c) = capture.as_mut() {
+        c.recorder.record(sim);
     }
+    let mut behaviour = BehaviourRecorder::new(&first);
     let route = first.get(Signal::RouteLength).max(1e-9);
-    let (mut steps, mut speed_ratio, mut jerk, mut lane_changes) = (0u32, 0.0, 0.0, 0u32);
+    let (mut steps, mut speed_ratio, mut jerk) = (0u32, 0.0, 0.0);
     let mut min_ttc = f64::INFINITY;
     let mut last = first;
     let mut action = None;
@@ -142,23 +158,25 @@ pub fn play(
         };
         let step = sim.step(action, &mut obs)?;
         times.add(t0.elapsed());
-        if let Some(r) = recorder.as_deref_mut() {
-            r.record(sim);
+        if let Some(c) = capture.as_mut() {
+            c.recorder.record(sim);
         }
         let s = &step.signals;
         steps += 1;
         speed_ratio += s.get(Signal::EgoSpeed) / s.get(Signal::SpeedLimit).max(1e-9);
         jerk += s.get(Signal::EgoJerk).abs();
         min_ttc = min_ttc.min(s.get(Signal::MinTtc));
-        if s.get(Signal::LaneChangeCmd) != 0.0 && last.get(Signal::LaneChangeCmd) == 0.0 {
-            lane_changes += 1;
-        }
+        behaviour.observe(s);
         last = step.signals;
         if let Some(o) = step.outcome {
             break o;
         }
     };
     let n = f64::from(steps.max(1));
+    let key_frames = capture.as_ref().map_or(Vec::new(), |c| {
+        key_frame_steps(steps as usize, c.stride, c.key_frames)
+    });
+    let behaviour = behaviour.finish(outcome, &key_frames);
     Ok(TrialEpisode {
         task,
         seed,
@@ -171,8 +189,9 @@ pub fn play(
             mean_speed_ratio: speed_ratio / n,
             min_ttc: if min_ttc.is_finite() { min_ttc } else { 10.0 },
             mean_abs_jerk: jerk / n,
-            lane_changes,
+            lane_changes: behaviour.lane_changes.len() as u32,
             progress_ratio: (last.get(Signal::Progress) / route).clamp(0.0, 1.0),
+            behaviour,
         },
     })
 }
@@ -193,10 +212,19 @@ pub fn metrics(task: &str, episodes: &[TrialEpisode]) -> TaskMetrics {
     }
 }
 
+/// A played target test.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TargetTest {
+    /// One row of metrics per task, in the tasks' order.
+    pub rows: Vec<TaskMetrics>,
+    /// Every episode, in play order.
+    pub episodes: Vec<TrialEpisode>,
+}
+
 /// The target test: `episodes` greedy episodes spread in turn over `tasks`, episode `i`
 /// from `seed_of(i)`; one row of metrics per task, in `tasks` order (a task that got no
-/// episode has no row). With seeds that depend on the stage only, every policy tested
-/// in a stage plays the very same episodes.
+/// episode has no row), and the episodes. With seeds that depend on the stage only,
+/// every policy tested in a stage plays the very same episodes.
 pub fn target_test(
     driver: &mut Driver<'_>,
     sim: &mut SimEnv,
@@ -205,11 +233,12 @@ pub fn target_test(
     seed_of: impl Fn(u32) -> u64,
     decision_interval: usize,
     times: &mut DecisionTimes,
-) -> Result<Vec<TaskMetrics>, TrialError> {
+) -> Result<TargetTest, TrialError> {
     if tasks.is_empty() {
         return Err(TrialError::NoTask);
     }
     let mut played: Vec<Vec<TrialEpisode>> = vec![Vec::new(); tasks.len()];
+    let mut all = Vec::new();
     for i in 0..episodes {
         let k = i as usize % tasks.len();
         let ep = play(
@@ -221,29 +250,76 @@ pub fn target_test(
             None,
             times,
         )?;
-        played[k].push(ep);
+        played[k].push(ep.clone());
+        all.push(ep);
     }
-    Ok(tasks
-        .iter()
-        .zip(&played)
-        .filter(|(_, eps)| !eps.is_empty())
-        .map(|(t, eps)| metrics(&t.to_string(), eps))
-        .collect())
+    Ok(TargetTest {
+        rows: tasks
+            .iter()
+            .zip(&played)
+            .filter(|(_, eps)| !eps.is_empty())
+            .map(|(t, eps)| metrics(&t.to_string(), eps))
+            .collect(),
+        episodes: all,
+    })
 }
 
-/// Which `n` of `episodes` become clips: failures first (collisions, off-road, then
-/// timeouts), then successes, each group in play order.
+/// Which `n` of `episodes` become clips, stratified by outcome so that the clips
+/// represent the branch: each outcome (collision, off-road, timeout, success, in that
+/// order) gets its share of `n` by largest remainder, every outcome that occurred at
+/// least one clip while `n` allows (taken from the largest share), and within an
+/// outcome the clips are spread evenly over its episodes in play order.
 pub fn pick_clips(episodes: &[TrialEpisode], n: usize) -> Vec<usize> {
-    let rank = |o: Outcome| match o {
-        Outcome::Collision => 0,
-        Outcome::OffRoad => 1,
-        Outcome::Timeout => 2,
-        Outcome::Success => 3,
-    };
-    let mut idx: Vec<usize> = (0..episodes.len()).collect();
-    idx.sort_by_key(|&i| (rank(episodes[i].outcome), i));
-    idx.truncate(n);
-    idx
+    let order = [
+        Outcome::Collision,
+        Outcome::OffRoad,
+        Outcome::Timeout,
+        Outcome::Success,
+    ];
+    let groups: Vec<Vec<usize>> = order
+        .iter()
+        .map(|o| {
+            (0..episodes.len())
+                .filter(|&i| episodes[i].outcome == *o)
+                .collect()
+        })
+        .collect();
+    let total = episodes.len();
+    let n = n.min(total);
+    if n == 0 {
+        return Vec::new();
+    }
+    // Largest remainder of n × share.
+    let mut take: Vec<usize> = groups.iter().map(|g| n * g.len() / total).collect();
+    let mut rest: Vec<usize> = (0..groups.len()).collect();
+    rest.sort_by_key(|&k| (std::cmp::Reverse((n * groups[k].len()) % total), k));
+    let mut left = n - take.iter().sum::<usize>();
+    for &k in &rest {
+        if left == 0 {
+            break;
+        }
+        if take[k] < groups[k].len() {
+            take[k] += 1;
+            left -= 1;
+        }
+    }
+    // Every outcome that occurred gets a clip while some other outcome has two.
+    for k in 0..groups.len() {
+        if take[k] == 0 && !groups[k].is_empty() {
+            if let Some(donor) = (0..groups.len())
+                .filter(|&d| take[d] > 1)
+                .max_by_key(|&d| (take[d], std::cmp::Reverse(d)))
+            {
+                take[donor] -= 1;
+                take[k] = 1;
+            }
+        }
+    }
+    groups
+        .iter()
+        .zip(&take)
+        .flat_map(|(g, &k)| (0..k).map(move |j| g[j * g.len() / k]))
+        .collect()
 }
 
 /// The evaluation table: one row per density, each averaged over that density's

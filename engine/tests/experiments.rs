@@ -25,6 +25,7 @@ fn settings(out: &Path) -> ExperimentSettings {
         scenario: "overtaking".into(),
         out: out.to_path_buf(),
         command: "test".into(),
+        methods: Vec::new(),
     }
 }
 
@@ -179,14 +180,16 @@ fn the_lane_keeping_rule_is_a_deterministic_reference_driver() {
         )
         .unwrap()
     };
-    let rows = test();
+    let played = test();
+    assert_eq!(played.episodes.len(), 4);
+    let rows = played.rows.clone();
     assert_eq!(rows.len(), 2);
     assert_eq!(
         (rows[0].task.as_str(), rows[0].episodes),
         ("empty/mode0", 2)
     );
     assert_eq!(rows[0].success_rate, 1.0, "{rows:?}");
-    assert_eq!(rows, test());
+    assert_eq!(played, test());
 }
 
 #[test]

@@ -43,6 +43,16 @@ fn tiny() -> TrainConfig {
     TrainConfig::preset(Preset::Tiny)
 }
 
+/// The tiny preset without the reward audit: for the tests whose backend hands in a
+/// reward the audit would send back (one that reads a missing variable, or one that
+/// blows its budget on the reference episodes), so that the loop trains on it.
+fn unaudited() -> TrainConfig {
+    TrainConfig {
+        reward_audit: false,
+        ..tiny()
+    }
+}
+
 /// Every training episode of a run: (stage, branch, episode, task, outcome, return bits).
 fn episodes(memory: &Path) -> Vec<(u32, u32, u32, String, String, u64)> {
     let c = rusqlite::Connection::open(memory).unwrap();
@@ -344,7 +354,7 @@ fn human_in_the_loop(pause: bool) -> Maintainer {
     let dir = tmp.path().join("run");
     let mut opts = options(&registry, &reviews, &vlm, &prompts, &maintainer);
     opts.pause_for_review = pause;
-    let out = stage_loop::start(&dir, tiny(), &opts).unwrap();
+    let out = stage_loop::start(&dir, unaudited(), &opts).unwrap();
     // Stage 1: the request was raised and training went on without the variable.
     assert_eq!(out.stages[0].reviews.len(), 1);
     assert_eq!(out.stages[0].reviews[0].0, "lateral_accel");
@@ -383,7 +393,7 @@ fn a_reward_that_blows_its_budget_mid_training_fails_its_branch_only() {
     let dir = tmp.path().join("run");
     let out = stage_loop::start(
         &dir,
-        tiny(),
+        unaudited(),
         &options(
             &root().join("observation_registry.toml"),
             &tmp.path().join("reviews"),

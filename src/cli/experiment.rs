@@ -8,7 +8,7 @@ use clap::Args;
 use ogr_agents::prompts::Prompts;
 use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
 use ogr_engine::stage_loop::TrainOptions;
-use ogr_engine::train_config::{Preset, Target};
+use ogr_engine::train_config::{Method, Preset, Target};
 use ogr_sandbox::ReviewStore;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -43,6 +43,10 @@ pub struct ExperimentArgs {
     /// The results directory.
     #[arg(long, default_value = "results")]
     out: PathBuf,
+    /// Table I's methods, comma-separated (e.g. `ogr,ogr-no-orchestrator`); all when
+    /// absent.
+    #[arg(long, value_delimiter = ',')]
+    methods: Vec<String>,
 }
 
 /// Runs `ogr experiment`.
@@ -63,6 +67,11 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
         review_poll: Duration::from_secs(2),
         observer: &bars,
     };
+    let methods = args
+        .methods
+        .iter()
+        .map(|m| Method::parse(m.trim()).map_err(|e| anyhow!(e)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let settings = ExperimentSettings {
         preset,
         seeds: args.seeds.max(1),
@@ -71,6 +80,7 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
         scenario: args.scenario.clone(),
         out: args.out.clone(),
         command: std::env::args().collect::<Vec<_>>().join(" "),
+        methods,
     };
     let t0 = Instant::now();
     let (path, table) = experiment::run(experiment, &settings, &opts)?;

@@ -1,4 +1,5 @@
-//! What runs tell: [`report`] writes one run's `report.md`, and this module runs the
+//! What runs tell: [`report`] writes one run's `report.md` (its clip section in
+//! [`clip_report`]), and this module runs the
 //! paper's evaluation (section V) as runs of the same loop: Table I (OGR against the
 //! baselines), Table II (OGR after each stage), Table III (other scenarios), Table IV
 //! (learning algorithms) and Table V (executor time per control step).
@@ -9,6 +10,7 @@
 //! already holds a completed run is evaluated again, not retrained, so an interrupted
 //! experiment continues where it stopped.
 
+pub mod clip_report;
 pub mod report;
 
 use crate::memory::Memory;
@@ -82,6 +84,8 @@ pub struct ExperimentSettings {
     pub out: PathBuf,
     /// The command line that started it (recorded beside the tables).
     pub command: String,
+    /// Table I's methods, in Table I's order (empty: every method and the rule row).
+    pub methods: Vec<Method>,
 }
 
 /// Mean and standard deviation over seeds of SR / CR / TOR per density.
@@ -146,6 +150,58 @@ pub fn markdown(first: &str, rows: &[Row], seeds: u32) -> String {
                     let _ = write!(s, " {m:.1} |");
                 }
             }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Mean and standard error of the per-seed differences `a[i] − b[i]`.
+fn paired(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    let n = d.len().max(1) as f64;
+    let m = d.iter().sum::<f64>() / n;
+    let var = if d.len() > 1 {
+        d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
+    (m, (var / n).sqrt())
+}
+
+/// Table I's differences of OGR from each other method, paired by seed (the same
+/// seed's runs play the same evaluation episodes): SR and CR per density in points, as
+/// mean ± standard error. Empty without OGR or without another method.
+pub fn differences_from_ogr(per_method: &[(Method, Vec<EvalTable>)]) -> String {
+    let Some((_, ogr)) = per_method.iter().find(|(m, _)| *m == Method::Ogr) else {
+        return String::new();
+    };
+    let others: Vec<&(Method, Vec<EvalTable>)> =
+        per_method.iter().filter(|(m, _)| *m != Method::Ogr).collect();
+    if others.is_empty() || ogr.is_empty() {
+        return String::new();
+    }
+    let densities = ogr[0].rows.len();
+    let mut s = format!(
+        "\nOGR minus each method, paired by seed over {} seed(s), in points (mean ± standard error):\n\n| OGR minus |",
+        ogr.len()
+    );
+    for r in &ogr[0].rows {
+        let _ = write!(s, " {} ΔSR | {} ΔCR |", r.task, r.task);
+    }
+    s.push_str("\n|---|");
+    s.push_str(&"---:|".repeat(2 * densities));
+    s.push('\n');
+    for (m, tables) in others {
+        let n = tables.len().min(ogr.len());
+        let _ = write!(s, "| {} |", m.name());
+        for d in 0..densities {
+            let pick = |t: &[EvalTable], f: fn(&ogr_agents::tasks::TaskMetrics) -> f64| -> Vec<f64> {
+                t[..n].iter().map(|e| 100.0 * f(&e.rows[d])).collect()
+            };
+            let (sr, sr_se) = paired(&pick(ogr, |x| x.success_rate), &pick(tables, |x| x.success_rate));
+            let (cr, cr_se) = paired(&pick(ogr, |x| x.collision_rate), &pick(tables, |x| x.collision_rate));
+            let _ = write!(s, " {sr:+.1} ± {sr_se:.1} | {cr:+.1} ± {cr_se:.1} |");
         }
         s.push('\n');
     }
@@ -299,7 +355,12 @@ pub fn run(
     let body = match experiment {
         Experiment::Table1 => {
             let mut rows = Vec::new();
-            for method in Method::ALL {
+            let chosen: Vec<Method> = Method::ALL
+                .into_iter()
+                .filter(|m| settings.methods.is_empty() || settings.methods.contains(m))
+                .collect();
+            let mut per_method: Vec<(Method, Vec<EvalTable>)> = Vec::new();
+            for method in chosen {
                 let mut finals = Vec::new();
                 let mut firsts = Vec::new();
                 for &seed in &seeds {
@@ -325,6 +386,7 @@ pub fn run(
                 } else {
                     rows.push(row(method.name(), &finals));
                 }
+                per_method.push((method, finals));
             }
             // Not a method: the simulator's lane-keeping rule on the same episodes, as a
             // measure of what the executor achieves without any learning.
@@ -345,7 +407,9 @@ pub fn run(
                 )?);
             }
             rows.push(row(RULE_ROW, &rule));
-            markdown("method", &rows, settings.seeds)
+            let mut md = markdown("method", &rows, settings.seeds);
+            md.push_str(&differences_from_ogr(&per_method));
+            md
         }
         Experiment::Evolution => {
             let mut per_stage: Vec<(u32, Vec<EvalTable>, u32)> = Vec::new();

@@ -148,6 +148,7 @@ fn render(
         if let Some(note) = &st.choice_note {
             let _ = writeln!(md, "\nChoice: {note}\n");
         }
+        md.push_str(&super::clip_report::section(rd, memory, run, st.stage)?);
         if let Some(c) = st.chosen_branch {
             if let Some((m, _)) = memory.evaluations(run, st.stage, c)?.last() {
                 let comps = memory

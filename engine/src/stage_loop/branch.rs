@@ -5,7 +5,8 @@
 use super::{derive_seed, CallItem, Loop, TrainError, TARGET_TEST_STREAM};
 use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
 use crate::memory::{EpisodeSummary, MemoryError};
-use crate::trial::{self, DecisionTimes, Driver, TrialEpisode, TrialError};
+use crate::trial::{self, Capture, DecisionTimes, Driver, TargetTest, TrialEpisode, TrialError};
+use ogr_agents::context::Plan;
 use ogr_agents::tasks::{Curriculum, TaskMetrics};
 use ogr_policy::{Learner, PolicyError, VecEnv};
 use ogr_sandbox::{EvalError, PrepareError, Registry, RewardProgram, ScriptSource};
@@ -68,6 +69,8 @@ pub(super) struct BranchPlan {
     pub(super) reward: Option<String>,
     pub(super) curriculum: Curriculum,
     pub(super) failure: Option<String>,
+    /// The stage's plan (the curricula regenerated within the stage follow it too).
+    pub(super) stage_plan: Plan,
 }
 
 /// What a branch's worker returns.
@@ -80,6 +83,8 @@ pub(super) struct BranchRun {
     pub(super) test_task: String,
     /// The target test, one row per target task (empty without one).
     pub(super) target_test: Vec<TaskMetrics>,
+    /// The target test's episodes (the clips are chosen among them).
+    pub(super) target_episodes: Vec<TrialEpisode>,
     pub(super) clips: Vec<(TrialEpisode, PathBuf, Vec<PathBuf>)>,
     pub(super) times: StepTimes,
     pub(super) policy_time: Duration,
@@ -98,10 +103,10 @@ impl Loop<'_> {
         policy: &mut Learner,
         sim: &mut SimEnv,
         times: &mut DecisionTimes,
-    ) -> Result<Vec<TaskMetrics>, TrialError> {
+    ) -> Result<TargetTest, TrialError> {
         let cfg = &self.cfg;
         if cfg.target_test_episodes == 0 {
-            return Ok(Vec::new());
+            return Ok(TargetTest::default());
         }
         let tasks = self.target.test_tasks();
         trial::target_test(
@@ -165,6 +170,7 @@ impl Loop<'_> {
             test: Vec::new(),
             test_task: String::new(),
             target_test: Vec::new(),
+            target_episodes: Vec::new(),
             clips: Vec::new(),
             times: StepTimes::default(),
             policy_time: Duration::ZERO,
@@ -270,7 +276,7 @@ impl Loop<'_> {
                 next_curriculum += cfg.schedule.curriculum_every;
                 seq += 1;
                 let t = Instant::now();
-                let regen = self.regenerate_curriculum(s, b, seq, &curriculum);
+                let regen = self.regenerate_curriculum(s, b, seq, &curriculum, &plan.stage_plan);
                 out.agent_time += t.elapsed();
                 if let Some(c) = regen.map_err(|e| BranchError::Curriculum(Box::new(e)))? {
                     curriculum = c;
@@ -301,7 +307,9 @@ impl Loop<'_> {
                 &mut times,
             )?);
         }
-        out.target_test = self.target_test(s, &mut policy, &mut sim, &mut times)?;
+        let target = self.target_test(s, &mut policy, &mut sim, &mut times)?;
+        out.target_test = target.rows;
+        out.target_episodes = target.episodes;
         out.test_time += t.elapsed();
         let t = Instant::now();
         let dir = self.rd.clips(s);
@@ -314,8 +322,19 @@ impl Loop<'_> {
         } else {
             0
         };
-        for (k, i) in trial::pick_clips(&out.test, clips).into_iter().enumerate() {
-            let ep = &out.test[i];
+        // The clips represent the branch on the target test's episodes (the same seeds
+        // for every branch of the stage), stratified by outcome; without a target test,
+        // on its own test.
+        let pool = if out.target_episodes.is_empty() {
+            &out.test
+        } else {
+            &out.target_episodes
+        };
+        let picked: Vec<TrialEpisode> = trial::pick_clips(pool, clips)
+            .into_iter()
+            .map(|i| pool[i].clone())
+            .collect();
+        for (k, ep) in picked.iter().enumerate() {
             let mut rec = ClipRecorder::new(cfg.clip_stride);
             let again = trial::play(
                 &mut Driver::Policy(&mut policy),
@@ -323,7 +342,11 @@ impl Loop<'_> {
                 ep.task,
                 ep.seed,
                 cfg.decision_interval,
-                Some(&mut rec),
+                Some(Capture {
+                    recorder: &mut rec,
+                    stride: cfg.clip_stride,
+                    key_frames: cfg.frames_per_clip,
+                }),
                 &mut times,
             )?;
             let gif = dir.join(format!("branch{b}-clip{k}.gif"));
@@ -336,9 +359,18 @@ impl Loop<'_> {
             }
             let mut again = again;
             again.info.branch = b;
+            write_behaviour(&gif, &again.info)?;
             out.clips.push((again, gif, frames));
         }
         out.render_time += t.elapsed();
         Ok(policy)
     }
+}
+
+/// The clip's summary numbers and behaviour summary beside its GIF (`….json`), where
+/// the next stage's orchestrator and `report.md` read them.
+fn write_behaviour(gif: &std::path::Path, info: &ogr_agents::context::ClipInfo) -> Result<(), BranchError> {
+    let path = crate::run_view::clip_summary_path(gif);
+    let text = serde_json::to_string_pretty(info).unwrap_or_default();
+    std::fs::write(&path, text).map_err(|source| BranchError::Io { path, source })
 }

@@ -17,24 +17,54 @@ use ogr_agents::context::{
     Verdict,
 };
 use ogr_agents::tasks::{Curriculum, TaskWeight};
+use ogr_agents::Role;
 use ogr_sandbox::{Registry, RewardProgram, ScriptSource};
 use std::path::Path;
 
+/// What a stage's generators work from: the plan and the two analyses.
+#[derive(Debug, Clone)]
+pub(super) struct Analyses {
+    /// The stage's plan.
+    pub(super) plan: Plan,
+    /// The reward analyst's blueprint.
+    pub(super) reward: RewardAnalysis,
+    /// The curriculum analyst's assessment.
+    pub(super) curriculum: CurriculumAnalysis,
+}
+
 impl Loop<'_> {
-    pub(super) fn plan(&self, s: u32, view: &RunView<'_>) -> Result<Plan, TrainError> {
-        let previous = self
-            .memory
-            .stage_history(self.run)?
+    /// The plan of the latest stage before `s` that has one: the orchestrator's parsed
+    /// answer (all its fields), else the objectives the stage recorded.
+    pub(super) fn previous_plan(&self, s: u32) -> Result<Option<Plan>, TrainError> {
+        let history = self.memory.stage_history(self.run)?;
+        let Some(h) = history
             .into_iter()
             .rev()
             .find(|h| h.stage < s && !h.reward_objective.is_empty())
-            .map(|h| Plan {
-                reward_objective: h.reward_objective,
-                curriculum_objective: h.curriculum_objective,
-            });
+        else {
+            return Ok(None);
+        };
+        let parsed = self
+            .memory
+            .parsed_answers(self.run, h.stage, Role::Orchestrator)?
+            .into_iter()
+            .filter_map(|(_, _, v)| serde_json::from_value::<Plan>(v).ok())
+            .next_back();
+        Ok(Some(parsed.unwrap_or(Plan {
+            reward_objective: h.reward_objective,
+            curriculum_objective: h.curriculum_objective,
+            ..Plan::default()
+        })))
+    }
+
+    /// The plan of stage `s`: the fixed plan without an orchestrator; the previous plan
+    /// off the orchestrator's cadence; else the orchestrator's (or, when it gives no
+    /// usable answer, the previous plan or the fixed one).
+    pub(super) fn plan(&self, s: u32, view: &RunView<'_>) -> Result<Plan, TrainError> {
         if !self.cfg.method.orchestrates() {
             return Ok(baselines::fixed_plan());
         }
+        let previous = self.previous_plan(s)?;
         if let (false, Some(p)) = (self.cfg.schedule.orchestrates_at(s), &previous) {
             return Ok(p.clone());
         }
@@ -46,26 +76,29 @@ impl Loop<'_> {
         let ctx = view.orchestrator(s)?;
         let mut call = self.call(s, 0, CallItem::Plan);
         call.images = &images;
-        let answer = self.timed(|| self.agents.orchestrate(&ctx, call));
+        let answer = self.timed(|| {
+            self.agents
+                .orchestrate(&ctx, self.target.scenario, call)
+        });
         let fallback = previous.unwrap_or_else(baselines::fixed_plan);
         Ok(self
             .settle(s, None, answer, "the previous plan is kept")?
             .unwrap_or(fallback))
     }
 
-    /// The reward analysis and the curriculum analysis of stage `s` (each skipped by a
-    /// method that does not generate what it analyses, and replaced by the plan's
-    /// objective or a hold when the agent gives no usable answer).
+    /// The reward analysis and the curriculum analysis of stage `s` under `plan` (each
+    /// skipped by a method that does not generate what it analyses, and replaced by the
+    /// plan's objective or a hold when the agent gives no usable answer).
     pub(super) fn analyse(
         &self,
         s: u32,
         view: &RunView<'_>,
-        plan: &Plan,
-    ) -> Result<(RewardAnalysis, CurriculumAnalysis), TrainError> {
+        plan: Plan,
+    ) -> Result<Analyses, TrainError> {
         let method = self.cfg.method;
         let ra = if method.generates_rewards() {
             let a = self.timed(|| {
-                view.reward_analyst(s, &plan.reward_objective).map(|ctx| {
+                view.reward_analyst(s, &plan).map(|ctx| {
                     self.agents
                         .analyse_reward(&ctx, self.call(s, 0, CallItem::RewardAnalysis))
                 })
@@ -77,10 +110,11 @@ impl Loop<'_> {
         let analysis = ra.unwrap_or_else(|| RewardAnalysis {
             diagnosis: plan.reward_objective.clone(),
             terms: Vec::new(),
+            serves_plan: String::new(),
         });
         let ca = if method.generates_curricula() {
             let a = self.timed(|| {
-                view.curriculum_analyst(s, &plan.curriculum_objective)
+                view.curriculum_analyst(s, &plan)
                     .map(|ctx| {
                         self.agents.analyse_curriculum(
                             &ctx,
@@ -97,27 +131,30 @@ impl Loop<'_> {
             assessment: "No analysis: hold the curriculum.".into(),
             verdict: Verdict::Hold,
             focus_tasks: Vec::new(),
+            serves_plan: String::new(),
         });
-        Ok((analysis, canalysis))
+        Ok(Analyses {
+            plan,
+            reward: analysis,
+            curriculum: canalysis,
+        })
     }
 
     /// Generates one branch's reward and curriculum (with fallbacks) and records them.
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn pair(
         &self,
         s: u32,
         b: u32,
         view: &RunView<'_>,
         registry: &Registry,
-        analysis: &RewardAnalysis,
-        canalysis: &CurriculumAnalysis,
+        analyses: &Analyses,
         parent: Option<BranchId>,
     ) -> Result<BranchPlan, TrainError> {
         let cfg = &self.cfg;
         let seed = self.seed(s, b, CallItem::Branch);
         let origin = format!("stage{s}-branch{b}.rhai");
         let (reward, failure) = if cfg.method.generates_rewards() {
-            self.generate_reward(s, b, view, registry, analysis, parent)?
+            self.generate_reward(s, b, view, registry, analyses, parent)?
         } else {
             match script_reward(&origin, baselines::EXPERT_REWARD, registry, cfg) {
                 Ok(r) => (Some(r), None),
@@ -134,7 +171,7 @@ impl Loop<'_> {
             self.file_reviews(s, b, &r.reviews, &path)?;
         }
         let curriculum = match cfg.method {
-            m if m.generates_curricula() => self.generate_curriculum(s, b, view, canalysis)?,
+            m if m.generates_curricula() => self.generate_curriculum(s, b, view, analyses)?,
             Method::CurriculumPpo => baselines::fixed_curriculum(&self.target.expert_curriculum()),
             _ => baselines::fixed_curriculum(&self.target.target_tasks()),
         };
@@ -149,6 +186,7 @@ impl Loop<'_> {
             reward: reward.map(|r| r.script),
             curriculum,
             failure,
+            stage_plan: analyses.plan.clone(),
         })
     }
 
@@ -160,12 +198,12 @@ impl Loop<'_> {
         b: u32,
         view: &RunView<'_>,
         registry: &Registry,
-        analysis: &RewardAnalysis,
+        analyses: &Analyses,
         parent: Option<BranchId>,
     ) -> Result<(Option<GeneratedReward>, Option<String>), TrainError> {
         let cfg = &self.cfg;
         let call = self.call(s, b, CallItem::Reward);
-        let ctx = view.reward_generator(s, b, analysis)?;
+        let ctx = view.reward_generator(s, b, &analyses.reward, &analyses.plan)?;
         let audit = if cfg.reward_audit {
             let library = Library::cached(&self.target, cfg.sim_config().controller)?;
             Some(AuditJudge { registry, library })
@@ -228,10 +266,10 @@ impl Loop<'_> {
         s: u32,
         b: u32,
         view: &RunView<'_>,
-        canalysis: &CurriculumAnalysis,
+        analyses: &Analyses,
     ) -> Result<Curriculum, TrainError> {
         let ccall = self.call(s, b, CallItem::Curriculum);
-        let cctx = view.curriculum_generator(s, b, canalysis)?;
+        let cctx = view.curriculum_generator(s, b, &analyses.curriculum, &analyses.plan)?;
         let c = self.timed(|| {
             self.agents
                 .generate_curriculum(&cctx, self.target.scenario, ccall)
@@ -305,27 +343,25 @@ impl Loop<'_> {
         Curriculum { tasks }
     }
 
-    /// The curriculum of a branch regenerated mid-stage from its own recent episodes.
+    /// The curriculum of a branch regenerated mid-stage from its own recent episodes,
+    /// under the stage's `plan`.
     pub(super) fn regenerate_curriculum(
         &self,
         s: u32,
         b: u32,
         seq: u32,
         current: &Curriculum,
+        plan: &Plan,
     ) -> Result<Option<Curriculum>, TrainError> {
         let cfg = &self.cfg;
         let metrics =
             self.memory
                 .task_metrics(self.run, s, b, Some(cfg.schedule.curriculum_every))?;
-        let history = self.memory.stage_history(self.run)?;
         let actx = CurriculumAnalystContext {
             scenario: self.info.clone(),
             stage: s,
-            objective: history
-                .iter()
-                .find(|h| h.stage == s)
-                .map(|h| h.curriculum_objective.clone())
-                .unwrap_or_default(),
+            objective: plan.curriculum_objective.clone(),
+            plan: plan.clone(),
             metrics: metrics.clone(),
             previous_curriculum: current.tasks.clone(),
             dialogue: Vec::new(),
@@ -346,6 +382,7 @@ impl Loop<'_> {
             scenario: self.info.clone(),
             stage: s,
             analysis,
+            plan: plan.clone(),
             metrics,
             target,
             previous_curriculum: current.tasks.clone(),

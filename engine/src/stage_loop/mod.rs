@@ -449,11 +449,11 @@ impl<'a> Loop<'a> {
             &plan.reward_objective,
             &plan.curriculum_objective,
         )?;
-        let (analysis, canalysis) = self.analyse(s, &view, &plan)?;
+        let analyses = self.analyse(s, &view, plan)?;
         // 3. Pair: N_G reward-curriculum pairs, each branch starting from the parent.
         let parent = view.parent(s)?;
         let plans = (0..cfg.branches)
-            .map(|b| self.pair(s, b, &view, &registry, &analysis, &canalysis, parent))
+            .map(|b| self.pair(s, b, &view, &registry, &analyses, parent))
             .collect::<Result<Vec<_>, _>>()?;
         // 4. Train and test every branch on worker threads, from the best policy (or
         //    the untrained one, for a method that restarts every stage).

@@ -10,6 +10,7 @@ use crate::driving_env::outcome_name;
 use crate::memory::{BranchId, ClipRecord};
 use crate::run_view::{load_frames, RunView};
 use crate::trial::{self, DecisionTimes};
+use ogr_agents::branch_choice;
 use ogr_agents::context::ScorerContext;
 use ogr_agents::parse::Reflection;
 use ogr_agents::tasks::TaskMetrics;
@@ -101,7 +102,7 @@ impl Loop<'_> {
             .filter(|b| b.test.is_some())
             .map(|b| b.branch)
             .collect();
-        let (mut chosen, mut note) = self.reflect(s, view, &live, summaries)?;
+        let (mut chosen, mut note) = self.reflect(s, view, &live)?;
         let kept_parent = self.keep_parent(s, start, chosen, summaries)?;
         if let Some(k) = &kept_parent {
             note = format!(
@@ -121,7 +122,8 @@ impl Loop<'_> {
         Ok((chosen, kept_parent, note))
     }
 
-    /// Records a branch's clips, scores each, and returns the mean score.
+    /// Records a branch's clips, scores each (unless the method does without clip
+    /// scores), and returns the mean score.
     pub(super) fn score_clips(&self, s: u32, r: &BranchRun) -> Result<Option<f64>, TrainError> {
         let mut scores = Vec::new();
         for (k, (ep, gif, frames)) in r.clips.iter().enumerate() {
@@ -137,6 +139,9 @@ impl Loop<'_> {
                     frames: frame_paths.clone(),
                 },
             )?;
+            if !self.cfg.method.uses_clip_scores() {
+                continue;
+            }
             let (images, missing) = load_frames(&frame_paths);
             for m in missing {
                 self.fault(s, Some(r.branch), "frame-missing", m)?;
@@ -144,6 +149,7 @@ impl Loop<'_> {
             let ctx = ScorerContext {
                 scenario: self.info.clone(),
                 stage: s,
+                behaviour_text: ep.info.behaviour.describe(),
                 clip: ep.info.clone(),
             };
             let mut call = self.call(s, r.branch, CallItem::Score(k as u32));
@@ -156,15 +162,15 @@ impl Loop<'_> {
         Ok((!scores.is_empty()).then(|| scores.iter().sum::<f64>() / scores.len() as f64))
     }
 
-    /// The reflection agent's choice among the live branches, or the fallback (best
-    /// target-test success rate, then lowest collision rate there, then the same on the
-    /// branch's own test, then best score).
+    /// The reflection agent's choice among the live branches (by the branch ids its
+    /// prompt lists), or the fallback: the stated rule of
+    /// [`ogr_agents::branch_choice`] (target-test merit; within the noise, the
+    /// behaviour score). The note says why in one sentence.
     pub(super) fn reflect(
         &self,
         s: u32,
         view: &RunView<'_>,
         live: &[u32],
-        summaries: &[BranchSummary],
     ) -> Result<(Option<u32>, String), TrainError> {
         if live.is_empty() {
             self.fault(
@@ -182,54 +188,28 @@ impl Loop<'_> {
         } else {
             let call = self.call(s, 0, CallItem::Reflection);
             let a = self.timed(|| self.agents.reflect(&ctx, call));
-            self.settle(s, None, a, "the branch with the best success rate is kept")?
+            self.settle(s, None, a, "the stated rule chooses")?
         };
         if let Some(r) = choice {
-            if let Some(b) = ctx.branches.get(r.chosen as usize).map(|b| b.branch) {
-                return Ok((Some(b), format!("reflection: {}", r.reasons.join(" "))));
-            }
-            self.fault(
-                s,
-                None,
-                "reflection-invalid",
-                format!(
-                    "chosen index {} is not one of {} live branches",
-                    r.chosen,
-                    live.len()
-                ),
-            )?;
-        }
-        let best = summaries
-            .iter()
-            .filter(|b| live.contains(&b.branch))
-            .max_by(|x, y| {
-                // The target test (the same episodes for every branch) first, then the
-                // branch's own test, then its score.
-                let key = |b: &BranchSummary| {
-                    let (g, t) = (b.target.as_ref(), b.test.as_ref());
-                    [
-                        g.map_or(0.0, |g| g.success_rate),
-                        -g.map_or(0.0, |g| g.collision_rate),
-                        t.map_or(0.0, |t| t.success_rate),
-                        -t.map_or(1.0, |t| t.collision_rate),
-                        b.mean_score.unwrap_or(0.0),
-                    ]
+            // The parser accepted only an id it offered, i.e. a live branch.
+            if live.contains(&r.chosen) {
+                let why = if r.why.trim().is_empty() {
+                    r.reasons.join(" ")
+                } else {
+                    r.why.clone()
                 };
-                let (a, b) = (key(x), key(y));
-                a.iter()
-                    .zip(&b)
-                    .map(|(p, q)| p.total_cmp(q))
-                    .find(|o| o.is_ne())
-                    .unwrap_or(std::cmp::Ordering::Equal)
-                    .then(y.branch.cmp(&x.branch))
-            })
-            .map(|b| b.branch);
+                return Ok((Some(r.chosen), format!("reflection: {why}")));
+            }
+        }
+        let rule = branch_choice::choose(&ctx.branches);
+        let chosen = rule.as_ref().map(|c| c.chosen);
+        let why = rule.map_or(String::new(), |c| c.why);
         let note = if fixed {
-            "no reflection agent in this method: best test success rate (target test first)"
+            format!("no reflection agent in this method; the stated rule: {why}")
         } else {
-            "fallback: best test success rate (target test first)"
+            format!("fallback, the stated rule: {why}")
         };
-        Ok((best, note.into()))
+        Ok((chosen, note))
     }
 
     /// With `keep_parent` (and a method that does not restart every stage): plays the
@@ -256,7 +236,9 @@ impl Loop<'_> {
         let t = Instant::now();
         let mut policy = start.try_clone()?;
         let mut sim = self.sim()?;
-        let rows = self.target_test(s, &mut policy, &mut sim, &mut DecisionTimes::default())?;
+        let rows = self
+            .target_test(s, &mut policy, &mut sim, &mut DecisionTimes::default())?
+            .rows;
         self.phases().testing += t.elapsed();
         self.memory.record_target_test(self.run, s, None, &rows)?;
         let Some(parent) = TaskMetrics::pooled("target", &rows) else {

@@ -68,6 +68,7 @@ fn every_embedded_reward_passes_the_audit() {
                 }]
             };
             let ra = RewardAnalystContext {
+                plan: Default::default(),
                 scenario: scenario.clone(),
                 stage: 1 + h as u32,
                 objective: "drive safely to the goal".into(),
@@ -83,6 +84,7 @@ fn every_embedded_reward_passes_the_audit() {
                 .value;
             for sample in 0..4u32 {
                 let ctx = RewardGeneratorContext {
+                    plan: Default::default(),
                     scenario: scenario.clone(),
                     stage: 1 + h as u32,
                     variables: variables_of(&registry),
@@ -166,6 +168,7 @@ fn generator_context() -> RewardGeneratorContext {
     let prompts = Prompts::embedded();
     let agents = Agents::new(&Heuristic, &prompts);
     let ra = RewardAnalystContext {
+        plan: Default::default(),
         scenario: ScenarioInfo::with_default_text(ogr_sim::Scenario::Overtaking),
         stage: 1,
         objective: "drive safely".into(),
@@ -180,6 +183,7 @@ fn generator_context() -> RewardGeneratorContext {
         .unwrap()
         .value;
     RewardGeneratorContext {
+        plan: Default::default(),
         scenario: ra.scenario,
         stage: 1,
         variables: ra.variables,

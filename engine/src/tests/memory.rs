@@ -93,12 +93,14 @@ fn writes_survive_reopening_and_feed_the_context_queries() {
 
         let agents = Agents::new(&Heuristic, &prompts);
         let ctx = ogr_agents::context::OrchestratorContext {
+            components: vec![],
+            clips: vec![],
             scenario: ogr_agents::context::ScenarioInfo::with_default_text(Scenario::Overtaking),
             stage: 1,
             history: vec![],
             dialogue: vec![],
         };
-        let ans = agents.orchestrate(&ctx, Call::text(1, 0, 0)).unwrap();
+        let ans = agents.orchestrate(&ctx, ogr_sim::Scenario::Overtaking, Call::text(1, 0, 0)).unwrap();
         m.record_exchanges(
             run,
             &ans.exchanges,

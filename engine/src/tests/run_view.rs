@@ -29,7 +29,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     assert_eq!(view.parent(1).unwrap(), None);
     let ctx = view.orchestrator(1).unwrap();
     assert!(ctx.history.is_empty() && ctx.dialogue.is_empty());
-    let plan = agents.orchestrate(&ctx, Call::text(1, 0, 0)).unwrap();
+    let plan = agents.orchestrate(&ctx, ogr_sim::Scenario::Overtaking, Call::text(1, 0, 0)).unwrap();
     m.record_exchanges(run, &plan.exchanges, None).unwrap();
     m.record_plan(
         run,
@@ -39,7 +39,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     )
     .unwrap();
     let ra = view
-        .reward_analyst(1, &plan.value.reward_objective)
+        .reward_analyst(1, &plan.value)
         .unwrap();
     assert!(ra.trajectories.is_empty() && ra.previous_script.is_none());
     let analysis = agents
@@ -49,7 +49,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     for b in 0..2 {
         let r = agents
             .generate_reward(
-                &view.reward_generator(1, b, &analysis).unwrap(),
+                &view.reward_generator(1, b, &analysis, &plan.value).unwrap(),
                 &registry,
                 &Limits::default(),
                 &AcceptAll,
@@ -59,7 +59,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
         m.record_reward(run, 1, b, &r.value).unwrap();
         let ca = agents
             .analyse_curriculum(
-                &view.curriculum_analyst(1, "start").unwrap(),
+                &view.curriculum_analyst(1, &plan.value).unwrap(),
                 Scenario::Overtaking,
                 Call::text(1, b, 0),
             )
@@ -67,7 +67,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
             .value;
         let c = agents
             .generate_curriculum(
-                &view.curriculum_generator(1, b, &ca).unwrap(),
+                &view.curriculum_generator(1, b, &ca, &plan.value).unwrap(),
                 Scenario::Overtaking,
                 Call::text(1, b, b as u64),
             )
@@ -154,7 +154,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     assert_eq!(o.history.len(), 1);
     assert_eq!(o.history[0].mean_score, Some(3.0));
     assert_eq!(o.dialogue.len(), 1, "the previous plan's exchange");
-    let ra = view.reward_analyst(2, "x").unwrap();
+    let ra = view.reward_analyst(2, &Default::default()).unwrap();
     let safety = ra
         .trajectories
         .iter()
@@ -163,7 +163,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     assert_eq!((safety.min, safety.max, safety.mean), (-20.0, 1.0, -9.5));
     assert_eq!(ra.previous_script, m.reward_script(run, 1, 1).unwrap());
     assert_eq!(ra.metrics[0].collision_rate, 0.5);
-    let ca = view.curriculum_analyst(2, "y").unwrap();
+    let ca = view.curriculum_analyst(2, &Default::default()).unwrap();
     assert_eq!(ca.previous_curriculum, m.curriculum(run, 1, 1).unwrap());
     let paths = view.parent_frames(2, 4).unwrap();
     assert_eq!(paths.len(), 2);
