@@ -1,6 +1,7 @@
 //! Tests over the whole crate (one test binary keeps link time down).
 
 mod audit_judge;
+mod behaviour_summary;
 mod fixtures;
 mod memory;
 mod run_view;

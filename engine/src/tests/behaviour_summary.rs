@@ -1,0 +1,186 @@
+//! Behaviour summaries of recorded episodes, and the scores the scorer gives them: a
+//! clean success, a success with near misses and a collision differ, and so do the
+//! causes of collisions.
+
+use crate::audit::{Library, ReferenceDriver, ReferenceEpisode};
+use crate::behaviour_summary::{key_frame_steps, BehaviourRecorder};
+use crate::experiment::clip_report::spread;
+use crate::train_config::Target;
+use crate::trial::{pick_clips, TrialEpisode};
+use ogr_agents::agents::{Agents, Call};
+use ogr_agents::backend::Heuristic;
+use ogr_agents::behaviour::{BehaviourSummary, CollisionCause};
+use ogr_agents::context::{ClipInfo, ScenarioInfo, ScorerContext};
+use ogr_agents::prompts::Prompts;
+use ogr_sim::env::Controller;
+use ogr_sim::{Outcome, Scenario, Signal, Task};
+
+/// The summary of a recorded episode.
+fn summary(e: &ReferenceEpisode) -> BehaviourSummary {
+    let mut r = BehaviourRecorder::new(&e.steps[0]);
+    for s in &e.steps[1..] {
+        r.observe(s);
+    }
+    r.finish(e.outcome, &key_frame_steps(e.steps.len() - 1, 4, 4))
+}
+
+fn clip(e: &ReferenceEpisode) -> ClipInfo {
+    let n = e.steps.len() as f64;
+    let mean = |f: &dyn Fn(&ogr_sim::Signals) -> f64| e.steps.iter().map(f).sum::<f64>() / n;
+    let behaviour = summary(e);
+    ClipInfo {
+        branch: 0,
+        task: e.task.to_string(),
+        outcome: crate::driving_env::outcome_name(e.outcome).into(),
+        steps: e.steps.len() as u32,
+        mean_speed_ratio: mean(&|s| s.get(Signal::EgoSpeed) / s.get(Signal::SpeedLimit).max(1e-9)),
+        min_ttc: e
+            .steps
+            .iter()
+            .map(|s| s.get(Signal::MinTtc))
+            .fold(10.0, f64::min),
+        mean_abs_jerk: mean(&|s| s.get(Signal::EgoJerk).abs()),
+        lane_changes: behaviour.lane_changes.len() as u32,
+        progress_ratio: e.progress,
+        behaviour,
+    }
+}
+
+fn score(agents: &Agents<'_>, c: &ClipInfo) -> (f64, Vec<String>) {
+    let ctx = ScorerContext {
+        scenario: ScenarioInfo::with_default_text(Scenario::Overtaking),
+        stage: 1,
+        behaviour_text: c.behaviour.describe(),
+        clip: c.clone(),
+    };
+    let s = agents.score(&ctx, Call::text(1, 0, 9)).expect("score").value;
+    (s.score, s.reasons)
+}
+
+fn find<'a>(
+    lib: &'a Library,
+    driver: ReferenceDriver,
+    task: &str,
+) -> &'a ReferenceEpisode {
+    lib.episodes
+        .iter()
+        .find(|e| e.driver == driver && e.task.to_string() == task)
+        .unwrap_or_else(|| panic!("{driver:?} on {task}"))
+}
+
+#[test]
+fn recorded_episodes_get_summaries_and_scores_that_tell_them_apart() {
+    let target = Target::parse("overtaking").unwrap();
+    let lib = Library::cached(&target, Controller::Mpc).unwrap();
+    let prompts = Prompts::embedded();
+    let agents = Agents::new(&Heuristic, &prompts);
+    // The lane-keeping rule on a light road: a clean success.
+    let clean = clip(find(&lib, ReferenceDriver::Rule, "low/mode0"));
+    assert_eq!(clean.outcome, "success");
+    assert_eq!(clean.behaviour.near_miss_seconds, 0.0);
+    assert!(clean.behaviour.lane_changes.is_empty());
+    // The rule in faster mixed traffic: it succeeds, with vehicles closing in on it.
+    let near = clip(find(&lib, ReferenceDriver::Rule, "low/mode2"));
+    assert_eq!(near.outcome, "success");
+    assert!(near.behaviour.near_miss_seconds > 1.0, "{:?}", near.behaviour);
+    // The reckless driver cuts in and is hit; in medium traffic it runs into the leader.
+    let cut_in = clip(find(&lib, ReferenceDriver::Reckless, "low/mode0"));
+    assert_eq!(cut_in.outcome, "collision");
+    assert_eq!(
+        cut_in.behaviour.collision_cause,
+        Some(CollisionCause::DuringLaneChange)
+    );
+    assert!(!cut_in.behaviour.lane_changes.is_empty());
+    let into_leader = clip(find(&lib, ReferenceDriver::Reckless, "medium/mode0"));
+    assert_eq!(
+        into_leader.behaviour.collision_cause,
+        Some(CollisionCause::HitLeader)
+    );
+    assert_eq!(into_leader.behaviour.min_front_gap, 0.0);
+    // Behind slow traffic without ever changing lanes, the rule hesitates.
+    let slow = clip(find(&lib, ReferenceDriver::Rule, "high/mode0"));
+    assert!(slow.behaviour.hesitation_seconds > 5.0, "{:?}", slow.behaviour);
+    // Random lane changes go straight back.
+    let random = clip(find(&lib, ReferenceDriver::Random, "empty/mode0"));
+    assert!(random.behaviour.reversals() > 0);
+    // The key frames describe the instants the GIF's key frames show.
+    assert_eq!(clean.behaviour.frames.len(), 4);
+    assert!(clean.behaviour.frames[0].t < 0.15, "the first frame is the start");
+    assert!(clean.behaviour.frames.windows(2).all(|w| w[0].t < w[1].t));
+
+    let (s_clean, s_near, s_cut) = (
+        score(&agents, &clean),
+        score(&agents, &near),
+        score(&agents, &cut_in),
+    );
+    assert!(
+        s_clean.0 > s_near.0 && s_near.0 > s_cut.0,
+        "{s_clean:?} {s_near:?} {s_cut:?}"
+    );
+    assert!(s_cut.0 > 0.0, "{s_cut:?}");
+    assert!(s_cut.1.iter().any(|r| r.contains("changing lanes")), "{s_cut:?}");
+    // Over the whole library the scores spread.
+    let all: Vec<f64> = lib.episodes.iter().map(|e| score(&agents, &clip(e)).0).collect();
+    let (min, _, max, sd) = spread(&all).unwrap();
+    assert!(max - min > 6.0 && sd > 1.5, "{all:?}");
+}
+
+fn episode(outcome: Outcome, i: u64) -> TrialEpisode {
+    let task: Task = "low/mode0".parse().unwrap();
+    TrialEpisode {
+        task,
+        seed: i,
+        outcome,
+        info: ClipInfo {
+            branch: 0,
+            task: task.to_string(),
+            outcome: crate::driving_env::outcome_name(outcome).into(),
+            steps: 1,
+            mean_speed_ratio: 0.0,
+            min_ttc: 10.0,
+            mean_abs_jerk: 0.0,
+            lane_changes: 0,
+            progress_ratio: 0.0,
+            behaviour: BehaviourSummary::default(),
+        },
+    }
+}
+
+#[test]
+fn clips_are_stratified_by_outcome() {
+    use Outcome::*;
+    let outcomes = [
+        Success, Collision, Success, Success, Timeout, Collision, Success, Success, Collision,
+        Success,
+    ];
+    let eps: Vec<TrialEpisode> = outcomes
+        .iter()
+        .enumerate()
+        .map(|(i, o)| episode(*o, i as u64))
+        .collect();
+    let of = |picked: &[usize]| -> Vec<Outcome> { picked.iter().map(|&i| eps[i].outcome).collect() };
+    // Three clips: one of each outcome that happened.
+    assert_eq!(of(&pick_clips(&eps, 3)), [Collision, Timeout, Success]);
+    // Five: shares by largest remainder, the lone timeout kept.
+    let five = pick_clips(&eps, 5);
+    assert_eq!(of(&five), [Collision, Collision, Timeout, Success, Success]);
+    // Spread over each outcome's episodes in play order, never repeated.
+    assert_eq!(five, [1, 5, 4, 0, 6]);
+    let mut all = pick_clips(&eps, 10);
+    all.sort_unstable();
+    assert_eq!(all, (0..10).collect::<Vec<_>>());
+    assert!(pick_clips(&eps, 0).is_empty());
+    assert!(pick_clips(&[], 3).is_empty());
+    // One clip of a mostly successful branch is a success, not its one failure.
+    assert_eq!(of(&pick_clips(&eps, 1)), [Success]);
+}
+
+#[test]
+fn key_frames_fall_on_recorded_steps() {
+    // 10 steps recorded every 4th: frames at steps 0, 4, 8; three key frames are all.
+    assert_eq!(key_frame_steps(10, 4, 3), [0, 4, 8]);
+    assert_eq!(key_frame_steps(10, 4, 2), [0, 8]);
+    assert_eq!(key_frame_steps(10, 4, 1), [8]);
+    assert_eq!(key_frame_steps(10, 4, 9), [0, 4, 8]);
+    assert!(key_frame_steps(10, 4, 0).is_empty());
+}
