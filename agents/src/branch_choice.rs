@@ -58,8 +58,8 @@ pub fn sigma(m: &TaskMetrics) -> f64 {
 
 /// How the rule sees `b`.
 pub fn standing(b: &BranchReport) -> Standing {
-    let measured = TaskMetrics::pooled("the target test", &b.target)
-        .unwrap_or_else(|| b.metrics.clone());
+    let measured =
+        TaskMetrics::pooled("the target test", &b.target).unwrap_or_else(|| b.metrics.clone());
     Standing {
         branch: b.branch,
         merit: merit(&measured),
@@ -82,11 +82,7 @@ pub fn choose(branches: &[BranchReport]) -> Option<Choice> {
                 || s.merit >= leader.merit - (leader.sigma.powi(2) + s.sigma.powi(2)).sqrt()
         })
         .collect();
-    tied.sort_by(|a, b| {
-        b.merit
-            .total_cmp(&a.merit)
-            .then(a.branch.cmp(&b.branch))
-    });
+    tied.sort_by(|a, b| b.merit.total_cmp(&a.merit).then(a.branch.cmp(&b.branch)));
     let best = tied
         .iter()
         .max_by(|a, b| {
@@ -121,7 +117,8 @@ pub fn choose(branches: &[BranchReport]) -> Option<Choice> {
                 format!(
                     "{} ({})",
                     s.branch,
-                    s.score.map_or("unscored".into(), |x| format!("score {x:.1}"))
+                    s.score
+                        .map_or("unscored".into(), |x| format!("score {x:.1}"))
                 )
             })
             .collect();

@@ -269,7 +269,8 @@ pub fn run(
 /// A plan of the kind the orchestrator writes after collisions in lane changes.
 fn sample_plan() -> Plan {
     Plan {
-        reward_objective: "Address collisions during lane changes: strengthen gap_acceptance ×2.".into(),
+        reward_objective: "Address collisions during lane changes: strengthen gap_acceptance ×2."
+            .into(),
         curriculum_objective: "Hold the difficulty and give low/mode1 its share.".into(),
         diagnosis: "collisions during lane changes in low traffic".into(),
         reward_changes: vec![TermChange {

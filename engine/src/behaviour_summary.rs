@@ -121,9 +121,11 @@ impl BehaviourRecorder {
             // A lane change begins where the lane-change flag rises.
             if x.changing && !s[i - 1].changing {
                 let direction = x.command.signum();
-                let reversal = summary.lane_changes.last().is_some_and(|p: &LaneChange| {
-                    x.t - p.t <= REVERSAL_WINDOW
-                }) && self.last_direction(i) == -direction
+                let reversal = summary
+                    .lane_changes
+                    .last()
+                    .is_some_and(|p: &LaneChange| x.t - p.t <= REVERSAL_WINDOW)
+                    && self.last_direction(i) == -direction
                     && direction != 0.0;
                 summary.lane_changes.push(LaneChange {
                     t: x.t,

@@ -340,7 +340,10 @@ impl Method {
             .find(|m| m.name() == name)
             .ok_or_else(|| {
                 let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
-                format!("unknown method `{name}`; expected one of {}", names.join(", "))
+                format!(
+                    "unknown method `{name}`; expected one of {}",
+                    names.join(", ")
+                )
             })
     }
 
@@ -372,7 +375,10 @@ impl Method {
     pub fn generates_curricula(self) -> bool {
         matches!(
             self,
-            Method::Ogr | Method::OgrNoOrchestrator | Method::OgrNoClipScores | Method::LearningFlow
+            Method::Ogr
+                | Method::OgrNoOrchestrator
+                | Method::OgrNoClipScores
+                | Method::LearningFlow
         )
     }
 

@@ -71,7 +71,9 @@ fn table1_and_evolution_run_every_method_as_defined() {
         "auto-reward (iteration 1)",
         "learning-flow",
         "ogr-no-orchestrator",
+        "ogr-no-clip-scores",
         "| ogr |",
+        "OGR minus each method",
         experiment::RULE_ROW,
     ] {
         assert!(table.contains(label), "{label} missing:\n{table}");
@@ -115,6 +117,32 @@ fn table1_and_evolution_run_every_method_as_defined() {
     }
     let (mem, run) = memory(&dir(Method::Ogr));
     assert!(mem.call_count(run, Role::Orchestrator).unwrap() > 0);
+    // Without clip scores: the orchestrator plans, clips are recorded, none is scored.
+    let (mem, run) = memory(&dir(Method::OgrNoClipScores));
+    assert!(mem.call_count(run, Role::Orchestrator).unwrap() > 0);
+    assert_eq!(mem.call_count(run, Role::Scorer).unwrap(), 0);
+    assert!(!mem.clips(run, 1, 0).unwrap().is_empty());
+
+    // The orchestrator's plan changes what the generators write: OGR and its ablation
+    // start from the same seed and policy, yet their rewards and curricula differ.
+    let artefacts = |m: Method| {
+        let (mem, run) = memory(&dir(m));
+        (
+            mem.reward_script(run, 1, 0).unwrap(),
+            mem.curriculum(run, 1, 0).unwrap(),
+        )
+    };
+    let (ogr, ablation) = (artefacts(Method::Ogr), artefacts(Method::OgrNoOrchestrator));
+    assert_ne!(
+        ogr.0, ablation.0,
+        "the same reward with and without the plan"
+    );
+    // OGR's report shows every clip's score and reasons, and the scores' spread.
+    let report = std::fs::read_to_string(dir(Method::Ogr).join("report.md")).unwrap();
+    assert!(
+        report.contains("#### Clips") && report.contains("Behaviour scores over"),
+        "{report}"
+    );
 
     // AutoReward trains from scratch each stage; OGR continues from the best policy.
     let (a1, a2) = (

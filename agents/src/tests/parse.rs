@@ -56,13 +56,23 @@ fn plans_and_analyses() {
     let p = parse_plan("Reasoning...\n```json\n{\"reward_objective\": \"be safe\", \"curriculum_objective\": \"start easy\"}\n```", Scenario::Overtaking).unwrap();
     assert_eq!(p.reward_objective, "be safe");
     // Bare JSON, as servers return it under response_format.
-    assert!(parse_plan("{\"reward_objective\": \"a\", \"curriculum_objective\": \"b\"}", Scenario::Overtaking).is_ok());
+    assert!(parse_plan(
+        "{\"reward_objective\": \"a\", \"curriculum_objective\": \"b\"}",
+        Scenario::Overtaking
+    )
+    .is_ok());
     assert!(matches!(
-        parse_plan("{\"reward_objective\": 3, \"curriculum_objective\": \"b\"}", Scenario::Overtaking),
+        parse_plan(
+            "{\"reward_objective\": 3, \"curriculum_objective\": \"b\"}",
+            Scenario::Overtaking
+        ),
         Err(ParseError::WrongShape { .. })
     ));
     assert!(matches!(
-        parse_plan("{\"reward_objective\": \"\", \"curriculum_objective\": \"b\"}", Scenario::Overtaking),
+        parse_plan(
+            "{\"reward_objective\": \"\", \"curriculum_objective\": \"b\"}",
+            Scenario::Overtaking
+        ),
         Err(ParseError::Invalid { .. })
     ));
     assert!(matches!(

@@ -63,9 +63,7 @@ fn components(script: &str, set: &[(&str, f64)]) -> Vec<(String, f64)> {
 }
 
 fn value(c: &[(String, f64)], name: &str) -> f64 {
-    c.iter()
-        .find(|(n, _)| n == name)
-        .map_or(0.0, |(_, v)| *v)
+    c.iter().find(|(n, _)| n == name).map_or(0.0, |(_, v)| *v)
 }
 
 #[test]
@@ -75,22 +73,38 @@ fn the_plan_changes_what_the_generators_write() {
     let registry = registry();
     let analysis = a
         .analyse_reward(
-            &reward_analyst(Scenario::Overtaking, vec![metrics("low/mode1", 0.5, 0.3, 0.2)]),
+            &reward_analyst(
+                Scenario::Overtaking,
+                vec![metrics("low/mode1", 0.5, 0.3, 0.2)],
+            ),
             Call::text(2, 0, 1),
         )
         .expect("analysis")
         .value;
     // Same context, two plans: one against tailgating, one against dawdling.
-    let safety = plan(&[("leader_safety", 3.0), ("speed", 0.5)], Verdict::Hold, &[]);
-    let pace = plan(&[("speed", 3.0), ("leader_safety", 0.5)], Verdict::Hold, &[]);
+    let safety = plan(
+        &[("leader_safety", 3.0), ("speed", 0.5)],
+        Verdict::Hold,
+        &[],
+    );
+    let pace = plan(
+        &[("speed", 3.0), ("leader_safety", 0.5)],
+        Verdict::Hold,
+        &[],
+    );
     let script = |p: &Plan| {
-        let mut ctx =
-            reward_generator(Scenario::Overtaking, analysis.clone(), vec![]);
+        let mut ctx = reward_generator(Scenario::Overtaking, analysis.clone(), vec![]);
         ctx.plan = p.clone();
-        a.generate_reward(&ctx, &registry, &Limits::default(), &AcceptAll, Call::text(2, 0, 5))
-            .expect("reward")
-            .value
-            .script
+        a.generate_reward(
+            &ctx,
+            &registry,
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(2, 0, 5),
+        )
+        .expect("reward")
+        .value
+        .script
     };
     let (s_safety, s_pace) = (script(&safety), script(&pace));
     assert_ne!(s_safety, s_pace);
@@ -115,10 +129,20 @@ fn the_plan_changes_what_the_generators_write() {
     let mut ctx = reward_generator(Scenario::Overtaking, thin, vec![]);
     ctx.plan = lane;
     let r = a
-        .generate_reward(&ctx, &registry, &Limits::default(), &AcceptAll, Call::text(2, 0, 5))
+        .generate_reward(
+            &ctx,
+            &registry,
+            &Limits::default(),
+            &AcceptAll,
+            Call::text(2, 0, 5),
+        )
         .expect("reward")
         .value;
-    assert!(r.components.iter().any(|c| c == "lane_change"), "{:?}", r.components);
+    assert!(
+        r.components.iter().any(|c| c == "lane_change"),
+        "{:?}",
+        r.components
+    );
 
     // Curricula: the plan's pace and focus tasks decide.
     let canalysis = CurriculumAnalysis {
@@ -146,18 +170,23 @@ fn the_plan_changes_what_the_generators_write() {
             .value
     };
     let weight = |c: &crate::tasks::Curriculum, t: &str| {
-        c.tasks.iter().find(|w| w.task == t).map_or(0.0, |w| w.weight)
+        c.tasks
+            .iter()
+            .find(|w| w.task == t)
+            .map_or(0.0, |w| w.weight)
     };
-    let forward = curriculum(&plan(&[], Verdict::Advance, &["high/mode2"]));
+    let forward = curriculum(&plan(&[], Verdict::Advance, &["high/mode1", "high/mode2"]));
     let back = curriculum(&plan(&[], Verdict::Retreat, &["empty/mode0"]));
     assert_ne!(forward, back);
-    assert!(weight(&forward, "high/mode2") >= 0.15, "{forward:?}");
-    assert_eq!(weight(&back, "high/mode2"), 0.0, "{back:?}");
+    assert!(weight(&forward, "high/mode1") >= 0.15, "{forward:?}");
+    // A focus task two levels beyond the new level waits: one step at a time.
+    assert_eq!(weight(&forward, "high/mode2"), 0.0, "{forward:?}");
+    assert_eq!(weight(&back, "high/mode1"), 0.0, "{back:?}");
     assert!(weight(&back, "empty/mode0") >= 0.15, "{back:?}");
     let level = |c: &crate::tasks::Curriculum| {
         c.tasks
             .iter()
-            .filter(|w| w.task != "high/mode2" && w.task != "empty/mode0")
+            .filter(|w| w.task != "high/mode1" && w.task != "empty/mode0")
             .map(|w| {
                 let t: ogr_sim::Task = w.task.parse().unwrap();
                 t.density.index() + t.mode.index()
@@ -193,7 +222,10 @@ fn without_the_orchestrator_the_analysts_pull_apart_and_with_it_they_follow_one_
     let analyse = |p: Plan| {
         let mut rctx = reward_analyst(Scenario::Overtaking, rows.clone());
         rctx.plan = p.clone();
-        let ra = a.analyse_reward(&rctx, Call::text(2, 0, 1)).expect("ra").value;
+        let ra = a
+            .analyse_reward(&rctx, Call::text(2, 0, 1))
+            .expect("ra")
+            .value;
         let cctx = CurriculumAnalystContext {
             scenario: scenario(Scenario::Overtaking),
             stage: 2,
@@ -210,7 +242,10 @@ fn without_the_orchestrator_the_analysts_pull_apart_and_with_it_they_follow_one_
         (ra, ca)
     };
     let emphasis = |ra: &RewardAnalysis, t: &str| {
-        ra.terms.iter().find(|x| x.name == t).map_or(1.0, |x| x.emphasis)
+        ra.terms
+            .iter()
+            .find(|x| x.name == t)
+            .map_or(1.0, |x| x.emphasis)
     };
     // The ablation: a plan without directives. The reward side pushes speed while the
     // curriculum side advances into denser traffic.
@@ -298,9 +333,17 @@ fn the_orchestrator_reads_who_caused_the_collisions_in_the_clips() {
     };
     let cut_in = plan_for(CollisionCause::DuringLaneChange);
     let rear = plan_for(CollisionCause::RearEndedKeepingLane);
-    assert!(cut_in.diagnosis.contains("lane changes in high traffic"), "{cut_in:?}");
+    assert!(
+        cut_in.diagnosis.contains("lane changes in high traffic"),
+        "{cut_in:?}"
+    );
     assert_eq!(cut_in.reward_changes[0].term, "gap_acceptance");
-    assert!(rear.reward_changes.iter().any(|c| c.term == "speed" && c.factor > 1.0), "{rear:?}");
+    assert!(
+        rear.reward_changes
+            .iter()
+            .any(|c| c.term == "speed" && c.factor > 1.0),
+        "{rear:?}"
+    );
     assert_eq!(cut_in.focus_tasks, vec!["high/mode1".to_string()]);
     assert_eq!(cut_in.pace, Some(Verdict::Hold));
 }
@@ -381,15 +424,30 @@ fn the_scorer_judges_who_caused_a_collision_and_how_a_success_was_driven() {
     };
     let rear_ended = crash(CollisionCause::RearEndedKeepingLane, 40.0);
     let cut_in = crash(CollisionCause::DuringLaneChange, 3.0);
-    assert!(clean.0 > near.0 && near.0 > rear_ended.0, "{clean:?} {near:?} {rear_ended:?}");
+    assert!(
+        clean.0 > near.0 && near.0 > rear_ended.0,
+        "{clean:?} {near:?} {rear_ended:?}"
+    );
     assert!(clean.0 > zigzag.0, "{zigzag:?}");
-    assert!(rear_ended.0 > cut_in.0 && cut_in.0 >= 0.0, "{rear_ended:?} {cut_in:?}");
-    assert!(cut_in.0 > 0.0, "a collision clip is no longer clamped to 0: {cut_in:?}");
+    assert!(
+        rear_ended.0 > cut_in.0 && cut_in.0 >= 0.0,
+        "{rear_ended:?} {cut_in:?}"
+    );
+    assert!(
+        cut_in.0 > 0.0,
+        "a collision clip is no longer clamped to 0: {cut_in:?}"
+    );
     assert!(near.1.iter().any(|r| r.contains("near misses")), "{near:?}");
     assert!(cut_in.1.iter().any(|r| r.contains("cut in")), "{cut_in:?}");
-    assert!(hesitant.1.iter().any(|r| r.contains("held back")), "{hesitant:?}");
+    assert!(
+        hesitant.1.iter().any(|r| r.contains("held back")),
+        "{hesitant:?}"
+    );
     // A judge, not a dice roll: the same clip at another seed scores the same.
-    assert_eq!(clean, scored(&a, "success", 1.0, BehaviourSummary::default()));
+    assert_eq!(
+        clean,
+        scored(&a, "success", 1.0, BehaviourSummary::default())
+    );
 }
 
 fn report(b: u32, sr: f64, cr: f64, n: u32, score: Option<f64>) -> BranchReport {
@@ -415,7 +473,9 @@ fn the_reflection_breaks_ties_within_the_noise_by_the_behaviour_score() {
             stage: 2,
             branches,
         };
-        a.reflect(&ctx, Call::text(2, 0, 0)).expect("reflection").value
+        a.reflect(&ctx, Call::text(2, 0, 0))
+            .expect("reflection")
+            .value
     };
     // 20 episodes: SR 55 % against 50 % is within one standard error (about 0.16 on
     // the difference); the better-driving branch wins.

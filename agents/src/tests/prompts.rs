@@ -32,7 +32,6 @@ fn every_role_renders_with_its_context_block() {
     assert_eq!(back, ctx);
 
     let plan = OrchestratorContext {
-
         components: vec![],
 
         clips: vec![],

@@ -199,7 +199,10 @@ fn structured_roles_repair_bad_json_and_reject_out_of_range_choices() {
         "{repair}"
     );
     let prompt = &vlm.seen.lock().unwrap()[0].last_user_text();
-    assert!(prompt.contains("branch 0") && prompt.contains("branch 2"), "{prompt}");
+    assert!(
+        prompt.contains("branch 0") && prompt.contains("branch 2"),
+        "{prompt}"
+    );
 
     let vlm = Scripted::new(&[
         "{\"score\": \"great\"}",

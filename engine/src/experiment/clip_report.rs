@@ -78,7 +78,10 @@ pub fn section(
                     format!(": {shown}")
                 },
                 score.map_or("-".into(), |s| format!("{:.1}", s.score)),
-                score.map_or("not scored".into(), |s| s.reasons.join("; ").replace('|', "/")),
+                score.map_or("not scored".into(), |s| s
+                    .reasons
+                    .join("; ")
+                    .replace('|', "/")),
             );
         }
         b += 1;
@@ -97,7 +100,9 @@ pub fn section(
         }
         None => md.push_str("No clip was scored.\n\n"),
     }
-    md.push_str("| branch | clip | task | outcome | score | reasons |\n|---:|---:|---|---|---:|---|\n");
+    md.push_str(
+        "| branch | clip | task | outcome | score | reasons |\n|---:|---:|---|---|---:|---|\n",
+    );
     md.push_str(&rows);
     md.push('\n');
     Ok(md)

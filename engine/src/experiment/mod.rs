@@ -176,8 +176,10 @@ pub fn differences_from_ogr(per_method: &[(Method, Vec<EvalTable>)]) -> String {
     let Some((_, ogr)) = per_method.iter().find(|(m, _)| *m == Method::Ogr) else {
         return String::new();
     };
-    let others: Vec<&(Method, Vec<EvalTable>)> =
-        per_method.iter().filter(|(m, _)| *m != Method::Ogr).collect();
+    let others: Vec<&(Method, Vec<EvalTable>)> = per_method
+        .iter()
+        .filter(|(m, _)| *m != Method::Ogr)
+        .collect();
     if others.is_empty() || ogr.is_empty() {
         return String::new();
     }
@@ -196,11 +198,18 @@ pub fn differences_from_ogr(per_method: &[(Method, Vec<EvalTable>)]) -> String {
         let n = tables.len().min(ogr.len());
         let _ = write!(s, "| {} |", m.name());
         for d in 0..densities {
-            let pick = |t: &[EvalTable], f: fn(&ogr_agents::tasks::TaskMetrics) -> f64| -> Vec<f64> {
-                t[..n].iter().map(|e| 100.0 * f(&e.rows[d])).collect()
-            };
-            let (sr, sr_se) = paired(&pick(ogr, |x| x.success_rate), &pick(tables, |x| x.success_rate));
-            let (cr, cr_se) = paired(&pick(ogr, |x| x.collision_rate), &pick(tables, |x| x.collision_rate));
+            let pick =
+                |t: &[EvalTable], f: fn(&ogr_agents::tasks::TaskMetrics) -> f64| -> Vec<f64> {
+                    t[..n].iter().map(|e| 100.0 * f(&e.rows[d])).collect()
+                };
+            let (sr, sr_se) = paired(
+                &pick(ogr, |x| x.success_rate),
+                &pick(tables, |x| x.success_rate),
+            );
+            let (cr, cr_se) = paired(
+                &pick(ogr, |x| x.collision_rate),
+                &pick(tables, |x| x.collision_rate),
+            );
             let _ = write!(s, " {sr:+.1} ± {sr_se:.1} | {cr:+.1} ± {cr_se:.1} |");
         }
         s.push('\n');

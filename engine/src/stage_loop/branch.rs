@@ -369,7 +369,10 @@ impl Loop<'_> {
 
 /// The clip's summary numbers and behaviour summary beside its GIF (`….json`), where
 /// the next stage's orchestrator and `report.md` read them.
-fn write_behaviour(gif: &std::path::Path, info: &ogr_agents::context::ClipInfo) -> Result<(), BranchError> {
+fn write_behaviour(
+    gif: &std::path::Path,
+    info: &ogr_agents::context::ClipInfo,
+) -> Result<(), BranchError> {
     let path = crate::run_view::clip_summary_path(gif);
     let text = serde_json::to_string_pretty(info).unwrap_or_default();
     std::fs::write(&path, text).map_err(|source| BranchError::Io { path, source })

@@ -76,10 +76,7 @@ impl Loop<'_> {
         let ctx = view.orchestrator(s)?;
         let mut call = self.call(s, 0, CallItem::Plan);
         call.images = &images;
-        let answer = self.timed(|| {
-            self.agents
-                .orchestrate(&ctx, self.target.scenario, call)
-        });
+        let answer = self.timed(|| self.agents.orchestrate(&ctx, self.target.scenario, call));
         let fallback = previous.unwrap_or_else(baselines::fixed_plan);
         Ok(self
             .settle(s, None, answer, "the previous plan is kept")?
@@ -114,14 +111,13 @@ impl Loop<'_> {
         });
         let ca = if method.generates_curricula() {
             let a = self.timed(|| {
-                view.curriculum_analyst(s, &plan)
-                    .map(|ctx| {
-                        self.agents.analyse_curriculum(
-                            &ctx,
-                            self.target.scenario,
-                            self.call(s, 0, CallItem::CurriculumAnalysis),
-                        )
-                    })
+                view.curriculum_analyst(s, &plan).map(|ctx| {
+                    self.agents.analyse_curriculum(
+                        &ctx,
+                        self.target.scenario,
+                        self.call(s, 0, CallItem::CurriculumAnalysis),
+                    )
+                })
             })?;
             self.settle(s, None, a, "the curriculum is held")?
         } else {

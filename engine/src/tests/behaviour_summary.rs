@@ -53,15 +53,14 @@ fn score(agents: &Agents<'_>, c: &ClipInfo) -> (f64, Vec<String>) {
         behaviour_text: c.behaviour.describe(),
         clip: c.clone(),
     };
-    let s = agents.score(&ctx, Call::text(1, 0, 9)).expect("score").value;
+    let s = agents
+        .score(&ctx, Call::text(1, 0, 9))
+        .expect("score")
+        .value;
     (s.score, s.reasons)
 }
 
-fn find<'a>(
-    lib: &'a Library,
-    driver: ReferenceDriver,
-    task: &str,
-) -> &'a ReferenceEpisode {
+fn find<'a>(lib: &'a Library, driver: ReferenceDriver, task: &str) -> &'a ReferenceEpisode {
     lib.episodes
         .iter()
         .find(|e| e.driver == driver && e.task.to_string() == task)
@@ -82,7 +81,11 @@ fn recorded_episodes_get_summaries_and_scores_that_tell_them_apart() {
     // The rule in faster mixed traffic: it succeeds, with vehicles closing in on it.
     let near = clip(find(&lib, ReferenceDriver::Rule, "low/mode2"));
     assert_eq!(near.outcome, "success");
-    assert!(near.behaviour.near_miss_seconds > 1.0, "{:?}", near.behaviour);
+    assert!(
+        near.behaviour.near_miss_seconds > 1.0,
+        "{:?}",
+        near.behaviour
+    );
     // The reckless driver cuts in and is hit; in medium traffic it runs into the leader.
     let cut_in = clip(find(&lib, ReferenceDriver::Reckless, "low/mode0"));
     assert_eq!(cut_in.outcome, "collision");
@@ -99,13 +102,20 @@ fn recorded_episodes_get_summaries_and_scores_that_tell_them_apart() {
     assert_eq!(into_leader.behaviour.min_front_gap, 0.0);
     // Behind slow traffic without ever changing lanes, the rule hesitates.
     let slow = clip(find(&lib, ReferenceDriver::Rule, "high/mode0"));
-    assert!(slow.behaviour.hesitation_seconds > 5.0, "{:?}", slow.behaviour);
+    assert!(
+        slow.behaviour.hesitation_seconds > 5.0,
+        "{:?}",
+        slow.behaviour
+    );
     // Random lane changes go straight back.
     let random = clip(find(&lib, ReferenceDriver::Random, "empty/mode0"));
     assert!(random.behaviour.reversals() > 0);
     // The key frames describe the instants the GIF's key frames show.
     assert_eq!(clean.behaviour.frames.len(), 4);
-    assert!(clean.behaviour.frames[0].t < 0.15, "the first frame is the start");
+    assert!(
+        clean.behaviour.frames[0].t < 0.15,
+        "the first frame is the start"
+    );
     assert!(clean.behaviour.frames.windows(2).all(|w| w[0].t < w[1].t));
 
     let (s_clean, s_near, s_cut) = (
@@ -118,9 +128,16 @@ fn recorded_episodes_get_summaries_and_scores_that_tell_them_apart() {
         "{s_clean:?} {s_near:?} {s_cut:?}"
     );
     assert!(s_cut.0 > 0.0, "{s_cut:?}");
-    assert!(s_cut.1.iter().any(|r| r.contains("changing lanes")), "{s_cut:?}");
+    assert!(
+        s_cut.1.iter().any(|r| r.contains("changing lanes")),
+        "{s_cut:?}"
+    );
     // Over the whole library the scores spread.
-    let all: Vec<f64> = lib.episodes.iter().map(|e| score(&agents, &clip(e)).0).collect();
+    let all: Vec<f64> = lib
+        .episodes
+        .iter()
+        .map(|e| score(&agents, &clip(e)).0)
+        .collect();
     let (min, _, max, sd) = spread(&all).unwrap();
     assert!(max - min > 6.0 && sd > 1.5, "{all:?}");
 }
@@ -158,7 +175,8 @@ fn clips_are_stratified_by_outcome() {
         .enumerate()
         .map(|(i, o)| episode(*o, i as u64))
         .collect();
-    let of = |picked: &[usize]| -> Vec<Outcome> { picked.iter().map(|&i| eps[i].outcome).collect() };
+    let of =
+        |picked: &[usize]| -> Vec<Outcome> { picked.iter().map(|&i| eps[i].outcome).collect() };
     // Three clips: one of each outcome that happened.
     assert_eq!(of(&pick_clips(&eps, 3)), [Collision, Timeout, Success]);
     // Five: shares by largest remainder, the lone timeout kept.

@@ -100,7 +100,9 @@ fn writes_survive_reopening_and_feed_the_context_queries() {
             history: vec![],
             dialogue: vec![],
         };
-        let ans = agents.orchestrate(&ctx, ogr_sim::Scenario::Overtaking, Call::text(1, 0, 0)).unwrap();
+        let ans = agents
+            .orchestrate(&ctx, ogr_sim::Scenario::Overtaking, Call::text(1, 0, 0))
+            .unwrap();
         m.record_exchanges(
             run,
             &ans.exchanges,

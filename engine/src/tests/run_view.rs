@@ -29,7 +29,9 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     assert_eq!(view.parent(1).unwrap(), None);
     let ctx = view.orchestrator(1).unwrap();
     assert!(ctx.history.is_empty() && ctx.dialogue.is_empty());
-    let plan = agents.orchestrate(&ctx, ogr_sim::Scenario::Overtaking, Call::text(1, 0, 0)).unwrap();
+    let plan = agents
+        .orchestrate(&ctx, ogr_sim::Scenario::Overtaking, Call::text(1, 0, 0))
+        .unwrap();
     m.record_exchanges(run, &plan.exchanges, None).unwrap();
     m.record_plan(
         run,
@@ -38,9 +40,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
         &plan.value.curriculum_objective,
     )
     .unwrap();
-    let ra = view
-        .reward_analyst(1, &plan.value)
-        .unwrap();
+    let ra = view.reward_analyst(1, &plan.value).unwrap();
     assert!(ra.trajectories.is_empty() && ra.previous_script.is_none());
     let analysis = agents
         .analyse_reward(&ra, Call::text(1, 0, 0))

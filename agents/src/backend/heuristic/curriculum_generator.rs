@@ -1,8 +1,8 @@
 //! The heuristic curriculum generator: task weights at the verdict's difficulty level
 //! (the plan's pace when it sets one, else the analyst's verdict), with the level below
-//! kept, the analyst's focus tasks, the plan's focus tasks (each its share at any
-//! level: the orchestrator chose them), the weakest target task and a little rehearsal
-//! of every lighter density.
+//! kept, the analyst's focus tasks, the plan's focus tasks (each its share, up to one
+//! level beyond the target level), the weakest target task and a little rehearsal of
+//! every lighter density.
 
 use super::{json_block, level, toward, Helper};
 use crate::context::{CurriculumGeneratorContext, Verdict};
@@ -122,8 +122,10 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
             add(t, h.vary(0.2), &mut weights);
         }
     }
+    // The plan's focus tasks, up to one level beyond the target level (the curriculum
+    // still moves one step at a time).
     for t in &ctx.plan.focus_tasks {
-        if ctx.scenario.tasks.contains(t) {
+        if ctx.scenario.tasks.contains(t) && level(t).is_some_and(|l| l <= target + 1) {
             add(t, h.vary(PLAN_FOCUS), &mut weights);
         }
     }

@@ -164,26 +164,34 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
         .into_iter()
         .max()
         .unwrap_or(0);
-        let (what, list): (&str, &[(&str, f64)]) = if (off >= 0.15 && cr < 0.25) || (most > 0 && most == e.off_road) {
-            ("road departures", &[("lane_keeping", 2.0), ("comfort", 1.3)])
-        } else if most > 0 && most == e.lane_change_collisions {
-            (
-                "collisions during lane changes",
-                &[("gap_acceptance", 2.0), ("lane_change", 1.5), ("leader_safety", 1.2)],
-            )
-        } else if most > 0 && most == e.leader_collisions {
-            (
-                "collisions with the vehicle ahead",
-                &[("leader_safety", 2.0), ("headway", 1.5), ("speed", 0.8)],
-            )
-        } else if most > 0 && most == e.rear_ended {
-            (
-                "being rear-ended while driving too slowly in its lane",
-                &[("speed", 1.3), ("progress", 1.2)],
-            )
-        } else {
-            ("collisions", &[("collision", 1.5), ("leader_safety", 1.5)])
-        };
+        let (what, list): (&str, &[(&str, f64)]) =
+            if (off >= 0.15 && cr < 0.25) || (most > 0 && most == e.off_road) {
+                (
+                    "road departures",
+                    &[("lane_keeping", 2.0), ("comfort", 1.3)],
+                )
+            } else if most > 0 && most == e.lane_change_collisions {
+                (
+                    "collisions during lane changes",
+                    &[
+                        ("gap_acceptance", 2.0),
+                        ("lane_change", 1.5),
+                        ("leader_safety", 1.2),
+                    ],
+                )
+            } else if most > 0 && most == e.leader_collisions {
+                (
+                    "collisions with the vehicle ahead",
+                    &[("leader_safety", 2.0), ("headway", 1.5), ("speed", 0.8)],
+                )
+            } else if most > 0 && most == e.rear_ended {
+                (
+                    "being rear-ended while driving too slowly in its lane",
+                    &[("speed", 1.3), ("progress", 1.2)],
+                )
+            } else {
+                ("collisions", &[("collision", 1.5), ("leader_safety", 1.5)])
+            };
         let pace = if cr >= 0.5 {
             Verdict::Retreat
         } else {
@@ -212,7 +220,11 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
             "stalling"
         };
         (
-            format!("{what} in {} traffic (TOR {})", traffic(&worst_tor), pct(tor)),
+            format!(
+                "{what} in {} traffic (TOR {})",
+                traffic(&worst_tor),
+                pct(tor)
+            ),
             changes(list),
             Verdict::Hold,
             worst_tor,
@@ -334,7 +346,11 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
         pace: Some(pace),
         focus_tasks,
     };
-    let _ = writeln!(out, "Diagnosis: {}.\n\nPlan for this stage follows.\n", plan.diagnosis);
+    let _ = writeln!(
+        out,
+        "Diagnosis: {}.\n\nPlan for this stage follows.\n",
+        plan.diagnosis
+    );
     out.push_str(&json_block(
         &serde_json::to_value(&plan).unwrap_or_default(),
     ));

@@ -38,7 +38,9 @@ pub(super) fn reflect(ctx: &ReflectorContext) -> String {
             })
         }
         // No branch to choose from: an id nobody offered, which the parser refuses.
-        None => serde_json::json!({"chosen": u32::MAX, "reasons": ["no branch was reported"], "why": ""}),
+        None => {
+            serde_json::json!({"chosen": u32::MAX, "reasons": ["no branch was reported"], "why": ""})
+        }
     };
     out.push('\n');
     out.push_str(&json_block(&value));

@@ -73,7 +73,9 @@ fn with_plan(terms: &[TermSpec], plan: &Plan) -> Vec<TermSpec> {
     for c in &plan.reward_changes {
         match out.iter_mut().find(|t| t.name == c.term) {
             Some(t) => {
-                if (c.factor > 1.0 && t.emphasis < c.factor) || (c.factor < 1.0 && t.emphasis > c.factor) {
+                if (c.factor > 1.0 && t.emphasis < c.factor)
+                    || (c.factor < 1.0 && t.emphasis > c.factor)
+                {
                     t.emphasis = c.factor;
                 }
             }
