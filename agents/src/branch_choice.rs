@@ -10,7 +10,7 @@
 //!    (successes + ½)/(n + 1) so that 0 % and 100 % still carry noise.
 //! 4. Among the leader and the branches within its noise, the highest mean behaviour
 //!    score decides (an unscored branch ranks below any scored one); equal scores go to
-//!    the higher merit.
+//!    the higher merit (then the lower id).
 
 use crate::context::BranchReport;
 use crate::tasks::TaskMetrics;
@@ -37,8 +37,8 @@ pub struct Choice {
     pub chosen: u32,
     /// The branches within the leader's noise, the leader first (one: a clear lead).
     pub tied: Vec<u32>,
-    /// Whether the behaviour score decided (the chosen branch is not the leader on
-    /// merit alone, or the tie was broken by it).
+    /// Whether the behaviour score decided: branches were within the noise and the
+    /// chosen one's score is strictly the best among them.
     pub by_score: bool,
     /// Why, in one sentence.
     pub why: String,
@@ -94,8 +94,14 @@ pub fn choose(branches: &[BranchReport]) -> Option<Choice> {
         })
         .copied()
         .unwrap_or(leader);
-    let scored = tied.iter().filter(|s| s.score.is_some()).count();
-    let by_score = tied.len() > 1 && scored > 0;
+    // The score decided when it is strictly the best among the tied (otherwise equal
+    // or missing scores left it to the merit).
+    let key = |s: &Standing| s.score.unwrap_or(f64::NEG_INFINITY);
+    let by_score = tied.len() > 1
+        && best.score.is_some()
+        && tied
+            .iter()
+            .all(|s| s.branch == best.branch || key(s) < key(best));
     let m = &best.measured;
     let figures = format!(
         "SR {:.0}%, CR {:.0}%, TOR {:.0}% on {}",
@@ -130,7 +136,7 @@ pub fn choose(branches: &[BranchReport]) -> Option<Choice> {
         )
     } else {
         format!(
-            "Branch {} has the best merit ({figures}); the branches within its noise have no behaviour score to decide by.",
+            "Branch {} has the best merit ({figures}); the branches within its noise drove no better in their clips (equal or no behaviour scores).",
             best.branch
         )
     };

@@ -500,4 +500,12 @@ fn the_reflection_breaks_ties_within_the_noise_by_the_behaviour_score() {
     .unwrap();
     assert_eq!((c.chosen, c.by_score), (0, false));
     assert_eq!(c.tied, vec![0, 3]);
+    // Equal scores leave it to the merit too.
+    let c = branch_choice::choose(&[
+        report(3, 0.5, 0.2, 20, Some(5.0)),
+        report(0, 0.55, 0.2, 20, Some(5.0)),
+    ])
+    .unwrap();
+    assert_eq!((c.chosen, c.by_score), (0, false));
+    assert!(c.why.contains("drove no better"), "{c:?}");
 }

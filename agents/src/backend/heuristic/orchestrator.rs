@@ -286,19 +286,21 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
     let total: f64 = ctx.components.iter().map(|c| c.mean.abs()).sum();
     for c in &ctx.components {
         let shaping = !OUTCOME_TERMS.contains(&c.name.as_str());
-        if shaping && total > 0.0 && c.mean.abs() / total > 0.5 {
-            if !reward_changes.iter().any(|r| r.term == c.name) {
-                reward_changes.push(TermChange {
-                    term: c.name.clone(),
-                    factor: 0.7,
-                });
-                let _ = writeln!(
-                    out,
-                    "`{}` makes up {} of the return's magnitude: weakened.",
-                    c.name,
-                    pct(c.mean.abs() / total)
-                );
-            }
+        if shaping
+            && total > 0.0
+            && c.mean.abs() / total > 0.5
+            && !reward_changes.iter().any(|r| r.term == c.name)
+        {
+            reward_changes.push(TermChange {
+                term: c.name.clone(),
+                factor: 0.7,
+            });
+            let _ = writeln!(
+                out,
+                "`{}` makes up {} of the return's magnitude: weakened.",
+                c.name,
+                pct(c.mean.abs() / total)
+            );
         }
     }
     let moves: Vec<String> = reward_changes
