@@ -78,6 +78,28 @@ pub fn reward_generator(
     }
 }
 
+/// Every component of `script` (compiled against the shipped registry) on a default
+/// frame with the variables `set` changed, by name.
+pub fn component_values(script: &str, set: &[(&str, f64)]) -> Vec<(String, f64)> {
+    let registry = registry();
+    let mut p = ogr_sandbox::RewardProgram::compile(
+        &ogr_sandbox::ScriptSource::rhai("t.rhai", script),
+        &registry,
+        &ogr_sandbox::Limits::default(),
+    )
+    .expect("compiles");
+    let mut frame = ogr_sandbox::Frame::defaults(&registry);
+    for (name, v) in set {
+        frame.set(registry.index_of(name).expect(name), *v);
+    }
+    p.evaluate(&frame).expect("evaluates");
+    p.components()
+        .iter()
+        .cloned()
+        .zip(p.values().iter().copied())
+        .collect()
+}
+
 /// A backend that serves a fixed list of replies in order and keeps the requests it
 /// saw: a test double for the repair loop (it is not a model and says so in its name).
 pub struct Scripted {

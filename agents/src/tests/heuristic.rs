@@ -8,7 +8,7 @@ use crate::behaviour::BehaviourSummary;
 use crate::context::*;
 use crate::prompts::Prompts;
 use crate::tasks::{TaskMetrics, TaskWeight};
-use ogr_sandbox::{Frame, Limits, RewardProgram, ScriptSource};
+use ogr_sandbox::Limits;
 use ogr_sim::Scenario;
 
 fn agents<'a>(prompts: &'a Prompts, temperature: f64) -> Agents<'a> {
@@ -38,24 +38,11 @@ fn emphasis(a: &RewardAnalysis, term: &str) -> f64 {
 
 /// The value of `component` of `script` on a frame built by `set`.
 fn component(script: &str, component: &str, set: &[(&str, f64)]) -> f64 {
-    let registry = registry();
-    let mut p = RewardProgram::compile(
-        &ScriptSource::rhai("t.rhai", script),
-        &registry,
-        &Limits::default(),
-    )
-    .expect("compiles");
-    let mut frame = Frame::defaults(&registry);
-    for (name, v) in set {
-        frame.set(registry.index_of(name).expect(name), *v);
-    }
-    p.evaluate(&frame).expect("evaluates");
-    let i = p
-        .components()
-        .iter()
-        .position(|c| c == component)
-        .unwrap_or_else(|| panic!("no {component}"));
-    p.values()[i]
+    component_values(script, set)
+        .into_iter()
+        .find(|(c, _)| c == component)
+        .unwrap_or_else(|| panic!("no {component}"))
+        .1
 }
 
 #[test]

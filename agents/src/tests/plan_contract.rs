@@ -10,7 +10,7 @@ use crate::branch_choice;
 use crate::context::*;
 use crate::prompts::Prompts;
 use crate::tasks::{TaskMetrics, TaskWeight};
-use ogr_sandbox::{Frame, Limits, RewardProgram, ScriptSource};
+use ogr_sandbox::Limits;
 use ogr_sim::Scenario;
 
 fn agents(prompts: &Prompts) -> Agents<'_> {
@@ -39,27 +39,6 @@ fn plan(changes: &[(&str, f64)], pace: Verdict, focus: &[&str]) -> Plan {
         pace: Some(pace),
         focus_tasks: focus.iter().map(|t| (*t).to_string()).collect(),
     }
-}
-
-/// Every component of `script` on a frame built by `set`, by name.
-fn components(script: &str, set: &[(&str, f64)]) -> Vec<(String, f64)> {
-    let registry = registry();
-    let mut p = RewardProgram::compile(
-        &ScriptSource::rhai("t.rhai", script),
-        &registry,
-        &Limits::default(),
-    )
-    .expect("compiles");
-    let mut frame = Frame::defaults(&registry);
-    for (name, v) in set {
-        frame.set(registry.index_of(name).expect(name), *v);
-    }
-    p.evaluate(&frame).expect("evaluates");
-    p.components()
-        .iter()
-        .cloned()
-        .zip(p.values().iter().copied())
-        .collect()
 }
 
 fn value(c: &[(String, f64)], name: &str) -> f64 {
@@ -92,8 +71,8 @@ fn the_plan_changes_what_the_generators_write() {
         Verdict::Hold,
         &[],
     );
-    let script = |p: &Plan| {
-        let mut ctx = reward_generator(Scenario::Overtaking, analysis.clone(), vec![]);
+    let generate = |terms: &RewardAnalysis, p: &Plan| {
+        let mut ctx = reward_generator(Scenario::Overtaking, terms.clone(), vec![]);
         ctx.plan = p.clone();
         a.generate_reward(
             &ctx,
@@ -104,8 +83,8 @@ fn the_plan_changes_what_the_generators_write() {
         )
         .expect("reward")
         .value
-        .script
     };
+    let script = |p: &Plan| generate(&analysis, p).script;
     let (s_safety, s_pace) = (script(&safety), script(&pace));
     assert_ne!(s_safety, s_pace);
     // Closing fast on the leader, well below the limit: both terms bite.
@@ -116,7 +95,10 @@ fn the_plan_changes_what_the_generators_write() {
         ("speed_ratio", 0.3),
         ("ego_speed", 6.0),
     ];
-    let (c_safety, c_pace) = (components(&s_safety, &frame), components(&s_pace, &frame));
+    let (c_safety, c_pace) = (
+        component_values(&s_safety, &frame),
+        component_values(&s_pace, &frame),
+    );
     let ratio = |c: &[(String, f64)]| value(c, "leader_safety") / value(c, "speed");
     assert!(
         ratio(&c_safety) > 4.0 * ratio(&c_pace),
@@ -126,18 +108,7 @@ fn the_plan_changes_what_the_generators_write() {
     let lane = plan(&[("lane_change", 2.0)], Verdict::Hold, &[]);
     let mut thin = analysis.clone();
     thin.terms.retain(|t| t.name != "lane_change");
-    let mut ctx = reward_generator(Scenario::Overtaking, thin, vec![]);
-    ctx.plan = lane;
-    let r = a
-        .generate_reward(
-            &ctx,
-            &registry,
-            &Limits::default(),
-            &AcceptAll,
-            Call::text(2, 0, 5),
-        )
-        .expect("reward")
-        .value;
+    let r = generate(&thin, &lane);
     assert!(
         r.components.iter().any(|c| c == "lane_change"),
         "{:?}",
@@ -214,6 +185,31 @@ fn split_history() -> (Vec<TaskMetrics>, Vec<TaskWeight>) {
     )
 }
 
+/// The orchestrator's context for stage 2 after a stage 1 whose chosen branch had
+/// `metrics`, trained on `curriculum` and showed `clips`.
+fn after_stage_one(
+    metrics: Vec<TaskMetrics>,
+    curriculum: Vec<TaskWeight>,
+    clips: Vec<ClipInfo>,
+) -> OrchestratorContext {
+    OrchestratorContext {
+        scenario: scenario(Scenario::Overtaking),
+        stage: 2,
+        history: vec![StageRecord {
+            stage: 1,
+            chosen_branch: Some(0),
+            reward_objective: "r".into(),
+            curriculum_objective: "c".into(),
+            curriculum,
+            metrics,
+            mean_score: Some(4.0),
+        }],
+        components: vec![],
+        clips,
+        dialogue: vec![],
+    }
+}
+
 #[test]
 fn without_the_orchestrator_the_analysts_pull_apart_and_with_it_they_follow_one_plan() {
     let prompts = Prompts::embedded();
@@ -258,22 +254,7 @@ fn without_the_orchestrator_the_analysts_pull_apart_and_with_it_they_follow_one_
     assert_eq!(ca.verdict, Verdict::Advance, "{ca:?}");
     assert!(ra.serves_plan.is_empty() && ca.serves_plan.is_empty());
     // With the orchestrator: its plan from the same history, which both follow.
-    let octx = OrchestratorContext {
-        scenario: scenario(Scenario::Overtaking),
-        stage: 2,
-        history: vec![StageRecord {
-            stage: 1,
-            chosen_branch: Some(0),
-            reward_objective: "r".into(),
-            curriculum_objective: "c".into(),
-            curriculum: curriculum.clone(),
-            metrics: rows.clone(),
-            mean_score: Some(4.0),
-        }],
-        components: vec![],
-        clips: vec![],
-        dialogue: vec![],
-    };
+    let octx = after_stage_one(rows.clone(), curriculum.clone(), vec![]);
     let p = a
         .orchestrate(&octx, Scenario::Overtaking, Call::text(2, 0, 0))
         .expect("plan")
@@ -311,22 +292,11 @@ fn the_orchestrator_reads_who_caused_the_collisions_in_the_clips() {
         },
     };
     let plan_for = |cause: CollisionCause| {
-        let ctx = OrchestratorContext {
-            scenario: scenario(Scenario::Overtaking),
-            stage: 2,
-            history: vec![StageRecord {
-                stage: 1,
-                chosen_branch: Some(0),
-                reward_objective: "r".into(),
-                curriculum_objective: "c".into(),
-                curriculum: vec![],
-                metrics: vec![metrics("high/mode1", 0.4, 0.4, 0.2)],
-                mean_score: Some(2.0),
-            }],
-            components: vec![],
-            clips: vec![clip(cause), clip(cause)],
-            dialogue: vec![],
-        };
+        let ctx = after_stage_one(
+            vec![metrics("high/mode1", 0.4, 0.4, 0.2)],
+            vec![],
+            vec![clip(cause), clip(cause)],
+        );
         a.orchestrate(&ctx, Scenario::Overtaking, Call::text(2, 0, 0))
             .expect("plan")
             .value
