@@ -4,10 +4,11 @@
 use super::fixtures::*;
 use crate::agents::{AcceptAll, AgentSettings, Agents, Call};
 use crate::backend::Heuristic;
+use crate::behaviour::BehaviourSummary;
 use crate::context::*;
 use crate::prompts::Prompts;
 use crate::tasks::{TaskMetrics, TaskWeight};
-use ogr_sandbox::{Frame, Limits, RewardProgram, ScriptSource};
+use ogr_sandbox::Limits;
 use ogr_sim::Scenario;
 
 fn agents<'a>(prompts: &'a Prompts, temperature: f64) -> Agents<'a> {
@@ -37,24 +38,11 @@ fn emphasis(a: &RewardAnalysis, term: &str) -> f64 {
 
 /// The value of `component` of `script` on a frame built by `set`.
 fn component(script: &str, component: &str, set: &[(&str, f64)]) -> f64 {
-    let registry = registry();
-    let mut p = RewardProgram::compile(
-        &ScriptSource::rhai("t.rhai", script),
-        &registry,
-        &Limits::default(),
-    )
-    .expect("compiles");
-    let mut frame = Frame::defaults(&registry);
-    for (name, v) in set {
-        frame.set(registry.index_of(name).expect(name), *v);
-    }
-    p.evaluate(&frame).expect("evaluates");
-    let i = p
-        .components()
-        .iter()
-        .position(|c| c == component)
-        .unwrap_or_else(|| panic!("no {component}"));
-    p.values()[i]
+    component_values(script, set)
+        .into_iter()
+        .find(|(c, _)| c == component)
+        .unwrap_or_else(|| panic!("no {component}"))
+        .1
 }
 
 #[test]
@@ -341,6 +329,7 @@ fn the_curriculum_moves_along_the_task_set_by_success_rate() {
     let sc = Scenario::Overtaking;
     let run = |prev: Vec<TaskWeight>, m: Vec<TaskMetrics>| {
         let actx = CurriculumAnalystContext {
+            plan: Plan::default(),
             scenario: scenario(sc),
             stage: 2,
             objective: "x".into(),
@@ -353,6 +342,7 @@ fn the_curriculum_moves_along_the_task_set_by_success_rate() {
             .expect("analysis")
             .value;
         let gctx = CurriculumGeneratorContext {
+            plan: Plan::default(),
             scenario: scenario(sc),
             stage: 2,
             analysis: an.clone(),
@@ -445,11 +435,13 @@ fn parallel_curricula_differ_by_seed() {
     let a = agents(&prompts, 0.7);
     let sc = Scenario::Intersection;
     let analysis = CurriculumAnalysis {
+        serves_plan: String::new(),
         assessment: "mastered".into(),
         verdict: Verdict::Advance,
         focus_tasks: vec![],
     };
     let ctx = CurriculumGeneratorContext {
+        plan: Plan::default(),
         scenario: scenario(sc),
         stage: 3,
         analysis,
@@ -501,12 +493,14 @@ fn orchestrator_scorer_and_reflector_read_the_numbers() {
     };
     let plan = |h: Vec<StageRecord>| {
         let ctx = OrchestratorContext {
+            components: vec![],
+            clips: vec![],
             scenario: scenario(Scenario::Overtaking),
             stage: 2,
             history: h,
             dialogue: vec![],
         };
-        a.orchestrate(&ctx, Call::text(2, 0, 0))
+        a.orchestrate(&ctx, Scenario::Overtaking, Call::text(2, 0, 0))
             .expect("plan")
             .value
     };
@@ -529,12 +523,17 @@ fn orchestrator_scorer_and_reflector_read_the_numbers() {
         mean_abs_jerk: 1.0,
         lane_changes: 2,
         progress_ratio: if outcome == "success" { 1.0 } else { 0.4 },
+        behaviour: BehaviourSummary {
+            near_miss_seconds: if ttc < 1.5 { 1.0 } else { 0.0 },
+            ..BehaviourSummary::default()
+        },
     };
     let score = |c: ClipInfo| {
         a.score(
             &ScorerContext {
                 scenario: scenario(Scenario::Overtaking),
                 stage: 2,
+                behaviour_text: c.behaviour.describe(),
                 clip: c,
             },
             Call::text(2, 0, 0),
@@ -679,9 +678,11 @@ fn the_weakest_target_task_of_dense_traffic_joins_a_dense_curriculum() {
     ];
     let curriculum = |previous: &str| {
         let ctx = CurriculumGeneratorContext {
+            plan: Plan::default(),
             scenario: scenario(sc),
             stage: 4,
             analysis: CurriculumAnalysis {
+                serves_plan: String::new(),
                 assessment: "still learning".into(),
                 verdict: Verdict::Hold,
                 focus_tasks: vec![],
