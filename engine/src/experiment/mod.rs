@@ -84,7 +84,8 @@ pub struct ExperimentSettings {
     pub out: PathBuf,
     /// The command line that started it (recorded beside the tables).
     pub command: String,
-    /// Table I's methods, in Table I's order (empty: every method and the rule row).
+    /// Table I's methods, in Table I's order (empty: every method, the gap-check row and
+    /// the rule row; the rule row is always there).
     pub methods: Vec<Method>,
 }
 
@@ -401,9 +402,15 @@ pub fn run(
                 per_method.push((method, finals));
             }
             // OGR with the executor's lane-change gap check: a change of the executor, not
-            // of the method, so it is its own row and off in every other.
+            // of the method, so it is its own row and off in every other (run with the
+            // whole table, not with a `--methods` selection).
             let mut gap = Vec::new();
-            for &seed in &seeds {
+            let gap_seeds: &[u64] = if settings.methods.is_empty() {
+                &seeds
+            } else {
+                &[]
+            };
+            for &seed in gap_seeds {
                 let mut cfg = config(
                     settings,
                     Method::Ogr,
@@ -421,7 +428,9 @@ pub fn run(
                     settings.eval_episodes,
                 )?);
             }
-            rows.push(row(GAP_CHECK_ROW, &gap));
+            if !gap.is_empty() {
+                rows.push(row(GAP_CHECK_ROW, &gap));
+            }
             // Not a method: the simulator's lane-keeping rule on the same episodes, as a
             // measure of what the executor achieves without any learning.
             let mut rule = Vec::new();
