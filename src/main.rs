@@ -16,9 +16,10 @@ use std::process::ExitCode;
 #[derive(Parser)]
 #[command(name = "ogr", version, about)]
 struct Cli {
-    /// The observation registry.
-    #[arg(long, global = true, default_value = "observation_registry.toml")]
-    registry: PathBuf,
+    /// The observation registry file [default: ./observation_registry.toml if there is
+    /// one, else the registry compiled into ogr].
+    #[arg(long, global = true)]
+    registry: Option<PathBuf>,
     /// The directory of review requests.
     #[arg(long, global = true, default_value = "reviews")]
     reviews: PathBuf,

@@ -21,14 +21,39 @@ fn run(args: &[&str], cwd: &Path) -> (i32, String, String) {
     )
 }
 
+/// `ogr` as an installed binary runs it: no `--registry`, in `cwd`.
+fn run_installed(args: &[&str], cwd: &Path) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 #[test]
 fn train_then_eval_then_inspect() {
+    // From an empty directory with no registry in it: the embedded one is used.
     let tmp = tempfile::tempdir().unwrap();
-    let (code, out, err) = run(
+    let (code, out, err) = run_installed(
         &["train", "--preset", "tiny", "--seed", "3", "--out", "r"],
         tmp.path(),
     );
     assert_eq!(code, 0, "{out}{err}");
+    let config = std::fs::read_to_string(tmp.path().join("r/config.toml")).unwrap();
+    assert!(
+        config.contains("[registry]\nsource = \"embedded\"\nsha256 = \""),
+        "{config}"
+    );
+    let report = std::fs::read_to_string(tmp.path().join("r/report.md")).unwrap();
+    assert!(
+        report.contains("Observation registry: `embedded` (sha256 `"),
+        "{report}"
+    );
     assert!(
         out.contains("stage 1: chose branch") || out.contains("stage 1: kept the policy"),
         "{out}"
@@ -119,6 +144,16 @@ fn train_then_eval_then_inspect() {
     let (code, _, err) = run(&["inspect", "nowhere"], tmp.path());
     assert_eq!(code, 2);
     assert!(err.contains("nowhere"), "{err}");
+    let (code, _, err) = run_installed(
+        &["--registry", "no-such.toml", "train", "--preset", "tiny", "--out", "z"],
+        tmp.path(),
+    );
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("cannot read the registry file no-such.toml") && !err.contains(":0:"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("z").exists());
 }
 
 /// Every training episode: (stage, branch, episode, task, outcome, return bits).

@@ -12,6 +12,7 @@
 //! ```
 
 use ogr_agents::context::ScenarioInfo;
+use ogr_agents::glue::RegistryRecord;
 use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, PpoConfig};
 use ogr_sandbox::Limits;
 use ogr_sim::env::Controller;
@@ -462,6 +463,10 @@ pub struct TrainConfig {
     pub repair_rounds: u32,
     /// Sampling temperature of the agents.
     pub temperature: f64,
+    /// The observation registry the run started with (`ogr train` records it;
+    /// configurations written by hand leave it out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub registry: Option<RegistryRecord>,
 }
 
 impl TrainConfig {
@@ -502,6 +507,7 @@ impl TrainConfig {
             limits: Limits::default(),
             repair_rounds: 2,
             temperature: 0.7,
+            registry: None,
         };
         match p {
             Preset::Paper => base,

@@ -3,6 +3,7 @@
 //! the paper's.
 
 use ogr_agents::backend::Heuristic;
+use ogr_agents::glue::RegistrySource;
 use ogr_agents::prompts::Prompts;
 use ogr_agents::Role;
 use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
@@ -31,7 +32,9 @@ fn settings(out: &Path) -> ExperimentSettings {
 fn with_options<T>(out: &Path, f: impl FnOnce(&TrainOptions<'_>) -> T) -> T {
     let prompts = Prompts::embedded();
     let opts = TrainOptions {
-        registry_path: Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
+        registry: RegistrySource::File(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
+        ),
         reviews: ReviewStore::new(out.join("reviews")),
         vlm: &Heuristic,
         prompts: &prompts,

@@ -3,6 +3,7 @@
 //! the fault-injection run).
 
 use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig};
+use ogr_agents::glue::RegistrySource;
 use ogr_agents::prompts::Prompts;
 use ogr_agents::tasks::TaskMetrics;
 use ogr_agents::{Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
@@ -29,7 +30,7 @@ fn options<'a>(
     observer: &'a dyn Observer,
 ) -> TrainOptions<'a> {
     TrainOptions {
-        registry_path: registry.to_path_buf(),
+        registry: RegistrySource::File(registry.to_path_buf()),
         reviews: ReviewStore::new(reviews),
         vlm,
         prompts,

@@ -55,7 +55,7 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
     let bars = Bars::new();
     // Experiments file their review requests beside their runs, not in the project's.
     let opts = TrainOptions {
-        registry_path: ctx.registry.clone(),
+        registry: ctx.registry_source()?,
         reviews: ReviewStore::new(args.out.join("reviews")),
         vlm: vlm.as_ref(),
         prompts: &prompts,

@@ -10,23 +10,30 @@ pub mod reward;
 pub mod sim;
 pub mod train;
 
-use anyhow::Context as _;
+use ogr_engine::glue::RegistrySource;
 use ogr_sandbox::Registry;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Options shared by every subcommand.
 pub struct Context {
-    /// The observation registry file.
-    pub registry: PathBuf,
+    /// The observation registry file named with `--registry`, if any.
+    pub registry: Option<PathBuf>,
     /// The review-request directory.
     pub reviews: PathBuf,
 }
 
 impl Context {
+    /// Where the registry comes from: `--registry FILE`, else
+    /// `./observation_registry.toml`, else the one compiled into `ogr`.
+    pub fn registry_source(&self) -> anyhow::Result<RegistrySource> {
+        Ok(RegistrySource::resolve(
+            self.registry.as_deref(),
+            Path::new("."),
+        )?)
+    }
+
     /// Loads and validates the registry against the simulator's signals.
     pub fn load_registry(&self) -> anyhow::Result<Registry> {
-        Registry::load(&self.registry, &ogr_engine::glue::sim_catalogue())
-            .map_err(|e| anyhow::anyhow!("{e}"))
-            .with_context(|| format!("loading {}", self.registry.display()))
+        Ok(self.registry_source()?.load()?)
     }
 }

@@ -4,13 +4,15 @@ use super::Context;
 use clap::Subcommand;
 use ogr_sandbox::registry::Derivation;
 use ogr_sandbox::{Registry, VarType};
-use std::path::PathBuf;
+use ogr_engine::glue::{RegistryLoadError, RegistrySource};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Registry subcommands.
 #[derive(Subcommand)]
 pub enum RegistryCommand {
-    /// Validate a registry file (default: --registry) and print its variables.
+    /// Validate a registry file (default: the one every command uses) and print its
+    /// variables.
     Check {
         /// The registry file to check.
         file: Option<PathBuf>,
@@ -23,17 +25,26 @@ pub enum RegistryCommand {
 pub fn run(ctx: &Context, cmd: RegistryCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         RegistryCommand::Check { file } => {
-            let path = file.unwrap_or_else(|| ctx.registry.clone());
-            match Registry::load(&path, &ogr_engine::glue::sim_catalogue()) {
-                Ok(registry) => {
+            let source = match file {
+                Some(path) => RegistrySource::resolve(Some(&path), Path::new("."))?,
+                None => ctx.registry_source()?,
+            };
+            match source.load_recorded() {
+                Ok((registry, record)) => {
                     print!("{}", table(&registry));
-                    println!("{}: {} variables, valid", path.display(), registry.len());
+                    println!(
+                        "{}: {} variables, valid (sha256 {})",
+                        record.source,
+                        registry.len(),
+                        record.sha256
+                    );
                     Ok(ExitCode::SUCCESS)
                 }
-                Err(errors) => {
+                Err(RegistryLoadError::Invalid(errors)) => {
                     eprint!("{errors}");
                     Ok(ExitCode::FAILURE)
                 }
+                Err(e) => Err(e.into()),
             }
         }
         RegistryCommand::Signals => {

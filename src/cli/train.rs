@@ -238,7 +238,7 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
     };
     let bars = Bars::new();
     let opts = TrainOptions {
-        registry_path: ctx.registry.clone(),
+        registry: ctx.registry_source()?,
         reviews: ReviewStore::new(&ctx.reviews),
         vlm: vlm.as_ref(),
         prompts: &prompts,

@@ -7,7 +7,9 @@
 
 use crate::memory::{Memory, MemoryError, RunId};
 use crate::run_dir::RunDir;
+use crate::train_config::TrainConfig;
 use crate::trial::EvalTable;
+use ogr_agents::glue::RegistryRecord;
 use ogr_agents::tasks::TaskMetrics;
 use plotters::prelude::*;
 use std::fmt::Write as _;
@@ -46,6 +48,12 @@ pub fn write(
     std::fs::write(&path, text).map_err(|source| ReportError::Write { path, source })
 }
 
+/// The registry the run started with, as its `config.toml` records it.
+fn registry_record(rd: &RunDir) -> Option<RegistryRecord> {
+    let text = std::fs::read_to_string(rd.config()).ok()?;
+    TrainConfig::from_toml(&text, "config.toml").ok()?.registry
+}
+
 /// The stage's chosen-branch figures used by the plots.
 struct StagePoint {
     sr: f64,
@@ -73,6 +81,13 @@ fn render(
         "Configuration: [`config.toml`](config.toml). Memory: `memory.sqlite` (inspect with `ogr inspect {}`).\n",
         rd.root().display()
     );
+    if let Some(r) = registry_record(rd) {
+        let _ = writeln!(
+            md,
+            "Observation registry: `{}` (sha256 `{}`).\n",
+            r.source, r.sha256
+        );
+    }
     if let Some((fin, init)) = eval {
         let _ = writeln!(md, "## Evaluation (greedy policy, same seeds)\n");
         let _ = writeln!(md, "Final policy:\n\n{}", fin.markdown("density"));

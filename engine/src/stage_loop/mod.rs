@@ -21,12 +21,12 @@ use crate::train_config::{ConfigError, Target, TrainConfig};
 use crate::trial::{self, Driver, EvalTable, TrialError};
 use ogr_agents::agents::{AgentError, AgentSettings, Agents, Answer, Call};
 use ogr_agents::context::{variables_of, ScenarioInfo};
-use ogr_agents::glue::load_registry;
+use ogr_agents::glue::{RegistryLoadError, RegistrySource};
 use ogr_agents::prompts::Prompts;
 use ogr_agents::Vlm;
 use ogr_policy::{Learner, PolicyError};
 use ogr_sandbox::review::ReviewError;
-use ogr_sandbox::{Registry, RegistryErrors, ReviewStore};
+use ogr_sandbox::{Registry, ReviewStore};
 use ogr_sim::{Env as SimEnv, SimError};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -66,10 +66,10 @@ pub enum TrainError {
     /// The memory store failed.
     #[error(transparent)]
     Memory(#[from] MemoryError),
-    /// The registry does not load (a maintainer's edit broke it); the run can be
-    /// resumed once it is fixed.
+    /// The registry does not load (a maintainer's edit broke it, or a named file is
+    /// missing); the run can be resumed once it is fixed.
     #[error("registry: {0}")]
-    Registry(#[from] RegistryErrors),
+    Registry(#[from] RegistryLoadError),
     /// The policy could not be created, copied, saved or loaded.
     #[error("policy: {0}")]
     Policy(#[from] PolicyError),
@@ -115,8 +115,8 @@ impl Observer for Quiet {}
 
 /// What a run needs besides its configuration.
 pub struct TrainOptions<'a> {
-    /// The registry file, reloaded before every stage.
-    pub registry_path: PathBuf,
+    /// Where the registry comes from; a file is reloaded before every stage.
+    pub registry: RegistrySource,
     /// Where review requests are filed.
     pub reviews: ReviewStore,
     /// The VLM backend.
@@ -159,8 +159,13 @@ pub fn start(
     if rd.config().exists() || rd.memory().exists() {
         return Err(TrainError::Occupied(dir.to_path_buf()));
     }
-    // A registry that does not load stops the run before anything is written.
-    load_registry(&opts.registry_path)?;
+    // A registry that does not load stops the run before anything is written; the
+    // configuration records which one the run started with.
+    let (_, record) = opts.registry.load_recorded()?;
+    let cfg = TrainConfig {
+        registry: Some(record),
+        ..cfg
+    };
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
     let text = cfg.to_toml()?;
     std::fs::write(rd.config(), &text).map_err(|e| io(&rd.config(), e))?;
@@ -211,6 +216,7 @@ pub fn best_policy_path(memory: &Memory, run: RunId, rd: &RunDir) -> Result<Path
 pub fn resume(dir: &Path, opts: &TrainOptions<'_>) -> Result<RunOutcome, TrainError> {
     let cfg = read_config(dir)?;
     let rd = RunDir::new(dir);
+    let (_, record) = opts.registry.load_recorded()?;
     let memory = Memory::open(&rd.memory())?;
     let run = the_run(&memory, dir)?;
     let done = memory.last_completed_stage(run)?;
@@ -219,6 +225,12 @@ pub fn resume(dir: &Path, opts: &TrainOptions<'_>) -> Result<RunOutcome, TrainEr
         "resuming {} after stage {done} ({removed} episode(s) of the unfinished stage discarded)",
         dir.display()
     ));
+    if let Some(started) = cfg.registry.as_ref().filter(|r| **r != record) {
+        opts.observer.note(&format!(
+            "the registry is now {} (sha256 {}); the run started with {} (sha256 {})",
+            record.source, record.sha256, started.source, started.sha256
+        ));
+    }
     let path = best_policy_path(&memory, run, &rd)?;
     let policy = Learner::load(&path)?;
     Loop::new(rd, cfg, memory, run, opts)?.run(done + 1, policy)
@@ -418,7 +430,7 @@ impl<'a> Loop<'a> {
     }
 
     fn load_registry(&self) -> Result<Registry, TrainError> {
-        Ok(load_registry(&self.opts.registry_path)?)
+        Ok(self.opts.registry.load()?)
     }
 
     /// One stage, phase by phase; returns its summary and the chosen branch's policy.
