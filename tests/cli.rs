@@ -1,5 +1,7 @@
 //! End-to-end tests of the `ogr` binary on the shipped registry and examples.
 
+mod closed_pipe;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -316,24 +318,16 @@ fn reward_check_and_bench_report_the_compiled_form() {
 #[cfg(unix)]
 #[test]
 fn a_closed_pipe_ends_a_command_quietly() {
-    use std::os::unix::process::ExitStatusExt;
-    // `ogr registry check | head -0`: the reader is gone before the first line is written.
-    let (reader, writer) = std::io::pipe().unwrap();
-    drop(reader);
-    let root = env!("CARGO_MANIFEST_DIR");
-    let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
-        .args(["--registry", &format!("{root}/observation_registry.toml")])
-        .args(["registry", "check"])
-        .stdout(writer)
-        .output()
-        .expect("the ogr binary runs");
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!err.contains("panicked"), "{err}");
-    assert!(!err.contains("Broken pipe"), "{err}");
-    assert_eq!(
-        out.status.signal(),
-        Some(libc::SIGPIPE),
-        "{:?}: {err}",
-        out.status
+    let dir = tempfile::tempdir().unwrap();
+    closed_pipe::ends_quietly(&["registry", "check"], dir.path());
+    closed_pipe::ends_quietly(
+        &[
+            "reward",
+            "bench",
+            &example("overtaking.rhai"),
+            "--seconds",
+            "0.05",
+        ],
+        dir.path(),
     );
 }

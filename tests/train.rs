@@ -1,6 +1,8 @@
 //! `ogr train`, `ogr eval`, `ogr inspect` as a user runs them, and a run killed mid-stage
 //! that resumes to exactly the run it would have been.
 
+mod closed_pipe;
+
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -70,6 +72,27 @@ fn train_then_eval_then_inspect() {
     ] {
         assert!(dir.join(f).is_file(), "{f}");
     }
+    // Learning curves and the logs they are drawn from: every branch of every stage.
+    for f in [
+        "plots/metrics.svg",
+        "plots/components.png",
+        "plots/learning.png",
+        "plots/learning.svg",
+        "plots/stage1-ppo.png",
+        "plots/stage2-components.svg",
+    ] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    assert!(report.contains("## Learning curves"), "{report}");
+    assert!(
+        report.contains("![learning](plots/learning.png)"),
+        "{report}"
+    );
+    for stage in 1..=2 {
+        for branch in 0..2 {
+            check_branch_logs(&dir.join(format!("logs/stage{stage}/branch{branch}")));
+        }
+    }
     let gifs = std::fs::read_dir(dir.join("clips/stage1"))
         .unwrap()
         .filter(|e| {
@@ -104,6 +127,8 @@ fn train_then_eval_then_inspect() {
 
     let (code, out, err) = run(&["inspect", "r"], tmp.path());
     assert_eq!(code, 0, "{out}{err}");
+    #[cfg(unix)]
+    closed_pipe::ends_quietly(&["inspect", "r"], tmp.path());
     for s in [
         "== stage 1",
         "== stage 2",
@@ -145,7 +170,15 @@ fn train_then_eval_then_inspect() {
     assert_eq!(code, 2);
     assert!(err.contains("nowhere"), "{err}");
     let (code, _, err) = run_installed(
-        &["--registry", "no-such.toml", "train", "--preset", "tiny", "--out", "z"],
+        &[
+            "--registry",
+            "no-such.toml",
+            "train",
+            "--preset",
+            "tiny",
+            "--out",
+            "z",
+        ],
         tmp.path(),
     );
     assert_eq!(code, 2);
@@ -154,6 +187,59 @@ fn train_then_eval_then_inspect() {
         "{err}"
     );
     assert!(!tmp.path().join("z").exists());
+}
+
+/// A branch's `metrics.csv` has one row per update with the PPO figures and the
+/// episode window, and its TensorBoard event file holds the same rows, CRCs intact.
+fn check_branch_logs(logs: &Path) {
+    use ogr_engine::scalars::csv::MetricsTable;
+    use ogr_engine::scalars::tfevents::{read_events, FILE_VERSION};
+    let table = MetricsTable::parse(&std::fs::read_to_string(logs.join("metrics.csv")).unwrap());
+    assert!(!table.rows.is_empty(), "{}", logs.display());
+    for column in [
+        "time/total_timesteps",
+        "time/episodes",
+        "rollout/ep_rew_mean",
+        "rollout/success_rate",
+        "train/policy_loss",
+        "train/approx_kl",
+        "train/entropy",
+        "train/explained_variance",
+    ] {
+        assert!(
+            table.column(column).is_some(),
+            "{column} in {}",
+            logs.display()
+        );
+    }
+    assert!(table
+        .header
+        .iter()
+        .any(|h| h.starts_with("rollout/ep_rew/")));
+    let file = std::fs::read_dir(logs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().contains("events.out.tfevents."))
+        .expect("an event file");
+    let events = read_events(&std::fs::read(file).unwrap()).unwrap();
+    assert_eq!(events[0].file_version.as_deref(), Some(FILE_VERSION));
+    assert_eq!(events.len(), table.rows.len() + 1);
+    let steps = table.column("time/total_timesteps").unwrap();
+    for ((e, step), row) in events[1..].iter().zip(steps).zip(&table.rows) {
+        assert_eq!(Some(e.step as f64), step);
+        // The event holds exactly the row's filled cells, with the same values.
+        let cells: Vec<(String, f32)> = table
+            .header
+            .iter()
+            .zip(row)
+            .filter_map(|(h, v)| Some((h.clone(), (*v)? as f32)))
+            .collect();
+        let mut scalars = e.scalars.clone();
+        scalars.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut cells = cells;
+        cells.sort_by(|a, b| a.0.cmp(&b.0));
+        assert_eq!(scalars, cells, "{}", logs.display());
+    }
 }
 
 /// Every training episode: (stage, branch, episode, task, outcome, return bits).

@@ -104,12 +104,14 @@ impl RegistrySource {
     /// The registry text.
     pub fn text(&self) -> Result<Cow<'static, str>, RegistryLoadError> {
         match self {
-            RegistrySource::File(path) => std::fs::read_to_string(path)
-                .map(Cow::Owned)
-                .map_err(|source| RegistryLoadError::Unreadable {
-                    path: path.clone(),
-                    source,
-                }),
+            RegistrySource::File(path) => {
+                std::fs::read_to_string(path)
+                    .map(Cow::Owned)
+                    .map_err(|source| RegistryLoadError::Unreadable {
+                        path: path.clone(),
+                        source,
+                    })
+            }
             RegistrySource::Embedded => Ok(Cow::Borrowed(EMBEDDED_REGISTRY)),
         }
     }
@@ -167,10 +169,16 @@ mod tests {
         );
         std::fs::write(dir.path().join(REGISTRY_FILE_NAME), &text).unwrap();
         let src = RegistrySource::resolve(None, dir.path()).unwrap();
-        assert_eq!(src, RegistrySource::File(dir.path().join(REGISTRY_FILE_NAME)));
+        assert_eq!(
+            src,
+            RegistrySource::File(dir.path().join(REGISTRY_FILE_NAME))
+        );
         let (registry, record) = src.load_recorded().unwrap();
         assert!(registry.index_of("speed_twice").is_some());
-        assert_eq!(record.source, dir.path().join(REGISTRY_FILE_NAME).display().to_string());
+        assert_eq!(
+            record.source,
+            dir.path().join(REGISTRY_FILE_NAME).display().to_string()
+        );
         assert_ne!(record.sha256, sha256_hex(EMBEDDED_REGISTRY.as_bytes()));
     }
 
@@ -179,7 +187,10 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let missing = dir.path().join("no-such-registry.toml");
         let err = RegistrySource::resolve(Some(&missing), dir.path()).unwrap_err();
-        assert!(matches!(err, RegistryLoadError::Unreadable { .. }), "{err:?}");
+        assert!(
+            matches!(err, RegistryLoadError::Unreadable { .. }),
+            "{err:?}"
+        );
         let text = err.to_string();
         assert!(text.contains(&missing.display().to_string()), "{text}");
         assert!(!text.contains("line 0") && !text.contains(":0:"), "{text}");

@@ -11,6 +11,7 @@
 //! * [`baselines`] — the expert reward, fixed curricula and plan of the baselines.
 //! * [`stage_loop`] — the OGR loop (orchestrate, generate, train, test, reflect), resume.
 //! * [`trial`] — in-training tests and the evaluation table.
+//! * [`scalars`] — each branch's `metrics.csv` and TensorBoard event file, per update.
 //! * [`experiment`] — `report.md` of a run, and the paper's Tables I–V as runs of the loop.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue (from `ogr-agents`,
 //!   which needs it too; every registry the loop loads goes through it).
@@ -24,6 +25,7 @@ pub mod experiment;
 pub mod memory;
 pub mod run_dir;
 pub mod run_view;
+pub mod scalars;
 pub mod stage_loop;
 pub mod train_config;
 pub mod trial;

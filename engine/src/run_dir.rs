@@ -9,7 +9,9 @@
 //!   checkpoints/initial/     the untrained policy (seeded)
 //!   checkpoints/stage2/branch1/
 //!   clips/stage2/branch1-clip0.gif, branch1-clip0-frame0.png, …
+//!   logs/stage2/branch1/     metrics.csv and events.out.tfevents.* (one row per update)
 //!   report.md, plots/*.png   written at the end (and rewritten after each stage)
+//!   plots/*.svg              the same plots as vector images
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -71,6 +73,14 @@ impl RunDir {
     /// Where a stage's clips go.
     pub fn clips(&self, stage: u32) -> PathBuf {
         self.root.join("clips").join(format!("stage{stage}"))
+    }
+
+    /// A branch's scalar logs (`metrics.csv`, TensorBoard events).
+    pub fn logs(&self, stage: u32, branch: u32) -> PathBuf {
+        self.root
+            .join("logs")
+            .join(format!("stage{stage}"))
+            .join(format!("branch{branch}"))
     }
 
     /// `report.md`.

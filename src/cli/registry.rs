@@ -2,9 +2,9 @@
 
 use super::Context;
 use clap::Subcommand;
+use ogr_engine::glue::{RegistryLoadError, RegistrySource};
 use ogr_sandbox::registry::Derivation;
 use ogr_sandbox::{Registry, VarType};
-use ogr_engine::glue::{RegistryLoadError, RegistrySource};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 

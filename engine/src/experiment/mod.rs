@@ -9,6 +9,8 @@
 //! already holds a completed run is evaluated again, not retrained, so an interrupted
 //! experiment continues where it stopped.
 
+mod figures;
+pub mod plots;
 pub mod report;
 
 use crate::memory::Memory;

@@ -5,6 +5,7 @@
 use super::{derive_seed, CallItem, Loop, TrainError, TARGET_TEST_STREAM};
 use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
 use crate::memory::{EpisodeSummary, MemoryError};
+use crate::scalars::{BranchLog, ScalarLogError, UpdateRecord};
 use crate::trial::{self, DecisionTimes, Driver, TrialEpisode, TrialError};
 use ogr_agents::tasks::{Curriculum, TaskMetrics};
 use ogr_policy::{Learner, PolicyError, VecEnv};
@@ -41,6 +42,9 @@ pub(super) enum BranchError {
     /// Training failed for another reason.
     #[error("training failed: {0}")]
     Training(#[source] PolicyError),
+    /// The branch's scalar logs could not be written.
+    #[error(transparent)]
+    Log(#[from] ScalarLogError),
     /// Regenerating the curriculum failed.
     #[error(transparent)]
     Curriculum(Box<TrainError>),
@@ -215,11 +219,17 @@ impl Loop<'_> {
         let mut curriculum = plan.curriculum.clone();
         let mut seq = 0;
         let mut next_curriculum = cfg.schedule.curriculum_every;
+        let mut log = BranchLog::create(&self.rd.logs(s, b), &components)?;
         while out.episodes < target {
             let t = Instant::now();
             let mut update = Duration::ZERO;
+            let mut last = None;
             let trained = policy.train(&mut envs, rollout, &mut |p| {
                 update += p.update_time;
+                last = Some(UpdateRecord {
+                    env_steps: p.env_steps,
+                    stats: p.stats.to_vec(),
+                });
                 ControlFlow::Continue(())
             });
             let elapsed = t.elapsed();
@@ -254,6 +264,9 @@ impl Loop<'_> {
                 })
                 .collect();
             self.memory.record_episodes(self.run, &rows)?;
+            if let Some(u) = &last {
+                log.update(u, &rows)?;
+            }
             self.opts
                 .observer
                 .branch_progress(s, b, out.episodes.min(target), target);

@@ -40,7 +40,7 @@ mod seeds;
 mod summary;
 
 pub use seeds::{derive_seed, CallItem, TARGET_TEST_STREAM};
-pub use summary::{BranchSummary, KeptParent, PhaseTimes, StageSummary};
+pub use summary::{AgentCallTally, BranchSummary, KeptParent, PhaseTimes, StageSummary};
 
 /// Why a run stopped.
 #[derive(Debug, thiserror::Error)]
@@ -502,6 +502,7 @@ impl<'a> Loop<'a> {
                 branches: summaries,
                 reviews,
                 faults,
+                agent_calls: None,
                 seconds: t0.elapsed().as_secs_f64(),
             },
             policy,

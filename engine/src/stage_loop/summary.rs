@@ -62,8 +62,20 @@ pub struct StageSummary {
     pub reviews: Vec<(String, String)>,
     /// Faults recorded this stage.
     pub faults: usize,
+    /// Agent calls of the stage that needed a repair or fell back, once counted (the
+    /// line leaves them out while `None`).
+    pub agent_calls: Option<AgentCallTally>,
     /// Wall time of the stage.
     pub seconds: f64,
+}
+
+/// How a stage's agent calls went, for the end-of-stage line.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct AgentCallTally {
+    /// Calls whose answer was repaired before it parsed.
+    pub repaired: u32,
+    /// Calls that gave no usable answer and fell back.
+    pub fallbacks: u32,
 }
 
 impl StageSummary {
@@ -82,23 +94,29 @@ impl StageSummary {
             Some(b) => {
                 let t = b.test.as_ref();
                 format!(
-                    "stage {}: chose branch {} — test on {}: SR {:.0}% CR {:.0}% TOR {:.0}%, score {} ({} failed, {} review request(s), {} fault(s), {:.1} s)",
+                    "stage {}: chose branch {} (policy changed) — test on {}: SR {:.0}% CR {:.0}% TOR {:.0}%, {}, score {} ({} failed, {} review request(s), {} fault(s){}, {:.1} s)",
                     self.stage,
                     b.branch,
                     t.map_or("-", |t| t.task.as_str()),
                     100.0 * t.map_or(0.0, |t| t.success_rate),
                     100.0 * t.map_or(0.0, |t| t.collision_rate),
                     100.0 * t.map_or(0.0, |t| t.timeout_rate),
+                    b.target.as_ref().map_or("no target test".into(), |m| format!(
+                        "target test SR {:.0}% CR {:.0}%",
+                        100.0 * m.success_rate,
+                        100.0 * m.collision_rate
+                    )),
                     b.mean_score.map_or("-".into(), |s| format!("{s:.1}")),
                     self.branches.iter().filter(|b| b.failure.is_some()).count(),
                     self.reviews.len(),
                     self.faults,
+                    self.calls_text(),
                     self.seconds
                 )
             }
             None => match &self.kept_parent {
                 Some(k) => format!(
-                    "stage {}: kept the policy it started from — target test SR {:.0}% CR {:.0}% against SR {:.0}% CR {:.0}% of branch {}, the reflection's pick ({} fault(s), {:.1} s)",
+                    "stage {}: kept the policy it started from — target test SR {:.0}% CR {:.0}% against SR {:.0}% CR {:.0}% of branch {}, the reflection's pick ({} fault(s){}, {:.1} s)",
                     self.stage,
                     100.0 * k.parent.success_rate,
                     100.0 * k.parent.collision_rate,
@@ -106,14 +124,29 @@ impl StageSummary {
                     100.0 * k.pick.collision_rate,
                     k.instead_of,
                     self.faults,
+                    self.calls_text(),
                     self.seconds
                 ),
                 None => format!(
-                    "stage {}: every branch failed; the previous policy is kept ({} fault(s))",
-                    self.stage, self.faults
+                    "stage {}: every branch failed; the previous policy is kept ({} fault(s){})",
+                    self.stage,
+                    self.faults,
+                    self.calls_text()
                 ),
             },
         }
+    }
+}
+
+impl StageSummary {
+    /// `, N agent call(s) repaired, M fell back`, or nothing before they are counted.
+    fn calls_text(&self) -> String {
+        self.agent_calls.map_or(String::new(), |c| {
+            format!(
+                ", {} agent call(s) repaired, {} fell back",
+                c.repaired, c.fallbacks
+            )
+        })
     }
 }
 
