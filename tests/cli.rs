@@ -34,6 +34,20 @@ fn the_shipped_registry_is_valid_against_the_simulator() {
 }
 
 #[test]
+fn without_a_registry_file_the_embedded_one_is_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
+        .args(["registry", "check"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("\nembedded: "), "{text}");
+    assert!(text.contains(" variables, valid (sha256 "), "{text}");
+}
+
+#[test]
 fn registry_check_reports_every_problem_with_file_and_line() {
     let dir = tempfile::tempdir().unwrap();
     let bad = dir.path().join("bad.toml");

@@ -15,21 +15,20 @@ fn ogr() -> Command {
 }
 
 fn run(args: &[&str], cwd: &Path) -> (i32, String, String) {
-    let out = ogr().args(args).current_dir(cwd).output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    output(ogr().args(args).current_dir(cwd))
 }
 
 /// `ogr` as an installed binary runs it: no `--registry`, in `cwd`.
 fn run_installed(args: &[&str], cwd: &Path) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
+    output(
+        Command::new(env!("CARGO_BIN_EXE_ogr"))
+            .args(args)
+            .current_dir(cwd),
+    )
+}
+
+fn output(c: &mut Command) -> (i32, String, String) {
+    let out = c.output().unwrap();
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),

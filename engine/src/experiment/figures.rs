@@ -228,12 +228,12 @@ fn read_curves(rd: &RunDir, stages: &[StageBranches]) -> Vec<BranchCurves> {
                 table,
             });
         }
-        let next = lengths
+        // The next stage starts from the chosen branch's policy; when the stage kept
+        // the policy it started from (or every branch failed), from that policy again.
+        offset += lengths
             .iter()
             .find(|(b, _)| Some(*b) == st.chosen)
-            .or_else(|| lengths.iter().max_by(|a, b| a.1.total_cmp(&b.1)))
             .map_or(0.0, |l| l.1);
-        offset += next;
     }
     curves
 }

@@ -73,7 +73,8 @@ pub struct PlotError {
     pub message: String,
 }
 
-/// Line colours, chosen to stay apart for colour-blind readers (Okabe–Ito, then grey).
+/// Line colours, chosen to stay apart for colour-blind readers (Okabe–Ito, then grey);
+/// lines past the eighth repeat them dashed.
 pub const PALETTE: [RGBColor; 8] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
@@ -88,6 +89,10 @@ pub const PALETTE: [RGBColor; 8] = [
 const PANEL_WIDTH: u32 = 640;
 const PANEL_HEIGHT: u32 = 320;
 const TITLE_HEIGHT: u32 = 40;
+/// Legend entries drawn inside a panel; more go in a strip to its right.
+const LEGEND_INSIDE: usize = 4;
+/// The width of that strip (px).
+const LEGEND_STRIP: u32 = 170;
 
 fn register_font() {
     static FONT: Once = Once::new();
@@ -182,7 +187,17 @@ fn draw_panel<DB: DrawingBackend>(
     panel: &Panel,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let ((x0, x1), (y0, y1)) = ranges(panel);
-    let mut chart = ChartBuilder::on(area)
+    let labelled: Vec<&Line> = panel.lines.iter().filter(|l| !l.label.is_empty()).collect();
+    // Many legend entries would hide the lines: they go in a strip to the right.
+    let strip = labelled.len() > LEGEND_INSIDE;
+    let (plot, legend) = if strip {
+        let (w, _) = area.dim_in_pixel();
+        area.split_horizontally(w.saturating_sub(LEGEND_STRIP))
+    } else {
+        let (w, _) = area.dim_in_pixel();
+        area.split_horizontally(w)
+    };
+    let mut chart = ChartBuilder::on(&plot)
         .caption(&panel.title, ("sans-serif", 19))
         .margin(10)
         .x_label_area_size(42)
@@ -217,14 +232,8 @@ fn draw_panel<DB: DrawingBackend>(
         mesh.x_label_formatter(&tick);
     }
     mesh.draw()?;
-    let mut labelled = false;
     for line in &panel.lines {
-        let c = PALETTE[line.colour % PALETTE.len()];
-        let style = match line.emphasis {
-            Emphasis::Highlight => c.stroke_width(3),
-            Emphasis::Normal => c.stroke_width(2),
-            Emphasis::Faint => c.mix(0.45).stroke_width(1),
-        };
+        let style = line_style(line);
         let pts: Vec<(f64, f64)> = line
             .points
             .iter()
@@ -232,9 +241,12 @@ fn draw_panel<DB: DrawingBackend>(
             .filter(|(x, y)| x.is_finite() && y.is_finite())
             .collect();
         let few = pts.len() <= 24;
-        let series = chart.draw_series(LineSeries::new(pts.clone(), style))?;
-        if !line.label.is_empty() {
-            labelled = true;
+        let series = if line.colour >= PALETTE.len() {
+            chart.draw_series(DashedLineSeries::new(pts.clone(), 8, 5, style))?
+        } else {
+            chart.draw_series(LineSeries::new(pts.clone(), style))?
+        };
+        if !line.label.is_empty() && !strip {
             series
                 .label(line.label.as_str())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
@@ -248,7 +260,26 @@ fn draw_panel<DB: DrawingBackend>(
             chart.draw_series(pts.into_iter().map(|p| Circle::new(p, r, style.filled())))?;
         }
     }
-    if labelled {
+    if strip {
+        for (k, line) in labelled.iter().enumerate() {
+            let y = 40 + 20 * k as i32;
+            let style = line_style(line);
+            // Two dashes for a dashed line, one stroke for a solid one.
+            let dashes: &[(i32, i32)] = if line.colour >= PALETTE.len() {
+                &[(4, 12), (16, 24)]
+            } else {
+                &[(4, 24)]
+            };
+            for &(a, b) in dashes {
+                legend.draw(&PathElement::new(vec![(a, y), (b, y)], style))?;
+            }
+            legend.draw(&Text::new(
+                line.label.clone(),
+                (30, y - 8),
+                ("sans-serif", 14).into_font(),
+            ))?;
+        }
+    } else if !labelled.is_empty() {
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)
@@ -258,6 +289,16 @@ fn draw_panel<DB: DrawingBackend>(
             .draw()?;
     }
     Ok(())
+}
+
+/// A line's stroke: its colour (the palette again, dashed, past its end) and weight.
+fn line_style(line: &Line) -> ShapeStyle {
+    let c = PALETTE[line.colour % PALETTE.len()];
+    match line.emphasis {
+        Emphasis::Highlight => c.stroke_width(3),
+        Emphasis::Normal => c.stroke_width(2),
+        Emphasis::Faint => c.mix(0.45).stroke_width(1),
+    }
 }
 
 #[cfg(test)]

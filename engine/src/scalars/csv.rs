@@ -1,7 +1,7 @@
 //! `metrics.csv`: one row per learner update, one column per scalar, in
-//! Stable-Baselines3's `progress.csv` convention (a header of `group/name` keys, empty
-//! cells for a scalar a row lacks; a key first seen late widens the header and the file
-//! is rewritten, as SB3's CSV writer does).
+//! Stable-Baselines3's `progress.csv` convention (a header of `group/name` keys, an
+//! empty cell for a scalar a row has no value of; a key first seen late widens the
+//! header and the file is rewritten, as SB3's CSV writer does).
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 pub struct MetricsCsv {
     path: PathBuf,
     header: Vec<String>,
-    rows: Vec<Vec<(String, f64)>>,
+    rows: Vec<Vec<(String, Option<f64>)>>,
     file: std::io::BufWriter<std::fs::File>,
 }
 
@@ -26,8 +26,8 @@ impl MetricsCsv {
         })
     }
 
-    /// Writes one row and flushes it.
-    pub fn row(&mut self, row: &[(String, f64)]) -> std::io::Result<()> {
+    /// Writes one row (`None`: an empty cell) and flushes it.
+    pub fn row(&mut self, row: &[(String, Option<f64>)]) -> std::io::Result<()> {
         let widened = row.iter().any(|(k, _)| !self.header.contains(k));
         self.rows.push(row.to_vec());
         if widened {
@@ -48,13 +48,14 @@ impl MetricsCsv {
     }
 }
 
-fn line(header: &[String], row: &[(String, f64)]) -> String {
+fn line(header: &[String], row: &[(String, Option<f64>)]) -> String {
     header
         .iter()
         .map(|k| {
             row.iter()
                 .find(|(n, _)| n == k)
-                .map_or(String::new(), |(_, v)| v.to_string())
+                .and_then(|(_, v)| *v)
+                .map_or(String::new(), |v| v.to_string())
         })
         .collect::<Vec<_>>()
         .join(",")
@@ -101,8 +102,11 @@ impl MetricsTable {
 mod tests {
     use super::*;
 
-    fn row(pairs: &[(&str, f64)]) -> Vec<(String, f64)> {
-        pairs.iter().map(|(k, v)| (k.to_string(), *v)).collect()
+    fn row(pairs: &[(&str, f64)]) -> Vec<(String, Option<f64>)> {
+        pairs
+            .iter()
+            .map(|(k, v)| (k.to_string(), Some(*v)))
+            .collect()
     }
 
     #[test]
@@ -125,15 +129,20 @@ mod tests {
             ("rollout/ep_rew_mean", -2.5),
         ]))
         .unwrap();
+        csv.row(&[
+            ("time/total_timesteps".into(), Some(512.0)),
+            ("train/entropy".into(), None),
+        ])
+        .unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
         assert_eq!(
             text,
-            "time/total_timesteps,train/entropy,rollout/ep_rew_mean\n128,1.5,\n256,1.25,\n384,,-2.5\n"
+            "time/total_timesteps,train/entropy,rollout/ep_rew_mean\n128,1.5,\n256,1.25,\n384,,-2.5\n512,,\n"
         );
         let t = MetricsTable::parse(&text);
         assert_eq!(
             t.column("train/entropy").unwrap(),
-            vec![Some(1.5), Some(1.25), None]
+            vec![Some(1.5), Some(1.25), None, None]
         );
         assert_eq!(t.column("nope"), None);
     }

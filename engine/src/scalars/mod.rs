@@ -124,7 +124,10 @@ impl BranchLog {
             path: self.dir.join(CSV_FILE),
             source,
         })?;
-        let scalars: Vec<(String, f32)> = row.iter().map(|(k, v)| (k.clone(), *v as f32)).collect();
+        let scalars: Vec<(String, f32)> = row
+            .iter()
+            .filter_map(|(k, v)| Some((k.clone(), (*v)? as f32)))
+            .collect();
         self.events
             .scalars(update.env_steps as i64, &scalars)
             .map_err(|source| ScalarLogError {
@@ -133,44 +136,43 @@ impl BranchLog {
             })
     }
 
-    /// The row of an update: time, then the episode window, then the learner's figures.
-    fn row(&self, update: &UpdateRecord) -> Vec<(String, f64)> {
+    /// The row of an update: time, then the episode window (empty cells until an
+    /// episode has finished), then the learner's figures.
+    fn row(&self, update: &UpdateRecord) -> Vec<(String, Option<f64>)> {
         let mut row = vec![
-            ("time/iterations".to_string(), self.iterations as f64),
-            ("time/total_timesteps".into(), update.env_steps as f64),
-            ("time/episodes".into(), self.episodes as f64),
+            ("time/iterations".to_string(), Some(self.iterations as f64)),
+            ("time/total_timesteps".into(), Some(update.env_steps as f64)),
+            ("time/episodes".into(), Some(self.episodes as f64)),
             (
                 "time/time_elapsed".into(),
-                self.started.elapsed().as_secs_f64(),
+                Some(self.started.elapsed().as_secs_f64()),
             ),
         ];
-        if !self.window.is_empty() {
-            let n = self.window.len() as f64;
-            let mean =
-                |f: &dyn Fn(&WindowEpisode) -> f64| self.window.iter().map(f).sum::<f64>() / n;
-            let share = |names: &[&str]| {
-                mean(&|e| f64::from(u8::from(names.contains(&e.outcome.as_str()))))
-            };
-            row.push(("rollout/ep_rew_mean".into(), mean(&|e| e.ret)));
-            row.push(("rollout/ep_len_mean".into(), mean(&|e| f64::from(e.length))));
-            row.push(("rollout/success_rate".into(), share(&["success"])));
-            row.push((
-                "rollout/collision_rate".into(),
-                share(&["collision", "off_road"]),
-            ));
-            row.push(("rollout/timeout_rate".into(), share(&["timeout"])));
-            for c in &self.components {
-                let sum = mean(&|e| {
-                    e.components
-                        .iter()
-                        .find(|(n, _)| n == c)
-                        .map_or(0.0, |(_, v)| *v)
-                });
-                row.push((format!("rollout/ep_rew/{c}"), sum));
-            }
+        let n = self.window.len() as f64;
+        let mean = |f: &dyn Fn(&WindowEpisode) -> f64| {
+            (n > 0.0).then(|| self.window.iter().map(f).sum::<f64>() / n)
+        };
+        let share =
+            |names: &[&str]| mean(&|e| f64::from(u8::from(names.contains(&e.outcome.as_str()))));
+        row.push(("rollout/ep_rew_mean".into(), mean(&|e| e.ret)));
+        row.push(("rollout/ep_len_mean".into(), mean(&|e| f64::from(e.length))));
+        row.push(("rollout/success_rate".into(), share(&["success"])));
+        row.push((
+            "rollout/collision_rate".into(),
+            share(&["collision", "off_road"]),
+        ));
+        row.push(("rollout/timeout_rate".into(), share(&["timeout"])));
+        for c in &self.components {
+            let sum = mean(&|e| {
+                e.components
+                    .iter()
+                    .find(|(n, _)| n == c)
+                    .map_or(0.0, |(_, v)| *v)
+            });
+            row.push((format!("rollout/ep_rew/{c}"), sum));
         }
         for (name, v) in &update.stats {
-            row.push((format!("train/{name}"), *v));
+            row.push((format!("train/{name}"), Some(*v)));
         }
         row
     }

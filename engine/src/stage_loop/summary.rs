@@ -85,6 +85,16 @@ impl StageSummary {
             .or(self.kept_parent.as_ref().map(|k| k.instead_of))
     }
 
+    /// `, N agent call(s) repaired, M fell back`, or nothing before they are counted.
+    fn calls_text(&self) -> String {
+        self.agent_calls.map_or(String::new(), |c| {
+            format!(
+                ", {} agent call(s) repaired, {} fell back",
+                c.repaired, c.fallbacks
+            )
+        })
+    }
+
     /// One line: stage, chosen branch and its test figures.
     pub fn line(&self) -> String {
         let chosen = self
@@ -138,18 +148,6 @@ impl StageSummary {
     }
 }
 
-impl StageSummary {
-    /// `, N agent call(s) repaired, M fell back`, or nothing before they are counted.
-    fn calls_text(&self) -> String {
-        self.agent_calls.map_or(String::new(), |c| {
-            format!(
-                ", {} agent call(s) repaired, {} fell back",
-                c.repaired, c.fallbacks
-            )
-        })
-    }
-}
-
 /// Where the time of a run went, by phase (summed over threads, so it can exceed the
 /// wall time on several cores).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -188,5 +186,66 @@ pub(super) fn branch_line(b: &BranchSummary) -> String {
             100.0 * t.timeout_rate
         ),
         (None, None) => "no test".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn metrics(task: &str, sr: f64, cr: f64) -> TaskMetrics {
+        TaskMetrics {
+            task: task.into(),
+            episodes: 10,
+            success_rate: sr,
+            collision_rate: cr,
+            timeout_rate: 1.0 - sr - cr,
+            off_road_rate: 0.0,
+            mean_return: 0.0,
+        }
+    }
+
+    fn summary() -> StageSummary {
+        StageSummary {
+            stage: 2,
+            chosen: Some(1),
+            kept_parent: None,
+            note: String::new(),
+            branches: vec![BranchSummary {
+                branch: 1,
+                test: Some(metrics("high/2", 0.5, 0.25)),
+                target: Some(metrics("target", 0.4, 0.3)),
+                mean_score: Some(7.5),
+                failure: None,
+                episodes: 8,
+            }],
+            reviews: Vec::new(),
+            faults: 0,
+            agent_calls: None,
+            seconds: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_stage_line_tells_the_target_test_and_that_the_policy_changed() {
+        let line = summary().line();
+        assert!(
+            line.starts_with("stage 2: chose branch 1 (policy changed) — test on high/2: SR 50% CR 25% TOR 25%, target test SR 40% CR 30%, score 7.5"),
+            "{line}"
+        );
+        assert!(!line.contains("agent call"), "{line}");
+        let mut s = summary();
+        s.agent_calls = Some(AgentCallTally {
+            repaired: 3,
+            fallbacks: 1,
+        });
+        assert!(
+            s.line()
+                .contains("0 fault(s), 3 agent call(s) repaired, 1 fell back, 1.0 s)"),
+            "{}",
+            s.line()
+        );
+        s.branches[0].target = None;
+        assert!(s.line().contains("no target test"), "{}", s.line());
     }
 }
