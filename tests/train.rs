@@ -1,6 +1,8 @@
 //! `ogr train`, `ogr eval`, `ogr inspect` as a user runs them, and a run killed mid-stage
 //! that resumes to exactly the run it would have been.
 
+mod closed_pipe;
+
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -13,7 +15,20 @@ fn ogr() -> Command {
 }
 
 fn run(args: &[&str], cwd: &Path) -> (i32, String, String) {
-    let out = ogr().args(args).current_dir(cwd).output().unwrap();
+    output(ogr().args(args).current_dir(cwd))
+}
+
+/// `ogr` as an installed binary runs it: no `--registry`, in `cwd`.
+fn run_installed(args: &[&str], cwd: &Path) -> (i32, String, String) {
+    output(
+        Command::new(env!("CARGO_BIN_EXE_ogr"))
+            .args(args)
+            .current_dir(cwd),
+    )
+}
+
+fn output(c: &mut Command) -> (i32, String, String) {
+    let out = c.output().unwrap();
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -23,12 +38,23 @@ fn run(args: &[&str], cwd: &Path) -> (i32, String, String) {
 
 #[test]
 fn train_then_eval_then_inspect() {
+    // From an empty directory with no registry in it: the embedded one is used.
     let tmp = tempfile::tempdir().unwrap();
-    let (code, out, err) = run(
+    let (code, out, err) = run_installed(
         &["train", "--preset", "tiny", "--seed", "3", "--out", "r"],
         tmp.path(),
     );
     assert_eq!(code, 0, "{out}{err}");
+    let config = std::fs::read_to_string(tmp.path().join("r/config.toml")).unwrap();
+    assert!(
+        config.contains("[registry]\nsource = \"embedded\"\nsha256 = \""),
+        "{config}"
+    );
+    let report = std::fs::read_to_string(tmp.path().join("r/report.md")).unwrap();
+    assert!(
+        report.contains("Observation registry: `embedded` (sha256 `"),
+        "{report}"
+    );
     assert!(
         out.contains("stage 1: chose branch") || out.contains("stage 1: kept the policy"),
         "{out}"
@@ -44,6 +70,27 @@ fn train_then_eval_then_inspect() {
         "plots/metrics.png",
     ] {
         assert!(dir.join(f).is_file(), "{f}");
+    }
+    // Learning curves and the logs they are drawn from: every branch of every stage.
+    for f in [
+        "plots/metrics.svg",
+        "plots/components.png",
+        "plots/learning.png",
+        "plots/learning.svg",
+        "plots/stage1-ppo.png",
+        "plots/stage2-components.svg",
+    ] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    assert!(report.contains("## Learning curves"), "{report}");
+    assert!(
+        report.contains("![learning](plots/learning.png)"),
+        "{report}"
+    );
+    for stage in 1..=2 {
+        for branch in 0..2 {
+            check_branch_logs(&dir.join(format!("logs/stage{stage}/branch{branch}")));
+        }
     }
     let gifs = std::fs::read_dir(dir.join("clips/stage1"))
         .unwrap()
@@ -79,6 +126,8 @@ fn train_then_eval_then_inspect() {
 
     let (code, out, err) = run(&["inspect", "r"], tmp.path());
     assert_eq!(code, 0, "{out}{err}");
+    #[cfg(unix)]
+    closed_pipe::ends_quietly(&["inspect", "r"], tmp.path());
     for s in [
         "== stage 1",
         "== stage 2",
@@ -119,6 +168,77 @@ fn train_then_eval_then_inspect() {
     let (code, _, err) = run(&["inspect", "nowhere"], tmp.path());
     assert_eq!(code, 2);
     assert!(err.contains("nowhere"), "{err}");
+    let (code, _, err) = run_installed(
+        &[
+            "--registry",
+            "no-such.toml",
+            "train",
+            "--preset",
+            "tiny",
+            "--out",
+            "z",
+        ],
+        tmp.path(),
+    );
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("cannot read the registry file no-such.toml") && !err.contains(":0:"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("z").exists());
+}
+
+/// A branch's `metrics.csv` has one row per update with the PPO figures and the
+/// episode window, and its TensorBoard event file holds the same rows, CRCs intact.
+fn check_branch_logs(logs: &Path) {
+    use ogr_engine::scalars::csv::MetricsTable;
+    use ogr_engine::scalars::tfevents::{read_events, FILE_VERSION};
+    let table = MetricsTable::parse(&std::fs::read_to_string(logs.join("metrics.csv")).unwrap());
+    assert!(!table.rows.is_empty(), "{}", logs.display());
+    for column in [
+        "time/total_timesteps",
+        "time/episodes",
+        "rollout/ep_rew_mean",
+        "rollout/success_rate",
+        "train/policy_loss",
+        "train/approx_kl",
+        "train/entropy",
+        "train/explained_variance",
+    ] {
+        assert!(
+            table.column(column).is_some(),
+            "{column} in {}",
+            logs.display()
+        );
+    }
+    assert!(table
+        .header
+        .iter()
+        .any(|h| h.starts_with("rollout/ep_rew/")));
+    let file = std::fs::read_dir(logs)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().contains("events.out.tfevents."))
+        .expect("an event file");
+    let events = read_events(&std::fs::read(file).unwrap()).unwrap();
+    assert_eq!(events[0].file_version.as_deref(), Some(FILE_VERSION));
+    assert_eq!(events.len(), table.rows.len() + 1);
+    let steps = table.column("time/total_timesteps").unwrap();
+    for ((e, step), row) in events[1..].iter().zip(steps).zip(&table.rows) {
+        assert_eq!(Some(e.step as f64), step);
+        // The event holds exactly the row's filled cells, with the same values.
+        let cells: Vec<(String, f32)> = table
+            .header
+            .iter()
+            .zip(row)
+            .filter_map(|(h, v)| Some((h.clone(), (*v)? as f32)))
+            .collect();
+        let mut scalars = e.scalars.clone();
+        scalars.sort_by(|a, b| a.0.cmp(&b.0));
+        let mut cells = cells;
+        cells.sort_by(|a, b| a.0.cmp(&b.0));
+        assert_eq!(scalars, cells, "{}", logs.display());
+    }
 }
 
 /// Every training episode: (stage, branch, episode, task, outcome, return bits).

@@ -11,6 +11,8 @@
 //! experiment continues where it stopped.
 
 pub mod clip_report;
+mod figures;
+pub mod plots;
 pub mod report;
 
 use crate::memory::Memory;

@@ -62,8 +62,20 @@ pub struct StageSummary {
     pub reviews: Vec<(String, String)>,
     /// Faults recorded this stage.
     pub faults: usize,
+    /// Agent calls of the stage that needed a repair or fell back, once counted (the
+    /// line leaves them out while `None`).
+    pub agent_calls: Option<AgentCallTally>,
     /// Wall time of the stage.
     pub seconds: f64,
+}
+
+/// How a stage's agent calls went, for the end-of-stage line.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct AgentCallTally {
+    /// Calls whose answer was repaired before it parsed.
+    pub repaired: u32,
+    /// Calls that gave no usable answer and fell back.
+    pub fallbacks: u32,
 }
 
 impl StageSummary {
@@ -71,6 +83,16 @@ impl StageSummary {
     pub fn pick(&self) -> Option<u32> {
         self.chosen
             .or(self.kept_parent.as_ref().map(|k| k.instead_of))
+    }
+
+    /// `, N agent call(s) repaired, M fell back`, or nothing before they are counted.
+    fn calls_text(&self) -> String {
+        self.agent_calls.map_or(String::new(), |c| {
+            format!(
+                ", {} agent call(s) repaired, {} fell back",
+                c.repaired, c.fallbacks
+            )
+        })
     }
 
     /// One line: stage, chosen branch and its test figures.
@@ -82,23 +104,29 @@ impl StageSummary {
             Some(b) => {
                 let t = b.test.as_ref();
                 format!(
-                    "stage {}: chose branch {} — test on {}: SR {:.0}% CR {:.0}% TOR {:.0}%, score {} ({} failed, {} review request(s), {} fault(s), {:.1} s)",
+                    "stage {}: chose branch {} (policy changed) — test on {}: SR {:.0}% CR {:.0}% TOR {:.0}%, {}, score {} ({} failed, {} review request(s), {} fault(s){}, {:.1} s)",
                     self.stage,
                     b.branch,
                     t.map_or("-", |t| t.task.as_str()),
                     100.0 * t.map_or(0.0, |t| t.success_rate),
                     100.0 * t.map_or(0.0, |t| t.collision_rate),
                     100.0 * t.map_or(0.0, |t| t.timeout_rate),
+                    b.target.as_ref().map_or("no target test".into(), |m| format!(
+                        "target test SR {:.0}% CR {:.0}%",
+                        100.0 * m.success_rate,
+                        100.0 * m.collision_rate
+                    )),
                     b.mean_score.map_or("-".into(), |s| format!("{s:.1}")),
                     self.branches.iter().filter(|b| b.failure.is_some()).count(),
                     self.reviews.len(),
                     self.faults,
+                    self.calls_text(),
                     self.seconds
                 )
             }
             None => match &self.kept_parent {
                 Some(k) => format!(
-                    "stage {}: kept the policy it started from — target test SR {:.0}% CR {:.0}% against SR {:.0}% CR {:.0}% of branch {}, the reflection's pick ({} fault(s), {:.1} s)",
+                    "stage {}: kept the policy it started from — target test SR {:.0}% CR {:.0}% against SR {:.0}% CR {:.0}% of branch {}, the reflection's pick ({} fault(s){}, {:.1} s)",
                     self.stage,
                     100.0 * k.parent.success_rate,
                     100.0 * k.parent.collision_rate,
@@ -106,11 +134,14 @@ impl StageSummary {
                     100.0 * k.pick.collision_rate,
                     k.instead_of,
                     self.faults,
+                    self.calls_text(),
                     self.seconds
                 ),
                 None => format!(
-                    "stage {}: every branch failed; the previous policy is kept ({} fault(s))",
-                    self.stage, self.faults
+                    "stage {}: every branch failed; the previous policy is kept ({} fault(s){})",
+                    self.stage,
+                    self.faults,
+                    self.calls_text()
                 ),
             },
         }
@@ -155,5 +186,66 @@ pub(super) fn branch_line(b: &BranchSummary) -> String {
             100.0 * t.timeout_rate
         ),
         (None, None) => "no test".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn metrics(task: &str, sr: f64, cr: f64) -> TaskMetrics {
+        TaskMetrics {
+            task: task.into(),
+            episodes: 10,
+            success_rate: sr,
+            collision_rate: cr,
+            timeout_rate: 1.0 - sr - cr,
+            off_road_rate: 0.0,
+            mean_return: 0.0,
+        }
+    }
+
+    fn summary() -> StageSummary {
+        StageSummary {
+            stage: 2,
+            chosen: Some(1),
+            kept_parent: None,
+            note: String::new(),
+            branches: vec![BranchSummary {
+                branch: 1,
+                test: Some(metrics("high/2", 0.5, 0.25)),
+                target: Some(metrics("target", 0.4, 0.3)),
+                mean_score: Some(7.5),
+                failure: None,
+                episodes: 8,
+            }],
+            reviews: Vec::new(),
+            faults: 0,
+            agent_calls: None,
+            seconds: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_stage_line_tells_the_target_test_and_that_the_policy_changed() {
+        let line = summary().line();
+        assert!(
+            line.starts_with("stage 2: chose branch 1 (policy changed) — test on high/2: SR 50% CR 25% TOR 25%, target test SR 40% CR 30%, score 7.5"),
+            "{line}"
+        );
+        assert!(!line.contains("agent call"), "{line}");
+        let mut s = summary();
+        s.agent_calls = Some(AgentCallTally {
+            repaired: 3,
+            fallbacks: 1,
+        });
+        assert!(
+            s.line()
+                .contains("0 fault(s), 3 agent call(s) repaired, 1 fell back, 1.0 s)"),
+            "{}",
+            s.line()
+        );
+        s.branches[0].target = None;
+        assert!(s.line().contains("no target test"), "{}", s.line());
     }
 }
