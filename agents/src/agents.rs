@@ -3,6 +3,7 @@
 //! repair round. Every call made is returned (as [`Exchange`]s) for the memory store,
 //! on success and on failure alike.
 
+use crate::budget::{dialogue_chars, Budgeted, PerRole, DEFAULT_MAX_TOKENS, DEFAULT_PROMPT_CHARS};
 use crate::context::*;
 use crate::parse::{self, Reflection, RewardReply, Score, VariableProposal};
 use crate::prompts::{PromptError, Prompts, RenderedPrompt, REPAIR_TAG};
@@ -19,15 +20,19 @@ use ogr_sim::Scenario;
 use serde::Serialize;
 
 /// Settings shared by every role.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct AgentSettings {
     /// Repair rounds after a reply that does not parse or compile (paper setting: 2).
     pub repair_rounds: u32,
     /// Sampling temperature.
     pub temperature: f64,
-    /// Most tokens per reply.
-    pub max_tokens: u32,
-    /// Whether to send JSON schemas (`response_format`) for structured roles.
+    /// Most tokens per reply, by role.
+    pub max_tokens: PerRole<u32>,
+    /// Most characters per prompt (system, prompt and earlier dialogue), by role: the
+    /// context is cut in [`crate::budget::CUT_ORDER`] to fit.
+    pub prompt_chars: PerRole<usize>,
+    /// Whether to attach the JSON schemas of structured roles to their requests (a
+    /// backend sends them only where configured to).
     pub send_schema: bool,
 }
 
@@ -36,7 +41,8 @@ impl Default for AgentSettings {
         Self {
             repair_rounds: 2,
             temperature: 0.7,
-            max_tokens: 2048,
+            max_tokens: PerRole::uniform(DEFAULT_MAX_TOKENS),
+            prompt_chars: PerRole::uniform(DEFAULT_PROMPT_CHARS),
             send_schema: false,
         }
     }
@@ -243,7 +249,6 @@ impl<'a> Agents<'a> {
         self.structured(
             Role::Orchestrator,
             ctx,
-            &ctx.dialogue,
             call,
             parse::schema::plan(),
             parse::parse_plan,
@@ -259,7 +264,6 @@ impl<'a> Agents<'a> {
         self.structured(
             Role::RewardAnalyst,
             ctx,
-            &ctx.dialogue,
             call,
             parse::schema::reward_analysis(),
             parse::parse_reward_analysis,
@@ -276,7 +280,6 @@ impl<'a> Agents<'a> {
         self.structured(
             Role::CurriculumAnalyst,
             ctx,
-            &ctx.dialogue,
             call,
             parse::schema::curriculum_analysis(),
             |t| parse::parse_curriculum_analysis(t, scenario),
@@ -293,7 +296,6 @@ impl<'a> Agents<'a> {
         self.structured(
             Role::CurriculumGenerator,
             ctx,
-            &ctx.dialogue,
             call,
             parse::schema::curriculum(),
             |t| parse::parse_curriculum(t, scenario),
@@ -305,7 +307,6 @@ impl<'a> Agents<'a> {
         self.structured(
             Role::Scorer,
             ctx,
-            &[],
             call,
             parse::schema::score(),
             parse::parse_score,
@@ -322,7 +323,6 @@ impl<'a> Agents<'a> {
         self.structured(
             Role::Reflector,
             ctx,
-            &[],
             call,
             parse::schema::reflection(),
             |t| parse::parse_reflection(t, n),
@@ -414,9 +414,8 @@ impl<'a> Agents<'a> {
                 reviews: Vec::new(),
             })
         };
-        let rendered = self
-            .prompts
-            .render(Role::RewardGenerator, ctx)
+        let (rendered, ctx) = self
+            .fit(Role::RewardGenerator, ctx)
             .map_err(|e| self.error(Role::RewardGenerator, call.key, e.into(), Vec::new()))?;
         let mut answer = self.converse(
             Role::RewardGenerator,
@@ -445,26 +444,48 @@ impl<'a> Agents<'a> {
         }
     }
 
-    fn structured<C: Serialize, T>(
+    /// `role`'s prompt for `ctx` within the role's prompt budget: the context cut in
+    /// [`crate::budget::CUT_ORDER`] until the prompt fits or nothing is left to cut.
+    /// Returns the prompt and the context it was rendered from.
+    pub fn fit<C: Budgeted>(
         &self,
         role: Role,
         ctx: &C,
-        dialogue: &[Turn],
+    ) -> Result<(RenderedPrompt, C), PromptError> {
+        let budget = self.settings.prompt_chars.get(role);
+        let mut ctx = ctx.clone();
+        loop {
+            let rendered = self.prompts.render(role, &ctx)?;
+            let size = rendered.system.len() + rendered.user.len() + dialogue_chars(ctx.dialogue());
+            if size <= budget || ctx.cut_next().is_none() {
+                return Ok((rendered, ctx));
+            }
+        }
+    }
+
+    fn structured<C: Budgeted, T>(
+        &self,
+        role: Role,
+        ctx: &C,
         call: Call<'_>,
         schema: serde_json::Value,
         parse: impl Fn(&str) -> Result<T, parse::ParseError>,
     ) -> Result<Answer<T>, AgentError> {
-        let rendered = self
-            .prompts
-            .render(role, ctx)
+        let (rendered, ctx) = self
+            .fit(role, ctx)
             .map_err(|e| self.error(role, call.key, e.into(), Vec::new()))?;
         let schema = self.settings.send_schema.then_some(schema);
-        self.converse(role, rendered, dialogue, call, schema, |text| {
-            match parse(text) {
+        self.converse(
+            role,
+            rendered,
+            ctx.dialogue(),
+            call,
+            schema,
+            |text| match parse(text) {
                 Ok(v) => Step::Done(v),
                 Err(e) => Step::Fix(e.to_string()),
-            }
-        })
+            },
+        )
     }
 
     fn converse<T>(
@@ -499,7 +520,7 @@ impl<'a> Agents<'a> {
                 sampling: Sampling {
                     temperature: self.settings.temperature,
                     seed: call.seed,
-                    max_tokens: self.settings.max_tokens,
+                    max_tokens: self.settings.max_tokens.get(role),
                 },
                 response_schema: schema.clone(),
                 key: CallKey {
@@ -508,8 +529,8 @@ impl<'a> Agents<'a> {
                 },
             };
             let reply = self.vlm.call(&request);
-            let text = match &reply {
-                Ok(r) => r.text.clone(),
+            let (text, truncated) = match &reply {
+                Ok(r) => (r.text.clone(), r.truncated),
                 Err(e) => {
                     let e = e.clone();
                     exchanges.push(Exchange {
@@ -536,6 +557,11 @@ impl<'a> Agents<'a> {
                 Step::Fix(p) => {
                     fixes += 1;
                     let out_of_rounds = fixes > self.settings.repair_rounds;
+                    let p = if truncated {
+                        cut_off(request.sampling.max_tokens, &p)
+                    } else {
+                        p
+                    };
                     (p, !out_of_rounds, Vec::new())
                 }
                 Step::Judged(r) => {
@@ -574,6 +600,14 @@ impl<'a> Agents<'a> {
         }
         unreachable!("the repair loop returns")
     }
+}
+
+/// The problem of a reply the server cut off at the token limit.
+fn cut_off(max_tokens: u32, problem: &str) -> String {
+    format!(
+        "Your reply was cut off at the limit of {max_tokens} tokens before it was complete ({problem}). \
+         Answer again, shorter: no explanation beyond a sentence or two, only the required block."
+    )
 }
 
 fn repair_message(problem: &str, missing: &[String], judge: Option<&serde_json::Value>) -> String {

@@ -10,9 +10,12 @@
 //! * [`prompts`] — one minijinja template per role, embedded, overridable.
 //! * [`context`] — what each role reads; [`parse`] — what it writes, checked;
 //!   [`tasks`] — task weights, curricula and per-task metrics, which both speak of.
-//! * [`agents`] — the seven roles with the parse-and-repair loop.
+//! * [`agents`] — the seven roles with the parse-and-repair loop; [`budget`] — prompt
+//!   characters and reply tokens per role, and what is cut first to fit.
 //! * [`demo`] — one round per role on a sample context.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue.
+//! * `loopback` (feature `loopback`, and in this crate's tests) — OpenAI-compatible
+//!   servers on loopback that validate like vLLM, Ollama, llama.cpp and OpenAI.
 //!
 //! ```
 //! use ogr_agents::{agents::{Agents, Call}, backend::Heuristic, context::*, prompts::Prompts};
@@ -34,9 +37,12 @@
 
 pub mod agents;
 pub mod backend;
+pub mod budget;
 pub mod context;
 pub mod demo;
 pub mod glue;
+#[cfg(any(test, feature = "loopback"))]
+pub mod loopback;
 pub mod parse;
 pub mod prompts;
 pub mod tasks;

@@ -137,7 +137,8 @@ impl Prompts {
         Ok(Self { env })
     }
 
-    /// Renders `role`'s template with `ctx` (its fields, plus `data`: `ctx` as pretty JSON).
+    /// Renders `role`'s template with `ctx` (its fields, plus `data`: `ctx` as JSON
+    /// without its `dialogue`, which goes as earlier messages, never inside the prompt).
     pub fn render<C: Serialize>(&self, role: Role, ctx: &C) -> Result<RenderedPrompt, PromptError> {
         let name = template_name(role);
         let err = |e: minijinja::Error| PromptError::Template {
@@ -149,7 +150,11 @@ impl Prompts {
             message: e.to_string(),
         })?;
         tidy(&mut value);
-        let data = serde_json::to_string(&value).unwrap_or_default();
+        let mut data_value = value.clone();
+        if let serde_json::Value::Object(map) = &mut data_value {
+            map.remove("dialogue");
+        }
+        let data = serde_json::to_string(&data_value).unwrap_or_default();
         if let serde_json::Value::Object(map) = &mut value {
             map.insert("data".into(), serde_json::Value::String(data));
         }

@@ -153,6 +153,23 @@ pub struct Sampling {
     pub max_tokens: u32,
 }
 
+/// The largest seed sent to a server: 2^31 − 1 fits vLLM's int64, Ollama's Go `int`,
+/// llama.cpp's `uint32` and OpenAI's integer alike.
+pub const MAX_WIRE_SEED: u64 = (1 << 31) - 1;
+
+impl Sampling {
+    /// The seed as sent to a server: itself when it is at most [`MAX_WIRE_SEED`], else
+    /// its bits folded into that range (the same seed always gives the same value).
+    pub fn wire_seed(&self) -> u64 {
+        let s = self.seed;
+        if s <= MAX_WIRE_SEED {
+            s
+        } else {
+            (s ^ (s >> 31) ^ (s >> 62)) & MAX_WIRE_SEED
+        }
+    }
+}
+
 impl Default for Sampling {
     fn default() -> Self {
         Self {
@@ -243,6 +260,10 @@ pub struct VlmResponse {
     /// Wall time of the call (including retries).
     #[serde(with = "duration_ms")]
     pub latency: Duration,
+    /// The server stopped at the token limit (`finish_reason: "length"`): the text is
+    /// cut off.
+    #[serde(default)]
+    pub truncated: bool,
 }
 
 mod duration_ms {
@@ -280,13 +301,29 @@ pub enum VlmError {
         /// The last failure.
         last: String,
     },
-    /// The server took longer than the timeout (reported after retries).
-    #[error("{url}: timed out after {seconds:.1} s")]
+    /// The server took longer than the timeout on the last try (reported after
+    /// retries).
+    #[error("{url}: timed out: {attempts} tries of up to {seconds:.1} s each, {total_seconds:.1} s in all")]
     Timeout {
         /// The endpoint.
         url: String,
-        /// The timeout.
+        /// The timeout of one try.
         seconds: f64,
+        /// Tries made.
+        attempts: u32,
+        /// Wall time of every try and wait together.
+        total_seconds: f64,
+    },
+    /// Nothing answered at the address (connection refused, unknown host), after every
+    /// retry.
+    #[error("{url}: no server answers ({attempts} tries): {last}")]
+    Unreachable {
+        /// The endpoint.
+        url: String,
+        /// Tries made.
+        attempts: u32,
+        /// The last transport error.
+        last: String,
     },
     /// The body was not the JSON an OpenAI-compatible server sends.
     #[error("{url}: bad response JSON: {message}")]
@@ -338,6 +375,19 @@ pub enum VlmError {
     },
 }
 
+impl VlmError {
+    /// Whether later calls to the same backend cannot succeed either: a bad key (401,
+    /// 403), an unknown model or endpoint (404), no server at the address, or a bad
+    /// configuration. A run counts these to stop when the backend is gone.
+    pub fn is_unrecoverable(&self) -> bool {
+        match self {
+            VlmError::Status { status, .. } => matches!(status, 401 | 403 | 404),
+            VlmError::Unreachable { .. } | VlmError::Config(_) => true,
+            _ => false,
+        }
+    }
+}
+
 /// A vision-language model (or anything that answers like one).
 pub trait Vlm: Send + Sync {
     /// Answers one request.
@@ -345,6 +395,12 @@ pub trait Vlm: Send + Sync {
 
     /// A short name recorded with every call ("heuristic", "openai:gpt-4o", "replay").
     fn name(&self) -> String;
+
+    /// Checks, before a run, that the backend answers at all (and accepts an image
+    /// when `images`); backends without a server to reach have nothing to check.
+    fn preflight(&self, _images: bool) -> Result<(), VlmError> {
+        Ok(())
+    }
 }
 
 impl<T: Vlm + ?Sized> Vlm for Box<T> {
@@ -354,6 +410,9 @@ impl<T: Vlm + ?Sized> Vlm for Box<T> {
     fn name(&self) -> String {
         (**self).name()
     }
+    fn preflight(&self, images: bool) -> Result<(), VlmError> {
+        (**self).preflight(images)
+    }
 }
 
 impl<T: Vlm + ?Sized> Vlm for std::sync::Arc<T> {
@@ -362,5 +421,8 @@ impl<T: Vlm + ?Sized> Vlm for std::sync::Arc<T> {
     }
     fn name(&self) -> String {
         (**self).name()
+    }
+    fn preflight(&self, images: bool) -> Result<(), VlmError> {
+        (**self).preflight(images)
     }
 }

@@ -2,9 +2,16 @@
 //! loop needs it before calling the role. The "parent" of a stage is the branch the
 //! reflection agent chose in the latest earlier stage: its metrics, component
 //! trajectories, reward and curriculum are what the next round reads.
+//!
+//! Memory carries summaries: a role's previous exchange comes back with its reply, but
+//! an earlier prompt that held a whole context is replaced by one line
+//! ([`remembered`]): what it carried that still matters (the reward used, its metrics
+//! and trajectories, the analysts' conclusions) is in the new prompt's own context, so
+//! prompts never nest inside each other.
 
 use crate::memory::{BranchId, Memory, MemoryError, RunId};
 use ogr_agents::context::*;
+use ogr_agents::prompts::CONTEXT_TAG;
 use ogr_agents::tasks::{TaskMetrics, TaskWeight};
 use ogr_agents::Role;
 
@@ -90,9 +97,12 @@ impl<'a> RunView<'a> {
             scenario: self.scenario.clone(),
             stage,
             history,
-            dialogue: self
-                .memory
-                .previous_dialogue(self.run, Role::Orchestrator, stage, 0)?,
+            dialogue: remembered(self.memory.previous_dialogue(
+                self.run,
+                Role::Orchestrator,
+                stage,
+                0,
+            )?),
         })
     }
 
@@ -116,9 +126,12 @@ impl<'a> RunView<'a> {
             trajectories,
             metrics,
             previous_script,
-            dialogue: self
-                .memory
-                .previous_dialogue(self.run, Role::RewardAnalyst, stage, 0)?,
+            dialogue: remembered(self.memory.previous_dialogue(
+                self.run,
+                Role::RewardAnalyst,
+                stage,
+                0,
+            )?),
         })
     }
 
@@ -139,9 +152,12 @@ impl<'a> RunView<'a> {
             objective: objective.to_string(),
             metrics,
             previous_curriculum,
-            dialogue: self
-                .memory
-                .previous_dialogue(self.run, Role::CurriculumAnalyst, stage, 0)?,
+            dialogue: remembered(self.memory.previous_dialogue(
+                self.run,
+                Role::CurriculumAnalyst,
+                stage,
+                0,
+            )?),
         })
     }
 
@@ -166,12 +182,12 @@ impl<'a> RunView<'a> {
             trajectories,
             metrics,
             previous_script,
-            dialogue: self.memory.previous_dialogue(
+            dialogue: remembered(self.memory.previous_dialogue(
                 self.run,
                 Role::RewardGenerator,
                 stage,
                 branch,
-            )?,
+            )?),
         })
     }
 
@@ -195,12 +211,12 @@ impl<'a> RunView<'a> {
             metrics,
             target,
             previous_curriculum,
-            dialogue: self.memory.previous_dialogue(
+            dialogue: remembered(self.memory.previous_dialogue(
                 self.run,
                 Role::CurriculumGenerator,
                 stage,
                 branch,
-            )?,
+            )?),
         })
     }
 
@@ -246,6 +262,28 @@ impl<'a> RunView<'a> {
             None => Ok(Vec::new()),
         }
     }
+}
+
+/// The previous round's dialogue as memory: each prompt that carried a whole context
+/// block (the round's first prompt) becomes one line; repair requests and replies stay.
+pub fn remembered(turns: Vec<Turn>) -> Vec<Turn> {
+    let block = format!("```json {CONTEXT_TAG}");
+    turns
+        .into_iter()
+        .map(|t| {
+            if t.prompt.contains(&block) {
+                Turn {
+                    prompt: format!(
+                        "(The previous round's request, {} characters, is not repeated: what it carried that still matters — the reward used, its metrics and component trajectories, the analysts' conclusions — is in this round's prompt.)",
+                        t.prompt.len()
+                    ),
+                    reply: t.reply,
+                }
+            } else {
+                t
+            }
+        })
+        .collect()
 }
 
 /// Reads PNG frames from disk for a call's images; a frame that cannot be read is

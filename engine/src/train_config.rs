@@ -11,7 +11,9 @@
 //! assert_eq!(TrainConfig::from_toml(&text, "quick.toml").unwrap(), quick);
 //! ```
 
+use ogr_agents::budget::{PerRole, DEFAULT_MAX_TOKENS, DEFAULT_PROMPT_CHARS};
 use ogr_agents::context::ScenarioInfo;
+use ogr_agents::Role;
 use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, PpoConfig};
 use ogr_sandbox::Limits;
 use ogr_sim::env::Controller;
@@ -462,6 +464,36 @@ pub struct TrainConfig {
     pub repair_rounds: u32,
     /// Sampling temperature of the agents.
     pub temperature: f64,
+    /// The agents' reply and prompt budgets and the run's patience with a backend that
+    /// is gone. Configurations written before the section existed get its defaults.
+    #[serde(default)]
+    pub vlm: VlmConfig,
+}
+
+/// What the run asks of its VLM backend: reply tokens and prompt characters per role,
+/// and how many calls in a row may fail for good before the run stops.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VlmConfig {
+    /// Most reply tokens (`max_tokens`), by role: `[vlm.max_tokens]` with `default = …`
+    /// and overrides by role name.
+    pub max_tokens: PerRole<u32>,
+    /// Most prompt characters (system, prompt, earlier dialogue), by role; the context
+    /// is cut in `ogr_agents::budget::CUT_ORDER` to fit.
+    pub prompt_chars: PerRole<usize>,
+    /// Calls in a row that fail with an error retrying cannot fix (bad key, unknown
+    /// model, no server) before the run stops at the stage in progress (0: never).
+    pub stop_after_failures: u32,
+}
+
+impl Default for VlmConfig {
+    fn default() -> Self {
+        Self {
+            max_tokens: PerRole::uniform(DEFAULT_MAX_TOKENS),
+            prompt_chars: PerRole::uniform(DEFAULT_PROMPT_CHARS),
+            stop_after_failures: 3,
+        }
+    }
 }
 
 impl TrainConfig {
@@ -502,6 +534,7 @@ impl TrainConfig {
             limits: Limits::default(),
             repair_rounds: 2,
             temperature: 0.7,
+            vlm: VlmConfig::default(),
         };
         match p {
             Preset::Paper => base,
@@ -608,6 +641,22 @@ impl TrainConfig {
                 "clips_per_branch = {} exceeds test_episodes = {}",
                 self.clips_per_branch, self.test_episodes
             )));
+        }
+        let roles = std::iter::once(None).chain(Role::ALL.map(Some));
+        for role in roles {
+            let (tokens, chars) = match role {
+                Some(r) => (self.vlm.max_tokens.get(r), self.vlm.prompt_chars.get(r)),
+                None => (self.vlm.max_tokens.default, self.vlm.prompt_chars.default),
+            };
+            let name = role.map_or("default", Role::name);
+            if tokens == 0 {
+                return Err(invalid(format!("vlm.max_tokens.{name} must be at least 1")));
+            }
+            if chars == 0 {
+                return Err(invalid(format!(
+                    "vlm.prompt_chars.{name} must be at least 1"
+                )));
+            }
         }
         if !(self.temperature.is_finite() && self.temperature >= 0.0) {
             return Err(invalid(format!(

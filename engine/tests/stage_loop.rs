@@ -252,6 +252,7 @@ impl Vlm for Wants {
                 text: format!("```rhai\n{}\n```", self.script),
                 usage: Default::default(),
                 latency: Duration::ZERO,
+                truncated: false,
             });
         }
         Heuristic.call(req)

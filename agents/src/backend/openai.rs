@@ -1,12 +1,16 @@
 //! An OpenAI-compatible chat-completions client (OpenAI, vLLM, Ollama, llama.cpp's
-//! server). One HTTP request per sample (`n` is never sent: llama.cpp rejects `n > 1`);
-//! images go as `data:image/png;base64,…` `image_url` parts; temperature and seed are
-//! always sent; a JSON schema goes as `response_format` when the request has one.
+//! server, LM Studio). One HTTP request per sample (`n` is never sent: llama.cpp
+//! rejects `n > 1`); images go as `data:image/png;base64,…` `image_url` parts; the seed
+//! is sent within 0..2^31−1 (every server's integer type holds it); temperature unless
+//! [`OpenAiConfig::send_temperature`] is off (reasoning models refuse any but their
+//! default); a request's JSON schema in the server's own field when
+//! [`OpenAiConfig::structured`] names one. Replies are read by [`super::reply`].
 //! 429 and 5xx replies and transport failures are retried with exponential backoff
 //! (honouring `Retry-After`); other 4xx replies, bad JSON and empty choices are errors
 //! at once.
 
-use crate::vlm::{Part, Speaker, Usage, Vlm, VlmError, VlmRequest, VlmResponse};
+use super::reply::decode_completion;
+use crate::vlm::{Part, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
 use base64::Engine as _;
 use serde_json::{json, Value};
 use std::time::{Duration, Instant};
@@ -33,6 +37,41 @@ pub struct OpenAiConfig {
     /// Name of the reply-length field: `max_tokens` (vLLM, Ollama, llama.cpp, older
     /// OpenAI models) or `max_completion_tokens` (newer OpenAI models).
     pub max_tokens_field: String,
+    /// Whether to send `temperature` (off for reasoning models, which accept only
+    /// their default).
+    pub send_temperature: bool,
+    /// How a request's JSON schema is sent (off: not at all).
+    pub structured: Structured,
+}
+
+/// Where a server takes a JSON schema the reply must follow (structured output).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Structured {
+    /// Not sent: the prompt's format instructions and the parser's repair rounds only.
+    #[default]
+    Off,
+    /// `response_format: {"type": "json_schema", …}`: OpenAI, vLLM (guided decoding),
+    /// LM Studio, Ollama's newer `/v1` layer.
+    JsonSchema,
+    /// Ollama's own `format: <schema>` field.
+    OllamaFormat,
+    /// llama.cpp's server's own `json_schema: <schema>` field.
+    LlamaCpp,
+}
+
+impl std::str::FromStr for Structured {
+    type Err = VlmError;
+    fn from_str(s: &str) -> Result<Self, VlmError> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "off" | "none" | "" => Ok(Structured::Off),
+            "json_schema" | "openai" | "vllm" => Ok(Structured::JsonSchema),
+            "ollama" => Ok(Structured::OllamaFormat),
+            "llama.cpp" | "llamacpp" | "llama-cpp" => Ok(Structured::LlamaCpp),
+            other => Err(VlmError::Config(format!(
+                "OGR_VLM_STRUCTURED = `{other}`: expected off, json_schema (OpenAI, vLLM), ollama or llama.cpp"
+            ))),
+        }
+    }
 }
 
 impl Default for OpenAiConfig {
@@ -47,14 +86,18 @@ impl Default for OpenAiConfig {
             backoff: Duration::from_millis(500),
             max_backoff: Duration::from_secs(30),
             max_tokens_field: "max_tokens".into(),
+            send_temperature: true,
+            structured: Structured::Off,
         }
     }
 }
 
 impl OpenAiConfig {
-    /// From `OGR_VLM_BASE_URL`, `OGR_VLM_MODEL` (required), `OGR_VLM_API_KEY` (falls back
-    /// to `OPENAI_API_KEY`), `OGR_VLM_TIMEOUT_S`, `OGR_VLM_MAX_RETRIES` and
-    /// `OGR_VLM_MAX_TOKENS_FIELD`.
+    /// From `OGR_VLM_BASE_URL` (falls back to `OPENAI_BASE_URL`), `OGR_VLM_MODEL`
+    /// (required), `OGR_VLM_API_KEY` (falls back to `OPENAI_API_KEY`),
+    /// `OGR_VLM_TIMEOUT_S`, `OGR_VLM_MAX_RETRIES`, `OGR_VLM_MAX_TOKENS_FIELD`
+    /// (`max_tokens` or `max_completion_tokens`), `OGR_VLM_TEMPERATURE` (`send` or
+    /// `omit`) and `OGR_VLM_STRUCTURED` (`off`, `json_schema`, `ollama`, `llama.cpp`).
     pub fn from_env() -> Result<Self, VlmError> {
         Self::from_lookup(|k| std::env::var(k).ok())
     }
@@ -63,7 +106,7 @@ impl OpenAiConfig {
     pub fn from_lookup(get: impl Fn(&str) -> Option<String>) -> Result<Self, VlmError> {
         let mut c = Self::default();
         let nonempty = |k: &str| get(k).filter(|v| !v.trim().is_empty());
-        if let Some(url) = nonempty("OGR_VLM_BASE_URL") {
+        if let Some(url) = nonempty("OGR_VLM_BASE_URL").or_else(|| nonempty("OPENAI_BASE_URL")) {
             c.base_url = url.trim().to_string();
         }
         c.model = nonempty("OGR_VLM_MODEL").ok_or_else(|| {
@@ -84,7 +127,27 @@ impl OpenAiConfig {
             c.timeout = Duration::from_secs_f64(s);
         }
         if let Some(f) = nonempty("OGR_VLM_MAX_TOKENS_FIELD") {
-            c.max_tokens_field = f.trim().to_string();
+            let f = f.trim();
+            if !matches!(f, "max_tokens" | "max_completion_tokens") {
+                return Err(VlmError::Config(format!(
+                    "OGR_VLM_MAX_TOKENS_FIELD = `{f}`: expected max_tokens or max_completion_tokens"
+                )));
+            }
+            c.max_tokens_field = f.to_string();
+        }
+        if let Some(t) = nonempty("OGR_VLM_TEMPERATURE") {
+            c.send_temperature = match t.trim() {
+                "send" => true,
+                "omit" => false,
+                other => {
+                    return Err(VlmError::Config(format!(
+                        "OGR_VLM_TEMPERATURE = `{other}`: expected send or omit"
+                    )))
+                }
+            };
+        }
+        if let Some(s) = nonempty("OGR_VLM_STRUCTURED") {
+            c.structured = s.parse()?;
         }
         if let Some(r) = nonempty("OGR_VLM_MAX_RETRIES") {
             c.max_retries = r.trim().parse().map_err(|_| {
@@ -122,6 +185,8 @@ enum Failure {
     Transient(String, Option<Duration>),
     /// Timed out (retried, and reported as a timeout at the end).
     Timeout,
+    /// Nothing listens at the address (retried, and reported as unreachable).
+    Unreachable(String),
     /// Final.
     Fatal(VlmError),
 }
@@ -172,13 +237,22 @@ impl OpenAi {
         let mut body = json!({
             "model": self.config.model,
             "messages": messages,
-            "temperature": req.sampling.temperature,
-            "seed": req.sampling.seed,
+            "seed": req.sampling.wire_seed(),
         });
+        if self.config.send_temperature {
+            body["temperature"] = json!(req.sampling.temperature);
+        }
         body[self.config.max_tokens_field.as_str()] = json!(req.sampling.max_tokens);
         if let Some(schema) = &req.response_schema {
-            body["response_format"] = json!({"type": "json_schema", "json_schema": {
-                "name": req.role.name().replace('-', "_"), "schema": schema}});
+            match self.config.structured {
+                Structured::Off => {}
+                Structured::JsonSchema => {
+                    body["response_format"] = json!({"type": "json_schema", "json_schema": {
+                        "name": req.role.name().replace('-', "_"), "schema": schema}});
+                }
+                Structured::OllamaFormat => body["format"] = schema.clone(),
+                Structured::LlamaCpp => body["json_schema"] = schema.clone(),
+            }
         }
         body
     }
@@ -230,6 +304,11 @@ impl OpenAi {
             Err(ureq::Error::Transport(t)) => {
                 if is_timeout(&t) {
                     Err(Failure::Timeout)
+                } else if matches!(
+                    t.kind(),
+                    ureq::ErrorKind::ConnectionFailed | ureq::ErrorKind::Dns
+                ) {
+                    Err(Failure::Unreachable(t.to_string()))
                 } else {
                     Err(Failure::Transient(t.to_string(), None))
                 }
@@ -238,49 +317,7 @@ impl OpenAi {
     }
 
     fn decode(&self, text: &str) -> Result<VlmResponse, VlmError> {
-        let bad = |message: String| VlmError::BadJson {
-            url: self.url.clone(),
-            message,
-        };
-        let v: Value = serde_json::from_str(text).map_err(|e| {
-            bad(format!(
-                "{e} (body starts `{}`)",
-                text.chars().take(80).collect::<String>()
-            ))
-        })?;
-        let choices = v
-            .get("choices")
-            .and_then(Value::as_array)
-            .ok_or_else(|| bad("no `choices` array".into()))?;
-        let first = choices.first().ok_or_else(|| VlmError::EmptyChoices {
-            url: self.url.clone(),
-            detail: "`choices` is empty".into(),
-        })?;
-        let content = first
-            .pointer("/message/content")
-            .and_then(Value::as_str)
-            .ok_or_else(|| VlmError::EmptyChoices {
-                url: self.url.clone(),
-                detail: format!(
-                    "choice 0 has no text content (finish_reason {})",
-                    first
-                        .get("finish_reason")
-                        .map_or("unknown".to_string(), |f| f.to_string())
-                ),
-            })?;
-        let tokens = |k: &str| {
-            v.get("usage")
-                .and_then(|u| u.get(k))
-                .and_then(Value::as_u64)
-        };
-        Ok(VlmResponse {
-            text: content.to_string(),
-            usage: Usage {
-                prompt_tokens: tokens("prompt_tokens"),
-                completion_tokens: tokens("completion_tokens"),
-            },
-            latency: Duration::ZERO,
-        })
+        decode_completion(text, &self.url)
     }
 }
 
@@ -308,9 +345,9 @@ impl Vlm for OpenAi {
         let start = Instant::now();
         let body = self.body(req).to_string();
         let mut wait = self.config.backoff;
-        let mut last = String::new();
-        let mut timed_out = false;
-        for attempt in 0..=self.config.max_retries {
+        let mut last = Failure::Transient(String::new(), None);
+        let attempts = self.config.max_retries + 1;
+        for attempt in 0..attempts {
             if attempt > 0 {
                 std::thread::sleep(wait.min(self.config.max_backoff));
                 wait = wait.saturating_mul(2);
@@ -321,33 +358,45 @@ impl Vlm for OpenAi {
                     return Ok(r);
                 }
                 Err(Failure::Fatal(e)) => return Err(e),
-                Err(Failure::Timeout) => {
-                    timed_out = true;
-                    last = format!("timed out after {:.1} s", self.config.timeout.as_secs_f64());
+                Err(Failure::Transient(msg, Some(ra))) => {
+                    wait = wait.max(ra);
+                    last = Failure::Transient(msg, None);
                 }
-                Err(Failure::Transient(msg, retry_after)) => {
-                    timed_out = false;
-                    last = msg;
-                    if let Some(ra) = retry_after {
-                        wait = wait.max(ra);
-                    }
-                }
+                Err(f) => last = f,
             }
         }
-        if timed_out {
-            return Err(VlmError::Timeout {
-                url: self.url.clone(),
+        let url = self.url.clone();
+        Err(match last {
+            Failure::Timeout => VlmError::Timeout {
+                url,
                 seconds: self.config.timeout.as_secs_f64(),
-            });
-        }
-        Err(VlmError::Exhausted {
-            url: self.url.clone(),
-            attempts: self.config.max_retries + 1,
-            last,
+                attempts,
+                total_seconds: start.elapsed().as_secs_f64(),
+            },
+            Failure::Unreachable(last) => VlmError::Unreachable {
+                url,
+                attempts,
+                last,
+            },
+            Failure::Transient(last, _) => VlmError::Exhausted {
+                url,
+                attempts,
+                last,
+            },
+            Failure::Fatal(e) => e,
         })
     }
 
     fn name(&self) -> String {
         format!("openai:{}", self.config.model)
+    }
+
+    fn preflight(&self, images: bool) -> Result<(), VlmError> {
+        let report = super::probe::probe(self, images, false);
+        report.text.map(|_| ())?;
+        if let Some(image) = report.image {
+            image.map(|_| ())?;
+        }
+        Ok(())
     }
 }

@@ -88,6 +88,9 @@ impl<B: Vlm> Vlm for Record<B> {
     fn name(&self) -> String {
         self.inner.name()
     }
+    fn preflight(&self, images: bool) -> Result<(), VlmError> {
+        self.inner.preflight(images)
+    }
 }
 
 /// Serves a recording back.

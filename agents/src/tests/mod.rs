@@ -7,4 +7,5 @@ mod parse;
 mod prompts;
 mod repair;
 mod replay;
+mod servers;
 mod tasks;

@@ -1,6 +1,6 @@
 //! The OpenAI-compatible client against a real HTTP server on loopback.
 
-use crate::backend::{OpenAi, OpenAiConfig};
+use crate::backend::{OpenAi, OpenAiConfig, Structured};
 use crate::vlm::*;
 use base64::Engine as _;
 use std::io::{BufRead, BufReader, Read, Write};
@@ -125,7 +125,8 @@ impl Server {
             max_retries: 2,
             backoff: Duration::from_millis(20),
             max_backoff: Duration::from_millis(200),
-            max_tokens_field: "max_tokens".into(),
+            structured: Structured::JsonSchema,
+            ..OpenAiConfig::default()
         })
         .unwrap()
     }
@@ -315,7 +316,29 @@ fn timeouts_are_retried_then_reported() {
     let server = Server::start(vec![slow(COMPLETION)]);
     let t = Instant::now();
     match server.client(None, 300).call(&request(false)) {
-        Err(VlmError::Timeout { seconds, .. }) => assert!((seconds - 0.3).abs() < 1e-9),
+        Err(e @ VlmError::Timeout { .. }) => {
+            let VlmError::Timeout {
+                seconds,
+                attempts,
+                total_seconds,
+                ..
+            } = e
+            else {
+                unreachable!()
+            };
+            assert!((seconds - 0.3).abs() < 1e-9);
+            assert_eq!(attempts, 3);
+            assert!(
+                total_seconds >= 0.9,
+                "three tries of 0.3 s: {total_seconds}"
+            );
+            let text = e.to_string();
+            assert!(
+                text.contains("3 tries") && text.contains("in all"),
+                "{text}"
+            );
+            assert!(!e.is_unrecoverable());
+        }
         other => panic!("{other:?}"),
     }
     assert_eq!(server.seen().len(), 3);
@@ -345,10 +368,15 @@ fn nothing_listening_is_a_transport_failure() {
         client.url(),
         format!("http://127.0.0.1:{port}/v1/chat/completions")
     );
-    assert!(matches!(
-        client.call(&request(false)),
-        Err(VlmError::Exhausted { attempts: 2, .. })
-    ));
+    let e = client.call(&request(false)).unwrap_err();
+    assert!(
+        matches!(e, VlmError::Unreachable { attempts: 2, .. }),
+        "{e:?}"
+    );
+    assert!(
+        e.is_unrecoverable() && e.to_string().contains("no server answers"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -180,6 +180,7 @@ impl Loop<'_> {
             self.agents
                 .generate_reward(&ctx, registry, &cfg.limits, judge, call)
         });
+        self.health.observe(generated.as_ref().err());
         let e = match generated {
             Ok(a) => {
                 self.memory.record_exchanges(self.run, &a.exchanges, None)?;

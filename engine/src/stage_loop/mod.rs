@@ -9,9 +9,13 @@
 //! stage complete. Everything is written to the memory as it happens; a killed run
 //! resumes after its last completed stage ([`resume`]).
 //!
-//! Faults never stop the run: an agent that gives no usable answer falls back (to the
+//! Faults do not stop the run: an agent that gives no usable answer falls back (to the
 //! parent's artefact, or a neutral default) and the fault is recorded; a reward that
-//! fails mid-training stops its branch, which is marked failed and cannot win.
+//! fails mid-training stops its branch, which is marked failed and cannot win. A backend
+//! that is gone does: it is checked before the first stage ([`Vlm::preflight`]), and
+//! `vlm.stop_after_failures` unrecoverable errors in a row (bad key, unknown model, no
+//! server) stop the run before the stage in progress completes, so `--resume` runs
+//! that stage again.
 
 use crate::experiment::report::{self, ReportError};
 use crate::memory::{Fault, Memory, MemoryError, RunId};
@@ -35,11 +39,12 @@ use std::time::{Duration, Instant};
 
 mod branch;
 mod generation;
+mod health;
 mod reflection;
 mod seeds;
 mod summary;
 
-pub use seeds::{derive_seed, CallItem, TARGET_TEST_STREAM};
+pub use seeds::{call_seed, derive_seed, CallItem, TARGET_TEST_STREAM};
 pub use summary::{BranchSummary, KeptParent, PhaseTimes, StageSummary};
 
 /// Why a run stopped.
@@ -85,6 +90,27 @@ pub enum TrainError {
     /// `report.md` could not be written.
     #[error(transparent)]
     Report(#[from] ReportError),
+    /// The VLM backend did not answer the check before the first stage.
+    #[error("the VLM backend {backend} does not answer: {error}\n(nothing was trained; check the server with `ogr vlm check`)")]
+    BackendCheck {
+        /// The backend's name (`openai:<model>`).
+        backend: String,
+        /// The server's words.
+        error: ogr_agents::VlmError,
+    },
+    /// The VLM backend failed too many calls in a row for good; the stage was not
+    /// completed.
+    #[error("stage {stage}: the VLM backend {backend} failed {failures} calls in a row with errors retrying cannot fix; last: {last}\nThe run stops here (stage {stage} is not complete); fix the backend (`ogr vlm check`), then continue with `ogr train --resume`.")]
+    BackendGone {
+        /// The stage in progress.
+        stage: u32,
+        /// The backend's name.
+        backend: String,
+        /// Failures in a row.
+        failures: u32,
+        /// The last error.
+        last: String,
+    },
 }
 
 fn io(path: &Path, source: std::io::Error) -> TrainError {
@@ -148,6 +174,18 @@ pub struct RunOutcome {
     pub seconds: f64,
 }
 
+/// Checks that the backend answers (with an image when the run's scorer will be sent
+/// clips) before anything is written or trained.
+fn preflight(cfg: &TrainConfig, opts: &TrainOptions<'_>) -> Result<(), TrainError> {
+    let images = cfg.method.uses_clips() && cfg.clips_per_branch > 0;
+    opts.vlm
+        .preflight(images)
+        .map_err(|error| TrainError::BackendCheck {
+            backend: opts.vlm.name(),
+            error,
+        })
+}
+
 /// Starts a new run in `dir` (which must not hold a run yet).
 pub fn start(
     dir: &Path,
@@ -159,8 +197,10 @@ pub fn start(
     if rd.config().exists() || rd.memory().exists() {
         return Err(TrainError::Occupied(dir.to_path_buf()));
     }
-    // A registry that does not load stops the run before anything is written.
+    // A registry that does not load, or a backend that does not answer, stops the run
+    // before anything is written.
     load_registry(&opts.registry_path)?;
+    preflight(&cfg, opts)?;
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
     let text = cfg.to_toml()?;
     std::fs::write(rd.config(), &text).map_err(|e| io(&rd.config(), e))?;
@@ -210,6 +250,7 @@ pub fn best_policy_path(memory: &Memory, run: RunId, rd: &RunDir) -> Result<Path
 /// left of the stage in progress is discarded and that stage is run again.
 pub fn resume(dir: &Path, opts: &TrainOptions<'_>) -> Result<RunOutcome, TrainError> {
     let cfg = read_config(dir)?;
+    preflight(&cfg, opts)?;
     let rd = RunDir::new(dir);
     let memory = Memory::open(&rd.memory())?;
     let run = the_run(&memory, dir)?;
@@ -235,6 +276,7 @@ struct Loop<'a> {
     agents: Agents<'a>,
     info: ScenarioInfo,
     phases: Mutex<PhaseTimes>,
+    health: health::Health,
 }
 
 impl<'a> Loop<'a> {
@@ -250,7 +292,10 @@ impl<'a> Loop<'a> {
         agents.settings = AgentSettings {
             repair_rounds: cfg.repair_rounds,
             temperature: cfg.temperature,
-            ..AgentSettings::default()
+            max_tokens: cfg.vlm.max_tokens.clone(),
+            prompt_chars: cfg.vlm.prompt_chars.clone(),
+            // Attached always; a backend sends them only where configured to.
+            send_schema: true,
         };
         let info = target.info(cfg.task_text.as_deref());
         Ok(Loop {
@@ -263,6 +308,7 @@ impl<'a> Loop<'a> {
             agents,
             info,
             phases: Mutex::new(PhaseTimes::default()),
+            health: health::Health::default(),
         })
     }
 
@@ -302,6 +348,7 @@ impl<'a> Loop<'a> {
         result: Result<Answer<T>, AgentError>,
         fallback: &str,
     ) -> Result<Option<T>, TrainError> {
+        self.health.observe(result.as_ref().err());
         match result {
             Ok(a) => {
                 let parsed = serde_json::to_value(&a.value).ok();
@@ -327,9 +374,9 @@ impl<'a> Loop<'a> {
         derive_seed(self.cfg.seed, stage, branch, item)
     }
 
-    /// The call of (stage, branch, item): its key and its seed.
+    /// The call of (stage, branch, item): its key and its seed (within 0..2^31−1).
     fn call(&self, stage: u32, branch: u32, item: CallItem) -> Call<'static> {
-        let mut c = Call::text(stage, branch, self.seed(stage, branch, item));
+        let mut c = Call::text(stage, branch, call_seed(self.cfg.seed, stage, branch, item));
         c.key.item = item.number();
         c
     }
@@ -344,6 +391,20 @@ impl<'a> Loop<'a> {
     /// A simulator of the run's scenario and controller.
     fn sim(&self) -> Result<SimEnv, SimError> {
         SimEnv::new(self.target.scenario, self.cfg.sim_config())
+    }
+
+    /// Stops the run when the backend has failed `vlm.stop_after_failures` calls in a
+    /// row for good (stage `s` is left incomplete, for `--resume`).
+    fn check_backend(&self, s: u32) -> Result<(), TrainError> {
+        match self.health.gone(self.cfg.vlm.stop_after_failures) {
+            Some((failures, last)) => Err(TrainError::BackendGone {
+                stage: s,
+                backend: self.opts.vlm.name(),
+                failures,
+                last,
+            }),
+            None => Ok(()),
+        }
     }
 
     fn run(self, first: u32, mut best: Learner) -> Result<RunOutcome, TrainError> {
@@ -455,6 +516,7 @@ impl<'a> Loop<'a> {
         let plans = (0..cfg.branches)
             .map(|b| self.pair(s, b, &view, &registry, &analysis, &canalysis, parent))
             .collect::<Result<Vec<_>, _>>()?;
+        self.check_backend(s)?;
         // 4. Train and test every branch on worker threads, from the best policy (or
         //    the untrained one, for a method that restarts every stage).
         let start = if cfg.method.restarts_each_stage() {
@@ -467,6 +529,7 @@ impl<'a> Loop<'a> {
         let summaries = self.record(s, &mut runs, &plans, parent)?;
         // 6. Choose the branch that seeds the next stage (or keep the parent).
         let (chosen, kept_parent, note) = self.choose(s, &view, start, &summaries)?;
+        self.check_backend(s)?;
         // 7. Close the stage: what it raised, and its completion.
         let reviews = self.stage_reviews(s)?;
         let faults = self

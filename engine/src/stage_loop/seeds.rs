@@ -70,6 +70,13 @@ pub fn derive_seed(seed: u64, stage: u32, branch: u32, item: CallItem) -> u64 {
     z ^ (z >> 31)
 }
 
+/// The seed of an agent call for (stage, branch, item): [`derive_seed`]'s top 31 bits,
+/// so it lies in 0..2^31−1, which every server accepts (vLLM's int64, Ollama's Go
+/// `int`, llama.cpp's `uint32`, OpenAI's integer); the same run gives the same seeds.
+pub fn call_seed(seed: u64, stage: u32, branch: u32, item: CallItem) -> u64 {
+    derive_seed(seed, stage, branch, item) >> 33
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -100,5 +107,23 @@ mod tests {
             derive_seed(7, 1, 0, CallItem::Reward),
             derive_seed(7, 1, 1, CallItem::Reward)
         );
+    }
+
+    #[test]
+    fn call_seeds_fit_every_server_and_stay_distinct() {
+        let mut seen = std::collections::HashSet::new();
+        for master in [0, 7, u64::MAX] {
+            for stage in 1..=5 {
+                for branch in 0..5 {
+                    for item in [CallItem::Plan, CallItem::Reward, CallItem::Score(2)] {
+                        let s = call_seed(master, stage, branch, item);
+                        assert!(s <= ogr_agents::vlm::MAX_WIRE_SEED, "{s}");
+                        assert_eq!(s, call_seed(master, stage, branch, item));
+                        seen.insert(s);
+                    }
+                }
+            }
+        }
+        assert_eq!(seen.len(), 3 * 5 * 5 * 3, "no two calls share a seed");
     }
 }

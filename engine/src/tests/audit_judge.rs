@@ -151,6 +151,7 @@ impl Vlm for Scripted {
             text,
             usage: Default::default(),
             latency: Default::default(),
+            truncated: false,
         })
     }
     fn name(&self) -> String {

@@ -83,6 +83,7 @@ impl Vlm for Heuristic {
             text,
             usage: Usage::default(),
             latency: start.elapsed(),
+            truncated: false,
         })
     }
 

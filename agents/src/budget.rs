@@ -1,0 +1,190 @@
+//! What one call may spend: prompt characters and reply tokens, per role
+//! ([`PerRole`]), and the order in which a context is cut to fit its prompt budget
+//! ([`Budgeted`], [`CUT_ORDER`]).
+//!
+//! A prompt is measured as the characters of its system text, its rendered user
+//! prompt and the earlier dialogue sent before it. While it is over budget the first
+//! cut of [`CUT_ORDER`] that still applies is made and the prompt rendered again; when
+//! no cut applies the prompt goes as it is. What is never cut: the task, the variables,
+//! the analysts' conclusions, the reward used last stage and the metrics.
+
+use crate::context::*;
+use crate::vlm::Role;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A value for every role: `default`, and overrides by role name (`scorer = 512`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PerRole<T> {
+    /// The value of every role without an override.
+    pub default: T,
+    /// Overrides, by role.
+    #[serde(flatten)]
+    pub roles: BTreeMap<Role, T>,
+}
+
+impl<T: Copy> PerRole<T> {
+    /// `value` for every role.
+    pub fn uniform(value: T) -> Self {
+        Self {
+            default: value,
+            roles: BTreeMap::new(),
+        }
+    }
+
+    /// The value of `role`.
+    pub fn get(&self, role: Role) -> T {
+        self.roles.get(&role).copied().unwrap_or(self.default)
+    }
+}
+
+/// Reply tokens of every role by default (the limit of every call before it was
+/// configurable).
+pub const DEFAULT_MAX_TOKENS: u32 = 2048;
+
+/// Prompt characters of every role by default (about 4,000 tokens: inside Ollama's
+/// smallest default context with room for the reply).
+pub const DEFAULT_PROMPT_CHARS: usize = 16_000;
+
+/// The cuts, first made first.
+pub const CUT_ORDER: [Cut; 5] = [
+    Cut::OlderTurns,
+    Cut::ShortenLastReply,
+    Cut::LastTurn,
+    Cut::OldestHistory,
+    Cut::Trends,
+];
+
+/// One way of making a context smaller.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Cut {
+    /// Drop the oldest earlier exchange while more than one is left.
+    OlderTurns,
+    /// Shorten the one earlier reply left to its first [`SHORT_REPLY`] characters.
+    ShortenLastReply,
+    /// Drop the last earlier exchange.
+    LastTurn,
+    /// Drop the oldest finished stage of the orchestrator's history while more than
+    /// one is left.
+    OldestHistory,
+    /// Drop the per-window trends of the reward components (their mean, min and max
+    /// stay).
+    Trends,
+}
+
+/// The characters an earlier reply keeps under [`Cut::ShortenLastReply`].
+pub const SHORT_REPLY: usize = 1500;
+
+impl Cut {
+    /// What the cut removes, for the record.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Cut::OlderTurns => "an older exchange",
+            Cut::ShortenLastReply => "the end of the previous reply",
+            Cut::LastTurn => "the previous exchange",
+            Cut::OldestHistory => "the oldest stage of the history",
+            Cut::Trends => "the component trends",
+        }
+    }
+}
+
+/// A context the budget can cut.
+pub trait Budgeted: Serialize + Clone {
+    /// Earlier exchanges sent before the prompt.
+    fn dialogue(&self) -> &[Turn] {
+        &[]
+    }
+    /// The same, to cut.
+    fn dialogue_mut(&mut self) -> Option<&mut Vec<Turn>> {
+        None
+    }
+    /// The orchestrator's history of finished stages.
+    fn history_mut(&mut self) -> Option<&mut Vec<StageRecord>> {
+        None
+    }
+    /// Reward-component trajectories.
+    fn trajectories_mut(&mut self) -> Option<&mut Vec<ComponentTrajectory>> {
+        None
+    }
+
+    /// Makes `cut` if it applies; whether it did.
+    fn cut(&mut self, cut: Cut) -> bool {
+        match cut {
+            Cut::OlderTurns => match self.dialogue_mut() {
+                Some(d) if d.len() > 1 => {
+                    d.remove(0);
+                    true
+                }
+                _ => false,
+            },
+            Cut::ShortenLastReply => match self.dialogue_mut() {
+                Some(d) if d.len() == 1 && d[0].reply.chars().count() > SHORT_REPLY => {
+                    let head: String = d[0].reply.chars().take(SHORT_REPLY).collect();
+                    d[0].reply = format!("{head}\n[… the rest of this earlier reply is left out]");
+                    true
+                }
+                _ => false,
+            },
+            Cut::LastTurn => match self.dialogue_mut() {
+                Some(d) if !d.is_empty() => {
+                    d.clear();
+                    true
+                }
+                _ => false,
+            },
+            Cut::OldestHistory => match self.history_mut() {
+                Some(h) if h.len() > 1 => {
+                    h.remove(0);
+                    true
+                }
+                _ => false,
+            },
+            Cut::Trends => match self.trajectories_mut() {
+                Some(t) if t.iter().any(|c| !c.trend.is_empty()) => {
+                    t.iter_mut().for_each(|c| c.trend.clear());
+                    true
+                }
+                _ => false,
+            },
+        }
+    }
+
+    /// Makes the first cut of [`CUT_ORDER`] that applies; which one, if any.
+    fn cut_next(&mut self) -> Option<Cut> {
+        CUT_ORDER.into_iter().find(|&c| self.cut(c))
+    }
+}
+
+/// Characters of the earlier exchanges of `dialogue`.
+pub fn dialogue_chars(dialogue: &[Turn]) -> usize {
+    dialogue
+        .iter()
+        .map(|t| t.prompt.len() + t.reply.len())
+        .sum()
+}
+
+/// The `dialogue` accessors of a context type, plus any other field it can cut.
+macro_rules! budgeted {
+    ($ty:ty $(, $method:ident => $field:ident: $fty:ty)*) => {
+        impl Budgeted for $ty {
+            fn dialogue(&self) -> &[Turn] {
+                &self.dialogue
+            }
+            fn dialogue_mut(&mut self) -> Option<&mut Vec<Turn>> {
+                Some(&mut self.dialogue)
+            }
+            $(fn $method(&mut self) -> Option<&mut Vec<$fty>> {
+                Some(&mut self.$field)
+            })*
+        }
+    };
+}
+
+budgeted!(OrchestratorContext, history_mut => history: StageRecord);
+budgeted!(RewardAnalystContext, trajectories_mut => trajectories: ComponentTrajectory);
+budgeted!(RewardGeneratorContext, trajectories_mut => trajectories: ComponentTrajectory);
+budgeted!(CurriculumAnalystContext);
+budgeted!(CurriculumGeneratorContext);
+
+impl Budgeted for ScorerContext {}
+impl Budgeted for ReflectorContext {}
