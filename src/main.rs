@@ -51,6 +51,9 @@ enum Command {
     /// Watch the driving simulator.
     #[command(subcommand)]
     Sim(cli::sim::SimCommand),
+    /// Check the VLM server `--vlm openai` would use.
+    #[command(subcommand)]
+    Vlm(cli::vlm::VlmCommand),
     /// Print the figures of a hot path.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -106,6 +109,7 @@ fn main() -> ExitCode {
         Command::Review(c) => cli::review::run(&ctx, c),
         Command::Agents(c) => cli::agents::run(&ctx, c),
         Command::Sim(c) => cli::sim::run(c),
+        Command::Vlm(c) => cli::vlm::run(c),
         Command::Bench(BenchCommand::Sim { quick }) => cli::sim::bench(quick),
     };
     match result {

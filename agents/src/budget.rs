@@ -42,9 +42,12 @@ impl<T: Copy> PerRole<T> {
 /// configurable).
 pub const DEFAULT_MAX_TOKENS: u32 = 2048;
 
-/// Prompt characters of every role by default (about 4,000 tokens: inside Ollama's
-/// smallest default context with room for the reply).
-pub const DEFAULT_PROMPT_CHARS: usize = 16_000;
+/// Prompt characters of every role by default: about 6,000 tokens, which with the
+/// default reply limit fits an 8k-token context (vLLM's and llama.cpp's usual
+/// `--max-model-len` / `-c` for a small model; Ollama needs `OLLAMA_CONTEXT_LENGTH=8192`,
+/// its default being smaller). The paper schedule's largest prompt, the reward
+/// generator's at stage 5, is about 19,000.
+pub const DEFAULT_PROMPT_CHARS: usize = 24_000;
 
 /// The cuts, first made first.
 pub const CUT_ORDER: [Cut; 5] = [
@@ -74,6 +77,9 @@ pub enum Cut {
 
 /// The characters an earlier reply keeps under [`Cut::ShortenLastReply`].
 pub const SHORT_REPLY: usize = 1500;
+
+/// What ends a reply shortened by [`Cut::ShortenLastReply`].
+const SHORTENED: &str = "\n[… the rest of this earlier reply is left out]";
 
 impl Cut {
     /// What the cut removes, for the record.
@@ -118,9 +124,13 @@ pub trait Budgeted: Serialize + Clone {
                 _ => false,
             },
             Cut::ShortenLastReply => match self.dialogue_mut() {
-                Some(d) if d.len() == 1 && d[0].reply.chars().count() > SHORT_REPLY => {
+                Some(d)
+                    if d.len() == 1
+                        && !d[0].reply.ends_with(SHORTENED)
+                        && d[0].reply.chars().count() > SHORT_REPLY =>
+                {
                     let head: String = d[0].reply.chars().take(SHORT_REPLY).collect();
-                    d[0].reply = format!("{head}\n[… the rest of this earlier reply is left out]");
+                    d[0].reply = head + SHORTENED;
                     true
                 }
                 _ => false,

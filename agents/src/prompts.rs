@@ -137,28 +137,57 @@ impl Prompts {
         Ok(Self { env })
     }
 
-    /// Renders `role`'s template with `ctx` (its fields, plus `data`: `ctx` as JSON
-    /// without its `dialogue`, which goes as earlier messages, never inside the prompt).
+    /// Renders `role`'s template with `ctx` (its fields, plus `data`: `ctx` as JSON).
+    /// What the prompt shows whole is not repeated, escaped, in `data`: the `dialogue`
+    /// (sent as earlier messages) and any multi-line text field the template printed
+    /// verbatim (the reward used last stage, in its ```` ```rhai ```` block).
     pub fn render<C: Serialize>(&self, role: Role, ctx: &C) -> Result<RenderedPrompt, PromptError> {
         let name = template_name(role);
-        let err = |e: minijinja::Error| PromptError::Template {
-            name: name.clone(),
-            message: describe(&e),
-        };
         let mut value = serde_json::to_value(ctx).map_err(|e| PromptError::Template {
             name: name.clone(),
             message: e.to_string(),
         })?;
         tidy(&mut value);
+        let mut shown = vec!["dialogue".to_string()];
+        let first = self.render_with(&name, &value, &shown)?;
+        if let serde_json::Value::Object(map) = &value {
+            for (k, v) in map {
+                if v.as_str()
+                    .is_some_and(|t| t.contains('\n') && first.user.contains(t))
+                {
+                    shown.push(k.clone());
+                }
+            }
+        }
+        if shown.len() == 1 {
+            return Ok(first);
+        }
+        self.render_with(&name, &value, &shown)
+    }
+
+    /// Renders template `name` with `value` and `data` (value without the `omit` fields).
+    fn render_with(
+        &self,
+        name: &str,
+        value: &serde_json::Value,
+        omit: &[String],
+    ) -> Result<RenderedPrompt, PromptError> {
+        let err = |e: minijinja::Error| PromptError::Template {
+            name: name.to_string(),
+            message: describe(&e),
+        };
         let mut data_value = value.clone();
         if let serde_json::Value::Object(map) = &mut data_value {
-            map.remove("dialogue");
+            for k in omit {
+                map.remove(k);
+            }
         }
         let data = serde_json::to_string(&data_value).unwrap_or_default();
+        let mut value = value.clone();
         if let serde_json::Value::Object(map) = &mut value {
             map.insert("data".into(), serde_json::Value::String(data));
         }
-        let template = self.env.get_template(&name).map_err(err)?;
+        let template = self.env.get_template(name).map_err(err)?;
         let mut captured = template.render_captured(&value).map_err(err)?;
         let (system, user) = captured
             .with_state_mut(|state| (state.render_block("system"), state.render_block("user")));

@@ -12,6 +12,7 @@
 //! * [`stage_loop`] — the OGR loop (orchestrate, generate, train, test, reflect), resume.
 //! * [`trial`] — in-training tests and the evaluation table.
 //! * [`experiment`] — `report.md` of a run, and the paper's Tables I–V as runs of the loop.
+//! * [`vlm_usage`] — calls, repairs, fallbacks, prompt sizes and tokens per stage and role.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue (from `ogr-agents`,
 //!   which needs it too; every registry the loop loads goes through it).
 
@@ -27,6 +28,7 @@ pub mod run_view;
 pub mod stage_loop;
 pub mod train_config;
 pub mod trial;
+pub mod vlm_usage;
 
 pub use ogr_agents::glue;
 

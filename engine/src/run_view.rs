@@ -3,11 +3,11 @@
 //! reflection agent chose in the latest earlier stage: its metrics, component
 //! trajectories, reward and curriculum are what the next round reads.
 //!
-//! Memory carries summaries: a role's previous exchange comes back with its reply, but
-//! an earlier prompt that held a whole context is replaced by one line
-//! ([`remembered`]): what it carried that still matters (the reward used, its metrics
-//! and trajectories, the analysts' conclusions) is in the new prompt's own context, so
-//! prompts never nest inside each other.
+//! Memory carries summaries: a role's previous exchange comes back with its answer (the
+//! reply's fenced blocks), but an earlier prompt that held a whole context is replaced
+//! by one line ([`remembered`]): what it carried that still matters (the reward used,
+//! its metrics and trajectories, the analysts' conclusions) is in the new prompt's own
+//! context, so prompts never nest inside each other.
 
 use crate::memory::{BranchId, Memory, MemoryError, RunId};
 use ogr_agents::context::*;
@@ -265,25 +265,39 @@ impl<'a> RunView<'a> {
 }
 
 /// The previous round's dialogue as memory: each prompt that carried a whole context
-/// block (the round's first prompt) becomes one line; repair requests and replies stay.
+/// block (the round's first prompt) becomes one line, and each reply keeps its answer —
+/// its fenced blocks (the script, the JSON) — without the prose around it. Repair
+/// requests stay as they were.
 pub fn remembered(turns: Vec<Turn>) -> Vec<Turn> {
     let block = format!("```json {CONTEXT_TAG}");
     turns
         .into_iter()
-        .map(|t| {
-            if t.prompt.contains(&block) {
-                Turn {
-                    prompt: format!(
-                        "(The previous round's request, {} characters, is not repeated: what it carried that still matters — the reward used, its metrics and component trajectories, the analysts' conclusions — is in this round's prompt.)",
-                        t.prompt.len()
-                    ),
-                    reply: t.reply,
-                }
+        .map(|t| Turn {
+            prompt: if t.prompt.contains(&block) {
+                format!(
+                    "(The previous round's request, {} characters, is not repeated: what it carried that still matters — the reward used, its metrics and component trajectories, the analysts' conclusions — is in this round's prompt.)",
+                    t.prompt.len()
+                )
             } else {
-                t
-            }
+                t.prompt
+            },
+            reply: answer_blocks(&t.reply).unwrap_or(t.reply),
         })
         .collect()
+}
+
+/// A reply's fenced blocks alone, when it has any and prose besides.
+fn answer_blocks(reply: &str) -> Option<String> {
+    let blocks = ogr_agents::parse::code_blocks(reply).ok()?;
+    if blocks.is_empty() {
+        return None;
+    }
+    let mut out = String::from("(My answer's blocks; the reasoning around them is left out.)\n");
+    for b in &blocks {
+        let info = format!("{} {}", b.lang, b.tag);
+        out.push_str(&format!("```{}\n{}\n```\n", info.trim(), b.body.trim_end()));
+    }
+    (out.len() < reply.len()).then_some(out)
 }
 
 /// Reads PNG frames from disk for a call's images; a frame that cannot be read is

@@ -425,7 +425,7 @@ fn flaky_server() -> (String, Arc<AtomicUsize>) {
     std::thread::spawn(move || {
         for stream in listener.incoming() {
             let Ok(mut stream) = stream else { return };
-            let n = seen.fetch_add(1, Ordering::SeqCst);
+            let seen = seen.clone();
             std::thread::spawn(move || {
                 let mut reader = BufReader::new(stream.try_clone().unwrap());
                 let mut len = 0usize;
@@ -447,6 +447,19 @@ fn flaky_server() -> (String, Arc<AtomicUsize>) {
                 let mut body = vec![0; len];
                 reader.read_exact(&mut body).unwrap();
                 let body: serde_json::Value = serde_json::from_slice(&body).unwrap();
+                // The run's check before stage 1 names no agent: it gets an answer and
+                // leaves the faults to the agents' calls.
+                let system = body["messages"][0]["content"].as_str().unwrap_or("");
+                if ogr_agents::loopback::role_of_system(system).is_none() {
+                    let text = completion("ok");
+                    let out = format!(
+                        "HTTP/1.1 200 X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
+                        text.len()
+                    );
+                    let _ = stream.write_all(out.as_bytes());
+                    return;
+                }
+                let n = seen.fetch_add(1, Ordering::SeqCst);
                 let (status, text) = match n {
                     0 => (500, "{\"error\": \"overloaded\"}".to_string()),
                     1 => (200, "this is not json".to_string()),

@@ -9,6 +9,7 @@ pub mod review;
 pub mod reward;
 pub mod sim;
 pub mod train;
+pub mod vlm;
 
 use anyhow::Context as _;
 use ogr_sandbox::Registry;

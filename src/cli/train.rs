@@ -398,6 +398,7 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<ExitCode> {
         cfg.branches
     );
     let history = memory.stage_history(run)?;
+    let usage = ogr_engine::vlm_usage::usage(&memory, run)?;
     for st in memory.stage_statuses(run)? {
         let s = st.stage;
         println!(
@@ -490,6 +491,20 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<ExitCode> {
                 f.branch.map_or(String::new(), |b| format!(" (branch {b})")),
                 f.kind,
                 f.message
+            );
+        }
+        println!("{}", ogr_engine::vlm_usage::stage_line(&usage, s));
+        for u in usage.iter().filter(|u| u.stage == s) {
+            println!(
+                "  {:<21} {} call(s), {} repair(s), {} fallback(s), {} error(s), largest prompt {} chars, {} + {} tokens",
+                u.role.map_or("all", ogr_agents::Role::name),
+                u.calls,
+                u.repairs,
+                u.fallbacks,
+                u.errors,
+                u.max_prompt_chars,
+                u.prompt_tokens,
+                u.completion_tokens
             );
         }
         println!();

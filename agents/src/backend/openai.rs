@@ -210,6 +210,11 @@ impl OpenAi {
         &self.url
     }
 
+    /// The settings it was built with.
+    pub fn config(&self) -> &OpenAiConfig {
+        &self.config
+    }
+
     /// The JSON body sent for `req`.
     pub fn body(&self, req: &VlmRequest) -> Value {
         let mut messages = vec![json!({"role": "system", "content": req.system})];

@@ -1,5 +1,6 @@
 //! Tests over the whole crate (one test binary keeps link time down).
 
+mod budget;
 mod fixtures;
 mod heuristic;
 mod openai;

@@ -172,4 +172,74 @@ impl Memory {
             })
             .collect()
     }
+
+    /// One row per agent call of the run, in order, as the usage tallies read it.
+    pub fn call_sizes(&self, run: RunId) -> Result<Vec<CallSize>, MemoryError> {
+        let rows = self.rows(
+            "SELECT stage, role, attempt, system, messages, error IS NOT NULL, prompt_tokens, completion_tokens
+               FROM agent_calls WHERE run_id = ?1 ORDER BY id",
+            params![run.0],
+            |r| {
+                Ok((
+                    r.get::<_, u32>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, u32>(2)?,
+                    r.get::<_, String>(3)?,
+                    r.get::<_, String>(4)?,
+                    r.get::<_, bool>(5)?,
+                    r.get::<_, Option<i64>>(6)?,
+                    r.get::<_, Option<i64>>(7)?,
+                ))
+            },
+        )?;
+        rows.into_iter()
+            .map(|(stage, role, attempt, system, messages, failed, pt, ct)| {
+                let role: Role = role.parse().map_err(|e: ogr_agents::vlm::UnknownRole| {
+                    MemoryError::Corrupt {
+                        path: self.path().to_string(),
+                        what: "agent_calls.role",
+                        message: e.to_string(),
+                    }
+                })?;
+                let messages: serde_json::Value = serde_json::from_str(&messages)
+                    .map_err(|e| self.corrupt("agent_calls.messages", e))?;
+                let text: usize = messages
+                    .as_array()
+                    .into_iter()
+                    .flatten()
+                    .flat_map(|m| m["parts"].as_array().into_iter().flatten())
+                    .filter_map(|p| p["text"].as_str())
+                    .map(str::len)
+                    .sum();
+                Ok(CallSize {
+                    stage,
+                    role,
+                    attempt,
+                    prompt_chars: system.len() + text,
+                    failed,
+                    prompt_tokens: pt.map(|x| x.max(0) as u64),
+                    completion_tokens: ct.map(|x| x.max(0) as u64),
+                })
+            })
+            .collect()
+    }
+}
+
+/// The size and outcome of one recorded agent call.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CallSize {
+    /// Stage.
+    pub stage: u32,
+    /// Role.
+    pub role: Role,
+    /// Attempt within the repair loop (0 = first ask).
+    pub attempt: u32,
+    /// Characters of the system text and every text part sent.
+    pub prompt_chars: usize,
+    /// The backend gave no reply.
+    pub failed: bool,
+    /// Prompt tokens, where the backend counted them.
+    pub prompt_tokens: Option<u64>,
+    /// Reply tokens, where the backend counted them.
+    pub completion_tokens: Option<u64>,
 }

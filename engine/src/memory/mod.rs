@@ -31,6 +31,7 @@ mod rewards;
 mod runs;
 mod schema;
 
+pub use calls::CallSize;
 pub use clips::ClipRecord;
 pub use episodes::EpisodeSummary;
 pub use lifecycle::{Fault, StageStatus};

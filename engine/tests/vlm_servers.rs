@@ -1,0 +1,257 @@
+//! Whole runs through real HTTP against loopback servers that validate like vLLM,
+//! Ollama and llama.cpp (the heuristic expert answering behind them): the paper's
+//! schedule on a tiny budget with its prompt sizes, a recorded transcript replayed
+//! exactly, a backend that is wrong from the start, and one that goes away mid-run.
+
+use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig, Record, Replay};
+use ogr_agents::loopback::{Dialect, Fault, LoopbackServer, ServerSpec};
+use ogr_agents::prompts::Prompts;
+use ogr_agents::vlm::MAX_WIRE_SEED;
+use ogr_agents::{Role, Vlm};
+use ogr_engine::memory::Memory;
+use ogr_engine::stage_loop::{self, Quiet, TrainError, TrainOptions};
+use ogr_engine::train_config::{Preset, Schedule, TrainConfig};
+use ogr_engine::vlm_usage;
+use ogr_sandbox::ReviewStore;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+
+fn registry() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml")
+}
+
+fn options<'a>(tmp: &Path, vlm: &'a dyn Vlm, prompts: &'a Prompts) -> TrainOptions<'a> {
+    TrainOptions {
+        registry_path: registry(),
+        reviews: ReviewStore::new(tmp.join("reviews")),
+        vlm,
+        prompts,
+        pause_for_review: false,
+        review_poll: Duration::from_millis(50),
+        observer: &Quiet,
+    }
+}
+
+fn client(server: &LoopbackServer, model: &str) -> OpenAi {
+    OpenAi::new(OpenAiConfig {
+        base_url: server.url.clone(),
+        model: model.into(),
+        timeout: Duration::from_secs(60),
+        max_retries: 1,
+        backoff: Duration::from_millis(10),
+        ..OpenAiConfig::default()
+    })
+    .unwrap()
+}
+
+/// The paper's schedule (five stages, the orchestrator every stage, five curricula a
+/// stage) on the tiny preset's budget: four episodes a stage.
+fn paper_schedule_tiny() -> TrainConfig {
+    TrainConfig {
+        schedule: Schedule {
+            total_episodes: 20,
+            orchestrate_every: 4,
+            reward_every: 4,
+            curriculum_every: 2,
+        },
+        ..TrainConfig::preset(Preset::Tiny)
+    }
+}
+
+fn run_memory(dir: &Path) -> (Memory, ogr_engine::memory::RunId) {
+    let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
+    let run = stage_loop::the_run(&memory, dir).unwrap();
+    (memory, run)
+}
+
+#[test]
+fn a_paper_schedule_run_through_vllm_keeps_its_prompts_small_and_replays_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let server = LoopbackServer::start(
+        ServerSpec::new(Dialect::Vllm, "Qwen2.5-VL-7B"),
+        Arc::new(Heuristic),
+    )
+    .unwrap();
+    let prompts = Prompts::embedded();
+    let recording = tmp.path().join("transcript.jsonl");
+    let recorder = Record::new(client(&server, "Qwen2.5-VL-7B"), &recording).unwrap();
+    let cfg = paper_schedule_tiny();
+    let dir = tmp.path().join("run");
+    let out =
+        stage_loop::start(&dir, cfg.clone(), &options(tmp.path(), &recorder, &prompts)).unwrap();
+    assert_eq!(out.stages.len(), 5);
+
+    // Every request was accepted (vLLM validates the seed as int64), with a seed every
+    // server accepts.
+    let seen = server.seen();
+    assert!(seen.len() > 50, "{} requests", seen.len());
+    for s in &seen {
+        assert_eq!(s.status, 200, "{}", s.body);
+        assert!(s.body["seed"].as_u64().unwrap() <= MAX_WIRE_SEED);
+    }
+
+    // No fallbacks, and the reward generator's prompt stays within 1.5× its first size.
+    let (memory, run) = run_memory(&dir);
+    let usage = vlm_usage::usage(&memory, run).unwrap();
+    println!("{}", vlm_usage::table(&usage));
+    assert!(
+        usage.iter().all(|u| u.fallbacks == 0 && u.errors == 0),
+        "{usage:?}"
+    );
+    let size = |stage: u32| {
+        usage
+            .iter()
+            .find(|u| u.stage == stage && u.role == Some(Role::RewardGenerator))
+            .map(|u| u.max_prompt_chars)
+            .unwrap()
+    };
+    assert!(
+        size(5) as f64 <= 1.5 * size(1) as f64,
+        "reward generator prompt: stage 1 {} chars, stage 5 {} chars",
+        size(1),
+        size(5)
+    );
+    for u in &usage {
+        assert!(
+            u.max_prompt_chars <= cfg.vlm.prompt_chars.get(u.role.unwrap()),
+            "{u:?} over the budget"
+        );
+    }
+    assert!(vlm_usage::stage_line(&usage, 5).contains("prompt +"));
+
+    // The recorded transcript reproduces the run exactly, with no server.
+    let replay = Replay::open(&recording).unwrap();
+    let dir2 = tmp.path().join("replayed");
+    stage_loop::start(&dir2, cfg, &options(tmp.path(), &replay, &prompts)).unwrap();
+    let (m2, run2) = run_memory(&dir2);
+    assert_eq!(
+        memory.stage_history(run).unwrap(),
+        m2.stage_history(run2).unwrap()
+    );
+    for stage in 1..=5 {
+        for b in 0..2 {
+            assert_eq!(
+                memory.reward_script(run, stage, b).unwrap(),
+                m2.reward_script(run2, stage, b).unwrap()
+            );
+            assert_eq!(
+                memory.task_metrics(run, stage, b, None).unwrap(),
+                m2.task_metrics(run2, stage, b, None).unwrap(),
+                "stage {stage} branch {b}: the same episodes"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_backend_that_cannot_answer_stops_the_run_before_anything_is_written() {
+    let tmp = tempfile::tempdir().unwrap();
+    let prompts = Prompts::embedded();
+    // Ollama without the model pulled.
+    let server = LoopbackServer::start(
+        ServerSpec::new(Dialect::Ollama, "llava:13b"),
+        Arc::new(Heuristic),
+    )
+    .unwrap();
+    let c = client(&server, "llava:7b");
+    let dir = tmp.path().join("run");
+    let e = stage_loop::start(
+        &dir,
+        paper_schedule_tiny(),
+        &options(tmp.path(), &c, &prompts),
+    )
+    .unwrap_err();
+    let text = e.to_string();
+    assert!(matches!(e, TrainError::BackendCheck { .. }), "{e:?}");
+    for words in [
+        "openai:llava:7b",
+        &server.url,
+        "try pulling it first",
+        "ogr vlm check",
+    ] {
+        assert!(text.contains(words), "`{words}` in: {text}");
+    }
+    assert!(!dir.exists(), "nothing written");
+    // A text-only llama.cpp server when the scorer will be sent clips.
+    let server = LoopbackServer::start(
+        ServerSpec {
+            vision: false,
+            ..ServerSpec::new(Dialect::LlamaCpp, "m")
+        },
+        Arc::new(Heuristic),
+    )
+    .unwrap();
+    let c = client(&server, "m");
+    let e = stage_loop::start(
+        &dir,
+        paper_schedule_tiny(),
+        &options(tmp.path(), &c, &prompts),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("mmproj"), "{e}");
+    let seen = server.seen();
+    assert_eq!(
+        seen.len(),
+        3,
+        "one text request, one image request retried once"
+    );
+    assert!(seen[0].status == 200 && seen[1].status == 500 && seen[2].status == 500);
+}
+
+#[test]
+fn a_backend_that_goes_away_mid_run_stops_it_at_the_stage_and_resume_finishes_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let prompts = Prompts::embedded();
+    // The key is revoked after the preflight and stage 1's first calls.
+    let server = LoopbackServer::start(
+        ServerSpec {
+            fail_from: Some((
+                30,
+                Fault::Status(
+                    401,
+                    r#"{"error": {"message": "Incorrect API key provided."}}"#.into(),
+                ),
+            )),
+            ..ServerSpec::new(Dialect::OpenAi, "gpt-4o")
+        },
+        Arc::new(Heuristic),
+    )
+    .unwrap();
+    let c = client(&server, "gpt-4o");
+    let dir = tmp.path().join("run");
+    let cfg = paper_schedule_tiny();
+    let e = stage_loop::start(&dir, cfg.clone(), &options(tmp.path(), &c, &prompts)).unwrap_err();
+    let TrainError::BackendGone {
+        stage,
+        failures,
+        ref last,
+        ..
+    } = e
+    else {
+        panic!("{e:?}")
+    };
+    assert!(
+        failures >= cfg.vlm.stop_after_failures && last.contains("401"),
+        "{e}"
+    );
+    assert!(e.to_string().contains("--resume"), "{e}");
+    let (memory, run) = run_memory(&dir);
+    assert_eq!(memory.last_completed_stage(run).unwrap(), stage - 1);
+    // Calls stopped soon after the key went: the run did not train on fallbacks.
+    assert!(
+        server.seen().len() < 30 + 3 * 10,
+        "{} requests",
+        server.seen().len()
+    );
+
+    let healthy = LoopbackServer::start(
+        ServerSpec::new(Dialect::OpenAi, "gpt-4o"),
+        Arc::new(Heuristic),
+    )
+    .unwrap();
+    let c = client(&healthy, "gpt-4o");
+    let out = stage_loop::resume(&dir, &options(tmp.path(), &c, &prompts)).unwrap();
+    assert_eq!(out.stages.first().map(|s| s.stage), Some(stage));
+    assert_eq!(memory.last_completed_stage(run).unwrap(), 5);
+}

@@ -1,0 +1,121 @@
+//! `ogr vlm check` and `ogr train --vlm openai` as a user runs them against servers on
+//! loopback that validate like Ollama, vLLM and llama.cpp.
+
+use ogr_agents::backend::Heuristic;
+use ogr_agents::loopback::{Dialect, LoopbackServer, ServerSpec, Shape};
+use std::path::Path;
+use std::process::Command;
+use std::sync::Arc;
+
+/// `ogr ARGS` with the OGR_VLM_* / OPENAI_* variables of `env` only.
+fn ogr(args: &[&str], env: &[(&str, &str)], cwd: &Path) -> (i32, String, String) {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ogr"));
+    c.args(["--registry", &format!("{root}/observation_registry.toml")])
+        .args(args)
+        .current_dir(cwd);
+    for (k, _) in std::env::vars() {
+        if k.starts_with("OGR_VLM_") || k.starts_with("OPENAI_") {
+            c.env_remove(k);
+        }
+    }
+    c.envs(env.iter().copied());
+    let out = c.output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn server(spec: ServerSpec) -> LoopbackServer {
+    LoopbackServer::start(spec, Arc::new(Heuristic)).unwrap()
+}
+
+#[test]
+fn vlm_check_reports_what_the_server_accepts_and_its_exact_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A well-behaved vision server, with structured output on, reached through the
+    // ecosystem's usual variables.
+    let s = server(ServerSpec {
+        shape: Shape::Think,
+        ..ServerSpec::new(Dialect::Vllm, "Qwen2.5-VL-7B")
+    });
+    let (code, out, err) = ogr(
+        &["vlm", "check"],
+        &[
+            ("OPENAI_BASE_URL", &s.url),
+            ("OGR_VLM_MODEL", "Qwen2.5-VL-7B"),
+            ("OGR_VLM_STRUCTURED", "json_schema"),
+        ],
+        tmp.path(),
+    );
+    println!("{out}");
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("openai:Qwen2.5-VL-7B at http://127.0.0.1"),
+        "{out}"
+    );
+    for what in ["text", "image", "structured (JsonSchema)"] {
+        assert!(
+            out.lines()
+                .any(|l| l.starts_with(what) && l.contains("accepted in")),
+            "{what}: {out}"
+        );
+    }
+    assert!(!out.contains("<think>"), "{out}");
+    // Ollama without the model: the server's words and a failing exit status.
+    let s = server(ServerSpec::new(Dialect::Ollama, "llava:13b"));
+    let (code, out, _) = ogr(
+        &["vlm", "check"],
+        &[("OGR_VLM_BASE_URL", &s.url), ("OGR_VLM_MODEL", "qwen2.5vl")],
+        tmp.path(),
+    );
+    println!("{out}");
+    assert_eq!(code, 1, "{out}");
+    assert!(
+        out.contains("text        FAILED") && out.contains("try pulling it first"),
+        "{out}"
+    );
+    // A text-only llama.cpp server: text accepted, image refused with its words.
+    let s = server(ServerSpec {
+        vision: false,
+        ..ServerSpec::new(Dialect::LlamaCpp, "m")
+    });
+    let (code, out, _) = ogr(
+        &["vlm", "check"],
+        &[("OGR_VLM_BASE_URL", &s.url), ("OGR_VLM_MODEL", "m")],
+        tmp.path(),
+    );
+    assert_eq!(code, 1, "{out}");
+    assert!(
+        out.contains("text        accepted") && out.contains("mmproj"),
+        "{out}"
+    );
+    assert!(out.contains("structured  off"), "{out}");
+}
+
+#[test]
+fn train_stops_with_a_clear_message_when_the_key_is_wrong() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = server(ServerSpec {
+        api_key: Some("sk-right".into()),
+        ..ServerSpec::new(Dialect::OpenAi, "gpt-4o")
+    });
+    let (code, out, err) = ogr(
+        &[
+            "train", "--preset", "tiny", "--vlm", "openai", "--out", "run",
+        ],
+        &[
+            ("OGR_VLM_BASE_URL", &s.url),
+            ("OGR_VLM_MODEL", "gpt-4o"),
+            ("OPENAI_API_KEY", "sk-wrong"),
+        ],
+        tmp.path(),
+    );
+    assert_ne!(code, 0, "{out}{err}");
+    for words in ["openai:gpt-4o", "HTTP 401", "Incorrect API key", &s.url] {
+        assert!(err.contains(words), "`{words}` in: {err}");
+    }
+    assert!(!tmp.path().join("run").exists(), "nothing written");
+}
