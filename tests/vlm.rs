@@ -56,7 +56,7 @@ fn vlm_check_reports_what_the_server_accepts_and_its_exact_error() {
         out.contains("openai:Qwen2.5-VL-7B at http://127.0.0.1"),
         "{out}"
     );
-    for what in ["text", "image", "structured (JsonSchema)"] {
+    for what in ["text", "image", "structured"] {
         assert!(
             out.lines()
                 .any(|l| l.starts_with(what) && l.contains("accepted in")),

@@ -407,7 +407,11 @@ impl State {
     }
 }
 
-fn read_request(stream: &TcpStream) -> Option<(String, Vec<(String, String)>, Vec<u8>)> {
+/// An HTTP/1.1 request as read: request line, headers, body.
+pub type RawRequest = (String, Vec<(String, String)>, Vec<u8>);
+
+/// One HTTP/1.1 request read from `stream` (None when the connection closes early).
+pub fn read_request(stream: &TcpStream) -> Option<RawRequest> {
     let mut reader = BufReader::new(stream.try_clone().ok()?);
     let mut request_line = String::new();
     reader.read_line(&mut request_line).ok()?;
@@ -448,6 +452,12 @@ pub fn role_of_system(system: &str) -> Option<Role> {
     .into_iter()
     .find(|(k, _)| s.contains(k))
     .map(|(_, r)| r)
+}
+
+/// The agent request a chat-completions body stands for (None when its system text
+/// names no agent role), as the answering backend reads it.
+pub fn request_of(body: &Value) -> Option<VlmRequest> {
+    to_request(body).0
 }
 
 fn max_tokens(body: &Value) -> usize {

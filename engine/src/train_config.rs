@@ -760,6 +760,39 @@ mod tests {
     }
 
     #[test]
+    fn the_vlm_section_is_optional_and_takes_values_by_role() {
+        let cfg = TrainConfig::preset(Preset::Tiny);
+        let mut table: toml::Table = toml::from_str(&cfg.to_toml().unwrap()).unwrap();
+        table.remove("vlm");
+        let old = toml::to_string(&table).unwrap();
+        assert_eq!(
+            TrainConfig::from_toml(&old, "old.toml").unwrap(),
+            cfg,
+            "defaults"
+        );
+        let text = format!("{old}\n[vlm]\nstop_after_failures = 5\n\n[vlm.max_tokens]\ndefault = 1024\nscorer = 256\n");
+        let c = TrainConfig::from_toml(&text, "new.toml").unwrap();
+        assert_eq!(
+            (
+                c.vlm.max_tokens.get(Role::Scorer),
+                c.vlm.max_tokens.get(Role::Reflector)
+            ),
+            (256, 1024)
+        );
+        assert_eq!(c.vlm.stop_after_failures, 5);
+        let bad = format!("{old}\n[vlm.max_tokens]\ndefault = 1024\nscorr = 256\n");
+        let e = TrainConfig::from_toml(&bad, "bad.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.toml") && e.contains("scorr"), "{e}");
+        let zero = format!("{old}\n[vlm.prompt_chars]\ndefault = 0\n");
+        let e = TrainConfig::from_toml(&zero, "zero.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("vlm.prompt_chars.default"), "{e}");
+    }
+
+    #[test]
     fn bad_files_name_the_line_and_field() {
         let mut text = TrainConfig::preset(Preset::Tiny).to_toml().unwrap();
         text = text.replace("branches = 2", "branches = \"two\"");

@@ -5,7 +5,7 @@
 use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig};
 use ogr_agents::prompts::Prompts;
 use ogr_agents::tasks::TaskMetrics;
-use ogr_agents::{Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
+use ogr_agents::{Role, Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_engine::memory::Memory;
 use ogr_engine::stage_loop::{self, KeptParent, Observer, Quiet, StageSummary, TrainOptions};
 use ogr_engine::train_config::{Preset, TrainConfig};
@@ -488,51 +488,7 @@ fn completion(content: &str) -> String {
 /// What the heuristic answers to the request in an OpenAI body (the role from the
 /// system text, the context from the user text).
 fn heuristic_reply(body: &serde_json::Value) -> String {
-    let messages = body["messages"].as_array().unwrap();
-    let text_of = |m: &serde_json::Value| match &m["content"] {
-        serde_json::Value::String(s) => s.clone(),
-        serde_json::Value::Array(parts) => parts
-            .iter()
-            .filter_map(|p| p["text"].as_str())
-            .collect::<Vec<_>>()
-            .join("\n"),
-        _ => String::new(),
-    };
-    let system = text_of(&messages[0]);
-    let role = [
-        ("the orchestrator", Role::Orchestrator),
-        ("reward analysis agent", Role::RewardAnalyst),
-        ("curriculum analysis agent", Role::CurriculumAnalyst),
-        ("reward generation agent", Role::RewardGenerator),
-        ("curriculum generation agent", Role::CurriculumGenerator),
-        ("scoring agent", Role::Scorer),
-        ("reflection agent", Role::Reflector),
-    ]
-    .into_iter()
-    .find(|(k, _)| system.contains(k))
-    .map(|(_, r)| r)
-    .unwrap();
-    let req = VlmRequest {
-        role,
-        system,
-        messages: messages[1..]
-            .iter()
-            .map(|m| Message {
-                role: if m["role"] == "assistant" {
-                    Speaker::Assistant
-                } else {
-                    Speaker::User
-                },
-                parts: vec![Part::Text(text_of(m))],
-            })
-            .collect(),
-        sampling: Sampling {
-            seed: body["seed"].as_u64().unwrap_or(0),
-            ..Sampling::default()
-        },
-        response_schema: None,
-        key: Default::default(),
-    };
+    let req = ogr_agents::loopback::request_of(body).expect("an agent's request");
     Heuristic.call(&req).unwrap().text
 }
 

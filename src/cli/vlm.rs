@@ -38,7 +38,7 @@ pub fn run(cmd: VlmCommand) -> anyhow::Result<ExitCode> {
         None => println!("image       not checked (--no-image)"),
     }
     match &report.structured {
-        Some(r) => line(&format!("structured ({:?})", cfg.structured), r),
+        Some(r) => line("structured", r),
         None => println!(
             "structured  off (set OGR_VLM_STRUCTURED to json_schema, ollama or llama.cpp to check it)"
         ),

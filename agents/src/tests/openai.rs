@@ -3,7 +3,7 @@
 use crate::backend::{OpenAi, OpenAiConfig, Structured};
 use crate::vlm::*;
 use base64::Engine as _;
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::Write;
 use std::net::TcpListener;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -71,32 +71,14 @@ impl Server {
                 let Ok(mut stream) = stream else { return };
                 let (seen, next, replies) = (seen2.clone(), next.clone(), replies.clone());
                 std::thread::spawn(move || {
-                    let mut reader = BufReader::new(stream.try_clone().unwrap());
-                    let mut request_line = String::new();
-                    if reader.read_line(&mut request_line).is_err() {
+                    let Some((request_line, headers, body)) =
+                        crate::loopback::read_request(&stream)
+                    else {
                         return;
-                    }
-                    let mut headers = Vec::new();
-                    loop {
-                        let mut line = String::new();
-                        reader.read_line(&mut line).unwrap();
-                        let line = line.trim_end();
-                        if line.is_empty() {
-                            break;
-                        }
-                        if let Some((k, v)) = line.split_once(':') {
-                            headers.push((k.trim().to_string(), v.trim().to_string()));
-                        }
-                    }
-                    let len: usize = headers
-                        .iter()
-                        .find(|(k, _)| k.eq_ignore_ascii_case("content-length"))
-                        .map_or(0, |(_, v)| v.parse().unwrap());
-                    let mut body = vec![0; len];
-                    reader.read_exact(&mut body).unwrap();
+                    };
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     seen.lock().unwrap().push(Captured {
-                        request_line: request_line.trim_end().to_string(),
+                        request_line,
                         headers,
                         body: serde_json::from_slice(&body).unwrap_or(serde_json::Value::Null),
                     });
@@ -439,6 +421,34 @@ fn configuration_from_environment_variables() {
     ]))
     .unwrap();
     assert_eq!(c.api_key.as_deref(), Some("sk-2"));
+    // The ecosystem's base URL, reasoning-model settings, structured output.
+    let c = OpenAiConfig::from_lookup(env(&[
+        ("OGR_VLM_MODEL", "o4-mini"),
+        ("OPENAI_BASE_URL", "http://localhost:1234/v1"),
+        ("OGR_VLM_TEMPERATURE", "omit"),
+        ("OGR_VLM_STRUCTURED", "llama.cpp"),
+    ]))
+    .unwrap();
+    assert_eq!(
+        (c.base_url.as_str(), c.send_temperature, c.structured),
+        ("http://localhost:1234/v1", false, Structured::LlamaCpp)
+    );
+    for (k, v) in [
+        ("OGR_VLM_TEMPERATURE", "maybe"),
+        ("OGR_VLM_STRUCTURED", "xml"),
+        ("OGR_VLM_MAX_TOKENS_FIELD", "max_new_tokens"),
+    ] {
+        let e = OpenAiConfig::from_lookup(|name: &str| match name {
+            "OGR_VLM_MODEL" => Some("m".into()),
+            n if n == k => Some(v.into()),
+            _ => None,
+        })
+        .unwrap_err();
+        assert!(
+            matches!(&e, VlmError::Config(m) if m.contains(k) && m.contains(v)),
+            "{e}"
+        );
+    }
     assert!(OpenAiConfig::from_lookup(env(&[]))
         .unwrap_err()
         .to_string()

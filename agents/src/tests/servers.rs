@@ -97,14 +97,12 @@ fn servers_refuse_seeds_their_integer_type_cannot_hold_and_the_client_never_send
 #[test]
 fn every_reply_shape_gives_the_answer_the_model_wrote() {
     let prompts = Prompts::embedded();
+    let ctx = reward_analyst(
+        Scenario::Overtaking,
+        vec![metrics("overtaking/low/normal", 0.4, 0.3, 0.3)],
+    );
     let direct = Agents::new(&Heuristic, &prompts)
-        .analyse_reward(
-            &reward_analyst(
-                Scenario::Overtaking,
-                vec![metrics("overtaking/low/normal", 0.4, 0.3, 0.3)],
-            ),
-            Call::text(2, 0, 5),
-        )
+        .analyse_reward(&ctx, Call::text(2, 0, 5))
         .unwrap()
         .value;
     for (dialect, shape) in [
@@ -121,13 +119,7 @@ fn every_reply_shape_gives_the_answer_the_model_wrote() {
         });
         let c = client(&s.url, "m", |_| {});
         let got = Agents::new(&c, &prompts)
-            .analyse_reward(
-                &reward_analyst(
-                    Scenario::Overtaking,
-                    vec![metrics("overtaking/low/normal", 0.4, 0.3, 0.3)],
-                ),
-                Call::text(2, 0, 5),
-            )
+            .analyse_reward(&ctx, Call::text(2, 0, 5))
             .unwrap_or_else(|e| panic!("{dialect:?} {shape:?}: {e}"));
         assert_eq!(got.value, direct, "{dialect:?} {shape:?}");
         assert_eq!(got.exchanges.len(), 1, "no repair round needed");

@@ -44,7 +44,7 @@ mod reflection;
 mod seeds;
 mod summary;
 
-pub use seeds::{call_seed, derive_seed, CallItem, TARGET_TEST_STREAM};
+pub use seeds::{derive_seed, CallItem, TARGET_TEST_STREAM};
 pub use summary::{BranchSummary, KeptParent, PhaseTimes, StageSummary};
 
 /// Why a run stopped.
@@ -374,9 +374,10 @@ impl<'a> Loop<'a> {
         derive_seed(self.cfg.seed, stage, branch, item)
     }
 
-    /// The call of (stage, branch, item): its key and its seed (within 0..2^31−1).
+    /// The call of (stage, branch, item): its key and its seed (an HTTP backend sends
+    /// it folded into 0..2^31−1, `Sampling::wire_seed`).
     fn call(&self, stage: u32, branch: u32, item: CallItem) -> Call<'static> {
-        let mut c = Call::text(stage, branch, call_seed(self.cfg.seed, stage, branch, item));
+        let mut c = Call::text(stage, branch, self.seed(stage, branch, item));
         c.key.item = item.number();
         c
     }

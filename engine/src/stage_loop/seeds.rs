@@ -70,13 +70,6 @@ pub fn derive_seed(seed: u64, stage: u32, branch: u32, item: CallItem) -> u64 {
     z ^ (z >> 31)
 }
 
-/// The seed of an agent call for (stage, branch, item): [`derive_seed`]'s top 31 bits,
-/// so it lies in 0..2^31−1, which every server accepts (vLLM's int64, Ollama's Go
-/// `int`, llama.cpp's `uint32`, OpenAI's integer); the same run gives the same seeds.
-pub fn call_seed(seed: u64, stage: u32, branch: u32, item: CallItem) -> u64 {
-    derive_seed(seed, stage, branch, item) >> 33
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -110,16 +103,21 @@ mod tests {
     }
 
     #[test]
-    fn call_seeds_fit_every_server_and_stay_distinct() {
+    fn call_seeds_stay_distinct_on_the_wire() {
+        // A server gets `Sampling::wire_seed` (within 0..2^31−1): the calls of a run
+        // still get seeds of their own.
         let mut seen = std::collections::HashSet::new();
         for master in [0, 7, u64::MAX] {
             for stage in 1..=5 {
                 for branch in 0..5 {
                     for item in [CallItem::Plan, CallItem::Reward, CallItem::Score(2)] {
-                        let s = call_seed(master, stage, branch, item);
-                        assert!(s <= ogr_agents::vlm::MAX_WIRE_SEED, "{s}");
-                        assert_eq!(s, call_seed(master, stage, branch, item));
-                        seen.insert(s);
+                        let sampling = ogr_agents::Sampling {
+                            seed: derive_seed(master, stage, branch, item),
+                            ..Default::default()
+                        };
+                        let wire = sampling.wire_seed();
+                        assert!(wire <= ogr_agents::vlm::MAX_WIRE_SEED, "{wire}");
+                        seen.insert(wire);
                     }
                 }
             }
