@@ -11,8 +11,10 @@
 //! assert_eq!(TrainConfig::from_toml(&text, "quick.toml").unwrap(), quick);
 //! ```
 
+use ogr_agents::budget::{PerRole, DEFAULT_MAX_TOKENS, DEFAULT_PROMPT_CHARS};
 use ogr_agents::context::ScenarioInfo;
 use ogr_agents::glue::RegistryRecord;
+use ogr_agents::Role;
 use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, PpoConfig};
 use ogr_sandbox::Limits;
 use ogr_sim::env::Controller;
@@ -498,6 +500,36 @@ pub struct TrainConfig {
     /// configurations written by hand leave it out).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub registry: Option<RegistryRecord>,
+    /// The agents' reply and prompt budgets and the run's patience with a backend that
+    /// is gone. Configurations written before the section existed get its defaults.
+    #[serde(default)]
+    pub vlm: VlmConfig,
+}
+
+/// What the run asks of its VLM backend: reply tokens and prompt characters per role,
+/// and how many calls in a row may fail for good before the run stops.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VlmConfig {
+    /// Most reply tokens (`max_tokens`), by role: `[vlm.max_tokens]` with `default = …`
+    /// and overrides by role name.
+    pub max_tokens: PerRole<u32>,
+    /// Most prompt characters (system, prompt, earlier dialogue), by role; the context
+    /// is cut in `ogr_agents::budget::CUT_ORDER` to fit.
+    pub prompt_chars: PerRole<usize>,
+    /// Calls in a row that fail with an error retrying cannot fix (bad key, unknown
+    /// model, no server) before the run stops at the stage in progress (0: never).
+    pub stop_after_failures: u32,
+}
+
+impl Default for VlmConfig {
+    fn default() -> Self {
+        Self {
+            max_tokens: PerRole::uniform(DEFAULT_MAX_TOKENS),
+            prompt_chars: PerRole::uniform(DEFAULT_PROMPT_CHARS),
+            stop_after_failures: 3,
+        }
+    }
 }
 
 impl TrainConfig {
@@ -549,6 +581,7 @@ impl TrainConfig {
             repair_rounds: 2,
             temperature: 0.7,
             registry: None,
+            vlm: VlmConfig::default(),
         };
         match p {
             Preset::Paper => base,
@@ -656,6 +689,22 @@ impl TrainConfig {
                 self.clips_per_branch, self.test_episodes
             )));
         }
+        let roles = std::iter::once(None).chain(Role::ALL.map(Some));
+        for role in roles {
+            let (tokens, chars) = match role {
+                Some(r) => (self.vlm.max_tokens.get(r), self.vlm.prompt_chars.get(r)),
+                None => (self.vlm.max_tokens.default, self.vlm.prompt_chars.default),
+            };
+            let name = role.map_or("default", Role::name);
+            if tokens == 0 {
+                return Err(invalid(format!("vlm.max_tokens.{name} must be at least 1")));
+            }
+            if chars == 0 {
+                return Err(invalid(format!(
+                    "vlm.prompt_chars.{name} must be at least 1"
+                )));
+            }
+        }
         if !(self.temperature.is_finite() && self.temperature >= 0.0) {
             return Err(invalid(format!(
                 "temperature = {} is not a non-negative number",
@@ -755,6 +804,39 @@ mod tests {
         assert_eq!(paper.branches, 5);
         assert_eq!(paper.ppo.update_epochs, 50);
         assert_eq!(paper.ppo.actor_hidden, vec![256, 128]);
+    }
+
+    #[test]
+    fn the_vlm_section_is_optional_and_takes_values_by_role() {
+        let cfg = TrainConfig::preset(Preset::Tiny);
+        let mut table: toml::Table = toml::from_str(&cfg.to_toml().unwrap()).unwrap();
+        table.remove("vlm");
+        let old = toml::to_string(&table).unwrap();
+        assert_eq!(
+            TrainConfig::from_toml(&old, "old.toml").unwrap(),
+            cfg,
+            "defaults"
+        );
+        let text = format!("{old}\n[vlm]\nstop_after_failures = 5\n\n[vlm.max_tokens]\ndefault = 1024\nscorer = 256\n");
+        let c = TrainConfig::from_toml(&text, "new.toml").unwrap();
+        assert_eq!(
+            (
+                c.vlm.max_tokens.get(Role::Scorer),
+                c.vlm.max_tokens.get(Role::Reflector)
+            ),
+            (256, 1024)
+        );
+        assert_eq!(c.vlm.stop_after_failures, 5);
+        let bad = format!("{old}\n[vlm.max_tokens]\ndefault = 1024\nscorr = 256\n");
+        let e = TrainConfig::from_toml(&bad, "bad.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bad.toml") && e.contains("scorr"), "{e}");
+        let zero = format!("{old}\n[vlm.prompt_chars]\ndefault = 0\n");
+        let e = TrainConfig::from_toml(&zero, "zero.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("vlm.prompt_chars.default"), "{e}");
     }
 
     #[test]

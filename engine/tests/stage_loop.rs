@@ -6,7 +6,7 @@ use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig};
 use ogr_agents::glue::RegistrySource;
 use ogr_agents::prompts::Prompts;
 use ogr_agents::tasks::TaskMetrics;
-use ogr_agents::{Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
+use ogr_agents::{Role, Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_engine::memory::Memory;
 use ogr_engine::stage_loop::{self, KeptParent, Observer, Quiet, StageSummary, TrainOptions};
 use ogr_engine::train_config::{Preset, TrainConfig};
@@ -263,6 +263,7 @@ impl Vlm for Wants {
                 text: format!("```rhai\n{}\n```", self.script),
                 usage: Default::default(),
                 latency: Duration::ZERO,
+                truncated: false,
             });
         }
         Heuristic.call(req)
@@ -435,7 +436,7 @@ fn flaky_server() -> (String, Arc<AtomicUsize>) {
     std::thread::spawn(move || {
         for stream in listener.incoming() {
             let Ok(mut stream) = stream else { return };
-            let n = seen.fetch_add(1, Ordering::SeqCst);
+            let seen = seen.clone();
             std::thread::spawn(move || {
                 let mut reader = BufReader::new(stream.try_clone().unwrap());
                 let mut len = 0usize;
@@ -457,6 +458,19 @@ fn flaky_server() -> (String, Arc<AtomicUsize>) {
                 let mut body = vec![0; len];
                 reader.read_exact(&mut body).unwrap();
                 let body: serde_json::Value = serde_json::from_slice(&body).unwrap();
+                // The run's check before stage 1 names no agent: it gets an answer and
+                // leaves the faults to the agents' calls.
+                let system = body["messages"][0]["content"].as_str().unwrap_or("");
+                if ogr_agents::loopback::role_of_system(system).is_none() {
+                    let text = completion("ok");
+                    let out = format!(
+                        "HTTP/1.1 200 X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
+                        text.len()
+                    );
+                    let _ = stream.write_all(out.as_bytes());
+                    return;
+                }
+                let n = seen.fetch_add(1, Ordering::SeqCst);
                 let (status, text) = match n {
                     0 => (500, "{\"error\": \"overloaded\"}".to_string()),
                     1 => (200, "this is not json".to_string()),
@@ -485,51 +499,7 @@ fn completion(content: &str) -> String {
 /// What the heuristic answers to the request in an OpenAI body (the role from the
 /// system text, the context from the user text).
 fn heuristic_reply(body: &serde_json::Value) -> String {
-    let messages = body["messages"].as_array().unwrap();
-    let text_of = |m: &serde_json::Value| match &m["content"] {
-        serde_json::Value::String(s) => s.clone(),
-        serde_json::Value::Array(parts) => parts
-            .iter()
-            .filter_map(|p| p["text"].as_str())
-            .collect::<Vec<_>>()
-            .join("\n"),
-        _ => String::new(),
-    };
-    let system = text_of(&messages[0]);
-    let role = [
-        ("the orchestrator", Role::Orchestrator),
-        ("reward analysis agent", Role::RewardAnalyst),
-        ("curriculum analysis agent", Role::CurriculumAnalyst),
-        ("reward generation agent", Role::RewardGenerator),
-        ("curriculum generation agent", Role::CurriculumGenerator),
-        ("scoring agent", Role::Scorer),
-        ("reflection agent", Role::Reflector),
-    ]
-    .into_iter()
-    .find(|(k, _)| system.contains(k))
-    .map(|(_, r)| r)
-    .unwrap();
-    let req = VlmRequest {
-        role,
-        system,
-        messages: messages[1..]
-            .iter()
-            .map(|m| Message {
-                role: if m["role"] == "assistant" {
-                    Speaker::Assistant
-                } else {
-                    Speaker::User
-                },
-                parts: vec![Part::Text(text_of(m))],
-            })
-            .collect(),
-        sampling: Sampling {
-            seed: body["seed"].as_u64().unwrap_or(0),
-            ..Sampling::default()
-        },
-        response_schema: None,
-        key: Default::default(),
-    };
+    let req = ogr_agents::loopback::request_of(body).expect("an agent's request");
     Heuristic.call(&req).unwrap().text
 }
 

@@ -1,5 +1,6 @@
 //! Tests over the whole crate (one test binary keeps link time down).
 
+mod budget;
 mod fixtures;
 mod heuristic;
 mod openai;
@@ -8,4 +9,5 @@ mod plan_contract;
 mod prompts;
 mod repair;
 mod replay;
+mod servers;
 mod tasks;

@@ -1,9 +1,9 @@
 //! The OpenAI-compatible client against a real HTTP server on loopback.
 
-use crate::backend::{OpenAi, OpenAiConfig};
+use crate::backend::{OpenAi, OpenAiConfig, Structured};
 use crate::vlm::*;
 use base64::Engine as _;
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::Write;
 use std::net::TcpListener;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -71,32 +71,14 @@ impl Server {
                 let Ok(mut stream) = stream else { return };
                 let (seen, next, replies) = (seen2.clone(), next.clone(), replies.clone());
                 std::thread::spawn(move || {
-                    let mut reader = BufReader::new(stream.try_clone().unwrap());
-                    let mut request_line = String::new();
-                    if reader.read_line(&mut request_line).is_err() {
+                    let Some((request_line, headers, body)) =
+                        crate::loopback::read_request(&stream)
+                    else {
                         return;
-                    }
-                    let mut headers = Vec::new();
-                    loop {
-                        let mut line = String::new();
-                        reader.read_line(&mut line).unwrap();
-                        let line = line.trim_end();
-                        if line.is_empty() {
-                            break;
-                        }
-                        if let Some((k, v)) = line.split_once(':') {
-                            headers.push((k.trim().to_string(), v.trim().to_string()));
-                        }
-                    }
-                    let len: usize = headers
-                        .iter()
-                        .find(|(k, _)| k.eq_ignore_ascii_case("content-length"))
-                        .map_or(0, |(_, v)| v.parse().unwrap());
-                    let mut body = vec![0; len];
-                    reader.read_exact(&mut body).unwrap();
+                    };
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     seen.lock().unwrap().push(Captured {
-                        request_line: request_line.trim_end().to_string(),
+                        request_line,
                         headers,
                         body: serde_json::from_slice(&body).unwrap_or(serde_json::Value::Null),
                     });
@@ -125,7 +107,8 @@ impl Server {
             max_retries: 2,
             backoff: Duration::from_millis(20),
             max_backoff: Duration::from_millis(200),
-            max_tokens_field: "max_tokens".into(),
+            structured: Structured::JsonSchema,
+            ..OpenAiConfig::default()
         })
         .unwrap()
     }
@@ -315,7 +298,29 @@ fn timeouts_are_retried_then_reported() {
     let server = Server::start(vec![slow(COMPLETION)]);
     let t = Instant::now();
     match server.client(None, 300).call(&request(false)) {
-        Err(VlmError::Timeout { seconds, .. }) => assert!((seconds - 0.3).abs() < 1e-9),
+        Err(e @ VlmError::Timeout { .. }) => {
+            let VlmError::Timeout {
+                seconds,
+                attempts,
+                total_seconds,
+                ..
+            } = e
+            else {
+                unreachable!()
+            };
+            assert!((seconds - 0.3).abs() < 1e-9);
+            assert_eq!(attempts, 3);
+            assert!(
+                total_seconds >= 0.9,
+                "three tries of 0.3 s: {total_seconds}"
+            );
+            let text = e.to_string();
+            assert!(
+                text.contains("3 tries") && text.contains("in all"),
+                "{text}"
+            );
+            assert!(!e.is_unrecoverable());
+        }
         other => panic!("{other:?}"),
     }
     assert_eq!(server.seen().len(), 3);
@@ -345,10 +350,15 @@ fn nothing_listening_is_a_transport_failure() {
         client.url(),
         format!("http://127.0.0.1:{port}/v1/chat/completions")
     );
-    assert!(matches!(
-        client.call(&request(false)),
-        Err(VlmError::Exhausted { attempts: 2, .. })
-    ));
+    let e = client.call(&request(false)).unwrap_err();
+    assert!(
+        matches!(e, VlmError::Unreachable { attempts: 2, .. }),
+        "{e:?}"
+    );
+    assert!(
+        e.is_unrecoverable() && e.to_string().contains("no server answers"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -411,6 +421,34 @@ fn configuration_from_environment_variables() {
     ]))
     .unwrap();
     assert_eq!(c.api_key.as_deref(), Some("sk-2"));
+    // The ecosystem's base URL, reasoning-model settings, structured output.
+    let c = OpenAiConfig::from_lookup(env(&[
+        ("OGR_VLM_MODEL", "o4-mini"),
+        ("OPENAI_BASE_URL", "http://localhost:1234/v1"),
+        ("OGR_VLM_TEMPERATURE", "omit"),
+        ("OGR_VLM_STRUCTURED", "llama.cpp"),
+    ]))
+    .unwrap();
+    assert_eq!(
+        (c.base_url.as_str(), c.send_temperature, c.structured),
+        ("http://localhost:1234/v1", false, Structured::LlamaCpp)
+    );
+    for (k, v) in [
+        ("OGR_VLM_TEMPERATURE", "maybe"),
+        ("OGR_VLM_STRUCTURED", "xml"),
+        ("OGR_VLM_MAX_TOKENS_FIELD", "max_new_tokens"),
+    ] {
+        let e = OpenAiConfig::from_lookup(|name: &str| match name {
+            "OGR_VLM_MODEL" => Some("m".into()),
+            n if n == k => Some(v.into()),
+            _ => None,
+        })
+        .unwrap_err();
+        assert!(
+            matches!(&e, VlmError::Config(m) if m.contains(k) && m.contains(v)),
+            "{e}"
+        );
+    }
     assert!(OpenAiConfig::from_lookup(env(&[]))
         .unwrap_err()
         .to_string()

@@ -197,6 +197,18 @@ fn render(
             "\nSee them with `ogr review list`; accept one once the registry has the variable.\n"
         );
     }
+    let usage = crate::vlm_usage::usage(memory, run)?;
+    let _ = writeln!(md, "## Agent calls\n");
+    if usage.is_empty() {
+        let _ = writeln!(md, "None.\n");
+    } else {
+        let _ = writeln!(
+            md,
+            "Per stage and role: calls (first asks and repair rounds), repairs, backend errors, fallbacks, the largest prompt in characters and the tokens the backend counted.\n"
+        );
+        md.push_str(&crate::vlm_usage::table(&usage));
+        md.push('\n');
+    }
     let faults = memory.faults(run)?;
     let _ = writeln!(md, "## Faults handled\n");
     if faults.is_empty() {

@@ -101,4 +101,27 @@ mod tests {
             derive_seed(7, 1, 1, CallItem::Reward)
         );
     }
+
+    #[test]
+    fn call_seeds_stay_distinct_on_the_wire() {
+        // A server gets `Sampling::wire_seed` (within 0..2^31−1): the calls of a run
+        // still get seeds of their own.
+        let mut seen = std::collections::HashSet::new();
+        for master in [0, 7, u64::MAX] {
+            for stage in 1..=5 {
+                for branch in 0..5 {
+                    for item in [CallItem::Plan, CallItem::Reward, CallItem::Score(2)] {
+                        let sampling = ogr_agents::Sampling {
+                            seed: derive_seed(master, stage, branch, item),
+                            ..Default::default()
+                        };
+                        let wire = sampling.wire_seed();
+                        assert!(wire <= ogr_agents::vlm::MAX_WIRE_SEED, "{wire}");
+                        seen.insert(wire);
+                    }
+                }
+            }
+        }
+        assert_eq!(seen.len(), 3 * 5 * 5 * 3, "no two calls share a seed");
+    }
 }

@@ -72,7 +72,7 @@ pub struct StageSummary {
 /// How a stage's agent calls went, for the end-of-stage line.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct AgentCallTally {
-    /// Calls whose answer was repaired before it parsed.
+    /// Repair rounds: calls after a first ask whose answer did not parse or pass.
     pub repaired: u32,
     /// Calls that gave no usable answer and fell back.
     pub fallbacks: u32,
@@ -85,11 +85,11 @@ impl StageSummary {
             .or(self.kept_parent.as_ref().map(|k| k.instead_of))
     }
 
-    /// `, N agent call(s) repaired, M fell back`, or nothing before they are counted.
+    /// `, N agent repair round(s), M fallback(s)`, or nothing before they are counted.
     fn calls_text(&self) -> String {
         self.agent_calls.map_or(String::new(), |c| {
             format!(
-                ", {} agent call(s) repaired, {} fell back",
+                ", {} agent repair round(s), {} fallback(s)",
                 c.repaired, c.fallbacks
             )
         })
@@ -241,7 +241,7 @@ mod tests {
         });
         assert!(
             s.line()
-                .contains("0 fault(s), 3 agent call(s) repaired, 1 fell back, 1.0 s)"),
+                .contains("0 fault(s), 3 agent repair round(s), 1 fallback(s), 1.0 s)"),
             "{}",
             s.line()
         );
