@@ -8,6 +8,13 @@
 
 mod cli;
 
+/// mimalloc: training allocates many small, short-lived tensors (candle's rollout
+/// inference, the simulator's buffers); the system allocator made malloc, page faults and
+/// memset a quarter of a paper-sized PPO update's profile. The allocator does not change
+/// any arithmetic, so runs stay byte-identical.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
