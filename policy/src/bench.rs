@@ -248,15 +248,45 @@ fn inference_us(ppo: &mut Ppo, obs_len: usize, reps: usize) -> Result<f64> {
     Ok(median(times))
 }
 
+/// How [`update_phase_ms`] runs the update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UpdatePath {
+    /// Through candle's autograd, one graph per minibatch (the update before issue 20).
+    Candle,
+    /// Fused on host buffers, one thread.
+    Fused,
+    /// Fused, the actor and the critic on two threads (a stage's last branch).
+    FusedTwoThreads,
+}
+
+impl UpdatePath {
+    /// Every path, the yardstick first.
+    pub const ALL: [UpdatePath; 3] = [
+        UpdatePath::Candle,
+        UpdatePath::Fused,
+        UpdatePath::FusedTwoThreads,
+    ];
+
+    /// A short label.
+    pub fn name(self) -> &'static str {
+        match self {
+            UpdatePath::Candle => "candle autograd",
+            UpdatePath::Fused => "fused, 1 thread",
+            UpdatePath::FusedTwoThreads => "fused, 2 threads",
+        }
+    }
+}
+
 /// Milliseconds of one whole update phase (median of `reps`) of a PPO learner with the
 /// paper's networks and `epochs` × `minibatches` over a synthetic rollout of `samples`
-/// observations of `obs_len` (the driving action heads).
+/// observations of `obs_len` (the driving action heads), run the `path` way.
 pub fn update_phase_ms(
     obs_len: usize,
     samples: usize,
     minibatches: usize,
     epochs: usize,
     reps: usize,
+    path: UpdatePath,
 ) -> Result<f64> {
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let config = PpoConfig {
@@ -270,7 +300,11 @@ pub fn update_phase_ms(
     let mut times = Vec::new();
     for _ in 0..reps.max(1) {
         let t = Instant::now();
-        ppo.update(&rollout, &adv, &ret)?;
+        match path {
+            UpdatePath::Candle => ppo.update_through_candle(&rollout, &adv, &ret)?,
+            UpdatePath::Fused => drop(ppo.update_on(&rollout, &adv, &ret, false)?),
+            UpdatePath::FusedTwoThreads => drop(ppo.update_on(&rollout, &adv, &ret, true)?),
+        }
         times.push(t.elapsed().as_secs_f64() * 1e3);
     }
     Ok(median(times))

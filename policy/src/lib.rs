@@ -47,21 +47,25 @@
 pub mod agent;
 pub mod bench;
 pub mod cartpole;
+pub(crate) mod dense;
 pub mod checkpoint;
 pub mod distributions;
 pub mod dqn;
 pub mod env;
 pub mod error;
 pub mod gae;
+pub(crate) mod host_mlp;
 pub mod kernels;
 pub mod learner;
 pub mod nets;
 pub mod normalize;
 pub mod optim;
 pub mod ppo;
+pub(crate) mod ppo_loss;
 pub mod replay;
 pub mod rollout;
 pub mod sac;
+pub(crate) mod update_threads;
 
 pub use agent::{ActMode, Algorithm, Progress, TrainSummary};
 pub use cartpole::CartPole;

@@ -103,7 +103,17 @@ impl Adam {
 
     /// One update of `params` with `grads` multiplied by `scale` (for clipping).
     pub fn step(&mut self, params: &ParamSet, grads: &HostGrads, scale: f32) -> Result<()> {
-        if grads.len() != self.m.len() {
+        let mut host = params.to_host()?;
+        self.step_host(&mut host, grads, scale)?;
+        for (var, p) in params.vars().iter().zip(host) {
+            var.set(&Tensor::from_vec(p, var.shape(), &Device::Cpu)?)?;
+        }
+        Ok(())
+    }
+
+    /// [`Adam::step`] on a host copy of the parameters (same order), in place.
+    pub fn step_host(&mut self, params: &mut [Vec<f32>], grads: &HostGrads, scale: f32) -> Result<()> {
+        if grads.len() != self.m.len() || params.len() != self.m.len() {
             return Err(config_err!("gradient count does not match the optimiser"));
         }
         self.step += 1;
@@ -113,8 +123,7 @@ impl Adam {
         let step_size = (c.lr / bc1) as f32;
         let inv_bc2_sqrt = (1.0 / bc2.sqrt()) as f32;
         let (b1, b2, eps) = (c.beta1 as f32, c.beta2 as f32, c.eps as f32);
-        for (i, var) in params.vars().iter().enumerate() {
-            let mut p = var.as_tensor().flatten_all()?.to_vec1::<f32>()?;
+        for (i, p) in params.iter_mut().enumerate() {
             let (m, v, g) = (&mut self.m[i], &mut self.v[i], &grads[i]);
             if p.len() != g.len() || p.len() != m.len() {
                 return Err(config_err!("gradient shape does not match parameter {i}"));
@@ -126,7 +135,6 @@ impl Adam {
                 *v = b2 * *v + (1.0 - b2) * g * g;
                 *p -= step_size * *m / (v.sqrt() * inv_bc2_sqrt + eps);
             }
-            var.set(&Tensor::from_vec(p, var.shape(), &Device::Cpu)?)?;
         }
         Ok(())
     }

@@ -7,21 +7,23 @@
 use std::ops::ControlFlow;
 use std::path::Path;
 
-use candle_core::Tensor;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::agent::{batch_rows, ActMode, Algorithm, Callback, Progress, TrainSummary};
 use crate::checkpoint::{self, CheckpointMeta, Group};
-use crate::distributions::{actions_tensor, argmax_heads, log_prob_and_entropy, sample_heads};
+use crate::distributions::{argmax_heads, sample_heads};
 use crate::env::Env;
 use crate::error::{config_err, Result};
 use crate::gae::gae;
-use crate::nets::{host_matrix, layer_sizes, to_host_flat, Activation, Mlp};
+use crate::host_mlp::HostMlp;
+use crate::nets::{layer_sizes, to_host_flat, Activation, Mlp};
 use crate::normalize::{NormalizeSettings, Normalizer};
-use crate::optim::{clip_factor, host_grads, Adam, AdamConfig};
+use crate::optim::{clip_factor, Adam, AdamConfig};
+use crate::ppo_loss::{policy_grad, reference, value_grad, MinibatchBuffers, PolicyTerms};
 use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
+use crate::update_threads;
 
 /// Every PPO hyperparameter. The number of parallel environments is that of the
 /// [`VecEnv`] passed to [`Ppo::train`] (CleanRL: 4).
@@ -465,6 +467,7 @@ impl Ppo {
         callback: Callback<'_>,
     ) -> Result<TrainSummary> {
         envs.check_shapes(self.obs_len, &self.action_dims)?;
+        let _training = update_threads::Training::start();
         let c = self.config.clone();
         let n = envs.len();
         let batch = n * c.num_steps;
@@ -597,24 +600,43 @@ impl Ppo {
         Ok(())
     }
 
-    /// The optimisation phase; returns the last epoch's mean statistics.
+    /// The optimisation phase; returns the last epoch's mean statistics. Takes a second
+    /// core when one is spare ([`crate::update_threads`]); the result is the same.
     pub(crate) fn update(
         &mut self,
         buf: &RolloutBuffer,
         advantages: &[f32],
         returns: &[f32],
     ) -> Result<UpdateStats> {
+        self.update_on(buf, advantages, returns, update_threads::core_to_spare())
+    }
+
+    /// [`Ppo::update`] with the actor and the critic on two threads when `parallel`.
+    ///
+    /// The networks are copied to the host once ([`HostMlp`]), every minibatch step runs
+    /// there with the loss's gradient written out by hand ([`crate::ppo_loss`]) and Adam
+    /// in place, and the weights go back at the end: no tensor and no allocation per
+    /// minibatch.
+    pub(crate) fn update_on(
+        &mut self,
+        buf: &RolloutBuffer,
+        advantages: &[f32],
+        returns: &[f32],
+        parallel: bool,
+    ) -> Result<UpdateStats> {
         let start = std::time::Instant::now();
         let c = &self.config;
-        let (total, heads, obs_len) = (buf.values.len(), self.action_dims.len(), self.obs_len);
+        let total = buf.values.len();
         let mb_size = total.div_ceil(c.num_minibatches);
         let mut order: Vec<usize> = (0..total).collect();
-        let (clip, dims) = (c.clip_coef, self.action_dims.clone());
+        let dims = &self.action_dims;
+        let mut actor = HostMlp::new(&self.actor)?;
+        let mut critic = HostMlp::new(&self.critic)?;
+        let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
+        let mut gathered = MinibatchBuffers::default();
         let mut sums = [0f64; 6];
         let mut count = 0usize;
         let mut epochs = 0usize;
-        let mut mb_obs = Vec::with_capacity(mb_size * obs_len);
-        let mut mb_act = Vec::with_capacity(mb_size * heads);
         for epoch in 0..c.update_epochs {
             epochs = epoch + 1;
             // Shuffle the rollout with the learner's RNG (Fisher–Yates).
@@ -625,84 +647,49 @@ impl Ppo {
             count = 0;
             let mut kl_sum = 0.0;
             for idx in order.chunks(mb_size) {
-                let m = idx.len();
-                mb_obs.clear();
-                mb_act.clear();
-                for &i in idx {
-                    mb_obs.extend_from_slice(&buf.obs[i * obs_len..(i + 1) * obs_len]);
-                    mb_act.extend_from_slice(&buf.actions[i * heads..(i + 1) * heads]);
+                let mb = gathered.gather(buf, advantages, returns, idx, c.norm_adv);
+                let m = mb.rows();
+
+                // Each network's gradient of its part of the loss (the clipped surrogate
+                // and the entropy bonus; the value loss), its gradient norm, and, when
+                // each is clipped on its own, its Adam step.
+                let (actor_side, critic_side) = update_threads::both(
+                    parallel,
+                    || -> Result<(PolicyTerms, f64)> {
+                        let terms = actor.gradients(mb.obs, m, |z, d| policy_grad(z, dims, &mb, c, d));
+                        let (scale, norm) = clip_factor(&[&actor.grads], c.max_grad_norm);
+                        if c.clip_per_network {
+                            actor_opt.step_host(&mut actor.params, &actor.grads, scale)?;
+                        }
+                        Ok((terms, norm))
+                    },
+                    || -> Result<f64> {
+                        let v_loss = critic.gradients(mb.obs, m, |v, d| value_grad(v, &mb, c, d));
+                        if c.clip_per_network {
+                            let (scale, _) = clip_factor(&[&critic.grads], c.max_grad_norm);
+                            critic_opt.step_host(&mut critic.params, &critic.grads, scale)?;
+                        }
+                        Ok(v_loss)
+                    },
+                );
+                let ((terms, mut grad_norm), v_loss) = (actor_side?, critic_side?);
+                // Clipping both networks together needs both gradients first.
+                if !c.clip_per_network {
+                    let (scale, norm) =
+                        clip_factor(&[&actor.grads, &critic.grads], c.max_grad_norm);
+                    actor_opt.step_host(&mut actor.params, &actor.grads, scale)?;
+                    critic_opt.step_host(&mut critic.params, &critic.grads, scale)?;
+                    grad_norm = norm;
                 }
-                let pick = |src: &[f32]| idx.iter().map(|&i| src[i]).collect::<Vec<f32>>();
-                let mut adv = pick(advantages);
-                if c.norm_adv && m > 1 {
-                    let mean = adv.iter().sum::<f32>() / m as f32;
-                    let var = adv.iter().map(|a| (a - mean).powi(2)).sum::<f32>() / (m - 1) as f32;
-                    let std = var.sqrt() + 1e-8;
-                    adv.iter_mut().for_each(|a| *a = (*a - mean) / std);
-                }
-                let dev = &candle_core::Device::Cpu;
-                let obs_t = host_matrix(&mb_obs, m, obs_len)?;
-                let act_t = actions_tensor(&mb_act, heads)?;
-                let old_logp = Tensor::from_vec(pick(&buf.log_probs), m, dev)?;
-                let adv_t = Tensor::from_vec(adv, m, dev)?;
-                let ret_t = Tensor::from_vec(pick(returns), m, dev)?;
-                let old_v = Tensor::from_vec(pick(&buf.values), m, dev)?;
-
-                // Policy loss: the clipped surrogate on the probability ratio.
-                let logits = self.actor.forward(&obs_t)?;
-                let (new_logp, entropy) = log_prob_and_entropy(&logits, &act_t, &dims)?;
-                let logratio = (new_logp - &old_logp)?;
-                let ratio = logratio.exp()?;
-                let neg_adv = adv_t.neg()?;
-                let pg1 = (&neg_adv * &ratio)?;
-                let pg2 = (&neg_adv * ratio.clamp(1.0 - clip, 1.0 + clip)?)?;
-                let pg_loss = pg1.maximum(&pg2)?.mean_all()?;
-
-                // Value loss, optionally clipped around the rollout's values.
-                let new_v = self.critic.forward(&obs_t)?.squeeze(1)?;
-                let v_loss = if c.clip_vloss {
-                    let unclipped = (&new_v - &ret_t)?.sqr()?;
-                    let clipped_v = (&old_v + (&new_v - &old_v)?.clamp(-clip, clip)?)?;
-                    let clipped = (clipped_v - &ret_t)?.sqr()?;
-                    (unclipped.maximum(&clipped)?.mean_all()? * 0.5)?
-                } else {
-                    ((&new_v - &ret_t)?.sqr()?.mean_all()? * 0.5)?
-                };
-                let ent = entropy.mean_all()?;
-                let loss = ((&pg_loss - (&ent * c.ent_coef)?)? + (&v_loss * c.vf_coef)?)?;
-
-                // Backpropagate, clip the global gradient norm, step both optimisers.
-                let grads = loss.backward()?;
-                let ga = host_grads(self.actor.params(), &grads)?;
-                let gc = host_grads(self.critic.params(), &grads)?;
-                let (scale_a, scale_c, grad_norm) = if c.clip_per_network {
-                    let (sa, na) = clip_factor(&[&ga], c.max_grad_norm);
-                    let (sc, _) = clip_factor(&[&gc], c.max_grad_norm);
-                    (sa, sc, na)
-                } else {
-                    let (s, n) = clip_factor(&[&ga, &gc], c.max_grad_norm);
-                    (s, s, n)
-                };
-                self.actor_opt.step(self.actor.params(), &ga, scale_a)?;
-                self.critic_opt.step(self.critic.params(), &gc, scale_c)?;
                 self.updates += 1;
 
-                // Diagnostics: approximate KL (k3 estimator) and clip fraction.
-                let lr = logratio.to_vec1::<f32>()?;
-                let approx_kl =
-                    lr.iter().map(|&x| (x.exp() - 1.0 - x) as f64).sum::<f64>() / m as f64;
-                let clipfrac = lr
-                    .iter()
-                    .filter(|&&x| (x.exp() - 1.0).abs() as f64 > clip)
-                    .count() as f64
-                    / m as f64;
-                kl_sum += approx_kl;
+                kl_sum += terms.approx_kl;
                 let vals = [
-                    pg_loss.to_scalar::<f32>()? as f64,
-                    v_loss.to_scalar::<f32>()? as f64,
-                    ent.to_scalar::<f32>()? as f64,
-                    approx_kl,
-                    clipfrac,
+                    terms.loss,
+                    v_loss,
+                    terms.entropy,
+                    terms.approx_kl,
+                    terms.clipfrac,
                     grad_norm,
                 ];
                 sums.iter_mut().zip(vals).for_each(|(s, v)| *s += v);
@@ -714,6 +701,8 @@ impl Ppo {
                 }
             }
         }
+        actor.store(&self.actor)?;
+        critic.store(&self.critic)?;
         let k = count.max(1) as f64;
         let [policy_loss, value_loss, entropy, approx_kl, clipfrac, grad_norm] =
             sums.map(|s| s / k);
@@ -729,6 +718,37 @@ impl Ppo {
             epochs,
             seconds: start.elapsed().as_secs_f64(),
         })
+    }
+
+    /// The update as it was before the fused path: the same minibatches, each through
+    /// candle's autograd ([`crate::ppo_loss::reference`]) and [`Adam::step`] on the
+    /// networks' tensors. The bench's yardstick (per-network clipping, no `target_kl`).
+    pub(crate) fn update_through_candle(
+        &mut self,
+        buf: &RolloutBuffer,
+        advantages: &[f32],
+        returns: &[f32],
+    ) -> Result<()> {
+        let c = &self.config;
+        let total = buf.values.len();
+        let mut order: Vec<usize> = (0..total).collect();
+        let mut gathered = MinibatchBuffers::default();
+        for _ in 0..c.update_epochs {
+            for i in (1..total).rev() {
+                order.swap(i, self.rng.random_range(0..=i));
+            }
+            for idx in order.chunks(total.div_ceil(c.num_minibatches)) {
+                let mb = gathered.gather(buf, advantages, returns, idx, c.norm_adv);
+                let (ga, gc, _, _) =
+                    reference::grads(&self.actor, &self.critic, &self.action_dims, &mb, c)?;
+                let (scale_a, _) = clip_factor(&[&ga], c.max_grad_norm);
+                let (scale_c, _) = clip_factor(&[&gc], c.max_grad_norm);
+                self.actor_opt.step(self.actor.params(), &ga, scale_a)?;
+                self.critic_opt.step(self.critic.params(), &gc, scale_c)?;
+                self.updates += 1;
+            }
+        }
+        Ok(())
     }
 
     /// Saves weights, optimiser state, config and counters into directory `dir`.
@@ -796,5 +816,99 @@ impl Ppo {
         ppo.env_steps = meta.env_steps;
         ppo.updates = meta.updates;
         Ok(ppo)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A paper-network learner (smaller hidden layers) and a random rollout of 300
+    /// samples for it: 3 minibatches, the last one shorter.
+    fn learner_and_rollout(config: PpoConfig) -> (Ppo, RolloutBuffer, Vec<f32>, Vec<f32>) {
+        let (obs_len, dims, samples) = (12, [5, 5, 3], 300);
+        let config = PpoConfig {
+            actor_hidden: vec![32, 16],
+            critic_hidden: vec![32, 16],
+            update_epochs: 3,
+            num_minibatches: 3,
+            ..config
+        };
+        let mut ppo = Ppo::new(config, obs_len, &dims, 4).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let obs: Vec<f32> = (0..samples * obs_len)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let logits = to_host_flat(&ppo.actor.forward_host(&obs, samples).unwrap()).unwrap();
+        let mut actions = vec![0; samples * dims.len()];
+        let log_probs = logits
+            .chunks(13)
+            .zip(actions.chunks_mut(3))
+            .map(|(row, out)| sample_heads(row, &dims, &mut rng, out))
+            .collect();
+        let values = ppo.values(&obs).unwrap();
+        let adv: Vec<f32> = (0..samples).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let ret: Vec<f32> = values.iter().zip(&adv).map(|(v, a)| v + a).collect();
+        let buf = RolloutBuffer {
+            obs,
+            actions,
+            log_probs,
+            values,
+            rewards: vec![0.0; samples],
+            dones: vec![false; samples],
+        };
+        ppo.rng = ChaCha8Rng::seed_from_u64(1);
+        (ppo, buf, adv, ret)
+    }
+
+    fn weights(ppo: &Ppo) -> Vec<Vec<f32>> {
+        let mut w = ppo.actor.params().to_host().unwrap();
+        w.extend(ppo.critic.params().to_host().unwrap());
+        w
+    }
+
+    #[test]
+    fn two_threads_give_bit_identical_weights_and_stats() {
+        for clip_per_network in [true, false] {
+            let config = PpoConfig {
+                clip_per_network,
+                ..PpoConfig::paper()
+            };
+            let (mut one, buf, adv, ret) = learner_and_rollout(config);
+            let mut two = one.try_clone().unwrap();
+            let before = weights(&one);
+            let s1 = one.update_on(&buf, &adv, &ret, false).unwrap();
+            let s2 = two.update_on(&buf, &adv, &ret, true).unwrap();
+            assert_ne!(weights(&one), before, "the update changed nothing");
+            assert_eq!(weights(&one), weights(&two));
+            assert_eq!(one.actor_opt.moments(), two.actor_opt.moments());
+            assert_eq!(one.critic_opt.moments(), two.critic_opt.moments());
+            assert_eq!(
+                UpdateStats { seconds: 0.0, ..s1 },
+                UpdateStats { seconds: 0.0, ..s2 }
+            );
+            assert_eq!((one.updates, s1.epochs), (9, 3));
+        }
+    }
+
+    #[test]
+    fn the_fused_update_follows_the_candle_update() {
+        let (mut fused, buf, adv, ret) = learner_and_rollout(PpoConfig::paper());
+        let mut candle = fused.try_clone().unwrap();
+        let before = weights(&fused);
+        fused.update_on(&buf, &adv, &ret, false).unwrap();
+        candle.update_through_candle(&buf, &adv, &ret).unwrap();
+        // The same minibatches and nine Adam steps of at most lr each: the two paths
+        // differ only by rounding, far less than the distance either moved.
+        let (f, c) = (weights(&fused), weights(&candle));
+        let mut moved = 0f32;
+        for ((f, c), b) in f.iter().zip(&c).zip(&before) {
+            for ((&f, &c), &b) in f.iter().zip(c).zip(b) {
+                moved = moved.max((f - b).abs());
+                assert!((f - c).abs() < 2e-5, "fused {f} vs candle {c}");
+            }
+        }
+        assert!(moved > 1e-3, "the update moved the weights by only {moved}");
+        assert_eq!(fused.rng, candle.rng);
     }
 }
