@@ -71,6 +71,9 @@ enum BenchCommand {
         #[arg(long)]
         quick: bool,
     },
+    /// One stage of the paper preset (5 branches × 200 episodes): episodes per second and
+    /// the phase split (MPC, simulation, reward, policy forward, PPO updates).
+    Train(cli::bench_train::BenchTrainArgs),
 }
 
 /// Lets a closed pipe end the process quietly, as it ends any Unix tool
@@ -114,6 +117,7 @@ fn main() -> ExitCode {
         Command::Agents(c) => cli::agents::run(&ctx, c),
         Command::Sim(c) => cli::sim::run(c),
         Command::Bench(BenchCommand::Sim { quick }) => cli::sim::bench(quick),
+        Command::Bench(BenchCommand::Train(a)) => cli::bench_train::run(&ctx, a),
     };
     match result {
         Ok(code) => code,

@@ -220,3 +220,26 @@ fn a_run_killed_mid_stage_resumes_to_the_run_it_would_have_been() {
     let report = std::fs::read_to_string(killed.join("report.md")).unwrap();
     assert!(report.contains("### Stage 3") && report.contains("Final policy"));
 }
+
+/// The PPO update takes a second core when fewer branches train than there are cores
+/// (`ogr_policy::update_threads`): one worker thread makes every update parallel on two
+/// cores, two workers mostly serial. The arithmetic is the same, so are the episodes.
+#[test]
+fn the_update_threads_do_not_change_the_episodes() {
+    let tmp = tempfile::tempdir().unwrap();
+    for threads in [1, 2] {
+        std::fs::write(
+            tmp.path().join(format!("t{threads}.toml")),
+            format!("threads = {threads}\n"),
+        )
+        .unwrap();
+        let config = format!("t{threads}.toml");
+        let out = format!("r{threads}");
+        let args = ["train", "--preset", "tiny", "--seed", "5", "--config", &config];
+        let (code, stdout, err) = run(&[&args[..], &["--out", &out]].concat(), tmp.path());
+        assert_eq!(code, 0, "{stdout}{err}");
+    }
+    let (one, two) = (episodes(&tmp.path().join("r1")), episodes(&tmp.path().join("r2")));
+    assert!(one.len() >= 2 * 16, "{} episodes", one.len());
+    assert_eq!(one, two);
+}

@@ -17,8 +17,15 @@ fn main() -> ogr_policy::Result<()> {
     let get = |i: usize, d: usize| a.get(i).copied().unwrap_or(d);
     let (obs, samples, mb, epochs, reps) =
         (get(0, 66), get(1, 1024), get(2, 8), get(3, 50), get(4, 3));
+    let only: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|x| x.parse::<usize>().is_err())
+        .collect();
     let mut candle_ms = None;
     for path in ogr_policy::bench::UpdatePath::ALL {
+        if !only.is_empty() && !only.iter().any(|w| w == path.key()) {
+            continue;
+        }
         let ms = ogr_policy::bench::update_phase_ms(obs, samples, mb, epochs, reps, path)?;
         let base = *candle_ms.get_or_insert(ms);
         println!(

@@ -267,6 +267,15 @@ impl UpdatePath {
         UpdatePath::FusedTwoThreads,
     ];
 
+    /// The word that selects it on a command line.
+    pub fn key(self) -> &'static str {
+        match self {
+            UpdatePath::Candle => "candle",
+            UpdatePath::Fused => "fused",
+            UpdatePath::FusedTwoThreads => "two-threads",
+        }
+    }
+
     /// A short label.
     pub fn name(self) -> &'static str {
         match self {

@@ -159,11 +159,12 @@ impl HostMlp {
             );
             let y = &self.outputs[l - 1];
             match self.activation {
-                Activation::Relu => prev.iter_mut().zip(y).for_each(|(g, &y)| {
-                    if y <= 0.0 {
-                        *g = 0.0;
-                    }
-                }),
+                // An unconditional store of a select, which vectorises; a conditional
+                // store branches on every element (a third of the update, profiled).
+                Activation::Relu => prev
+                    .iter_mut()
+                    .zip(y)
+                    .for_each(|(g, &y)| *g = if y > 0.0 { *g } else { 0.0 }),
                 Activation::Tanh => prev
                     .iter_mut()
                     .zip(y)

@@ -21,7 +21,7 @@ use crate::host_mlp::HostMlp;
 use crate::nets::{layer_sizes, to_host_flat, Activation, Mlp};
 use crate::normalize::{NormalizeSettings, Normalizer};
 use crate::optim::{clip_factor, Adam, AdamConfig};
-use crate::ppo_loss::{policy_grad, reference, value_grad, MinibatchBuffers, PolicyTerms};
+use crate::ppo_loss::{policy_grad, reference, value_grad, Minibatch, MinibatchBuffers, PolicyTerms};
 use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
 use crate::update_threads;
 
@@ -265,6 +265,47 @@ fn explained_variance(predicted: &[f32], target: &[f32]) -> f64 {
     } else {
         1.0 - var_res / var_y
     }
+}
+
+/// One epoch's sums over its minibatches, for [`UpdateStats`].
+#[derive(Debug, Clone, Copy, Default)]
+struct EpochSums {
+    policy_loss: f64,
+    value_loss: f64,
+    entropy: f64,
+    approx_kl: f64,
+    clipfrac: f64,
+    grad_norm: f64,
+    count: usize,
+}
+
+impl EpochSums {
+    /// Adds one minibatch's policy figures and the actor's (or the global) gradient norm.
+    fn add_policy(&mut self, t: PolicyTerms, grad_norm: f64) {
+        self.policy_loss += t.loss;
+        self.entropy += t.entropy;
+        self.approx_kl += t.approx_kl;
+        self.clipfrac += t.clipfrac;
+        self.grad_norm += grad_norm;
+        self.count += 1;
+    }
+}
+
+/// The actor's gradient of the clipped surrogate and the entropy bonus on `mb`, into
+/// `actor.grads`; the minibatch's figures.
+fn actor_gradients(
+    actor: &mut HostMlp,
+    dims: &[usize],
+    mb: &Minibatch<'_>,
+    c: &PpoConfig,
+) -> PolicyTerms {
+    actor.gradients(mb.obs, mb.rows(), |z, d| policy_grad(z, dims, mb, c, d))
+}
+
+/// The critic's gradient of `vf_coef` times the value loss on `mb`, into
+/// `critic.grads`; the value loss.
+fn critic_gradients(critic: &mut HostMlp, mb: &Minibatch<'_>, c: &PpoConfig) -> f64 {
+    critic.gradients(mb.obs, mb.rows(), |v, d| value_grad(v, mb, c, d))
 }
 
 /// A PPO actor-critic: the networks, their optimisers, the RNG, the step counts and the
@@ -615,8 +656,10 @@ impl Ppo {
     ///
     /// The networks are copied to the host once ([`HostMlp`]), every minibatch step runs
     /// there with the loss's gradient written out by hand ([`crate::ppo_loss`]) and Adam
-    /// in place, and the weights go back at the end: no tensor and no allocation per
-    /// minibatch.
+    /// in place, and the weights go back at the end: no tensor and no allocation of ours
+    /// per minibatch. When each network's gradient is clipped on its own (the presets),
+    /// the two networks never meet within an epoch, so each runs a whole epoch on its
+    /// thread; clipping them together steps both after every minibatch, on one thread.
     pub(crate) fn update_on(
         &mut self,
         buf: &RolloutBuffer,
@@ -633,9 +676,8 @@ impl Ppo {
         let mut actor = HostMlp::new(&self.actor)?;
         let mut critic = HostMlp::new(&self.critic)?;
         let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
-        let mut gathered = MinibatchBuffers::default();
-        let mut sums = [0f64; 6];
-        let mut count = 0usize;
+        let (mut actor_mb, mut critic_mb) = (MinibatchBuffers::default(), MinibatchBuffers::default());
+        let mut last = EpochSums::default();
         let mut epochs = 0usize;
         for epoch in 0..c.update_epochs {
             epochs = epoch + 1;
@@ -643,76 +685,69 @@ impl Ppo {
             for i in (1..total).rev() {
                 order.swap(i, self.rng.random_range(0..=i));
             }
-            sums = [0.0; 6];
-            count = 0;
-            let mut kl_sum = 0.0;
-            for idx in order.chunks(mb_size) {
-                let mb = gathered.gather(buf, advantages, returns, idx, c.norm_adv);
-                let m = mb.rows();
-
-                // Each network's gradient of its part of the loss (the clipped surrogate
-                // and the entropy bonus; the value loss), its gradient norm, and, when
-                // each is clipped on its own, its Adam step.
+            let minibatches = order.chunks(mb_size);
+            let mut sums = EpochSums::default();
+            if c.clip_per_network {
+                // Each network's epoch: per minibatch its part of the loss (the clipped
+                // surrogate and the entropy bonus; the value loss), its gradient, the
+                // clip of its norm and its Adam step.
                 let (actor_side, critic_side) = update_threads::both(
                     parallel,
-                    || -> Result<(PolicyTerms, f64)> {
-                        let terms = actor.gradients(mb.obs, m, |z, d| policy_grad(z, dims, &mb, c, d));
-                        let (scale, norm) = clip_factor(&[&actor.grads], c.max_grad_norm);
-                        if c.clip_per_network {
+                    || -> Result<EpochSums> {
+                        let mut sums = EpochSums::default();
+                        for idx in minibatches.clone() {
+                            let mb = actor_mb.gather(buf, advantages, returns, idx, c.norm_adv);
+                            let terms = actor_gradients(&mut actor, dims, &mb, c);
+                            let (scale, norm) = clip_factor(&[&actor.grads], c.max_grad_norm);
                             actor_opt.step_host(&mut actor.params, &actor.grads, scale)?;
+                            sums.add_policy(terms, norm);
                         }
-                        Ok((terms, norm))
+                        Ok(sums)
                     },
                     || -> Result<f64> {
-                        let v_loss = critic.gradients(mb.obs, m, |v, d| value_grad(v, &mb, c, d));
-                        if c.clip_per_network {
+                        let mut v_loss = 0.0;
+                        for idx in minibatches.clone() {
+                            let mb = critic_mb.gather(buf, advantages, returns, idx, c.norm_adv);
+                            v_loss += critic_gradients(&mut critic, &mb, c);
                             let (scale, _) = clip_factor(&[&critic.grads], c.max_grad_norm);
                             critic_opt.step_host(&mut critic.params, &critic.grads, scale)?;
                         }
                         Ok(v_loss)
                     },
                 );
-                let ((terms, mut grad_norm), v_loss) = (actor_side?, critic_side?);
-                // Clipping both networks together needs both gradients first.
-                if !c.clip_per_network {
+                sums = actor_side?;
+                sums.value_loss = critic_side?;
+            } else {
+                // One global norm over both gradients: both networks step together.
+                for idx in minibatches {
+                    let mb = actor_mb.gather(buf, advantages, returns, idx, c.norm_adv);
+                    let terms = actor_gradients(&mut actor, dims, &mb, c);
+                    sums.value_loss += critic_gradients(&mut critic, &mb, c);
                     let (scale, norm) =
                         clip_factor(&[&actor.grads, &critic.grads], c.max_grad_norm);
                     actor_opt.step_host(&mut actor.params, &actor.grads, scale)?;
                     critic_opt.step_host(&mut critic.params, &critic.grads, scale)?;
-                    grad_norm = norm;
+                    sums.add_policy(terms, norm);
                 }
-                self.updates += 1;
-
-                kl_sum += terms.approx_kl;
-                let vals = [
-                    terms.loss,
-                    v_loss,
-                    terms.entropy,
-                    terms.approx_kl,
-                    terms.clipfrac,
-                    grad_norm,
-                ];
-                sums.iter_mut().zip(vals).for_each(|(s, v)| *s += v);
-                count += 1;
             }
+            self.updates += sums.count as u64;
+            last = sums;
             if let Some(target) = c.target_kl {
-                if kl_sum / count as f64 > target && epoch + 1 < c.update_epochs {
+                if last.approx_kl / last.count as f64 > target && epoch + 1 < c.update_epochs {
                     break;
                 }
             }
         }
         actor.store(&self.actor)?;
         critic.store(&self.critic)?;
-        let k = count.max(1) as f64;
-        let [policy_loss, value_loss, entropy, approx_kl, clipfrac, grad_norm] =
-            sums.map(|s| s / k);
+        let k = last.count.max(1) as f64;
         Ok(UpdateStats {
-            policy_loss,
-            value_loss,
-            entropy,
-            approx_kl,
-            clipfrac,
-            grad_norm,
+            policy_loss: last.policy_loss / k,
+            value_loss: last.value_loss / k,
+            entropy: last.entropy / k,
+            approx_kl: last.approx_kl / k,
+            clipfrac: last.clipfrac / k,
+            grad_norm: last.grad_norm / k,
             explained_variance: explained_variance(&buf.values, returns),
             actor_lr: self.actor_opt.config.lr,
             epochs,

@@ -3,8 +3,8 @@
 //! The engine trains the branches of a stage on their own threads, as many as there are
 //! branches; while at least as many branches train as there are cores, every core is
 //! busy and the update runs on its own thread. When fewer remain (the last branch of a
-//! stage), the update runs the actor's and the critic's share of each minibatch on two
-//! threads. The two networks share no parameter and each thread does exactly the
+//! stage) and the machine has a core free, the update runs the actor's and the critic's
+//! epochs on two threads. The two networks share no parameter and each thread does exactly the
 //! arithmetic the single thread would, so the result is bit-identical either way.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -30,11 +30,22 @@ impl Drop for Training {
     }
 }
 
-/// Whether fewer learners train than the machine has cores (a learner updating outside
-/// `train`, as the bench does, counts as none).
+/// Whether a core is spare: fewer learners train than the machine has cores (a learner
+/// updating outside `train`, as the bench does, counts as none), and, on Linux, fewer
+/// threads are runnable right now than there are cores (on a machine shared with other
+/// work a second thread would wait for a core, and the update with it; measured 20 %
+/// slower than one thread at a load of 5 on 2 cores).
 pub(crate) fn core_to_spare() -> bool {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    TRAINING.load(Ordering::Relaxed) < cores
+    TRAINING.load(Ordering::Relaxed) < cores && runnable().is_none_or(|r| r < cores)
+}
+
+/// Threads runnable now, this one included (`/proc/loadavg`'s fourth field), where the
+/// system tells.
+fn runnable() -> Option<usize> {
+    let text = std::fs::read_to_string("/proc/loadavg").ok()?;
+    let field = text.split_whitespace().nth(3)?;
+    field.split('/').next()?.parse().ok()
 }
 
 /// Runs `a` on this thread and `b` on a second one when `parallel`, else `a` then `b`.
@@ -53,4 +64,22 @@ pub(crate) fn both<A: Send, B: Send>(
         let rb = hb.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
         (ra, rb)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_runs_both_closures_either_way_and_counts_learners() {
+        for parallel in [false, true] {
+            let (a, b) = both(parallel, || 2 + 2, || "b");
+            assert_eq!((a, b), (4, "b"));
+        }
+        let guard = Training::start();
+        assert!(TRAINING.load(Ordering::Relaxed) >= 1);
+        drop(guard);
+        #[cfg(target_os = "linux")]
+        assert!(runnable().is_some_and(|r| r >= 1));
+    }
 }
