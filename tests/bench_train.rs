@@ -14,8 +14,15 @@ fn bench_train_prints_episodes_per_second_and_every_phase() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
-    assert!(text.contains("1 stage × 2 branch(es) × 10 episodes of the paper preset"), "{text}");
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("1 stage × 2 branch(es) × 10 episodes of the paper preset"),
+        "{text}"
+    );
     let rate = text
         .split_whitespace()
         .zip(text.split_whitespace().skip(1))
@@ -23,7 +30,13 @@ fn bench_train_prints_episodes_per_second_and_every_phase() {
         .and_then(|(value, _)| value.parse::<f64>().ok())
         .unwrap_or_else(|| panic!("no episodes/s figure in {text}"));
     assert!(rate > 0.0, "{text}");
-    for phase in ["MPC", "simulation without MPC", "reward", "policy forward", "PPO updates"] {
+    for phase in [
+        "MPC",
+        "simulation without MPC",
+        "reward",
+        "policy forward",
+        "PPO updates",
+    ] {
         assert!(text.contains(phase), "{phase} missing from {text}");
     }
     // --out keeps the run: its memory holds the 2 × 10 training episodes.

@@ -235,11 +235,16 @@ fn the_update_threads_do_not_change_the_episodes() {
         .unwrap();
         let config = format!("t{threads}.toml");
         let out = format!("r{threads}");
-        let args = ["train", "--preset", "tiny", "--seed", "5", "--config", &config];
+        let args = [
+            "train", "--preset", "tiny", "--seed", "5", "--config", &config,
+        ];
         let (code, stdout, err) = run(&[&args[..], &["--out", &out]].concat(), tmp.path());
         assert_eq!(code, 0, "{stdout}{err}");
     }
-    let (one, two) = (episodes(&tmp.path().join("r1")), episodes(&tmp.path().join("r2")));
+    let (one, two) = (
+        episodes(&tmp.path().join("r1")),
+        episodes(&tmp.path().join("r2")),
+    );
     assert!(one.len() >= 2 * 16, "{} episodes", one.len());
     assert_eq!(one, two);
 }

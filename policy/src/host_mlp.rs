@@ -165,10 +165,7 @@ impl HostMlp {
                     .iter_mut()
                     .zip(y)
                     .for_each(|(g, &y)| *g = if y > 0.0 { *g } else { 0.0 }),
-                Activation::Tanh => prev
-                    .iter_mut()
-                    .zip(y)
-                    .for_each(|(g, &y)| *g *= 1.0 - y * y),
+                Activation::Tanh => prev.iter_mut().zip(y).for_each(|(g, &y)| *g *= 1.0 - y * y),
             }
         }
     }
@@ -184,7 +181,10 @@ mod tests {
     fn close(a: &[f32], b: &[f32], what: &str) {
         assert_eq!(a.len(), b.len(), "{what}");
         for (x, y) in a.iter().zip(b) {
-            assert!((x - y).abs() <= 1e-4 * (1.0 + y.abs()), "{what}: {x} vs {y}");
+            assert!(
+                (x - y).abs() <= 1e-4 * (1.0 + y.abs()),
+                "{what}: {x} vs {y}"
+            );
         }
     }
 
@@ -208,7 +208,11 @@ mod tests {
                 d.copy_from_slice(&w);
                 out.to_vec()
             });
-            close(&ours, &out.flatten_all().unwrap().to_vec1().unwrap(), "output");
+            close(
+                &ours,
+                &out.flatten_all().unwrap().to_vec1().unwrap(),
+                "output",
+            );
             for (i, (g, t)) in host.grads.iter().zip(&want).enumerate() {
                 close(g, t, &format!("{activation:?} gradient {i}"));
             }

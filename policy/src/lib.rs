@@ -47,8 +47,8 @@
 pub mod agent;
 pub mod bench;
 pub mod cartpole;
-pub(crate) mod dense;
 pub mod checkpoint;
+pub(crate) mod dense;
 pub mod distributions;
 pub mod dqn;
 pub mod env;

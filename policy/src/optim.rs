@@ -112,7 +112,12 @@ impl Adam {
     }
 
     /// [`Adam::step`] on a host copy of the parameters (same order), in place.
-    pub fn step_host(&mut self, params: &mut [Vec<f32>], grads: &HostGrads, scale: f32) -> Result<()> {
+    pub fn step_host(
+        &mut self,
+        params: &mut [Vec<f32>],
+        grads: &HostGrads,
+        scale: f32,
+    ) -> Result<()> {
         if grads.len() != self.m.len() || params.len() != self.m.len() {
             return Err(config_err!("gradient count does not match the optimiser"));
         }

@@ -21,7 +21,9 @@ use crate::host_mlp::HostMlp;
 use crate::nets::{layer_sizes, to_host_flat, Activation, Mlp};
 use crate::normalize::{NormalizeSettings, Normalizer};
 use crate::optim::{clip_factor, Adam, AdamConfig};
-use crate::ppo_loss::{policy_grad, reference, value_grad, Minibatch, MinibatchBuffers, PolicyTerms};
+use crate::ppo_loss::{
+    policy_grad, reference, value_grad, Minibatch, MinibatchBuffers, PolicyTerms,
+};
 use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
 use crate::update_threads;
 
@@ -676,7 +678,8 @@ impl Ppo {
         let mut actor = HostMlp::new(&self.actor)?;
         let mut critic = HostMlp::new(&self.critic)?;
         let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
-        let (mut actor_mb, mut critic_mb) = (MinibatchBuffers::default(), MinibatchBuffers::default());
+        let (mut actor_mb, mut critic_mb) =
+            (MinibatchBuffers::default(), MinibatchBuffers::default());
         let mut last = EpochSums::default();
         let mut epochs = 0usize;
         for epoch in 0..c.update_epochs {

@@ -131,7 +131,9 @@ pub(crate) fn policy_grad(
     let inv_m = 1.0 / m as f32;
     let ent_scale = c.ent_coef as f32 * inv_m;
     let mut t = PolicyTerms::default();
-    let rows = logits.chunks_exact(width).zip(d_logits.chunks_exact_mut(width));
+    let rows = logits
+        .chunks_exact(width)
+        .zip(d_logits.chunks_exact_mut(width));
     for (i, (z, d)) in rows.enumerate() {
         let action = &mb.actions[i * heads..(i + 1) * heads];
         // Pass 1: log-softmax of each head into `d`; the action's log-probability and
@@ -151,7 +153,11 @@ pub(crate) fn policy_grad(
         let ratio = logratio.exp();
         let adv = mb.advantages[i];
         let (pg1, pg2) = (-adv * ratio, -adv * ratio.clamp(1.0 - clip, 1.0 + clip));
-        let g_logp = if pg1 >= pg2 { -adv * ratio * inv_m } else { 0.0 };
+        let g_logp = if pg1 >= pg2 {
+            -adv * ratio * inv_m
+        } else {
+            0.0
+        };
         t.loss += f64::from(pg1.max(pg2));
         t.entropy += f64::from(entropy);
         t.approx_kl += f64::from(ratio - 1.0 - logratio);
@@ -300,7 +306,10 @@ mod tests {
         assert_eq!(a.len(), b.len(), "{what}");
         let scale = b.iter().fold(0f32, |s, v| s.max(v.abs())).max(1e-6);
         for (x, y) in a.iter().zip(b) {
-            assert!((x - y).abs() <= 2e-4 * scale, "{what}: {x} vs {y} (scale {scale})");
+            assert!(
+                (x - y).abs() <= 2e-4 * scale,
+                "{what}: {x} vs {y} (scale {scale})"
+            );
         }
     }
 
@@ -313,7 +322,9 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let actor = Mlp::new("a", &[obs_len, 16, 13], Activation::Relu, 0.5, &mut rng).unwrap();
         let critic = Mlp::new("c", &[obs_len, 16, 1], Activation::Tanh, 1.0, &mut rng).unwrap();
-        let obs: Vec<f32> = (0..m * obs_len).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let obs: Vec<f32> = (0..m * obs_len)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
         let actions: Vec<usize> = (0..m)
             .flat_map(|_| dims.map(|d| rng.random_range(0..d)))
             .collect();
@@ -352,13 +363,20 @@ mod tests {
                 (terms.clipfrac, want_terms.clipfrac),
                 (v_loss, want_v),
             ] {
-                assert!((got - want).abs() <= 1e-4 * (1.0 + want.abs()), "{got} vs {want}");
+                assert!(
+                    (got - want).abs() <= 1e-4 * (1.0 + want.abs()),
+                    "{got} vs {want}"
+                );
             }
             for (i, (g, w)) in a.grads.iter().zip(&want_a).enumerate() {
                 close(g, w, &format!("actor gradient {i}"));
             }
             for (i, (g, w)) in v.grads.iter().zip(&want_c).enumerate() {
-                close(g, w, &format!("critic gradient {i} (clip_vloss {clip_vloss})"));
+                close(
+                    g,
+                    w,
+                    &format!("critic gradient {i} (clip_vloss {clip_vloss})"),
+                );
             }
         }
     }

@@ -61,7 +61,9 @@ pub(crate) fn both<A: Send, B: Send>(
     std::thread::scope(|s| {
         let hb = s.spawn(b);
         let ra = a();
-        let rb = hb.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        let rb = hb
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
         (ra, rb)
     })
 }

@@ -36,7 +36,11 @@ pub struct BenchTrainArgs {
 /// The slice: one stage of the paper preset, `quick` a much smaller one.
 pub fn slice(quick: bool, seed: u64) -> TrainConfig {
     let paper = TrainConfig::preset(Preset::Paper);
-    let (episodes, branches) = if quick { (10, 2) } else { (200, paper.branches) };
+    let (episodes, branches) = if quick {
+        (10, 2)
+    } else {
+        (200, paper.branches)
+    };
     let mut cfg = TrainConfig {
         seed,
         schedule: Schedule {
@@ -154,7 +158,10 @@ mod tests {
             cfg.validate().unwrap();
             assert_eq!(cfg.schedule.stages(), 1);
             let paper = TrainConfig::preset(Preset::Paper);
-            assert_eq!((cfg.ppo.clone(), cfg.controller), (paper.ppo, paper.controller));
+            assert_eq!(
+                (cfg.ppo.clone(), cfg.controller),
+                (paper.ppo, paper.controller)
+            );
         }
         assert_eq!(slice(false, 3).branches, 5);
     }
