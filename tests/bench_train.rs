@@ -23,13 +23,15 @@ fn bench_train_prints_episodes_per_second_and_every_phase() {
         text.contains("1 stage × 2 branch(es) × 10 episodes of the paper preset"),
         "{text}"
     );
-    let rate = text
-        .split_whitespace()
-        .zip(text.split_whitespace().skip(1))
-        .find(|(_, unit)| *unit == "episodes/s")
-        .and_then(|(value, _)| value.parse::<f64>().ok())
-        .unwrap_or_else(|| panic!("no episodes/s figure in {text}"));
-    assert!(rate > 0.0, "{text}");
+    let figure = |unit: &str| {
+        let words: Vec<&str> = text.split_whitespace().collect();
+        words
+            .windows(2)
+            .find(|w| w[1] == unit)
+            .and_then(|w| w[0].parse::<f64>().ok())
+            .unwrap_or_else(|| panic!("no `{unit}` figure in {text}"))
+    };
+    assert!(figure("episodes/s") > 0.0, "{text}");
     for phase in [
         "MPC",
         "simulation without MPC",
@@ -39,11 +41,25 @@ fn bench_train_prints_episodes_per_second_and_every_phase() {
     ] {
         assert!(text.contains(phase), "{phase} missing from {text}");
     }
-    // --out keeps the run: its memory holds the 2 × 10 training episodes.
-    assert!(tmp.path().join("run/memory.sqlite").exists());
+    // --out keeps the run: its memory holds the episodes the figure counts, at least
+    // 10 per branch (branches train whole rollouts).
     let c = rusqlite::Connection::open(tmp.path().join("run/memory.sqlite")).unwrap();
     let n: i64 = c
         .query_row("SELECT COUNT(*) FROM episodes", [], |r| r.get(0))
         .unwrap();
-    assert_eq!(n, 20);
+    assert_eq!(n as f64, figure("training"), "{text}");
+    let fewest: i64 = c
+        .query_row(
+            "SELECT MIN(n) FROM (SELECT COUNT(*) AS n FROM episodes GROUP BY branch)",
+            [],
+            |r| r.get(0),
+        )
+        .unwrap();
+    let branches: i64 = c
+        .query_row("SELECT COUNT(DISTINCT branch) FROM episodes", [], |r| {
+            r.get(0)
+        })
+        .unwrap();
+    assert_eq!(branches, 2);
+    assert!(fewest >= 10, "{fewest} episodes in a branch");
 }

@@ -101,13 +101,20 @@ pub fn run(ctx: &Context, args: BenchTrainArgs) -> anyhow::Result<ExitCode> {
         let _ = std::fs::remove_dir_all(&dir);
     }
     let outcome = outcome.map_err(|e| anyhow!(e))?;
-    print!("{}", report(&outcome, branches * episodes, wall));
+    print!("{}", report(&outcome, wall));
     Ok(ExitCode::SUCCESS)
 }
 
 /// The figures: episodes per second, then the phases.
-fn report(outcome: &RunOutcome, episodes: u32, wall: f64) -> String {
+fn report(outcome: &RunOutcome, wall: f64) -> String {
     let stage: f64 = outcome.stages.iter().map(|s| s.seconds).sum();
+    // Branches train whole rollouts, so each trains at least the stage's episodes.
+    let episodes: u32 = outcome
+        .stages
+        .iter()
+        .flat_map(|s| &s.branches)
+        .map(|b| b.episodes)
+        .sum();
     let p: &PhaseTimes = &outcome.phases;
     let s = |d: Duration| d.as_secs_f64();
     let threads = s(p.simulation) + s(p.reward) + s(p.policy_inference) + s(p.policy_updates);
