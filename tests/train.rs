@@ -221,29 +221,33 @@ fn a_run_killed_mid_stage_resumes_to_the_run_it_would_have_been() {
     assert!(report.contains("### Stage 3") && report.contains("Final policy"));
 }
 
-/// The PPO update takes a second core when fewer branches train than there are cores
-/// (`ogr_policy::update_threads`): one worker thread makes every update parallel on two
-/// cores, two workers mostly serial. The arithmetic is the same, so are the episodes.
+/// The PPO update runs the actor's and the critic's epochs on two threads when a core is
+/// spare (`ogr_policy::update_threads`); forced to one and to two threads, the same
+/// seed trains the same episodes, bit for bit.
 #[test]
 fn the_update_threads_do_not_change_the_episodes() {
     let tmp = tempfile::tempdir().unwrap();
-    for threads in [1, 2] {
+    for threads in ["one", "two"] {
         std::fs::write(
-            tmp.path().join(format!("t{threads}.toml")),
-            format!("threads = {threads}\n"),
+            tmp.path().join(format!("{threads}.toml")),
+            format!("[ppo]\nupdate_threads = \"{threads}\"\n"),
         )
         .unwrap();
-        let config = format!("t{threads}.toml");
-        let out = format!("r{threads}");
+        let config = format!("{threads}.toml");
         let args = [
             "train", "--preset", "tiny", "--seed", "5", "--config", &config,
         ];
-        let (code, stdout, err) = run(&[&args[..], &["--out", &out]].concat(), tmp.path());
+        let (code, stdout, err) = run(&[&args[..], &["--out", threads]].concat(), tmp.path());
         assert_eq!(code, 0, "{stdout}{err}");
+        let saved = std::fs::read_to_string(tmp.path().join(threads).join("config.toml")).unwrap();
+        assert!(
+            saved.contains(&format!("update_threads = \"{threads}\"")),
+            "{saved}"
+        );
     }
     let (one, two) = (
-        episodes(&tmp.path().join("r1")),
-        episodes(&tmp.path().join("r2")),
+        episodes(&tmp.path().join("one")),
+        episodes(&tmp.path().join("two")),
     );
     assert!(one.len() >= 2 * 16, "{} episodes", one.len());
     assert_eq!(one, two);

@@ -65,7 +65,7 @@ pub(crate) mod ppo_loss;
 pub mod replay;
 pub mod rollout;
 pub mod sac;
-pub(crate) mod update_threads;
+pub mod update_threads;
 
 pub use agent::{ActMode, Algorithm, Progress, TrainSummary};
 pub use cartpole::CartPole;

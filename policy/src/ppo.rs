@@ -25,7 +25,7 @@ use crate::ppo_loss::{
     policy_grad, reference, value_grad, Minibatch, MinibatchBuffers, PolicyTerms,
 };
 use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
-use crate::update_threads;
+use crate::update_threads::{self, UpdateThreads};
 
 /// Every PPO hyperparameter. The number of parallel environments is that of the
 /// [`VecEnv`] passed to [`Ppo::train`] (CleanRL: 4).
@@ -91,6 +91,9 @@ pub struct PpoConfig {
     /// Clip of scaled rewards.
     #[serde(default = "default_clip")]
     pub clip_reward: f64,
+    /// Threads of the update (`auto`: two when a core is spare); the result is the same.
+    #[serde(default)]
+    pub update_threads: UpdateThreads,
 }
 
 /// Stable-Baselines3's clip of normalised observations and rewards.
@@ -148,6 +151,7 @@ impl PpoConfig {
             norm_reward: false,
             clip_obs: default_clip(),
             clip_reward: default_clip(),
+            update_threads: UpdateThreads::Auto,
         }
     }
 
@@ -643,15 +647,16 @@ impl Ppo {
         Ok(())
     }
 
-    /// The optimisation phase; returns the last epoch's mean statistics. Takes a second
-    /// core when one is spare ([`crate::update_threads`]); the result is the same.
+    /// The optimisation phase; returns the last epoch's mean statistics. On the threads
+    /// [`PpoConfig::update_threads`] asks for; the result is the same.
     pub(crate) fn update(
         &mut self,
         buf: &RolloutBuffer,
         advantages: &[f32],
         returns: &[f32],
     ) -> Result<UpdateStats> {
-        self.update_on(buf, advantages, returns, update_threads::core_to_spare())
+        let parallel = self.config.update_threads.parallel();
+        self.update_on(buf, advantages, returns, parallel)
     }
 
     /// [`Ppo::update`] with the actor and the critic on two threads when `parallel`.
@@ -927,6 +932,20 @@ mod tests {
             );
             assert_eq!((one.updates, s1.epochs), (9, 3));
         }
+    }
+
+    #[test]
+    fn configs_without_update_threads_load_as_auto_and_the_names_parse() {
+        let mut v = serde_json::to_value(PpoConfig::paper()).unwrap();
+        v.as_object_mut().unwrap().remove("update_threads");
+        let old: PpoConfig = serde_json::from_value(v.clone()).unwrap();
+        assert_eq!(old, PpoConfig::paper());
+        v["update_threads"] = "two".into();
+        let two: PpoConfig = serde_json::from_value(v.clone()).unwrap();
+        assert_eq!(two.update_threads, UpdateThreads::Two);
+        v["update_threads"] = "three".into();
+        let err = serde_json::from_value::<PpoConfig>(v).unwrap_err().to_string();
+        assert!(err.contains("unknown variant `three`"), "{err}");
     }
 
     #[test]

@@ -9,6 +9,33 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use serde::{Deserialize, Serialize};
+
+/// Threads of the PPO update ([`crate::PpoConfig::update_threads`]). The result is the
+/// same whichever is chosen; only the time differs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UpdateThreads {
+    /// Two when a core is spare (see the module's documentation), else one.
+    #[default]
+    Auto,
+    /// Always one.
+    One,
+    /// Always two: the actor's and the critic's epochs side by side.
+    Two,
+}
+
+impl UpdateThreads {
+    /// Whether the update runs on two threads now.
+    pub(crate) fn parallel(self) -> bool {
+        match self {
+            UpdateThreads::Auto => core_to_spare(),
+            UpdateThreads::One => false,
+            UpdateThreads::Two => true,
+        }
+    }
+}
+
 /// Learners inside [`crate::Ppo::train`] in this process.
 static TRAINING: AtomicUsize = AtomicUsize::new(0);
 
