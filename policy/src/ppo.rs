@@ -944,7 +944,9 @@ mod tests {
         let two: PpoConfig = serde_json::from_value(v.clone()).unwrap();
         assert_eq!(two.update_threads, UpdateThreads::Two);
         v["update_threads"] = "three".into();
-        let err = serde_json::from_value::<PpoConfig>(v).unwrap_err().to_string();
+        let err = serde_json::from_value::<PpoConfig>(v)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("unknown variant `three`"), "{err}");
     }
 
