@@ -8,6 +8,13 @@
 
 mod cli;
 
+/// mimalloc: training allocates many small, short-lived tensors (candle's rollout
+/// inference, the simulator's buffers); the system allocator made malloc, page faults and
+/// memset a quarter of a paper-sized PPO update's profile. The allocator does not change
+/// any arithmetic, so runs stay byte-identical.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -68,6 +75,9 @@ enum BenchCommand {
         #[arg(long)]
         quick: bool,
     },
+    /// One stage of the paper preset (5 branches × 200 episodes): episodes per second and
+    /// the phase split (MPC, simulation, reward, policy forward, PPO updates).
+    Train(cli::bench_train::BenchTrainArgs),
 }
 
 /// Lets a closed pipe end the process quietly, as it ends any Unix tool
@@ -112,6 +122,7 @@ fn main() -> ExitCode {
         Command::Sim(c) => cli::sim::run(c),
         Command::Vlm(c) => cli::vlm::run(c),
         Command::Bench(BenchCommand::Sim { quick }) => cli::sim::bench(quick),
+        Command::Bench(BenchCommand::Train(a)) => cli::bench_train::run(&ctx, a),
     };
     match result {
         Ok(code) => code,
