@@ -86,7 +86,7 @@ pub fn run(ctx: &Context, args: BenchTrainArgs) -> anyhow::Result<ExitCode> {
     );
     let prompts = Prompts::embedded();
     let opts = TrainOptions {
-        registry_path: ctx.registry.clone(),
+        registry: ctx.registry_source()?,
         reviews: ReviewStore::new(dir.join("reviews")),
         vlm: &Heuristic,
         prompts: &prompts,
