@@ -260,7 +260,9 @@ fn without_the_orchestrator_the_analysts_pull_apart_and_with_it_they_follow_one_
         .expect("plan")
         .value;
     assert!(p.diagnosis.contains("stalling"), "{p:?}");
-    assert_eq!(p.pace, Some(Verdict::Hold));
+    // The stalling is on tasks the curriculum did not train; its own task is mastered,
+    // so the plan advances.
+    assert_eq!(p.pace, Some(Verdict::Advance));
     let (ra, ca) = analyse(p.clone());
     assert_eq!(Some(ca.verdict), p.pace);
     for c in &p.reward_changes {
@@ -478,4 +480,49 @@ fn the_reflection_breaks_ties_within_the_noise_by_the_behaviour_score() {
     .unwrap();
     assert_eq!((c.chosen, c.by_score), (0, false));
     assert!(c.why.contains("drove no better"), "{c:?}");
+}
+
+#[test]
+fn a_curriculum_that_masters_its_own_tasks_advances_whatever_the_target_test_shows() {
+    // What held every OGR lineage on the empty road for four stages: the chosen branch
+    // masters its curriculum (the empty road) while the target test collides in traffic;
+    // the collision rule alone says "hold", which would never reach that traffic.
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts);
+    let rows = vec![
+        metrics("empty/mode1", 1.0, 0.0, 0.0),
+        metrics("empty/mode0", 1.0, 0.0, 0.0),
+        metrics("medium/mode1", 0.4, 0.6, 0.0),
+        metrics("high/mode1", 0.3, 0.7, 0.0),
+    ];
+    let curriculum = ["empty/mode1", "empty/mode0"]
+        .iter()
+        .map(|t| TaskWeight {
+            task: t.to_string(),
+            weight: 0.5,
+        })
+        .collect();
+    let p = a
+        .orchestrate(
+            &after_stage_one(rows.clone(), curriculum, vec![]),
+            Scenario::Overtaking,
+            Call::text(2, 0, 0),
+        )
+        .expect("plan")
+        .value;
+    assert_eq!(p.pace, Some(Verdict::Advance), "{p:?}");
+    // Failing on its own tasks, the same collisions hold (or retreat).
+    let own = vec![TaskWeight {
+        task: "high/mode1".into(),
+        weight: 1.0,
+    }];
+    let p = a
+        .orchestrate(
+            &after_stage_one(rows, own, vec![]),
+            Scenario::Overtaking,
+            Call::text(2, 0, 0),
+        )
+        .expect("plan")
+        .value;
+    assert_ne!(p.pace, Some(Verdict::Advance), "{p:?}");
 }

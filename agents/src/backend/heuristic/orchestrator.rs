@@ -25,13 +25,18 @@
 //!    or progress and speed); hold; focus on the two weakest tasks.
 //!
 //! Then a shaping component that makes up more than half of the return's magnitude is
-//! weakened ×0.7, unless the plan strengthens it.
+//! weakened ×0.7, unless the plan strengthens it; and whatever the rule said of the
+//! pace, a curriculum whose own tasks (those it trained on) reach 80 % SR advances — the
+//! target test's failures in harder traffic are what advancing is for.
 
 use super::{json_block, pct, rates};
 use crate::behaviour::CollisionCause;
 use crate::context::{ClipInfo, OrchestratorContext, Plan, TermChange, Verdict};
 use crate::tasks::TaskMetrics;
 use std::fmt::Write as _;
+
+/// Success rate on the curriculum's own tasks above which the curriculum advances.
+const MASTERED: f64 = 0.8;
 
 /// Components that are scales of the outcome, never weakened for dominating.
 const OUTCOME_TERMS: [&str; 3] = ["progress", "terminal", "collision"];
@@ -318,6 +323,27 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
             )
         })
         .collect();
+    // The pace follows the curriculum's own tasks: failures on the target test's harder
+    // tasks are what advancing is for, so a curriculum that has mastered what it trains
+    // on moves on whatever the diagnosis (holding there would never reach the traffic
+    // where the failures are).
+    let own: Vec<TaskMetrics> = rows
+        .iter()
+        .filter(|m| last.curriculum.iter().any(|w| w.task == m.task))
+        .cloned()
+        .collect();
+    let pace = match pace {
+        Verdict::Advance => Verdict::Advance,
+        _ if !own.is_empty() && rates(&own).0 >= MASTERED => {
+            let _ = writeln!(
+                out,
+                "The curriculum's own tasks are mastered (SR {}): advance, so the focus tasks come within reach.",
+                pct(rates(&own).0)
+            );
+            Verdict::Advance
+        }
+        other => other,
+    };
     let pace_word = match pace {
         Verdict::Advance => "advance to harder tasks",
         Verdict::Hold => "hold the difficulty",
