@@ -4,7 +4,8 @@
 //! policy), `inspect` (a run's story), `experiment` (the paper's tables), `registry` (validate the observation registry),
 //! `reward` (check, test and benchmark reward scripts in isolation), `review` (answer
 //! review requests), `agents` (one agent round, shown in full), `sim` (watch a
-//! scenario) and `bench` (print the figures of a hot path).
+//! scenario), `bench` (print the figures of a hot path) and `branch` (one branch job,
+//! what a Ray node runs).
 
 mod cli;
 
@@ -54,6 +55,9 @@ enum Command {
     /// Print the figures of a hot path.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Run one branch job (what a Ray node runs for `--executor ray`).
+    #[command(subcommand)]
+    Branch(cli::branch::BranchCommand),
 }
 
 #[derive(Subcommand)]
@@ -101,6 +105,7 @@ fn main() -> ExitCode {
         Command::Eval(a) => cli::train::eval(a),
         Command::Inspect(a) => cli::train::inspect(a),
         Command::Experiment(a) => cli::experiment::run(&ctx, a),
+        Command::Branch(c) => cli::branch::run(c),
         Command::Registry(c) => cli::registry::run(&ctx, c),
         Command::Reward(c) => cli::reward::run(&ctx, c),
         Command::Review(c) => cli::review::run(&ctx, c),

@@ -35,7 +35,7 @@ pub struct FinishedEpisode {
 }
 
 /// Where the time of stepping went (summed over steps).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StepTimes {
     /// Simulation steps, MPC included.
     pub sim: Duration,
@@ -291,4 +291,15 @@ pub fn outcome_name(o: Outcome) -> &'static str {
         Outcome::OffRoad => "off_road",
         Outcome::Timeout => "timeout",
     }
+}
+
+/// The outcome [`outcome_name`] names; None for any other text.
+pub fn outcome_by_name(name: &str) -> Option<Outcome> {
+    Some(match name {
+        "success" => Outcome::Success,
+        "collision" => Outcome::Collision,
+        "off_road" => Outcome::OffRoad,
+        "timeout" => Outcome::Timeout,
+        _ => return None,
+    })
 }

@@ -20,6 +20,7 @@
 pub mod audit;
 pub mod baselines;
 pub mod driving_env;
+pub mod executor;
 pub mod experiment;
 pub mod memory;
 pub mod run_dir;

@@ -9,6 +9,7 @@
 //!   checkpoints/initial/     the untrained policy (seeded)
 //!   checkpoints/stage2/branch1/
 //!   clips/stage2/branch1-clip0.gif, branch1-clip0-frame0.png, …
+//!   jobs/stage2/branch1/     the branch's job: files in, and out/ (stage_loop::job)
 //!   report.md, plots/*.png   written at the end (and rewritten after each stage)
 //! ```
 
@@ -76,6 +77,14 @@ impl RunDir {
     /// `report.md`.
     pub fn report(&self) -> PathBuf {
         self.root.join("report.md")
+    }
+
+    /// `jobs/stage<s>/branch<b>/`: the branch's job directory.
+    pub fn job(&self, stage: u32, branch: u32) -> PathBuf {
+        self.root
+            .join("jobs")
+            .join(format!("stage{stage}"))
+            .join(format!("branch{branch}"))
     }
 
     /// `plots/`.

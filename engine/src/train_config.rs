@@ -462,6 +462,75 @@ pub struct TrainConfig {
     pub repair_rounds: u32,
     /// Sampling temperature of the agents.
     pub temperature: f64,
+    /// Where the branches train: on this machine's threads, or as jobs on a Ray
+    /// cluster (`ogr_engine::executor`). Not part of what a run computes: both give the
+    /// same results.
+    #[serde(default, skip_serializing_if = "ExecutorName::is_local")]
+    pub executor: ExecutorName,
+    /// The Ray cluster's dashboard address (its Job Submission API), for
+    /// `executor = "ray"`.
+    #[serde(
+        default = "default_ray_address",
+        skip_serializing_if = "is_default_ray_address"
+    )]
+    pub ray_address: String,
+    /// CPUs Ray reserves for each branch job.
+    #[serde(default = "one_cpu", skip_serializing_if = "is_one_cpu")]
+    pub branch_cpus: f64,
+    /// GPUs Ray reserves for each branch job (a simulator on a GPU needs one).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub branch_gpus: f64,
+}
+
+/// Which executor trains the branches.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ExecutorName {
+    /// Worker threads in this process (`threads` of them).
+    #[default]
+    Local,
+    /// One Ray job per branch, through the cluster's Job Submission API.
+    Ray,
+}
+
+impl ExecutorName {
+    /// `local` or `ray`.
+    pub fn parse(s: &str) -> Result<ExecutorName, ConfigError> {
+        match s {
+            "local" => Ok(ExecutorName::Local),
+            "ray" => Ok(ExecutorName::Ray),
+            other => Err(invalid(format!(
+                "unknown executor `{other}`; expected local or ray"
+            ))),
+        }
+    }
+
+    fn is_local(&self) -> bool {
+        *self == ExecutorName::Local
+    }
+}
+
+/// Ray's dashboard on this machine.
+pub const DEFAULT_RAY_ADDRESS: &str = "http://127.0.0.1:8265";
+
+fn default_ray_address() -> String {
+    DEFAULT_RAY_ADDRESS.into()
+}
+
+fn is_default_ray_address(a: &str) -> bool {
+    a == DEFAULT_RAY_ADDRESS
+}
+
+fn one_cpu() -> f64 {
+    1.0
+}
+
+fn is_one_cpu(v: &f64) -> bool {
+    *v == 1.0
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl TrainConfig {
@@ -512,6 +581,10 @@ impl TrainConfig {
             limits: Limits::default(),
             repair_rounds: 2,
             temperature: 0.7,
+            executor: ExecutorName::Local,
+            ray_address: default_ray_address(),
+            branch_cpus: 1.0,
+            branch_gpus: 0.0,
         };
         match p {
             Preset::Paper => base,
@@ -618,6 +691,16 @@ impl TrainConfig {
                 "clips_per_branch = {} exceeds test_episodes = {}",
                 self.clips_per_branch, self.test_episodes
             )));
+        }
+        for (field, v) in [
+            ("branch_cpus", self.branch_cpus),
+            ("branch_gpus", self.branch_gpus),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(format!(
+                    "{field} = {v} is not a non-negative number"
+                )));
+            }
         }
         if !(self.temperature.is_finite() && self.temperature >= 0.0) {
             return Err(invalid(format!(

@@ -38,6 +38,7 @@ fn with_options<T>(out: &Path, f: impl FnOnce(&TrainOptions<'_>) -> T) -> T {
         pause_for_review: false,
         review_poll: Duration::from_millis(50),
         observer: &Quiet,
+        executor: &ogr_engine::executor::Local,
     };
     f(&opts)
 }

@@ -36,6 +36,7 @@ fn options<'a>(
         pause_for_review: false,
         review_poll: Duration::from_millis(50),
         observer,
+        executor: &ogr_engine::executor::Local,
     }
 }
 
@@ -580,4 +581,53 @@ fn a_flaky_http_backend_is_survived_and_its_faults_recorded() {
     assert!(errors >= 3, "{errors}");
     // And the run still trained: later calls were answered, branches trained and one won.
     assert!(out.stages.iter().all(|s| s.pick().is_some()));
+}
+
+#[test]
+fn a_cluster_that_does_not_answer_fails_every_branch_and_the_run_goes_on() {
+    // A real Ray executor pointed at a loopback port nothing listens on: every job is
+    // refused at submission, every branch fails with a fault, the run still finishes
+    // (keeping its previous policy) and reports.
+    use ogr_engine::executor::{Ray, RaySettings};
+    let ray = Ray::new(RaySettings {
+        address: "http://127.0.0.1:1".into(),
+        program: vec!["ogr".into(), "branch".into(), "run".into()],
+        args: Vec::new(),
+        cpus: 1.0,
+        gpus: 0.0,
+        poll: Duration::from_millis(10),
+        patience: Duration::ZERO,
+    });
+    let tmp = tempfile::tempdir().unwrap();
+    let prompts = Prompts::embedded();
+    let dir = tmp.path().join("run");
+    let mut opts = options(
+        &root().join("observation_registry.toml"),
+        &tmp.path().join("reviews"),
+        &Heuristic,
+        &prompts,
+        &Quiet,
+    );
+    opts.executor = &ray;
+    let out = stage_loop::start(&dir, tiny(), &opts).unwrap();
+    assert_eq!(out.stages.len(), 2);
+    for s in &out.stages {
+        assert_eq!(s.chosen, None, "no branch trained, none can win");
+        for b in &s.branches {
+            let why = b.failure.as_deref().expect("every branch fails");
+            assert!(why.starts_with("job unreachable: "), "{why}");
+            assert!(why.contains("127.0.0.1:1/api/jobs/"), "{why}");
+            assert_eq!(b.episodes, 0);
+        }
+    }
+    let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
+    let run = stage_loop::the_run(&memory, &dir).unwrap();
+    let failed = memory
+        .faults(run)
+        .unwrap()
+        .into_iter()
+        .filter(|f| f.kind == "branch-failed" && f.message.starts_with("job unreachable"))
+        .count();
+    assert_eq!(failed, 4, "one fault per branch of each stage");
+    assert!(dir.join("report.md").is_file());
 }

@@ -1,6 +1,7 @@
 //! `ogr experiment table1|evolution|generalization|compat|timing`: the paper's tables as
 //! runs of the training loop, written as markdown under a results directory.
 
+use super::branch::{executor_of, JobBackend};
 use super::train::{backend, Bars};
 use super::Context;
 use anyhow::anyhow;
@@ -8,7 +9,7 @@ use clap::Args;
 use ogr_agents::prompts::Prompts;
 use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
 use ogr_engine::stage_loop::TrainOptions;
-use ogr_engine::train_config::{Preset, Target};
+use ogr_engine::train_config::{ExecutorName, Preset, Target, DEFAULT_RAY_ADDRESS};
 use ogr_sandbox::ReviewStore;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -43,6 +44,12 @@ pub struct ExperimentArgs {
     /// The results directory.
     #[arg(long, default_value = "results")]
     out: PathBuf,
+    /// Where each run's branches train: local or ray (see docs/SCALING.md).
+    #[arg(long, default_value = "local")]
+    executor: String,
+    /// The Ray dashboard's address.
+    #[arg(long, default_value = DEFAULT_RAY_ADDRESS)]
+    ray_address: String,
 }
 
 /// Runs `ogr experiment`.
@@ -53,6 +60,16 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
     let vlm = backend(&args.vlm, args.replay.as_ref(), None)?;
     let prompts = Prompts::embedded();
     let bars = Bars::new();
+    let executor = executor_of(
+        ExecutorName::parse(&args.executor).map_err(|e| anyhow!(e))?,
+        &args.ray_address,
+        (1.0, 0.0),
+        &JobBackend {
+            vlm: args.vlm.clone(),
+            replay: args.replay.clone(),
+            prompts: None,
+        },
+    )?;
     // Experiments file their review requests beside their runs, not in the project's.
     let opts = TrainOptions {
         registry_path: ctx.registry.clone(),
@@ -62,6 +79,7 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
         pause_for_review: false,
         review_poll: Duration::from_secs(2),
         observer: &bars,
+        executor: executor.as_ref(),
     };
     let settings = ExperimentSettings {
         preset,

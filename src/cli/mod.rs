@@ -3,6 +3,7 @@
 
 pub mod agents;
 pub mod audit;
+pub mod branch;
 pub mod experiment;
 pub mod registry;
 pub mod review;

@@ -1,6 +1,7 @@
 //! `ogr train`, `ogr eval` and `ogr inspect`: the training loop, the evaluation table of
 //! a trained policy, and the story of a run stage by stage.
 
+use super::branch::{self, JobBackend};
 use super::Context;
 use anyhow::{anyhow, bail, Context as _};
 use clap::Args;
@@ -11,12 +12,12 @@ use ogr_agents::{Role, Vlm};
 use ogr_engine::memory::Memory;
 use ogr_engine::run_dir::RunDir;
 use ogr_engine::stage_loop::{self, Observer, StageSummary, TrainOptions};
-use ogr_engine::train_config::{Preset, Target, TrainConfig};
+use ogr_engine::train_config::{ExecutorName, Preset, Target, TrainConfig};
 use ogr_engine::trial;
 use ogr_policy::Learner;
 use ogr_sandbox::ReviewStore;
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Mutex;
 use std::time::Duration;
@@ -58,6 +59,13 @@ pub struct TrainArgs {
     /// A directory of prompt templates overriding the embedded ones.
     #[arg(long)]
     prompts: Option<PathBuf>,
+    /// Where the branches train: local (this machine's threads) or ray (jobs on the
+    /// Ray cluster at --ray-address; see docs/SCALING.md).
+    #[arg(long)]
+    executor: Option<String>,
+    /// The Ray dashboard's address (default http://127.0.0.1:8265).
+    #[arg(long)]
+    ray_address: Option<String>,
 }
 
 /// `ogr eval` arguments.
@@ -119,12 +127,35 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     if let Some(seed) = args.seed {
         table.insert("seed".into(), toml::Value::Integer(seed as i64));
     }
+    lay_executor(&mut table, args)?;
     let origin = args
         .config
         .as_ref()
         .map_or("the configuration".to_string(), |p| p.display().to_string());
     let text = toml::to_string(&table)?;
     TrainConfig::from_toml(&text, &origin).map_err(|e| anyhow!(e))
+}
+
+/// `--executor` and `--ray-address` laid over a configuration's table.
+fn lay_executor(table: &mut toml::Table, args: &TrainArgs) -> anyhow::Result<()> {
+    if let Some(e) = &args.executor {
+        ExecutorName::parse(e).map_err(|e| anyhow!(e))?;
+        table.insert("executor".into(), toml::Value::String(e.clone()));
+    }
+    if let Some(a) = &args.ray_address {
+        table.insert("ray_address".into(), toml::Value::String(a.clone()));
+    }
+    Ok(())
+}
+
+/// The configuration of `--resume DIR` with `--executor` and `--ray-address` laid
+/// over it (for this process only: the run's `config.toml` is left as it is).
+fn resumed(dir: &Path, args: &TrainArgs) -> anyhow::Result<TrainConfig> {
+    let cfg = stage_loop::read_config(dir)?;
+    let mut table: toml::Table = toml::from_str(&cfg.to_toml().map_err(|e| anyhow!(e))?)?;
+    lay_executor(&mut table, args)?;
+    TrainConfig::from_toml(&toml::to_string(&table)?, "the resumed configuration")
+        .map_err(|e| anyhow!(e))
 }
 
 /// The backend named by `--vlm` (with `--replay` / `--record`).
@@ -237,6 +268,18 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
         None => Prompts::embedded(),
     };
     let bars = Bars::new();
+    let cfg = match &args.resume {
+        Some(dir) => resumed(dir, &args)?,
+        None => resolve(&args)?,
+    };
+    let executor = branch::executor(
+        &cfg,
+        &JobBackend {
+            vlm: args.vlm.clone(),
+            replay: args.replay.clone(),
+            prompts: args.prompts.clone(),
+        },
+    )?;
     let opts = TrainOptions {
         registry_path: ctx.registry.clone(),
         reviews: ReviewStore::new(&ctx.reviews),
@@ -245,11 +288,11 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
         pause_for_review: args.pause_for_review,
         review_poll: Duration::from_secs(2),
         observer: &bars,
+        executor: executor.as_ref(),
     };
     let outcome = match &args.resume {
         Some(dir) => stage_loop::resume(dir, &opts)?,
         None => {
-            let cfg = resolve(&args)?;
             let dir = match &args.out {
                 Some(d) => d.clone(),
                 None => PathBuf::from("runs").join(format!(
@@ -297,6 +340,13 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
         ms(p.testing),
         ms(p.rendering),
         p.steps
+    );
+    println!(
+        "branches: executor wall {:.1} s against {:.1} s of the longest branch per stage (the barrier's overhead {:.1} s); job files written and imported in {:.2} s",
+        ms(p.executor_wall),
+        ms(p.longest_branch),
+        ms(p.executor_wall.saturating_sub(p.longest_branch)),
+        ms(p.job_files)
     );
     println!("report: {}", outcome.dir.report().display());
     Ok(ExitCode::SUCCESS)

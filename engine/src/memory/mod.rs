@@ -25,6 +25,7 @@ mod clips;
 mod curricula;
 mod episodes;
 mod evaluations;
+mod import;
 mod lifecycle;
 mod reviews;
 mod rewards;

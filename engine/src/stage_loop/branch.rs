@@ -1,9 +1,12 @@
-//! The branches on their worker threads: each trains from a copy of the best policy on
-//! its reward and curriculum, then plays the in-training test, the target test and its
+//! The branches: each is written as a job and run by the run's executor ([`super::job`],
+//! `crate::executor`); in the job's process it trains from the parent policy on its
+//! reward and curriculum, then plays the in-training test, the target test and its
 //! clips.
 
+use super::job::{self, BranchJob};
 use super::{derive_seed, CallItem, Loop, TrainError, TARGET_TEST_STREAM};
 use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
+use crate::executor::InProcess;
 use crate::memory::{EpisodeSummary, MemoryError};
 use crate::trial::{self, DecisionTimes, Driver, TrialEpisode, TrialError};
 use ogr_agents::tasks::{Curriculum, TaskMetrics};
@@ -13,8 +16,6 @@ use ogr_sim::render::ClipRecorder;
 use ogr_sim::{Env as SimEnv, SimError};
 use std::ops::ControlFlow;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 /// Why a branch failed (its text is the branch's recorded failure).
@@ -70,7 +71,7 @@ pub(super) struct BranchPlan {
     pub(super) failure: Option<String>,
 }
 
-/// What a branch's worker returns.
+/// What a branch's job returns.
 pub(super) struct BranchRun {
     pub(super) branch: u32,
     pub(super) policy: Option<Learner>,
@@ -87,6 +88,28 @@ pub(super) struct BranchRun {
     pub(super) agent_time: Duration,
     pub(super) test_time: Duration,
     pub(super) render_time: Duration,
+}
+
+impl BranchRun {
+    /// A branch that has not trained (yet): nothing but `failure`, if any.
+    pub(super) fn untrained(branch: u32, failure: Option<String>) -> BranchRun {
+        BranchRun {
+            branch,
+            policy: None,
+            failure,
+            episodes: 0,
+            test: Vec::new(),
+            test_task: String::new(),
+            target_test: Vec::new(),
+            clips: Vec::new(),
+            times: StepTimes::default(),
+            policy_time: Duration::ZERO,
+            update_time: Duration::ZERO,
+            agent_time: Duration::ZERO,
+            test_time: Duration::ZERO,
+            render_time: Duration::ZERO,
+        }
+    }
 }
 
 impl Loop<'_> {
@@ -122,97 +145,120 @@ impl Loop<'_> {
         )
     }
 
-    /// Trains and tests every branch of `plans` from `start` on worker threads; the
-    /// results in branch order.
+    /// Trains and tests every branch of `plans` from `start`: each with a reward is
+    /// written as a job ([`super::job`]), the run's executor runs the jobs, and what
+    /// they wrote is imported in branch order. The results in branch order.
     pub(super) fn train(
         &self,
         s: u32,
         plans: &[BranchPlan],
-        registry: &Registry,
         start: &Learner,
-    ) -> Vec<BranchRun> {
-        let next = AtomicUsize::new(0);
-        let results: Mutex<Vec<BranchRun>> = Mutex::new(Vec::new());
-        let threads = self.cfg.worker_threads().min(plans.len()).max(1);
-        std::thread::scope(|scope| {
-            for _ in 0..threads {
-                scope.spawn(|| loop {
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    let Some(p) = plans.get(i) else { break };
-                    let r = self.branch(s, p, registry, start);
-                    results.lock().unwrap_or_else(|e| e.into_inner()).push(r);
-                });
+    ) -> Result<Vec<BranchRun>, TrainError> {
+        // What a curriculum regeneration reads of the run, the same for every branch.
+        let curriculum_objective = self
+            .memory
+            .stage_history(self.run)?
+            .iter()
+            .find(|h| h.stage == s)
+            .map(|h| h.curriculum_objective.clone())
+            .unwrap_or_default();
+        let parent_target = match self.memory.parent_of(self.run, s)? {
+            Some(p) => self.memory.target_test(self.run, p.stage, Some(p.branch))?,
+            None => Vec::new(),
+        };
+        let t = Instant::now();
+        let mut dirs = Vec::new();
+        for p in plans {
+            let Some(reward) = &p.reward else { continue };
+            let job = BranchJob {
+                stage: s,
+                branch: p.branch,
+                seed: p.seed,
+                reward: reward.clone(),
+                curriculum: p.curriculum.clone(),
+                failure: p.failure.clone(),
+                curriculum_objective: curriculum_objective.clone(),
+                parent_target: parent_target.clone(),
+            };
+            let dir = self.rd.job(s, p.branch);
+            job::prepare(&dir, &job, &self.cfg, &self.opts.registry_path, start)?;
+            dirs.push((p.branch, dir));
+        }
+        let paths: Vec<PathBuf> = dirs.iter().map(|(_, d)| d.clone()).collect();
+        let opts = self.opts;
+        let worker = |dir: &std::path::Path| {
+            job::run_job(dir, opts.vlm, opts.prompts, opts.observer)
+                .map(|_| ())
+                .map_err(|e| e.to_string())
+        };
+        let in_process = InProcess {
+            threads: self.cfg.worker_threads(),
+            run: &worker,
+        };
+        let mut files = t.elapsed();
+        let t = Instant::now();
+        let results = opts.executor.execute(&paths, &in_process);
+        let executor_wall = t.elapsed();
+        let t = Instant::now();
+        let mut longest = Duration::ZERO;
+        let mut results = dirs.into_iter().zip(results);
+        let mut runs = Vec::new();
+        for p in plans {
+            if p.reward.is_none() {
+                self.opts.observer.branch_finished(s, p.branch, "no reward");
+                runs.push(BranchRun::untrained(p.branch, p.failure.clone()));
+                continue;
             }
-        });
-        let mut runs = results.into_inner().unwrap_or_else(|e| e.into_inner());
-        runs.sort_by_key(|r| r.branch);
-        runs
+            let Some(((b, dir), result)) = results.next() else {
+                break;
+            };
+            let (run, wall) = self.import(b, &dir, result)?;
+            longest = longest.max(wall);
+            runs.push(run);
+        }
+        files += t.elapsed();
+        let mut ph = self.phases();
+        ph.job_files += files;
+        ph.executor_wall += executor_wall;
+        ph.longest_branch += longest;
+        Ok(runs)
     }
 
-    /// Trains one branch from `best` and tests it (runs on a worker thread).
-    pub(super) fn branch(
-        &self,
-        s: u32,
-        plan: &BranchPlan,
-        registry: &Registry,
-        best: &Learner,
-    ) -> BranchRun {
-        let mut out = BranchRun {
-            branch: plan.branch,
-            policy: None,
-            failure: plan.failure.clone(),
-            episodes: 0,
-            test: Vec::new(),
-            test_task: String::new(),
-            target_test: Vec::new(),
-            clips: Vec::new(),
-            times: StepTimes::default(),
-            policy_time: Duration::ZERO,
-            update_time: Duration::ZERO,
-            agent_time: Duration::ZERO,
-            test_time: Duration::ZERO,
-            render_time: Duration::ZERO,
-        };
-        let Some(script) = &plan.reward else {
-            self.opts
-                .observer
-                .branch_finished(s, plan.branch, "no reward");
-            return out;
-        };
-        match self.train_branch(s, plan, script, registry, best, &mut out) {
+    /// Trains one branch of a job from `best` and tests it (in the job's process).
+    pub(super) fn branch(&self, job: &BranchJob, registry: &Registry, best: &Learner) -> BranchRun {
+        let mut out = BranchRun::untrained(job.branch, job.failure.clone());
+        match self.train_branch(job, registry, best, &mut out) {
             Ok(policy) => out.policy = Some(policy),
             Err(why) => out.failure = Some(why.to_string()),
         }
         out
     }
 
-    pub(super) fn train_branch(
+    fn train_branch(
         &self,
-        s: u32,
-        plan: &BranchPlan,
-        script: &str,
+        job: &BranchJob,
         registry: &Registry,
         best: &Learner,
         out: &mut BranchRun,
     ) -> Result<Learner, BranchError> {
         let cfg = &self.cfg;
-        let b = plan.branch;
-        let src = ScriptSource::rhai(format!("stage{s}-branch{b}.rhai"), script.to_string());
+        let (s, b) = (job.stage, job.branch);
+        let src = ScriptSource::rhai(format!("stage{s}-branch{b}.rhai"), job.reward.clone());
         let mut envs = Vec::new();
         for _ in 0..cfg.envs_per_branch {
             let program = RewardProgram::compile(&src, registry, &cfg.limits)?;
             envs.push(
-                DrivingEnv::new(self.sim()?, registry, program, plan.curriculum.clone())?
+                DrivingEnv::new(self.sim()?, registry, program, job.curriculum.clone())?
                     .with_decision_interval(cfg.decision_interval),
             );
         }
         let components: Vec<String> = envs[0].components().to_vec();
         let mut policy = best.try_clone()?;
-        policy.reseed(plan.seed);
-        let mut envs = VecEnv::new(envs, plan.seed)?;
+        policy.reseed(job.seed);
+        let mut envs = VecEnv::new(envs, job.seed)?;
         let rollout = (cfg.ppo.num_steps * cfg.envs_per_branch) as u64;
         let target = cfg.schedule.reward_every;
-        let mut curriculum = plan.curriculum.clone();
+        let mut curriculum = job.curriculum.clone();
         let mut seq = 0;
         let mut next_curriculum = cfg.schedule.curriculum_every;
         while out.episodes < target {
@@ -270,7 +316,7 @@ impl Loop<'_> {
                 next_curriculum += cfg.schedule.curriculum_every;
                 seq += 1;
                 let t = Instant::now();
-                let regen = self.regenerate_curriculum(s, b, seq, &curriculum);
+                let regen = self.regenerate_curriculum(job, seq, &curriculum);
                 out.agent_time += t.elapsed();
                 if let Some(c) = regen.map_err(|e| BranchError::Curriculum(Box::new(e)))? {
                     curriculum = c;

@@ -3,6 +3,7 @@
 //! requests, and the curricula regenerated within a stage.
 
 use super::branch::BranchPlan;
+use super::job::BranchJob;
 use super::{write_file, write_json, CallItem, Loop, TrainError};
 use crate::audit::{AuditJudge, Library};
 use crate::baselines;
@@ -308,24 +309,19 @@ impl Loop<'_> {
     /// The curriculum of a branch regenerated mid-stage from its own recent episodes.
     pub(super) fn regenerate_curriculum(
         &self,
-        s: u32,
-        b: u32,
+        job: &BranchJob,
         seq: u32,
         current: &Curriculum,
     ) -> Result<Option<Curriculum>, TrainError> {
         let cfg = &self.cfg;
+        let (s, b) = (job.stage, job.branch);
         let metrics =
             self.memory
                 .task_metrics(self.run, s, b, Some(cfg.schedule.curriculum_every))?;
-        let history = self.memory.stage_history(self.run)?;
         let actx = CurriculumAnalystContext {
             scenario: self.info.clone(),
             stage: s,
-            objective: history
-                .iter()
-                .find(|h| h.stage == s)
-                .map(|h| h.curriculum_objective.clone())
-                .unwrap_or_default(),
+            objective: job.curriculum_objective.clone(),
             metrics: metrics.clone(),
             previous_curriculum: current.tasks.clone(),
             dialogue: Vec::new(),
@@ -338,10 +334,7 @@ impl Loop<'_> {
             return Ok(None);
         };
         // The parent's target test: of the last earlier stage that chose a branch.
-        let target = match self.memory.parent_of(self.run, s)? {
-            Some(p) => self.memory.target_test(self.run, p.stage, Some(p.branch))?,
-            None => Vec::new(),
-        };
+        let target = job.parent_target.clone();
         let gctx = CurriculumGeneratorContext {
             scenario: self.info.clone(),
             stage: s,

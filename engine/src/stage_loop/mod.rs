@@ -3,8 +3,8 @@
 //!
 //! Each stage: reload the registry → orchestrate (on the orchestrator's cadence) →
 //! analyse reward and curriculum → generate N_G reward-curriculum pairs → train every
-//! branch from the current best policy on worker threads (curricula regenerated every
-//! `curriculum_every` episodes) → test each branch on its hardest task and record clips
+//! branch from the current best policy as jobs of the run's executor (curricula
+//! regenerated every `curriculum_every` episodes) → test each branch on its hardest task and record clips
 //! → score the clips → reflect and keep the chosen branch → checkpoint and mark the
 //! stage complete. Everything is written to the memory as it happens; a killed run
 //! resumes after its last completed stage ([`resume`]).
@@ -13,6 +13,7 @@
 //! parent's artefact, or a neutral default) and the fault is recorded; a reward that
 //! fails mid-training stops its branch, which is marked failed and cannot win.
 
+use crate::executor::Executor;
 use crate::experiment::report::{self, ReportError};
 use crate::memory::{Fault, Memory, MemoryError, RunId};
 use crate::run_dir::RunDir;
@@ -35,6 +36,7 @@ use std::time::{Duration, Instant};
 
 mod branch;
 mod generation;
+pub mod job;
 mod reflection;
 mod seeds;
 mod summary;
@@ -129,6 +131,9 @@ pub struct TrainOptions<'a> {
     pub review_poll: Duration,
     /// Progress reports.
     pub observer: &'a dyn Observer,
+    /// Who runs the branch jobs (`executor::Local` on this machine's threads, or
+    /// `executor::Ray`).
+    pub executor: &'a dyn Executor,
 }
 
 /// What a finished run produced.
@@ -455,14 +460,14 @@ impl<'a> Loop<'a> {
         let plans = (0..cfg.branches)
             .map(|b| self.pair(s, b, &view, &registry, &analysis, &canalysis, parent))
             .collect::<Result<Vec<_>, _>>()?;
-        // 4. Train and test every branch on worker threads, from the best policy (or
-        //    the untrained one, for a method that restarts every stage).
+        // 4. Train and test every branch as a job of the executor, from the best policy
+        //    (or the untrained one, for a method that restarts every stage).
         let start = if cfg.method.restarts_each_stage() {
             initial
         } else {
             best
         };
-        let mut runs = self.train(s, &plans, &registry, start);
+        let mut runs = self.train(s, &plans, start)?;
         // 5. Record each branch: its test, scored clips and checkpoint, or its failure.
         let summaries = self.record(s, &mut runs, &plans, parent)?;
         // 6. Choose the branch that seeds the next stage (or keep the parent).

@@ -140,6 +140,15 @@ pub struct PhaseTimes {
     pub rendering: Duration,
     /// Environment steps of training.
     pub steps: u64,
+    /// Writing the branch jobs and importing their outputs (the driver's cost of the
+    /// files-in/files-out contract).
+    pub job_files: Duration,
+    /// The executor's wall time, summed over stages (first job handed over to last job
+    /// ended: the stage's barrier).
+    pub executor_wall: Duration,
+    /// The longest branch job's own wall time, summed over stages (what the barrier
+    /// would be with no overhead and a node per branch).
+    pub longest_branch: Duration,
 }
 
 /// One line of a finished branch: its episodes and test figures, or why it failed.

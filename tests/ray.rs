@@ -1,0 +1,205 @@
+//! The Ray executor against a real Ray: a head started on loopback (two CPUs), the
+//! tiny preset trained with `--executor ray` and with the local executor, and the two
+//! runs' tables compared byte for byte. Ray comes from `scripts/ray-venv.sh` (a virtual
+//! environment cached under target/); without Python the test says so loudly and
+//! skips. The head is stopped whatever happens (the guard's `Drop`).
+
+#[path = "common/runs.rs"]
+mod runs;
+
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The `ray` command of the cached environment, or None (said loudly) without Python.
+fn ray_command() -> Option<PathBuf> {
+    let script = root().join("scripts/ray-venv.sh");
+    let out = Command::new(&script).output().unwrap();
+    if !out.status.success() {
+        eprintln!(
+            "\n*** SKIPPED: the Ray test needs Python and PyPI; {} failed ({}):\n{}\n",
+            script.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        return None;
+    }
+    Some(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
+}
+
+/// A port nothing listens on now.
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A Ray head started by this test; dropping it stops it and everything it started
+/// (its process group), whatever state the test is in.
+struct Head {
+    child: Child,
+    dashboard: u16,
+    temp: PathBuf,
+}
+
+impl Head {
+    fn start(ray: &Path) -> Head {
+        let dashboard = free_port();
+        let temp = PathBuf::from(format!("/tmp/ogr-ray-{}", std::process::id()));
+        let worker = free_port().clamp(10_000, 60_000);
+        let mut cmd = Command::new(ray);
+        cmd.args(["start", "--head", "--block", "--disable-usage-stats"])
+            .args(["--num-cpus", "2", "--num-gpus", "0"])
+            .args([
+                "--node-ip-address",
+                "127.0.0.1",
+                "--dashboard-host",
+                "127.0.0.1",
+            ])
+            .args(["--object-store-memory", "100000000"])
+            .arg(format!("--port={}", free_port()))
+            .arg(format!("--dashboard-port={dashboard}"))
+            .arg(format!("--ray-client-server-port={}", free_port()))
+            .arg(format!("--node-manager-port={}", free_port()))
+            .arg(format!("--object-manager-port={}", free_port()))
+            .arg(format!("--dashboard-agent-listen-port={}", free_port()))
+            .arg(format!("--dashboard-agent-grpc-port={}", free_port()))
+            .arg(format!("--metrics-export-port={}", free_port()))
+            .arg(format!("--runtime-env-agent-port={}", free_port()))
+            .arg(format!("--min-worker-port={worker}"))
+            .arg(format!("--max-worker-port={}", worker + 100))
+            .arg(format!("--temp-dir={}", temp.display()))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .process_group(0);
+        let child = cmd.spawn().unwrap();
+        Head {
+            child,
+            dashboard,
+            temp,
+        }
+    }
+
+    fn address(&self) -> String {
+        format!("http://127.0.0.1:{}", self.dashboard)
+    }
+
+    /// Waits until the Job Submission API answers.
+    fn wait_ready(&mut self) {
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(120) {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                panic!("ray start exited early: {status}");
+            }
+            if http_get(self.dashboard, "/api/jobs/").is_some_and(|r| r.starts_with("HTTP/1.1 200"))
+            {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(500));
+        }
+        panic!("the Ray dashboard did not answer within 120 s");
+    }
+}
+
+impl Drop for Head {
+    fn drop(&mut self) {
+        let pgid = self.child.id() as i32;
+        // SAFETY: kill(2) with a negative pid signals the process group this test
+        // created for the head (`process_group(0)` made the child its leader); no
+        // memory is shared with the call.
+        unsafe {
+            libc::kill(-pgid, libc::SIGTERM);
+        }
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(15) {
+            if self.child.try_wait().ok().flatten().is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        // SAFETY: as above; whatever of the group survived SIGTERM is killed.
+        unsafe {
+            libc::kill(-pgid, libc::SIGKILL);
+        }
+        let _ = self.child.wait();
+        let _ = std::fs::remove_dir_all(&self.temp);
+    }
+}
+
+/// A GET on loopback (the reply's text), None when nothing answers.
+fn http_get(port: u16, path: &str) -> Option<String> {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+    )
+    .ok()?;
+    let mut reply = String::new();
+    s.read_to_string(&mut reply).ok()?;
+    Some(reply)
+}
+
+/// `ogr train --preset tiny` in `cwd` with `extra` flags; its wall time and stdout.
+fn train(cwd: &Path, extra: &[&str]) -> (f64, String) {
+    std::fs::create_dir_all(cwd).unwrap();
+    let t0 = Instant::now();
+    let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
+        .arg("--registry")
+        .arg(root().join("observation_registry.toml"))
+        .args(["train", "--preset", "tiny", "--seed", "11", "--out", "r"])
+        .args(extra)
+        .current_dir(cwd)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (t0.elapsed().as_secs_f64(), stdout)
+}
+
+/// The final evaluation tables of `ogr train`'s output (what follows "final policy").
+fn final_tables(stdout: &str) -> &str {
+    let start = stdout.find("final policy").expect("no final table");
+    let end = stdout[start..]
+        .find("time ")
+        .map_or(stdout.len(), |e| start + e);
+    &stdout[start..end]
+}
+
+#[test]
+fn the_tiny_preset_on_a_ray_head_gives_the_local_run_byte_for_byte() {
+    let Some(ray) = ray_command() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let mut head = Head::start(&ray);
+    head.wait_ready();
+    let (ray_s, ray_out) = train(
+        &tmp.path().join("ray"),
+        &["--executor", "ray", "--ray-address", &head.address()],
+    );
+    let (local_s, local_out) = train(&tmp.path().join("local"), &[]);
+    drop(head);
+    let memory = |d: &str| tmp.path().join(d).join("r/memory.sqlite");
+    runs::assert_same(&memory("local"), &memory("ray"));
+    assert_eq!(final_tables(&local_out), final_tables(&ray_out));
+    let config = std::fs::read_to_string(tmp.path().join("ray/r/config.toml")).unwrap();
+    assert!(config.contains("executor = \"ray\""), "{config}");
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    eprintln!(
+        "tiny preset: local {local_s:.1} s, ray {ray_s:.1} s (ratio {:.2}); load {}",
+        ray_s / local_s,
+        load.trim()
+    );
+}
