@@ -6,24 +6,14 @@
 mod runs;
 
 use std::path::Path;
-use std::process::Command;
 
+#[path = "common/ogr.rs"]
+mod common_ogr;
+
+/// `ogr ARGS` in `cwd`: its exit status and its stdout and stderr together.
 fn ogr(cwd: &Path, args: &[&str]) -> (i32, String) {
-    let root = env!("CARGO_MANIFEST_DIR");
-    let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
-        .args(["--registry", &format!("{root}/observation_registry.toml")])
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        format!(
-            "{}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        ),
-    )
+    let (code, out, err) = common_ogr::ogr(args, cwd);
+    (code, format!("{out}{err}"))
 }
 
 fn copy_dir(from: &Path, to: &Path) {

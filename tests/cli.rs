@@ -1,22 +1,10 @@
 //! End-to-end tests of the `ogr` binary on the shipped registry and examples.
 
-use std::path::Path;
 use std::process::Command;
 
-fn ogr(args: &[&str], cwd: &Path) -> (i32, String, String) {
-    let root = env!("CARGO_MANIFEST_DIR");
-    let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
-        .args(["--registry", &format!("{root}/observation_registry.toml")])
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("the ogr binary runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+#[path = "common/ogr.rs"]
+mod common_ogr;
+use common_ogr::ogr;
 
 fn example(name: &str) -> String {
     format!("{}/examples/rewards/{name}", env!("CARGO_MANIFEST_DIR"))
