@@ -1,6 +1,6 @@
 //! The Ray executor against a real Ray: a head started on loopback (two CPUs), the
-//! tiny preset trained with `--executor ray` and with the local executor, and the two
-//! runs' tables compared byte for byte. Ray comes from `scripts/ray-venv.sh` (a virtual
+//! tiny preset trained and a two-run experiment run with `--executor ray` and with the
+//! local executor, and the runs' tables compared byte for byte. Ray comes from `scripts/ray-venv.sh` (a virtual
 //! environment cached under target/); without Python the test says so loudly and
 //! skips. The head is stopped whatever happens (the guard's `Drop`).
 
@@ -89,6 +89,21 @@ impl Head {
         }
     }
 
+    /// The branch jobs the head ran to success (`GET /api/jobs/`).
+    fn succeeded_branch_jobs(&self) -> usize {
+        let reply = http_get(self.dashboard, "/api/jobs/").expect("the dashboard answers");
+        let body = &reply[reply.find("\r\n\r\n").expect("a body") + 4..];
+        let jobs: Vec<serde_json::Value> = serde_json::from_str(body).expect(body);
+        jobs.iter()
+            .filter(|j| j["status"] == "SUCCEEDED")
+            .filter(|j| {
+                j["entrypoint"]
+                    .as_str()
+                    .is_some_and(|e| e.contains("'branch' 'run'"))
+            })
+            .count()
+    }
+
     fn address(&self) -> String {
         format!("http://127.0.0.1:{}", self.dashboard)
     }
@@ -149,15 +164,14 @@ fn http_get(port: u16, path: &str) -> Option<String> {
     Some(reply)
 }
 
-/// `ogr train --preset tiny` in `cwd` with `extra` flags; its wall time and stdout.
-fn train(cwd: &Path, extra: &[&str]) -> (f64, String) {
+/// `ogr ARGS` in `cwd` (which it creates); its wall time and stdout.
+fn ogr(cwd: &Path, args: &[&str]) -> (f64, String) {
     std::fs::create_dir_all(cwd).unwrap();
     let t0 = Instant::now();
     let out = Command::new(env!("CARGO_BIN_EXE_ogr"))
         .arg("--registry")
         .arg(root().join("observation_registry.toml"))
-        .args(["train", "--preset", "tiny", "--seed", "11", "--out", "r"])
-        .args(extra)
+        .args(args)
         .current_dir(cwd)
         .output()
         .unwrap();
@@ -179,18 +193,63 @@ fn final_tables(stdout: &str) -> &str {
     &stdout[start..end]
 }
 
+/// `ogr train --preset tiny` in `cwd` with `extra` flags.
+fn train(cwd: &Path, extra: &[&str]) -> (f64, String) {
+    let mut args = vec!["train", "--preset", "tiny", "--seed", "11", "--out", "r"];
+    args.extend(extra);
+    ogr(cwd, &args)
+}
+
+/// `ogr experiment evolution` over two seeds of the tiny preset (two runs) in `cwd`.
+fn experiment(cwd: &Path, extra: &[&str]) {
+    let mut args = vec![
+        "experiment",
+        "evolution",
+        "--preset",
+        "tiny",
+        "--seeds",
+        "2",
+        "--eval-episodes",
+        "1",
+        "--out",
+        "res",
+    ];
+    args.extend(extra);
+    ogr(cwd, &args);
+}
+
+/// An experiment's table (its markdown from the first table row: the command differs).
+fn experiment_table(dir: &Path) -> String {
+    let md = std::fs::read_to_string(dir.join("res/evolution.md")).unwrap();
+    md[md.find("| OGR after").expect("no table")..].to_string()
+}
+
 #[test]
-fn the_tiny_preset_on_a_ray_head_gives_the_local_run_byte_for_byte() {
+fn the_tiny_preset_and_an_experiment_on_a_ray_head_give_the_local_runs_byte_for_byte() {
     let Some(ray) = ray_command() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let mut head = Head::start(&ray);
     head.wait_ready();
-    let (ray_s, ray_out) = train(
-        &tmp.path().join("ray"),
-        &["--executor", "ray", "--ray-address", &head.address()],
-    );
-    let (local_s, local_out) = train(&tmp.path().join("local"), &[]);
+    let ray_flags = ["--executor", "ray", "--ray-address", &head.address()];
+    let (ray_s, ray_out) = train(&tmp.path().join("ray"), &ray_flags);
+    experiment(&tmp.path().join("ray"), &ray_flags);
+    // 2 stages × 2 branches of the run, and of each of the experiment's two runs.
+    assert_eq!(head.succeeded_branch_jobs(), 4 + 2 * 4);
     drop(head);
+    let (local_s, local_out) = train(&tmp.path().join("local"), &[]);
+    experiment(&tmp.path().join("local"), &[]);
+    for seed in [7, 8] {
+        let memory = |d: &str| {
+            tmp.path()
+                .join(d)
+                .join(format!("res/table1/ogr-s{seed}/memory.sqlite"))
+        };
+        runs::assert_same(&memory("local"), &memory("ray"));
+    }
+    assert_eq!(
+        experiment_table(&tmp.path().join("local")),
+        experiment_table(&tmp.path().join("ray"))
+    );
     let memory = |d: &str| tmp.path().join(d).join("r/memory.sqlite");
     runs::assert_same(&memory("local"), &memory("ray"));
     assert_eq!(final_tables(&local_out), final_tables(&ray_out));
