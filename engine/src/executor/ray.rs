@@ -301,6 +301,10 @@ impl Executor for Ray {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::{BufRead, BufReader, Read, Write};
+    use std::net::TcpListener;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Arc;
 
     #[test]
     fn entrypoints_quote_every_argument() {
@@ -343,5 +347,124 @@ mod tests {
         let f = r[0].clone().unwrap_err();
         assert_eq!(f.kind, "unreachable");
         assert!(f.message.contains("127.0.0.1:1/api/jobs/"), "{}", f.message);
+    }
+
+    /// A loopback server speaking the Job Submission API's submit, status and logs
+    /// endpoints as documented: each submission's jobs end as `ends` says in turn (a
+    /// status and an error type); it counts the submissions.
+    fn cluster(ends: Vec<(&'static str, &'static str)>) -> (String, Arc<AtomicUsize>) {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let url = format!("http://{}", listener.local_addr().unwrap());
+        let submitted = Arc::new(AtomicUsize::new(0));
+        let count = submitted.clone();
+        std::thread::spawn(move || {
+            for stream in listener.incoming() {
+                let Ok(mut stream) = stream else { return };
+                let mut reader = BufReader::new(stream.try_clone().unwrap());
+                let (mut line, mut len) = (String::new(), 0usize);
+                reader.read_line(&mut line).unwrap();
+                loop {
+                    let mut h = String::new();
+                    reader.read_line(&mut h).unwrap();
+                    if h.trim_end().is_empty() {
+                        break;
+                    }
+                    if let Some((k, v)) = h.trim_end().split_once(':') {
+                        if k.eq_ignore_ascii_case("content-length") {
+                            len = v.trim().parse().unwrap();
+                        }
+                    }
+                }
+                let mut body = vec![0; len];
+                reader.read_exact(&mut body).unwrap();
+                let path = line.split_whitespace().nth(1).unwrap_or("").to_string();
+                let reply = if line.starts_with("POST /api/jobs/") {
+                    let n = count.fetch_add(1, Ordering::SeqCst);
+                    let req: Value = serde_json::from_slice(&body).unwrap();
+                    assert_eq!(req["entrypoint_num_cpus"], 0.5);
+                    assert!(req["entrypoint"]
+                        .as_str()
+                        .unwrap()
+                        .contains("/jobs/stage1/branch0"));
+                    json!({"job_id": format!("job{n}"), "submission_id": format!("sub{n}")})
+                } else if path.ends_with("/logs") {
+                    json!({"logs": "line one\nError: the reward does not compile\n"})
+                } else if let Some(id) = path.strip_prefix("/api/jobs/sub") {
+                    let n: usize = id.parse().unwrap();
+                    let (status, error_type) = ends[n.min(ends.len() - 1)];
+                    json!({"status": status, "message": "the end", "error_type": error_type})
+                } else {
+                    json!({"ray_version": "test"})
+                };
+                let text = reply.to_string();
+                let out = format!(
+                    "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
+                    text.len()
+                );
+                let _ = stream.write_all(out.as_bytes());
+            }
+        });
+        (url, submitted)
+    }
+
+    fn run_against(ends: Vec<(&'static str, &'static str)>) -> (Result<(), JobFailure>, usize) {
+        let (url, submitted) = cluster(ends);
+        let ray = Ray::new(RaySettings {
+            address: url,
+            program: vec!["ogr".into(), "branch".into(), "run".into()],
+            args: Vec::new(),
+            cpus: 0.5,
+            gpus: 0.0,
+            poll: Duration::from_millis(5),
+            patience: Duration::from_secs(5),
+        });
+        let unused = InProcess {
+            threads: 1,
+            run: &|_| Ok(()),
+        };
+        let mut r = ray.execute(&[PathBuf::from("/runs/r/jobs/stage1/branch0")], &unused);
+        (r.remove(0), submitted.load(Ordering::SeqCst))
+    }
+
+    #[test]
+    fn a_job_lost_with_its_node_is_submitted_once_more() {
+        let (r, submitted) = run_against(vec![
+            ("FAILED", "JOB_SUPERVISOR_ACTOR_DIED"),
+            ("SUCCEEDED", ""),
+        ]);
+        assert_eq!(r, Ok(()));
+        assert_eq!(submitted, 2);
+    }
+
+    #[test]
+    fn a_job_lost_twice_is_a_lost_branch_with_its_log() {
+        let (r, submitted) = run_against(vec![("FAILED", "JOB_SUPERVISOR_ACTOR_DIED")]);
+        let f = r.unwrap_err();
+        assert_eq!((f.kind, submitted), ("lost", 2));
+        assert!(f.message.contains("ray job sub1 FAILED"), "{}", f.message);
+        assert!(
+            f.message.contains("the reward does not compile"),
+            "{}",
+            f.message
+        );
+    }
+
+    #[test]
+    fn a_failed_job_is_not_retried_and_keeps_its_log() {
+        let (r, submitted) = run_against(vec![("FAILED", "JOB_ENTRYPOINT_COMMAND_ERROR")]);
+        let f = r.unwrap_err();
+        assert_eq!((f.kind, submitted), ("failed", 1));
+        assert!(
+            f.message.contains("JOB_ENTRYPOINT_COMMAND_ERROR: the end"),
+            "{}",
+            f.message
+        );
+        assert!(f.message.contains("log tail:\nline one"), "{}", f.message);
+    }
+
+    #[test]
+    fn a_stopped_job_is_a_stopped_branch() {
+        let (r, submitted) = run_against(vec![("STOPPED", "")]);
+        assert_eq!((r.unwrap_err().kind, submitted), ("stopped", 1));
     }
 }
