@@ -14,8 +14,9 @@
 //!   out/                         written by the job:
 //!     memory.sqlite              its episodes (with component sums), agent calls,
 //!                                regenerated curricula and faults
-//!     policy/                    the trained checkpoint
-//!     clips/…, curricula/…       laid out as in the run directory (moved there)
+//!     policy/                    the trained checkpoint (removed once imported)
+//!     clips/…, curricula/…       laid out as in the run directory (moved there on
+//!                                import)
 //!     output.json                BranchOutput, written last: the job finished
 //! ```
 
@@ -327,6 +328,8 @@ fn move_files(from: &Path, to: &Path, top: bool) -> Result<(), TrainError> {
         if src.is_dir() {
             std::fs::create_dir_all(&dst).map_err(|e| io(&dst, e))?;
             move_files(&src, &dst, false)?;
+            // Emptied: what it held is in the run directory now.
+            std::fs::remove_dir(&src).map_err(|e| io(&src, e))?;
         } else if std::fs::rename(&src, &dst).is_err() {
             std::fs::copy(&src, &dst).map_err(|e| io(&dst, e))?;
         }
@@ -373,8 +376,13 @@ impl Loop<'_> {
         self.memory
             .import_branch(self.run, &out.join(MEMORY_FILE))?;
         move_files(&out, self.rd.root(), true)?;
+        // The trained checkpoint is loaded and removed: the stage records the live
+        // branches' checkpoints in the run directory (`checkpoints/`).
         let policy = if output.trained {
-            Some(Learner::load(&out.join(POLICY_DIR))?)
+            let dir = out.join(POLICY_DIR);
+            let policy = Learner::load(&dir)?;
+            std::fs::remove_dir_all(&dir).map_err(|e| io(&dir, e))?;
+            Some(policy)
         } else {
             None
         };
