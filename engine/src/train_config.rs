@@ -12,6 +12,7 @@
 //! ```
 
 use ogr_agents::context::ScenarioInfo;
+use ogr_agents::glue::RegistryRecord;
 use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, PpoConfig};
 use ogr_sandbox::Limits;
 use ogr_sim::env::Controller;
@@ -303,6 +304,10 @@ pub enum Method {
     Ogr,
     /// OGR without the orchestrator (the paper's ablation): a fixed plan.
     OgrNoOrchestrator,
+    /// OGR without clip scores: clips are recorded and their behaviour summaries reach
+    /// the orchestrator, but no scorer is called and the reflection decides on the
+    /// metrics alone (separates the scores' effect from the orchestrator's).
+    OgrNoClipScores,
     /// LearningFlow-style: reward and curriculum generated each stage from numbers and
     /// text only — no orchestrator, no clips, no scoring.
     LearningFlow,
@@ -319,20 +324,36 @@ pub enum Method {
 
 impl Method {
     /// Every method, in Table I's order.
-    pub const ALL: [Method; 6] = [
+    pub const ALL: [Method; 7] = [
         Method::VanillaPpo,
         Method::CurriculumPpo,
         Method::AutoReward,
         Method::LearningFlow,
         Method::OgrNoOrchestrator,
+        Method::OgrNoClipScores,
         Method::Ogr,
     ];
+
+    /// The method named `name` (its kebab-case name), or the names there are.
+    pub fn parse(name: &str) -> Result<Method, String> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
+                format!(
+                    "unknown method `{name}`; expected one of {}",
+                    names.join(", ")
+                )
+            })
+    }
 
     /// The kebab-case name (as in `config.toml`).
     pub fn name(self) -> &'static str {
         match self {
             Method::Ogr => "ogr",
             Method::OgrNoOrchestrator => "ogr-no-orchestrator",
+            Method::OgrNoClipScores => "ogr-no-clip-scores",
             Method::LearningFlow => "learning-flow",
             Method::AutoReward => "auto-reward",
             Method::VanillaPpo => "vanilla-ppo",
@@ -342,7 +363,7 @@ impl Method {
 
     /// Whether the orchestrator plans the stages.
     pub fn orchestrates(self) -> bool {
-        self == Method::Ogr
+        matches!(self, Method::Ogr | Method::OgrNoClipScores)
     }
 
     /// Whether agents generate the rewards (else the expert reward is used and no agent
@@ -355,12 +376,23 @@ impl Method {
     pub fn generates_curricula(self) -> bool {
         matches!(
             self,
-            Method::Ogr | Method::OgrNoOrchestrator | Method::LearningFlow
+            Method::Ogr
+                | Method::OgrNoOrchestrator
+                | Method::OgrNoClipScores
+                | Method::LearningFlow
         )
     }
 
-    /// Whether test clips are rendered and scored.
+    /// Whether test clips are rendered (with their behaviour summaries).
     pub fn uses_clips(self) -> bool {
+        matches!(
+            self,
+            Method::Ogr | Method::OgrNoOrchestrator | Method::OgrNoClipScores
+        )
+    }
+
+    /// Whether the rendered clips are scored by the scoring agent.
+    pub fn uses_clip_scores(self) -> bool {
         matches!(self, Method::Ogr | Method::OgrNoOrchestrator)
     }
 
@@ -480,6 +512,10 @@ pub struct TrainConfig {
     /// GPUs Ray reserves for each branch job (a simulator on a GPU needs one).
     #[serde(default, skip_serializing_if = "is_zero")]
     pub branch_gpus: f64,
+    /// The observation registry the run started with (`ogr train` records it;
+    /// configurations written by hand leave it out).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub registry: Option<RegistryRecord>,
 }
 
 /// Which executor trains the branches.
@@ -585,6 +621,7 @@ impl TrainConfig {
             ray_address: default_ray_address(),
             branch_cpus: 1.0,
             branch_gpus: 0.0,
+            registry: None,
         };
         match p {
             Preset::Paper => base,

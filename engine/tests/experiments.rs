@@ -3,6 +3,7 @@
 //! the paper's.
 
 use ogr_agents::backend::Heuristic;
+use ogr_agents::glue::RegistrySource;
 use ogr_agents::prompts::Prompts;
 use ogr_agents::Role;
 use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
@@ -25,13 +26,16 @@ fn settings(out: &Path) -> ExperimentSettings {
         scenario: "overtaking".into(),
         out: out.to_path_buf(),
         command: "test".into(),
+        methods: Vec::new(),
     }
 }
 
 fn with_options<T>(out: &Path, f: impl FnOnce(&TrainOptions<'_>) -> T) -> T {
     let prompts = Prompts::embedded();
     let opts = TrainOptions {
-        registry_path: Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
+        registry: RegistrySource::File(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
+        ),
         reviews: ReviewStore::new(out.join("reviews")),
         vlm: &Heuristic,
         prompts: &prompts,
@@ -71,7 +75,9 @@ fn table1_and_evolution_run_every_method_as_defined() {
         "auto-reward (iteration 1)",
         "learning-flow",
         "ogr-no-orchestrator",
+        "ogr-no-clip-scores",
         "| ogr |",
+        "OGR minus each method",
         experiment::RULE_ROW,
     ] {
         assert!(table.contains(label), "{label} missing:\n{table}");
@@ -115,6 +121,32 @@ fn table1_and_evolution_run_every_method_as_defined() {
     }
     let (mem, run) = memory(&dir(Method::Ogr));
     assert!(mem.call_count(run, Role::Orchestrator).unwrap() > 0);
+    // Without clip scores: the orchestrator plans, clips are recorded, none is scored.
+    let (mem, run) = memory(&dir(Method::OgrNoClipScores));
+    assert!(mem.call_count(run, Role::Orchestrator).unwrap() > 0);
+    assert_eq!(mem.call_count(run, Role::Scorer).unwrap(), 0);
+    assert!(!mem.clips(run, 1, 0).unwrap().is_empty());
+
+    // The orchestrator's plan changes what the generators write: OGR and its ablation
+    // start from the same seed and policy, yet their rewards and curricula differ.
+    let artefacts = |m: Method| {
+        let (mem, run) = memory(&dir(m));
+        (
+            mem.reward_script(run, 1, 0).unwrap(),
+            mem.curriculum(run, 1, 0).unwrap(),
+        )
+    };
+    let (ogr, ablation) = (artefacts(Method::Ogr), artefacts(Method::OgrNoOrchestrator));
+    assert_ne!(
+        ogr.0, ablation.0,
+        "the same reward with and without the plan"
+    );
+    // OGR's report shows every clip's score and reasons, and the scores' spread.
+    let report = std::fs::read_to_string(dir(Method::Ogr).join("report.md")).unwrap();
+    assert!(
+        report.contains("#### Clips") && report.contains("Behaviour scores over"),
+        "{report}"
+    );
 
     // AutoReward trains from scratch each stage; OGR continues from the best policy.
     let (a1, a2) = (
@@ -180,14 +212,16 @@ fn the_lane_keeping_rule_is_a_deterministic_reference_driver() {
         )
         .unwrap()
     };
-    let rows = test();
+    let played = test();
+    assert_eq!(played.episodes.len(), 4);
+    let rows = played.rows.clone();
     assert_eq!(rows.len(), 2);
     assert_eq!(
         (rows[0].task.as_str(), rows[0].episodes),
         ("empty/mode0", 2)
     );
     assert_eq!(rows[0].success_rate, 1.0, "{rows:?}");
-    assert_eq!(rows, test());
+    assert_eq!(played, test());
 }
 
 #[test]

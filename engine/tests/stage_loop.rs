@@ -3,6 +3,7 @@
 //! the fault-injection run).
 
 use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig};
+use ogr_agents::glue::RegistrySource;
 use ogr_agents::prompts::Prompts;
 use ogr_agents::tasks::TaskMetrics;
 use ogr_agents::{Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
@@ -29,7 +30,7 @@ fn options<'a>(
     observer: &'a dyn Observer,
 ) -> TrainOptions<'a> {
     TrainOptions {
-        registry_path: registry.to_path_buf(),
+        registry: RegistrySource::File(registry.to_path_buf()),
         reviews: ReviewStore::new(reviews),
         vlm,
         prompts,
@@ -42,6 +43,16 @@ fn options<'a>(
 
 fn tiny() -> TrainConfig {
     TrainConfig::preset(Preset::Tiny)
+}
+
+/// The tiny preset without the reward audit: for the tests whose backend hands in a
+/// reward the audit would send back (one that reads a missing variable, or one that
+/// blows its budget on the reference episodes), so that the loop trains on it.
+fn unaudited() -> TrainConfig {
+    TrainConfig {
+        reward_audit: false,
+        ..tiny()
+    }
 }
 
 /// Every training episode of a run: (stage, branch, episode, task, outcome, return bits).
@@ -345,7 +356,7 @@ fn human_in_the_loop(pause: bool) -> Maintainer {
     let dir = tmp.path().join("run");
     let mut opts = options(&registry, &reviews, &vlm, &prompts, &maintainer);
     opts.pause_for_review = pause;
-    let out = stage_loop::start(&dir, tiny(), &opts).unwrap();
+    let out = stage_loop::start(&dir, unaudited(), &opts).unwrap();
     // Stage 1: the request was raised and training went on without the variable.
     assert_eq!(out.stages[0].reviews.len(), 1);
     assert_eq!(out.stages[0].reviews[0].0, "lateral_accel");
@@ -384,7 +395,7 @@ fn a_reward_that_blows_its_budget_mid_training_fails_its_branch_only() {
     let dir = tmp.path().join("run");
     let out = stage_loop::start(
         &dir,
-        tiny(),
+        unaudited(),
         &options(
             &root().join("observation_registry.toml"),
             &tmp.path().join("reviews"),

@@ -9,7 +9,7 @@ use clap::Args;
 use ogr_agents::prompts::Prompts;
 use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
 use ogr_engine::stage_loop::TrainOptions;
-use ogr_engine::train_config::{ExecutorName, Preset, Target, DEFAULT_RAY_ADDRESS};
+use ogr_engine::train_config::{ExecutorName, Method, Preset, Target, DEFAULT_RAY_ADDRESS};
 use ogr_sandbox::ReviewStore;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -44,6 +44,10 @@ pub struct ExperimentArgs {
     /// The results directory.
     #[arg(long, default_value = "results")]
     out: PathBuf,
+    /// Table I's methods, comma-separated (e.g. `ogr,ogr-no-orchestrator`); all when
+    /// absent.
+    #[arg(long, value_delimiter = ',')]
+    methods: Vec<String>,
     /// Where each run's branches train: local or ray (see docs/SCALING.md).
     #[arg(long, default_value = "local")]
     executor: String,
@@ -72,7 +76,7 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
     )?;
     // Experiments file their review requests beside their runs, not in the project's.
     let opts = TrainOptions {
-        registry_path: ctx.registry.clone(),
+        registry: ctx.registry_source()?,
         reviews: ReviewStore::new(args.out.join("reviews")),
         vlm: vlm.as_ref(),
         prompts: &prompts,
@@ -81,6 +85,11 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
         observer: &bars,
         executor: executor.as_ref(),
     };
+    let methods = args
+        .methods
+        .iter()
+        .map(|m| Method::parse(m.trim()).map_err(|e| anyhow!(e)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let settings = ExperimentSettings {
         preset,
         seeds: args.seeds.max(1),
@@ -89,6 +98,7 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
         scenario: args.scenario.clone(),
         out: args.out.clone(),
         command: std::env::args().collect::<Vec<_>>().join(" "),
+        methods,
     };
     let t0 = Instant::now();
     let (path, table) = experiment::run(experiment, &settings, &opts)?;

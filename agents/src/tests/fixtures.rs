@@ -48,6 +48,7 @@ pub fn trajectories() -> Vec<ComponentTrajectory> {
 
 pub fn reward_analyst(s: Scenario, m: Vec<TaskMetrics>) -> RewardAnalystContext {
     RewardAnalystContext {
+        plan: Plan::default(),
         scenario: scenario(s),
         stage: 2,
         objective: "Balance progress and safety.".into(),
@@ -65,6 +66,7 @@ pub fn reward_generator(
     m: Vec<TaskMetrics>,
 ) -> RewardGeneratorContext {
     RewardGeneratorContext {
+        plan: Plan::default(),
         scenario: scenario(s),
         stage: 2,
         variables: variables_of(&registry()),
@@ -74,6 +76,28 @@ pub fn reward_generator(
         previous_script: None,
         dialogue: vec![],
     }
+}
+
+/// Every component of `script` (compiled against the shipped registry) on a default
+/// frame with the variables `set` changed, by name.
+pub fn component_values(script: &str, set: &[(&str, f64)]) -> Vec<(String, f64)> {
+    let registry = registry();
+    let mut p = ogr_sandbox::RewardProgram::compile(
+        &ogr_sandbox::ScriptSource::rhai("t.rhai", script),
+        &registry,
+        &ogr_sandbox::Limits::default(),
+    )
+    .expect("compiles");
+    let mut frame = ogr_sandbox::Frame::defaults(&registry);
+    for (name, v) in set {
+        frame.set(registry.index_of(name).expect(name), *v);
+    }
+    p.evaluate(&frame).expect("evaluates");
+    p.components()
+        .iter()
+        .cloned()
+        .zip(p.values().iter().copied())
+        .collect()
 }
 
 /// A backend that serves a fixed list of replies in order and keeps the requests it

@@ -8,7 +8,9 @@ use super::{derive_seed, CallItem, Loop, TrainError, TARGET_TEST_STREAM};
 use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
 use crate::executor::InProcess;
 use crate::memory::{EpisodeSummary, MemoryError};
-use crate::trial::{self, DecisionTimes, Driver, TrialEpisode, TrialError};
+use crate::scalars::{BranchLog, ScalarLogError, UpdateRecord};
+use crate::trial::{self, Capture, DecisionTimes, Driver, TargetTest, TrialEpisode, TrialError};
+use ogr_agents::context::Plan;
 use ogr_agents::tasks::{Curriculum, TaskMetrics};
 use ogr_policy::{Learner, PolicyError, VecEnv};
 use ogr_sandbox::{EvalError, PrepareError, Registry, RewardProgram, ScriptSource};
@@ -42,6 +44,9 @@ pub(super) enum BranchError {
     /// Training failed for another reason.
     #[error("training failed: {0}")]
     Training(#[source] PolicyError),
+    /// The branch's scalar logs could not be written.
+    #[error(transparent)]
+    Log(#[from] ScalarLogError),
     /// Regenerating the curriculum failed.
     #[error(transparent)]
     Curriculum(Box<TrainError>),
@@ -69,6 +74,8 @@ pub(super) struct BranchPlan {
     pub(super) reward: Option<String>,
     pub(super) curriculum: Curriculum,
     pub(super) failure: Option<String>,
+    /// The stage's plan (the curricula regenerated within the stage follow it too).
+    pub(super) stage_plan: Plan,
 }
 
 /// What a branch's job returns.
@@ -81,6 +88,8 @@ pub(super) struct BranchRun {
     pub(super) test_task: String,
     /// The target test, one row per target task (empty without one).
     pub(super) target_test: Vec<TaskMetrics>,
+    /// The target test's episodes (the clips are chosen among them).
+    pub(super) target_episodes: Vec<TrialEpisode>,
     pub(super) clips: Vec<(TrialEpisode, PathBuf, Vec<PathBuf>)>,
     pub(super) times: StepTimes,
     pub(super) policy_time: Duration,
@@ -101,6 +110,7 @@ impl BranchRun {
             test: Vec::new(),
             test_task: String::new(),
             target_test: Vec::new(),
+            target_episodes: Vec::new(),
             clips: Vec::new(),
             times: StepTimes::default(),
             policy_time: Duration::ZERO,
@@ -121,10 +131,10 @@ impl Loop<'_> {
         policy: &mut Learner,
         sim: &mut SimEnv,
         times: &mut DecisionTimes,
-    ) -> Result<Vec<TaskMetrics>, TrialError> {
+    ) -> Result<TargetTest, TrialError> {
         let cfg = &self.cfg;
         if cfg.target_test_episodes == 0 {
-            return Ok(Vec::new());
+            return Ok(TargetTest::default());
         }
         let tasks = self.target.test_tasks();
         trial::target_test(
@@ -155,13 +165,6 @@ impl Loop<'_> {
         start: &Learner,
     ) -> Result<Vec<BranchRun>, TrainError> {
         // What a curriculum regeneration reads of the run, the same for every branch.
-        let curriculum_objective = self
-            .memory
-            .stage_history(self.run)?
-            .iter()
-            .find(|h| h.stage == s)
-            .map(|h| h.curriculum_objective.clone())
-            .unwrap_or_default();
         let parent_target = match self.memory.parent_of(self.run, s)? {
             Some(p) => self.memory.target_test(self.run, p.stage, Some(p.branch))?,
             None => Vec::new(),
@@ -177,11 +180,11 @@ impl Loop<'_> {
                 reward: reward.clone(),
                 curriculum: p.curriculum.clone(),
                 failure: p.failure.clone(),
-                curriculum_objective: curriculum_objective.clone(),
                 parent_target: parent_target.clone(),
+                stage_plan: p.stage_plan.clone(),
             };
             let dir = self.rd.job(s, p.branch);
-            job::prepare(&dir, &job, &self.cfg, &self.opts.registry_path, start)?;
+            job::prepare(&dir, &job, &self.cfg, &self.opts.registry, start)?;
             dirs.push((p.branch, dir));
         }
         let paths: Vec<PathBuf> = dirs.iter().map(|(_, d)| d.clone()).collect();
@@ -261,11 +264,17 @@ impl Loop<'_> {
         let mut curriculum = job.curriculum.clone();
         let mut seq = 0;
         let mut next_curriculum = cfg.schedule.curriculum_every;
+        let mut log = BranchLog::create(&self.rd.logs(s, b), &components)?;
         while out.episodes < target {
             let t = Instant::now();
             let mut update = Duration::ZERO;
+            let mut last = None;
             let trained = policy.train(&mut envs, rollout, &mut |p| {
                 update += p.update_time;
+                last = Some(UpdateRecord {
+                    env_steps: p.env_steps,
+                    stats: p.stats.to_vec(),
+                });
                 ControlFlow::Continue(())
             });
             let elapsed = t.elapsed();
@@ -300,6 +309,9 @@ impl Loop<'_> {
                 })
                 .collect();
             self.memory.record_episodes(self.run, &rows)?;
+            if let Some(u) = &last {
+                log.update(u, &rows)?;
+            }
             self.opts
                 .observer
                 .branch_progress(s, b, out.episodes.min(target), target);
@@ -347,7 +359,9 @@ impl Loop<'_> {
                 &mut times,
             )?);
         }
-        out.target_test = self.target_test(s, &mut policy, &mut sim, &mut times)?;
+        let target = self.target_test(s, &mut policy, &mut sim, &mut times)?;
+        out.target_test = target.rows;
+        out.target_episodes = target.episodes;
         out.test_time += t.elapsed();
         let t = Instant::now();
         let dir = self.rd.clips(s);
@@ -360,8 +374,19 @@ impl Loop<'_> {
         } else {
             0
         };
-        for (k, i) in trial::pick_clips(&out.test, clips).into_iter().enumerate() {
-            let ep = &out.test[i];
+        // The clips represent the branch on the target test's episodes (the same seeds
+        // for every branch of the stage), stratified by outcome; without a target test,
+        // on its own test.
+        let pool = if out.target_episodes.is_empty() {
+            &out.test
+        } else {
+            &out.target_episodes
+        };
+        let picked: Vec<TrialEpisode> = trial::pick_clips(pool, clips)
+            .into_iter()
+            .map(|i| pool[i].clone())
+            .collect();
+        for (k, ep) in picked.iter().enumerate() {
             let mut rec = ClipRecorder::new(cfg.clip_stride);
             let again = trial::play(
                 &mut Driver::Policy(&mut policy),
@@ -369,7 +394,11 @@ impl Loop<'_> {
                 ep.task,
                 ep.seed,
                 cfg.decision_interval,
-                Some(&mut rec),
+                Some(Capture {
+                    recorder: &mut rec,
+                    stride: cfg.clip_stride,
+                    key_frames: cfg.frames_per_clip,
+                }),
                 &mut times,
             )?;
             let gif = dir.join(format!("branch{b}-clip{k}.gif"));
@@ -382,9 +411,21 @@ impl Loop<'_> {
             }
             let mut again = again;
             again.info.branch = b;
+            write_behaviour(&gif, &again.info)?;
             out.clips.push((again, gif, frames));
         }
         out.render_time += t.elapsed();
         Ok(policy)
     }
+}
+
+/// The clip's summary numbers and behaviour summary beside its GIF (`….json`), where
+/// the next stage's orchestrator and `report.md` read them.
+fn write_behaviour(
+    gif: &std::path::Path,
+    info: &ogr_agents::context::ClipInfo,
+) -> Result<(), BranchError> {
+    let path = crate::run_view::clip_summary_path(gif);
+    let text = serde_json::to_string_pretty(info).unwrap_or_default();
+    std::fs::write(&path, text).map_err(|source| BranchError::Io { path, source })
 }

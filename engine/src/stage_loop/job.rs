@@ -28,7 +28,8 @@ use crate::memory::Memory;
 use crate::run_dir::RunDir;
 use crate::train_config::TrainConfig;
 use crate::trial::TrialEpisode;
-use ogr_agents::context::ClipInfo;
+use ogr_agents::context::{ClipInfo, Plan};
+use ogr_agents::glue::RegistrySource;
 use ogr_agents::prompts::Prompts;
 use ogr_agents::tasks::{Curriculum, TaskMetrics};
 use ogr_agents::Vlm;
@@ -71,10 +72,10 @@ pub struct BranchJob {
     pub curriculum: Curriculum,
     /// A failure already known when the pair was made (kept with the branch).
     pub failure: Option<String>,
-    /// The stage's curriculum objective (what a regeneration's analysis is given).
-    pub curriculum_objective: String,
     /// The parent's target test (what a regeneration's generator is given).
     pub parent_target: Vec<TaskMetrics>,
+    /// The stage's plan (the curricula regenerated within the stage follow it too).
+    pub stage_plan: Plan,
 }
 
 /// One test episode as a job writes it.
@@ -119,6 +120,8 @@ pub struct BranchOutput {
     pub test_task: String,
     /// The target test, one row per target task.
     pub target_test: Vec<TaskMetrics>,
+    /// The target test's episodes (the clips are chosen among them).
+    pub target_episodes: Vec<EpisodeRecord>,
     /// The clips.
     pub clips: Vec<ClipOutput>,
     /// Simulation and reward time.
@@ -177,6 +180,7 @@ impl BranchOutput {
             test: r.test.iter().map(EpisodeRecord::of).collect(),
             test_task: r.test_task.clone(),
             target_test: r.target_test.clone(),
+            target_episodes: r.target_episodes.iter().map(EpisodeRecord::of).collect(),
             clips: r
                 .clips
                 .iter()
@@ -198,11 +202,14 @@ impl BranchOutput {
 
     /// The branch run it describes, its files in `root` and its policy `policy`.
     fn into_run(self, policy: Option<Learner>, root: &Path) -> Result<BranchRun, String> {
-        let test = self
-            .test
-            .iter()
-            .map(EpisodeRecord::episode)
-            .collect::<Result<_, _>>()?;
+        let episodes = |records: &[EpisodeRecord]| {
+            records
+                .iter()
+                .map(EpisodeRecord::episode)
+                .collect::<Result<Vec<_>, _>>()
+        };
+        let test = episodes(&self.test)?;
+        let target_episodes = episodes(&self.target_episodes)?;
         let clips = self
             .clips
             .iter()
@@ -222,6 +229,7 @@ impl BranchOutput {
             test,
             test_task: self.test_task,
             target_test: self.target_test,
+            target_episodes,
             clips,
             times: self.times,
             policy_time: self.policy_time,
@@ -249,7 +257,7 @@ pub(super) fn prepare(
     dir: &Path,
     job: &BranchJob,
     cfg: &TrainConfig,
-    registry: &Path,
+    registry: &RegistrySource,
     parent: &Learner,
 ) -> Result<(), TrainError> {
     if dir.exists() {
@@ -260,7 +268,8 @@ pub(super) fn prepare(
     let config = dir.join(CONFIG_FILE);
     std::fs::write(&config, cfg.to_toml()?).map_err(|e| io(&config, e))?;
     let reg = dir.join(REGISTRY_FILE);
-    std::fs::copy(registry, &reg).map_err(|e| io(&reg, e))?;
+    let text = registry.text()?;
+    std::fs::write(&reg, text.as_bytes()).map_err(|e| io(&reg, e))?;
     parent.save(&dir.join(PARENT_DIR))?;
     Ok(())
 }
@@ -289,7 +298,7 @@ pub fn run_job(
     let memory = Memory::open(&out.join(MEMORY_FILE))?;
     let run = memory.start_run("branch-job", &cfg.scenario, cfg.seed, &text)?;
     let opts = TrainOptions {
-        registry_path: dir.join(REGISTRY_FILE),
+        registry: RegistrySource::File(dir.join(REGISTRY_FILE)),
         reviews: ReviewStore::new(dir.join("reviews")),
         vlm,
         prompts,
