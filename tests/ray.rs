@@ -11,7 +11,7 @@ use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 fn root() -> &'static Path {
@@ -34,13 +34,25 @@ fn ray_command() -> Option<PathBuf> {
     Some(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
 }
 
-/// A port nothing listens on now.
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
+/// `n` distinct ports nothing listens on now (from the kernel's ephemeral range, all
+/// bound at once so none comes twice).
+fn free_ports(n: usize) -> Vec<u16> {
+    let held: Vec<TcpListener> = (0..n)
+        .map(|_| TcpListener::bind("127.0.0.1:0").unwrap())
+        .collect();
+    held.iter()
+        .map(|l| l.local_addr().unwrap().port())
+        .collect()
+}
+
+/// The first of 101 consecutive free ports for Ray's workers, below the ephemeral
+/// range (32768 and up on Linux) that [`free_ports`] draws from, so the two never
+/// overlap (Ray refuses to start when they do).
+fn worker_ports() -> u16 {
+    (10_000..32_000u16)
+        .step_by(101)
+        .find(|&base| (base..=base + 100).all(|p| TcpListener::bind(("127.0.0.1", p)).is_ok()))
+        .expect("no free range of 101 ports below 32000")
 }
 
 /// A Ray head started by this test; dropping it stops it and everything it started
@@ -49,13 +61,17 @@ struct Head {
     child: Child,
     dashboard: u16,
     temp: PathBuf,
+    log: PathBuf,
 }
 
 impl Head {
-    fn start(ray: &Path) -> Head {
-        let dashboard = free_port();
+    /// Starts a head, its output in `log`.
+    fn start(ray: &Path, log: &Path) -> Head {
+        let ports = free_ports(9);
+        let dashboard = ports[0];
         let temp = PathBuf::from(format!("/tmp/ogr-ray-{}", std::process::id()));
-        let worker = free_port().clamp(10_000, 60_000);
+        let worker = worker_ports();
+        let out = std::fs::File::create(log).unwrap();
         let mut cmd = Command::new(ray);
         cmd.args(["start", "--head", "--block", "--disable-usage-stats"])
             .args(["--num-cpus", "2", "--num-gpus", "0"])
@@ -66,26 +82,27 @@ impl Head {
                 "127.0.0.1",
             ])
             .args(["--object-store-memory", "100000000"])
-            .arg(format!("--port={}", free_port()))
+            .arg(format!("--port={}", ports[1]))
             .arg(format!("--dashboard-port={dashboard}"))
-            .arg(format!("--ray-client-server-port={}", free_port()))
-            .arg(format!("--node-manager-port={}", free_port()))
-            .arg(format!("--object-manager-port={}", free_port()))
-            .arg(format!("--dashboard-agent-listen-port={}", free_port()))
-            .arg(format!("--dashboard-agent-grpc-port={}", free_port()))
-            .arg(format!("--metrics-export-port={}", free_port()))
-            .arg(format!("--runtime-env-agent-port={}", free_port()))
+            .arg(format!("--ray-client-server-port={}", ports[2]))
+            .arg(format!("--node-manager-port={}", ports[3]))
+            .arg(format!("--object-manager-port={}", ports[4]))
+            .arg(format!("--dashboard-agent-listen-port={}", ports[5]))
+            .arg(format!("--dashboard-agent-grpc-port={}", ports[6]))
+            .arg(format!("--metrics-export-port={}", ports[7]))
+            .arg(format!("--runtime-env-agent-port={}", ports[8]))
             .arg(format!("--min-worker-port={worker}"))
             .arg(format!("--max-worker-port={}", worker + 100))
             .arg(format!("--temp-dir={}", temp.display()))
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
+            .stdout(out.try_clone().unwrap())
+            .stderr(out)
             .process_group(0);
         let child = cmd.spawn().unwrap();
         Head {
             child,
             dashboard,
             temp,
+            log: log.to_path_buf(),
         }
     }
 
@@ -113,7 +130,8 @@ impl Head {
         let t0 = Instant::now();
         while t0.elapsed() < Duration::from_secs(120) {
             if let Some(status) = self.child.try_wait().unwrap() {
-                panic!("ray start exited early: {status}");
+                let log = std::fs::read_to_string(&self.log).unwrap_or_default();
+                panic!("ray start exited early ({status}):\n{log}");
             }
             if http_get(self.dashboard, "/api/jobs/").is_some_and(|r| r.starts_with("HTTP/1.1 200"))
             {
@@ -228,7 +246,7 @@ fn experiment_table(dir: &Path) -> String {
 fn the_tiny_preset_and_an_experiment_on_a_ray_head_give_the_local_runs_byte_for_byte() {
     let Some(ray) = ray_command() else { return };
     let tmp = tempfile::tempdir().unwrap();
-    let mut head = Head::start(&ray);
+    let mut head = Head::start(&ray, &tmp.path().join("ray-head.log"));
     head.wait_ready();
     let ray_flags = ["--executor", "ray", "--ray-address", &head.address()];
     let (ray_s, ray_out) = train(&tmp.path().join("ray"), &ray_flags);
