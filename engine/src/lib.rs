@@ -24,6 +24,7 @@ pub mod audit;
 pub mod baselines;
 pub mod behaviour_summary;
 pub mod driving_env;
+pub mod executor;
 pub mod experiment;
 pub mod memory;
 pub mod run_dir;

@@ -9,6 +9,7 @@
 //!   checkpoints/initial/     the untrained policy (seeded)
 //!   checkpoints/stage2/branch1/
 //!   clips/stage2/branch1-clip0.gif, branch1-clip0-frame0.png, …
+//!   jobs/stage2/branch1/     the branch's job: files in, and out/ (stage_loop::job)
 //!   logs/stage2/branch1/     metrics.csv and events.out.tfevents.* (one row per update)
 //!   report.md, plots/*.png   written at the end (and rewritten after each stage)
 //!   plots/*.svg              the same plots as vector images
@@ -86,6 +87,14 @@ impl RunDir {
     /// `report.md`.
     pub fn report(&self) -> PathBuf {
         self.root.join("report.md")
+    }
+
+    /// `jobs/stage<s>/branch<b>/`: the branch's job directory.
+    pub fn job(&self, stage: u32, branch: u32) -> PathBuf {
+        self.root
+            .join("jobs")
+            .join(format!("stage{stage}"))
+            .join(format!("branch{branch}"))
     }
 
     /// `plots/`.

@@ -31,6 +31,7 @@ fn options<'a>(tmp: &Path, vlm: &'a dyn Vlm, prompts: &'a Prompts) -> TrainOptio
         pause_for_review: false,
         review_poll: Duration::from_millis(50),
         observer: &Quiet,
+        executor: &ogr_engine::executor::Local,
     }
 }
 

@@ -93,6 +93,7 @@ pub fn run(ctx: &Context, args: BenchTrainArgs) -> anyhow::Result<ExitCode> {
         pause_for_review: false,
         review_poll: Duration::from_secs(2),
         observer: &Quiet,
+        executor: &ogr_engine::executor::Local,
     };
     let t = Instant::now();
     let outcome = stage_loop::start(&dir, cfg, &opts);

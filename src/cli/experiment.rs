@@ -1,6 +1,7 @@
 //! `ogr experiment table1|evolution|generalization|compat|timing`: the paper's tables as
 //! runs of the training loop, written as markdown under a results directory.
 
+use super::branch::{executor_of, JobBackend};
 use super::train::{backend, Bars};
 use super::Context;
 use anyhow::anyhow;
@@ -8,7 +9,7 @@ use clap::Args;
 use ogr_agents::prompts::Prompts;
 use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
 use ogr_engine::stage_loop::TrainOptions;
-use ogr_engine::train_config::{Method, Preset, Target};
+use ogr_engine::train_config::{ExecutorName, Method, Preset, Target, DEFAULT_RAY_ADDRESS};
 use ogr_sandbox::ReviewStore;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -47,6 +48,12 @@ pub struct ExperimentArgs {
     /// absent.
     #[arg(long, value_delimiter = ',')]
     methods: Vec<String>,
+    /// Where each run's branches train: local or ray (see docs/SCALING.md).
+    #[arg(long, default_value = "local")]
+    executor: String,
+    /// The Ray dashboard's address.
+    #[arg(long, default_value = DEFAULT_RAY_ADDRESS)]
+    ray_address: String,
 }
 
 /// Runs `ogr experiment`.
@@ -57,6 +64,16 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
     let vlm = backend(&args.vlm, args.replay.as_ref(), None)?;
     let prompts = Prompts::embedded();
     let bars = Bars::new();
+    let executor = executor_of(
+        ExecutorName::parse(&args.executor).map_err(|e| anyhow!(e))?,
+        &args.ray_address,
+        (1.0, 0.0),
+        &JobBackend {
+            vlm: args.vlm.clone(),
+            replay: args.replay.clone(),
+            prompts: None,
+        },
+    )?;
     // Experiments file their review requests beside their runs, not in the project's.
     let opts = TrainOptions {
         registry: ctx.registry_source()?,
@@ -66,6 +83,7 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
         pause_for_review: false,
         review_poll: Duration::from_secs(2),
         observer: &bars,
+        executor: executor.as_ref(),
     };
     let methods = args
         .methods

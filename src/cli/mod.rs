@@ -4,6 +4,7 @@
 pub mod agents;
 pub mod audit;
 pub mod bench_train;
+pub mod branch;
 pub mod experiment;
 pub mod registry;
 pub mod review;

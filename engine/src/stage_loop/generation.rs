@@ -3,6 +3,7 @@
 //! requests, and the curricula regenerated within a stage.
 
 use super::branch::BranchPlan;
+use super::job::BranchJob;
 use super::{write_file, write_json, CallItem, Loop, TrainError};
 use crate::audit::{AuditJudge, Library};
 use crate::baselines;
@@ -344,13 +345,12 @@ impl Loop<'_> {
     /// under the stage's `plan`.
     pub(super) fn regenerate_curriculum(
         &self,
-        s: u32,
-        b: u32,
+        job: &BranchJob,
         seq: u32,
         current: &Curriculum,
-        plan: &Plan,
     ) -> Result<Option<Curriculum>, TrainError> {
         let cfg = &self.cfg;
+        let (s, b, plan) = (job.stage, job.branch, &job.stage_plan);
         let metrics =
             self.memory
                 .task_metrics(self.run, s, b, Some(cfg.schedule.curriculum_every))?;
@@ -371,10 +371,7 @@ impl Loop<'_> {
             return Ok(None);
         };
         // The parent's target test: of the last earlier stage that chose a branch.
-        let target = match self.memory.parent_of(self.run, s)? {
-            Some(p) => self.memory.target_test(self.run, p.stage, Some(p.branch))?,
-            None => Vec::new(),
-        };
+        let target = job.parent_target.clone();
         let gctx = CurriculumGeneratorContext {
             scenario: self.info.clone(),
             stage: s,
