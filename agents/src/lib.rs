@@ -18,7 +18,8 @@
 //! * [`demo`] — one round per role on a sample context.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue.
 //! * `loopback` (feature `loopback`, and in this crate's tests) — OpenAI-compatible
-//!   servers on loopback that validate like vLLM, Ollama, llama.cpp and OpenAI.
+//!   servers on loopback that validate like vLLM, Ollama, llama.cpp and OpenAI;
+//!   `scripted`, a backend that answers with fixed replies (both test doubles).
 //!
 //! ```
 //! use ogr_agents::{agents::{Agents, Call}, backend::Heuristic, context::*, prompts::Prompts};
@@ -52,6 +53,8 @@ pub mod glue;
 pub mod loopback;
 pub mod parse;
 pub mod prompts;
+#[cfg(any(test, feature = "loopback"))]
+pub mod scripted;
 pub mod tasks;
 pub mod vlm;
 

@@ -4,11 +4,9 @@ use crate::backend::heuristic::core_names;
 use crate::context::*;
 use crate::glue::load_registry;
 use crate::tasks::TaskMetrics;
-use crate::vlm::{Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_sandbox::Registry;
 use ogr_sim::Scenario;
 use std::path::PathBuf;
-use std::sync::Mutex;
 
 /// The shipped registry, loaded against the simulator's catalogue.
 pub fn registry() -> Registry {
@@ -100,39 +98,4 @@ pub fn component_values(script: &str, set: &[(&str, f64)]) -> Vec<(String, f64)>
         .collect()
 }
 
-/// A backend that serves a fixed list of replies in order and keeps the requests it
-/// saw: a test double for the repair loop (it is not a model and says so in its name).
-pub struct Scripted {
-    pub replies: Mutex<Vec<String>>,
-    pub seen: Mutex<Vec<VlmRequest>>,
-}
-
-impl Scripted {
-    pub fn new(replies: &[&str]) -> Self {
-        Self {
-            replies: Mutex::new(replies.iter().rev().map(|s| s.to_string()).collect()),
-            seen: Mutex::new(Vec::new()),
-        }
-    }
-}
-
-impl Vlm for Scripted {
-    fn call(&self, req: &VlmRequest) -> Result<VlmResponse, VlmError> {
-        self.seen.lock().unwrap().push(req.clone());
-        let text = self
-            .replies
-            .lock()
-            .unwrap()
-            .pop()
-            .ok_or(VlmError::Config("scripted replies ran out".into()))?;
-        Ok(VlmResponse {
-            text,
-            usage: Default::default(),
-            latency: Default::default(),
-            truncated: false,
-        })
-    }
-    fn name(&self) -> String {
-        "scripted-test-double".into()
-    }
-}
+pub use crate::scripted::Scripted;

@@ -12,11 +12,10 @@ use ogr_agents::context::{
     variables_of, ComponentTrajectory, RewardAnalystContext, RewardGeneratorContext, ScenarioInfo,
 };
 use ogr_agents::prompts::Prompts;
+use ogr_agents::scripted::Scripted;
 use ogr_agents::tasks::TaskMetrics;
-use ogr_agents::vlm::{Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_sandbox::{Limits, RewardProgram, ScriptSource};
 use ogr_sim::env::Controller;
-use std::sync::Mutex;
 
 fn metrics(task: &str, sr: f64, cr: f64, tor: f64) -> TaskMetrics {
     TaskMetrics {
@@ -124,43 +123,6 @@ fn every_embedded_reward_passes_the_audit() {
     }
 }
 
-/// A backend that answers with fixed replies in order and keeps what it was sent: a
-/// test double for the repair loop, not a model.
-struct Scripted {
-    replies: Mutex<Vec<String>>,
-    seen: Mutex<Vec<VlmRequest>>,
-}
-
-impl Scripted {
-    fn new(replies: &[&str]) -> Self {
-        Self {
-            replies: Mutex::new(replies.iter().rev().map(|s| s.to_string()).collect()),
-            seen: Mutex::new(Vec::new()),
-        }
-    }
-}
-
-impl Vlm for Scripted {
-    fn call(&self, req: &VlmRequest) -> Result<VlmResponse, VlmError> {
-        self.seen.lock().unwrap().push(req.clone());
-        let text = self
-            .replies
-            .lock()
-            .unwrap()
-            .pop()
-            .ok_or(VlmError::Config("scripted replies ran out".into()))?;
-        Ok(VlmResponse {
-            text,
-            usage: Default::default(),
-            latency: Default::default(),
-            truncated: false,
-        })
-    }
-    fn name(&self) -> String {
-        "scripted-test-double".into()
-    }
-}
-
 /// The first expert reward: a collision's -10 against ~150 of progress.
 const CRASH_PAYS: &str = "```rhai\nfn reward(obs) {\n    #{\n        progress: clamp(obs.progress_step / 2.0, -1.0, 1.0),\n        collision: if obs.collision { -10.0 } else { 0.0 },\n        terminal: if obs.success { 10.0 } else if obs.timeout { -5.0 } else { 0.0 },\n    }\n}\n```";
 
@@ -196,8 +158,13 @@ fn generator_context() -> RewardGeneratorContext {
     }
 }
 
-#[test]
-fn a_reward_where_crashing_pays_goes_back_with_the_numbers_and_its_fix_is_used() {
+/// The reward generator behind `vlm`, judged by the audit on overtaking.
+fn generate_audited(
+    vlm: &Scripted,
+) -> Result<
+    ogr_agents::agents::Answer<ogr_agents::agents::GeneratedReward>,
+    ogr_agents::agents::AgentError,
+> {
     let registry = registry();
     let library = Library::cached(
         &Target::parse("overtaking").unwrap(),
@@ -208,19 +175,21 @@ fn a_reward_where_crashing_pays_goes_back_with_the_numbers_and_its_fix_is_used()
         registry: &registry,
         library,
     };
+    let prompts = Prompts::embedded();
+    Agents::new(vlm, &prompts).generate_reward(
+        &generator_context(),
+        &registry,
+        &Limits::default(),
+        &judge,
+        Call::text(1, 0, 0),
+    )
+}
+
+#[test]
+fn a_reward_where_crashing_pays_goes_back_with_the_numbers_and_its_fix_is_used() {
     let expert = format!("```rhai\n{EXPERT_REWARD}\n```");
     let vlm = Scripted::new(&[CRASH_PAYS, &expert]);
-    let prompts = Prompts::embedded();
-    let agents = Agents::new(&vlm, &prompts);
-    let out = agents
-        .generate_reward(
-            &generator_context(),
-            &registry,
-            &Limits::default(),
-            &judge,
-            Call::text(1, 0, 0),
-        )
-        .expect("the second reply passes");
+    let out = generate_audited(&vlm).expect("the second reply passes");
     assert_eq!(out.exchanges.len(), 2);
     assert!(
         out.value.script.contains("route_length"),
@@ -238,29 +207,9 @@ fn a_reward_where_crashing_pays_goes_back_with_the_numbers_and_its_fix_is_used()
 
 #[test]
 fn a_reward_that_stays_wrong_is_rejected_after_the_rounds() {
-    let registry = registry();
-    let library = Library::cached(
-        &Target::parse("overtaking").unwrap(),
-        Controller::PurePursuit,
-    )
-    .unwrap();
-    let judge = AuditJudge {
-        registry: &registry,
-        library,
-    };
     let vlm = Scripted::new(&[CRASH_PAYS; 8]);
-    let prompts = Prompts::embedded();
-    let agents = Agents::new(&vlm, &prompts);
-    let rounds = agents.settings.repair_rounds;
-    let e = agents
-        .generate_reward(
-            &generator_context(),
-            &registry,
-            &Limits::default(),
-            &judge,
-            Call::text(1, 0, 0),
-        )
-        .expect_err("never ordered");
+    let rounds = ogr_agents::agents::AgentSettings::default().repair_rounds;
+    let e = generate_audited(&vlm).expect_err("never ordered");
     match &e.kind {
         AgentErrorKind::Rejected { attempts, problem } => {
             assert_eq!(*attempts as usize, rounds as usize + 1);
