@@ -121,18 +121,25 @@ pub struct Turn {
 pub struct StageRecord {
     /// Stage number.
     pub stage: u32,
-    /// The branch the reflection agent chose.
+    /// The branch whose policy the stage handed on (none when the stage kept the policy
+    /// it started from, or every branch failed).
     pub chosen_branch: Option<u32>,
+    /// The branch the reflection picked. It differs from `chosen_branch` (which is then
+    /// none) when the policy the stage started from did better on the target test than
+    /// the pick and was kept: the pick is still the stage's attempt, the one the record
+    /// below describes and the next stage plans from.
+    #[serde(default)]
+    pub picked_branch: Option<u32>,
     /// The plan's reward objective.
     pub reward_objective: String,
     /// The plan's curriculum objective.
     pub curriculum_objective: String,
-    /// The chosen branch's curriculum.
+    /// The picked branch's curriculum.
     pub curriculum: Vec<TaskWeight>,
-    /// The chosen branch's test metrics: its curriculum test, then its target test
+    /// The picked branch's test metrics: its curriculum test, then its target test
     /// (one row per target task) when the run has one.
     pub metrics: Vec<TaskMetrics>,
-    /// The chosen branch's mean behaviour score.
+    /// The picked branch's mean behaviour score.
     pub mean_score: Option<f64>,
 }
 

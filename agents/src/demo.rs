@@ -147,6 +147,7 @@ pub fn run(
                 history: vec![StageRecord {
                     stage: 1,
                     chosen_branch: Some(0),
+                    picked_branch: Some(0),
                     reward_objective: "Learn basic driving.".into(),
                     curriculum_objective: "Start on the easiest tasks.".into(),
                     curriculum: sample_curriculum(),

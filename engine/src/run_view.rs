@@ -1,7 +1,12 @@
 //! Context builders: each role's context assembled from the memory store, as the stage
-//! loop needs it before calling the role. The "parent" of a stage is the branch the
-//! reflection agent chose in the latest earlier stage: its metrics, component
-//! trajectories, reward and curriculum are what the next round reads.
+//! loop needs it before calling the role. The "parent" of a stage is the branch whose
+//! policy it trains: the one chosen in the latest earlier stage that handed one on. The
+//! "attempt" is the branch the reflection picked in the latest earlier stage — the
+//! parent's stage, or a later one that kept the policy it started from because the
+//! pick did worse on the target test. The attempt's metrics, component trajectories,
+//! reward, curriculum and clips are what the next round reads, so a stage that keeps
+//! its policy still moves the plan on from what it tried (otherwise the next stage
+//! would read the same parent, write the same plan and repeat the same advance).
 //!
 //! Memory carries summaries: a role's previous exchange comes back with its answer (the
 //! reply's fenced blocks), but an earlier prompt that held a whole context is replaced
@@ -65,8 +70,13 @@ impl<'a> RunView<'a> {
         self.memory.parent_of(self.run, stage)
     }
 
+    /// The branch picked in the latest earlier stage (see the module doc).
+    pub fn attempt(&self, stage: u32) -> Result<Option<BranchId>, MemoryError> {
+        self.memory.attempt_before(self.run, stage)
+    }
+
     fn parent_data(&self, stage: u32) -> Result<ParentData, MemoryError> {
-        let Some(p) = self.parent(stage)? else {
+        let Some(p) = self.attempt(stage)? else {
             return Ok(ParentData::default());
         };
         let m = self.memory;
@@ -85,15 +95,15 @@ impl<'a> RunView<'a> {
         })
     }
 
-    /// The orchestrator's context for `stage`: every earlier stage, the last chosen
-    /// branch's reward components and clips (with their behaviour summaries), and its
+    /// The orchestrator's context for `stage`: every earlier stage that picked a branch,
+    /// the latest attempt's reward components and clips (with their behaviour summaries), and its
     /// previous dialogue.
     pub fn orchestrator(&self, stage: u32) -> Result<OrchestratorContext, MemoryError> {
         let history = self
             .memory
             .stage_history(self.run)?
             .into_iter()
-            .filter(|s| s.stage < stage && s.chosen_branch.is_some())
+            .filter(|s| s.stage < stage && s.picked_branch.is_some())
             .collect();
         let ParentData { trajectories, .. } = self.parent_data(stage)?;
         Ok(OrchestratorContext {
@@ -101,7 +111,7 @@ impl<'a> RunView<'a> {
             stage,
             history,
             components: trajectories,
-            clips: self.parent_clips(stage)?,
+            clips: self.attempt_clips(stage)?,
             dialogue: remembered(self.memory.previous_dialogue(
                 self.run,
                 Role::Orchestrator,
@@ -111,7 +121,7 @@ impl<'a> RunView<'a> {
         })
     }
 
-    /// The reward analyst's context: the stage's plan and the parent's data.
+    /// The reward analyst's context: the stage's plan and the attempt's data.
     pub fn reward_analyst(
         &self,
         stage: u32,
@@ -141,7 +151,7 @@ impl<'a> RunView<'a> {
         })
     }
 
-    /// The curriculum analyst's context: the stage's plan and the parent's data.
+    /// The curriculum analyst's context: the stage's plan and the attempt's data.
     pub fn curriculum_analyst(
         &self,
         stage: u32,
@@ -267,10 +277,10 @@ impl<'a> RunView<'a> {
         })
     }
 
-    /// The parent's test clips with their behaviour summaries (read from beside each
+    /// The attempt's test clips with their behaviour summaries (read from beside each
     /// clip's GIF; a clip whose summary file is missing or unreadable is left out).
-    pub fn parent_clips(&self, stage: u32) -> Result<Vec<ClipInfo>, MemoryError> {
-        let Some(p) = self.parent(stage)? else {
+    pub fn attempt_clips(&self, stage: u32) -> Result<Vec<ClipInfo>, MemoryError> {
+        let Some(p) = self.attempt(stage)? else {
             return Ok(Vec::new());
         };
         Ok(self
@@ -281,10 +291,10 @@ impl<'a> RunView<'a> {
             .collect())
     }
 
-    /// Up to `max` sampled frame paths of the parent's test clips (empty on the first
+    /// Up to `max` sampled frame paths of the attempt's test clips (empty on the first
     /// stage: text only until the first feedback loop).
-    pub fn parent_frames(&self, stage: u32, max: usize) -> Result<Vec<String>, MemoryError> {
-        match self.parent(stage)? {
+    pub fn attempt_frames(&self, stage: u32, max: usize) -> Result<Vec<String>, MemoryError> {
+        match self.attempt(stage)? {
             Some(p) => self.memory.sampled_frames(self.run, p.stage, p.branch, max),
             None => Ok(Vec::new()),
         }

@@ -59,6 +59,7 @@ fn cuts_come_in_the_stated_order_and_each_one_shrinks_the_context() {
             .map(|stage| StageRecord {
                 stage,
                 chosen_branch: Some(0),
+                picked_branch: Some(0),
                 reward_objective: String::new(),
                 curriculum_objective: String::new(),
                 curriculum: vec![],

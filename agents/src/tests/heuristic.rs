@@ -485,6 +485,7 @@ fn orchestrator_scorer_and_reflector_read_the_numbers() {
     let record = |m: TaskMetrics| StageRecord {
         stage: 1,
         chosen_branch: Some(0),
+        picked_branch: Some(0),
         reward_objective: "r".into(),
         curriculum_objective: "c".into(),
         curriculum: vec![],

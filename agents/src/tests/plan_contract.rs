@@ -198,6 +198,7 @@ fn after_stage_one(
         history: vec![StageRecord {
             stage: 1,
             chosen_branch: Some(0),
+            picked_branch: Some(0),
             reward_objective: "r".into(),
             curriculum_objective: "c".into(),
             curriculum,

@@ -1,5 +1,5 @@
-//! The `runs` and `stages` tables: a run's identity, each stage's plan and chosen
-//! branch, and the stage history the orchestrator reads.
+//! The `runs` and `stages` tables: a run's identity, each stage's plan, picked and
+//! chosen branch, and the stage history the orchestrator reads.
 
 use super::{now, BranchId, Memory, MemoryError, RunId};
 use ogr_agents::context::StageRecord;
@@ -54,18 +54,38 @@ impl Memory {
         )
     }
 
-    /// The stage history for the orchestrator: each stage's plan, chosen branch, its
-    /// curriculum, test metrics and mean score.
+    /// Records the reflection's pick for a stage, whether or not its policy is handed
+    /// on (a stage that keeps the policy it started from still picked a branch: the
+    /// attempt the next stage plans from).
+    pub fn record_pick(&self, run: RunId, stage: u32, branch: u32) -> Result<(), MemoryError> {
+        self.execute(
+            "INSERT INTO stages (run_id, stage, picked_branch, started) VALUES (?1, ?2, ?3, ?4)
+             ON CONFLICT(run_id, stage) DO UPDATE SET picked_branch = excluded.picked_branch",
+            params![run.0, stage, branch, now()],
+        )
+    }
+
+    /// The stage history for the orchestrator: each stage's plan, chosen and picked
+    /// branch, and the attempt's (the chosen branch, else the pick) curriculum, test
+    /// metrics and mean score.
     pub fn stage_history(&self, run: RunId) -> Result<Vec<StageRecord>, MemoryError> {
-        type StageRow = (u32, Option<String>, Option<String>, Option<u32>);
+        type StageRow = (
+            u32,
+            Option<String>,
+            Option<String>,
+            Option<u32>,
+            Option<u32>,
+        );
         let stages: Vec<StageRow> = self.rows(
-            "SELECT stage, reward_objective, curriculum_objective, chosen_branch FROM stages WHERE run_id = ?1 ORDER BY stage",
+            "SELECT stage, reward_objective, curriculum_objective, chosen_branch, picked_branch FROM stages WHERE run_id = ?1 ORDER BY stage",
             params![run.0],
-            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?)),
+            |r| Ok((r.get(0)?, r.get(1)?, r.get(2)?, r.get(3)?, r.get(4)?)),
         )?;
         let mut out = Vec::new();
-        for (stage, ro, co, chosen) in stages {
-            let (curriculum, evals, target) = match chosen {
+        for (stage, ro, co, chosen, picked) in stages {
+            // A file from before v4 has no picks: its chosen branch is its attempt.
+            let picked = picked.or(chosen);
+            let (curriculum, evals, target) = match picked {
                 Some(b) => (
                     self.curriculum(run, stage, b)?,
                     self.evaluations(run, stage, b)?,
@@ -77,6 +97,7 @@ impl Memory {
             out.push(StageRecord {
                 stage,
                 chosen_branch: chosen,
+                picked_branch: picked,
                 reward_objective: ro.unwrap_or_default(),
                 curriculum_objective: co.unwrap_or_default(),
                 curriculum,
@@ -96,6 +117,24 @@ impl Memory {
             .filter(|s| s.stage < stage)
             .filter_map(|s| {
                 s.chosen_branch.map(|branch| BranchId {
+                    stage: s.stage,
+                    branch,
+                })
+            })
+            .next_back())
+    }
+
+    /// The latest attempt before `stage`: the branch picked in the latest earlier stage
+    /// that picked one, whether its policy was handed on or the stage kept the policy it
+    /// started from. Its reward, curriculum, metrics and clips are what the next stage
+    /// plans from; the policy it trains is [`Memory::parent_of`]'s.
+    pub fn attempt_before(&self, run: RunId, stage: u32) -> Result<Option<BranchId>, MemoryError> {
+        Ok(self
+            .stage_history(run)?
+            .into_iter()
+            .filter(|s| s.stage < stage)
+            .filter_map(|s| {
+                s.picked_branch.map(|branch| BranchId {
                     stage: s.stage,
                     branch,
                 })

@@ -1,7 +1,8 @@
 //! The memory's schema: one SQL migration per version, applied in order on open.
 
-/// The schema version this code writes; older files are migrated on open.
-pub const SCHEMA_VERSION: i64 = 3;
+/// The schema version this code writes (one per migration, so adding a migration is
+/// the whole change); older files are migrated on open.
+pub const SCHEMA_VERSION: i64 = MIGRATIONS.len() as i64;
 
 pub(super) const MIGRATIONS: &[&str] = &[
     // v1
@@ -74,6 +75,11 @@ pub(super) const MIGRATIONS: &[&str] = &[
         stage INTEGER NOT NULL, branch INTEGER, task TEXT NOT NULL, episodes INTEGER NOT NULL,
         success_rate REAL NOT NULL, collision_rate REAL NOT NULL, timeout_rate REAL NOT NULL,
         off_road_rate REAL NOT NULL);
+    "#,
+    // v4: the reflection's pick of each stage, also when the stage kept the policy it
+    // started from (`chosen_branch` NULL): the attempt the next stage plans from.
+    r#"
+    ALTER TABLE stages ADD COLUMN picked_branch INTEGER;
     "#,
 ];
 

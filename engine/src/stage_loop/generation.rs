@@ -69,7 +69,7 @@ impl Loop<'_> {
         if let (false, Some(p)) = (self.cfg.schedule.orchestrates_at(s), &previous) {
             return Ok(p.clone());
         }
-        let frames = view.parent_frames(s, self.cfg.frames_per_clip * 2)?;
+        let frames = view.attempt_frames(s, self.cfg.frames_per_clip * 2)?;
         let (images, missing) = load_frames(&frames);
         for m in missing {
             self.fault(s, None, "frame-missing", m)?;

@@ -103,6 +103,9 @@ impl Loop<'_> {
             .map(|b| b.branch)
             .collect();
         let (mut chosen, mut note) = self.reflect(s, view, &live)?;
+        if let Some(c) = chosen {
+            self.memory.record_pick(self.run, s, c)?;
+        }
         let kept_parent = self.keep_parent(s, start, chosen, summaries)?;
         if let Some(k) = &kept_parent {
             note = format!(

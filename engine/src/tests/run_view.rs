@@ -165,7 +165,7 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
     assert_eq!(ra.metrics[0].collision_rate, 0.5);
     let ca = view.curriculum_analyst(2, &Default::default()).unwrap();
     assert_eq!(ca.previous_curriculum, m.curriculum(run, 1, 1).unwrap());
-    let paths = view.parent_frames(2, 4).unwrap();
+    let paths = view.attempt_frames(2, 4).unwrap();
     assert_eq!(paths.len(), 2);
     let (images, missing) = load_frames(&paths);
     assert_eq!((images.len(), missing.len()), (1, 1));
@@ -183,4 +183,127 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
         e(&a2, "leader_safety") > 1.5 * e(&analysis, "leader_safety"),
         "{a2:?}"
     );
+}
+
+/// A stage that keeps the policy it started from (its pick did worse on the target
+/// test) still hands its attempt on: the next stage trains the kept policy but plans
+/// from what the stage tried, so the curriculum moves on instead of repeating.
+#[test]
+fn a_stage_that_kept_its_policy_hands_its_attempt_to_the_next_plan() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = Memory::open(&dir.path().join("run.db")).unwrap();
+    let run = m.start_run("t", "overtaking", 3, "{}").unwrap();
+    let view = RunView::new(
+        &m,
+        run,
+        ScenarioInfo::with_default_text(Scenario::Overtaking),
+        variables_of(&registry()),
+    );
+    let prompts = Prompts::embedded();
+    let agents = Agents::new(&Heuristic, &prompts);
+    let curriculum = |tasks: &[&str]| ogr_agents::tasks::Curriculum {
+        tasks: tasks
+            .iter()
+            .map(|t| ogr_agents::tasks::TaskWeight {
+                task: (*t).into(),
+                weight: 1.0 / tasks.len() as f64,
+            })
+            .collect(),
+    };
+    let mastered = |task: &str| ogr_agents::tasks::TaskMetrics {
+        task: task.into(),
+        episodes: 20,
+        success_rate: 0.95,
+        collision_rate: 0.05,
+        timeout_rate: 0.0,
+        off_road_rate: 0.0,
+        mean_return: 10.0,
+    };
+    // Stage 1 trained on the empty road and handed its branch 0 on. Only the choice is
+    // recorded, as in a file from before picks were: the chosen branch is the attempt.
+    m.record_plan(run, 1, "r1", "c1").unwrap();
+    m.record_curriculum(run, 1, 0, 0, &curriculum(&["empty/mode0"]))
+        .unwrap();
+    m.record_evaluation(run, 1, 0, &mastered("empty/mode0"), Some(5.0))
+        .unwrap();
+    m.record_choice(run, 1, 0).unwrap();
+    // Stage 2 advanced to low density; the reflection picked branch 1, but the policy
+    // stage 2 started from did better on the target test and was kept.
+    m.record_plan(run, 2, "r2", "c2").unwrap();
+    for b in 0..2 {
+        m.record_curriculum(run, 2, b, 0, &curriculum(&["empty/mode0", "low/mode0"]))
+            .unwrap();
+        m.record_evaluation(run, 2, b, &mastered("low/mode0"), Some(4.0))
+            .unwrap();
+    }
+    m.record_pick(run, 2, 1).unwrap();
+
+    let stage1 = BranchId {
+        stage: 1,
+        branch: 0,
+    };
+    let stage2 = BranchId {
+        stage: 2,
+        branch: 1,
+    };
+    assert_eq!(view.parent(3).unwrap(), Some(stage1), "the policy trained");
+    assert_eq!(
+        view.attempt(3).unwrap(),
+        Some(stage2),
+        "what is planned from"
+    );
+    assert_eq!(
+        view.attempt(2).unwrap(),
+        Some(stage1),
+        "no pick: the choice"
+    );
+
+    let o = view.orchestrator(3).unwrap();
+    assert_eq!(o.history.len(), 2, "the kept stage is in the history");
+    let last = &o.history[1];
+    assert_eq!((last.chosen_branch, last.picked_branch), (None, Some(1)));
+    assert_eq!(last.curriculum, m.curriculum(run, 2, 1).unwrap());
+    let plan = agents
+        .orchestrate(&o, Scenario::Overtaking, Call::text(3, 0, 0))
+        .unwrap();
+    assert_eq!(
+        plan.value.pace,
+        Some(ogr_agents::context::Verdict::Advance),
+        "the attempt mastered its own tasks: {:?}",
+        plan.value
+    );
+    assert!(
+        plan.exchanges[0]
+            .reply
+            .as_ref()
+            .is_ok_and(|r| r.text.contains("was kept")),
+        "the plan says the stage kept its policy"
+    );
+
+    let ca = view.curriculum_analyst(3, &plan.value).unwrap();
+    assert_eq!(ca.previous_curriculum, m.curriculum(run, 2, 1).unwrap());
+    let analysis = agents
+        .analyse_curriculum(&ca, Scenario::Overtaking, Call::text(3, 0, 0))
+        .unwrap()
+        .value;
+    let next = agents
+        .generate_curriculum(
+            &view
+                .curriculum_generator(3, 0, &analysis, &plan.value)
+                .unwrap(),
+            Scenario::Overtaking,
+            Call::text(3, 0, 0),
+        )
+        .unwrap()
+        .value;
+    assert!(
+        next.tasks
+            .iter()
+            .any(|w| !w.task.starts_with("empty") && !w.task.starts_with("low")),
+        "the curriculum moves past what stage 2 tried: {next:?}"
+    );
+    // The reward analyst refines the attempt's reward (none recorded here) and reads
+    // its metrics, not the kept stage-1 policy's.
+    let ra = view.reward_analyst(3, &plan.value).unwrap();
+    assert_eq!(ra.metrics, m.task_metrics(run, 2, 1, None).unwrap());
 }

@@ -24,6 +24,10 @@
 //! 5. **Otherwise** the more frequent failure's terms ×1.3 (collision and leader safety,
 //!    or progress and speed); hold; focus on the two weakest tasks.
 //!
+//! "The last chosen branch" is the latest stage's pick, also when that stage kept the
+//! policy it started from (its pick did worse on the target test): the plan moves on
+//! from what was tried, and the kept policy trains on it.
+//!
 //! Then a shaping component that makes up more than half of the return's magnitude is
 //! weakened ×0.7, unless the plan strengthens it; and whatever the rule said of the
 //! pace, a curriculum whose own tasks (those it trained on) reach 80 % SR advances — the
@@ -146,6 +150,12 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
         evidence.hesitation_seconds,
         evidence.near_miss_successes
     );
+    if last.chosen_branch.is_none() {
+        let _ = writeln!(
+            out,
+            "That branch did worse on the target test than the policy the stage started from, which was kept; this plan moves on from what the stage tried, so the next attempt is not the same one again."
+        );
+    }
     let dropped = ctx.history.len() >= 2 && {
         let (prev_sr, ..) = rates(&ctx.history[ctx.history.len() - 2].metrics);
         sr + 0.10 < prev_sr
