@@ -659,9 +659,13 @@ impl TrainConfig {
         match p {
             Preset::Paper => base,
             Preset::Quick => TrainConfig {
+                // The paper's ratios: a plan every stage (orchestrating every other
+                // stage held stage 2 on the first plan's empty road: high-density SR
+                // 56.6 ± 16.9 % against 70.2 ± 5.1 % planning every stage, five seeds,
+                // docs/RESULTS.md).
                 schedule: Schedule {
                     total_episodes: 480,
-                    orchestrate_every: 240,
+                    orchestrate_every: 120,
                     reward_every: 120,
                     curriculum_every: 40,
                 },
@@ -1034,8 +1038,14 @@ mod tests {
 
     #[test]
     fn orchestration_falls_on_stage_boundaries() {
-        let s = TrainConfig::preset(Preset::Quick).schedule;
-        let at: Vec<bool> = (1..=s.stages()).map(|k| s.orchestrates_at(k)).collect();
-        assert_eq!(at, [true, false, true, false]);
+        let at =
+            |s: Schedule| -> Vec<bool> { (1..=s.stages()).map(|k| s.orchestrates_at(k)).collect() };
+        assert_eq!(at(TrainConfig::preset(Preset::Quick).schedule), [true; 4]);
+        assert_eq!(at(TrainConfig::preset(Preset::Paper).schedule), [true; 5]);
+        let every_other = Schedule {
+            orchestrate_every: 240,
+            ..TrainConfig::preset(Preset::Quick).schedule
+        };
+        assert_eq!(at(every_other), [true, false, true, false]);
     }
 }
