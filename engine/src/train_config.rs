@@ -637,13 +637,19 @@ impl TrainConfig {
             // value clipping (clipping the value to ±0.2 around the old one only slows
             // the critic). Measured on the quick preset, vanilla PPO, five seeds:
             // high-density SR 73.6 ± 5.9 % against 59.2 ± 10.8 % without them
-            // (docs/RESULTS.md, "What made the driver learn").
+            // (docs/RESULTS.md, "What made the driver learn"). And a fourth: the 50
+            // epochs stop once an epoch's mean approximate KL passes 0.02. Without it
+            // every update moved the policy by an approximate KL of 0.13–1.4 with 80–95 %
+            // of the samples clipped, entropy climbed and the critic explained nothing;
+            // OGR at paper scale, three seeds, high-density SR 56.7 ± 3.8 % without it,
+            // 89.7 ± 1.7 % with it (docs/RESULTS.md, "Paper scale").
             ppo: PpoConfig {
                 num_steps: 128,
                 num_minibatches: 8,
                 clip_vloss: false,
                 norm_obs: true,
                 norm_reward: true,
+                target_kl: Some(0.02),
                 ..PpoConfig::paper()
             },
             limits: Limits::default(),
@@ -685,6 +691,10 @@ impl TrainConfig {
                     num_steps: 64,
                     update_epochs: 8,
                     num_minibatches: 4,
+                    // Eight epochs stay near an approximate KL of 0.02–0.04 per update
+                    // on their own; stopping at 0.02 measured 74.4 ± 2.9 % against
+                    // 71.4 ± 3.4 % (OGR, five seeds): within the noise, so left off.
+                    target_kl: None,
                     ..base.ppo.clone()
                 },
                 ..base.clone()
@@ -713,6 +723,7 @@ impl TrainConfig {
                     num_steps: 32,
                     update_epochs: 2,
                     num_minibatches: 2,
+                    target_kl: None,
                     ..base.ppo.clone()
                 },
                 ..base.clone()
