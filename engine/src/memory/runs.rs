@@ -108,20 +108,10 @@ impl Memory {
         Ok(out)
     }
 
-    /// The branch chosen in the latest stage before `stage` that chose one (the parent
-    /// the next round reads), if any.
+    /// The branch chosen in the latest stage before `stage` that handed one on: the
+    /// policy the next stage trains (the parent), if any.
     pub fn parent_of(&self, run: RunId, stage: u32) -> Result<Option<BranchId>, MemoryError> {
-        Ok(self
-            .stage_history(run)?
-            .into_iter()
-            .filter(|s| s.stage < stage)
-            .filter_map(|s| {
-                s.chosen_branch.map(|branch| BranchId {
-                    stage: s.stage,
-                    branch,
-                })
-            })
-            .next_back())
+        self.latest_before(run, stage, |s| s.chosen_branch)
     }
 
     /// The latest attempt before `stage`: the branch picked in the latest earlier stage
@@ -129,12 +119,23 @@ impl Memory {
     /// started from. Its reward, curriculum, metrics and clips are what the next stage
     /// plans from; the policy it trains is [`Memory::parent_of`]'s.
     pub fn attempt_before(&self, run: RunId, stage: u32) -> Result<Option<BranchId>, MemoryError> {
+        self.latest_before(run, stage, |s| s.picked_branch)
+    }
+
+    /// The latest stage before `stage` for which `branch_of` names a branch, as a
+    /// [`BranchId`].
+    fn latest_before(
+        &self,
+        run: RunId,
+        stage: u32,
+        branch_of: fn(&StageRecord) -> Option<u32>,
+    ) -> Result<Option<BranchId>, MemoryError> {
         Ok(self
             .stage_history(run)?
-            .into_iter()
+            .iter()
             .filter(|s| s.stage < stage)
             .filter_map(|s| {
-                s.picked_branch.map(|branch| BranchId {
+                branch_of(s).map(|branch| BranchId {
                     stage: s.stage,
                     branch,
                 })
