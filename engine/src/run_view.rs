@@ -37,9 +37,9 @@ pub struct RunView<'a> {
     pub trend_windows: usize,
 }
 
-/// What the next round reads of the parent branch.
+/// What the next round reads of the latest attempt.
 #[derive(Debug, Default)]
-struct ParentData {
+struct AttemptData {
     trajectories: Vec<ComponentTrajectory>,
     metrics: Vec<TaskMetrics>,
     target: Vec<TaskMetrics>,
@@ -75,12 +75,12 @@ impl<'a> RunView<'a> {
         self.memory.attempt_before(self.run, stage)
     }
 
-    fn parent_data(&self, stage: u32) -> Result<ParentData, MemoryError> {
+    fn attempt_data(&self, stage: u32) -> Result<AttemptData, MemoryError> {
         let Some(p) = self.attempt(stage)? else {
-            return Ok(ParentData::default());
+            return Ok(AttemptData::default());
         };
         let m = self.memory;
-        Ok(ParentData {
+        Ok(AttemptData {
             trajectories: m.component_trajectories(
                 self.run,
                 p.stage,
@@ -105,7 +105,7 @@ impl<'a> RunView<'a> {
             .into_iter()
             .filter(|s| s.stage < stage && s.picked_branch.is_some())
             .collect();
-        let ParentData { trajectories, .. } = self.parent_data(stage)?;
+        let AttemptData { trajectories, .. } = self.attempt_data(stage)?;
         Ok(OrchestratorContext {
             scenario: self.scenario.clone(),
             stage,
@@ -127,12 +127,12 @@ impl<'a> RunView<'a> {
         stage: u32,
         plan: &Plan,
     ) -> Result<RewardAnalystContext, MemoryError> {
-        let ParentData {
+        let AttemptData {
             trajectories,
             metrics,
             script: previous_script,
             ..
-        } = self.parent_data(stage)?;
+        } = self.attempt_data(stage)?;
         Ok(RewardAnalystContext {
             scenario: self.scenario.clone(),
             stage,
@@ -157,11 +157,11 @@ impl<'a> RunView<'a> {
         stage: u32,
         plan: &Plan,
     ) -> Result<CurriculumAnalystContext, MemoryError> {
-        let ParentData {
+        let AttemptData {
             metrics,
             curriculum: previous_curriculum,
             ..
-        } = self.parent_data(stage)?;
+        } = self.attempt_data(stage)?;
         Ok(CurriculumAnalystContext {
             scenario: self.scenario.clone(),
             stage,
@@ -187,12 +187,12 @@ impl<'a> RunView<'a> {
         analysis: &RewardAnalysis,
         plan: &Plan,
     ) -> Result<RewardGeneratorContext, MemoryError> {
-        let ParentData {
+        let AttemptData {
             trajectories,
             metrics,
             script: previous_script,
             ..
-        } = self.parent_data(stage)?;
+        } = self.attempt_data(stage)?;
         Ok(RewardGeneratorContext {
             scenario: self.scenario.clone(),
             stage,
@@ -220,12 +220,12 @@ impl<'a> RunView<'a> {
         analysis: &CurriculumAnalysis,
         plan: &Plan,
     ) -> Result<CurriculumGeneratorContext, MemoryError> {
-        let ParentData {
+        let AttemptData {
             metrics,
             target,
             curriculum: previous_curriculum,
             ..
-        } = self.parent_data(stage)?;
+        } = self.attempt_data(stage)?;
         Ok(CurriculumGeneratorContext {
             scenario: self.scenario.clone(),
             stage,
