@@ -20,6 +20,9 @@ pub fn sim_catalogue() -> SignalCatalogue {
             SignalKind::Bool => VarType::Bool,
         },
         unit: s.unit.to_string(),
+        description: s.description.to_string(),
+        range: s.range.map(|[lo, hi]| (lo, hi)),
+        none: s.none,
     }))
 }
 

@@ -17,7 +17,7 @@
 //! ```
 //! use ogr_sandbox::{Frame, Limits, Registry, RewardProgram, ScriptSource, SignalCatalogue, SignalInfo, VarType};
 //!
-//! let signals = SignalCatalogue::new([SignalInfo { name: "ego_speed".into(), ty: VarType::Float, unit: "m/s".into() }]);
+//! let signals = SignalCatalogue::new([SignalInfo::new("ego_speed", VarType::Float, "m/s")]);
 //! let registry = Registry::parse(r#"
 //!     [[variable]]
 //!     name = "ego_speed"

@@ -87,14 +87,50 @@ impl fmt::Display for VarType {
 }
 
 /// One named signal the host (the simulator, through the engine) provides each step.
+///
+/// The host is the source of truth for what a signal means: a registry variable with
+/// `source = "<signal>"` takes the signal's description when it gives none, and its
+/// type, unit, range and default must agree with what the host says here.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SignalInfo {
     /// The signal's name, as registry `source` fields refer to it.
     pub name: String,
     /// Its type.
     pub ty: VarType,
-    /// Its unit.
+    /// Its unit (`""`, `"-"` and `"1"` all mean dimensionless).
     pub unit: String,
+    /// What it means (empty when the host does not say).
+    pub description: String,
+    /// The values it can take, where the host bounds it by construction.
+    pub range: Option<(f64, f64)>,
+    /// What it reports when there is nothing to measure, where that is a fixed number.
+    pub none: Option<f64>,
+}
+
+impl SignalInfo {
+    /// A signal known by name, type and unit only.
+    pub fn new(name: impl Into<String>, ty: VarType, unit: impl Into<String>) -> SignalInfo {
+        SignalInfo {
+            name: name.into(),
+            ty,
+            unit: unit.into(),
+            description: String::new(),
+            range: None,
+            none: None,
+        }
+    }
+}
+
+/// Whether two unit strings name the same unit (`""`, `"-"` and `"1"` are all
+/// dimensionless).
+fn same_unit(a: &str, b: &str) -> bool {
+    fn norm(u: &str) -> &str {
+        match u.trim() {
+            "" | "-" | "1" => "",
+            u => u,
+        }
+    }
+    norm(a) == norm(b)
 }
 
 /// The signals a host provides, in the order of the value slices it passes in.
@@ -414,8 +450,23 @@ impl Checker<'_> {
                 }
                 parsed
             });
-        let unit = self.string(&raw.unit, table_line, var, "unit");
-        let description = self.string(&raw.description, table_line, var, "description");
+        let derivation = self.derivation(raw, table_line, var, by_name, catalogue);
+        // The host's signal, for a `source` variable: the source of truth for what it
+        // means, which the variable's fields must agree with.
+        let signal = match &derivation {
+            Some(Derivation::Source { index, .. }) => catalogue.signals().get(*index),
+            _ => None,
+        };
+        let unit = match (&raw.unit, signal) {
+            (None, Some(sig)) => Some((sig.unit.clone(), table_line)),
+            _ => self.string(&raw.unit, table_line, var, "unit"),
+        };
+        let description = match (&raw.description, signal) {
+            (None, Some(sig)) if !sig.description.is_empty() => {
+                Some((sig.description.clone(), table_line))
+            }
+            _ => self.string(&raw.description, table_line, var, "description"),
+        };
         if let Some((d, line)) = &description {
             if d.trim().is_empty() {
                 self.error(
@@ -426,9 +477,18 @@ impl Checker<'_> {
                 );
             }
         }
-        let range = self.range(raw, ty, table_line, var);
+        let range = match (&raw.range, signal.and_then(|s| s.range)) {
+            (None, Some(r)) if ty.is_some() => Some(Some(r)),
+            _ => self.range(raw, ty, table_line, var),
+        };
         let default = self.default(raw, ty, range, var);
-        let derivation = self.derivation(raw, table_line, var, by_name, catalogue);
+        let default = match (&raw.default, signal.and_then(|s| s.none)) {
+            (None, Some(none)) if default.is_some() => Some(Some(none)),
+            _ => default,
+        };
+        if let Some(sig) = signal {
+            self.agrees_with_signal(raw, sig, var, ty, &unit, range, default);
+        }
 
         Some(Variable {
             name: name?.0,
@@ -440,6 +500,88 @@ impl Checker<'_> {
             derivation: derivation?,
             line: table_line,
         })
+    }
+
+    /// Records every way a `source` variable's type, unit, range and default disagree
+    /// with its signal (the host's catalogue is the source of truth).
+    #[allow(clippy::too_many_arguments)]
+    fn agrees_with_signal(
+        &mut self,
+        raw: &RawVariable,
+        sig: &SignalInfo,
+        var: Option<&str>,
+        ty: Option<VarType>,
+        unit: &Option<(String, u32)>,
+        range: Option<Option<(f64, f64)>>,
+        default: Option<Option<f64>>,
+    ) {
+        let at = |checker: &Self, field: &Option<Spanned<Value>>, table: u32| {
+            field
+                .as_ref()
+                .map_or(table, |f| checker.line(f.span().start))
+        };
+        let table = self.line(raw.source.as_ref().map_or(0, |s| s.span().start));
+        if let Some(t) = ty.filter(|t| *t != sig.ty) {
+            let line = at(self, &raw.ty, table);
+            self.error(
+                line,
+                var,
+                "type",
+                format!(
+                    "`{t}` disagrees with signal `{}`, which is {}",
+                    sig.name, sig.ty
+                ),
+            );
+        }
+        if let Some((u, line)) = unit {
+            if !same_unit(u, &sig.unit) {
+                let (line, shown) = (
+                    *line,
+                    if sig.unit.is_empty() {
+                        "dimensionless".to_string()
+                    } else {
+                        format!("`{}`", sig.unit)
+                    },
+                );
+                self.error(
+                    line,
+                    var,
+                    "unit",
+                    format!(
+                        "`{u}` disagrees with signal `{}`, whose unit is {shown}",
+                        sig.name
+                    ),
+                );
+            }
+        }
+        if let (Some(Some((lo, hi))), Some((slo, shi))) = (range, sig.range) {
+            if (lo, hi) != (slo, shi) && sig.ty != VarType::Bool {
+                let line = at(self, &raw.range, table);
+                self.error(
+                    line,
+                    var,
+                    "range",
+                    format!(
+                        "[{lo}, {hi}] disagrees with signal `{}`, which takes values in [{slo}, {shi}]",
+                        sig.name
+                    ),
+                );
+            }
+        }
+        if let (Some(Some(d)), Some(none)) = (default, sig.none) {
+            if d != none {
+                let line = at(self, &raw.default, table);
+                self.error(
+                    line,
+                    var,
+                    "default",
+                    format!(
+                        "{d} disagrees with signal `{}`, which reports {none} when there is nothing to measure",
+                        sig.name
+                    ),
+                );
+            }
+        }
     }
 
     /// `Some(None)` is a valid absent range (booleans); `None` means an error was recorded.

@@ -354,11 +354,7 @@ mod tests {
 
     #[test]
     fn a_panic_inside_the_interpreter_is_a_runtime_error_and_the_core_carries_on() {
-        let signals = SignalCatalogue::new([SignalInfo {
-            name: "v".into(),
-            ty: VarType::Float,
-            unit: "-".into(),
-        }]);
+        let signals = SignalCatalogue::new([SignalInfo::new("v", VarType::Float, "-")]);
         let text = "[[variable]]\nname = \"v\"\ntype = \"float\"\nunit = \"-\"\nrange = [0.0, 1.0]\ndescription = \"v\"\nsource = \"v\"\n";
         let registry = Registry::parse(text, "r.toml", &signals).unwrap();
         let mut core = RhaiCore::new(&registry, &Limits::default());

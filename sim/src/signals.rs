@@ -38,7 +38,7 @@ impl SignalKind {
 }
 
 /// Description of one signal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SignalSpec {
     /// snake_case name.
     pub name: &'static str,
@@ -48,6 +48,13 @@ pub struct SignalSpec {
     pub unit: &'static str,
     /// What it means.
     pub description: &'static str,
+    /// The values it can take, `[min, max]`, where the simulator bounds it by
+    /// construction (a cap or a clamp); `None` where the scenario sets the bounds.
+    pub range: Option<[f64; 2]>,
+    /// What it reports when there is nothing to measure (no vehicle ahead, no junction),
+    /// where that is a fixed number: the value a registry default for it must have, so a
+    /// frame of defaults describes the empty road the simulator would report.
+    pub none: Option<f64>,
 }
 
 /// Index of each signal in [`Signals`].
@@ -100,13 +107,13 @@ pub enum Signal {
     WaypointDistance,
     /// Bumper-to-bumper gap to the nearest vehicle ahead in the ego's corridor (100 when none).
     FrontGap,
-    /// Speed of that vehicle (the ego's speed when none).
+    /// Speed of the nearest vehicle ahead in the ego's corridor (the ego's speed when none).
     FrontSpeed,
     /// Front vehicle speed minus ego speed (0 when none).
     FrontRelSpeed,
     /// Bumper-to-bumper gap to the nearest vehicle behind in the ego's corridor (100 when none).
     RearGap,
-    /// Speed of that vehicle (the ego's speed when none).
+    /// Speed of the nearest vehicle behind in the ego's corridor (the ego's speed when none).
     RearSpeed,
     /// Time to collision with the leader in the ego's lane at the current speeds (10 when none or not closing).
     LeaderTtc,
@@ -234,56 +241,56 @@ impl Signal {
 }
 
 static CATALOGUE: [SignalSpec; SIGNAL_COUNT] = [
-    SignalSpec { name: "ego_speed", kind: SignalKind::Float, unit: "m/s", description: "Ego speed." },
-    SignalSpec { name: "speed_limit", kind: SignalKind::Float, unit: "m/s", description: "Speed limit of the lane the ego is on." },
-    SignalSpec { name: "target_speed", kind: SignalKind::Float, unit: "m/s", description: "Reference speed decoded from the action (after the waypoint cap)." },
-    SignalSpec { name: "ego_accel", kind: SignalKind::Float, unit: "m/s^2", description: "Longitudinal acceleration applied this step." },
-    SignalSpec { name: "ego_jerk", kind: SignalKind::Float, unit: "m/s^3", description: "Change of the applied acceleration per second." },
-    SignalSpec { name: "steering", kind: SignalKind::Float, unit: "rad", description: "Steering angle applied this step." },
-    SignalSpec { name: "steering_rate", kind: SignalKind::Float, unit: "rad/s", description: "Change of the steering angle per second." },
-    SignalSpec { name: "yaw_rate", kind: SignalKind::Float, unit: "rad/s", description: "Yaw rate of the ego." },
-    SignalSpec { name: "lateral_accel", kind: SignalKind::Float, unit: "m/s^2", description: "Lateral (centripetal) acceleration, speed times yaw rate." },
-    SignalSpec { name: "heading_error", kind: SignalKind::Float, unit: "rad", description: "Ego heading minus the heading of its lane at its position (wrapped)." },
-    SignalSpec { name: "lane_offset", kind: SignalKind::Float, unit: "m", description: "Signed offset of the ego's body centre from its lane's centre line (left positive)." },
-    SignalSpec { name: "lane_index", kind: SignalKind::Int, unit: "", description: "Index of the ego's lane across its road, 0 = leftmost." },
-    SignalSpec { name: "lane_count", kind: SignalKind::Int, unit: "", description: "Number of lanes of the ego's road." },
-    SignalSpec { name: "lane_change", kind: SignalKind::Bool, unit: "", description: "1 when a lane change was commanded this step, the target lane differs from the ego's, or the ego is between lanes (|lane_offset| > 1 m)." },
-    SignalSpec { name: "lane_change_cmd", kind: SignalKind::Int, unit: "", description: "The lane-change sub-action: -1 left, 0 keep, 1 right." },
-    SignalSpec { name: "waypoint_index", kind: SignalKind::Int, unit: "", description: "The waypoint sub-action (0 = nearest of the five ahead)." },
-    SignalSpec { name: "speed_index", kind: SignalKind::Int, unit: "", description: "The reference-speed sub-action (0 = stop … 4 = speed limit)." },
-    SignalSpec { name: "progress", kind: SignalKind::Float, unit: "m", description: "Distance travelled along the route from the start." },
-    SignalSpec { name: "progress_step", kind: SignalKind::Float, unit: "m", description: "Progress made during this step (negative when going backwards)." },
-    SignalSpec { name: "distance_to_goal", kind: SignalKind::Float, unit: "m", description: "Route distance left to the goal (0 at or past it)." },
-    SignalSpec { name: "route_length", kind: SignalKind::Float, unit: "m", description: "Route distance from the start to the goal." },
-    SignalSpec { name: "waypoint_distance", kind: SignalKind::Float, unit: "m", description: "Distance from the ego to the selected target pose." },
-    SignalSpec { name: "front_gap", kind: SignalKind::Float, unit: "m", description: "Bumper-to-bumper gap to the nearest vehicle ahead in the ego's corridor (100 when none)." },
-    SignalSpec { name: "front_speed", kind: SignalKind::Float, unit: "m/s", description: "Speed of that vehicle (the ego's speed when none)." },
-    SignalSpec { name: "front_rel_speed", kind: SignalKind::Float, unit: "m/s", description: "Front vehicle speed minus ego speed (0 when none)." },
-    SignalSpec { name: "rear_gap", kind: SignalKind::Float, unit: "m", description: "Bumper-to-bumper gap to the nearest vehicle behind in the ego's corridor (100 when none)." },
-    SignalSpec { name: "rear_speed", kind: SignalKind::Float, unit: "m/s", description: "Speed of that vehicle (the ego's speed when none)." },
-    SignalSpec { name: "leader_ttc", kind: SignalKind::Float, unit: "s", description: "Time to collision with the leader in the ego's lane at the current speeds (10 when none or not closing)." },
-    SignalSpec { name: "target_lane_front_gap", kind: SignalKind::Float, unit: "m", description: "Bumper gap to the nearest vehicle ahead in the lane the ego is moving into: the target lane during a lane change, else its own lane (100 when none)." },
-    SignalSpec { name: "target_lane_rear_gap", kind: SignalKind::Float, unit: "m", description: "Bumper gap to the nearest vehicle behind in the lane the ego is moving into: the target lane during a lane change, else its own lane (100 when none)." },
-    SignalSpec { name: "target_lane_rear_closing", kind: SignalKind::Float, unit: "m/s", description: "Speed of that vehicle behind minus the ego's, along the lane: positive when it closes in (0 when none)." },
-    SignalSpec { name: "min_ttc", kind: SignalKind::Float, unit: "s", description: "Smallest time to collision with any vehicle within 50 m under constant velocities (10 when none)." },
-    SignalSpec { name: "nearest_vehicle_distance", kind: SignalKind::Float, unit: "m", description: "Centre-to-centre distance to the nearest surrounding vehicle (100 when none)." },
-    SignalSpec { name: "vehicles_nearby", kind: SignalKind::Int, unit: "", description: "Number of surrounding vehicles within 30 m of the ego." },
-    SignalSpec { name: "left_lane_free", kind: SignalKind::Bool, unit: "", description: "1 when a lane exists to the left and no vehicle is beside the ego there (±15 m)." },
-    SignalSpec { name: "right_lane_free", kind: SignalKind::Bool, unit: "", description: "1 when a lane exists to the right and no vehicle is beside the ego there (±15 m)." },
-    SignalSpec { name: "speed_over_limit", kind: SignalKind::Float, unit: "m/s", description: "How far the ego exceeds the speed limit (0 when within it)." },
-    SignalSpec { name: "distance_to_junction", kind: SignalKind::Float, unit: "m", description: "Route distance to the intersection's conflict area (0 inside, 100 when none or past it)." },
-    SignalSpec { name: "on_ramp", kind: SignalKind::Bool, unit: "", description: "1 while the ego is on a ramp or acceleration lane." },
-    SignalSpec { name: "collision", kind: SignalKind::Bool, unit: "", description: "1 when the ego's body overlaps a surrounding vehicle." },
-    SignalSpec { name: "success", kind: SignalKind::Bool, unit: "", description: "1 when the task is completed this step." },
-    SignalSpec { name: "timeout", kind: SignalKind::Bool, unit: "", description: "1 when the step limit is reached without success or collision." },
-    SignalSpec { name: "off_road", kind: SignalKind::Bool, unit: "", description: "1 when the ego's body centre leaves the drivable surface." },
-    SignalSpec { name: "in_intersection", kind: SignalKind::Bool, unit: "", description: "1 while the ego's body centre is inside the intersection area." },
-    SignalSpec { name: "junction_occupied", kind: SignalKind::Bool, unit: "", description: "1 while some surrounding vehicle is inside the intersection area." },
-    SignalSpec { name: "sv_collision", kind: SignalKind::Bool, unit: "", description: "1 when two surrounding vehicles overlap this step (a simulator health signal)." },
-    SignalSpec { name: "mpc_failed", kind: SignalKind::Bool, unit: "", description: "1 when the MPC failed this step and the safe fallback command was used." },
-    SignalSpec { name: "mpc_iterations", kind: SignalKind::Int, unit: "", description: "QP iterations of this step's MPC solve (active-set additions and drops; interior-point iterations with clarabel)." },
-    SignalSpec { name: "step", kind: SignalKind::Int, unit: "", description: "Step index within the episode (1 after the first step)." },
-    SignalSpec { name: "time", kind: SignalKind::Float, unit: "s", description: "Simulated time since reset." },
+    SignalSpec { name: "ego_speed", kind: SignalKind::Float, unit: "m/s", description: "Ego speed.", range: None, none: None },
+    SignalSpec { name: "speed_limit", kind: SignalKind::Float, unit: "m/s", description: "Speed limit of the lane the ego is on.", range: None, none: None },
+    SignalSpec { name: "target_speed", kind: SignalKind::Float, unit: "m/s", description: "Reference speed decoded from the action (after the waypoint cap).", range: None, none: None },
+    SignalSpec { name: "ego_accel", kind: SignalKind::Float, unit: "m/s^2", description: "Longitudinal acceleration applied this step.", range: None, none: None },
+    SignalSpec { name: "ego_jerk", kind: SignalKind::Float, unit: "m/s^3", description: "Change of the applied acceleration per second.", range: None, none: None },
+    SignalSpec { name: "steering", kind: SignalKind::Float, unit: "rad", description: "Steering angle applied this step.", range: None, none: None },
+    SignalSpec { name: "steering_rate", kind: SignalKind::Float, unit: "rad/s", description: "Change of the steering angle per second.", range: None, none: None },
+    SignalSpec { name: "yaw_rate", kind: SignalKind::Float, unit: "rad/s", description: "Yaw rate of the ego.", range: None, none: None },
+    SignalSpec { name: "lateral_accel", kind: SignalKind::Float, unit: "m/s^2", description: "Lateral (centripetal) acceleration, speed times yaw rate.", range: None, none: None },
+    SignalSpec { name: "heading_error", kind: SignalKind::Float, unit: "rad", description: "Ego heading minus the heading of its lane at its position (wrapped).", range: None, none: None },
+    SignalSpec { name: "lane_offset", kind: SignalKind::Float, unit: "m", description: "Signed offset of the ego's body centre from its lane's centre line (left positive).", range: None, none: None },
+    SignalSpec { name: "lane_index", kind: SignalKind::Int, unit: "", description: "Index of the ego's lane across its road, 0 = leftmost.", range: None, none: None },
+    SignalSpec { name: "lane_count", kind: SignalKind::Int, unit: "", description: "Number of lanes of the ego's road.", range: None, none: None },
+    SignalSpec { name: "lane_change", kind: SignalKind::Bool, unit: "", description: "1 when a lane change was commanded this step, the target lane differs from the ego's, or the ego is between lanes (|lane_offset| > 1 m).", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "lane_change_cmd", kind: SignalKind::Int, unit: "", description: "The lane-change sub-action: -1 left, 0 keep, 1 right.", range: None, none: None },
+    SignalSpec { name: "waypoint_index", kind: SignalKind::Int, unit: "", description: "The waypoint sub-action (0 = nearest of the five ahead).", range: None, none: None },
+    SignalSpec { name: "speed_index", kind: SignalKind::Int, unit: "", description: "The reference-speed sub-action (0 = stop … 4 = speed limit).", range: None, none: None },
+    SignalSpec { name: "progress", kind: SignalKind::Float, unit: "m", description: "Distance travelled along the route from the start.", range: None, none: None },
+    SignalSpec { name: "progress_step", kind: SignalKind::Float, unit: "m", description: "Progress made during this step (negative when going backwards).", range: None, none: None },
+    SignalSpec { name: "distance_to_goal", kind: SignalKind::Float, unit: "m", description: "Route distance left to the goal (0 at or past it).", range: None, none: None },
+    SignalSpec { name: "route_length", kind: SignalKind::Float, unit: "m", description: "Route distance from the start to the goal.", range: None, none: None },
+    SignalSpec { name: "waypoint_distance", kind: SignalKind::Float, unit: "m", description: "Distance from the ego to the selected target pose.", range: None, none: None },
+    SignalSpec { name: "front_gap", kind: SignalKind::Float, unit: "m", description: "Bumper-to-bumper gap to the nearest vehicle ahead in the ego's corridor (100 when none).", range: Some([0.0, GAP_NONE]), none: Some(GAP_NONE) },
+    SignalSpec { name: "front_speed", kind: SignalKind::Float, unit: "m/s", description: "Speed of the nearest vehicle ahead in the ego's corridor (the ego's speed when none).", range: None, none: None },
+    SignalSpec { name: "front_rel_speed", kind: SignalKind::Float, unit: "m/s", description: "Front vehicle speed minus ego speed (0 when none).", range: None, none: Some(0.0) },
+    SignalSpec { name: "rear_gap", kind: SignalKind::Float, unit: "m", description: "Bumper-to-bumper gap to the nearest vehicle behind in the ego's corridor (100 when none).", range: Some([0.0, GAP_NONE]), none: Some(GAP_NONE) },
+    SignalSpec { name: "rear_speed", kind: SignalKind::Float, unit: "m/s", description: "Speed of the nearest vehicle behind in the ego's corridor (the ego's speed when none).", range: None, none: None },
+    SignalSpec { name: "leader_ttc", kind: SignalKind::Float, unit: "s", description: "Time to collision with the leader in the ego's lane at the current speeds (10 when none or not closing).", range: Some([0.0, TTC_MAX]), none: Some(TTC_MAX) },
+    SignalSpec { name: "target_lane_front_gap", kind: SignalKind::Float, unit: "m", description: "Bumper gap to the nearest vehicle ahead in the lane the ego is moving into: the target lane during a lane change, else its own lane (100 when none).", range: Some([0.0, GAP_NONE]), none: Some(GAP_NONE) },
+    SignalSpec { name: "target_lane_rear_gap", kind: SignalKind::Float, unit: "m", description: "Bumper gap to the nearest vehicle behind in the lane the ego is moving into: the target lane during a lane change, else its own lane (100 when none).", range: Some([0.0, GAP_NONE]), none: Some(GAP_NONE) },
+    SignalSpec { name: "target_lane_rear_closing", kind: SignalKind::Float, unit: "m/s", description: "Speed of the nearest vehicle behind in the lane the ego is moving into, minus the ego's, along the lane: positive when it closes in (0 when none).", range: None, none: Some(0.0) },
+    SignalSpec { name: "min_ttc", kind: SignalKind::Float, unit: "s", description: "Smallest time to collision with any vehicle within 50 m under constant velocities (10 when none).", range: Some([0.0, TTC_MAX]), none: Some(TTC_MAX) },
+    SignalSpec { name: "nearest_vehicle_distance", kind: SignalKind::Float, unit: "m", description: "Centre-to-centre distance to the nearest surrounding vehicle (100 when none).", range: Some([0.0, GAP_NONE]), none: Some(GAP_NONE) },
+    SignalSpec { name: "vehicles_nearby", kind: SignalKind::Int, unit: "", description: "Number of surrounding vehicles within 30 m of the ego.", range: None, none: None },
+    SignalSpec { name: "left_lane_free", kind: SignalKind::Bool, unit: "", description: "1 when a lane exists to the left and no vehicle is beside the ego there (±15 m).", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "right_lane_free", kind: SignalKind::Bool, unit: "", description: "1 when a lane exists to the right and no vehicle is beside the ego there (±15 m).", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "speed_over_limit", kind: SignalKind::Float, unit: "m/s", description: "How far the ego exceeds the speed limit (0 when within it).", range: None, none: None },
+    SignalSpec { name: "distance_to_junction", kind: SignalKind::Float, unit: "m", description: "Route distance to the intersection's conflict area (0 inside, 100 when none or past it).", range: Some([0.0, GAP_NONE]), none: Some(GAP_NONE) },
+    SignalSpec { name: "on_ramp", kind: SignalKind::Bool, unit: "", description: "1 while the ego is on a ramp or acceleration lane.", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "collision", kind: SignalKind::Bool, unit: "", description: "1 when the ego's body overlaps a surrounding vehicle.", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "success", kind: SignalKind::Bool, unit: "", description: "1 when the task is completed this step.", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "timeout", kind: SignalKind::Bool, unit: "", description: "1 when the step limit is reached without success or collision.", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "off_road", kind: SignalKind::Bool, unit: "", description: "1 when the ego's body centre leaves the drivable surface.", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "in_intersection", kind: SignalKind::Bool, unit: "", description: "1 while the ego's body centre is inside the intersection area.", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "junction_occupied", kind: SignalKind::Bool, unit: "", description: "1 while some surrounding vehicle is inside the intersection area.", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "sv_collision", kind: SignalKind::Bool, unit: "", description: "1 when two surrounding vehicles overlap this step (a simulator health signal).", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "mpc_failed", kind: SignalKind::Bool, unit: "", description: "1 when the MPC failed this step and the safe fallback command was used.", range: Some([0.0, 1.0]), none: None },
+    SignalSpec { name: "mpc_iterations", kind: SignalKind::Int, unit: "", description: "QP iterations of this step's MPC solve (active-set additions and drops; interior-point iterations with clarabel).", range: None, none: None },
+    SignalSpec { name: "step", kind: SignalKind::Int, unit: "", description: "Step index within the episode (1 after the first step).", range: None, none: None },
+    SignalSpec { name: "time", kind: SignalKind::Float, unit: "s", description: "Simulated time since reset.", range: None, none: None },
 ];
 
 /// The catalogue of all signals, in [`Signal`] order.

@@ -7,6 +7,7 @@ mod openai;
 mod parse;
 mod plan_contract;
 mod prompts;
+mod registry_truth;
 mod repair;
 mod replay;
 mod servers;

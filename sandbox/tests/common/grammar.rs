@@ -30,14 +30,13 @@ pub fn random_registry() -> Registry {
         let _ = write!(text, "[[variable]]\nname = \"{name}\"\ntype = \"{ty}\"\nunit = \"-\"\n{range}description = \"{name}\"\nsource = \"{name}\"\n\n");
     }
     text.push_str("[[variable]]\nname = \"d0\"\ntype = \"float\"\nunit = \"-\"\nrange = [0.0, 10.0]\ndescription = \"derived\"\nexpr = \"f0 / max(f1, 0.1)\"\n");
-    let signals = vars.iter().map(|(name, ty, _)| SignalInfo {
-        name: (*name).into(),
-        ty: match *ty {
+    let signals = vars.iter().map(|(name, ty, _)| {
+        let ty = match *ty {
             "float" => VarType::Float,
             "int" => VarType::Int,
             _ => VarType::Bool,
-        },
-        unit: "-".into(),
+        };
+        SignalInfo::new(*name, ty, "-")
     });
     Registry::parse(&text, "random.toml", &SignalCatalogue::new(signals)).unwrap()
 }

@@ -74,11 +74,7 @@ pub fn catalogue() -> SignalCatalogue {
             ("lateral_accel", VarType::Float),
         ]
         .into_iter()
-        .map(|(n, ty)| SignalInfo {
-            name: n.into(),
-            ty,
-            unit: "-".into(),
-        }),
+        .map(|(n, ty)| SignalInfo::new(n, ty, "-")),
     )
 }
 
@@ -129,11 +125,7 @@ pub fn shipped_registry() -> Registry {
                 "int" => VarType::Int,
                 _ => VarType::Bool,
             };
-            Some(SignalInfo {
-                name: source.into(),
-                ty,
-                unit: v["unit"].as_str()?.into(),
-            })
+            Some(SignalInfo::new(source, ty, v["unit"].as_str()?))
         });
     Registry::parse(
         &text,
