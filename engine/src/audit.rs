@@ -23,6 +23,7 @@
 //! The library is deterministic (fixed seeds, every decision taken each step) and
 //! recorded once per process for each scenario, movement and controller ([`Library::cached`]).
 
+use crate::driving_env::accumulate;
 use crate::train_config::Target;
 use ogr_agents::agents::{Rejection, RewardJudge};
 use ogr_sandbox::{EvalError, Frame, FrameBuilder, Registry, RewardProgram};
@@ -399,16 +400,16 @@ pub fn audit(
         for sig in &e.steps {
             builder.fill(&sig.0, &mut frame)?;
             ret += program.evaluate(&frame)?;
-            for (s, v) in sums.iter_mut().zip(program.values()) {
-                *s += v;
-            }
+            accumulate(&mut sums, program.values());
         }
         let entry = by_class
             .entry(e.class)
-            .or_insert_with(|| (Vec::new(), vec![0.0; n]));
+            .or_insert_with(|| (Vec::new(), Vec::new()));
         entry.0.push(ret);
-        entry.1.iter_mut().zip(&sums).for_each(|(a, s)| *a += s);
+        accumulate(&mut entry.1, &sums);
     }
+    // Components a call-evaluated reward named late are 0 where they had not appeared.
+    let n = program.components().len();
     let classes: Vec<ClassReturns> = ORDER
         .iter()
         .filter_map(|c| {
@@ -420,7 +421,9 @@ pub fn audit(
                 mean: rets.iter().sum::<f64>() / k,
                 min: rets.iter().copied().fold(f64::INFINITY, f64::min),
                 max: rets.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-                components: sums.iter().map(|s| s / k).collect(),
+                components: (0..n)
+                    .map(|i| sums.get(i).copied().unwrap_or(0.0) / k)
+                    .collect(),
             })
         })
         .collect();

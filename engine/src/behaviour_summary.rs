@@ -186,23 +186,13 @@ fn cause(x: &Sample, changing: bool) -> CollisionCause {
 }
 
 /// The step indices (0 the reset) that `n` key frames of a clip recorded every
-/// `stride`-th step of an episode of `steps` steps show: the frames are recorded at
-/// steps 0, stride, 2·stride, … and the key frames spread evenly over them, as
-/// `ogr_sim::render::ClipRecorder::key_frames` picks them.
+/// `stride`-th step of an episode of `steps` steps show: the frames are those of
+/// [`ogr_sim::render::clip_steps`] (steps 0, stride, 2·stride, … and the last step) and
+/// the key frames spread evenly over them, as `ClipRecorder::key_frames` picks them.
 pub fn key_frame_steps(steps: usize, stride: usize, n: usize) -> Vec<usize> {
-    let stride = stride.max(1);
-    let m = (steps + 1).div_ceil(stride);
-    if m == 0 || n == 0 {
-        return Vec::new();
-    }
-    (0..n.min(m))
-        .map(|i| {
-            let f = if n == 1 {
-                m - 1
-            } else {
-                i * (m - 1) / (n.min(m) - 1).max(1)
-            };
-            f * stride
-        })
+    let frames = ogr_sim::render::clip_steps(steps, stride);
+    ogr_sim::render::key_frame_picks(frames.len(), n)
+        .into_iter()
+        .map(|i| frames[i])
         .collect()
 }

@@ -30,8 +30,10 @@ pub struct FinishedEpisode {
     pub ret: f64,
     /// Simulation steps (not decisions).
     pub length: u32,
-    /// Sum of each reward component, in the program's component order.
-    pub components: Vec<f64>,
+    /// Sum of each reward component by name, in the program's component order — every
+    /// component the program has named so far (a reward evaluated by call names a
+    /// component when it first returns it; one never returned in the episode sums to 0).
+    pub components: Vec<(String, f64)>,
 }
 
 /// Where the time of stepping went (summed over steps).
@@ -266,20 +268,36 @@ impl DrivingEnv {
                 return Err(EnvError::new(failure));
             }
         };
-        for (s, v) in self.sums.iter_mut().zip(self.program.values()) {
-            *s += v;
-        }
+        accumulate(&mut self.sums, self.program.values());
         self.ret += reward;
         if let (Some(outcome), Some(task)) = (step.outcome, self.task) {
+            let names = self.program.components();
+            self.sums.resize(names.len(), 0.0);
             self.finished.push(FinishedEpisode {
                 task,
                 outcome,
                 ret: self.ret,
                 length: self.length,
-                components: self.sums.clone(),
+                components: names
+                    .iter()
+                    .cloned()
+                    .zip(self.sums.iter().copied())
+                    .collect(),
             });
         }
         Ok((reward, step.outcome))
+    }
+}
+
+/// Adds one evaluation's component `values` into `sums`, growing `sums` when the
+/// program has named new components (a reward evaluated by call names each one as it
+/// first returns it, at the end of its list), so no component is left out of a sum.
+pub fn accumulate(sums: &mut Vec<f64>, values: &[f64]) {
+    if sums.len() < values.len() {
+        sums.resize(values.len(), 0.0);
+    }
+    for (s, v) in sums.iter_mut().zip(values) {
+        *s += v;
     }
 }
 

@@ -13,7 +13,8 @@
 //! * [`trial`] — in-training tests, the target test, clip choice and the evaluation table;
 //!   [`behaviour_summary`] — what a clip shows of the ego's driving, from its steps.
 //! * [`scalars`] — each branch's `metrics.csv` and TensorBoard event file, per update.
-//! * [`experiment`] — `report.md` of a run, and the paper's Tables I–V as runs of the loop.
+//! * [`report`] — `report.md` of a run: its story, clips, figures and learning curves.
+//! * [`experiment`] — the paper's Tables I–V as runs of the loop.
 //! * [`vlm_usage`] — calls, repairs, fallbacks, prompt sizes and tokens per stage and role.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue (from `ogr-agents`,
 //!   which needs it too; every registry the loop loads goes through it).
@@ -27,6 +28,7 @@ pub mod driving_env;
 pub mod executor;
 pub mod experiment;
 pub mod memory;
+pub mod report;
 pub mod run_dir;
 pub mod run_view;
 pub mod scalars;

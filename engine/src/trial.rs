@@ -10,7 +10,7 @@
 //! stratified by outcome ([`pick_clips`]); every episode carries its behaviour summary
 //! ([`crate::behaviour_summary`]).
 
-use crate::behaviour_summary::{key_frame_steps, BehaviourRecorder};
+use crate::behaviour_summary::BehaviourRecorder;
 use crate::driving_env::outcome_name;
 use crate::train_config::Target;
 use ogr_agents::context::ClipInfo;
@@ -115,13 +115,11 @@ impl Driver<'_> {
     }
 }
 
-/// A clip being recorded: the recorder, the step stride it records at, and how many
-/// key frames will be taken of it (the behaviour summary describes those instants).
+/// A clip being recorded: the recorder (which knows its stride), and how many key
+/// frames will be taken of it (the behaviour summary describes those instants).
 pub struct Capture<'a> {
     /// The recorder.
     pub recorder: &'a mut ClipRecorder,
-    /// Record every `stride`-th simulation step (as the recorder was made).
-    pub stride: usize,
     /// Key frames sent to the agents.
     pub key_frames: usize,
 }
@@ -173,8 +171,10 @@ pub fn play(
         }
     };
     let n = f64::from(steps.max(1));
-    let key_frames = capture.as_ref().map_or(Vec::new(), |c| {
-        key_frame_steps(steps as usize, c.stride, c.key_frames)
+    // The clip ends on the step that ended the episode, whatever the stride.
+    let key_frames = capture.as_mut().map_or(Vec::new(), |c| {
+        c.recorder.finish(sim);
+        c.recorder.key_frame_steps(c.key_frames)
     });
     let behaviour = behaviour.finish(outcome, &key_frames);
     Ok(TrialEpisode {
@@ -194,6 +194,70 @@ pub fn play(
             behaviour,
         },
     })
+}
+
+/// One episode's merit, as [`ogr_agents::branch_choice::merit`] weighs the rates: a
+/// success 1, a collision or road departure −1.5, a timeout −0.5.
+pub fn episode_merit(o: Outcome) -> f64 {
+    match o {
+        Outcome::Success => 1.0,
+        Outcome::Collision | Outcome::OffRoad => -1.5,
+        Outcome::Timeout => -0.5,
+    }
+}
+
+/// How many standard errors a paired merit difference must exceed to count: one-sided
+/// 95 % under the normal approximation.
+pub const PAIRED_Z: f64 = 1.645;
+
+/// The merit difference of two policies that played the same episodes (paired by task
+/// and seed), `a` minus `b`: its mean over the pairs and the standard error of that
+/// mean (the sample standard deviation of the differences over √n; infinite with fewer
+/// than two pairs). Pairing removes the episodes' own difficulty from the comparison:
+/// on a 36-episode test two policies 1.5 points of SR apart are not told apart by their
+/// rates, but the pairs say whether one wins the episodes the other loses.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct PairedMerit {
+    /// Pairs compared.
+    pub episodes: u32,
+    /// Mean merit difference per episode.
+    pub mean: f64,
+    /// Its standard error.
+    pub se: f64,
+}
+
+impl PairedMerit {
+    /// `a` against `b` on the episodes both played.
+    pub fn of(a: &[TrialEpisode], b: &[TrialEpisode]) -> PairedMerit {
+        let d: Vec<f64> = a
+            .iter()
+            .filter_map(|x| {
+                let y = b.iter().find(|y| y.task == x.task && y.seed == x.seed)?;
+                Some(episode_merit(x.outcome) - episode_merit(y.outcome))
+            })
+            .collect();
+        let n = d.len() as f64;
+        let mean = if d.is_empty() {
+            0.0
+        } else {
+            d.iter().sum::<f64>() / n
+        };
+        let se = if d.len() < 2 {
+            f64::INFINITY
+        } else {
+            (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
+        };
+        PairedMerit {
+            episodes: d.len() as u32,
+            mean,
+            se,
+        }
+    }
+
+    /// Whether `a` is better beyond the sampling error ([`PAIRED_Z`] standard errors).
+    pub fn a_is_better(&self) -> bool {
+        self.mean > PAIRED_Z * self.se
+    }
 }
 
 /// SR / CR / TOR of `episodes` under the name `task` (off-road counts as a collision in

@@ -12,11 +12,15 @@ use std::path::Path;
 const REWARD: &str = "fn reward(obs) { #{ progress: obs.progress_step, speed: 0.1 * obs.speed_ratio, alive: -0.01 } }";
 
 fn env(interval: usize) -> DrivingEnv {
+    env_with(REWARD, interval)
+}
+
+fn env_with(reward: &str, interval: usize) -> DrivingEnv {
     let registry =
         load_registry(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"))
             .expect("the shipped registry loads");
     let program = RewardProgram::compile(
-        &ScriptSource::rhai("held.rhai", REWARD),
+        &ScriptSource::rhai("held.rhai", reward),
         &registry,
         &Limits::default(),
     )
@@ -81,4 +85,47 @@ fn a_held_decision_is_the_sum_of_its_simulation_steps() {
     );
     assert_eq!(held.take_times().steps, u64::from(h[0].length));
     assert!(h[0].length > 3, "the episode lasted several decisions");
+}
+
+/// A reward evaluated by call names a component when it first returns it; the episode's
+/// component sums hold every component named so far, and they add up to the return.
+#[test]
+fn a_component_named_late_is_in_the_episode_sums() {
+    // `late` appears only from the sixth step on, under a map mutated in a loop (which
+    // keeps the script in its interpreted call form).
+    let late = r#"
+        fn reward(obs) {
+            let m = #{ progress: obs.progress_step };
+            for i in 0..1 { if obs.step > 5 { m["late"] = 0.5; } }
+            m
+        }
+    "#;
+    let mut e = env_with(late, 1);
+    let mut obs = vec![0.0f32; OBS_LEN];
+    e.reset(3, &mut obs).unwrap();
+    assert!(
+        !e.components().iter().any(|c| c == "late"),
+        "`late` is not known before it is returned"
+    );
+    let mut ret = 0.0;
+    let mut steps = 0;
+    loop {
+        let s = e.step(&[2usize, 4, 1], &mut obs).unwrap();
+        ret += s.reward;
+        steps += 1;
+        if s.terminated || s.truncated {
+            break;
+        }
+    }
+    assert!(steps > 10, "the episode lasted past the sixth step");
+    let ep = &e.drain_finished()[0];
+    let names: Vec<&str> = ep.components.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["progress", "late"]);
+    let late_sum = ep.components[1].1;
+    assert!(
+        (late_sum - 0.5 * f64::from(ep.length - 5)).abs() < 1e-9,
+        "{late_sum}"
+    );
+    let sum: f64 = ep.components.iter().map(|(_, v)| v).sum();
+    assert!((sum - ret).abs() < 1e-9 && (sum - ep.ret).abs() < 1e-9);
 }

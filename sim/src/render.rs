@@ -495,13 +495,44 @@ pub fn render(env: &Env) -> Option<Frame> {
     Some(f)
 }
 
+/// The steps (0 the reset) a clip of an episode of `steps` steps holds when it is
+/// recorded every `stride`-th step: 0, stride, 2·stride, …, and the episode's last step
+/// when the stride does not land on it — a clip always ends on the step that ended the
+/// episode, so a collision clip shows the collision.
+pub fn clip_steps(steps: usize, stride: usize) -> Vec<usize> {
+    let stride = stride.max(1);
+    let mut out: Vec<usize> = (0..=steps).step_by(stride).collect();
+    if out.last() != Some(&steps) {
+        out.push(steps);
+    }
+    out
+}
+
+/// Which of `m` frames `n` key frames are (indices into the frames): spread evenly,
+/// the first and the last frame among them; the last frame alone when `n` is 1.
+pub fn key_frame_picks(m: usize, n: usize) -> Vec<usize> {
+    if m == 0 || n == 0 {
+        return Vec::new();
+    }
+    let k = n.min(m);
+    (0..k)
+        .map(|i| if k == 1 { m - 1 } else { i * (m - 1) / (k - 1) })
+        .collect()
+}
+
 /// Collects frames of an episode and writes them as a GIF.
+///
+/// Call [`record`](ClipRecorder::record) after the reset and after every step, then
+/// [`finish`](ClipRecorder::finish) once the episode has ended: the frames are those of
+/// [`clip_steps`], so the clip ends on the episode's last step for every stride.
 #[derive(Debug, Clone, Default)]
 pub struct ClipRecorder {
     /// Recorded frames.
     pub frames: Vec<Frame>,
     /// Record every `every`-th call (≥ 1).
     pub every: usize,
+    /// The call (0 the first, the reset's) each frame was rendered at.
+    pub steps: Vec<usize>,
     calls: usize,
 }
 
@@ -511,6 +542,7 @@ impl ClipRecorder {
         ClipRecorder {
             frames: Vec::new(),
             every: every.max(1),
+            steps: Vec::new(),
             calls: 0,
         }
     }
@@ -518,27 +550,44 @@ impl ClipRecorder {
     /// Renders `env` now (if due) and keeps the frame.
     pub fn record(&mut self, env: &Env) {
         if self.calls.is_multiple_of(self.every) {
-            if let Some(f) = render(env) {
-                self.frames.push(f);
-            }
+            self.keep(env, self.calls);
         }
         self.calls += 1;
     }
 
-    /// `n` frames spread evenly over the clip (for the scoring agent's key frames).
-    pub fn key_frames(&self, n: usize) -> Vec<&Frame> {
-        if self.frames.is_empty() || n == 0 {
-            return Vec::new();
+    /// Ends the clip on `env`'s current state (the episode's last step): renders it
+    /// unless the last [`record`](ClipRecorder::record) call already kept it.
+    pub fn finish(&mut self, env: &Env) {
+        let Some(last) = self.calls.checked_sub(1) else {
+            return;
+        };
+        if self.steps.last() != Some(&last) {
+            self.keep(env, last);
         }
-        let m = self.frames.len();
-        (0..n.min(m))
-            .map(|i| {
-                &self.frames[if n == 1 {
-                    m - 1
-                } else {
-                    i * (m - 1) / (n.min(m) - 1).max(1)
-                }]
-            })
+    }
+
+    fn keep(&mut self, env: &Env, call: usize) {
+        if let Some(f) = render(env) {
+            self.frames.push(f);
+            self.steps.push(call);
+        }
+    }
+
+    /// `n` frames spread evenly over the clip (for the scoring agent's key frames),
+    /// the first and the last among them ([`key_frame_picks`]).
+    pub fn key_frames(&self, n: usize) -> Vec<&Frame> {
+        key_frame_picks(self.frames.len(), n)
+            .into_iter()
+            .map(|i| &self.frames[i])
+            .collect()
+    }
+
+    /// The calls (steps, 0 the reset) the [`key_frames`](ClipRecorder::key_frames) of
+    /// `n` show.
+    pub fn key_frame_steps(&self, n: usize) -> Vec<usize> {
+        key_frame_picks(self.steps.len(), n)
+            .into_iter()
+            .map(|i| self.steps[i])
             .collect()
     }
 
@@ -626,6 +675,7 @@ pub fn render_demo_clip(
             break;
         }
     }
+    rec.finish(&env);
     let png = out
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("png"));

@@ -599,3 +599,122 @@ fn the_gap_check_refuses_lane_changes_into_short_gaps() {
     };
     assert_eq!(keep(false), keep(true));
 }
+
+/// A clip's frames are those of `clip_steps` for every stride and length: the first is
+/// the reset, the last the step that ended the episode.
+#[test]
+fn clip_steps_end_on_the_last_step_for_every_stride_and_length() {
+    use ogr_sim::render::{clip_steps, key_frame_picks};
+    for steps in 0..200 {
+        for stride in 1..24 {
+            let s = clip_steps(steps, stride);
+            assert_eq!(s.first(), Some(&0), "steps {steps} stride {stride}");
+            assert_eq!(s.last(), Some(&steps), "steps {steps} stride {stride}");
+            assert!(s.windows(2).all(|w| w[0] < w[1]));
+            assert!((0..=steps).step_by(stride).all(|k| s.contains(&k)));
+            for n in 1..8 {
+                let picks = key_frame_picks(s.len(), n);
+                assert_eq!(
+                    picks.last(),
+                    Some(&(s.len() - 1)),
+                    "the last key frame is the end"
+                );
+                assert!(picks.len() == 1 || picks[0] == 0, "the first is the reset");
+                assert_eq!(picks.len(), n.min(s.len()));
+            }
+        }
+    }
+}
+
+/// A collision clip recorded at any stride ends on the collision step, whatever the
+/// episode's length: driving at the limit into dense mixed-speed traffic without
+/// changing lanes ends in a rear-end collision.
+#[test]
+fn a_collision_clip_ends_on_the_collision() {
+    let mut e = env(Scenario::Overtaking);
+    let mut obs = vec![0.0f32; OBS_LEN];
+    let reckless = Action {
+        waypoint: 4,
+        speed: 4,
+        lane_change: 1,
+    };
+    let mut crashes = 0;
+    for seed in 0..12 {
+        for stride in [1, 3, 4, 7, 10] {
+            e.reset(seed, task("high/mode1"), &mut obs).expect("reset");
+            let mut rec = ClipRecorder::new(stride);
+            rec.record(&e);
+            let mut steps = 0;
+            let outcome = loop {
+                let st = e.step(reckless, &mut obs).expect("step");
+                steps += 1;
+                rec.record(&e);
+                if let Some(o) = st.outcome {
+                    break o;
+                }
+            };
+            rec.finish(&e);
+            assert_eq!(rec.steps, ogr_sim::render::clip_steps(steps, stride));
+            assert_eq!(rec.frames.len(), rec.steps.len());
+            assert_eq!(rec.key_frame_steps(4).last(), Some(&steps));
+            if outcome == Outcome::Collision {
+                crashes += 1;
+            }
+        }
+    }
+    assert!(crashes > 0, "some reckless episode crashed");
+}
+
+/// Every signal the catalogue bounds stays within its range on real episodes of every
+/// scenario, and reports its `none` value when nothing is there to measure (the empty
+/// road has no vehicle ahead or behind).
+#[test]
+fn signals_keep_the_ranges_and_none_values_the_catalogue_states() {
+    let specs = catalogue();
+    for sc in [
+        Scenario::Overtaking,
+        Scenario::Merging,
+        Scenario::Intersection,
+    ] {
+        let mut e = env(sc);
+        let tasks = sc.tasks();
+        let picks = [tasks[0], tasks[tasks.len() / 2], tasks[tasks.len() - 1]];
+        for (k, t) in picks.into_iter().enumerate() {
+            let mut obs = vec![0.0f32; OBS_LEN];
+            let mut sig = e.reset(k as u64, t, &mut obs).expect("reset");
+            for _ in 0..400 {
+                for (i, spec) in specs.iter().enumerate() {
+                    if let Some([lo, hi]) = spec.range {
+                        let v = sig.0[i];
+                        assert!(
+                            (lo..=hi).contains(&v),
+                            "{} = {v} outside [{lo}, {hi}] ({sc:?} {t})",
+                            spec.name
+                        );
+                    }
+                }
+                let st = e.step(lane_keeping_driver(&sig), &mut obs).expect("step");
+                sig = st.signals;
+                if st.outcome.is_some() {
+                    break;
+                }
+            }
+        }
+    }
+    let mut e = env(Scenario::Overtaking);
+    let mut obs = vec![0.0f32; OBS_LEN];
+    let sig = e.reset(0, task("empty/mode0"), &mut obs).expect("reset");
+    for s in [
+        Signal::FrontGap,
+        Signal::RearGap,
+        Signal::MinTtc,
+        Signal::LeaderTtc,
+    ] {
+        assert_eq!(
+            Some(sig.get(s)),
+            s.spec().none,
+            "{} on the empty road",
+            s.name()
+        );
+    }
+}

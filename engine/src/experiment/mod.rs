@@ -1,6 +1,4 @@
-//! What runs tell: [`report`] writes one run's `report.md` (its clip section in
-//! [`clip_report`]), and this module runs the
-//! paper's evaluation (section V) as runs of the same loop: Table I (OGR against the
+//! The paper's evaluation (section V) as runs of the same loop: Table I (OGR against the
 //! baselines), Table II (OGR after each stage), Table III (other scenarios), Table IV
 //! (learning algorithms) and Table V (executor time per control step).
 //!
@@ -9,11 +7,6 @@
 //! the exact command and the mean ± standard deviation over seeds. A run directory that
 //! already holds a completed run is evaluated again, not retrained, so an interrupted
 //! experiment continues where it stopped.
-
-pub mod clip_report;
-mod figures;
-pub mod plots;
-pub mod report;
 
 use crate::memory::Memory;
 use crate::run_dir::RunDir;

@@ -9,16 +9,20 @@ use crate::scalars::csv::MetricsTable;
 use crate::scalars::{CSV_FILE, WINDOW};
 use std::fmt::Write as _;
 
-/// The chosen branch's test figures of one stage.
+/// What one stage handed on, as the per-stage figures draw it.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct StagePoint {
     /// The stage.
     pub(crate) stage: u32,
-    /// Success, collision and timeout rates of its test (0–1).
+    /// Success, collision and timeout rates (0–1) of the target test of the policy the
+    /// stage handed on: its chosen branch, or the policy it started from when it kept it.
     pub(crate) sr: f64,
     pub(crate) cr: f64,
     pub(crate) tor: f64,
-    /// Mean per-episode sum of each reward component in training.
+    /// The stage kept the policy it started from.
+    pub(crate) kept: bool,
+    /// Mean per-episode sum of each reward component of the chosen branch in training
+    /// (empty when the stage kept its policy).
     pub(crate) components: Vec<(String, f64)>,
 }
 
@@ -87,11 +91,24 @@ pub(crate) fn section(rd: &RunDir, points: &[StagePoint], stages: &[StageBranche
     };
     if !points.is_empty() {
         let _ = writeln!(md, "## Plots\n");
+        let kept: Vec<String> = points
+            .iter()
+            .filter(|p| p.kept)
+            .map(|p| p.stage.to_string())
+            .collect();
+        let kept = if kept.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " Stage(s) {} kept the policy they started from; their point is that policy's target test.",
+                kept.join(", ")
+            )
+        };
         put(
             &mut md,
             stage_metrics(points),
             "metrics",
-            "**Test metrics per stage.** The chosen branch's in-training test (greedy episodes on its curriculum's hardest task): success, collision and timeout rates in % of episodes, one point per stage.",
+            &format!("**Target test per stage.** The target test (the greedy episodes on the target tasks that chose the branch, the same tasks every stage) of the policy each stage handed on — its chosen branch, or the policy it started from when the stage kept that one: success, collision and timeout rates in % of episodes, one point per stage.{kept}"),
         );
         put(
             &mut md,
@@ -149,7 +166,7 @@ fn stage_metrics(points: &[StagePoint]) -> Figure {
         emphasis: Emphasis::Normal,
     };
     Figure {
-        title: "Chosen branch's test per stage".into(),
+        title: "Target test of the policy each stage handed on".into(),
         columns: 1,
         panels: vec![Panel {
             title: String::new(),

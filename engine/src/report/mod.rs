@@ -1,13 +1,18 @@
 //! `report.md` of a run directory: the story of the run stage by stage (plan,
-//! branches, choice, review requests, faults), its figures and learning curves
-//! ([`super::figures`]) and, at the end, the evaluation table of the final policy
-//! beside the untrained one.
+//! branches, choice, review requests, faults; the clips in [`clip_report`]), its
+//! figures and learning curves ([`figures`], drawn by [`plots`]) and, at the end, the
+//! evaluation table of the final policy beside the untrained one. The stage loop
+//! rewrites it after every stage; the experiments read runs through it.
 
-use super::figures::{self, StageBranches, StagePoint};
+pub mod clip_report;
+mod figures;
+pub mod plots;
+
 use crate::memory::{Memory, MemoryError, RunId};
 use crate::run_dir::RunDir;
 use crate::train_config::TrainConfig;
 use crate::trial::EvalTable;
+use figures::{StageBranches, StagePoint};
 use ogr_agents::glue::RegistryRecord;
 use ogr_agents::tasks::TaskMetrics;
 use std::fmt::Write as _;
@@ -40,6 +45,39 @@ pub fn write(
     let text = render(rd, memory, run, eval)?;
     let path = rd.report();
     std::fs::write(&path, text).map_err(|source| ReportError::Write { path, source })
+}
+
+/// What the stage handed on, for the per-stage figures: the target test (the test that
+/// chose the branch, the same tasks in every stage) of the chosen branch, or of the
+/// policy the stage started from when it kept that one; the chosen branch's reward
+/// components in training (none when the stage kept its policy). None for a stage that
+/// ran no target test or handed nothing on.
+fn stage_point(
+    memory: &Memory,
+    run: RunId,
+    stage: u32,
+    chosen: Option<u32>,
+) -> Result<Option<StagePoint>, MemoryError> {
+    let rows = memory.target_test(run, stage, chosen)?;
+    let Some(m) = TaskMetrics::pooled("target", &rows) else {
+        return Ok(None);
+    };
+    let components = match chosen {
+        Some(c) => memory
+            .component_trajectories(run, stage, c, u32::MAX, 1)?
+            .into_iter()
+            .map(|t| (t.name, t.mean))
+            .collect(),
+        None => Vec::new(),
+    };
+    Ok(Some(StagePoint {
+        stage,
+        sr: m.success_rate,
+        cr: m.collision_rate,
+        tor: m.timeout_rate,
+        kept: chosen.is_none(),
+        components,
+    }))
 }
 
 /// The registry the run started with, as its `config.toml` records it.
@@ -155,22 +193,9 @@ fn render(
         if let Some(note) = &st.choice_note {
             let _ = writeln!(md, "\nChoice: {note}\n");
         }
-        md.push_str(&super::clip_report::section(rd, memory, run, st.stage)?);
-        if let Some(c) = st.chosen_branch {
-            if let Some((m, _)) = memory.evaluations(run, st.stage, c)?.last() {
-                let comps = memory
-                    .component_trajectories(run, st.stage, c, u32::MAX, 1)?
-                    .into_iter()
-                    .map(|t| (t.name, t.mean))
-                    .collect();
-                points.push(StagePoint {
-                    stage: st.stage,
-                    sr: m.success_rate,
-                    cr: m.collision_rate,
-                    tor: m.timeout_rate,
-                    components: comps,
-                });
-            }
+        md.push_str(&clip_report::section(rd, memory, run, st.stage)?);
+        if let Some(p) = stage_point(memory, run, st.stage, st.chosen_branch)? {
+            points.push(p);
         }
     }
     let reviews = memory.reviews(run)?;
@@ -228,4 +253,55 @@ fn render(
     }
     md.push_str(&figures::section(rd, &points, &stages));
     Ok(md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn metrics(sr: f64) -> TaskMetrics {
+        TaskMetrics {
+            task: "high/mode1".into(),
+            episodes: 20,
+            success_rate: sr,
+            collision_rate: 1.0 - sr,
+            timeout_rate: 0.0,
+            off_road_rate: 0.0,
+            mean_return: 0.0,
+        }
+    }
+
+    /// The per-stage figure draws the target test of what each stage handed on — the
+    /// chosen branch's, or the kept parent's — never a branch's own in-training test.
+    #[test]
+    fn the_stage_figure_reads_the_target_test_of_what_each_stage_handed_on() {
+        let dir = tempfile::tempdir().unwrap();
+        let memory = Memory::open(&dir.path().join("memory.sqlite")).unwrap();
+        let run = memory.start_run("r", "overtaking", 7, "").unwrap();
+        // Stage 1 chose branch 0: in-training test 100 %, target test 45 %.
+        memory
+            .record_evaluation(run, 1, 0, &metrics(1.0), None)
+            .unwrap();
+        memory
+            .record_target_test(run, 1, Some(0), &[metrics(0.45)])
+            .unwrap();
+        memory.record_choice(run, 1, 0).unwrap();
+        // Stage 2 picked branch 1 (target 50 %) but kept its parent (target 60 %).
+        memory
+            .record_evaluation(run, 2, 1, &metrics(0.1), None)
+            .unwrap();
+        memory
+            .record_target_test(run, 2, Some(1), &[metrics(0.5)])
+            .unwrap();
+        memory
+            .record_target_test(run, 2, None, &[metrics(0.6)])
+            .unwrap();
+        let one = stage_point(&memory, run, 1, Some(0)).unwrap().unwrap();
+        assert_eq!((one.sr, one.kept), (0.45, false));
+        let two = stage_point(&memory, run, 2, None).unwrap().unwrap();
+        assert_eq!((two.sr, two.kept), (0.6, true));
+        assert!(two.components.is_empty());
+        // A stage without a target test has no point.
+        assert!(stage_point(&memory, run, 3, None).unwrap().is_none());
+    }
 }

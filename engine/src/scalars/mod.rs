@@ -77,7 +77,8 @@ pub struct BranchLog {
 
 impl BranchLog {
     /// Starts the logs in `dir`, replacing what a killed run left there; `components`
-    /// are the branch reward's component names.
+    /// are the branch reward's component names known at the start (a component first
+    /// seen in a later episode gets its column then).
     pub fn create(dir: &Path, components: &[String]) -> Result<BranchLog, ScalarLogError> {
         let err = |path: &Path| {
             let path = path.to_path_buf();
@@ -109,6 +110,13 @@ impl BranchLog {
         self.iterations += 1;
         for e in finished {
             self.episodes += 1;
+            // A reward evaluated by call names a component when it first returns it:
+            // the columns grow with the list (the CSV widens its header).
+            for (name, _) in &e.components {
+                if !self.components.contains(name) {
+                    self.components.push(name.clone());
+                }
+            }
             if self.window.len() == WINDOW {
                 self.window.pop_front();
             }
@@ -242,5 +250,33 @@ mod tests {
         // A rerun of the branch starts its logs afresh.
         BranchLog::create(&logs, &[]).unwrap();
         assert_eq!(std::fs::read_to_string(logs.join(CSV_FILE)).unwrap(), "");
+    }
+
+    #[test]
+    fn a_component_first_seen_late_gets_its_column() {
+        let dir = tempfile::tempdir().unwrap();
+        let logs = dir.path().join("logs/stage1/branch0");
+        let mut log = BranchLog::create(&logs, &["progress".into()]).unwrap();
+        let update = UpdateRecord {
+            env_steps: 64,
+            stats: Vec::new(),
+        };
+        let mut first = episode("success", 3.0);
+        first.components = vec![("progress".into(), 3.0)];
+        log.update(&update, &[first]).unwrap();
+        let mut later = episode("success", 5.0);
+        later.components = vec![("progress".into(), 4.0), ("late".into(), 1.0)];
+        log.update(&update, &[later]).unwrap();
+        let table =
+            csv::MetricsTable::parse(&std::fs::read_to_string(logs.join(CSV_FILE)).unwrap());
+        // The window holds both episodes: `late` averages 1.0 and 0 (not returned).
+        assert_eq!(
+            table.column("rollout/ep_rew/late").unwrap(),
+            vec![None, Some(0.5)]
+        );
+        assert_eq!(
+            table.column("rollout/ep_rew/progress").unwrap(),
+            vec![Some(3.0), Some(3.5)]
+        );
     }
 }

@@ -300,11 +300,7 @@ impl Loop<'_> {
                         outcome: outcome_name(f.outcome).into(),
                         ret: f.ret,
                         length: f.length,
-                        components: components
-                            .iter()
-                            .cloned()
-                            .zip(f.components.iter().copied())
-                            .collect(),
+                        components: f.components.clone(),
                     }
                 })
                 .collect();
@@ -396,7 +392,6 @@ impl Loop<'_> {
                 cfg.decision_interval,
                 Some(Capture {
                     recorder: &mut rec,
-                    stride: cfg.clip_stride,
                     key_frames: cfg.frames_per_clip,
                 }),
                 &mut times,

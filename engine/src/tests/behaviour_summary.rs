@@ -4,7 +4,7 @@
 
 use crate::audit::{Library, ReferenceDriver, ReferenceEpisode};
 use crate::behaviour_summary::{key_frame_steps, BehaviourRecorder};
-use crate::experiment::clip_report::spread;
+use crate::report::clip_report::spread;
 use crate::train_config::Target;
 use crate::trial::{pick_clips, TrialEpisode};
 use ogr_agents::agents::{Agents, Call};
@@ -195,10 +195,50 @@ fn clips_are_stratified_by_outcome() {
 
 #[test]
 fn key_frames_fall_on_recorded_steps() {
-    // 10 steps recorded every 4th: frames at steps 0, 4, 8; three key frames are all.
-    assert_eq!(key_frame_steps(10, 4, 3), [0, 4, 8]);
-    assert_eq!(key_frame_steps(10, 4, 2), [0, 8]);
-    assert_eq!(key_frame_steps(10, 4, 1), [8]);
-    assert_eq!(key_frame_steps(10, 4, 9), [0, 4, 8]);
+    // Frames at steps 0, 4, 8 and the last one, 10: the clip ends on the last step.
+    assert_eq!(key_frame_steps(10, 4, 3), [0, 4, 10]);
+    assert_eq!(key_frame_steps(10, 4, 2), [0, 10]);
+    assert_eq!(key_frame_steps(10, 4, 1), [10]);
+    assert_eq!(key_frame_steps(10, 4, 9), [0, 4, 8, 10]);
+    assert_eq!(key_frame_steps(8, 4, 9), [0, 4, 8]);
     assert!(key_frame_steps(10, 4, 0).is_empty());
+}
+
+/// The keep-or-advance rule compares two policies episode by episode: a rate edge
+/// within the noise of the same 36 episodes keeps nothing, a consistent edge does.
+#[test]
+fn a_paired_edge_counts_only_beyond_its_sampling_error() {
+    use crate::trial::PairedMerit;
+    use Outcome::{Collision, Success, Timeout};
+    let play = |outcomes: &[Outcome]| -> Vec<TrialEpisode> {
+        outcomes
+            .iter()
+            .enumerate()
+            .map(|(i, o)| episode(*o, i as u64))
+            .collect()
+    };
+    // 36 episodes, both crash in the first; then a crashes in two that b wins, b in
+    // three that a wins (SR 0.92 against 0.89): an edge within the noise either way.
+    let mut a = vec![Success; 36];
+    let mut b = vec![Success; 36];
+    a[..3].fill(Collision);
+    b[0] = Collision;
+    b[3] = Collision;
+    b[4] = Timeout;
+    b[5] = Collision;
+    let (a, b) = (play(&a), play(&b));
+    let d = PairedMerit::of(&a, &b);
+    assert_eq!(d.episodes, 36);
+    assert!(d.mean > 0.0 && !d.a_is_better(), "{d:?}: within the noise");
+    assert!(!PairedMerit::of(&b, &a).a_is_better());
+    // Ten episodes b wins and a loses, none the other way: beyond it.
+    let a2 = play(&[vec![Collision; 10], vec![Success; 26]].concat());
+    let b2 = play(&[Success; 36]);
+    let d = PairedMerit::of(&b2, &a2);
+    assert!(d.a_is_better() && d.mean > 0.0, "{d:?}");
+    assert!(!PairedMerit::of(&a2, &b2).a_is_better());
+    // Identical play: no edge; unpaired episodes are not compared.
+    assert!(!PairedMerit::of(&b2, &b2).a_is_better());
+    assert_eq!(PairedMerit::of(&b2, &[]).episodes, 0);
+    assert!(!PairedMerit::of(&b2, &[]).a_is_better());
 }
