@@ -717,3 +717,103 @@ fn the_weakest_target_task_of_dense_traffic_joins_a_dense_curriculum() {
         "{medium:?}"
     );
 }
+
+/// What the curriculum analyst and the orchestrator write agrees with the numbers they
+/// read: "mastered" only at a mastered success rate, a pace that is not its own reading
+/// says whose it is, no advance from the task set's hardest level, no empty clauses.
+#[test]
+fn the_analysts_words_agree_with_their_numbers() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.0);
+    let sc = Scenario::Overtaking;
+    let top = scenario(sc).tasks.last().cloned().expect("tasks");
+    for hardest in ["low/mode1", top.as_str()] {
+        for sr in [0.2, 0.48, 0.7, 0.85, 0.97] {
+            for pace in [None, Some(Verdict::Advance), Some(Verdict::Hold)] {
+                let plan = Plan {
+                    pace,
+                    diagnosis: "d".into(),
+                    ..Plan::default()
+                };
+                let actx = CurriculumAnalystContext {
+                    plan,
+                    scenario: scenario(sc),
+                    stage: 2,
+                    objective: "x".into(),
+                    metrics: vec![metrics(hardest, sr, (1.0 - sr) / 2.0, (1.0 - sr) / 2.0)],
+                    previous_curriculum: vec![TaskWeight {
+                        task: hardest.into(),
+                        weight: 1.0,
+                    }],
+                    dialogue: vec![],
+                };
+                let an = a
+                    .analyse_curriculum(&actx, sc, Call::text(2, 0, 0))
+                    .expect("analysis")
+                    .value;
+                let case = format!("{hardest} SR {sr} pace {pace:?}: {}", an.assessment);
+                assert_eq!(
+                    an.assessment.contains("it has mastered this difficulty")
+                        || an.assessment.contains("It has mastered this difficulty"),
+                    sr >= 0.8 && (1.0 - sr) / 2.0 < 0.15,
+                    "{case}"
+                );
+                if hardest == top {
+                    assert_ne!(an.verdict, Verdict::Advance, "{case}");
+                }
+                if pace.is_some_and(|p| p != an.verdict) {
+                    assert!(
+                        an.serves_plan.contains("hardest tasks")
+                            || an.serves_plan.contains("until the difficulty is mastered"),
+                        "{case}"
+                    );
+                }
+                // A holding plan holds only until mastery.
+                if pace == Some(Verdict::Hold) && sr >= 0.85 && hardest != top {
+                    assert_eq!(an.verdict, Verdict::Advance, "{case}");
+                }
+            }
+        }
+    }
+    // The orchestrator: a plan's texts have no empty clauses, and it never advances a
+    // curriculum already on the hardest level.
+    for curriculum in ["low/mode0", top.as_str()] {
+        for sr in [0.3, 0.9, 1.0] {
+            let ctx = OrchestratorContext {
+                components: vec![],
+                clips: vec![],
+                scenario: scenario(sc),
+                stage: 2,
+                history: vec![StageRecord {
+                    stage: 1,
+                    chosen_branch: Some(0),
+                    picked_branch: Some(0),
+                    reward_objective: "r".into(),
+                    curriculum_objective: "c".into(),
+                    curriculum: vec![TaskWeight {
+                        task: curriculum.into(),
+                        weight: 1.0,
+                    }],
+                    metrics: vec![metrics(curriculum, sr, 1.0 - sr, 0.0)],
+                    mean_score: Some(5.0),
+                }],
+                dialogue: vec![],
+            };
+            let plan = a
+                .orchestrate(&ctx, sc, Call::text(2, 0, 0))
+                .expect("plan")
+                .value;
+            let case = format!("{curriculum} SR {sr}: {plan:?}");
+            assert!(!plan.curriculum_objective.contains("(none)"), "{case}");
+            assert!(
+                !plan.reward_objective.contains("Address the current"),
+                "{case}"
+            );
+            if curriculum == top {
+                assert_ne!(plan.pace, Some(Verdict::Advance), "{case}");
+            } else if sr >= 0.9 {
+                assert_eq!(plan.pace, Some(Verdict::Advance), "{case}");
+            }
+        }
+    }
+}

@@ -22,7 +22,25 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
         .cloned()
         .collect();
     let serves = |verdict: Verdict| {
-        if plan.directs() {
+        if plan.directs() && plan.pace.is_some_and(|p| p != verdict) {
+            format!(
+                "The plan's pace is {:?}, but {}: {verdict:?}{}.",
+                plan.pace.unwrap_or(verdict),
+                if verdict == Verdict::Advance {
+                    "it holds only until the difficulty is mastered, and it is"
+                } else {
+                    "the curriculum already trains on the hardest tasks"
+                },
+                if planned_focus.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        ", with its focus tasks {} leading",
+                        planned_focus.join(", ")
+                    )
+                }
+            )
+        } else if plan.directs() {
             format!(
                 "The verdict {verdict:?} follows the plan's pace{}{}.",
                 if plan.diagnosis.is_empty() {
@@ -71,7 +89,22 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
     } else {
         Verdict::Hold
     };
-    let verdict = plan.pace.unwrap_or(own);
+    // The hardest task already at the task set's top level has nowhere to advance to.
+    let top = ctx.scenario.tasks.iter().filter_map(|t| level(t)).max();
+    let at_top = level(&hardest).is_some() && level(&hardest) >= top;
+    // A plan that holds, holds while the difficulty is being learned: once it is
+    // mastered the curriculum moves on within the stage instead of spending the rest
+    // of it on tasks it already drives.
+    let asked = match plan.pace {
+        Some(Verdict::Hold) if own == Verdict::Advance => Verdict::Advance,
+        Some(p) => p,
+        None => own,
+    };
+    let verdict = if asked == Verdict::Advance && at_top {
+        Verdict::Hold
+    } else {
+        asked
+    };
     let mut worst: Vec<&TaskMetrics> = ctx.metrics.iter().collect();
     worst.sort_by(|a, b| a.success_rate.total_cmp(&b.success_rate));
     let focus: Vec<String> = match verdict {
@@ -94,18 +127,46 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
     };
     let mut focus_tasks = planned_focus.clone();
     focus_tasks.extend(focus.into_iter().filter(|t| !planned_focus.contains(t)));
+    // What the numbers say, and whose pace the verdict is when it is not that.
+    let reading = match own {
+        Verdict::Advance => "it has mastered this difficulty",
+        Verdict::Retreat => "the difficulty is beyond it",
+        Verdict::Hold => "it is still learning this difficulty",
+    };
+    let word = |v: Verdict| match v {
+        Verdict::Advance => "advance",
+        Verdict::Retreat => "retreat to easier tasks",
+        Verdict::Hold => "hold and focus on the weakest tasks",
+    };
+    let conclusion = if asked == Verdict::Advance && at_top {
+        format!(
+            "By its numbers {reading}; it already trains on the hardest tasks, so there is nothing to advance to: {}.",
+            word(Verdict::Hold)
+        )
+    } else if verdict == own && plan.pace == Some(Verdict::Hold) && own == Verdict::Advance {
+        format!(
+            "It has mastered this difficulty, and the plan holds only until then: {}.",
+            word(verdict)
+        )
+    } else if verdict == own {
+        let mut c = format!("{reading}: {}.", word(verdict));
+        if let Some(first) = c.get_mut(0..1) {
+            first.make_ascii_uppercase();
+        }
+        c
+    } else {
+        format!(
+            "By its numbers {reading}, but the plan sets the pace: {}.",
+            word(verdict)
+        )
+    };
     let assessment = format!(
-        "On the last curriculum the policy reached SR {}, CR {}, TOR {} overall and SR {} on its hardest task {}. {}",
+        "On the last curriculum the policy reached SR {}, CR {}, TOR {} overall and SR {} on its hardest task {}. {conclusion}",
         pct(sr),
         pct(cr),
         pct(tor),
         pct(hard_sr),
         hardest,
-        match verdict {
-            Verdict::Advance => "It has mastered this difficulty: advance.",
-            Verdict::Retreat => "The difficulty is beyond it: retreat to easier tasks.",
-            Verdict::Hold => "It is still learning this difficulty: hold and focus on the weakest tasks.",
-        }
     );
     let a = CurriculumAnalysis {
         assessment,

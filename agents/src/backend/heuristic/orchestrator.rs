@@ -33,7 +33,7 @@
 //! pace, a curriculum whose own tasks (those it trained on) reach 80 % SR advances — the
 //! target test's failures in harder traffic are what advancing is for.
 
-use super::{json_block, pct, rates};
+use super::{json_block, level, pct, rates};
 use crate::behaviour::CollisionCause;
 use crate::context::{ClipInfo, OrchestratorContext, Plan, TermChange, Verdict};
 use crate::tasks::TaskMetrics;
@@ -168,6 +168,7 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
             .first()
             .map_or("the tested".to_string(), |t| density_of(t).to_string())
     };
+    let mastered = !(cr >= 0.25 || off >= 0.15) && tor < 0.25 && sr >= 0.8;
     let (diagnosis, mut reward_changes, pace, focus_tasks) = if cr >= 0.25 || off >= 0.15 {
         let e = &evidence;
         let most = [
@@ -354,31 +355,51 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
         }
         other => other,
     };
+    // Advancing needs somewhere to go: a curriculum already on the task set's hardest
+    // level holds there.
+    let top = ctx.scenario.tasks.iter().filter_map(|t| level(t)).max();
+    let hardest_trained = last
+        .curriculum
+        .iter()
+        .filter(|w| w.weight > 0.0)
+        .filter_map(|w| level(&w.task))
+        .max();
+    let pace = if pace == Verdict::Advance && hardest_trained.is_some() && hardest_trained >= top {
+        let _ = writeln!(
+            out,
+            "The curriculum already trains on the hardest tasks: it holds there."
+        );
+        Verdict::Hold
+    } else {
+        pace
+    };
     let pace_word = match pace {
         Verdict::Advance => "advance to harder tasks",
         Verdict::Hold => "hold the difficulty",
         Verdict::Retreat => "retreat to easier tasks",
     };
+    let mut pace_word = pace_word.to_string();
+    if let Some(c) = pace_word.get_mut(0..1) {
+        c.make_ascii_uppercase();
+    }
     let plan = Plan {
         reward_objective: format!(
-            "Address {diagnosis}: {}, keeping the outcome order (success > timeout > collision).",
+            "{} {diagnosis}: {}, keeping the outcome order (success > timeout > collision).",
+            if mastered {
+                "Refine the driving now that"
+            } else {
+                "Address"
+            },
             moves.join(", ")
         ),
-        curriculum_objective: format!(
-            "{} and give the focus tasks ({}) their share, so the reward's change is practised where the failure happens.",
-            {
-                let mut p = pace_word.to_string();
-                if let Some(c) = p.get_mut(0..1) {
-                    c.make_ascii_uppercase();
-                }
-                p
-            },
-            if focus_tasks.is_empty() {
-                "none".to_string()
-            } else {
+        curriculum_objective: if focus_tasks.is_empty() {
+            format!("{pace_word}.")
+        } else {
+            format!(
+                "{pace_word} and give the focus tasks ({}) their share, so the reward's change is practised where the failure happens.",
                 focus_tasks.join(", ")
-            }
-        ),
+            )
+        },
         diagnosis,
         reward_changes,
         pace: Some(pace),
