@@ -159,7 +159,8 @@ fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
     // The reflection's pick is consistent with the metrics: no other branch has a higher
     // success rate and a lower collision rate on the target test and on its own test,
     // and a higher score. Where the parent was kept instead, it beat the pick on the
-    // same target-test episodes, and nothing of the stage was chosen.
+    // same target-test episodes beyond their sampling error, and nothing of the stage
+    // was chosen.
     let pooled = |s: u32, b: Option<u32>| {
         TaskMetrics::pooled("target", &memory.target_test(run, s, b).unwrap()).unwrap()
     };
@@ -170,16 +171,16 @@ fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
             (Some(k), None) => {
                 assert_eq!(k.parent, pooled(st.stage, None));
                 assert_eq!(k.pick, pooled(st.stage, Some(k.instead_of)));
-                assert!(KeptParent::parent_wins(&k.parent, &k.pick), "{k:?}");
+                assert!(KeptParent::parent_wins(&k.paired), "{k:?}");
+                assert!(k.paired.mean > 0.0 && k.paired.episodes == k.parent.episodes);
                 k.instead_of
             }
             (None, Some(c)) => {
-                // The parent was tested on the same episodes and did not win.
-                let parent = pooled(st.stage, None);
-                assert!(!KeptParent::parent_wins(
-                    &parent,
-                    &pooled(st.stage, Some(c))
-                ));
+                // The parent was tested on the same episodes (and did not win).
+                assert_eq!(
+                    pooled(st.stage, None).episodes,
+                    pooled(st.stage, Some(c)).episodes
+                );
                 c
             }
             other => panic!("stage {}: {other:?}", st.stage),

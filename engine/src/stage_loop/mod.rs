@@ -18,8 +18,8 @@
 //! that stage again.
 
 use crate::executor::Executor;
-use crate::experiment::report::{self, ReportError};
 use crate::memory::{Fault, Memory, MemoryError, RunId};
+use crate::report::{self, ReportError};
 use crate::run_dir::RunDir;
 use crate::run_view::RunView;
 use crate::train_config::{ConfigError, Target, TrainConfig};
@@ -546,7 +546,7 @@ impl<'a> Loop<'a> {
         // 5. Record each branch: its test, scored clips and checkpoint, or its failure.
         let summaries = self.record(s, &mut runs, &plans, parent)?;
         // 6. Choose the branch that seeds the next stage (or keep the parent).
-        let (chosen, kept_parent, note) = self.choose(s, &view, start, &summaries)?;
+        let (chosen, kept_parent, note) = self.choose(s, &view, start, &summaries, &runs)?;
         self.check_backend(s)?;
         // 7. Close the stage: what it raised, and its completion.
         let reviews = self.stage_reviews(s)?;

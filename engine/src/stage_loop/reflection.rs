@@ -9,7 +9,7 @@ use super::{BranchSummary, CallItem, KeptParent, Loop, TrainError};
 use crate::driving_env::outcome_name;
 use crate::memory::{BranchId, ClipRecord};
 use crate::run_view::{load_frames, RunView};
-use crate::trial::{self, DecisionTimes};
+use crate::trial::{self, DecisionTimes, PairedMerit};
 use ogr_agents::branch_choice;
 use ogr_agents::context::ScorerContext;
 use ogr_agents::parse::Reflection;
@@ -96,6 +96,7 @@ impl Loop<'_> {
         view: &RunView<'_>,
         start: &Learner,
         summaries: &[BranchSummary],
+        runs: &[BranchRun],
     ) -> Result<(Option<u32>, Option<KeptParent>, String), TrainError> {
         let live: Vec<u32> = summaries
             .iter()
@@ -106,15 +107,17 @@ impl Loop<'_> {
         if let Some(c) = chosen {
             self.memory.record_pick(self.run, s, c)?;
         }
-        let kept_parent = self.keep_parent(s, start, chosen, summaries)?;
+        let kept_parent = self.keep_parent(s, start, chosen, summaries, runs)?;
         if let Some(k) = &kept_parent {
             note = format!(
-                "{note} — but the policy the stage started from did better on the target test (SR {:.0}% CR {:.0}% against {:.0}% / {:.0}% over {} episodes), so it is kept",
+                "{note} — but the policy the stage started from did better on the target test beyond its sampling error (SR {:.0}% CR {:.0}% against {:.0}% / {:.0}% over {} episodes; paired merit difference {:+.3} ± {:.3}), so it is kept",
                 100.0 * k.parent.success_rate,
                 100.0 * k.parent.collision_rate,
                 100.0 * k.pick.success_rate,
                 100.0 * k.pick.collision_rate,
-                k.parent.episodes
+                k.parent.episodes,
+                k.paired.mean,
+                k.paired.se
             );
             chosen = None;
         }
@@ -217,14 +220,15 @@ impl Loop<'_> {
 
     /// With `keep_parent` (and a method that does not restart every stage): plays the
     /// target test of `start`, the policy stage `s` started from, records it, and says
-    /// so when it beats the `chosen` branch there ([`KeptParent::parent_wins`]). Both
-    /// played the same episodes.
+    /// so when it beats the `chosen` branch there beyond the sampling error, paired
+    /// over the same episodes ([`KeptParent::parent_wins`]).
     pub(super) fn keep_parent(
         &self,
         s: u32,
         start: &Learner,
         chosen: Option<u32>,
         summaries: &[BranchSummary],
+        runs: &[BranchRun],
     ) -> Result<Option<KeptParent>, TrainError> {
         let cfg = &self.cfg;
         if !cfg.keep_parent || cfg.method.restarts_each_stage() {
@@ -236,23 +240,26 @@ impl Loop<'_> {
         else {
             return Ok(None);
         };
+        let pick_episodes = runs
+            .iter()
+            .find(|r| r.branch == instead_of)
+            .map_or(&[][..], |r| &r.target_episodes[..]);
         let t = Instant::now();
         let mut policy = start.try_clone()?;
         let mut sim = self.sim()?;
-        let rows = self
-            .target_test(s, &mut policy, &mut sim, &mut DecisionTimes::default())?
-            .rows;
+        let played = self.target_test(s, &mut policy, &mut sim, &mut DecisionTimes::default())?;
         self.phases().testing += t.elapsed();
-        self.memory.record_target_test(self.run, s, None, &rows)?;
-        let Some(parent) = TaskMetrics::pooled("target", &rows) else {
+        self.memory
+            .record_target_test(self.run, s, None, &played.rows)?;
+        let Some(parent) = TaskMetrics::pooled("target", &played.rows) else {
             return Ok(None);
         };
-        Ok(
-            KeptParent::parent_wins(&parent, &pick).then_some(KeptParent {
-                instead_of,
-                pick,
-                parent,
-            }),
-        )
+        let paired = PairedMerit::of(&played.episodes, pick_episodes);
+        Ok(KeptParent::parent_wins(&paired).then_some(KeptParent {
+            instead_of,
+            pick,
+            parent,
+            paired,
+        }))
     }
 }

@@ -2,6 +2,7 @@
 //! why the parent was kept, when it was), the one-line summaries the CLI prints, and
 //! where the time went.
 
+use crate::trial::PairedMerit;
 use ogr_agents::tasks::TaskMetrics;
 use serde::Serialize;
 use std::time::Duration;
@@ -32,15 +33,17 @@ pub struct KeptParent {
     pub pick: TaskMetrics,
     /// The same for the policy the stage started from.
     pub parent: TaskMetrics,
+    /// The parent's merit minus the pick's, paired over the episodes both played.
+    pub paired: PairedMerit,
 }
 
 impl KeptParent {
-    /// Whether `parent` beats `pick` on the target test: a higher success rate, or the
-    /// same with fewer collisions.
-    pub fn parent_wins(parent: &TaskMetrics, pick: &TaskMetrics) -> bool {
-        parent.success_rate > pick.success_rate
-            || (parent.success_rate == pick.success_rate
-                && parent.collision_rate < pick.collision_rate)
+    /// Whether the parent beats the pick on the target test beyond its sampling error:
+    /// the paired merit difference (parent minus pick, over the same episodes) exceeds
+    /// [`crate::trial::PAIRED_Z`] standard errors. A difference within the noise hands
+    /// the pick on: a stage's training is not thrown away on a coin toss.
+    pub fn parent_wins(paired: &PairedMerit) -> bool {
+        paired.a_is_better()
     }
 }
 
