@@ -10,6 +10,7 @@
 //! plain names.
 
 use crate::error::CompileError;
+use crate::registry::{Registry, VarType};
 use crate::source_text::LineCol;
 use rhai::{ASTNode, Expr, Position, Stmt, AST};
 use std::collections::{BTreeMap, HashMap};
@@ -127,6 +128,61 @@ pub(crate) fn analyse_reward(ast: &AST, origin: &str) -> Result<RewardShape, Com
         .collect();
     reads.sort_by_key(|r| key(r.pos));
     Ok(RewardShape { reads })
+}
+
+/// The type of an operand the registry or the text itself gives.
+fn static_type(expr: &Expr, registry: &Registry) -> Option<(VarType, String)> {
+    match expr {
+        Expr::Dot(x, ..) if is_obs(&x.lhs) => {
+            let name = match &x.rhs {
+                Expr::Property(p, _) => p.2.as_str(),
+                _ => return None,
+            };
+            let var = registry.by_name(name)?;
+            Some((var.ty, format!("`obs.{name}` is {}", var.ty.as_str())))
+        }
+        Expr::BoolConstant(b, _) => Some((VarType::Bool, format!("`{b}` is bool"))),
+        Expr::IntegerConstant(i, _) => Some((VarType::Int, format!("`{i}` is int"))),
+        Expr::FloatConstant(f, _) => Some((VarType::Float, format!("`{f}` is float"))),
+        _ => None,
+    }
+}
+
+/// Comparisons of a bool with a number (`obs.collision == 1`), which Rhai evaluates
+/// to `false` (or `true` for `!=`) without an error, whatever the values: the mistake
+/// runs and silently never pays. The registry knows every variable's type, so each
+/// is reported, in source order, as a warning (the script still runs).
+pub(crate) fn type_warnings(ast: &AST, registry: &Registry, origin: &str) -> Vec<CompileError> {
+    let mut out: Vec<CompileError> = Vec::new();
+    ast.walk(&mut |path: &[ASTNode]| {
+        let Some(ASTNode::Expr(Expr::FnCall(call, pos))) = path.last() else {
+            return true;
+        };
+        let op = call.name.as_str();
+        if !matches!(op, "==" | "!=" | "<" | ">" | "<=" | ">=") || call.args.len() != 2 {
+            return true;
+        }
+        let (Some((a, da)), Some((b, db))) = (
+            static_type(&call.args[0], registry),
+            static_type(&call.args[1], registry),
+        ) else {
+            return true;
+        };
+        if (a == VarType::Bool) != (b == VarType::Bool) {
+            let always = if op == "!=" { "true" } else { "false" };
+            out.push(CompileError::new(
+                origin,
+                line_col(*pos),
+                format!(
+                    "`{op}` compares a bool with a number ({da}, {db}): Rhai makes it {always} whatever the values; compare a bool with `true` or `false`"
+                ),
+            ));
+        }
+        true
+    });
+    out.sort_by_key(|w| key(w.pos));
+    out.dedup();
+    out
 }
 
 /// Orders source positions: line first, then column.

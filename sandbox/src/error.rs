@@ -49,7 +49,7 @@ pub enum EvalErrorKind {
     Memory,
     /// The evaluation ran past its wall-clock guard.
     Timeout,
-    /// A component evaluated to NaN or an infinity.
+    /// A component, or the total of the components, evaluated to NaN or an infinity.
     NonFinite,
     /// The reward returned something other than a map of numbers.
     BadReturn,
@@ -121,6 +121,20 @@ impl EvalError {
     pub fn in_component(mut self, component: impl Into<String>) -> Self {
         self.component = Some(component.into());
         self
+    }
+}
+
+/// The total of an evaluation whose components are each finite: the total itself, or
+/// a `non-finite` error when their sum overflows (two components of `1.7e308`). Every
+/// runtime ends an evaluation here, so no form accepts an infinite total.
+pub(crate) fn finite_total(total: f64) -> Result<f64, EvalError> {
+    if total.is_finite() {
+        Ok(total)
+    } else {
+        Err(EvalError::new(
+            EvalErrorKind::NonFinite,
+            format!("the total is {total}: every component is finite, but their sum is not"),
+        ))
     }
 }
 

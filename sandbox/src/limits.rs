@@ -44,6 +44,24 @@ pub struct Limits {
     pub wasm_memory_bytes: usize,
     /// WebAssembly: native stack the module may use, in bytes.
     pub wasm_stack_bytes: usize,
+    /// WebAssembly, checked before compiling (see `wasm_limits`): functions, imported
+    /// and defined.
+    pub wasm_max_functions: usize,
+    /// WebAssembly, before compiling: locals declared in one function body.
+    pub wasm_max_locals: usize,
+    /// WebAssembly, before compiling: `block`/`loop`/`if` nesting depth in one body.
+    pub wasm_max_nesting: usize,
+    /// WebAssembly, before compiling: size of one function body, in bytes.
+    pub wasm_max_body_bytes: usize,
+    /// WebAssembly, before compiling: the tables' initial size, and separately the
+    /// entries of all element segments.
+    pub wasm_max_table_entries: usize,
+    /// WebAssembly, before compiling: data segments.
+    pub wasm_max_data_segments: usize,
+    /// WebAssembly, before compiling: function types.
+    pub wasm_max_types: usize,
+    /// WebAssembly, before compiling: globals.
+    pub wasm_max_globals: usize,
 }
 
 impl Default for Limits {
@@ -65,6 +83,14 @@ impl Default for Limits {
             wasm_fuel: 1_000_000,
             wasm_memory_bytes: 16 * 1024 * 1024,
             wasm_stack_bytes: 256 * 1024,
+            wasm_max_functions: 1_000,
+            wasm_max_locals: 10_000,
+            wasm_max_nesting: 100,
+            wasm_max_body_bytes: 128 * 1024,
+            wasm_max_table_entries: 10_000,
+            wasm_max_data_segments: 1_000,
+            wasm_max_types: 1_000,
+            wasm_max_globals: 1_000,
         }
     }
 }

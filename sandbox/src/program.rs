@@ -139,6 +139,9 @@ pub struct ScriptCheck {
     pub reads: Vec<ObsRead>,
     /// The reads the registry does not define.
     pub missing: Vec<ObsRead>,
+    /// Mistakes the registry's types reveal that do not stop the script (a bool
+    /// compared with a number), in source order.
+    pub warnings: Vec<CompileError>,
 }
 
 /// A script parsed and checked once, before it is bound to a registry.
@@ -187,9 +190,37 @@ pub fn check(
     registry: &Registry,
     limits: &Limits,
 ) -> Result<ScriptCheck, CompileError> {
+    checked(source, registry, limits).map(|(c, _)| c)
+}
+
+/// [`check`], and when nothing is missing the program too, from the same one parse
+/// and (for WebAssembly) the same one compilation: what `ogr reward check` reports.
+pub fn check_and_compile(
+    source: &ScriptSource,
+    registry: &Registry,
+    limits: &Limits,
+) -> Result<(ScriptCheck, Option<RewardProgram>), CompileError> {
+    let (checked, runtime) = checked(source, registry, limits)?;
+    Ok((
+        checked,
+        runtime.map(|r| RewardProgram::from_runtime(r, source, limits)),
+    ))
+}
+
+/// [`check`], keeping the runtime it bound (when nothing is missing).
+fn checked(
+    source: &ScriptSource,
+    registry: &Registry,
+    limits: &Limits,
+) -> Result<(ScriptCheck, Option<Runtime>), CompileError> {
     let analysed = analyse(source, limits)?;
     let reads = analysed.reads().to_vec();
     let missing = missing_reads(&analysed, registry);
+    let warnings = match &analysed {
+        Analysed::Rhai(a) => crate::analysis::type_warnings(&a.ast, registry, &source.origin),
+        Analysed::Wasm(..) => Vec::new(),
+    };
+    let mut bound = None;
     if missing.is_empty() {
         let mut runtime = bind(analysed, source, registry, limits)?;
         // Exactly the frame the engine's reward generator evaluates a new script on.
@@ -209,8 +240,16 @@ pub fn check(
                 ),
             ));
         }
+        bound = Some(runtime);
     }
-    Ok(ScriptCheck { reads, missing })
+    Ok((
+        ScriptCheck {
+            reads,
+            missing,
+            warnings,
+        },
+        bound,
+    ))
 }
 
 /// Runs one evaluation, catching a panic as an error of class `runtime`: the last
@@ -321,17 +360,22 @@ impl RewardProgram {
             });
         }
         let runtime = bind(analysed, source, registry, limits)?;
+        Ok(Self::from_runtime(runtime, source, limits))
+    }
+
+    /// The program over a bound runtime: a Rhai one compiled to WebAssembly when it can.
+    fn from_runtime(runtime: Runtime, source: &ScriptSource, limits: &Limits) -> Self {
         let (compiled, not_compiled) = match &runtime {
             Runtime::Rhai(rhai) => compile_rhai(rhai, limits),
             Runtime::Wasm(_) => (None, None),
         };
-        Ok(Self {
+        Self {
             runtime,
             compiled,
             not_compiled,
             origin: source.origin.clone(),
             hash: source.hash(),
-        })
+        }
     }
 
     /// Evaluates one step: returns the total and leaves the components in [`RewardProgram::values`].

@@ -637,6 +637,26 @@ fn number(v: &Value) -> Option<f64> {
     }
 }
 
+/// Why `name` cannot name a reward component, or `None` when it can. A component
+/// name is an ASCII identifier, `[A-Za-z_][A-Za-z0-9_]*` — so look-alike letters (a
+/// Latin and a Cyrillic `a`), separators, quotes and control characters never reach a
+/// report, a terminal or a `metrics.csv` header — and is not `total`, the name every
+/// report (and `expect.total`) gives the sum of the components. Every runtime applies
+/// this one rule.
+pub fn component_name_problem(name: &str) -> Option<String> {
+    let mut chars = name.chars();
+    let head_ok = matches!(chars.next(), Some(c) if c.is_ascii_alphabetic() || c == '_');
+    if !head_ok || !chars.all(|c| c.is_ascii_alphanumeric() || c == '_') {
+        return Some(format!(
+            "component `{}` is not an ASCII identifier: a component name is an ASCII letter or `_` followed by ASCII letters, digits or `_`",
+            crate::source_text::escaped(name)
+        ));
+    }
+    (name == "total").then(|| {
+        "a component may not be named `total`: reports and `expect.total` use that name for the sum of the components".to_string()
+    })
+}
+
 /// Whether `s` is a valid Rhai identifier that is not a keyword.
 pub fn is_identifier(s: &str) -> bool {
     let mut chars = s.chars();

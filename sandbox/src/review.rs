@@ -14,6 +14,7 @@
 
 use crate::analysis::ObsRead;
 use crate::registry::{Registry, VarType};
+use crate::source_text::escaped;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::fmt;
@@ -106,6 +107,17 @@ pub enum ReviewError {
     /// No request has this id.
     #[error("no review request `{0}` (see `ogr review list`)")]
     NotFound(String),
+    /// A name from a script (a variable) or from the command line or a request file
+    /// (an id) cannot become a file name: it is not a plain identifier.
+    #[error("{what} `{name}` cannot name a review request file: {rule}")]
+    UnsafeName {
+        /// `variable` or `request id`.
+        what: &'static str,
+        /// The name, escaped for printing.
+        name: String,
+        /// What a name may contain.
+        rule: &'static str,
+    },
     /// `accept` was asked before the registry defines the variable.
     #[error("cannot accept `{id}`: the registry ({registry}) does not define `{variable}` yet; add a [[variable]] named `{variable}` to it first")]
     NotInRegistry {
@@ -163,6 +175,13 @@ impl ReviewStore {
         script_hash: &str,
         origin: &str,
     ) -> Result<(ReviewRequest, bool), ReviewError> {
+        if !crate::registry::is_identifier(&read.name) {
+            return Err(ReviewError::UnsafeName {
+                what: "variable",
+                name: escaped(&read.name).into_owned(),
+                rule: "a registry variable is an ASCII letter or `_` followed by letters, digits or `_`",
+            });
+        }
         let id = request_id(&read.name, script_hash);
         match self.get(&id) {
             Ok(existing) => return Ok((existing, false)),
@@ -228,14 +247,22 @@ impl ReviewStore {
 
     /// The request `id`.
     pub fn get(&self, id: &str) -> Result<ReviewRequest, ReviewError> {
-        if !is_safe_id(id) {
-            return Err(ReviewError::NotFound(id.into()));
-        }
-        let path = self.path_of(id);
+        let path = self.path_of(id)?;
         if !path.exists() {
             return Err(ReviewError::NotFound(id.into()));
         }
-        read_request(&path)
+        let request = read_request(&path)?;
+        // The id inside names the file `write` replaces: it must be this file's.
+        if request.id != id {
+            return Err(ReviewError::Malformed {
+                path: path.display().to_string(),
+                message: format!(
+                    "its id is `{}`, not the file's name `{id}`",
+                    escaped(&request.id)
+                ),
+            });
+        }
+        Ok(request)
     }
 
     /// Accepts `id`: only once `registry` defines the variable.
@@ -291,8 +318,18 @@ impl ReviewStore {
         Ok(request)
     }
 
-    fn path_of(&self, id: &str) -> PathBuf {
-        self.dir.join(format!("{id}.toml"))
+    /// The file of request `id`, inside the store's directory: the one check every
+    /// read and write goes through (an id is letters, digits, `_` and `-` only, so it
+    /// has no separator, `..`, leading `/`, NUL or control character).
+    fn path_of(&self, id: &str) -> Result<PathBuf, ReviewError> {
+        if !is_safe_id(id) {
+            return Err(ReviewError::UnsafeName {
+                what: "request id",
+                name: escaped(id).into_owned(),
+                rule: "an id is ASCII letters, digits, `_` and `-`",
+            });
+        }
+        Ok(self.dir.join(format!("{id}.toml")))
     }
 
     fn write(&self, request: &ReviewRequest) -> Result<(), ReviewError> {
@@ -300,12 +337,12 @@ impl ReviewStore {
             let path = path.display().to_string();
             move |source| ReviewError::Io { path, source }
         };
+        let path = self.path_of(&request.id)?;
         std::fs::create_dir_all(&self.dir).map_err(io(&self.dir))?;
         let text = toml::to_string(request).map_err(|e| ReviewError::Malformed {
             path: request.id.clone(),
             message: e.to_string(),
         })?;
-        let path = self.path_of(&request.id);
         let tmp = path.with_extension("toml.tmp");
         std::fs::write(&tmp, text).map_err(io(&tmp))?;
         std::fs::rename(&tmp, &path).map_err(io(&path))
@@ -331,9 +368,10 @@ pub fn request_id(variable: &str, script_hash: &str) -> String {
     format!("{variable}-{hex}")
 }
 
-/// Ids are file names: only letters, digits, `_` and `-`.
+/// Ids are file names: only ASCII letters, digits, `_` and `-`, not starting with `-`.
 fn is_safe_id(id: &str) -> bool {
     !id.is_empty()
+        && !id.starts_with('-')
         && id
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')

@@ -30,7 +30,7 @@ use crate::error::{CompileError, EvalError, EvalErrorKind};
 use crate::frame::Frame;
 use crate::limits::Limits;
 use crate::lowered::{helpers, lower, Locals, Lowered};
-use crate::registry::Registry;
+use crate::registry::{component_name_problem, Registry};
 pub use crate::rhai_engine::ObsValues;
 use crate::rhai_engine::{panic_message, sandboxed_engine, RhaiCore};
 use crate::script_log::ScriptLog;
@@ -199,6 +199,24 @@ impl RhaiReward {
                 Err(why) => (interpreted, names, Some(why), pos),
             }
         };
+        // Names known before any evaluation are checked now; the call plan checks the
+        // keys it meets for the first time.
+        let named: Vec<(&str, LineCol)> = match &plan {
+            Plan::Lowered { program, .. } => {
+                program.outputs.iter().map(|o| (o.name.as_str(), o.pos)).collect()
+            }
+            Plan::Straight { parts, .. } => components
+                .iter()
+                .zip(parts)
+                .map(|(c, (_, pos))| (c.as_str(), *pos))
+                .collect(),
+            Plan::Call { .. } => Vec::new(),
+        };
+        for (name, pos) in named {
+            if let Some(why) = component_name_problem(name) {
+                return Err(CompileError::new(origin, pos, why));
+            }
+        }
         Ok(Self {
             core,
             plan,
@@ -310,7 +328,7 @@ impl RhaiReward {
                     self.values[k] = v;
                     total += v;
                 }
-                Ok(total)
+                crate::error::finite_total(total)
             }
             Plan::Call { call, pos } => {
                 self.core.begin(0);
@@ -330,6 +348,9 @@ impl RhaiReward {
                     let k = match self.components.iter().position(|c| c == key.as_str()) {
                         Some(k) => k,
                         None => {
+                            if let Some(why) = component_name_problem(key) {
+                                return Err(EvalError::new(EvalErrorKind::BadReturn, why).at(pos));
+                            }
                             self.components.push(key.to_string());
                             self.values.push(0.0);
                             self.components.len() - 1
@@ -338,7 +359,7 @@ impl RhaiReward {
                     self.values[k] = v;
                     total += v;
                 }
-                Ok(total)
+                crate::error::finite_total(total)
             }
         }
     }

@@ -45,6 +45,8 @@ pub(crate) struct Interface<'a> {
     defined: Vec<u32>,
     /// The number of memories the module defines.
     pub memories: u32,
+    /// The index of the first mutable global the module defines, if any.
+    pub mutable_global: Option<u32>,
 }
 
 impl Interface<'_> {
@@ -79,6 +81,7 @@ pub(crate) fn interface(binary: &[u8]) -> Result<Interface<'_>, String> {
         types: Vec::new(),
         defined: Vec::new(),
         memories: 0,
+        mutable_global: None,
     };
     let err = |e: wasmparser::BinaryReaderError| e.to_string();
     for payload in Parser::new(0).parse_all(binary) {
@@ -113,6 +116,13 @@ pub(crate) fn interface(binary: &[u8]) -> Result<Interface<'_>, String> {
                 }
             }
             Payload::MemorySection(reader) => iface.memories = reader.count(),
+            Payload::GlobalSection(reader) => {
+                for (k, global) in reader.into_iter().enumerate() {
+                    if global.map_err(err)?.ty.mutable && iface.mutable_global.is_none() {
+                        iface.mutable_global = Some(k as u32);
+                    }
+                }
+            }
             Payload::ExportSection(reader) => {
                 for export in reader {
                     let export = export.map_err(err)?;

@@ -50,7 +50,7 @@ use crate::analysis::ObsRead;
 use crate::error::{CompileError, EvalError, EvalErrorKind};
 use crate::frame::Frame;
 use crate::limits::Limits;
-use crate::registry::Registry;
+use crate::registry::{component_name_problem, Registry};
 use crate::source_text::{escaped, LineCol};
 use crate::wasm_clock;
 pub use crate::wasm_page::SLOTS_EXPORT;
@@ -90,10 +90,14 @@ pub(crate) fn wasm_engine(limits: &Limits) -> Result<Engine, String> {
     Ok(engine)
 }
 
-/// Caps on what one module instance may allocate.
+/// Caps on what one module instance may allocate. Growth past a cap is refused as
+/// WebAssembly says: `memory.grow` and `table.grow` return -1 and the module goes on;
+/// at instantiation (a declared minimum past the cap) it fails, of class `memory`.
 struct Caps {
     memory_bytes: usize,
     table_elements: usize,
+    /// Whether a growth was refused since the last call began (a trap that follows
+    /// is then of class `memory`).
     denied: bool,
 }
 
@@ -106,10 +110,7 @@ impl ResourceLimiter for Caps {
     ) -> wasmtime::Result<bool> {
         if desired > self.memory_bytes {
             self.denied = true;
-            return Err(wasmtime::format_err!(
-                "linear memory would grow to {desired} bytes; the limit is {}",
-                self.memory_bytes
-            ));
+            return Ok(false);
         }
         Ok(true)
     }
@@ -122,10 +123,7 @@ impl ResourceLimiter for Caps {
     ) -> wasmtime::Result<bool> {
         if desired > self.table_elements {
             self.denied = true;
-            return Err(wasmtime::format_err!(
-                "a table would grow to {desired} elements; the limit is {}",
-                self.table_elements
-            ));
+            return Ok(false);
         }
         Ok(true)
     }
@@ -172,11 +170,11 @@ pub(crate) fn compile_module(
             limits.max_source_bytes
         )));
     }
-    // Text is assembled here so the code can be read; anything that is not valid text
-    // is handed to wasmtime as it is, which names the problem.
-    let binary = wat::parse_bytes(bytes).unwrap_or(std::borrow::Cow::Borrowed(bytes));
+    let binary = assemble(bytes).map_err(|(m, pos)| CompileError::new(origin, pos, m))?;
     let invalid = |m: String| fail(format!("not a valid WebAssembly module: {m}"));
-    Module::validate(&wasm_engine(limits).map_err(fail)?, &binary)
+    // The shape is bounded before anything costs more than one pass over the bytes.
+    crate::wasm_limits::within_compile_bounds(&binary, limits).map_err(&fail)?;
+    Module::validate(&wasm_engine(limits).map_err(&fail)?, &binary)
         .map_err(|e| invalid(first_line(&e)))?;
     let iface = wasm_rewrite::interface(&binary).map_err(invalid)?;
     let mut reads = Vec::new();
@@ -201,6 +199,9 @@ pub(crate) fn compile_module(
             }
             OBS_MODULE => return Err(fail(format!("import `obs.{en}` has the wrong signature: observation getters are `(func (result f64))`"))),
             REWARD_MODULE if is_f64(params) && results.is_empty() => {
+                if let Some(why) = component_name_problem(n) {
+                    return Err(fail(format!("import `reward.{en}`: {why}")));
+                }
                 kinds.push(Err(components.len()));
                 components.push(n.to_string());
             }
@@ -222,6 +223,12 @@ pub(crate) fn compile_module(
                 "missing export: the module must export a function `{ENTRY}`"
             )))
         }
+    }
+    // State kept between calls would make a reward depend on how often it ran.
+    if let Some(k) = iface.mutable_global {
+        return Err(fail(format!(
+            "global {k} is mutable: a reward module may define only immutable globals, so that no evaluation sees state left by another"
+        )));
     }
     if iface.exports.iter().any(|e| e.0 == SLOTS_EXPORT) {
         return Err(fail(format!(
@@ -266,6 +273,31 @@ pub(crate) fn compile_module(
             metered,
         },
     ))
+}
+
+/// The binary of `bytes`: a binary module as it is, text assembled (so the code can
+/// be read). Text that does not assemble is refused with the text parser's message
+/// and position, not the binary reader's ("magic header not detected").
+fn assemble(bytes: &[u8]) -> Result<std::borrow::Cow<'_, [u8]>, (String, LineCol)> {
+    if bytes.starts_with(b"\0asm") {
+        return Ok(std::borrow::Cow::Borrowed(bytes));
+    }
+    wat::parse_bytes(bytes).map_err(|e| {
+        // The parser renders `message\n --> file:line:col` and an excerpt.
+        let text = e.to_string();
+        let message = text.lines().next().unwrap_or("").trim().to_string();
+        let pos = text
+            .lines()
+            .find_map(|l| l.trim().strip_prefix("--> "))
+            .and_then(|at| {
+                let mut parts = at.rsplitn(3, ':');
+                let col = parts.next()?.parse().ok()?;
+                let line = parts.next()?.parse().ok()?;
+                Some(LineCol::new(line, col))
+            })
+            .unwrap_or_default();
+        (format!("not valid WebAssembly text: {message}"), pos)
+    })
 }
 
 fn first_line(e: &wasmtime::Error) -> String {
@@ -379,6 +411,7 @@ impl WasmReward {
         for k in 0..self.values.len() {
             page.write(reads + k, 0.0);
         }
+        self.live.store.data_mut().denied = false;
         if self.shape.metered {
             self.live
                 .store
@@ -410,6 +443,7 @@ impl WasmReward {
                 )
                 .in_component(name.as_str()));
             }
+            return crate::error::finite_total(total);
         }
         std::mem::swap(&mut self.values, &mut self.spare);
         Ok(total)
@@ -421,7 +455,7 @@ fn new_instance(module: &Module, shape: &ModuleShape, limits: &Limits) -> Result
     let runtime = |m: String| EvalError::new(EvalErrorKind::Runtime, m);
     let caps = Caps {
         memory_bytes: limits.wasm_memory_bytes,
-        table_elements: 10_000,
+        table_elements: limits.wasm_max_table_entries,
         denied: false,
     };
     let mut store = Store::new(module.engine(), caps);

@@ -251,15 +251,13 @@ fn check_never_runs_unbounded_rhai() {
 
 #[test]
 fn component_names_that_could_drive_a_terminal_are_escaped() {
+    // Such a component name is refused (names are ASCII identifiers); the refusal
+    // prints it escaped.
     let src = "fn reward(obs) { #{ \"ok\\u001b[31m\\u202egnp.exe\\nsecond\": 1.0 / 0.0 } }";
-    let mut p = common::compile_rhai(src).unwrap();
-    let e = p.evaluate(&common::frame(&common::registry())).unwrap_err();
-    assert_eq!(e.kind, K::NonFinite);
-    // The name itself is kept; every report of it is escaped.
-    assert_eq!(
-        e.component.as_deref(),
-        Some("ok\u{1b}[31m\u{202e}gnp.exe\nsecond")
-    );
+    let e = match common::compile_rhai(src) {
+        Err(PrepareError::Compile(e)) => e,
+        other => panic!("expected a refusal, got {:?}", other.err()),
+    };
     for text in [e.to_string(), e.message.clone()] {
         assert!(
             !text.chars().any(|c| c.is_control() || c == '\u{202e}'),

@@ -60,12 +60,28 @@ fn loop_free_call_fan_out_past_the_budget_still_runs_out_of_fuel() {
 }
 
 #[test]
-fn memory_grow_bomb_hits_the_memory_cap() {
+fn memory_grow_past_the_cap_returns_minus_one_and_a_grow_bomb_stays_within_it() {
+    // 1 page, then 16 at a time: 15 grows fit the 16 MiB cap (241 pages), the 16th
+    // would reach 257 pages and returns -1, as WebAssembly says, without a trap.
     let wat = format!(
+        r#"(module {SINK} (import "reward" "b" (func $b (param f64))) (memory 1)
+           (func (export "reward") (local $r i32)
+             (block $done (loop $l
+               (local.set $r (memory.grow (i32.const 16)))
+               (br_if $done (i32.eq (local.get $r) (i32.const -1)))
+               (call $a (f64.const 1)) (br $l)))
+             (call $b (f64.convert_i32_s (local.get $r)))))"#
+    );
+    let mut p = common::compile_wat(&wat).unwrap();
+    let frame = common::frame(&common::registry());
+    assert_eq!(p.evaluate(&frame), Ok(14.0));
+    assert_eq!(p.values(), [15.0, -1.0]);
+    // Growing without end cannot pass the cap either: the fuel runs out first.
+    let bomb = format!(
         r#"(module {SINK} (memory 1)
            (func (export "reward") (loop $l (drop (memory.grow (i32.const 16))) (br $l))))"#
     );
-    assert_eq!(eval(&wat).unwrap_err().kind, K::Memory);
+    assert_eq!(eval(&bomb).unwrap_err().kind, K::Budget);
 }
 
 #[test]

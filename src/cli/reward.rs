@@ -6,7 +6,7 @@ use clap::Subcommand;
 use ogr_sandbox::cases::{parse_cases, run_cases};
 use ogr_sandbox::review::proposals;
 use ogr_sandbox::source_text::escaped;
-use ogr_sandbox::{check, Frame, Limits, Registry, ReviewStore, RewardProgram, ScriptSource};
+use ogr_sandbox::{check_and_compile, Frame, Limits, Registry, ReviewStore, RewardProgram, ScriptSource};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -99,7 +99,8 @@ fn check_script(
 ) -> anyhow::Result<ExitCode> {
     let registry = ctx.load_registry()?;
     let source = load(script)?;
-    let checked = match check(&source, &registry, &Limits::default()) {
+    // One parse and one compilation serve the check and the report of the program.
+    let (checked, program) = match check_and_compile(&source, &registry, &Limits::default()) {
         Ok(c) => c,
         Err(e) => {
             eprint!(
@@ -130,10 +131,14 @@ fn check_script(
             names.join(", ")
         }
     );
+    for w in &checked.warnings {
+        let text = source.text().map_or_else(|| format!("{w}\n"), |t| w.render(t));
+        eprint!("{}", text.replacen("error: ", "warning: ", 1));
+    }
     if checked.missing.is_empty() {
         println!("missing:  none");
-        match compile(&source, &registry) {
-            Ok(program) => {
+        match program {
+            Some(program) => {
                 let comps: Vec<String> = program
                     .components()
                     .iter()
@@ -159,8 +164,8 @@ fn check_script(
                 }
                 Ok(ExitCode::SUCCESS)
             }
-            Err(msg) => {
-                eprint!("{msg}");
+            None => {
+                eprintln!("error: {}: no program although nothing is missing", source.origin);
                 Ok(ExitCode::FAILURE)
             }
         }
@@ -182,13 +187,19 @@ fn check_script(
                     .find(|(n, _)| *n == m.name)
                     .map(|(_, p)| p.clone())
                     .unwrap_or_default();
-                let (r, new) = store.file(m, proposal, &source.origin, &source.hash(), origin)?;
-                println!(
-                    "{} review request {} in {}",
-                    if new { "filed" } else { "already filed:" },
-                    r.id,
-                    store.dir().display()
-                );
+                // A name no request file may carry is reported; the others are filed.
+                match store.file(m, proposal, &source.origin, &source.hash(), origin) {
+                    Ok((r, new)) => println!(
+                        "{} review request {} in {}",
+                        if new { "filed" } else { "already filed:" },
+                        r.id,
+                        store.dir().display()
+                    ),
+                    Err(e @ ogr_sandbox::review::ReviewError::UnsafeName { .. }) => {
+                        eprintln!("error: not filed: {e}")
+                    }
+                    Err(e) => return Err(e.into()),
+                }
             }
         } else {
             println!("(run with --request to file review requests for the missing variables)");

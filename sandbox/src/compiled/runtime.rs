@@ -39,6 +39,10 @@ impl CompiledReward {
     /// says why the program stays on the lowered path.
     pub(crate) fn compile(program: &Lowered, limits: &Limits) -> Result<Self, String> {
         let generated = generate(program)?;
+        // Generated code is bounded like any module before Cranelift sees it; one
+        // beyond the bounds stays in lowered form.
+        crate::wasm_limits::within_compile_bounds(&generated.bytes, limits)
+            .map_err(|e| format!("its WebAssembly is beyond the compile bounds: {e}"))?;
         let engine = cache::engine(limits.wasm_stack_bytes)?;
         let module = cache::module(&engine, limits.wasm_stack_bytes, &generated.bytes)?;
         let slots = generated.components.len() + generated.reads.len();
@@ -93,7 +97,7 @@ impl CompiledReward {
             *v = page.read(k);
             total += *v;
         }
-        Ok(total)
+        crate::error::finite_total(total)
     }
 
     /// The f64 slots the module uses: components, then observations.

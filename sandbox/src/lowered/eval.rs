@@ -72,7 +72,7 @@ impl Lowered {
                 })?,
             }
         }
-        Ok(out.iter().fold(0.0, |total, v| total + v))
+        crate::error::finite_total(out.iter().fold(0.0, |total, v| total + v))
     }
 }
 
