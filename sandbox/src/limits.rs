@@ -51,6 +51,10 @@ pub struct Limits {
     pub wasm_max_locals: usize,
     /// WebAssembly, before compiling: `block`/`loop`/`if` nesting depth in one body.
     pub wasm_max_nesting: usize,
+    /// WebAssembly, before compiling: a body's declared locals times its nesting depth
+    /// (the SSA builder's cost grows with both: every local live in a loop gets a
+    /// value at each enclosing loop header).
+    pub wasm_max_locals_nesting: usize,
     /// WebAssembly, before compiling: size of one function body, in bytes.
     pub wasm_max_body_bytes: usize,
     /// WebAssembly, before compiling: the tables' initial size, and separately the
@@ -69,8 +73,10 @@ impl Default for Limits {
         Self {
             max_operations: 100_000,
             max_call_depth: 16,
-            max_expr_depth: 64,
-            max_fn_expr_depth: 32,
+            // Rhai counts every operator of a chain (`a + b + c` is depth 2): 256
+            // admits a 200-term sum, and bounds the parser's recursion on nesting.
+            max_expr_depth: 256,
+            max_fn_expr_depth: 256,
             max_string_len: 4 * 1024,
             max_array_len: 1024,
             max_map_len: 256,
@@ -84,8 +90,9 @@ impl Default for Limits {
             wasm_memory_bytes: 16 * 1024 * 1024,
             wasm_stack_bytes: 256 * 1024,
             wasm_max_functions: 1_000,
-            wasm_max_locals: 10_000,
+            wasm_max_locals: 4_000,
             wasm_max_nesting: 100,
+            wasm_max_locals_nesting: 10_000,
             wasm_max_body_bytes: 128 * 1024,
             wasm_max_table_entries: 10_000,
             wasm_max_data_segments: 1_000,

@@ -175,10 +175,19 @@ fn function_body(
             _ => {}
         }
     }
-    Ok(bound(
+    let refused = bound(
         &format!("the block nesting depth of {at}"),
         deepest,
         limits.wasm_max_nesting,
         "wasm_max_nesting",
+    );
+    if refused.is_err() {
+        return Ok(refused);
+    }
+    Ok(bound(
+        &format!("the declared locals ({locals}) times the nesting depth ({deepest}) of {at}"),
+        locals * deepest,
+        limits.wasm_max_locals_nesting,
+        "wasm_max_locals_nesting",
     ))
 }

@@ -493,10 +493,11 @@ struct Live {
 
 /// Maps a wasmtime error (usually a trap) to the sandbox's error classes.
 fn map_trap(e: &wasmtime::Error, memory_denied: bool) -> EvalError {
-    if memory_denied {
-        return EvalError::new(EvalErrorKind::Memory, reason(e));
-    }
     let kind = match e.downcast_ref::<Trap>() {
+        // A refused growth returned -1; what failed after it is still its own class.
+        // Without a trap (an instantiation whose declared minimum is past the cap),
+        // the refusal is the reason.
+        None if memory_denied => EvalErrorKind::Memory,
         Some(Trap::OutOfFuel) => EvalErrorKind::Budget,
         Some(Trap::Interrupt) => EvalErrorKind::Timeout,
         Some(Trap::StackOverflow) => EvalErrorKind::StackDepth,

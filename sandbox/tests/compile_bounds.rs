@@ -109,14 +109,24 @@ fn modules_shaped_to_slow_the_compiler_are_refused_quickly() {
         module(1, &nested_body(10_000, 10_000, false, 2_000), None),
         "wasm_max_locals",
     );
-    // Few locals, 80,000 nested loops.
+    // Within each bound alone, not together: 2,000 locals under 50 nested loops.
+    refused_quickly(
+        module(1, &nested_body(2_000, 50, true, 2_000), None),
+        "wasm_max_locals_nesting",
+    );
+    // Few locals, 80,000 nested loops: a body that large is refused first.
     refused_quickly(
         module(1, &nested_body(4, 80_000, true, 10), None),
+        "wasm_max_body_bytes",
+    );
+    // 40,000 nested loops in a smaller body.
+    refused_quickly(
+        module(1, &nested_body(4, 40_000, true, 10), None),
         "wasm_max_nesting",
     );
-    // 60,000 functions.
+    // 30,000 functions.
     refused_quickly(
-        module(60_000, &nested_body(0, 0, false, 0), None),
+        module(30_000, &nested_body(0, 0, false, 0), None),
         "wasm_max_functions",
     );
     // A table and an element segment of 200,000 entries.
@@ -157,34 +167,41 @@ fn modules_shaped_to_slow_the_compiler_are_refused_quickly() {
 }
 
 #[test]
-fn the_worst_module_within_the_bounds_compiles_in_bounded_time() {
+fn the_worst_modules_within_the_bounds_compile_in_bounded_time() {
     let limits = Limits::default();
-    // Every per-function bound at its limit at once: the most locals, nested as deep
-    // as allowed, a body as large as allowed of reads and writes across all of them
-    // (the shape that made the SSA builder slow), twice in one 256 KiB module.
-    let locals = limits.wasm_max_locals as u32;
-    let depth = limits.wasm_max_nesting as u32;
-    let mut uses = 1_000;
-    let body = loop {
-        let next = nested_body(locals, depth, true, uses + 1_000);
-        if next.byte_len() > limits.wasm_max_body_bytes {
-            break nested_body(locals, depth, true, uses);
-        }
-        uses += 1_000;
-    };
-    let bytes = module(2, &body, None);
-    assert!(bytes.len() <= limits.max_source_bytes, "{}", bytes.len());
-    let source = ScriptSource::wasm("worst.wasm", bytes);
-    let t = Instant::now();
-    let (checked, program) = check_and_compile(&source, &common::registry(), &limits)
-        .unwrap_or_else(|e| panic!("the module within the bounds is refused: {e}"));
-    let elapsed = t.elapsed();
-    eprintln!(
-        "worst module within the bounds ({} bytes, {locals} locals, {depth} nested loops, {uses} uses per body, 2 bodies): checked and compiled in {elapsed:?}",
-        source.bytes.len()
-    );
-    assert!(checked.missing.is_empty() && program.is_some());
-    assert!(elapsed < Duration::from_secs(2), "{elapsed:?}");
+    let product = limits.wasm_max_locals_nesting as u32;
+    // Each per-body bound at its limit together with the product of locals and
+    // nesting: nested loops (the SSA builder's worst case) around a body as large as
+    // allowed of reads and writes across all the locals, twice in one module.
+    let max_locals = limits.wasm_max_locals as u32;
+    let max_depth = limits.wasm_max_nesting as u32;
+    for (locals, depth) in [
+        (max_locals, (product / max_locals).max(1)),
+        (product / max_depth, max_depth),
+        (product / 32, 32),
+    ] {
+        let mut uses = 1_000;
+        let body = loop {
+            let next = nested_body(locals, depth, true, uses + 1_000);
+            if next.byte_len() > limits.wasm_max_body_bytes {
+                break nested_body(locals, depth, true, uses);
+            }
+            uses += 1_000;
+        };
+        let bytes = module(2, &body, None);
+        assert!(bytes.len() <= limits.max_source_bytes, "{}", bytes.len());
+        let source = ScriptSource::wasm("worst.wasm", bytes);
+        let t = Instant::now();
+        let (checked, program) = check_and_compile(&source, &common::registry(), &limits)
+            .unwrap_or_else(|e| panic!("the module within the bounds is refused: {e}"));
+        let elapsed = t.elapsed();
+        eprintln!(
+            "within the bounds: {} bytes, {locals} locals under {depth} nested loops, {uses} uses per body, 2 bodies: checked and compiled in {elapsed:?}",
+            source.bytes.len()
+        );
+        assert!(checked.missing.is_empty() && program.is_some());
+        assert!(elapsed < Duration::from_secs(2), "{elapsed:?}");
+    }
 }
 
 #[test]

@@ -504,6 +504,33 @@ impl ScriptGen<'_> {
     }
 
     /// Forgets what a block declared (its scope ends).
+    /// Ends and a step of a short stepped range, many at the edges of `i64`.
+    fn stepped_range(&mut self) -> (String, String, String) {
+        let (max, min) = (i64::MAX, i64::MIN);
+        let r = self.rng.below(12) as i64;
+        let s = 1 + self.rng.below(5) as i64;
+        let (from, to, step) = match self.rng.below(7) {
+            0 => (max - r, max, s),
+            1 => (min + r, min, -s),
+            2 => (r, -(self.rng.below(9) as i64), -s),
+            3 => (-r, self.rng.below(9) as i64, s),
+            4 => (max - r, max - self.rng.below(3) as i64, s),
+            5 => (min + r, max, max - r),
+            _ => (-r, max, max / 2 + r),
+        };
+        // Negative literals in parentheses, as a model would write them.
+        let lit = |v: i64| {
+            if v == min {
+                format!("({} - 1)", min + 1)
+            } else if v < 0 {
+                format!("({v})")
+            } else {
+                v.to_string()
+            }
+        };
+        (lit(from), lit(to), lit(step))
+    }
+
     fn leave(&mut self, (scope, maps, arrays): (usize, usize, usize)) {
         self.scope.truncate(scope);
         self.maps.truncate(maps);
@@ -615,8 +642,16 @@ impl ScriptGen<'_> {
                 let acc = self.fresh("acc");
                 let _ = writeln!(out, "let {acc} = 0.0;");
                 let var = self.fresh("x");
-                let (head, ty) = match self.rng.below(3) {
+                let (head, ty) = match self.rng.below(4) {
                     0 => (format!("{var} in 0..{}", self.rng.below(5)), Ty::I),
+                    3 => {
+                        // A stepped range, its step from a `let`, at the edges where
+                        // `from + step` overflows (Rhai stops there).
+                        let (from, to, step) = self.stepped_range();
+                        let k = self.fresh("k");
+                        let _ = writeln!(out, "let {k} = {step};");
+                        (format!("{var} in range({from}, {to}, {k})"), Ty::I)
+                    }
                     1 => (
                         format!(
                             "({var}, k) in [{}, {}, {}]",

@@ -61,6 +61,64 @@ pub fn config(hostile: bool) -> wasm_smith::Config {
     }
 }
 
+/// The configuration toward what costs the compiler: many functions and long bodies
+/// (so deeper nesting and more of wasm-smith's up to 100 locals per function), for
+/// the compile bounds of `Limits` to meet.
+pub fn costly_config() -> wasm_smith::Config {
+    wasm_smith::Config {
+        max_funcs: 60,
+        max_instructions: 3_000,
+        max_globals: 20,
+        max_types: 60,
+        ..config(false)
+    }
+}
+
+/// A module from `data` in [`costly_config`], or `None` when wasm-smith needs more.
+pub fn costly_module(data: &[u8]) -> Option<Vec<u8>> {
+    let mut u = arbitrary::Unstructured::new(data);
+    wasm_smith::Module::new(costly_config(), &mut u)
+        .ok()
+        .map(|m| m.to_bytes())
+}
+
+/// The shape the compile bounds of `Limits` measure, read independently of the
+/// sandbox: (functions, most locals in a body, deepest nesting, largest body).
+pub fn shape(bytes: &[u8]) -> (usize, usize, usize, usize) {
+    use wasmparser::{Operator, Parser, Payload, TypeRef};
+    let (mut funcs, mut locals, mut nesting, mut body) = (0, 0, 0, 0);
+    for payload in Parser::new(0).parse_all(bytes).flatten() {
+        match payload {
+            Payload::ImportSection(r) => {
+                funcs += r
+                    .into_imports()
+                    .flatten()
+                    .filter(|i| matches!(i.ty, TypeRef::Func(_)))
+                    .count()
+            }
+            Payload::FunctionSection(r) => funcs += r.count() as usize,
+            Payload::CodeSectionEntry(b) => {
+                body = body.max((b.range().end - b.range().start) as usize);
+                let declared: u32 = b.get_locals_reader().unwrap().into_iter().map(|l| l.unwrap().0).sum();
+                locals = locals.max(declared as usize);
+                let (mut depth, mut ops) = (0usize, b.get_operators_reader().unwrap());
+                while !ops.eof() {
+                    match ops.read().unwrap() {
+                        Operator::Block { .. } | Operator::Loop { .. } | Operator::If { .. } => {
+                            depth += 1;
+                            nesting = nesting.max(depth);
+                        }
+                        Operator::End => depth = depth.saturating_sub(1),
+                        _ => {}
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    (funcs, locals, nesting, body)
+}
+
 /// A module from `data` (arbitrary bytes), or `None` when wasm-smith needs more.
 pub fn module(data: &[u8]) -> Option<Vec<u8>> {
     let (first, rest) = data.split_first()?;
@@ -82,7 +140,17 @@ pub enum Outcome {
 /// Compiles and evaluates `bytes` (three times) in the sandbox; `Err` names a
 /// violation of the sandbox's promises.
 pub fn run(bytes: &[u8], registry: &Registry, frame: &Frame) -> Result<Outcome, String> {
-    let limits = Limits::default();
+    run_within(bytes, registry, frame, &Limits::default())
+}
+
+/// [`run`] under `limits`.
+pub fn run_within(
+    bytes: &[u8],
+    registry: &Registry,
+    frame: &Frame,
+    limits: &Limits,
+) -> Result<Outcome, String> {
+    let limits = limits.clone();
     let source = ScriptSource::wasm("smith.wasm", bytes.to_vec());
     let slow = |what: &str, t: Duration, most: Duration| {
         (t > most).then(|| format!("{what} took {t:?} (at most {most:?})"))

@@ -349,5 +349,14 @@ fn constant(d: &Dynamic, pos: Position) -> R<Val> {
             .collect::<R<_>>()
             .map(Val::Map);
     }
-    Err(refuse(format!("a constant {}", d.type_name()), pos))
+    // Never a Rust path in a message: the optimiser's folded ranges by their syntax.
+    let name = d.type_name();
+    let what = if name.contains("StepRange") {
+        "a stepped range `range(a, b, step)` used as a value (only `for x in range(a, b, step)` is lowered)".to_string()
+    } else if name.contains("Range") {
+        "a range used as a value (only `for x in a..b` is lowered)".to_string()
+    } else {
+        format!("a constant of type `{}`", name.rsplit("::").next().unwrap_or(name))
+    };
+    Err(refuse(what, pos))
 }

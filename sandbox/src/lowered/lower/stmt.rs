@@ -115,15 +115,24 @@ impl<'a> Lowerer<'a> {
             }
             Stmt::Return(e, flags, pos) if flags.contains(ASTFlags::BREAK) => {
                 // `throw`: the value is evaluated (for its faults), then the evaluation
-                // fails; a string constant cannot fault.
-                if let Some(e) = e
-                    .as_deref()
-                    .filter(|e| !matches!(e, Expr::StringConstant(..)))
-                {
-                    let v = self.expr(e)?;
-                    self.simple(v);
-                }
-                self.fail(EvalErrorKind::Runtime, "the script threw a value", *pos)
+                // fails; a constant cannot fault, and its text is the interpreter's.
+                let constant = match e.as_deref() {
+                    None => Some(rhai::Dynamic::UNIT),
+                    Some(e) => e.get_literal_value(None),
+                };
+                let message = match constant {
+                    Some(value) => {
+                        rhai::EvalAltResult::ErrorRuntime(value, rhai::Position::NONE).to_string()
+                    }
+                    None => {
+                        if let Some(e) = e.as_deref() {
+                            let v = self.expr(e)?;
+                            self.simple(v);
+                        }
+                        "the script threw a value".to_string()
+                    }
+                };
+                self.fail(EvalErrorKind::Runtime, message, *pos)
             }
             Stmt::Return(_, _, pos) => {
                 return Err(refuse(
@@ -330,6 +339,9 @@ impl<'a> Lowerer<'a> {
             if let Some(r) = d.read_lock::<std::ops::RangeInclusive<i64>>() {
                 return Ok(ints(bounded(r.clone(), e.position())?));
             }
+            if let Some(items) = folded_step_range(d) {
+                return Ok(ints(bounded(items.into_iter(), e.position())?));
+            }
         }
         if let Expr::FnCall(call, _) = e {
             let name = call.name.as_str();
@@ -349,8 +361,9 @@ impl<'a> Lowerer<'a> {
                         Ok(ints(bounded(a..b, pos)?))
                     }
                     ("..=", Some(&[a, b])) => Ok(ints(bounded(a..=b, pos)?)),
-                    ("range", Some(&[a, b, step])) if step > 0 => {
-                        Ok(ints(bounded((a..b).step_by(step as usize), pos)?))
+                    // A zero step is Rhai's error: left to the interpreter.
+                    ("range", Some(&[a, b, step])) if step != 0 => {
+                        Ok(ints(bounded(rhai_step_range(a, b, step), pos)?))
                     }
                     _ => Err(refuse(
                         "a `for` loop over a range whose ends are not constants",
@@ -719,6 +732,42 @@ struct Switch<'a> {
 }
 
 /// The values of a constant range, or a refusal when it is too long to unroll.
+/// The items of Rhai's `range(from, to, step)` (its `StepRange<i64>`, step not 0),
+/// exactly: empty unless `from + step` moves towards `to` without overflowing; each
+/// item is yielded only once the next (`item + step`) is computed without overflow,
+/// and the range ends when that next value reaches or passes `to`. So near
+/// `i64::MAX` it stops where `from + step` overflows, unlike `step_by`.
+pub(crate) fn rhai_step_range(from: i64, to: i64, step: i64) -> impl Iterator<Item = i64> {
+    let dir = match from.checked_add(step) {
+        Some(n) if from < to && n > from => 1,
+        Some(n) if from > to && n < from => -1,
+        _ => 0,
+    };
+    let mut state = (dir != 0).then_some(from);
+    std::iter::from_fn(move || {
+        let v = state?;
+        let next = v.checked_add(step);
+        state = next.filter(|&n| if dir > 0 { n < to } else { n > to });
+        next.map(|_| v)
+    })
+}
+
+/// The items of a constant the optimiser folded from `range(a, b, step)` (Rhai's
+/// `StepRange<i64>`, a type Rhai does not export): iterated by Rhai itself, so they
+/// are Rhai's, at most `MAX_TRIPS + 1` of them (`bounded` refuses more).
+fn folded_step_range(d: &rhai::Dynamic) -> Option<Vec<i64>> {
+    if !d.type_name().contains("StepRange<i64>") {
+        return None;
+    }
+    let engine = rhai::Engine::new();
+    let mut scope = rhai::Scope::new();
+    scope.push_dynamic("r", d.clone());
+    let script =
+        format!("let a = []; for x in r {{ if a.len() > {MAX_TRIPS} {{ break; }} a.push(x); }} a");
+    let items: rhai::Array = engine.eval_with_scope(&mut scope, &script).ok()?;
+    items.into_iter().map(|v| v.as_int().ok()).collect()
+}
+
 fn bounded(r: impl Iterator<Item = i64>, pos: Position) -> R<Vec<i64>> {
     let items: Vec<i64> = r.take(MAX_TRIPS + 1).collect();
     if items.len() > MAX_TRIPS {
