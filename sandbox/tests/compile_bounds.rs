@@ -134,9 +134,9 @@ fn modules_shaped_to_slow_the_compiler_are_refused_quickly() {
         module(1, &nested_body(0, 0, false, 0), Some(200_000)),
         "wasm_max_table_entries",
     );
-    // One body of 200 KiB.
+    // One body of 175 KB.
     refused_quickly(
-        module(1, &nested_body(8, 1, false, 40_000), None),
+        module(1, &nested_body(8, 1, false, 25_000), None),
         "wasm_max_body_bytes",
     );
     // Many types, globals and data segments, in text.
