@@ -45,9 +45,18 @@ pub(crate) struct Interface<'a> {
     defined: Vec<u32>,
     /// The number of memories the module defines.
     pub memories: u32,
-    /// The index of the first mutable global the module defines, if any.
-    pub mutable_global: Option<u32>,
+    /// The indices of the mutable globals the module defines (reset before every
+    /// evaluation through the exports [`global_export`] names).
+    pub mutable_globals: Vec<u32>,
 }
+
+/// The export the rewrite gives mutable global `index`, so the host can reset it.
+pub(crate) fn global_export(index: u32) -> String {
+    format!("{GLOBAL_EXPORT_PREFIX}{index}")
+}
+
+/// The prefix of [`global_export`]; a module may not export names starting with it.
+pub(crate) const GLOBAL_EXPORT_PREFIX: &str = "__ogr_global_";
 
 impl Interface<'_> {
     /// The function type at `type_index`, if it is one.
@@ -81,7 +90,7 @@ pub(crate) fn interface(binary: &[u8]) -> Result<Interface<'_>, String> {
         types: Vec::new(),
         defined: Vec::new(),
         memories: 0,
-        mutable_global: None,
+        mutable_globals: Vec::new(),
     };
     let err = |e: wasmparser::BinaryReaderError| e.to_string();
     for payload in Parser::new(0).parse_all(binary) {
@@ -117,9 +126,10 @@ pub(crate) fn interface(binary: &[u8]) -> Result<Interface<'_>, String> {
             }
             Payload::MemorySection(reader) => iface.memories = reader.count(),
             Payload::GlobalSection(reader) => {
+                // Imports are functions only: defined globals start at index 0.
                 for (k, global) in reader.into_iter().enumerate() {
-                    if global.map_err(err)?.ty.mutable && iface.mutable_global.is_none() {
-                        iface.mutable_global = Some(k as u32);
+                    if global.map_err(err)?.ty.mutable {
+                        iface.mutable_globals.push(k as u32);
                     }
                 }
             }
@@ -171,6 +181,7 @@ pub(crate) fn rewrite(
         defined: &iface.defined,
         next_body: 0,
         slot_memory: iface.memories,
+        mutable_globals: &iface.mutable_globals,
         pending: [
             SectionId::Function,
             SectionId::Memory,
@@ -242,6 +253,8 @@ struct Inliner<'a> {
     next_body: usize,
     /// The index of the slot memory.
     slot_memory: u32,
+    /// Mutable globals, exported for the host to reset.
+    mutable_globals: &'a [u32],
     /// The sections (ids) with additions not yet written: a section the module lacks is
     /// written before the first section that follows it.
     pending: HashSet<u8>,
@@ -332,7 +345,7 @@ impl Inliner<'_> {
             }
             SectionId::Export => {
                 let mut exports = ExportSection::new();
-                exports.export(SLOTS_EXPORT, ExportKind::Memory, self.slot_memory);
+                self.added_exports(&mut exports);
                 module.section(&exports);
             }
             SectionId::Code => {
@@ -341,6 +354,16 @@ impl Inliner<'_> {
                 module.section(&code);
             }
             _ => {}
+        }
+    }
+}
+
+impl Inliner<'_> {
+    /// The slot memory and the mutable globals, exported.
+    fn added_exports(&self, exports: &mut ExportSection) {
+        exports.export(SLOTS_EXPORT, ExportKind::Memory, self.slot_memory);
+        for &g in self.mutable_globals {
+            exports.export(&global_export(g), ExportKind::Global, g);
         }
     }
 }
@@ -397,9 +420,12 @@ impl Reencode for Inliner<'_> {
             if export.name == SLOTS_EXPORT {
                 return fail("the module exports the reserved name of the slot memory");
             }
+            if export.name.starts_with(GLOBAL_EXPORT_PREFIX) {
+                return fail("the module exports a name reserved for its globals");
+            }
             utils::parse_export(self, exports, export)?;
         }
-        exports.export(SLOTS_EXPORT, ExportKind::Memory, self.slot_memory);
+        self.added_exports(exports);
         Ok(())
     }
 

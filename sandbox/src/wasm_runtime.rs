@@ -153,6 +153,9 @@ pub(crate) struct ModuleShape {
     /// Whether evaluations run under fuel (false when the module's run time is
     /// statically bounded within the budget, see `wasm_bound`).
     pub metered: bool,
+    /// The mutable globals, reset before every evaluation to their value after
+    /// instantiation, so no evaluation sees state another left.
+    pub mutable_globals: Vec<u32>,
 }
 
 /// Compiles a module (`.wat` text or `.wasm` binary): validates it, checks it against
@@ -224,10 +227,15 @@ pub(crate) fn compile_module(
             )))
         }
     }
-    // State kept between calls would make a reward depend on how often it ran.
-    if let Some(k) = iface.mutable_global {
+    if let Some(e) = iface
+        .exports
+        .iter()
+        .find(|e| e.0.starts_with(wasm_rewrite::GLOBAL_EXPORT_PREFIX))
+    {
         return Err(fail(format!(
-            "global {k} is mutable: a reward module may define only immutable globals, so that no evaluation sees state left by another"
+            "export `{}` is reserved: the sandbox exports the module's mutable globals under names starting `{}`",
+            escaped(e.0),
+            wasm_rewrite::GLOBAL_EXPORT_PREFIX
         )));
     }
     if iface.exports.iter().any(|e| e.0 == SLOTS_EXPORT) {
@@ -271,6 +279,7 @@ pub(crate) fn compile_module(
             reads,
             components,
             metered,
+            mutable_globals: iface.mutable_globals.clone(),
         },
     ))
 }
@@ -412,6 +421,11 @@ impl WasmReward {
             page.write(reads + k, 0.0);
         }
         self.live.store.data_mut().denied = false;
+        for (global, value) in &self.live.globals {
+            global
+                .set(&mut self.live.store, *value)
+                .map_err(|e| EvalError::new(EvalErrorKind::Runtime, e.to_string()))?;
+        }
         if self.shape.metered {
             self.live
                 .store
@@ -480,7 +494,20 @@ fn new_instance(module: &Module, shape: &ModuleShape, limits: &Limits) -> Result
     // SAFETY: the page is kept in `Live` next to `store`, which owns the memory, and
     // used only from `&mut WasmReward` methods between calls.
     let page = unsafe { Page::new(&memory, &store, slots) }.map_err(runtime)?;
-    Ok(Live { store, entry, page })
+    let mut globals = Vec::new();
+    for &g in &shape.mutable_globals {
+        let global = instance
+            .get_global(&mut store, &wasm_rewrite::global_export(g))
+            .ok_or_else(|| runtime(format!("the rewritten module does not export global {g}")))?;
+        let value = global.get(&mut store);
+        globals.push((global, value));
+    }
+    Ok(Live {
+        store,
+        entry,
+        page,
+        globals,
+    })
 }
 
 /// One instantiation: the store, the reward's entry point, and the slot memory (a
@@ -489,6 +516,8 @@ struct Live {
     store: Store<Caps>,
     entry: TypedFunc<(), ()>,
     page: Page,
+    /// The mutable globals and their values after instantiation.
+    globals: Vec<(wasmtime::Global, wasmtime::Val)>,
 }
 
 /// Maps a wasmtime error (usually a trap) to the sandbox's error classes.

@@ -144,25 +144,30 @@ fn check_warns_of_a_bool_compared_with_a_number() {
 }
 
 #[test]
-fn a_module_may_not_keep_state_in_mutable_globals() {
-    let e = refusal(common::compile_wat(
-        r#"(module (import "reward" "a" (func $a (param f64)))
-             (global $n (mut f64) (f64.const 0))
-             (func (export "reward")
-               (global.set $n (f64.add (global.get $n) (f64.const 1)))
-               (call $a (global.get $n))))"#,
-    ));
-    assert!(e.message.contains("global 0 is mutable"), "{e}");
-    // Immutable globals are constants: fine, and every evaluation gives the same.
-    let mut p = common::compile_wat(
-        r#"(module (import "reward" "a" (func $a (param f64)))
-             (global $k f64 (f64.const 2.5))
-             (func (export "reward") (call $a (global.get $k))))"#,
-    )
-    .unwrap();
+fn a_module_keeps_no_state_in_mutable_globals_across_evaluations() {
+    // A counter in a mutable global (set by the start function, then counted up by
+    // each call): every evaluation sees the value instantiation left, metered or not.
     let frame = common::frame(&common::registry());
-    assert_eq!(p.evaluate(&frame), Ok(2.5));
-    assert_eq!(p.evaluate(&frame), Ok(2.5));
+    for body in [
+        "(global.set $n (f64.add (global.get $n) (f64.const 1)))",
+        "(loop $l (global.set $n (f64.add (global.get $n) (f64.const 1))))",
+    ] {
+        let wat = format!(
+            r#"(module (import "reward" "a" (func $a (param f64)))
+                 (global $n (mut f64) (f64.const 0)) (global $k f64 (f64.const 0.5))
+                 (func $init (global.set $n (f64.const 10))) (start $init)
+                 (func (export "reward") {body} (call $a (f64.add (global.get $n) (global.get $k)))))"#
+        );
+        let mut p = common::compile_wat(&wat).unwrap();
+        for _ in 0..3 {
+            assert_eq!(p.evaluate(&frame), Ok(11.5), "{body}");
+        }
+    }
+    // The names the sandbox exports them under are reserved.
+    let e = refusal(common::compile_wat(
+        r#"(module (global $g (mut i32) (i32.const 0)) (export "__ogr_global_0" (global $g)) (func (export "reward")))"#,
+    ));
+    assert!(e.message.contains("is reserved"), "{e}");
 }
 
 #[test]

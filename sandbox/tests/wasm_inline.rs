@@ -199,13 +199,14 @@ fn a_non_finite_component_is_named_and_later_components_keep_their_values() {
 }
 
 #[test]
-fn finite_components_whose_sum_overflows_are_not_an_error() {
+fn finite_components_whose_sum_overflows_are_a_non_finite_total() {
     let wat = r#"(module
       (import "reward" "a" (func $a (param f64)))
       (import "reward" "b" (func $b (param f64)))
       (func (export "reward") (call $a (f64.const 1e308)) (call $b (f64.const 1e308))))"#;
     let mut p = compile(wat);
-    let total = p.evaluate(&common::frame(&common::registry())).unwrap();
-    assert_eq!(total, f64::INFINITY);
-    assert_eq!(p.values(), [1e308, 1e308]);
+    let e = p.evaluate(&common::frame(&common::registry())).unwrap_err();
+    assert_eq!(e.kind, ogr_sandbox::EvalErrorKind::NonFinite, "{e}");
+    // A failed evaluation leaves the components of the last successful one.
+    assert_eq!(p.values(), [0.0, 0.0]);
 }

@@ -68,7 +68,6 @@ pub fn costly_config() -> wasm_smith::Config {
     wasm_smith::Config {
         max_funcs: 60,
         max_instructions: 3_000,
-        max_globals: 20,
         max_types: 60,
         ..config(false)
     }
