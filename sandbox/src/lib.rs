@@ -69,7 +69,9 @@ pub use analysis::ObsRead;
 pub use error::{CompileError, EvalError, EvalErrorKind, RegistryError, RegistryErrors};
 pub use frame::{Frame, FrameBuilder};
 pub use limits::Limits;
-pub use program::{check, check_and_compile, PrepareError, RewardProgram, ScriptCheck, ScriptKind, ScriptSource};
+pub use program::{
+    check, check_and_compile, PrepareError, RewardProgram, ScriptCheck, ScriptKind, ScriptSource,
+};
 pub use registry::{Registry, SignalCatalogue, SignalInfo, VarIndex, VarType, Variable};
 pub use review::{ReviewRequest, ReviewStatus, ReviewStore};
 pub use script_log::ScriptLog;

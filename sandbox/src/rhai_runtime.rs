@@ -202,9 +202,11 @@ impl RhaiReward {
         // Names known before any evaluation are checked now; the call plan checks the
         // keys it meets for the first time.
         let named: Vec<(&str, LineCol)> = match &plan {
-            Plan::Lowered { program, .. } => {
-                program.outputs.iter().map(|o| (o.name.as_str(), o.pos)).collect()
-            }
+            Plan::Lowered { program, .. } => program
+                .outputs
+                .iter()
+                .map(|o| (o.name.as_str(), o.pos))
+                .collect(),
             Plan::Straight { parts, .. } => components
                 .iter()
                 .zip(parts)

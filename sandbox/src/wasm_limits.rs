@@ -52,7 +52,12 @@ fn measure(binary: &[u8], limits: &Limits) -> wasmparser::Result<Result<(), Stri
                 for group in reader {
                     types += group?.types().len() as u64;
                 }
-                bound("the number of types", types, limits.wasm_max_types, "wasm_max_types")
+                bound(
+                    "the number of types",
+                    types,
+                    limits.wasm_max_types,
+                    "wasm_max_types",
+                )
             }
             Payload::ImportSection(reader) => {
                 for import in reader.into_imports() {

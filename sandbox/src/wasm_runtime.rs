@@ -19,7 +19,12 @@
 //! indirect calls, no bulk memory or table operations; see `wasm_bound`), in which
 //! case it runs without metering, since the budget could never run out. A start
 //! function runs under the same fuel and deadline when the module is instantiated.
-//! Linear memory and tables are capped; a trap leaves the host unhurt, its message is
+//! Before anything is compiled the module's shape is bounded (`wasm_limits`: functions,
+//! locals, nesting, body size, table and element entries...), so compiling takes
+//! bounded time and memory. Mutable globals are reset before every evaluation to
+//! their value after instantiation. Component names are ASCII identifiers other than
+//! `total`. Linear memory and tables are capped (`memory.grow` past the cap returns
+//! -1); a trap leaves the host unhurt, its message is
 //! wasmtime's reason, and the instance is rebuilt before the next call.
 //!
 //! ```wat

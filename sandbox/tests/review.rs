@@ -167,19 +167,43 @@ fn names_from_a_module_never_reach_the_file_system_outside_the_reviews_directory
     let wat = format!("(module {imports} (func (export \"reward\")))");
     let source = ScriptSource::wasm("hostile.wat", wat);
     let checked = check(&source, &common::registry(), &Limits::default()).unwrap();
-    assert_eq!(checked.missing.len(), hostile.len(), "{:?}", checked.missing);
+    assert_eq!(
+        checked.missing.len(),
+        hostile.len(),
+        "{:?}",
+        checked.missing
+    );
     for read in &checked.missing {
         let e = store
-            .file(read, Default::default(), "hostile.wat", &source.hash(), "test")
+            .file(
+                read,
+                Default::default(),
+                "hostile.wat",
+                &source.hash(),
+                "test",
+            )
             .unwrap_err();
         assert!(
-            matches!(e, ReviewError::UnsafeName { what: "variable", .. }),
+            matches!(
+                e,
+                ReviewError::UnsafeName {
+                    what: "variable",
+                    ..
+                }
+            ),
             "{:?}: {e}",
             read.name
         );
-        assert!(e.to_string().contains("cannot name a review request file"), "{e}");
+        assert!(
+            e.to_string().contains("cannot name a review request file"),
+            "{e}"
+        );
     }
-    assert!(files_under(dir.path()).is_empty(), "{:?}", files_under(dir.path()));
+    assert!(
+        files_under(dir.path()).is_empty(),
+        "{:?}",
+        files_under(dir.path())
+    );
     assert!(!std::path::Path::new(&format!(
         "/{}.toml",
         ogr_sandbox::review::request_id("abs", &source.hash())
@@ -208,7 +232,11 @@ fn names_from_a_module_never_reach_the_file_system_outside_the_reviews_directory
         .unwrap();
     let path = reviews.join(format!("{}.toml", r.id));
     let text = std::fs::read_to_string(&path).unwrap();
-    std::fs::write(&path, text.replace(&format!("id = \"{}\"", r.id), "id = \"../escaped\"")).unwrap();
+    std::fs::write(
+        &path,
+        text.replace(&format!("id = \"{}\"", r.id), "id = \"../escaped\""),
+    )
+    .unwrap();
     assert!(matches!(
         store.reject(&r.id, "no"),
         Err(ReviewError::Malformed { .. })

@@ -30,7 +30,12 @@ fn a_non_finite_total_of_finite_components_is_an_error_in_every_runtime() {
     // obs.speed is 10 on the test frame: two components of 1.7e308 each.
     let rhai = "fn reward(obs) { #{ a: obs.speed * 1.7e307, b: obs.speed * 1.7e307 } }";
     let p = common::compile_rhai(rhai).unwrap();
-    assert_eq!(p.runtime_name(), "rhai (compiled wasm)", "{:?}", p.not_compiled());
+    assert_eq!(
+        p.runtime_name(),
+        "rhai (compiled wasm)",
+        "{:?}",
+        p.not_compiled()
+    );
     for (form, result) in every_rhai_form(rhai) {
         let e = result.expect_err(form);
         assert_eq!(e.kind, K::NonFinite, "{form}: {e}");
@@ -60,18 +65,32 @@ fn a_non_finite_total_of_finite_components_is_an_error_in_every_runtime() {
 }
 
 /// The compile error of a Rhai script or WebAssembly text.
-fn refusal(compiled: Result<RewardProgram, ogr_sandbox::PrepareError>) -> ogr_sandbox::CompileError {
+fn refusal(
+    compiled: Result<RewardProgram, ogr_sandbox::PrepareError>,
+) -> ogr_sandbox::CompileError {
     match compiled {
         Err(ogr_sandbox::PrepareError::Compile(e)) => e,
         Err(e) => panic!("expected a compile error, got {e}"),
-        Ok(p) => panic!("expected a refusal, got a program with {:?}", p.components()),
+        Ok(p) => panic!(
+            "expected a refusal, got a program with {:?}",
+            p.components()
+        ),
     }
 }
 
 #[test]
 fn component_names_are_ascii_identifiers_other_than_total_in_every_runtime() {
     let cyrillic_a = "\u{430}";
-    for bad in [cyrillic_a, "sp\u{430}ce", "a,b", "a\"b", "line\nbreak", "1st", "", "total"] {
+    for bad in [
+        cyrillic_a,
+        "sp\u{430}ce",
+        "a,b",
+        "a\"b",
+        "line\nbreak",
+        "1st",
+        "",
+        "total",
+    ] {
         let key = format!("{bad:?}");
         let why = if bad == "total" {
             "may not be named `total`"
@@ -89,9 +108,7 @@ fn component_names_are_ascii_identifiers_other_than_total_in_every_runtime() {
             "fn reward(obs) {{ let m = #{{ a: 1.0 }}; let k = if obs.speed > 0.0 {{ {key} }} else {{ \"z\" }}; m[k] = obs.speed; m }}"
         );
         let mut p = common::compile_rhai(&src).unwrap();
-        let e = p
-            .evaluate(&common::frame(&common::registry()))
-            .unwrap_err();
+        let e = p.evaluate(&common::frame(&common::registry())).unwrap_err();
         assert_eq!(e.kind, K::BadReturn, "{bad:?}: {e}");
         assert!(e.message.contains(why), "{bad:?}: {e}");
         // A WebAssembly component sink.
@@ -114,12 +131,18 @@ fn component_names_are_ascii_identifiers_other_than_total_in_every_runtime() {
 fn a_thrown_text_is_kept_in_every_form() {
     let src = r#"fn reward(obs) { if obs.speed > 5.0 { throw "speed sensor out of range"; } #{ a: 1.0 } }"#;
     let p = common::compile_rhai(src).unwrap();
-    assert_eq!(p.runtime_name(), "rhai (compiled wasm)", "{:?}", p.not_compiled());
+    assert_eq!(
+        p.runtime_name(),
+        "rhai (compiled wasm)",
+        "{:?}",
+        p.not_compiled()
+    );
     for (form, result) in every_rhai_form(src) {
         let e = result.expect_err(form);
         assert_eq!(e.kind, K::Runtime, "{form}: {e}");
         assert!(
-            e.message.contains("Runtime error: speed sensor out of range"),
+            e.message
+                .contains("Runtime error: speed sensor out of range"),
             "{form}: {e}"
         );
     }
@@ -133,9 +156,18 @@ fn check_warns_of_a_bool_compared_with_a_number() {
     let checked = ogr_sandbox::check(&source, &registry, &ogr_sandbox::Limits::default()).unwrap();
     let w: Vec<String> = checked.warnings.iter().map(|w| w.to_string()).collect();
     assert_eq!(w.len(), 2, "{w:#?}");
-    assert!(w[0].contains("w.rhai:2:") && w[0].contains("`obs.collision` is bool"), "{w:?}");
-    assert!(w[0].contains("`1` is int") && w[0].contains("makes it false"), "{w:?}");
-    assert!(w[1].contains("w.rhai:3:") && w[1].contains("makes it true"), "{w:?}");
+    assert!(
+        w[0].contains("w.rhai:2:") && w[0].contains("`obs.collision` is bool"),
+        "{w:?}"
+    );
+    assert!(
+        w[0].contains("`1` is int") && w[0].contains("makes it false"),
+        "{w:?}"
+    );
+    assert!(
+        w[1].contains("w.rhai:3:") && w[1].contains("makes it true"),
+        "{w:?}"
+    );
     // In a helper too.
     let src = "fn hit(obs) { obs.collision >= 1 }\nfn reward(obs) { #{ a: if hit(obs) { 1.0 } else { 0.0 } } }";
     let source = ogr_sandbox::ScriptSource::rhai("h.rhai", src);
@@ -177,7 +209,10 @@ fn unparsable_text_keeps_the_text_parser_message_and_position() {
     ));
     assert!(e.message.contains("not valid WebAssembly text"), "{e}");
     assert!(!e.message.contains("magic header"), "{e}");
-    assert!(e.message.contains("unknown operator") || e.message.contains("unexpected"), "{e}");
+    assert!(
+        e.message.contains("unknown operator") || e.message.contains("unexpected"),
+        "{e}"
+    );
     assert_eq!(e.pos.line, 3, "{e}");
     // A binary that is not a module is still the binary reader's business.
     let e = refusal(RewardProgram::compile(
@@ -211,7 +246,8 @@ fn a_long_honest_sum_passes_and_a_nesting_bomb_stays_bounded() {
             "(".repeat(depth),
             ")".repeat(depth)
         );
-        let _ = common::compile_rhai(&deep).map(|mut p| p.evaluate(&common::frame(&common::registry())));
+        let _ = common::compile_rhai(&deep)
+            .map(|mut p| p.evaluate(&common::frame(&common::registry())));
     }
     for depth in [1_000, 20_000] {
         let deep = format!(
@@ -220,7 +256,10 @@ fn a_long_honest_sum_passes_and_a_nesting_bomb_stays_bounded() {
             ")".repeat(depth)
         );
         let e = refusal(common::compile_rhai(&deep));
-        assert!(e.message.contains("too deeply nested") || e.message.contains("complexity"), "{e}");
+        assert!(
+            e.message.contains("too deeply nested") || e.message.contains("complexity"),
+            "{e}"
+        );
     }
 }
 
@@ -232,8 +271,18 @@ fn a_stepped_range_near_the_end_of_i64_stops_where_rhai_stops_in_every_form() {
         ("9223372036854775802", "9223372036854775807", "3", 1.0),
         ("9223372036854775800", "9223372036854775807", "2", 3.0),
         ("9223372036854775806", "9223372036854775807", "5", 0.0),
-        ("(-9223372036854775807 - 1)", "9223372036854775807", "9223372036854775807", 2.0),
-        ("(-9223372036854775800)", "(-9223372036854775807 - 1)", "(-3)", 2.0),
+        (
+            "(-9223372036854775807 - 1)",
+            "9223372036854775807",
+            "9223372036854775807",
+            2.0,
+        ),
+        (
+            "(-9223372036854775800)",
+            "(-9223372036854775807 - 1)",
+            "(-3)",
+            2.0,
+        ),
         ("10", "0", "(-3)", 4.0),
         ("0", "10", "(-3)", 0.0),
     ];
@@ -242,7 +291,12 @@ fn a_stepped_range_near_the_end_of_i64_stops_where_rhai_stops_in_every_form() {
             "fn reward(obs) {{ let k = {step}; let n = 0.0; for i in range({from}, {to}, k) {{ n += 1.0; }} #{{ a: n }} }}"
         );
         let p = common::compile_rhai(&src).unwrap();
-        assert_eq!(p.runtime_name(), "rhai (compiled wasm)", "{src}: {:?}", p.not_compiled());
+        assert_eq!(
+            p.runtime_name(),
+            "rhai (compiled wasm)",
+            "{src}: {:?}",
+            p.not_compiled()
+        );
         for (form, result) in every_rhai_form(&src) {
             assert_eq!(result, Ok(visits), "{form}: {src}");
         }

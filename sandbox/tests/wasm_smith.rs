@@ -62,7 +62,9 @@ fn costly_modules_are_refused_by_the_compile_bounds_or_compile_within_them() {
     let (mut by_bound, mut within, mut generated) = (0, 0, 0);
     while generated < 60 {
         let data: Vec<u8> = (0..32 * 1024).map(|_| rng.next() as u8).collect();
-        let Some(bytes) = costly_module(&data) else { continue };
+        let Some(bytes) = costly_module(&data) else {
+            continue;
+        };
         generated += 1;
         let (funcs, locals, nesting, body) = shape(&bytes);
         let beyond = funcs > limits.wasm_max_functions
@@ -72,7 +74,10 @@ fn costly_modules_are_refused_by_the_compile_bounds_or_compile_within_them() {
         let t = Instant::now();
         let outcome = run_within(&bytes, &registry, &frame, &limits);
         let elapsed = t.elapsed();
-        assert!(elapsed < Duration::from_secs(2) + limits.wall_clock() * 30, "{elapsed:?}");
+        assert!(
+            elapsed < Duration::from_secs(2) + limits.wall_clock() * 30,
+            "{elapsed:?}"
+        );
         match outcome {
             Ok(Outcome::Refused(why)) if why.contains("`wasm_max_") => {
                 assert!(beyond, "refused by a bound it is within: {why}");
@@ -91,5 +96,8 @@ fn costly_modules_are_refused_by_the_compile_bounds_or_compile_within_them() {
         }
     }
     eprintln!("costly wasm-smith modules: {generated}, {by_bound} refused by a compile bound, {within} within them");
-    assert!(by_bound > 0 && within > 0, "refused {by_bound}, within {within}");
+    assert!(
+        by_bound > 0 && within > 0,
+        "refused {by_bound}, within {within}"
+    );
 }

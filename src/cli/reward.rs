@@ -6,7 +6,9 @@ use clap::Subcommand;
 use ogr_sandbox::cases::{parse_cases, run_cases};
 use ogr_sandbox::review::proposals;
 use ogr_sandbox::source_text::escaped;
-use ogr_sandbox::{check_and_compile, Frame, Limits, Registry, ReviewStore, RewardProgram, ScriptSource};
+use ogr_sandbox::{
+    check_and_compile, Frame, Limits, Registry, ReviewStore, RewardProgram, ScriptSource,
+};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -132,7 +134,9 @@ fn check_script(
         }
     );
     for w in &checked.warnings {
-        let text = source.text().map_or_else(|| format!("{w}\n"), |t| w.render(t));
+        let text = source
+            .text()
+            .map_or_else(|| format!("{w}\n"), |t| w.render(t));
         eprint!("{}", text.replacen("error: ", "warning: ", 1));
     }
     if checked.missing.is_empty() {
@@ -165,7 +169,10 @@ fn check_script(
                 Ok(ExitCode::SUCCESS)
             }
             None => {
-                eprintln!("error: {}: no program although nothing is missing", source.origin);
+                eprintln!(
+                    "error: {}: no program although nothing is missing",
+                    source.origin
+                );
                 Ok(ExitCode::FAILURE)
             }
         }

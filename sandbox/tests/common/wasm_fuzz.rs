@@ -98,7 +98,12 @@ pub fn shape(bytes: &[u8]) -> (usize, usize, usize, usize) {
             Payload::FunctionSection(r) => funcs += r.count() as usize,
             Payload::CodeSectionEntry(b) => {
                 body = body.max((b.range().end - b.range().start) as usize);
-                let declared: u32 = b.get_locals_reader().unwrap().into_iter().map(|l| l.unwrap().0).sum();
+                let declared: u32 = b
+                    .get_locals_reader()
+                    .unwrap()
+                    .into_iter()
+                    .map(|l| l.unwrap().0)
+                    .sum();
                 locals = locals.max(declared as usize);
                 let (mut depth, mut ops) = (0usize, b.get_operators_reader().unwrap());
                 while !ops.eof() {

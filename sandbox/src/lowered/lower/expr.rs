@@ -356,7 +356,10 @@ fn constant(d: &Dynamic, pos: Position) -> R<Val> {
     } else if name.contains("Range") {
         "a range used as a value (only `for x in a..b` is lowered)".to_string()
     } else {
-        format!("a constant of type `{}`", name.rsplit("::").next().unwrap_or(name))
+        format!(
+            "a constant of type `{}`",
+            name.rsplit("::").next().unwrap_or(name)
+        )
     };
     Err(refuse(what, pos))
 }
