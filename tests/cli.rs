@@ -120,6 +120,52 @@ fn reward_check_shows_a_caret_under_a_syntax_error() {
 }
 
 #[test]
+fn a_module_naming_paths_as_variables_files_nothing_outside_the_reviews_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let work = dir.path().join("work");
+    std::fs::create_dir(&work).unwrap();
+    let abs = dir.path().join("abs");
+    let module = work.join("m.wat");
+    std::fs::write(
+        &module,
+        format!(
+            "(module (import \"obs\" \"../escaped\" (func (result f64))) (import \"obs\" \"{}\" (func (result f64))) (import \"obs\" \"fine_name\" (func (result f64))) (func (export \"reward\")))",
+            abs.display()
+        ),
+    )
+    .unwrap();
+    let (code, out, err) = ogr(
+        &[
+            "--reviews",
+            "reviews",
+            "reward",
+            "check",
+            "m.wat",
+            "--request",
+        ],
+        &work,
+    );
+    assert_eq!(code, 3, "{out}{err}");
+    assert!(err.contains("cannot name a review request file"), "{err}");
+    assert!(out.contains("filed review request fine_name-"), "{out}");
+    // Only the one honest request exists, inside reviews/.
+    let mut files = Vec::new();
+    let mut dirs = vec![dir.path().to_path_buf()];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(d).unwrap().flatten() {
+            if e.path().is_dir() {
+                dirs.push(e.path());
+            } else {
+                files.push(e.path());
+            }
+        }
+    }
+    files.retain(|f| f != &module);
+    assert_eq!(files.len(), 1, "{files:?}");
+    assert!(files[0].starts_with(work.join("reviews")), "{files:?}");
+}
+
+#[test]
 fn missing_variables_become_review_requests_that_accept_only_after_the_registry_has_them() {
     let dir = tempfile::tempdir().unwrap();
     let (code, out, _) = ogr(

@@ -5,11 +5,14 @@
 mod common;
 use ogr_sandbox::{EvalError, EvalErrorKind as K, RewardProgram};
 
+/// A step down to a slower form.
+type Force = fn(&mut RewardProgram);
+
 /// Every form a Rhai script runs in, each evaluated on the test registry's frame:
 /// (form name, result).
 fn every_rhai_form(src: &str) -> Vec<(&'static str, Result<f64, EvalError>)> {
     let frame = common::frame(&common::registry());
-    let forms: [(&str, fn(&mut RewardProgram)); 4] = [
+    let forms: [(&str, Force); 4] = [
         ("compiled", |_| {}),
         ("lowered", RewardProgram::force_lowered),
         ("straight line", RewardProgram::force_interpreter),

@@ -58,7 +58,7 @@ fn costly_modules_are_refused_by_the_compile_bounds_or_compile_within_them() {
         wasm_max_body_bytes: 4 * 1024,
         ..Limits::default()
     };
-    let mut rng = Rng(0x5EED_0F_C057);
+    let mut rng = Rng(0x005E_ED0F_C057);
     let (mut by_bound, mut within, mut generated) = (0, 0, 0);
     while generated < 60 {
         let data: Vec<u8> = (0..32 * 1024).map(|_| rng.next() as u8).collect();
