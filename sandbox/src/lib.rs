@@ -60,6 +60,7 @@ pub mod script_log;
 pub mod source_text;
 mod wasm_bound;
 mod wasm_clock;
+mod wasm_limits;
 mod wasm_page;
 mod wasm_rewrite;
 pub mod wasm_runtime;
@@ -68,7 +69,9 @@ pub use analysis::ObsRead;
 pub use error::{CompileError, EvalError, EvalErrorKind, RegistryError, RegistryErrors};
 pub use frame::{Frame, FrameBuilder};
 pub use limits::Limits;
-pub use program::{check, PrepareError, RewardProgram, ScriptCheck, ScriptKind, ScriptSource};
+pub use program::{
+    check, check_and_compile, PrepareError, RewardProgram, ScriptCheck, ScriptKind, ScriptSource,
+};
 pub use registry::{Registry, SignalCatalogue, SignalInfo, VarIndex, VarType, Variable};
 pub use review::{ReviewRequest, ReviewStatus, ReviewStore};
 pub use script_log::ScriptLog;
