@@ -20,9 +20,12 @@ use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// `ogr --version`: the package version and the commit it was built from (`build.rs`).
+const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (", env!("OGR_COMMIT"), ")");
+
 /// OGR-rs: VLM-designed rewards and curricula for driving-policy learning.
 #[derive(Parser)]
-#[command(name = "ogr", version, about)]
+#[command(name = "ogr", version = VERSION, about)]
 struct Cli {
     /// The observation registry file [default: ./observation_registry.toml if there is
     /// one, else the registry compiled into ogr].
@@ -132,7 +135,7 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", cli::said_once(&e));
             ExitCode::from(2)
         }
     }

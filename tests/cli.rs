@@ -1,6 +1,10 @@
 //! End-to-end tests of the `ogr` binary on the shipped registry and examples.
 
 mod closed_pipe;
+#[path = "cli/config.rs"]
+mod config;
+#[path = "cli/runs.rs"]
+mod runs;
 
 use std::process::Command;
 

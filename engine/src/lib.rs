@@ -14,6 +14,7 @@
 //!   [`behaviour_summary`] — what a clip shows of the ego's driving, from its steps.
 //! * [`scalars`] — each branch's `metrics.csv` and TensorBoard event file, per update.
 //! * [`experiment`] — `report.md` of a run, and the paper's Tables I–V as runs of the loop.
+//! * [`suggest`] — "did you mean …?" for a misspelt field or variable name.
 //! * [`vlm_usage`] — calls, repairs, fallbacks, prompt sizes and tokens per stage and role.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue (from `ogr-agents`,
 //!   which needs it too; every registry the loop loads goes through it).
@@ -31,6 +32,7 @@ pub mod run_dir;
 pub mod run_view;
 pub mod scalars;
 pub mod stage_loop;
+pub mod suggest;
 pub mod train_config;
 pub mod trial;
 pub mod vlm_usage;

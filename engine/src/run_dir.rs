@@ -2,6 +2,7 @@
 //!
 //! ```text
 //! RUN_DIR/
+//!   lock                     the writer's advisory lock and PID (RunDir::lock)
 //!   config.toml              the resolved configuration (what --resume reads)
 //!   memory.sqlite            the memory module
 //!   rewards/stage2-branch1.rhai
@@ -15,7 +16,39 @@
 //!   plots/*.svg              the same plots as vector images
 //! ```
 
+use std::fs::{File, OpenOptions, TryLockError};
+use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
+
+/// Why a run directory could not be locked for writing.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    /// Another live process writes the run.
+    #[error("{} is being written by another ogr process ({}); wait for it to end, or stop it first (a stopped run resumes with --resume)", .dir.display(), .pid.map_or("PID unknown".to_string(), |p| format!("PID {p}")))]
+    Held {
+        /// The run directory.
+        dir: PathBuf,
+        /// The holder's PID, as it wrote it into the lock file.
+        pid: Option<u32>,
+    },
+    /// The lock file could not be opened or locked.
+    #[error("{}: {source}", .path.display())]
+    Io {
+        /// The lock file.
+        path: PathBuf,
+        /// What failed.
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// The advisory lock of a run directory, held while the value lives. The operating
+/// system releases it when the process ends however it ends (`flock` on Unix), so a
+/// killed run can be resumed at once.
+#[derive(Debug)]
+pub struct RunLock {
+    _file: File,
+}
 
 /// Paths inside a run directory.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -32,6 +65,46 @@ impl RunDir {
     /// The directory itself.
     pub fn root(&self) -> &Path {
         &self.root
+    }
+
+    /// `lock`: the file [`RunDir::lock`] locks.
+    pub fn lock_file(&self) -> PathBuf {
+        self.root.join("lock")
+    }
+
+    /// Locks the run directory (which must exist) for this process, and writes the
+    /// process's PID into the lock file; refused at once while another process (or
+    /// another open of the file) holds it.
+    pub fn lock(&self) -> Result<RunLock, LockError> {
+        let path = self.lock_file();
+        let io = |source| LockError::Io {
+            path: path.clone(),
+            source,
+        };
+        // Not truncated on open: the holder's PID stays readable for the refusal.
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .map_err(io)?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(TryLockError::WouldBlock) => {
+                let mut text = String::new();
+                let _ = file.read_to_string(&mut text);
+                return Err(LockError::Held {
+                    dir: self.root.clone(),
+                    pid: text.trim().parse().ok(),
+                });
+            }
+            Err(TryLockError::Error(e)) => return Err(io(e)),
+        }
+        file.set_len(0).map_err(io)?;
+        file.rewind().map_err(io)?;
+        writeln!(file, "{}", std::process::id()).map_err(io)?;
+        Ok(RunLock { _file: file })
     }
 
     /// `config.toml`.
@@ -108,5 +181,47 @@ impl RunDir {
             .unwrap_or(p)
             .display()
             .to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_second_lock_is_refused_with_the_holders_pid_until_the_first_is_dropped() {
+        let tmp = tempfile::tempdir().unwrap();
+        let rd = RunDir::new(tmp.path());
+        let first = rd.lock().unwrap();
+        // A second open of the file is a second open file description: flock refuses it
+        // as it refuses another process.
+        match rd.lock() {
+            Err(LockError::Held { pid, dir }) => {
+                assert_eq!(pid, Some(std::process::id()));
+                assert_eq!(dir, tmp.path());
+            }
+            other => panic!("a second writer was not refused: {other:?}"),
+        }
+        let message = rd.lock().unwrap_err().to_string();
+        assert!(
+            message.contains(&format!("PID {}", std::process::id())),
+            "{message}"
+        );
+        drop(first);
+        let again = rd.lock().unwrap();
+        drop(again);
+        assert_eq!(
+            std::fs::read_to_string(rd.lock_file()).unwrap().trim(),
+            std::process::id().to_string()
+        );
+    }
+
+    #[test]
+    fn a_directory_that_does_not_exist_is_an_io_error_naming_the_lock_file() {
+        let tmp = tempfile::tempdir().unwrap();
+        let rd = RunDir::new(tmp.path().join("missing"));
+        let e = rd.lock().unwrap_err();
+        assert!(matches!(e, LockError::Io { .. }), "{e:?}");
+        assert!(e.to_string().contains("missing/lock"), "{e}");
     }
 }

@@ -22,6 +22,9 @@ use ogr_sim::scenario::{Density, TaskMode, Turn};
 use ogr_sim::{EnvConfig, Scenario, Task, ACTION_DIMS};
 use serde::{Deserialize, Serialize};
 
+mod layers;
+pub use layers::{merge, UserFile};
+
 /// A configuration that does not parse or that a run cannot start with.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -35,24 +38,22 @@ pub enum ConfigError {
     #[error("{0}")]
     Invalid(String),
     /// A configuration file that is not TOML of a [`TrainConfig`].
-    #[error("{origin}{at}: {message}", message = source.message().trim())]
+    #[error("{origin}{at}: {message}")]
     Parse {
         /// The file, as the caller named it.
         origin: String,
         /// `:line (`the line`)` where the parser points, else empty.
         at: String,
-        /// The parser's error.
-        #[source]
-        source: Box<toml::de::Error>,
+        /// The parser's message (with "did you mean …?" for a near-miss field name).
+        message: String,
     },
     /// A configuration file whose values a run cannot start with.
-    #[error("{origin}: {source}")]
+    #[error("{origin}: {error}")]
     InFile {
-        /// The file, as the caller named it.
+        /// The file (and line, where known), as the caller named it.
         origin: String,
-        /// What is wrong with it.
-        #[source]
-        source: Box<ConfigError>,
+        /// What is wrong with it (not a `source`: the message says it once).
+        error: Box<ConfigError>,
     },
     /// The configuration does not serialise as TOML.
     #[error(transparent)]
@@ -814,26 +815,15 @@ impl TrainConfig {
 
     /// Parses a config file's text (`origin` names it in errors) and validates it.
     pub fn from_toml(text: &str, origin: &str) -> Result<TrainConfig, ConfigError> {
-        let cfg: TrainConfig = toml::from_str(text).map_err(|source| {
-            // Name the line and quote it, so the field is visible in the message.
-            let at = source
-                .span()
-                .map(|s| {
-                    let start = s.start.min(text.len());
-                    let line = text[..start].matches('\n').count() + 1;
-                    let quoted = text.lines().nth(line - 1).unwrap_or("").trim();
-                    format!(":{line} (`{quoted}`)")
-                })
-                .unwrap_or_default();
-            ConfigError::Parse {
-                origin: origin.to_string(),
-                at,
-                source: Box::new(source),
-            }
+        let file = UserFile { origin, text };
+        let cfg: TrainConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            origin: origin.to_string(),
+            at: e.span().map(|s| file.at(s.start)).unwrap_or_default(),
+            message: layers::with_suggestion(e.message().trim()),
         })?;
         cfg.validate().map_err(|e| ConfigError::InFile {
             origin: origin.to_string(),
-            source: Box::new(e),
+            error: Box::new(e),
         })?;
         Ok(cfg)
     }

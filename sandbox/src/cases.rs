@@ -26,37 +26,51 @@ use crate::registry::{Derivation, Registry, VarType};
 use crate::source_text::escaped;
 use serde::Deserialize;
 use std::collections::BTreeMap;
-use toml::Value;
+use toml::{Spanned, Value};
 
 /// A file of cases.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone)]
 pub struct CaseFile {
     /// The cases, in file order.
-    #[serde(default)]
     pub case: Vec<Case>,
 }
 
 /// One case: observation values and what the reward must give.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[derive(Debug, Clone)]
 pub struct Case {
     /// What the case is about.
     pub name: String,
     /// Observation values by registry variable name.
-    #[serde(default)]
     pub obs: BTreeMap<String, Value>,
     /// Expectations by component name (or `total`).
-    #[serde(default)]
     pub expect: BTreeMap<String, Expectation>,
     /// The error class the evaluation must fail with, if it must fail.
-    #[serde(default)]
     pub error: Option<String>,
 }
 
+/// A case as the file writes it: expectations still raw TOML, with their positions,
+/// so that a malformed one is reported by case, field and line.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    #[serde(default)]
+    case: Vec<RawCase>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCase {
+    name: String,
+    #[serde(default)]
+    obs: BTreeMap<String, Value>,
+    #[serde(default)]
+    expect: BTreeMap<String, Spanned<Value>>,
+    #[serde(default)]
+    error: Option<String>,
+}
+
 /// An expectation on one number.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(untagged)]
+#[derive(Debug, Clone)]
 pub enum Expectation {
     /// Exactly this value, within 1e-9.
     Exact(f64),
@@ -80,7 +94,28 @@ pub struct Comparison {
     pub between: Option<[f64; 2]>,
 }
 
+const EXPECTATION_FORMS: &str =
+    "a number, or a table of `eq` (with `tol`), `lt`, `gt` or `between = [lo, hi]`";
+
 impl Expectation {
+    /// The expectation a TOML value writes, or what is wrong with it.
+    pub fn from_value(v: &Value) -> Result<Expectation, String> {
+        match v {
+            Value::Float(x) => Ok(Self::Exact(*x)),
+            Value::Integer(i) => Ok(Self::Exact(*i as f64)),
+            Value::Table(_) => {
+                let c: Comparison = v.clone().try_into().map_err(|e: toml::de::Error| {
+                    format!("{} (expected {EXPECTATION_FORMS})", e.message().trim())
+                })?;
+                if c.eq.is_none() && c.lt.is_none() && c.gt.is_none() && c.between.is_none() {
+                    return Err(format!("gives none of eq, lt, gt, between (expected {EXPECTATION_FORMS})"));
+                }
+                Ok(Self::Compare(c))
+            }
+            other => Err(format!("is a {}; expected {EXPECTATION_FORMS}", other.type_str())),
+        }
+    }
+
     /// Checks `v`; `Err` says what was expected.
     pub fn check(&self, v: f64) -> Result<(), String> {
         let (ok, want) = match self {
@@ -126,14 +161,48 @@ impl CaseReport {
     }
 }
 
-/// Parses a cases file.
+/// Parses a cases file: every problem names its line, and a malformed expectation its
+/// case and field; a file without a case is an error (it would pass, testing nothing).
 pub fn parse_cases(text: &str, file: &str) -> Result<CaseFile, String> {
-    toml::from_str(text).map_err(|e| {
-        let line = e.span().map_or(0, |s| {
-            crate::source_text::LineCol::of_offset(text, s.start).line
+    let line = |at: usize| crate::source_text::LineCol::of_offset(text, at).line;
+    let raw: RawFile = toml::from_str(text).map_err(|e| {
+        let at = e.span().map_or(0, |s| line(s.start));
+        format!("{file}:{at}: {}", e.message().trim())
+    })?;
+    if raw.case.is_empty() {
+        return Err(format!(
+            "{file}: no cases in it; write at least one [[case]] with a `name`, `obs` and `expect`"
+        ));
+    }
+    let mut problems = Vec::new();
+    let mut cases = Vec::new();
+    for c in raw.case {
+        let mut expect = BTreeMap::new();
+        for (field, v) in c.expect {
+            match Expectation::from_value(v.get_ref()) {
+                Ok(x) => {
+                    expect.insert(field, x);
+                }
+                Err(why) => problems.push(format!(
+                    "{file}:{}: case `{}`, expect.{}: {why}",
+                    line(v.span().start),
+                    escaped(&c.name),
+                    escaped(&field)
+                )),
+            }
+        }
+        cases.push(Case {
+            name: c.name,
+            obs: c.obs,
+            expect,
+            error: c.error,
         });
-        format!("{file}:{line}: {}", e.message().trim())
-    })
+    }
+    if problems.is_empty() {
+        Ok(CaseFile { case: cases })
+    } else {
+        Err(problems.join("\n"))
+    }
 }
 
 /// Runs every case of `cases` against `program`.
@@ -260,6 +329,12 @@ fn case_frame(registry: &Registry, case: &Case, needed: &[bool]) -> Result<Frame
                 continue;
             }
         };
+        if let Some((lo, hi)) = var.range.filter(|(lo, hi)| !(*lo..=*hi).contains(&v)) {
+            problems.push(format!(
+                "obs.{name} = {v} is outside the registry's range [{lo}, {hi}]"
+            ));
+            continue;
+        }
         frame.set(index, v);
         given[index.0] = true;
     }

@@ -20,14 +20,14 @@ use std::time::{Duration, Instant};
 pub struct ExperimentArgs {
     /// table1, evolution, generalization, compat or timing.
     name: String,
-    /// Seeds per configuration.
-    #[arg(long, default_value_t = 1)]
+    /// Seeds per configuration (at least 1).
+    #[arg(long, default_value_t = 1, value_parser = super::at_least_one, allow_negative_numbers = true)]
     seeds: u32,
     /// The first seed.
     #[arg(long, default_value_t = 7)]
     seed: u64,
-    /// Evaluation episodes per density.
-    #[arg(long, default_value_t = 100)]
+    /// Evaluation episodes per density (at least 1).
+    #[arg(long, default_value_t = 100, value_parser = super::at_least_one, allow_negative_numbers = true)]
     eval_episodes: u32,
     /// The size of every run: tiny, quick or paper.
     #[arg(long, default_value = "quick")]

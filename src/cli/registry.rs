@@ -54,21 +54,23 @@ pub fn run(ctx: &Context, cmd: RegistryCommand) -> anyhow::Result<ExitCode> {
                     r.variables().iter().any(|v| matches!(&v.derivation, Derivation::Source { signal, .. } if signal == name))
                 })
             };
-            println!(
-                "{:<26} {:<6} {:<8} {:<8} description",
-                "signal", "type", "unit", "exposed"
-            );
-            for s in ogr_sim::catalogue() {
-                let kind = format!("{:?}", s.kind).to_lowercase();
-                println!(
-                    "{:<26} {:<6} {:<8} {:<8} {}",
-                    s.name,
-                    kind,
-                    s.unit,
-                    if exposed(s.name) { "yes" } else { "-" },
-                    s.description
-                );
-            }
+            let mut rows = vec![vec![
+                "signal".to_string(),
+                "type".into(),
+                "unit".into(),
+                "exposed".into(),
+                "description".into(),
+            ]];
+            rows.extend(ogr_sim::catalogue().iter().map(|s| {
+                vec![
+                    s.name.to_string(),
+                    format!("{:?}", s.kind).to_lowercase(),
+                    s.unit.to_string(),
+                    if exposed(s.name) { "yes" } else { "-" }.to_string(),
+                    s.description.to_string(),
+                ]
+            }));
+            print!("{}", super::columns(&rows));
             Ok(ExitCode::SUCCESS)
         }
     }
@@ -76,10 +78,9 @@ pub fn run(ctx: &Context, cmd: RegistryCommand) -> anyhow::Result<ExitCode> {
 
 /// The registry as an aligned text table.
 pub fn table(registry: &Registry) -> String {
-    let mut out = format!(
-        "{:<26} {:<5} {:<7} {:<18} {:<8} {}\n",
-        "variable", "type", "unit", "range", "default", "from"
-    );
+    let mut rows = vec![["variable", "type", "unit", "range", "default", "from"]
+        .map(String::from)
+        .to_vec()];
     for v in registry.variables() {
         let range = v
             .range
@@ -93,10 +94,14 @@ pub fn table(registry: &Registry) -> String {
             Derivation::Source { signal, .. } => format!("signal {signal}"),
             Derivation::Expr { text, .. } => format!("expr {text}"),
         };
-        out.push_str(&format!(
-            "{:<26} {:<5} {:<7} {:<18} {:<8} {}\n",
-            v.name, v.ty, v.unit, range, default, from
-        ));
+        rows.push(vec![
+            v.name.clone(),
+            v.ty.to_string(),
+            v.unit.clone(),
+            range,
+            default,
+            from,
+        ]);
     }
-    out
+    super::columns(&rows)
 }

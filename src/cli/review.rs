@@ -43,16 +43,21 @@ pub fn run(ctx: &Context, cmd: ReviewCommand) -> anyhow::Result<ExitCode> {
             if requests.is_empty() {
                 println!("no review requests in {}", store.dir().display());
             } else {
-                println!(
-                    "{:<32} {:<9} {:<24} requested by",
-                    "id", "status", "variable"
-                );
-                for r in &requests {
-                    println!(
-                        "{:<32} {:<9} {:<24} {} ({})",
-                        r.id, r.status, r.variable, r.script_path, r.origin
-                    );
-                }
+                let mut rows = vec![vec![
+                    "id".to_string(),
+                    "status".into(),
+                    "variable".into(),
+                    "requested by".into(),
+                ]];
+                rows.extend(requests.iter().map(|r| {
+                    vec![
+                        r.id.clone(),
+                        r.status.to_string(),
+                        r.variable.clone(),
+                        format!("{} ({})", r.script_path, r.origin),
+                    ]
+                }));
+                print!("{}", super::columns(&rows));
             }
             for p in &problems {
                 eprintln!("warning: {p}");

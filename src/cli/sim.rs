@@ -1,7 +1,9 @@
 //! `ogr sim render …` and `ogr bench sim`: watch a scenario, measure the world.
 
 use clap::{Args, Subcommand};
-use ogr_sim::{Scenario, Task};
+use ogr_engine::train_config::Target;
+use ogr_sim::scenario::{TaskMode, Turn};
+use ogr_sim::{Outcome, Scenario, Task};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -15,9 +17,10 @@ pub enum SimCommand {
 /// Arguments of `ogr sim render`.
 #[derive(Args)]
 pub struct RenderArgs {
-    /// `overtaking`, `merging` or `intersection`.
-    #[arg(long)]
-    scenario: Scenario,
+    /// A scenario as `ogr train` names it (`overtaking`, `merging`,
+    /// `intersection-left`, `-straight`, `-right`), or `intersection`.
+    #[arg(long, value_parser = scenario_name)]
+    scenario: (Scenario, Option<Turn>),
     /// A task such as `high/mode2` (overtaking, merging) or `medium/left` (intersection).
     #[arg(long)]
     task: Task,
@@ -32,21 +35,58 @@ pub struct RenderArgs {
     out: PathBuf,
 }
 
+/// `--scenario`: a target name of `ogr train`, or a bare scenario name.
+fn scenario_name(s: &str) -> Result<(Scenario, Option<Turn>), String> {
+    if let Ok(t) = Target::parse(s) {
+        return Ok((t.scenario, t.turn));
+    }
+    s.parse::<Scenario>().map(|sc| (sc, None)).map_err(|_| {
+        format!(
+            "unknown scenario `{s}`; expected one of {}, intersection",
+            Target::NAMES.join(", ")
+        )
+    })
+}
+
+/// How a rendered episode ended, in words.
+fn ended(outcome: Option<Outcome>) -> String {
+    match outcome {
+        Some(o) => format!("ended in {o}"),
+        None => "still running at the step limit".to_string(),
+    }
+}
+
+/// `n` and the noun, singular for one.
+pub fn count(n: usize, noun: &str) -> String {
+    format!("{n} {noun}{}", if n == 1 { "" } else { "s" })
+}
+
 /// Runs a simulator subcommand.
 pub fn run(cmd: SimCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         SimCommand::Render(a) => {
+            let (scenario, turn) = a.scenario;
+            if let (Some(want), TaskMode::Turn(got)) = (turn, a.task.mode) {
+                if want != got {
+                    anyhow::bail!(
+                        "--task {} is a {} movement, but --scenario names intersection-{}",
+                        a.task,
+                        got.name(),
+                        want.name()
+                    );
+                }
+            }
             let summary =
-                ogr_sim::render::render_demo_clip(a.scenario, a.task, a.seed, a.steps, &a.out)?;
+                ogr_sim::render::render_demo_clip(scenario, a.task, a.seed, a.steps, &a.out)?;
             println!(
-                "{}: {} {} seed {}: {} frames over {} steps, outcome {:?}",
+                "{}: {} {} seed {}: {} over {}, {}",
                 summary.path.display(),
                 summary.scenario,
                 summary.task,
                 summary.seed,
-                summary.frames,
-                summary.steps,
-                summary.outcome
+                count(summary.frames, "frame"),
+                count(summary.steps, "step"),
+                ended(summary.outcome)
             );
             Ok(ExitCode::SUCCESS)
         }

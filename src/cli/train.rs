@@ -12,7 +12,7 @@ use ogr_agents::{Role, Vlm};
 use ogr_engine::memory::Memory;
 use ogr_engine::run_dir::RunDir;
 use ogr_engine::stage_loop::{self, Observer, StageSummary, TrainOptions};
-use ogr_engine::train_config::{ExecutorName, Preset, Target, TrainConfig};
+use ogr_engine::train_config::{ExecutorName, Preset, Target, TrainConfig, UserFile};
 use ogr_engine::trial;
 use ogr_policy::Learner;
 use ogr_sandbox::ReviewStore;
@@ -50,8 +50,10 @@ pub struct TrainArgs {
     /// The run directory (default: runs/<scenario>-<preset>-s<seed>-<time>).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Continue the run in this directory after its last completed stage.
-    #[arg(long)]
+    /// Continue the run in this directory after its last completed stage (with the
+    /// run's own configuration: --config, --preset, --seed, --scenario and --out are
+    /// refused beside it).
+    #[arg(long, conflicts_with_all = ["config", "preset", "seed", "scenario", "out"])]
     resume: Option<PathBuf>,
     /// Wait at each stage boundary while review requests are pending.
     #[arg(long)]
@@ -73,8 +75,8 @@ pub struct TrainArgs {
 pub struct EvalArgs {
     /// A run directory (its final policy) or a checkpoint directory.
     path: PathBuf,
-    /// Episodes per density.
-    #[arg(long, default_value_t = 100)]
+    /// Episodes per density (at least 1).
+    #[arg(long, default_value_t = 100, value_parser = super::at_least_one, allow_negative_numbers = true)]
     episodes: u32,
     /// The scenario (default: the run's; overtaking for a bare checkpoint).
     #[arg(long)]
@@ -95,45 +97,32 @@ pub struct InspectArgs {
     run: PathBuf,
 }
 
-fn merge(base: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-            (_, v) => {
-                base.insert(k, v);
-            }
-        }
-    }
-}
-
-/// The preset, the file laid over it, then the flags.
+/// The preset, the file laid over it, then the flags; an error in the file names its
+/// own line.
 fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     let preset = Preset::parse(&args.preset).map_err(|e| anyhow!(e))?;
     let base = TrainConfig::preset(preset)
         .to_toml()
         .map_err(|e| anyhow!(e))?;
-    let mut table: toml::Table = toml::from_str(&base)?;
-    if let Some(path) = &args.config {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        let over: toml::Table =
-            toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
-        merge(&mut table, over);
-    }
+    let base: toml::Table = toml::from_str(&base)?;
+    let text = match &args.config {
+        Some(path) => Some(
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
+        ),
+        None => None,
+    };
+    let origin = args.config.as_ref().map(|p| p.display().to_string());
+    let file = text.as_deref().zip(origin.as_deref()).map(|(text, origin)| UserFile { origin, text });
+    let mut flags = toml::Table::new();
     if let Some(s) = &args.scenario {
         Target::parse(s).map_err(|e| anyhow!(e))?;
-        table.insert("scenario".into(), toml::Value::String(s.clone()));
+        flags.insert("scenario".into(), toml::Value::String(s.clone()));
     }
     if let Some(seed) = args.seed {
-        table.insert("seed".into(), toml::Value::Integer(seed as i64));
+        flags.insert("seed".into(), toml::Value::Integer(seed as i64));
     }
-    lay_executor(&mut table, args)?;
-    let origin = args
-        .config
-        .as_ref()
-        .map_or("the configuration".to_string(), |p| p.display().to_string());
-    let text = toml::to_string(&table)?;
-    TrainConfig::from_toml(&text, &origin).map_err(|e| anyhow!(e))
+    lay_executor(&mut flags, args)?;
+    TrainConfig::layered(base, file, flags).map_err(|e| anyhow!(e))
 }
 
 /// `--executor` and `--ray-address` laid over a configuration's table.
@@ -262,6 +251,7 @@ impl Observer for Bars {
 
 /// Runs `ogr train`.
 pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
+    super::interrupt::hold();
     let vlm = backend(&args.vlm, args.replay.as_ref(), args.record.as_ref())?;
     let prompts = match &args.prompts {
         Some(dir) => Prompts::with_overrides(dir).map_err(|e| anyhow!("{e}"))?,
@@ -291,7 +281,10 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
         executor: executor.as_ref(),
     };
     let outcome = match &args.resume {
-        Some(dir) => stage_loop::resume(dir, &opts)?,
+        Some(dir) => {
+            super::interrupt::watch(dir.clone());
+            stage_loop::resume(dir, &opts)?
+        }
         None => {
             let dir = match &args.out {
                 Some(d) => d.clone(),
@@ -314,6 +307,7 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
                 cfg.scenario,
                 vlm.name()
             );
+            super::interrupt::watch(dir.clone());
             stage_loop::start(&dir, cfg, &opts)?
         }
     };

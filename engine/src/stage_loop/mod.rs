@@ -58,6 +58,9 @@ pub enum TrainError {
     /// A new run was asked for in a directory that holds one.
     #[error("{} already holds a run; resume it with --resume or choose another directory", .0.display())]
     Occupied(PathBuf),
+    /// Another process writes the run directory.
+    #[error(transparent)]
+    Locked(#[from] crate::run_dir::LockError),
     /// A run directory without a run in its memory.
     #[error("{} holds no run", .0.display())]
     NoRun(PathBuf),
@@ -199,7 +202,10 @@ pub fn start(
 ) -> Result<RunOutcome, TrainError> {
     cfg.validate()?;
     let rd = RunDir::new(dir);
-    if rd.config().exists() || rd.memory().exists() {
+    // A live run in `dir` is refused with its writer's PID before anything is read.
+    let held = dir.is_dir().then(|| rd.lock()).transpose()?;
+    let occupied = || rd.config().exists() || rd.memory().exists();
+    if occupied() {
         return Err(TrainError::Occupied(dir.to_path_buf()));
     }
     // A registry that does not load, or a backend that does not answer, stops the run
@@ -212,6 +218,13 @@ pub fn start(
         ..cfg
     };
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+    let _lock = match held {
+        Some(lock) => lock,
+        None => rd.lock()?,
+    };
+    if occupied() {
+        return Err(TrainError::Occupied(dir.to_path_buf()));
+    }
     let text = cfg.to_toml()?;
     std::fs::write(rd.config(), &text).map_err(|e| io(&rd.config(), e))?;
     let memory = Memory::open(&rd.memory())?;
@@ -259,9 +272,11 @@ pub fn best_policy_path(memory: &Memory, run: RunId, rd: &RunDir) -> Result<Path
 /// Continues the run in `dir` after its last completed stage; what a killed process
 /// left of the stage in progress is discarded and that stage is run again.
 pub fn resume(dir: &Path, opts: &TrainOptions<'_>) -> Result<RunOutcome, TrainError> {
-    let cfg = read_config(dir)?;
-    preflight(&cfg, opts)?;
     let rd = RunDir::new(dir);
+    let cfg = read_config(dir)?;
+    // Held until the run returns; refused at once while another process writes it.
+    let _lock = rd.lock()?;
+    preflight(&cfg, opts)?;
     let (_, record) = opts.registry.load_recorded()?;
     let memory = Memory::open(&rd.memory())?;
     let run = the_run(&memory, dir)?;
