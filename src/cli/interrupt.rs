@@ -96,7 +96,7 @@ pub fn kept(dir: &Path) -> String {
 }
 
 /// `s` as one shell word: as it is when it needs no quoting, else in single quotes.
-fn shell_word(s: &str) -> String {
+pub fn shell_word(s: &str) -> String {
     let plain = !s.is_empty()
         && s
             .chars()

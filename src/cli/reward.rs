@@ -165,18 +165,31 @@ fn check_script(
             }
         }
     } else {
+        let names: Vec<&str> = registry.variables().iter().map(|v| v.name.as_str()).collect();
         for m in &checked.missing {
             println!(
-                "missing:  {} (first read at {}) is not in {}",
+                "missing:  {} (first read at {}) is not in {}{}",
                 escaped(&m.name),
                 m.pos,
-                registry.file()
+                registry.file(),
+                ogr_engine::suggest::did_you_mean(&m.name, names.iter().copied())
             );
         }
         if request {
             let store = ReviewStore::new(&ctx.reviews);
             let proposed = source.text().map(proposals).unwrap_or_default();
+            let pending = store.pending()?;
             for m in &checked.missing {
+                // One pending request per variable, whichever script asked first.
+                if let Some(p) = pending.iter().find(|p| p.variable == m.name && p.script_hash != source.hash()) {
+                    println!(
+                        "already pending: review request {} asks for `{}` (from {}); nothing new filed",
+                        p.id,
+                        escaped(&m.name),
+                        p.script_path
+                    );
+                    continue;
+                }
                 let proposal = proposed
                     .iter()
                     .find(|(n, _)| *n == m.name)

@@ -342,8 +342,22 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
         ms(p.executor_wall.saturating_sub(p.longest_branch)),
         ms(p.job_files)
     );
-    println!("report: {}", outcome.dir.report().display());
+    print!("{}", summary(&outcome.dir)?);
     Ok(ExitCode::SUCCESS)
+}
+
+/// The last lines of a finished run: where its final policy and report are, and the
+/// commands that evaluate it and tell its story.
+fn summary(rd: &RunDir) -> anyhow::Result<String> {
+    let memory = Memory::open(&rd.memory())?;
+    let run = stage_loop::the_run(&memory, rd.root())?;
+    let policy = stage_loop::best_policy_path(&memory, run, rd)?;
+    let dir = super::interrupt::shell_word(&rd.root().display().to_string());
+    Ok(format!(
+        "\nfinal policy: {}\nreport:       {}\nevaluate it:  ogr eval {dir}\nits story:    ogr inspect {dir}\n",
+        policy.display(),
+        rd.report().display()
+    ))
 }
 
 /// Runs `ogr eval`.

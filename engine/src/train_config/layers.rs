@@ -142,3 +142,59 @@ impl TrainConfig {
         Ok(cfg)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train_config::Preset;
+
+    fn tiny() -> toml::Table {
+        toml::from_str(&TrainConfig::preset(Preset::Tiny).to_toml().unwrap()).unwrap()
+    }
+
+    fn layered(text: &str) -> Result<TrainConfig, ConfigError> {
+        let file = UserFile {
+            origin: "mine.toml",
+            text,
+        };
+        TrainConfig::layered(tiny(), Some(file), toml::Table::new())
+    }
+
+    #[test]
+    fn an_error_in_a_nested_table_names_the_users_line() {
+        let e = layered("seed = 2\n\n[ppo]\nactor_lr = \"fast\"\n").unwrap_err();
+        let text = e.to_string();
+        assert!(text.starts_with("mine.toml:4 (`actor_lr = \"fast\"`)"), "{text}");
+    }
+
+    #[test]
+    fn a_value_the_file_did_not_set_names_the_configuration() {
+        let mut flags = toml::Table::new();
+        flags.insert("seed".into(), toml::Value::String("x".into()));
+        let e = TrainConfig::layered(tiny(), None, flags).unwrap_err();
+        assert!(e.to_string().starts_with("the configuration: "), "{e}");
+    }
+
+    #[test]
+    fn the_layers_apply_in_order() {
+        let mut flags = toml::Table::new();
+        flags.insert("seed".into(), toml::Value::Integer(9));
+        let file = UserFile {
+            origin: "mine.toml",
+            text: "seed = 3\nbranches = 2\n",
+        };
+        let cfg = TrainConfig::layered(tiny(), Some(file), flags).unwrap();
+        assert_eq!((cfg.seed, cfg.branches), (9, 2));
+    }
+
+    #[test]
+    fn a_near_miss_gets_one_suggestion_and_a_far_one_none() {
+        let m = "unknown field `branchs`, expected one of `seed`, `branches`";
+        assert_eq!(
+            with_suggestion(m),
+            "unknown field `branchs`; did you mean `branches`? (expected one of `seed`, `branches`)"
+        );
+        let far = "unknown field `colour`, expected one of `seed`, `branches`";
+        assert_eq!(with_suggestion(far), far);
+    }
+}
