@@ -1,5 +1,6 @@
 //! Every shipped example reward: lowered and interpreted Rhai agree bit for bit on
-//! random frames of the shipped registry, and the WebAssembly example runs.
+//! random frames of the shipped registry, the WebAssembly example runs, and every
+//! example meant to train with passes the product's own outcome-ordering audit.
 
 use ogr_sandbox::{
     Frame, FrameBuilder, Limits, Registry, RewardProgram, ScriptSource, VarIndex, VarType,
@@ -136,5 +137,26 @@ fn the_webassembly_example_matches_its_rhai_original() {
             (a - b).abs() <= 1e-11 * a.abs().max(1.0),
             "frame {n}: {a} vs {b}"
         );
+    }
+}
+
+#[test]
+fn every_example_reward_orders_the_outcomes_as_the_audit_requires() {
+    use ogr_engine::audit::{audit, Library};
+    let registry = registry();
+    let target = ogr_engine::train_config::Target::parse("overtaking").unwrap();
+    let library = Library::cached(&target, ogr_sim::env::Controller::Mpc).unwrap();
+    let scripts: Vec<_> = [examples("rhai"), examples("wat")]
+        .concat()
+        .into_iter()
+        // It reads a variable the registry lacks: the review-request example.
+        .filter(|p| !p.ends_with("needs_lateral_accel.rhai"))
+        .collect();
+    assert!(scripts.len() >= 2);
+    for path in scripts {
+        let source = ScriptSource::load(&path).unwrap();
+        let mut program = RewardProgram::compile(&source, &registry, &Limits::default()).unwrap();
+        let report = audit(&mut program, &registry, &library).unwrap();
+        assert!(report.ordered(), "{}:\n{}", path.display(), report.markdown());
     }
 }

@@ -1,10 +1,9 @@
 // A hand-written reward for multi-lane overtaking: the shape a generator writes.
 // Components are what the reward analyst reads, so each one is named for a behaviour.
-// Its dense terms outweigh its outcomes: `ogr reward audit` shows a timeout returning less
-// than stopping, the kind of reward the loop sends back to its generator (compare
-// engine/rewards/expert.rhai, whose outcomes are ordered). It is kept as the example of a
-// full script with a helper and a WebAssembly twin (overtaking.wat), not as a reward to
-// train with.
+// Its outcomes are ordered, as `ogr reward audit` checks (success > timeout > stopped >
+// collision): a crash or leaving the road costs more than any dense term can earn, and
+// the dense penalties are small beside the progress a moving car makes. It is the
+// example of a full script with a helper and a WebAssembly twin (overtaking.wat).
 
 fn headway_term(obs) {
     // Penalise closing in on the vehicle ahead; nothing beyond two seconds of gap.
@@ -20,11 +19,11 @@ fn reward(obs) {
     #{
         progress: clamp(obs.progress_step / 2.5, -1.0, 1.0),
         speed: 0.5 * speed,
-        safety: if obs.collision { -20.0 } else { -2.0 * ttc_risk },
+        safety: if obs.collision { -100.0 } else { -0.5 * ttc_risk },
         headway: headway_term(obs),
-        lane_keeping: -0.2 * min(abs(obs.lane_offset), 2.0) - 0.3 * abs(obs.heading_error),
-        comfort: -0.02 * min(abs(obs.ego_jerk), 20.0) - 0.1 * abs(obs.steering_rate),
+        lane_keeping: -0.1 * min(abs(obs.lane_offset), 2.0) - 0.15 * abs(obs.heading_error),
+        comfort: -0.005 * min(abs(obs.ego_jerk), 20.0) - 0.05 * abs(obs.steering_rate),
         lane_change: if obs.lane_change && obs.front_gap > 60.0 { -0.1 } else { 0.0 },
-        terminal: if obs.success { 10.0 } else if obs.off_road || obs.timeout { -5.0 } else { -0.01 },
+        terminal: if obs.success { 10.0 } else if obs.off_road { -100.0 } else if obs.timeout { -5.0 } else { -0.01 },
     }
 }

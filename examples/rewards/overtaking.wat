@@ -57,11 +57,11 @@
       (if (result f64) (f64.le (local.get $r) (f64.const 1))
         (then (local.get $r))
         (else (f64.sub (f64.const 1) (f64.mul (f64.const 3) (f64.sub (local.get $r) (f64.const 1))))))))
-    ;; safety: collision ? -20 : -2 exp(-clamp(min_ttc, 0, 10) / 1.5)
+    ;; safety: collision ? -100 : -0.5 exp(-clamp(min_ttc, 0, 10) / 1.5)
     (call $safety
       (if (result f64) (f64.ne (call $collision) (f64.const 0))
-        (then (f64.const -20))
-        (else (f64.mul (f64.const -2)
+        (then (f64.const -100))
+        (else (f64.mul (f64.const -0.5)
           (call $exp (f64.div (f64.neg (call $clamp (call $min_ttc) (f64.const 0) (f64.const 10))) (f64.const 1.5)))))))
     ;; headway: time gap t = front_gap / max(ego_speed, 1); t < 2 ? -(2 - t) / 2 : 0
     (local.set $gap (f64.div (call $front_gap) (f64.max (call $ego_speed) (f64.const 1))))
@@ -69,22 +69,24 @@
       (if (result f64) (f64.lt (local.get $gap) (f64.const 2))
         (then (f64.mul (f64.neg (f64.sub (f64.const 2) (local.get $gap))) (f64.const 0.5)))
         (else (f64.const 0))))
-    ;; lane keeping: -0.2 min(|offset|, 2) - 0.3 |heading error|
+    ;; lane keeping: -0.1 min(|offset|, 2) - 0.15 |heading error|
     (call $lane_keeping (f64.sub
-      (f64.mul (f64.const -0.2) (f64.min (f64.abs (call $lane_offset)) (f64.const 2)))
-      (f64.mul (f64.const 0.3) (f64.abs (call $heading_error)))))
-    ;; comfort: -0.02 min(|jerk|, 20) - 0.1 |steering rate|
+      (f64.mul (f64.const -0.1) (f64.min (f64.abs (call $lane_offset)) (f64.const 2)))
+      (f64.mul (f64.const 0.15) (f64.abs (call $heading_error)))))
+    ;; comfort: -0.005 min(|jerk|, 20) - 0.05 |steering rate|
     (call $comfort (f64.sub
-      (f64.mul (f64.const -0.02) (f64.min (f64.abs (call $ego_jerk)) (f64.const 20)))
-      (f64.mul (f64.const 0.1) (f64.abs (call $steering_rate)))))
+      (f64.mul (f64.const -0.005) (f64.min (f64.abs (call $ego_jerk)) (f64.const 20)))
+      (f64.mul (f64.const 0.05) (f64.abs (call $steering_rate)))))
     ;; lane change on a free road: -0.1
     (call $lane_change_c
       (if (result f64) (i32.and (f64.ne (call $lane_change) (f64.const 0)) (f64.gt (call $front_gap) (f64.const 60)))
         (then (f64.const -0.1)) (else (f64.const 0))))
-    ;; terminal: success 10, off road or timeout -5, else -0.01 per step
+    ;; terminal: success 10, off road -100, timeout -5, else -0.01 per step
     (call $terminal
       (if (result f64) (f64.ne (call $success) (f64.const 0))
         (then (f64.const 10))
-        (else (if (result f64) (f64.ne (f64.add (call $off_road) (call $timeout)) (f64.const 0))
-          (then (f64.const -5)) (else (f64.const -0.01)))))))
+        (else (if (result f64) (f64.ne (call $off_road) (f64.const 0))
+          (then (f64.const -100))
+          (else (if (result f64) (f64.ne (call $timeout) (f64.const 0))
+            (then (f64.const -5)) (else (f64.const -0.01)))))))))
 )
