@@ -157,6 +157,11 @@ fn every_example_reward_orders_the_outcomes_as_the_audit_requires() {
         let source = ScriptSource::load(&path).unwrap();
         let mut program = RewardProgram::compile(&source, &registry, &Limits::default()).unwrap();
         let report = audit(&mut program, &registry, &library).unwrap();
-        assert!(report.ordered(), "{}:\n{}", path.display(), report.markdown());
+        assert!(
+            report.ordered(),
+            "{}:\n{}",
+            path.display(),
+            report.markdown()
+        );
     }
 }

@@ -66,7 +66,11 @@ mod tests {
         assert_eq!(nearest("ego_sped", names), Some("ego_speed"));
         assert_eq!(nearest("colour", names), None, "nothing near");
         assert_eq!(nearest("seed", names), None, "an exact name is no typo");
-        assert_eq!(nearest("sed", ["seed", "send"]), None, "a tie suggests nothing");
+        assert_eq!(
+            nearest("sed", ["seed", "send"]),
+            None,
+            "a tie suggests nothing"
+        );
         assert_eq!(did_you_mean("branchs", names), "; did you mean `branches`?");
     }
 }

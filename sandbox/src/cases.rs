@@ -108,11 +108,16 @@ impl Expectation {
                     format!("{} (expected {EXPECTATION_FORMS})", e.message().trim())
                 })?;
                 if c.eq.is_none() && c.lt.is_none() && c.gt.is_none() && c.between.is_none() {
-                    return Err(format!("gives none of eq, lt, gt, between (expected {EXPECTATION_FORMS})"));
+                    return Err(format!(
+                        "gives none of eq, lt, gt, between (expected {EXPECTATION_FORMS})"
+                    ));
                 }
                 Ok(Self::Compare(c))
             }
-            other => Err(format!("is a {}; expected {EXPECTATION_FORMS}", other.type_str())),
+            other => Err(format!(
+                "is a {}; expected {EXPECTATION_FORMS}",
+                other.type_str()
+            )),
         }
     }
 

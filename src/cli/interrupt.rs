@@ -98,8 +98,7 @@ pub fn kept(dir: &Path) -> String {
 /// `s` as one shell word: as it is when it needs no quoting, else in single quotes.
 pub fn shell_word(s: &str) -> String {
     let plain = !s.is_empty()
-        && s
-            .chars()
+        && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || "/._-+:,=@%".contains(c));
     if plain {
         s.to_string()

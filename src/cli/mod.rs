@@ -109,12 +109,20 @@ mod tests {
     fn every_column_starts_at_the_same_place_however_long_a_cell() {
         let rows = vec![
             vec!["id".to_string(), "status".into(), "by".into()],
-            vec!["a-very-long-identifier".to_string(), "pending".into(), "x".into()],
+            vec![
+                "a-very-long-identifier".to_string(),
+                "pending".into(),
+                "x".into(),
+            ],
         ];
         let text = columns(&rows);
         let lines: Vec<&str> = text.lines().collect();
         assert_eq!(lines[0].find("status"), lines[1].find("pending"), "{text}");
-        assert_eq!(lines[0].find("by"), lines[1].find(" x").map(|i| i + 1), "{text}");
+        assert_eq!(
+            lines[0].find("by"),
+            lines[1].find(" x").map(|i| i + 1),
+            "{text}"
+        );
     }
 
     #[test]
@@ -134,7 +142,11 @@ mod tests {
     fn counts_below_one_are_refused_with_a_clear_message() {
         assert_eq!(at_least_one("5"), Ok(5));
         assert!(at_least_one("0").unwrap_err().contains("at least 1"));
-        assert!(at_least_one("-5").unwrap_err().contains("-5 is not allowed"));
-        assert!(at_least_one("many").unwrap_err().contains("not a whole number"));
+        assert!(at_least_one("-5")
+            .unwrap_err()
+            .contains("-5 is not allowed"));
+        assert!(at_least_one("many")
+            .unwrap_err()
+            .contains("not a whole number"));
     }
 }

@@ -165,7 +165,11 @@ fn check_script(
             }
         }
     } else {
-        let names: Vec<&str> = registry.variables().iter().map(|v| v.name.as_str()).collect();
+        let names: Vec<&str> = registry
+            .variables()
+            .iter()
+            .map(|v| v.name.as_str())
+            .collect();
         for m in &checked.missing {
             println!(
                 "missing:  {} (first read at {}) is not in {}{}",
@@ -181,7 +185,10 @@ fn check_script(
             let pending = store.pending()?;
             for m in &checked.missing {
                 // One pending request per variable, whichever script asked first.
-                if let Some(p) = pending.iter().find(|p| p.variable == m.name && p.script_hash != source.hash()) {
+                if let Some(p) = pending
+                    .iter()
+                    .find(|p| p.variable == m.name && p.script_hash != source.hash())
+                {
                     println!(
                         "already pending: review request {} asks for `{}` (from {}); nothing new filed",
                         p.id,

@@ -112,7 +112,10 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         None => None,
     };
     let origin = args.config.as_ref().map(|p| p.display().to_string());
-    let file = text.as_deref().zip(origin.as_deref()).map(|(text, origin)| UserFile { origin, text });
+    let file = text
+        .as_deref()
+        .zip(origin.as_deref())
+        .map(|(text, origin)| UserFile { origin, text });
     let mut flags = toml::Table::new();
     if let Some(s) = &args.scenario {
         Target::parse(s).map_err(|e| anyhow!(e))?;

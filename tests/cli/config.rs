@@ -38,7 +38,11 @@ fn a_wrong_type_or_value_is_shown_at_its_own_line_and_said_once() {
     let (code, err) = train_with("zero.toml", "seed = 1\nbranches = 0\n");
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("zero.toml:2 (`branches = 0`)"), "{err}");
-    assert_eq!(err.matches("must be at least 1").count(), 1, "said once: {err}");
+    assert_eq!(
+        err.matches("must be at least 1").count(),
+        1,
+        "said once: {err}"
+    );
 
     let (code, err) = train_with("syntax.toml", "seed = 1\nbranches = = 2\n");
     assert_eq!(code, 2, "{err}");

@@ -7,7 +7,11 @@ use super::example;
 fn a_misspelt_variable_gets_a_suggestion() {
     let dir = tempfile::tempdir().unwrap();
     let script = dir.path().join("typo.rhai");
-    std::fs::write(&script, "fn reward(obs) {\n    #{ speed: obs.ego_sped / 25.0 }\n}\n").unwrap();
+    std::fs::write(
+        &script,
+        "fn reward(obs) {\n    #{ speed: obs.ego_sped / 25.0 }\n}\n",
+    )
+    .unwrap();
     let (code, out, err) = ogr(&["reward", "check", script.to_str().unwrap()], dir.path());
     assert_eq!(code, 3, "{out}{err}");
     assert!(out.contains("missing:  ego_sped"), "{out}");
@@ -18,21 +22,32 @@ fn a_misspelt_variable_gets_a_suggestion() {
 fn a_variable_with_a_pending_request_gets_no_second_one() {
     let dir = tempfile::tempdir().unwrap();
     let (code, out, _) = ogr(
-        &["reward", "check", &example("needs_lateral_accel.rhai"), "--request"],
+        &[
+            "reward",
+            "check",
+            &example("needs_lateral_accel.rhai"),
+            "--request",
+        ],
         dir.path(),
     );
     assert_eq!(code, 3, "{out}");
     assert!(out.contains("filed review request"), "{out}");
     // Another script that wants the same variable.
     let other = dir.path().join("other.rhai");
-    std::fs::write(&other, "fn reward(obs) {\n    #{ comfort: -abs(obs.lateral_accel) }\n}\n").unwrap();
+    std::fs::write(
+        &other,
+        "fn reward(obs) {\n    #{ comfort: -abs(obs.lateral_accel) }\n}\n",
+    )
+    .unwrap();
     let (code, out, _) = ogr(
         &["reward", "check", other.to_str().unwrap(), "--request"],
         dir.path(),
     );
     assert_eq!(code, 3, "{out}");
     assert!(out.contains("already pending: review request"), "{out}");
-    let files = std::fs::read_dir(dir.path().join("reviews")).unwrap().count();
+    let files = std::fs::read_dir(dir.path().join("reviews"))
+        .unwrap()
+        .count();
     assert_eq!(files, 1, "one request for one variable");
 }
 
@@ -42,7 +57,13 @@ fn test_cases(text: &str) -> (i32, String, String) {
     let cases = dir.path().join("cases.toml");
     std::fs::write(&cases, text).unwrap();
     ogr(
-        &["reward", "test", &example("overtaking.rhai"), "--cases", cases.to_str().unwrap()],
+        &[
+            "reward",
+            "test",
+            &example("overtaking.rhai"),
+            "--cases",
+            cases.to_str().unwrap(),
+        ],
         dir.path(),
     )
 }
@@ -53,8 +74,14 @@ fn a_malformed_expectation_names_its_case_field_and_line() {
         "[[case]]\nname = \"fast\"\nobs = { ego_speed = 20.0 }\nexpect.speed = \"high\"\nexpect.total = { above = 1.0 }\n",
     );
     assert_ne!(code, 0, "{out}{err}");
-    assert!(err.contains("cases.toml:4: case `fast`, expect.speed: is a string"), "{err}");
-    assert!(err.contains("cases.toml:5: case `fast`, expect.total: unknown field `above`"), "{err}");
+    assert!(
+        err.contains("cases.toml:4: case `fast`, expect.speed: is a string"),
+        "{err}"
+    );
+    assert!(
+        err.contains("cases.toml:5: case `fast`, expect.total: unknown field `above`"),
+        "{err}"
+    );
     assert!(!err.contains("untagged"), "{err}");
 }
 
@@ -64,8 +91,14 @@ fn values_outside_the_registry_range_fail_the_case() {
         "[[case]]\nname = \"too fast\"\nobs = { ego_speed = 100.0, lane_index = 7, speed_limit = 25.0, distance_to_goal = 1.0, route_length = 2.0 }\nexpect.total = { gt = -100.0 }\n",
     );
     assert_eq!(code, 1, "{out}{err}");
-    assert!(out.contains("obs.ego_speed = 100 is outside the registry's range [0, 40]"), "{out}");
-    assert!(out.contains("obs.lane_index = 7 is outside the registry's range [0, 3]"), "{out}");
+    assert!(
+        out.contains("obs.ego_speed = 100 is outside the registry's range [0, 40]"),
+        "{out}"
+    );
+    assert!(
+        out.contains("obs.lane_index = 7 is outside the registry's range [0, 3]"),
+        "{out}"
+    );
 }
 
 #[test]

@@ -43,7 +43,10 @@ fn a_live_run_refuses_a_second_writer_and_a_stop_says_how_to_resume() {
     let run = tmp.path().join("r");
     let t0 = Instant::now();
     while completed_stages(&run) == 0 {
-        assert!(t0.elapsed() < Duration::from_secs(120), "stage 1 never ended");
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "stage 1 never ended"
+        );
         assert!(child.try_wait().unwrap().is_none(), "the run ended early");
         std::thread::sleep(Duration::from_millis(5));
     }
@@ -64,11 +67,17 @@ fn a_live_run_refuses_a_second_writer_and_a_stop_says_how_to_resume() {
         let t = Instant::now();
         let (code, out, err) = ogr(second, tmp.path());
         assert_eq!(code, 2, "{second:?} was not refused:\n{out}{err}");
-        assert!(err.contains(&holder), "{second:?} does not name the holder:\n{err}");
+        assert!(
+            err.contains(&holder),
+            "{second:?} does not name the holder:\n{err}"
+        );
         assert!(!out.contains("resuming"), "{out}");
         assert!(t.elapsed() < Duration::from_secs(10), "refused at once");
     }
-    assert!(child.try_wait().unwrap().is_none(), "the first writer runs on");
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the first writer runs on"
+    );
     assert_eq!(rows(&run), stage1, "the refused writers touched nothing");
 
     // SAFETY: sends SIGINT to the child this test started, by its PID.

@@ -39,7 +39,9 @@ impl UserFile<'_> {
         let doc = DeTable::parse(self.text).ok()?;
         let mut table = doc.get_ref();
         for (i, key) in path.iter().enumerate() {
-            let (k, v) = table.iter().find(|(k, _)| k.get_ref().as_ref() == key.as_str())?;
+            let (k, v) = table
+                .iter()
+                .find(|(k, _)| k.get_ref().as_ref() == key.as_str())?;
             match v.get_ref() {
                 DeValue::Table(t) if i + 1 < path.len() => table = t,
                 _ => return Some(self.at(k.span().start)),
@@ -164,7 +166,10 @@ mod tests {
     fn an_error_in_a_nested_table_names_the_users_line() {
         let e = layered("seed = 2\n\n[ppo]\nactor_lr = \"fast\"\n").unwrap_err();
         let text = e.to_string();
-        assert!(text.starts_with("mine.toml:4 (`actor_lr = \"fast\"`)"), "{text}");
+        assert!(
+            text.starts_with("mine.toml:4 (`actor_lr = \"fast\"`)"),
+            "{text}"
+        );
     }
 
     #[test]
