@@ -1,6 +1,12 @@
 //! End-to-end tests of the `ogr` binary on the shipped registry and examples.
 
 mod closed_pipe;
+#[path = "cli/config.rs"]
+mod config;
+#[path = "cli/rewards.rs"]
+mod rewards;
+#[path = "cli/runs.rs"]
+mod runs;
 
 use std::process::Command;
 

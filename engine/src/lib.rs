@@ -15,6 +15,7 @@
 //! * [`scalars`] — each branch's `metrics.csv` and TensorBoard event file, per update.
 //! * [`report`] — `report.md` of a run: its story, clips, figures and learning curves.
 //! * [`experiment`] — the paper's Tables I–V as runs of the loop.
+//! * [`suggest`] — "did you mean …?" for a misspelt field or variable name.
 //! * [`vlm_usage`] — calls, repairs, fallbacks, prompt sizes and tokens per stage and role.
 //! * [`glue`] — the simulator's signals as the sandbox's catalogue (from `ogr-agents`,
 //!   which needs it too; every registry the loop loads goes through it).
@@ -33,6 +34,7 @@ pub mod run_dir;
 pub mod run_view;
 pub mod scalars;
 pub mod stage_loop;
+pub mod suggest;
 pub mod train_config;
 pub mod trial;
 pub mod vlm_usage;
