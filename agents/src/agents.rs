@@ -3,7 +3,10 @@
 //! repair round. Every call made is returned (as [`Exchange`]s) for the memory store,
 //! on success and on failure alike.
 
-use crate::budget::{dialogue_chars, Budgeted, PerRole, DEFAULT_MAX_TOKENS, DEFAULT_PROMPT_CHARS};
+use crate::budget::{
+    dialogue_chars, excerpt, Budgeted, Dialog, PerRole, DEFAULT_MAX_TOKENS, DEFAULT_PROMPT_CHARS,
+    REPAIR_EXCERPT,
+};
 use crate::context::*;
 use crate::parse::{self, Reflection, RewardReply, Score, VariableProposal};
 use crate::prompts::{PromptError, Prompts, RenderedPrompt, REPAIR_TAG};
@@ -113,6 +116,15 @@ pub enum AgentErrorKind {
         attempts: u32,
         /// The last reply's problem.
         problem: String,
+    },
+    /// The smallest prompt the role can send (its context cut as far as it goes) is
+    /// over the role's prompt budget: nothing was sent.
+    #[error("the smallest prompt is {needed} characters, over the budget of {budget} ([vlm.prompt_chars]); nothing was sent: raise the budget to at least {needed} (and the server's context with it)")]
+    OverBudget {
+        /// Characters of the smallest prompt.
+        needed: usize,
+        /// The role's budget.
+        budget: usize,
     },
     /// Replies compiled, but a [`RewardJudge`] rejected the last one after every repair
     /// round (the caller fails the branch rather than reuse an older reward).
@@ -506,15 +518,30 @@ impl<'a> Agents<'a> {
             role: Speaker::User,
             parts,
         });
+        let mut dialog = Dialog {
+            system: rendered.system,
+            messages,
+            prompt_at: 2 * dialogue.len(),
+        };
+        let budget = self.settings.prompt_chars.get(role);
         let backend = self.vlm.name();
         let mut exchanges = Vec::new();
         let mut fixes = 0;
         let mut did_without = false;
         for attempt in 0.. {
+            // Every request within the role's prompt budget, repair rounds included.
+            dialog.hold_budget(budget);
+            if dialog.chars() > budget {
+                let kind = AgentErrorKind::OverBudget {
+                    needed: dialog.chars(),
+                    budget,
+                };
+                return Err(self.error(role, call.key, kind, exchanges));
+            }
             let request = VlmRequest {
                 role,
-                system: rendered.system.clone(),
-                messages: messages.clone(),
+                system: dialog.system.clone(),
+                messages: dialog.messages.clone(),
                 sampling: Sampling {
                     temperature: self.settings.temperature,
                     seed: call.seed,
@@ -531,12 +558,35 @@ impl<'a> Agents<'a> {
                 Ok(r) => (r.text.clone(), r.truncated),
                 Err(e) => {
                     let e = e.clone();
+                    // A request over the server's context: smaller, and again.
+                    let shrunk = e.is_context_limit().then(|| dialog.shrink()).flatten();
+                    // An empty reply: asked again, as a repair round.
+                    let empty = matches!(e, VlmError::EmptyChoices { .. })
+                        && fixes < self.settings.repair_rounds;
+                    let problem = match &shrunk {
+                        Some(what) => format!("{e} (the request is sent again without {what})"),
+                        None => e.to_string(),
+                    };
                     exchanges.push(Exchange {
                         request,
                         reply,
-                        problem: Some(e.to_string()),
-                        backend,
+                        problem: Some(problem),
+                        backend: backend.clone(),
                     });
+                    if shrunk.is_some() {
+                        continue;
+                    }
+                    if empty {
+                        fixes += 1;
+                        // Said after the last user message (no empty assistant turn, and
+                        // the roles still alternate).
+                        let again = repair_message(&format!("Your reply was empty ({e})."), &[], None);
+                        match dialog.messages.last_mut() {
+                            Some(m) if m.role == Speaker::User => m.parts.push(Part::Text(again)),
+                            _ => dialog.messages.push(Message::user(again)),
+                        }
+                        continue;
+                    }
                     return Err(self.error(role, call.key, AgentErrorKind::Vlm(e), exchanges));
                 }
             };
@@ -589,8 +639,12 @@ impl<'a> Agents<'a> {
                 };
                 return Err(self.error(role, call.key, kind, exchanges));
             }
-            messages.push(Message::assistant(text));
-            messages.push(Message::user(repair_message(
+            // The reply goes back as an excerpt at most (`hold_budget` shortens it
+            // further when the budget needs).
+            dialog
+                .messages
+                .push(Message::assistant(excerpt(&text, REPAIR_EXCERPT)));
+            dialog.messages.push(Message::user(repair_message(
                 &problem,
                 &missing,
                 judge_data.as_ref(),

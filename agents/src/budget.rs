@@ -198,3 +198,115 @@ budgeted!(CurriculumGeneratorContext);
 
 impl Budgeted for ScorerContext {}
 impl Budgeted for ReflectorContext {}
+
+/// The most characters of a reply a repair round sends back (the start of the
+/// reply; [`Dialog::hold_budget`] shortens it further when the budget needs).
+pub const REPAIR_EXCERPT: usize = 4000;
+
+/// The fewest characters of the previous reply a repair round keeps before the
+/// earlier dialogue is dropped instead.
+pub const MIN_EXCERPT: usize = 300;
+
+/// What ends an excerpt.
+const EXCERPTED: &str = "\n[… the rest of this reply is left out]";
+
+/// `text` whole when it has at most `max` characters, else its first `max`
+/// characters and a line saying the rest is left out.
+pub fn excerpt(text: &str, max: usize) -> String {
+    if text.chars().count() <= max {
+        return text.to_string();
+    }
+    let head: String = text.chars().take(max).collect();
+    head + EXCERPTED
+}
+
+/// One call's messages as they are sent: the system text, the earlier dialogue, the
+/// prompt (at `prompt_at`) and the repair rounds after it, measured as the prompt
+/// budget counts (bytes of every text).
+#[derive(Debug, Clone)]
+pub struct Dialog {
+    /// The system text.
+    pub system: String,
+    /// Earlier dialogue, the prompt, the repair rounds.
+    pub messages: Vec<crate::vlm::Message>,
+    /// Index of the prompt in `messages`.
+    pub prompt_at: usize,
+}
+
+impl Dialog {
+    /// Characters of the system text and every message's text.
+    pub fn chars(&self) -> usize {
+        self.system.len() + self.messages.iter().map(|m| m.text().len()).sum::<usize>()
+    }
+
+    /// Cuts the dialogue until it is within `budget` or nothing is left to cut: older
+    /// repair rounds (the last one stays), then the previous reply down to
+    /// [`MIN_EXCERPT`] characters, then the earlier dialogue before the prompt, oldest
+    /// first. The prompt and the last repair request are never cut.
+    pub fn hold_budget(&mut self, budget: usize) {
+        use crate::vlm::{Part, Speaker};
+        while self.chars() > budget {
+            let after = self.messages.len() - self.prompt_at - 1;
+            if after > 2 {
+                self.messages
+                    .drain(self.prompt_at + 1..self.prompt_at + after - 1);
+                continue;
+            }
+            let over = self.chars() - budget;
+            let reply = self.messages[self.prompt_at + 1..]
+                .iter_mut()
+                .rev()
+                .find(|m| m.role == Speaker::Assistant)
+                .filter(|m| m.text().chars().count() > MIN_EXCERPT + EXCERPTED.len());
+            if let Some(m) = reply {
+                let text = m.text();
+                let keep = text
+                    .len()
+                    .saturating_sub(over + EXCERPTED.len())
+                    .max(MIN_EXCERPT);
+                m.parts = vec![Part::Text(excerpt(&text, keep))];
+                if m.text().len() < text.len() {
+                    continue;
+                }
+            }
+            if self.prompt_at >= 2 {
+                self.messages.drain(0..2);
+                self.prompt_at -= 2;
+                continue;
+            }
+            return;
+        }
+    }
+
+    /// Makes the request smaller after a server refused it as over its context: the
+    /// images, else the earlier dialogue, else the older repair rounds, else the
+    /// previous reply down to [`MIN_EXCERPT`]. What was dropped, or `None` when
+    /// nothing is left to drop.
+    pub fn shrink(&mut self) -> Option<&'static str> {
+        use crate::vlm::{Part, Speaker};
+        if self.messages.iter().any(|m| m.image_count() > 0) {
+            for m in &mut self.messages {
+                m.parts.retain(|p| !matches!(p, Part::Png(_)));
+            }
+            return Some("its images");
+        }
+        if self.prompt_at > 0 {
+            self.messages.drain(0..self.prompt_at);
+            self.prompt_at = 0;
+            return Some("the earlier dialogue");
+        }
+        let after = self.messages.len() - 1;
+        if after > 2 {
+            self.messages.drain(1..after - 1);
+            return Some("the older repair rounds");
+        }
+        let reply = self
+            .messages
+            .iter_mut()
+            .find(|m| m.role == Speaker::Assistant)
+            .filter(|m| m.text().chars().count() > MIN_EXCERPT + EXCERPTED.len())?;
+        let text = reply.text();
+        reply.parts = vec![Part::Text(excerpt(&text, MIN_EXCERPT))];
+        Some("most of the previous reply")
+    }
+}

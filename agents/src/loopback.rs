@@ -15,7 +15,7 @@
 //! | bad key | 401 | 401 | — | 401 |
 //! | reasoning model | `temperature` ≠ 1 and `max_tokens` refused | — | — | — |
 //! | image without vision | 400 | 400 | 400 | 500 "mmproj" |
-//! | context length | — | 400 over `max_model_len` | silently cut | 400 over `n_ctx` |
+//! | context length | — | 400 over `max_model_len` ("maximum context length") | silently cut | 400 over `n_ctx` ("exceeds the available context size") |
 
 use crate::prompts::REPAIR_TAG;
 use crate::vlm::{CallKey, Message, Part, Role, Sampling, Speaker, Vlm, VlmRequest, MAX_WIRE_SEED};
@@ -52,6 +52,11 @@ pub enum Shape {
     Reasoning,
     /// `content` is `<think>…</think>` followed by the text.
     Think,
+    /// The answer as one tool call (vLLM with auto tool choice, Ollama's tool parsers):
+    /// `content` null (vLLM) or empty (others), `finish_reason: "tool_calls"`, the JSON
+    /// answer as the string `function.arguments` (a reward script and its proposals as
+    /// `{"script": …, "new_variables": […]}`).
+    ToolCalls,
 }
 
 /// Something a request gets instead of the model's answer.
@@ -63,6 +68,18 @@ pub enum Fault {
     Slow(Duration),
     /// The answer's first `n` characters with `finish_reason: "length"`.
     CutOff(usize),
+    /// This status, these headers and this body, sent as they are (a proxy's HTML
+    /// page, a `Retry-After` date, a body with a byte-order mark or a lone surrogate).
+    Raw {
+        /// HTTP status.
+        status: u16,
+        /// Extra headers (`Content-Type` defaults to JSON).
+        headers: Vec<(String, String)>,
+        /// The body, verbatim.
+        body: String,
+    },
+    /// A reply whose `content` is this text instead of the answer (an empty reply).
+    Content(String),
 }
 
 /// A server's settings.
@@ -124,6 +141,7 @@ pub struct LoopbackServer {
     /// Base URL up to `/v1`.
     pub url: String,
     seen: Arc<Mutex<Vec<Seen>>>,
+    state: Arc<State>,
 }
 
 impl LoopbackServer {
@@ -133,11 +151,13 @@ impl LoopbackServer {
         let url = format!("http://{}/v1", listener.local_addr()?);
         let seen = Arc::new(Mutex::new(Vec::new()));
         let state = Arc::new(State {
+            fail_from: Mutex::new(spec.fail_from.clone()),
             spec,
             answerer,
             next: AtomicUsize::new(0),
             seen: seen.clone(),
         });
+        let shared = state.clone();
         std::thread::spawn(move || {
             for stream in listener.incoming() {
                 let Ok(stream) = stream else { return };
@@ -145,7 +165,21 @@ impl LoopbackServer {
                 std::thread::spawn(move || state.serve(stream));
             }
         });
-        Ok(Self { url, seen })
+        Ok(Self {
+            url,
+            seen,
+            state: shared,
+        })
+    }
+
+    /// From now on, every request from index `from` on gets `fault` (`None`: the
+    /// server recovers): a server that goes away, or comes back, while a run waits.
+    pub fn set_fail_from(&self, fail_from: Option<(usize, Fault)>) {
+        *self
+            .state
+            .fail_from
+            .lock()
+            .unwrap_or_else(|e| e.into_inner()) = fail_from;
     }
 
     /// Every request read so far, in order.
@@ -156,6 +190,7 @@ impl LoopbackServer {
 
 struct State {
     spec: ServerSpec,
+    fail_from: Mutex<Option<(usize, Fault)>>,
     answerer: Arc<dyn Vlm>,
     next: AtomicUsize,
     seen: Arc<Mutex<Vec<Seen>>>,
@@ -171,7 +206,38 @@ impl State {
         };
         let i = self.next.fetch_add(1, Ordering::SeqCst);
         let body: Value = serde_json::from_slice(&raw).unwrap_or(Value::Null);
+        if let Some(Fault::Raw {
+            status,
+            headers: extra,
+            body: text,
+        }) = self.fault(i)
+        {
+            self.record(request_line, headers, body, status);
+            let mut head = format!("HTTP/1.1 {status} X\r\n");
+            if !extra.iter().any(|(k, _)| k.eq_ignore_ascii_case("content-type")) {
+                head.push_str("Content-Type: application/json\r\n");
+            }
+            for (k, v) in &extra {
+                head.push_str(&format!("{k}: {v}\r\n"));
+            }
+            let out = format!(
+                "{head}Content-Length: {}\r\nConnection: close\r\n\r\n{text}",
+                text.len()
+            );
+            let _ = stream.write_all(out.as_bytes());
+            return;
+        }
         let (status, reply) = self.answer(i, &request_line, &headers, &body);
+        self.record(request_line, headers, body, status);
+        let text = reply.to_string();
+        let out = format!(
+            "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
+            text.len()
+        );
+        let _ = stream.write_all(out.as_bytes());
+    }
+
+    fn record(&self, request_line: String, headers: Vec<(String, String)>, body: Value, status: u16) {
         self.seen
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -181,28 +247,29 @@ impl State {
                 body,
                 status,
             });
-        let text = reply.to_string();
-        let out = format!(
-            "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
-            text.len()
-        );
-        let _ = stream.write_all(out.as_bytes());
+    }
+
+    /// The scripted fault of request `i`, if any.
+    fn fault(&self, i: usize) -> Option<Fault> {
+        let spec = &self.spec;
+        spec.faults
+            .iter()
+            .find(|(k, _)| *k == i)
+            .map(|(_, f)| f.clone())
+            .or_else(|| {
+                self.fail_from
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .as_ref()
+                    .filter(|(from, _)| i >= *from)
+                    .map(|(_, f)| f.clone())
+            })
     }
 
     fn answer(&self, i: usize, line: &str, headers: &[(String, String)], body: &Value) -> Answer {
         let spec = &self.spec;
         // 1. Scripted faults first (a server that is down answers nothing else).
-        let fault = spec
-            .faults
-            .iter()
-            .find(|(k, _)| *k == i)
-            .map(|(_, f)| f.clone())
-            .or_else(|| {
-                spec.fail_from
-                    .as_ref()
-                    .filter(|(from, _)| i >= *from)
-                    .map(|(_, f)| f.clone())
-            });
+        let fault = self.fault(i);
         if let Some(Fault::Status(code, text)) = &fault {
             return (*code, serde_json::from_str(text).unwrap_or(json!(text)));
         }
@@ -232,18 +299,12 @@ impl State {
         }
         // 4. The answer, in the server's shape.
         let (req, prompt_chars) = to_request(body);
-        if let (Some(ctx), Dialect::Vllm | Dialect::LlamaCpp) = (spec.context_tokens, spec.dialect)
-        {
-            let completion = max_tokens(body);
-            let asked = prompt_chars / 4 + completion;
-            if asked > ctx {
-                return self.error(400, "BadRequestError", &format!(
-                    "This model's maximum context length is {ctx} tokens. However, you requested {asked} tokens ({} in the messages, {completion} in the completion). Please reduce the length of the messages or completion.",
-                    prompt_chars / 4));
-            }
+        if let Some(e) = self.over_context(body, prompt_chars) {
+            return e;
         }
         // A request of no agent role (a connectivity check) gets a short answer, JSON
         // when a schema was sent.
+        let req_role = req.as_ref().map(|r| r.role);
         let text = match req {
             None if ["response_format", "format", "json_schema"]
                 .iter()
@@ -263,7 +324,12 @@ impl State {
                 std::thread::sleep(d);
                 (text, "stop")
             }
+            Some(Fault::Content(t)) => (t, "stop"),
             _ => (text, "stop"),
+        };
+        let finish = match (spec.shape, finish) {
+            (Shape::ToolCalls, "stop") => "tool_calls",
+            (_, f) => f,
         };
         let message = match spec.shape {
             Shape::Text => json!({"role": "assistant", "content": text}),
@@ -280,6 +346,17 @@ impl State {
             }
             Shape::Think => json!({"role": "assistant", "content": format!(
                 "<think>\nThe user wants an answer in the stated format. Let me work it out.\n</think>\n\n{text}")}),
+            Shape::ToolCalls => {
+                let content = if spec.dialect == Dialect::Vllm {
+                    Value::Null
+                } else {
+                    json!("")
+                };
+                let name = req_role.map_or("answer", Role::name).replace('-', "_");
+                json!({"role": "assistant", "content": content, "tool_calls": [{
+                    "id": format!("call_{i}"), "index": 0, "type": "function",
+                    "function": {"name": name, "arguments": tool_arguments(&text)}}]})
+            }
         };
         (
             200,
@@ -292,6 +369,23 @@ impl State {
                           "total_tokens": prompt_chars / 4 + text.len() / 4},
             }),
         )
+    }
+
+    /// The dialect's refusal of a request over its context window: vLLM counts the
+    /// prompt and the reply limit, llama.cpp the prompt against its slot's `n_ctx`.
+    fn over_context(&self, body: &Value, prompt_chars: usize) -> Option<Answer> {
+        let ctx = self.spec.context_tokens?;
+        let prompt = prompt_chars / 4 + 256 * request_images(body);
+        let completion = max_tokens(body);
+        match self.spec.dialect {
+            Dialect::Vllm if prompt + completion > ctx => Some(self.error(400, "BadRequestError", &format!(
+                "This model's maximum context length is {ctx} tokens. However, you requested {} tokens ({prompt} in the messages, {completion} in the completion). Please reduce the length of the messages or completion.",
+                prompt + completion))),
+            Dialect::LlamaCpp if prompt > ctx => Some((400, json!({"error": {"code": 400,
+                "message": format!("request ({prompt} tokens) exceeds the available context size ({ctx} tokens), try increasing it"),
+                "type": "exceed_context_size_error", "n_prompt_tokens": prompt, "n_ctx": ctx}}))),
+            _ => None,
+        }
     }
 
     fn validate(&self, body: &Value) -> Result<(), Answer> {
@@ -458,6 +552,40 @@ pub fn role_of_system(system: &str) -> Option<Role> {
 /// names no agent role), as the answering backend reads it.
 pub fn request_of(body: &Value) -> Option<VlmRequest> {
     to_request(body).0
+}
+
+/// Image parts over every message of a chat-completions body.
+fn request_images(body: &Value) -> usize {
+    body["messages"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|m| m["content"].as_array())
+        .flatten()
+        .filter(|p| p["type"] == "image_url")
+        .count()
+}
+
+/// The `function.arguments` a tool-calling model sends for `answer`: a reward
+/// script (and its proposal block) as `{"script", "new_variables"}`, else the
+/// answer's JSON object, else `{"answer": …}`; always a JSON string.
+fn tool_arguments(answer: &str) -> String {
+    if let Ok(script) = crate::parse::extract_rhai(answer) {
+        let proposals = crate::parse::code_blocks(answer)
+            .ok()
+            .and_then(|b| b.into_iter().find(|b| b.lang == "json"))
+            .and_then(|b| serde_json::from_str::<Value>(&b.body).ok())
+            .and_then(|v| v.get("new_variables").cloned());
+        let mut args = json!({"script": script});
+        if let Some(p) = proposals {
+            args["new_variables"] = p;
+        }
+        return args.to_string();
+    }
+    match crate::parse::extract_json(answer) {
+        Ok(v) => v.to_string(),
+        Err(_) => json!({"answer": answer}).to_string(),
+    }
 }
 
 fn max_tokens(body: &Value) -> usize {

@@ -141,7 +141,7 @@ pub fn extract_json(text: &str) -> Result<serde_json::Value, ParseError> {
         1 => json[0].body.clone(),
         0 => {
             let t = text.trim();
-            if t.starts_with('{') {
+            if t.starts_with('{') || t.starts_with('[') {
                 t.to_string()
             } else {
                 match (t.find('{'), t.rfind('}')) {
@@ -162,8 +162,12 @@ pub fn extract_json(text: &str) -> Result<serde_json::Value, ParseError> {
             message: e.to_string(),
         })?;
     if !value.is_object() {
+        let what = match &value {
+            serde_json::Value::Array(a) => format!("an array of {} item(s)", a.len()),
+            _ => "not an object".into(),
+        };
         return Err(ParseError::WrongShape {
-            message: "expected a JSON object {...}".into(),
+            message: format!("the JSON is {what}; expected one JSON object {{...}} with the fields asked for"),
         });
     }
     Ok(value)
@@ -236,10 +240,26 @@ fn check_plan_directives(plan: &Plan, scenario: Scenario) -> Result<(), ParseErr
     Ok(())
 }
 
-/// The reward analyst's blueprint: at least one term, identifiers as names, finite
+/// The kinds a reward term may be.
+pub const TERM_KINDS: [&str; 2] = ["dense", "terminal"];
+
+/// The reward analyst's blueprint: at least one term, each `dense` or `terminal`, identifiers as names, finite
 /// ranges with min ≤ max, emphasis in [0, 10].
 pub fn parse_reward_analysis(text: &str) -> Result<RewardAnalysis, ParseError> {
-    let a: RewardAnalysis = typed(text)?;
+    let mut a: RewardAnalysis = typed(text)?;
+    for (i, t) in a.terms.iter_mut().enumerate() {
+        let kind = t.kind.trim().to_ascii_lowercase();
+        if !TERM_KINDS.contains(&kind.as_str()) {
+            return Err(ParseError::Invalid {
+                field: format!("terms[{i}].kind"),
+                message: format!(
+                    "`{}` is not a kind of term: expected \"dense\" (paid every step) or \"terminal\" (paid once, at the episode's end)",
+                    t.kind
+                ),
+            });
+        }
+        t.kind = kind;
+    }
     if a.terms.is_empty() {
         return Err(ParseError::Invalid {
             field: "terms".into(),
@@ -424,6 +444,38 @@ struct ProposalBlock {
     new_variables: Vec<VariableProposal>,
 }
 
+/// The ```json block of a reward reply: `{"new_variables": [...]}`; a bare array of
+/// proposals (objects with a `name`) is read as that list; anything else (an array of
+/// examples, a number) is refused with what the block must be.
+fn proposal_block(body: &str) -> Result<ProposalBlock, ParseError> {
+    const WANTED: &str = "the one ```json block a reward reply may hold is an object {\"new_variables\": [{\"name\": …, \"type\": …, \"unit\": …, \"meaning\": …}]}; leave examples and other JSON out";
+    let value: serde_json::Value =
+        serde_json::from_str(body).map_err(|e| ParseError::BadJson {
+            message: format!("new_variables block: {e}"),
+        })?;
+    let value = match value {
+        serde_json::Value::Array(items)
+            if !items.is_empty() && items.iter().all(|i| i.get("name").is_some_and(|n| n.is_string())) =>
+        {
+            serde_json::json!({ "new_variables": items })
+        }
+        serde_json::Value::Array(items) => {
+            return Err(ParseError::WrongShape {
+                message: format!("the ```json block is an array of {} item(s), not an object: {WANTED}", items.len()),
+            })
+        }
+        v if !v.is_object() => {
+            return Err(ParseError::WrongShape {
+                message: format!("the ```json block is not an object: {WANTED}"),
+            })
+        }
+        v => v,
+    };
+    serde_json::from_value(value).map_err(|e| ParseError::WrongShape {
+        message: format!("new_variables block: {e}; {WANTED}"),
+    })
+}
+
 /// A reward generator's reply: the script and the variables it proposes, from a
 /// ```json block `{"new_variables": [...]}` and from `// @var name: type [unit] meaning`
 /// comments in the script.
@@ -449,10 +501,7 @@ pub fn parse_reward_reply(text: &str) -> Result<RewardReply, ParseError> {
         });
     }
     if let Some(b) = json.first() {
-        let block: ProposalBlock =
-            serde_json::from_str(b.body.trim()).map_err(|e| ParseError::WrongShape {
-                message: format!("new_variables block: {e}"),
-            })?;
+        let block = proposal_block(b.body.trim())?;
         for (i, p) in block.new_variables.iter().enumerate() {
             if !ogr_sandbox::registry::is_identifier(&p.name) {
                 return Err(ParseError::Invalid {

@@ -377,12 +377,42 @@ pub enum VlmError {
 
 impl VlmError {
     /// Whether later calls to the same backend cannot succeed either: a bad key (401,
-    /// 403), an unknown model or endpoint (404), no server at the address, or a bad
-    /// configuration. A run counts these to stop when the backend is gone.
+    /// 403), an unknown model or endpoint (404), a spent quota or billing limit (402, or
+    /// a 429 naming one of [`crate::backend::retry::NOT_RATE_LIMITS`]), no server at the
+    /// address, or a bad configuration. A run counts these to stop when the backend is
+    /// gone.
     pub fn is_unrecoverable(&self) -> bool {
         match self {
-            VlmError::Status { status, .. } => matches!(status, 401 | 403 | 404),
+            VlmError::Status { status: 429, body, .. } => {
+                crate::backend::retry::is_quota_error(body)
+            }
+            VlmError::Status { status, .. } => matches!(status, 401 | 402 | 403 | 404),
             VlmError::Unreachable { .. } | VlmError::Config(_) => true,
+            _ => false,
+        }
+    }
+}
+
+/// What servers say when a request does not fit the model's context: llama.cpp's
+/// "exceeds the available context size", vLLM's and OpenAI's "maximum context
+/// length", OpenAI's `context_length_exceeded`, and kin.
+pub const CONTEXT_LIMIT_WORDS: [&str; 5] = [
+    "exceeds the available context size",
+    "maximum context length",
+    "context_length_exceeded",
+    "exceed_context_size_error",
+    "longer than the maximum model length",
+];
+
+impl VlmError {
+    /// Whether the server refused the request as too long for its context (a 400 or
+    /// 413 with one of [`CONTEXT_LIMIT_WORDS`]): a smaller request may succeed.
+    pub fn is_context_limit(&self) -> bool {
+        match self {
+            VlmError::Status { status, body, .. } if matches!(status, 400 | 413) => {
+                let b = body.to_ascii_lowercase();
+                CONTEXT_LIMIT_WORDS.iter().any(|w| b.contains(w))
+            }
             _ => false,
         }
     }

@@ -6,6 +6,7 @@ pub mod heuristic;
 pub mod openai;
 pub mod probe;
 pub mod replay;
+pub mod retry;
 pub mod reply;
 
 pub use heuristic::Heuristic;

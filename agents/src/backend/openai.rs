@@ -5,15 +5,18 @@
 //! [`OpenAiConfig::send_temperature`] is off (reasoning models refuse any but their
 //! default); a request's JSON schema in the server's own field when
 //! [`OpenAiConfig::structured`] names one. Replies are read by [`super::reply`].
-//! 429 and 5xx replies and transport failures are retried with exponential backoff
-//! (honouring `Retry-After`); other 4xx replies, bad JSON and empty choices are errors
-//! at once.
+//! 429 and 5xx replies and transport failures are retried with exponential backoff,
+//! honouring `Retry-After` (seconds or an HTTP date), within a budget of waiting per
+//! call ([`OpenAiConfig::retry_budget`]); a 429 that names a spent quota
+//! ([`super::retry::NOT_RATE_LIMITS`]), other 4xx replies, bad JSON and empty choices
+//! are errors at once.
 
 use super::reply::decode_completion;
+use super::retry::{is_quota_error, retry_after};
 use crate::vlm::{Part, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
 use base64::Engine as _;
 use serde_json::{json, Value};
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime};
 
 /// Client settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,6 +37,10 @@ pub struct OpenAiConfig {
     pub backoff: Duration,
     /// Longest single wait (also caps `Retry-After`).
     pub max_backoff: Duration,
+    /// Most time one call spends waiting between its tries, all waits together: a
+    /// server that asks (by `Retry-After`) for a longer wait than is left fails the
+    /// call at once.
+    pub retry_budget: Duration,
     /// Name of the reply-length field: `max_tokens` (vLLM, Ollama, llama.cpp, older
     /// OpenAI models) or `max_completion_tokens` (newer OpenAI models).
     pub max_tokens_field: String,
@@ -74,6 +81,10 @@ impl std::str::FromStr for Structured {
     }
 }
 
+/// Seconds one call may spend waiting between tries by default: enough for a server
+/// that asks for 30 s once, or for four backoffs and a 9 s `Retry-After`.
+pub const DEFAULT_RETRY_BUDGET_S: u64 = 45;
+
 impl Default for OpenAiConfig {
     fn default() -> Self {
         Self {
@@ -85,6 +96,7 @@ impl Default for OpenAiConfig {
             max_retries: 4,
             backoff: Duration::from_millis(500),
             max_backoff: Duration::from_secs(30),
+            retry_budget: Duration::from_secs(DEFAULT_RETRY_BUDGET_S),
             max_tokens_field: "max_tokens".into(),
             send_temperature: true,
             structured: Structured::Off,
@@ -95,7 +107,8 @@ impl Default for OpenAiConfig {
 impl OpenAiConfig {
     /// From `OGR_VLM_BASE_URL` (falls back to `OPENAI_BASE_URL`), `OGR_VLM_MODEL`
     /// (required), `OGR_VLM_API_KEY` (falls back to `OPENAI_API_KEY`),
-    /// `OGR_VLM_TIMEOUT_S`, `OGR_VLM_MAX_RETRIES`, `OGR_VLM_MAX_TOKENS_FIELD`
+    /// `OGR_VLM_TIMEOUT_S`, `OGR_VLM_MAX_RETRIES`, `OGR_VLM_RETRY_BUDGET_S`,
+    /// `OGR_VLM_MAX_TOKENS_FIELD`
     /// (`max_tokens` or `max_completion_tokens`), `OGR_VLM_TEMPERATURE` (`send` or
     /// `omit`) and `OGR_VLM_STRUCTURED` (`off`, `json_schema`, `ollama`, `llama.cpp`).
     pub fn from_env() -> Result<Self, VlmError> {
@@ -125,6 +138,14 @@ impl OpenAiConfig {
                 )));
             }
             c.timeout = Duration::from_secs_f64(s);
+        }
+        if let Some(t) = nonempty("OGR_VLM_RETRY_BUDGET_S") {
+            let s: f64 = t.trim().parse().ok().filter(|s: &f64| s.is_finite() && *s >= 0.0).ok_or_else(|| {
+                VlmError::Config(format!(
+                    "OGR_VLM_RETRY_BUDGET_S = `{t}` is not a number of seconds (0 or more)"
+                ))
+            })?;
+            c.retry_budget = Duration::from_secs_f64(s.min(86_400.0));
         }
         if let Some(f) = nonempty("OGR_VLM_MAX_TOKENS_FIELD") {
             let f = f.trim();
@@ -285,15 +306,14 @@ impl OpenAi {
             Err(ureq::Error::Status(status, resp)) => {
                 let retry_after = resp
                     .header("retry-after")
-                    .and_then(|v| v.trim().parse::<f64>().ok())
-                    .map(Duration::from_secs_f64);
+                    .and_then(|v| retry_after(v, SystemTime::now()));
                 let body: String = resp
                     .into_string()
                     .unwrap_or_default()
                     .chars()
                     .take(500)
                     .collect();
-                if status == 429 || status >= 500 {
+                if (status == 429 && !is_quota_error(&body)) || status >= 500 {
                     Err(Failure::Transient(
                         format!("HTTP {status}: {body}"),
                         retry_after,
@@ -350,13 +370,28 @@ impl Vlm for OpenAi {
         let start = Instant::now();
         let body = self.body(req).to_string();
         let mut wait = self.config.backoff;
+        let mut waited = Duration::ZERO;
         let mut last = Failure::Transient(String::new(), None);
-        let attempts = self.config.max_retries + 1;
-        for attempt in 0..attempts {
+        let mut attempts = 0;
+        for attempt in 0..=self.config.max_retries {
             if attempt > 0 {
-                std::thread::sleep(wait.min(self.config.max_backoff));
+                let left = self.config.retry_budget.saturating_sub(waited);
+                let this = wait.min(self.config.max_backoff);
+                if this > left {
+                    if let Failure::Transient(msg, _) = &mut last {
+                        msg.push_str(&format!(
+                            " (the next try would wait {:.1} s, past the retry budget of {:.0} s a call: OGR_VLM_RETRY_BUDGET_S)",
+                            this.as_secs_f64(),
+                            self.config.retry_budget.as_secs_f64()
+                        ));
+                    }
+                    break;
+                }
+                std::thread::sleep(this);
+                waited += this;
                 wait = wait.saturating_mul(2);
             }
+            attempts += 1;
             match self.once(&body) {
                 Ok(mut r) => {
                     r.latency = start.elapsed();
@@ -364,7 +399,8 @@ impl Vlm for OpenAi {
                 }
                 Err(Failure::Fatal(e)) => return Err(e),
                 Err(Failure::Transient(msg, Some(ra))) => {
-                    wait = wait.max(ra);
+                    // The server's own wait, up to the longest single wait.
+                    wait = wait.max(ra.min(self.config.max_backoff));
                     last = Failure::Transient(msg, None);
                 }
                 Err(f) => last = f,

@@ -9,5 +9,6 @@ mod plan_contract;
 mod prompts;
 mod repair;
 mod replay;
+mod server_faults;
 mod servers;
 mod tasks;
