@@ -580,7 +580,8 @@ impl<'a> Agents<'a> {
                         fixes += 1;
                         // Said after the last user message (no empty assistant turn, and
                         // the roles still alternate).
-                        let again = repair_message(&format!("Your reply was empty ({e})."), &[], None);
+                        let again =
+                            repair_message(&format!("Your reply was empty ({e})."), &[], None);
                         match dialog.messages.last_mut() {
                             Some(m) if m.role == Speaker::User => m.parts.push(Part::Text(again)),
                             _ => dialog.messages.push(Message::user(again)),

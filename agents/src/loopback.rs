@@ -214,7 +214,10 @@ impl State {
         {
             self.record(request_line, headers, body, status);
             let mut head = format!("HTTP/1.1 {status} X\r\n");
-            if !extra.iter().any(|(k, _)| k.eq_ignore_ascii_case("content-type")) {
+            if !extra
+                .iter()
+                .any(|(k, _)| k.eq_ignore_ascii_case("content-type"))
+            {
                 head.push_str("Content-Type: application/json\r\n");
             }
             for (k, v) in &extra {
@@ -237,7 +240,13 @@ impl State {
         let _ = stream.write_all(out.as_bytes());
     }
 
-    fn record(&self, request_line: String, headers: Vec<(String, String)>, body: Value, status: u16) {
+    fn record(
+        &self,
+        request_line: String,
+        headers: Vec<(String, String)>,
+        body: Value,
+        status: u16,
+    ) {
         self.seen
             .lock()
             .unwrap_or_else(|e| e.into_inner())

@@ -167,7 +167,9 @@ pub fn extract_json(text: &str) -> Result<serde_json::Value, ParseError> {
             _ => "not an object".into(),
         };
         return Err(ParseError::WrongShape {
-            message: format!("the JSON is {what}; expected one JSON object {{...}} with the fields asked for"),
+            message: format!(
+                "the JSON is {what}; expected one JSON object {{...}} with the fields asked for"
+            ),
         });
     }
     Ok(value)
@@ -449,19 +451,24 @@ struct ProposalBlock {
 /// examples, a number) is refused with what the block must be.
 fn proposal_block(body: &str) -> Result<ProposalBlock, ParseError> {
     const WANTED: &str = "the one ```json block a reward reply may hold is an object {\"new_variables\": [{\"name\": …, \"type\": …, \"unit\": …, \"meaning\": …}]}; leave examples and other JSON out";
-    let value: serde_json::Value =
-        serde_json::from_str(body).map_err(|e| ParseError::BadJson {
-            message: format!("new_variables block: {e}"),
-        })?;
+    let value: serde_json::Value = serde_json::from_str(body).map_err(|e| ParseError::BadJson {
+        message: format!("new_variables block: {e}"),
+    })?;
     let value = match value {
         serde_json::Value::Array(items)
-            if !items.is_empty() && items.iter().all(|i| i.get("name").is_some_and(|n| n.is_string())) =>
+            if !items.is_empty()
+                && items
+                    .iter()
+                    .all(|i| i.get("name").is_some_and(|n| n.is_string())) =>
         {
             serde_json::json!({ "new_variables": items })
         }
         serde_json::Value::Array(items) => {
             return Err(ParseError::WrongShape {
-                message: format!("the ```json block is an array of {} item(s), not an object: {WANTED}", items.len()),
+                message: format!(
+                    "the ```json block is an array of {} item(s), not an object: {WANTED}",
+                    items.len()
+                ),
             })
         }
         v if !v.is_object() => {

@@ -383,9 +383,9 @@ impl VlmError {
     /// gone.
     pub fn is_unrecoverable(&self) -> bool {
         match self {
-            VlmError::Status { status: 429, body, .. } => {
-                crate::backend::retry::is_quota_error(body)
-            }
+            VlmError::Status {
+                status: 429, body, ..
+            } => crate::backend::retry::is_quota_error(body),
             VlmError::Status { status, .. } => matches!(status, 401 | 402 | 403 | 404),
             VlmError::Unreachable { .. } | VlmError::Config(_) => true,
             _ => false,

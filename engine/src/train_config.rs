@@ -538,6 +538,30 @@ pub struct VlmConfig {
     /// Calls in a row that fail with an error retrying cannot fix (bad key, unknown
     /// model, no server) before the run stops at the stage in progress (0: never).
     pub stop_after_failures: u32,
+    /// The backend the run was started with (`ogr train` records it; `--resume` uses
+    /// it unless told otherwise). No key is recorded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub backend: Option<BackendRecord>,
+}
+
+/// Which VLM backend a run talks to: `[vlm.backend]` of its `config.toml`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BackendRecord {
+    /// `heuristic`, `openai` or `replay`.
+    pub kind: String,
+    /// The model (openai).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model: Option<String>,
+    /// The base URL up to `/v1` (openai).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub base_url: Option<String>,
+    /// The structured-output mode (`off`, `json_schema`, `ollama`, `llama.cpp`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub structured: Option<String>,
+    /// The recording answered from (replay).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay: Option<String>,
 }
 
 impl Default for VlmConfig {
@@ -546,6 +570,7 @@ impl Default for VlmConfig {
             max_tokens: PerRole::uniform(DEFAULT_MAX_TOKENS),
             prompt_chars: PerRole::uniform(DEFAULT_PROMPT_CHARS),
             stop_after_failures: 3,
+            backend: None,
         }
     }
 }

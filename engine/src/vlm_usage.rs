@@ -26,6 +26,9 @@ pub struct RoleUsage {
     pub prompt_tokens: u64,
     /// Reply tokens counted by the backend.
     pub completion_tokens: u64,
+    /// Answered calls whose token counts the backend did not report (their tokens are
+    /// unknown, not zero).
+    pub uncounted: u32,
 }
 
 /// Every (stage, role) the run called, in stage then role order.
@@ -42,6 +45,7 @@ pub fn usage(memory: &Memory, run: RunId) -> Result<Vec<RoleUsage>, MemoryError>
         }
         u.prompt_tokens += c.prompt_tokens.unwrap_or(0);
         u.completion_tokens += c.completion_tokens.unwrap_or(0);
+        u.uncounted += u32::from(!c.failed && c.prompt_tokens.is_none());
     }
     for f in memory.faults(run)? {
         let role = f
@@ -90,24 +94,55 @@ pub fn stage_total(usage: &[RoleUsage], stage: u32) -> RoleUsage {
             t.max_prompt_chars = t.max_prompt_chars.max(u.max_prompt_chars);
             t.prompt_tokens += u.prompt_tokens;
             t.completion_tokens += u.completion_tokens;
+            t.uncounted += u.uncounted;
             t
         },
     )
 }
 
 /// One line for the end of a stage: `VLM: 23 calls, 2 repairs, 1 fallback, 0 errors,
-/// 41.2k prompt + 6.1k reply tokens`.
+/// 41.2k prompt + 6.1k reply tokens` (`tokens unknown` when the backend counted none).
 pub fn stage_line(usage: &[RoleUsage], stage: u32) -> String {
     let t = stage_total(usage, stage);
     format!(
-        "VLM: {} calls, {} repairs, {} fallbacks, {} errors, {} prompt + {} reply tokens",
+        "VLM: {} calls, {} repairs, {} fallbacks, {} errors, {}",
         t.calls,
         t.repairs,
         t.fallbacks,
         t.errors,
-        thousands(t.prompt_tokens),
-        thousands(t.completion_tokens)
+        t.tokens()
     )
+}
+
+impl RoleUsage {
+    /// `41.2k prompt + 6.1k reply tokens`; `tokens unknown (not reported by the
+    /// backend)` when no answered call was counted; with `(N call(s) not counted)` when
+    /// some were not.
+    pub fn tokens(&self) -> String {
+        let answered = self.calls - self.errors;
+        if self.uncounted > 0 && self.uncounted >= answered {
+            return "tokens unknown (not reported by the backend)".into();
+        }
+        let mut s = format!(
+            "{} prompt + {} reply tokens",
+            thousands(self.prompt_tokens),
+            thousands(self.completion_tokens)
+        );
+        if self.uncounted > 0 {
+            s.push_str(&format!(" ({} call(s) not counted)", self.uncounted));
+        }
+        s
+    }
+
+    /// A token count for a table cell: the number, or `unknown` when no answered call
+    /// was counted.
+    fn cell(&self, n: u64) -> String {
+        if self.uncounted > 0 && self.uncounted >= self.calls - self.errors {
+            "unknown".into()
+        } else {
+            n.to_string()
+        }
+    }
 }
 
 /// The per-stage, per-role table (markdown).
@@ -125,8 +160,8 @@ pub fn table(usage: &[RoleUsage]) -> String {
             u.errors,
             u.fallbacks,
             u.max_prompt_chars,
-            u.prompt_tokens,
-            u.completion_tokens
+            u.cell(u.prompt_tokens),
+            u.cell(u.completion_tokens)
         ));
     }
     s
@@ -137,5 +172,32 @@ fn thousands(n: u64) -> String {
         format!("{:.1}k", n as f64 / 1000.0)
     } else {
         n.to_string()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tokens_a_backend_did_not_count_are_unknown_not_zero() {
+        let u = |uncounted, prompt_tokens| RoleUsage {
+            calls: 3,
+            errors: 1,
+            uncounted,
+            prompt_tokens,
+            completion_tokens: prompt_tokens / 10,
+            ..RoleUsage::default()
+        };
+        assert_eq!(
+            u(2, 0).tokens(),
+            "tokens unknown (not reported by the backend)"
+        );
+        assert_eq!(table(&[u(2, 0)]).matches("| unknown").count(), 2);
+        assert_eq!(u(0, 4200).tokens(), "4.2k prompt + 420 reply tokens");
+        assert_eq!(
+            u(1, 4200).tokens(),
+            "4.2k prompt + 420 reply tokens (1 call(s) not counted)"
+        );
     }
 }

@@ -565,10 +565,10 @@ fn a_flaky_http_backend_is_survived_and_its_faults_recorded() {
 }
 
 #[test]
-fn a_cluster_that_does_not_answer_fails_every_branch_and_the_run_goes_on() {
+fn a_cluster_that_does_not_answer_fails_every_branch_and_the_run_stops_saying_why() {
     // A real Ray executor pointed at a loopback port nothing listens on: every job is
-    // refused at submission, every branch fails with a fault, the run still finishes
-    // (keeping its previous policy) and reports.
+    // refused at submission, every branch fails with a fault, and the run stops at the
+    // stage (which trained nothing, so is not complete) with each branch's reason.
     use ogr_engine::executor::{Ray, RaySettings};
     let ray = Ray::new(RaySettings {
         address: "http://127.0.0.1:1".into(),
@@ -590,25 +590,31 @@ fn a_cluster_that_does_not_answer_fails_every_branch_and_the_run_goes_on() {
         &Quiet,
     );
     opts.executor = &ray;
-    let out = stage_loop::start(&dir, tiny(), &opts).unwrap();
-    assert_eq!(out.stages.len(), 2);
-    for s in &out.stages {
-        assert_eq!(s.chosen, None, "no branch trained, none can win");
-        for b in &s.branches {
-            let why = b.failure.as_deref().expect("every branch fails");
-            assert!(why.starts_with("job unreachable: "), "{why}");
-            assert!(why.contains("127.0.0.1:1/api/jobs/"), "{why}");
-            assert_eq!(b.episodes, 0);
-        }
+    let e = stage_loop::start(&dir, tiny(), &opts).unwrap_err();
+    let ogr_engine::stage_loop::TrainError::NoBranchTrained {
+        stage, ref reasons, ..
+    } = e
+    else {
+        panic!("{e:?}")
+    };
+    assert_eq!(stage, 1);
+    for b in 0..2 {
+        let line = reasons
+            .lines()
+            .find(|l| l.trim_start().starts_with(&format!("branch {b}: ")))
+            .unwrap_or_else(|| panic!("{reasons}"));
+        assert!(line.contains("job unreachable: "), "{line}");
+        assert!(line.contains("127.0.0.1:1/api/jobs/"), "{line}");
     }
+    assert!(e.to_string().contains("--resume"), "{e}");
     let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
     let run = stage_loop::the_run(&memory, &dir).unwrap();
+    assert_eq!(memory.last_completed_stage(run).unwrap(), 0);
     let failed = memory
         .faults(run)
         .unwrap()
         .into_iter()
         .filter(|f| f.kind == "branch-failed" && f.message.starts_with("job unreachable"))
         .count();
-    assert_eq!(failed, 4, "one fault per branch of each stage");
-    assert!(dir.join("report.md").is_file());
+    assert_eq!(failed, 2, "one fault per branch of the stage");
 }

@@ -257,3 +257,131 @@ fn a_backend_that_goes_away_mid_run_stops_it_at_the_stage_and_resume_finishes_it
     assert_eq!(out.stages.first().map(|s| s.stage), Some(stage));
     assert_eq!(memory.last_completed_stage(run).unwrap(), 5);
 }
+
+#[test]
+fn a_backend_that_answers_no_call_stops_the_run_naming_the_cause_and_the_model() {
+    let tmp = tempfile::tempdir().unwrap();
+    let prompts = Prompts::embedded();
+    let cfg = paper_schedule_tiny();
+    // A proxy that answers 502 with an HTML page once the preflight has passed (two
+    // requests): every call is retried and fails.
+    let proxy = Fault::Raw {
+        status: 502,
+        headers: vec![("Content-Type".into(), "text/html".into())],
+        body: "<html><body><h1>502 Bad Gateway</h1></body></html>".into(),
+    };
+    // OpenAI's spent quota: a 429 that no wait fixes.
+    let quota = Fault::Status(
+        429,
+        r#"{"error": {"message": "You exceeded your current quota, please check your plan and billing details.", "type": "insufficient_quota", "param": null, "code": "insufficient_quota"}}"#.into(),
+    );
+    for (name, fault) in [("proxy", proxy), ("quota", quota)] {
+        let server = LoopbackServer::start(
+            ServerSpec {
+                fail_from: Some((2, fault)),
+                ..ServerSpec::new(Dialect::OpenAi, "gpt-4o")
+            },
+            Arc::new(Heuristic),
+        )
+        .unwrap();
+        let c = client(&server, "gpt-4o");
+        let dir = tmp.path().join(name);
+        let e =
+            stage_loop::start(&dir, cfg.clone(), &options(tmp.path(), &c, &prompts)).unwrap_err();
+        let text = e.to_string();
+        match (name, &e) {
+            (
+                "proxy",
+                TrainError::BackendFailing {
+                    stage: 1,
+                    failed,
+                    calls,
+                    ..
+                },
+            ) => {
+                assert!(2 * failed > *calls, "{text}")
+            }
+            (
+                "quota",
+                TrainError::BackendGone {
+                    stage: 1, failures, ..
+                },
+            ) => {
+                assert!(*failures >= cfg.vlm.stop_after_failures, "{text}")
+            }
+            _ => panic!("{name}: {e:?}"),
+        }
+        for words in ["openai:gpt-4o", "stage 1 is not complete", "--resume"] {
+            assert!(text.contains(words), "{name}: `{words}` in {text}");
+        }
+        assert!(
+            text.contains(if name == "proxy" {
+                "502"
+            } else {
+                "insufficient_quota"
+            }),
+            "{text}"
+        );
+        let (memory, run) = run_memory(&dir);
+        assert_eq!(memory.last_completed_stage(run).unwrap(), 0, "{name}");
+        // The quota stop comes after a few calls, not after every retry of them.
+        if name == "quota" {
+            assert!(server.seen().len() < 2 + 10, "{}", server.seen().len());
+        }
+    }
+}
+
+/// A model that answers every role as the heuristic does but writes no reward.
+struct NoRewards;
+
+impl Vlm for NoRewards {
+    fn call(
+        &self,
+        req: &ogr_agents::VlmRequest,
+    ) -> Result<ogr_agents::VlmResponse, ogr_agents::VlmError> {
+        let mut r = Heuristic.call(req)?;
+        if req.role == Role::RewardGenerator {
+            r.text = "I would reward progress and punish collisions.".into();
+        }
+        Ok(r)
+    }
+    fn name(&self) -> String {
+        "no-rewards".into()
+    }
+}
+
+#[test]
+fn a_stage_whose_every_branch_fails_stops_the_run_with_the_reason() {
+    let tmp = tempfile::tempdir().unwrap();
+    let prompts = Prompts::embedded();
+    let server = LoopbackServer::start(
+        ServerSpec::new(Dialect::LlamaCpp, "qwen"),
+        Arc::new(NoRewards),
+    )
+    .unwrap();
+    let c = client(&server, "qwen");
+    let dir = tmp.path().join("run");
+    let e = stage_loop::start(
+        &dir,
+        paper_schedule_tiny(),
+        &options(tmp.path(), &c, &prompts),
+    )
+    .unwrap_err();
+    let text = e.to_string();
+    assert!(
+        matches!(e, TrainError::NoBranchTrained { stage: 1, .. }),
+        "{e:?}"
+    );
+    for words in [
+        "every branch failed",
+        "branch 0: no usable reward",
+        "branch 1: no usable reward",
+        "no ```rhai code block",
+        "openai:qwen",
+        "--resume",
+    ] {
+        assert!(text.contains(words), "`{words}` in {text}");
+    }
+    let (memory, run) = run_memory(&dir);
+    assert_eq!(memory.last_completed_stage(run).unwrap(), 0);
+}

@@ -6,8 +6,8 @@ pub mod heuristic;
 pub mod openai;
 pub mod probe;
 pub mod replay;
-pub mod retry;
 pub mod reply;
+pub mod retry;
 
 pub use heuristic::Heuristic;
 pub use openai::{OpenAi, OpenAiConfig, Structured};

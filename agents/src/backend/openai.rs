@@ -140,11 +140,16 @@ impl OpenAiConfig {
             c.timeout = Duration::from_secs_f64(s);
         }
         if let Some(t) = nonempty("OGR_VLM_RETRY_BUDGET_S") {
-            let s: f64 = t.trim().parse().ok().filter(|s: &f64| s.is_finite() && *s >= 0.0).ok_or_else(|| {
-                VlmError::Config(format!(
-                    "OGR_VLM_RETRY_BUDGET_S = `{t}` is not a number of seconds (0 or more)"
-                ))
-            })?;
+            let s: f64 = t
+                .trim()
+                .parse()
+                .ok()
+                .filter(|s: &f64| s.is_finite() && *s >= 0.0)
+                .ok_or_else(|| {
+                    VlmError::Config(format!(
+                        "OGR_VLM_RETRY_BUDGET_S = `{t}` is not a number of seconds (0 or more)"
+                    ))
+                })?;
             c.retry_budget = Duration::from_secs_f64(s.min(86_400.0));
         }
         if let Some(f) = nonempty("OGR_VLM_MAX_TOKENS_FIELD") {

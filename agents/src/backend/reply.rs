@@ -153,7 +153,11 @@ fn replace_lone_surrogates(body: &str) -> String {
                     i += 12;
                     continue;
                 }
-                out.push_str(if high || low { "\\ufffd" } else { &body[i..i + 6] });
+                out.push_str(if high || low {
+                    "\\ufffd"
+                } else {
+                    &body[i..i + 6]
+                });
                 i += 6;
                 backslashes = 0;
                 continue;
@@ -196,9 +200,11 @@ fn tool_call_text(calls: Option<&Value>) -> Option<String> {
 /// content answer would hold; `None` when no string field defines `fn reward`.
 fn script_blocks(args: &Value) -> Option<String> {
     let obj = args.as_object()?;
-    let (key, script) = obj
-        .iter()
-        .find_map(|(k, v)| v.as_str().filter(|s| s.contains("fn reward")).map(|s| (k, s)))?;
+    let (key, script) = obj.iter().find_map(|(k, v)| {
+        v.as_str()
+            .filter(|s| s.contains("fn reward"))
+            .map(|s| (k, s))
+    })?;
     let mut out = format!("```rhai\n{}\n```\n", script.trim_end());
     let rest: serde_json::Map<String, Value> = obj
         .iter()

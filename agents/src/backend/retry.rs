@@ -16,7 +16,9 @@ pub fn retry_after(value: &str, now: SystemTime) -> Option<Duration> {
     }
     let at = http_date_secs(v)?;
     let now = now.duration_since(UNIX_EPOCH).ok()?.as_secs_f64();
-    Some(Duration::from_secs_f64((at as f64 - now).clamp(0.0, 86_400.0)))
+    Some(Duration::from_secs_f64(
+        (at as f64 - now).clamp(0.0, 86_400.0),
+    ))
 }
 
 const MONTHS: [&str; 12] = [

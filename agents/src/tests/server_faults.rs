@@ -124,10 +124,15 @@ fn answers_as_tool_calls_parse_like_content_answers() {
             .unwrap();
         let m = &raw["choices"][0]["message"];
         assert!(m["content"].as_str().unwrap_or("").is_empty(), "{raw}");
-        assert!(m["tool_calls"][0]["function"]["arguments"].is_string(), "{raw}");
+        assert!(
+            m["tool_calls"][0]["function"]["arguments"].is_string(),
+            "{raw}"
+        );
         assert_eq!(raw["choices"][0]["finish_reason"], "tool_calls");
         // The probe (what `ogr vlm check` sends) reads such a server's answers too.
-        let c = client(&s.url, |c| c.structured = crate::backend::Structured::JsonSchema);
+        let c = client(&s.url, |c| {
+            c.structured = crate::backend::Structured::JsonSchema
+        });
         let report = probe(&c, true, true);
         assert!(report.first_error().is_none(), "{report:?}");
     }
@@ -162,13 +167,15 @@ fn retry_after_as_an_http_date_is_waited_for_within_the_retry_budget() {
     assert!(d.retry_budget >= Duration::from_secs(9) && d.max_backoff >= Duration::from_secs(9));
     // A rate-limited server that names a date two seconds ahead: the client waits for
     // it (not its own 10 ms backoff), then succeeds.
-    let limited = || Fault::Raw {
+    let limited = || {
+        Fault::Raw {
         status: 429,
         headers: vec![(
             "Retry-After".into(),
             http_date(SystemTime::now() + Duration::from_secs(3)),
         )],
         body: r#"{"error": {"message": "Rate limit reached", "type": "requests", "code": "rate_limit_exceeded"}}"#.into(),
+    }
     };
     let s = server(ServerSpec {
         faults: vec![(0, limited())],
@@ -176,7 +183,11 @@ fn retry_after_as_an_http_date_is_waited_for_within_the_retry_budget() {
     });
     let t = Instant::now();
     client(&s.url, |_| {}).call(&text_request()).unwrap();
-    assert!(t.elapsed() >= Duration::from_millis(1900), "{:?}", t.elapsed());
+    assert!(
+        t.elapsed() >= Duration::from_millis(1900),
+        "{:?}",
+        t.elapsed()
+    );
     assert_eq!(s.seen().len(), 2);
     // A wait past the budget ends the call at once, saying why.
     let s = server(ServerSpec {
@@ -212,7 +223,10 @@ fn a_spent_quota_is_no_rate_limit() {
     assert_eq!(s.seen().len(), 1, "not retried");
     // A real rate limit still is retried, and is not unrecoverable.
     let s = server(ServerSpec {
-        fail_from: Some((0, Fault::Status(429, r#"{"error": {"code": "rate_limit_exceeded"}}"#.into()))),
+        fail_from: Some((
+            0,
+            Fault::Status(429, r#"{"error": {"code": "rate_limit_exceeded"}}"#.into()),
+        )),
         ..ServerSpec::new(Dialect::OpenAi, "m")
     });
     let e = client(&s.url, |_| {}).call(&text_request()).unwrap_err();
@@ -245,13 +259,19 @@ fn empty_replies_byte_order_marks_and_lone_surrogates_are_retried_or_read() {
         .unwrap();
     assert_eq!(got.value, want);
     assert_eq!(got.exchanges.len(), 2);
-    assert!(got.exchanges[0].problem.as_deref().unwrap().contains("no text content"));
+    assert!(got.exchanges[0]
+        .problem
+        .as_deref()
+        .unwrap()
+        .contains("no text content"));
     let last = got.exchanges[1].request.messages.last().unwrap().text();
     assert!(last.contains("Your reply was empty"), "{last}");
     // A body behind a byte-order mark, and one with a lone surrogate in its text, are
     // read (the surrogate as U+FFFD).
     let completion = |content: &str| {
-        format!(r#"{{"choices": [{{"message": {{"role": "assistant", "content": "{content}"}}, "finish_reason": "stop"}}]}}"#)
+        format!(
+            r#"{{"choices": [{{"message": {{"role": "assistant", "content": "{content}"}}, "finish_reason": "stop"}}]}}"#
+        )
     };
     for (body, want) in [
         (format!("\u{feff}{}", completion("ok")), "ok"),
@@ -344,11 +364,19 @@ fn no_request_exceeds_its_budget_and_a_repair_resends_an_excerpt_of_a_huge_reply
     assert_eq!(got.exchanges.len(), 3);
     for x in &got.exchanges {
         let size = x.request.system.len()
-            + x.request.messages.iter().map(|m| m.text().len()).sum::<usize>();
+            + x.request
+                .messages
+                .iter()
+                .map(|m| m.text().len())
+                .sum::<usize>();
         assert!(size <= budget, "{size} > {budget}");
     }
     let resent = got.exchanges[2].request.messages[1].text();
-    assert!(resent.contains("left out") && resent.len() < 3000, "{}", resent.len());
+    assert!(
+        resent.contains("left out") && resent.len() < 3000,
+        "{}",
+        resent.len()
+    );
     // A budget the smallest prompt cannot meet sends nothing and says what it needs.
     a.settings.prompt_chars = PerRole::uniform(floor - 1);
     let e = a.score(&ctx, Call::text(1, 0, 0)).unwrap_err();

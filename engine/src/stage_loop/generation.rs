@@ -242,7 +242,10 @@ impl Loop<'_> {
             s,
             Some(b),
             "reward-generator-fallback",
-            format!("{e}; the parent's reward is reused"),
+            format!(
+                "{e} (backend {}); the parent's reward is reused",
+                self.opts.vlm.name()
+            ),
         )?;
         Ok(
             match script_reward(&format!("stage{s}-branch{b}.rhai"), &script, registry, cfg) {

@@ -13,9 +13,10 @@
 //! parent's artefact, or a neutral default) and the fault is recorded; a reward that
 //! fails mid-training stops its branch, which is marked failed and cannot win. A backend
 //! that is gone does: it is checked before the first stage ([`Vlm::preflight`]), and
-//! `vlm.stop_after_failures` unrecoverable errors in a row (bad key, unknown model, no
-//! server) stop the run before the stage in progress completes, so `--resume` runs
-//! that stage again.
+//! `vlm.stop_after_failures` unrecoverable errors in a row (bad key, unknown model,
+//! spent quota, no server), a stage most of whose agent calls the backend did not
+//! answer, and a stage whose every branch failed stop the run before the stage in
+//! progress completes, so `--resume` runs that stage again.
 
 use crate::executor::Executor;
 use crate::experiment::report::{self, ReportError};
@@ -112,6 +113,33 @@ pub enum TrainError {
         failures: u32,
         /// The last error.
         last: String,
+    },
+    /// Most of a stage's agent calls got no answer from the backend (every call
+    /// retried to exhaustion: a dead proxy, a server that keeps failing); the stage was
+    /// not completed.
+    #[error("stage {stage}: the VLM backend {backend} gave no answer to {failed} of the stage's {calls} agent calls (last: {last})\nThe run stops here: a stage run on fallbacks trains nothing the agents designed (stage {stage} is not complete); fix the backend (`ogr vlm check`), then continue with `ogr train --resume`.")]
+    BackendFailing {
+        /// The stage in progress.
+        stage: u32,
+        /// The backend's name (`openai:<model>`).
+        backend: String,
+        /// Calls without an answer.
+        failed: u32,
+        /// The stage's agent calls so far.
+        calls: u32,
+        /// The last error.
+        last: String,
+    },
+    /// Every branch of a stage failed: the stage trained nothing; it was not
+    /// completed.
+    #[error("stage {stage}: every branch failed, so nothing was trained (backend {backend}):\n{reasons}\nThe run stops here (stage {stage} is not complete); fix the cause, then continue with `ogr train --resume`.")]
+    NoBranchTrained {
+        /// The stage.
+        stage: u32,
+        /// The backend's name.
+        backend: String,
+        /// Each branch's failure, one line each.
+        reasons: String,
     },
 }
 
@@ -379,7 +407,7 @@ impl<'a> Loop<'a> {
                     stage,
                     branch,
                     &format!("{}-fallback", e.role.name()),
-                    format!("{e}; {fallback}"),
+                    format!("{e} (backend {}); {fallback}", self.opts.vlm.name()),
                 )?;
                 Ok(None)
             }
@@ -413,16 +441,55 @@ impl<'a> Loop<'a> {
 
     /// Stops the run when the backend has failed `vlm.stop_after_failures` calls in a
     /// row for good (stage `s` is left incomplete, for `--resume`).
+    /// Also stops it when most of the stage's agent calls got no answer.
     fn check_backend(&self, s: u32) -> Result<(), TrainError> {
-        match self.health.gone(self.cfg.vlm.stop_after_failures) {
-            Some((failures, last)) => Err(TrainError::BackendGone {
+        if let Some((failures, last)) = self.health.gone(self.cfg.vlm.stop_after_failures) {
+            return Err(TrainError::BackendGone {
                 stage: s,
                 backend: self.opts.vlm.name(),
                 failures,
                 last,
+            });
+        }
+        match self.health.mostly_unanswered() {
+            Some((failed, calls, last)) => Err(TrainError::BackendFailing {
+                stage: s,
+                backend: self.opts.vlm.name(),
+                failed,
+                calls,
+                last,
             }),
             None => Ok(()),
         }
+    }
+
+    /// Stops the run when every branch of stage `s` failed (the stage is left
+    /// incomplete, for `--resume`).
+    fn check_trained(&self, s: u32, branches: &[BranchSummary]) -> Result<(), TrainError> {
+        if branches.iter().any(|b| b.test.is_some()) {
+            return Ok(());
+        }
+        let reasons: Vec<String> = branches
+            .iter()
+            .map(|b| {
+                format!(
+                    "  branch {}: {}",
+                    b.branch,
+                    b.failure.as_deref().unwrap_or("no test")
+                )
+            })
+            .collect();
+        self.fault(
+            s,
+            None,
+            "no-branch",
+            "every branch failed; the run stops".into(),
+        )?;
+        Err(TrainError::NoBranchTrained {
+            stage: s,
+            backend: self.opts.vlm.name(),
+            reasons: reasons.join("\n"),
+        })
     }
 
     fn run(self, first: u32, mut best: Learner) -> Result<RunOutcome, TrainError> {
@@ -511,6 +578,7 @@ impl<'a> Loop<'a> {
         let t0 = Instant::now();
         let cfg = &self.cfg;
         self.opts.observer.stage_started(s, stages, cfg.branches);
+        self.health.begin_stage();
         // 1. Reload the registry: a maintainer may have added variables since the last
         //    stage.
         let registry = self.load_registry()?;
@@ -545,6 +613,8 @@ impl<'a> Loop<'a> {
         let mut runs = self.train(s, &plans, start)?;
         // 5. Record each branch: its test, scored clips and checkpoint, or its failure.
         let summaries = self.record(s, &mut runs, &plans, parent)?;
+        self.check_backend(s)?;
+        self.check_trained(s, &summaries)?;
         // 6. Choose the branch that seeds the next stage (or keep the parent).
         let (chosen, kept_parent, note) = self.choose(s, &view, start, &summaries)?;
         self.check_backend(s)?;
