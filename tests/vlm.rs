@@ -119,3 +119,141 @@ fn train_stops_with_a_clear_message_when_the_key_is_wrong() {
     }
     assert!(!tmp.path().join("run").exists(), "nothing written");
 }
+
+#[test]
+fn resume_keeps_the_runs_backend_and_stops_while_it_is_dead() {
+    use ogr_agents::loopback::Fault;
+    let tmp = tempfile::tempdir().unwrap();
+    let revoked = || {
+        Fault::Status(
+            401,
+            r#"{"error": {"message": "Incorrect API key provided."}}"#.into(),
+        )
+    };
+    // The key is revoked once the preflight and the first calls have passed.
+    let s = server(ServerSpec {
+        fail_from: Some((4, revoked())),
+        ..ServerSpec::new(Dialect::OpenAi, "gpt-4o")
+    });
+    let env = [
+        ("OGR_VLM_BASE_URL", s.url.as_str()),
+        ("OGR_VLM_MODEL", "gpt-4o"),
+        ("OGR_VLM_STRUCTURED", "json_schema"),
+        ("OGR_VLM_MAX_RETRIES", "0"),
+    ];
+    let train = [
+        "train", "--preset", "tiny", "--vlm", "openai", "--out", "run",
+    ];
+    let (code, out, err) = ogr(&train, &env, tmp.path());
+    assert_ne!(code, 0, "{out}{err}");
+    assert!(
+        err.contains("--resume") && err.contains("openai:gpt-4o"),
+        "{err}"
+    );
+    let config = std::fs::read_to_string(tmp.path().join("run/config.toml")).unwrap();
+    for words in [
+        "[vlm.backend]",
+        "kind = \"openai\"",
+        "model = \"gpt-4o\"",
+        &s.url,
+        "json_schema",
+    ] {
+        assert!(config.contains(words), "`{words}` in {config}");
+    }
+    // Resumed as README says, with no backend named and none of the variables set:
+    // the run's own backend, which is still dead, so the run stops saying why.
+    let resume = ["train", "--resume", "run"];
+    let quiet = [("OGR_VLM_MAX_RETRIES", "0")];
+    let (code, out, err) = ogr(&resume, &quiet, tmp.path());
+    assert_ne!(code, 0, "{out}{err}");
+    assert!(
+        out.contains(&format!(
+            "resuming with the run's backend openai:gpt-4o at {}",
+            s.url
+        )),
+        "{out}"
+    );
+    assert!(
+        err.contains("Incorrect API key") && err.contains("openai:gpt-4o"),
+        "{err}"
+    );
+    // The server comes back: the resumed run finishes through it.
+    s.set_fail_from(None);
+    let before = s.seen().len();
+    let (code, out, err) = ogr(&resume, &quiet, tmp.path());
+    assert_eq!(code, 0, "{out}{err}");
+    let after = s.seen();
+    assert!(
+        after.len() > before + 10,
+        "{} requests",
+        after.len() - before
+    );
+    assert!(
+        after[before..].iter().all(|r| r.status == 200),
+        "every call answered"
+    );
+    assert!(
+        after[before..]
+            .iter()
+            .any(|r| r.body.get("response_format").is_some()),
+        "the recorded structured-output mode is used"
+    );
+    // `--vlm` still chooses another backend, and says so.
+    let (code, out, err) = ogr(
+        &["train", "--resume", "run", "--vlm", "heuristic"],
+        &[],
+        tmp.path(),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("resuming with --vlm heuristic"), "{out}");
+}
+
+#[test]
+fn vlm_check_reads_a_server_that_answers_in_tool_calls() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = server(ServerSpec {
+        shape: Shape::ToolCalls,
+        ..ServerSpec::new(Dialect::Vllm, "Qwen2.5-VL-7B")
+    });
+    let (code, out, err) = ogr(
+        &["vlm", "check"],
+        &[
+            ("OGR_VLM_BASE_URL", &s.url),
+            ("OGR_VLM_MODEL", "Qwen2.5-VL-7B"),
+            ("OGR_VLM_STRUCTURED", "json_schema"),
+        ],
+        tmp.path(),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    for what in ["text", "image", "structured"] {
+        assert!(
+            out.lines()
+                .any(|l| l.starts_with(what) && l.contains("accepted in")),
+            "{what}: {out}"
+        );
+    }
+}
+
+#[test]
+fn a_seed_past_what_the_configuration_holds_is_refused_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (code, out, err) = ogr(
+        &[
+            "train",
+            "--preset",
+            "tiny",
+            "--seed",
+            "9223372036854775808",
+            "--out",
+            "run",
+        ],
+        &[],
+        tmp.path(),
+    );
+    assert_ne!(code, 0, "{out}{err}");
+    assert!(
+        err.contains("--seed 9223372036854775808") && err.contains("2^63"),
+        "{err}"
+    );
+    assert!(!tmp.path().join("run").exists());
+}

@@ -9,6 +9,7 @@ pub mod experiment;
 pub mod registry;
 pub mod review;
 pub mod reward;
+pub mod run_backend;
 pub mod sim;
 pub mod train;
 pub mod vlm;

@@ -31,10 +31,11 @@ pub struct TrainArgs {
     /// overtaking, merging, intersection-left, intersection-straight or intersection-right.
     #[arg(long)]
     scenario: Option<String>,
-    /// The VLM backend: heuristic (embedded, no network), openai (OGR_VLM_* variables)
-    /// or replay (answers from a recording, see --replay).
-    #[arg(long, default_value = "heuristic")]
-    vlm: String,
+    /// The VLM backend: heuristic (embedded, no network; the default), openai
+    /// (OGR_VLM_* variables) or replay (answers from a recording, see --replay). With
+    /// --resume, the run's own backend unless given.
+    #[arg(long)]
+    vlm: Option<String>,
     /// The recording --vlm replay answers from.
     #[arg(long)]
     replay: Option<PathBuf>,
@@ -125,7 +126,10 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         table.insert("scenario".into(), toml::Value::String(s.clone()));
     }
     if let Some(seed) = args.seed {
-        table.insert("seed".into(), toml::Value::Integer(seed as i64));
+        let seed = i64::try_from(seed).map_err(|_| {
+            anyhow!("--seed {seed}: a seed is at most 2^63 − 1 = {} (config.toml holds it as a TOML integer)", i64::MAX)
+        })?;
+        table.insert("seed".into(), toml::Value::Integer(seed));
     }
     lay_executor(&mut table, args)?;
     let origin = args
@@ -262,20 +266,37 @@ impl Observer for Bars {
 
 /// Runs `ogr train`.
 pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
-    let vlm = backend(&args.vlm, args.replay.as_ref(), args.record.as_ref())?;
     let prompts = match &args.prompts {
         Some(dir) => Prompts::with_overrides(dir).map_err(|e| anyhow!("{e}"))?,
         None => Prompts::embedded(),
     };
     let bars = Bars::new();
-    let cfg = match &args.resume {
-        Some(dir) => resumed(dir, &args)?,
-        None => resolve(&args)?,
+    // The backend: the run's own on --resume (unless --vlm is given), recorded in
+    // config.toml for a new run.
+    let (cfg, vlm, vlm_kind) = match &args.resume {
+        Some(dir) => {
+            let cfg = resumed(dir, &args)?;
+            let (vlm, kind, line) = super::run_backend::for_resume(
+                cfg.vlm.backend.as_ref(),
+                args.vlm.as_deref(),
+                args.replay.as_ref(),
+                args.record.as_ref(),
+            )?;
+            println!("{line}");
+            (cfg, vlm, kind)
+        }
+        None => {
+            let kind = args.vlm.clone().unwrap_or_else(|| "heuristic".into());
+            let vlm = backend(&kind, args.replay.as_ref(), args.record.as_ref())?;
+            let mut cfg = resolve(&args)?;
+            cfg.vlm.backend = Some(super::run_backend::record(&kind, args.replay.as_ref())?);
+            (cfg, vlm, kind)
+        }
     };
     let executor = branch::executor(
         &cfg,
         &JobBackend {
-            vlm: args.vlm.clone(),
+            vlm: vlm_kind,
             replay: args.replay.clone(),
             prompts: args.prompts.clone(),
         },
@@ -546,15 +567,14 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<ExitCode> {
         println!("{}", ogr_engine::vlm_usage::stage_line(&usage, s));
         for u in usage.iter().filter(|u| u.stage == s) {
             println!(
-                "  {:<21} {} call(s), {} repair(s), {} fallback(s), {} error(s), largest prompt {} chars, {} + {} tokens",
+                "  {:<21} {} call(s), {} repair(s), {} fallback(s), {} error(s), largest prompt {} chars, {}",
                 u.role.map_or("all", ogr_agents::Role::name),
                 u.calls,
                 u.repairs,
                 u.fallbacks,
                 u.errors,
                 u.max_prompt_chars,
-                u.prompt_tokens,
-                u.completion_tokens
+                u.tokens()
             );
         }
         println!();
