@@ -386,7 +386,7 @@ impl VlmError {
             VlmError::Status {
                 status: 429, body, ..
             } => crate::backend::retry::is_quota_error(body),
-            VlmError::Status { status, .. } => matches!(status, 401 | 402 | 403 | 404),
+            VlmError::Status { status, .. } => matches!(status, 401..=404),
             VlmError::Unreachable { .. } | VlmError::Config(_) => true,
             _ => false,
         }
@@ -409,7 +409,11 @@ impl VlmError {
     /// 413 with one of [`CONTEXT_LIMIT_WORDS`]): a smaller request may succeed.
     pub fn is_context_limit(&self) -> bool {
         match self {
-            VlmError::Status { status, body, .. } if matches!(status, 400 | 413) => {
+            VlmError::Status {
+                status: 400 | 413,
+                body,
+                ..
+            } => {
                 let b = body.to_ascii_lowercase();
                 CONTEXT_LIMIT_WORDS.iter().any(|w| b.contains(w))
             }

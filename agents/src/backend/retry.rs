@@ -28,10 +28,7 @@ const DAYS: [&str; 7] = ["Thu", "Fri", "Sat", "Sun", "Mon", "Tue", "Wed"];
 
 /// Seconds since the Unix epoch of an HTTP date in any of its three forms.
 fn http_date_secs(v: &str) -> Option<i64> {
-    let words: Vec<&str> = v
-        .split(|c: char| c == ' ' || c == ',' || c == '-')
-        .filter(|w| !w.is_empty())
-        .collect();
+    let words: Vec<&str> = v.split([' ', ',', '-']).filter(|w| !w.is_empty()).collect();
     // IMF-fixdate / RFC 850: weekday day month year time GMT; asctime: weekday month
     // day time year.
     let (day, month, year, time) = match words.as_slice() {

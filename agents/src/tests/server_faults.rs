@@ -117,7 +117,7 @@ fn answers_as_tool_calls_parse_like_content_answers() {
         assert_eq!(reward.value.script, want_script, "{dialect:?}");
         assert_eq!(reward.exchanges.len(), 1);
         // What the server sent really was a tool call without content.
-        let raw: serde_json::Value = ureq::post(&c.url().to_string())
+        let raw: serde_json::Value = ureq::post(c.url())
             .send_json(c.body(&got.exchanges[0].request))
             .unwrap()
             .into_json()
