@@ -260,3 +260,40 @@ fn no_parser_panics_on_garbage() {
     }
     assert!(parse_score("{\"score\": 1e999, \"reasons\": []}").is_err());
 }
+
+#[test]
+fn a_term_kind_outside_dense_and_terminal_and_a_json_array_get_clear_repairs() {
+    let analysis = |kind: &str| {
+        format!(
+            r#"{{"diagnosis": "d", "terms": [{{"name": "progress", "meaning": "m", "kind": "{kind}", "range": [0, 1], "emphasis": 5}}], "serves_plan": ""}}"#
+        )
+    };
+    assert_eq!(
+        parse_reward_analysis(&analysis("Dense")).unwrap().terms[0].kind,
+        "dense"
+    );
+    let e = parse_reward_analysis(&analysis("shaping"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("terms[0].kind") && e.contains("\"terminal\""),
+        "{e}"
+    );
+    // A reward reply whose JSON block is an array of examples, not the proposals.
+    let script = "```rhai\nfn reward(obs) { #{ progress: obs.progress_step } }\n```\n";
+    let e = parse_reward_reply(&format!("{script}```json\n[{{\"progress\": 0.1}}]\n```"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("an array of 1 item(s)") && e.contains("new_variables"),
+        "{e}"
+    );
+    // A bare array of proposals is read as the list.
+    let r = parse_reward_reply(&format!(
+        "{script}```json\n[{{\"name\": \"gap_rear\", \"type\": \"float\"}}]\n```"
+    ))
+    .unwrap();
+    assert_eq!(r.proposals[0].name, "gap_rear");
+    let e = extract_json("[1, 2]").unwrap_err().to_string();
+    assert!(e.contains("an array of 2 item(s)"), "{e}");
+}
