@@ -10,6 +10,7 @@ pub mod interrupt;
 pub mod registry;
 pub mod review;
 pub mod reward;
+pub mod run_backend;
 pub mod sim;
 pub mod train;
 pub mod vlm;

@@ -7,6 +7,7 @@ pub mod openai;
 pub mod probe;
 pub mod replay;
 pub mod reply;
+pub mod retry;
 
 pub use heuristic::Heuristic;
 pub use openai::{OpenAi, OpenAiConfig, Structured};

@@ -10,5 +10,6 @@ mod prompts;
 mod registry_truth;
 mod repair;
 mod replay;
+mod server_faults;
 mod servers;
 mod tasks;
