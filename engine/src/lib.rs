@@ -9,7 +9,12 @@
 //! * [`memory`] — the SQLite memory module, one file per table group;
 //!   [`run_view`] — each role's context built from it.
 //! * [`baselines`] — the expert reward, fixed curricula and plan of the baselines.
-//! * [`stage_loop`] — the OGR loop (orchestrate, generate, train, test, reflect), resume.
+//! * [`stage_loop`] — the OGR loop (orchestrate, generate, dispatch the branches, reflect), resume;
+//!   [`branch`] — a branch as a job (files in, files out) and the worker a job runs
+//!   (train, regenerate the curriculum, test, clips), with no stage loop in it;
+//!   [`agent_calls`] — the agents of a run and the records their calls leave;
+//!   [`seeds`] — every seed and call key; [`summary`] — what a stage reports;
+//!   [`observer`] — progress reports; [`files`] — a run's files, with errors naming them.
 //! * [`trial`] — in-training tests, the target test, clip choice and the evaluation table;
 //!   [`behaviour_summary`] — what a clip shows of the ego's driving, from its steps.
 //! * [`scalars`] — each branch's `metrics.csv` and TensorBoard event file, per update.
@@ -22,19 +27,25 @@
 
 #![warn(missing_docs)]
 
+pub mod agent_calls;
 pub mod audit;
 pub mod baselines;
 pub mod behaviour_summary;
+pub mod branch;
 pub mod driving_env;
 pub mod executor;
 pub mod experiment;
+pub mod files;
 pub mod memory;
+pub mod observer;
 pub mod report;
 pub mod run_dir;
 pub mod run_view;
 pub mod scalars;
+pub mod seeds;
 pub mod stage_loop;
 pub mod suggest;
+pub mod summary;
 pub mod train_config;
 pub mod trial;
 pub mod vlm_usage;

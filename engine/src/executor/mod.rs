@@ -1,5 +1,5 @@
 //! Executors: who runs a stage's branch jobs. The stage loop writes each branch as a
-//! job directory (files in, [`crate::stage_loop::job`]), hands the directories to an
+//! job directory (files in, [`crate::branch::job`]), hands the directories to an
 //! executor, and imports what each job wrote back (files out). The [`Local`] executor
 //! runs the jobs on this process's threads; the [`Ray`] executor submits each as a Ray
 //! job (`ogr branch run DIR`) to a cluster that sees the run directory.

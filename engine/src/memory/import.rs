@@ -1,4 +1,4 @@
-//! Importing a branch job's memory: a job (`stage_loop::job`) writes what it records
+//! Importing a branch job's memory: a job (`branch::job`) writes what it records
 //! (episodes with their component sums, agent calls, regenerated curricula, faults)
 //! into a memory file of its own; the stage loop copies those rows into the run's
 //! memory, row for row in the job's order, under the run's id.

@@ -2,22 +2,19 @@
 //! analyses, each branch's reward and curriculum (with their fallbacks), review
 //! requests, and the curricula regenerated within a stage.
 
-use super::branch::BranchPlan;
-use super::job::BranchJob;
+use super::dispatch::BranchPlan;
 use super::{write_file, write_json, CallItem, Loop, TrainError};
 use crate::audit::{AuditJudge, Library};
 use crate::baselines;
+use crate::branch::restrict;
 use crate::memory::BranchId;
 use crate::run_view::{load_frames, RunView};
 use crate::train_config::{Method, TrainConfig};
 use ogr_agents::agents::{
     file_reviews, AcceptAll, AgentErrorKind, GeneratedReward, ReviewDraft, RewardJudge,
 };
-use ogr_agents::context::{
-    CurriculumAnalysis, CurriculumAnalystContext, CurriculumGeneratorContext, Plan, RewardAnalysis,
-    Verdict,
-};
-use ogr_agents::tasks::{Curriculum, TaskWeight};
+use ogr_agents::context::{CurriculumAnalysis, Plan, RewardAnalysis, Verdict};
+use ogr_agents::tasks::Curriculum;
 use ogr_agents::Role;
 use ogr_sandbox::{Registry, RewardProgram, ScriptSource};
 use std::path::Path;
@@ -282,10 +279,13 @@ impl Loop<'_> {
                 c,
                 "the parent's curriculum (or the easiest tasks) is used",
             )? {
-                Some(c) => self.restrict(c),
-                None => self.restrict(Curriculum {
-                    tasks: cctx.previous_curriculum.clone(),
-                }),
+                Some(c) => restrict(&self.target, c),
+                None => restrict(
+                    &self.target,
+                    Curriculum {
+                        tasks: cctx.previous_curriculum.clone(),
+                    },
+                ),
             },
         )
     }
@@ -321,81 +321,6 @@ impl Loop<'_> {
             self.memory.record_review(self.run, s, b, d, Some(&id))?;
         }
         Ok(())
-    }
-
-    /// Keeps the tasks of this run's target (renormalised); the easiest task when none
-    /// is left.
-    pub(super) fn restrict(&self, c: Curriculum) -> Curriculum {
-        let allowed: Vec<String> = self.target.tasks().iter().map(|t| t.to_string()).collect();
-        let mut tasks: Vec<TaskWeight> = c
-            .tasks
-            .into_iter()
-            .filter(|t| allowed.contains(&t.task) && t.weight > 0.0)
-            .collect();
-        let total: f64 = tasks.iter().map(|t| t.weight).sum();
-        if tasks.is_empty() {
-            tasks = vec![TaskWeight {
-                task: allowed[0].clone(),
-                weight: 1.0,
-            }];
-        } else {
-            tasks.iter_mut().for_each(|t| t.weight /= total);
-        }
-        Curriculum { tasks }
-    }
-
-    /// The curriculum of a branch regenerated mid-stage from its own recent episodes,
-    /// under the stage's `plan`.
-    pub(super) fn regenerate_curriculum(
-        &self,
-        job: &BranchJob,
-        seq: u32,
-        current: &Curriculum,
-    ) -> Result<Option<Curriculum>, TrainError> {
-        let cfg = &self.cfg;
-        let (s, b, plan) = (job.stage, job.branch, &job.stage_plan);
-        let metrics =
-            self.memory
-                .task_metrics(self.run, s, b, Some(cfg.schedule.curriculum_every))?;
-        let actx = CurriculumAnalystContext {
-            scenario: self.info.clone(),
-            stage: s,
-            objective: plan.curriculum_objective.clone(),
-            plan: plan.clone(),
-            metrics: metrics.clone(),
-            previous_curriculum: current.tasks.clone(),
-            dialogue: Vec::new(),
-        };
-        let call = self.call(s, b, CallItem::RegeneratedAnalysis(seq));
-        let a = self
-            .agents
-            .analyse_curriculum(&actx, self.target.scenario, call);
-        let Some(analysis) = self.settle(s, Some(b), a, "the curriculum is kept")? else {
-            return Ok(None);
-        };
-        // The parent's target test: of the last earlier stage that chose a branch.
-        let target = job.parent_target.clone();
-        let gctx = CurriculumGeneratorContext {
-            scenario: self.info.clone(),
-            stage: s,
-            analysis,
-            plan: plan.clone(),
-            metrics,
-            target,
-            previous_curriculum: current.tasks.clone(),
-            dialogue: Vec::new(),
-        };
-        let call = self.call(s, b, CallItem::RegeneratedCurriculum(seq));
-        let g = self
-            .agents
-            .generate_curriculum(&gctx, self.target.scenario, call);
-        let Some(c) = self.settle(s, Some(b), g, "the curriculum is kept")? else {
-            return Ok(None);
-        };
-        let c = self.restrict(c);
-        self.memory.record_curriculum(self.run, s, b, seq, &c)?;
-        write_json(&self.rd.curriculum(s, b, seq), &c.tasks)?;
-        Ok(Some(c))
     }
 }
 

@@ -18,14 +18,17 @@
 //! answer, and a stage whose every branch failed stop the run before the stage in
 //! progress completes, so `--resume` runs that stage again.
 
+use crate::agent_calls::{self, CallLog};
+use crate::branch::JobError;
 use crate::executor::Executor;
-use crate::memory::{Fault, Memory, MemoryError, RunId};
+use crate::files::FileError;
+use crate::memory::{Memory, MemoryError, RunId};
 use crate::report::{self, ReportError};
 use crate::run_dir::RunDir;
 use crate::run_view::RunView;
 use crate::train_config::{ConfigError, Target, TrainConfig};
 use crate::trial::{self, Driver, EvalTable, TrialError};
-use ogr_agents::agents::{AgentError, AgentSettings, Agents, Answer, Call};
+use ogr_agents::agents::{AgentError, Agents, Answer, Call};
 use ogr_agents::context::{variables_of, ScenarioInfo};
 use ogr_agents::glue::{RegistryLoadError, RegistrySource};
 use ogr_agents::prompts::Prompts;
@@ -39,16 +42,15 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-mod branch;
+mod dispatch;
 mod generation;
 mod health;
-pub mod job;
 mod reflection;
-mod seeds;
-mod summary;
 
-pub use seeds::{derive_seed, CallItem, TARGET_TEST_STREAM};
-pub use summary::{AgentCallTally, BranchSummary, KeptParent, PhaseTimes, StageSummary};
+pub use crate::branch::job;
+pub use crate::observer::{Observer, Quiet};
+pub use crate::seeds::{derive_seed, CallItem, TARGET_TEST_STREAM};
+pub use crate::summary::{AgentCallTally, BranchSummary, KeptParent, PhaseTimes, StageSummary};
 
 /// Why a run stopped.
 #[derive(Debug, thiserror::Error)]
@@ -90,6 +92,9 @@ pub enum TrainError {
     /// A test or evaluation episode could not be played.
     #[error("trial: {0}")]
     Trial(#[from] TrialError),
+    /// A branch job's files could not be written or imported.
+    #[error(transparent)]
+    Job(#[from] JobError),
     /// The review store could not be read or written.
     #[error("review store: {0}")]
     Review(#[from] ReviewError),
@@ -147,30 +152,17 @@ pub enum TrainError {
 }
 
 fn io(path: &Path, source: std::io::Error) -> TrainError {
-    TrainError::Io {
-        path: path.display().to_string(),
-        source,
+    crate::files::io(path, source).into()
+}
+
+impl From<FileError> for TrainError {
+    fn from(e: FileError) -> Self {
+        TrainError::Io {
+            path: e.path,
+            source: e.source,
+        }
     }
 }
-
-/// Progress reports (the CLI draws bars from them; tests ignore them).
-pub trait Observer: Sync {
-    /// A stage starts.
-    fn stage_started(&self, _stage: u32, _stages: u32, _branches: u32) {}
-    /// A branch has trained `episodes` of `target` episodes.
-    fn branch_progress(&self, _stage: u32, _branch: u32, _episodes: u32, _target: u32) {}
-    /// A branch has finished (trained and tested, or failed).
-    fn branch_finished(&self, _stage: u32, _branch: u32, _line: &str) {}
-    /// A stage is complete.
-    fn stage_finished(&self, _summary: &StageSummary) {}
-    /// Something worth telling the user.
-    fn note(&self, _message: &str) {}
-}
-
-/// An observer that reports nothing.
-#[derive(Debug, Default)]
-pub struct Quiet;
-impl Observer for Quiet {}
 
 /// What a run needs besides its configuration.
 pub struct TrainOptions<'a> {
@@ -348,15 +340,7 @@ impl<'a> Loop<'a> {
         opts: &'a TrainOptions<'a>,
     ) -> Result<Self, TrainError> {
         let target = cfg.target()?;
-        let mut agents = Agents::new(opts.vlm, opts.prompts);
-        agents.settings = AgentSettings {
-            repair_rounds: cfg.repair_rounds,
-            temperature: cfg.temperature,
-            max_tokens: cfg.vlm.max_tokens.clone(),
-            prompt_chars: cfg.vlm.prompt_chars.clone(),
-            // Attached always; a backend sends them only where configured to.
-            send_schema: true,
-        };
+        let agents = agent_calls::agents(&cfg, opts.vlm, opts.prompts);
         let info = target.info(cfg.task_text.as_deref());
         Ok(Loop {
             rd,
@@ -376,6 +360,16 @@ impl<'a> Loop<'a> {
         self.phases.lock().unwrap_or_else(|e| e.into_inner())
     }
 
+    /// Where this run's agent calls and faults are recorded.
+    fn log(&self) -> CallLog<'_> {
+        CallLog {
+            memory: &self.memory,
+            run: self.run,
+            observer: self.opts.observer,
+            vlm: self.opts.vlm,
+        }
+    }
+
     fn fault(
         &self,
         stage: u32,
@@ -383,24 +377,11 @@ impl<'a> Loop<'a> {
         kind: &str,
         message: String,
     ) -> Result<(), TrainError> {
-        self.opts.observer.note(&format!(
-            "stage {stage}{}: {kind}: {message}",
-            branch.map_or(String::new(), |b| format!(" branch {b}"))
-        ));
-        self.memory.record_fault(
-            self.run,
-            &Fault {
-                stage,
-                branch,
-                kind: kind.into(),
-                message,
-            },
-        )?;
-        Ok(())
+        Ok(self.log().fault(stage, branch, kind, message)?)
     }
 
-    /// Records an answer's exchanges (with the parsed value) and returns the value; on
-    /// an error records its exchanges and a fault, and returns None.
+    /// Records an answer (see [`CallLog::settle`]), counting its backend error toward
+    /// the run's health.
     fn settle<T: Serialize>(
         &self,
         stage: u32,
@@ -409,24 +390,7 @@ impl<'a> Loop<'a> {
         fallback: &str,
     ) -> Result<Option<T>, TrainError> {
         self.health.observe(result.as_ref().err());
-        match result {
-            Ok(a) => {
-                let parsed = serde_json::to_value(&a.value).ok();
-                self.memory
-                    .record_exchanges(self.run, &a.exchanges, parsed.as_ref())?;
-                Ok(Some(a.value))
-            }
-            Err(e) => {
-                self.memory.record_exchanges(self.run, &e.exchanges, None)?;
-                self.fault(
-                    stage,
-                    branch,
-                    &format!("{}-fallback", e.role.name()),
-                    format!("{e} (backend {}); {fallback}", self.opts.vlm.name()),
-                )?;
-                Ok(None)
-            }
-        }
+        Ok(self.log().settle(stage, branch, result, fallback)?)
     }
 
     /// The seed of (stage, branch, item), derived from the run's.
@@ -437,9 +401,7 @@ impl<'a> Loop<'a> {
     /// The call of (stage, branch, item): its key and its seed (an HTTP backend sends
     /// it folded into 0..2^31−1, `Sampling::wire_seed`).
     fn call(&self, stage: u32, branch: u32, item: CallItem) -> Call<'static> {
-        let mut c = Call::text(stage, branch, self.seed(stage, branch, item));
-        c.key.item = item.number();
-        c
+        agent_calls::call(self.cfg.seed, stage, branch, item)
     }
 
     fn timed<T>(&self, f: impl FnOnce() -> T) -> T {
@@ -688,13 +650,9 @@ impl<'a> Loop<'a> {
 }
 
 fn write_file(path: &Path, text: &str) -> Result<(), TrainError> {
-    if let Some(d) = path.parent() {
-        std::fs::create_dir_all(d).map_err(|e| io(d, e))?;
-    }
-    std::fs::write(path, text).map_err(|e| io(path, e))
+    Ok(crate::files::write_file(path, text)?)
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), TrainError> {
-    let text = serde_json::to_string_pretty(value).map_err(|e| io(path, e.into()))?;
-    write_file(path, &text)
+    Ok(crate::files::write_json(path, value)?)
 }

@@ -3,12 +3,13 @@
 //! that seeds the next stage (or the fallback does), and with `keep_parent` the policy
 //! the stage started from stays when the target test says it is better than the pick.
 
-use super::branch::{BranchPlan, BranchRun};
-use super::summary::branch_line;
+use super::dispatch::BranchPlan;
 use super::{BranchSummary, CallItem, KeptParent, Loop, TrainError};
+use crate::branch::{target_test, BranchRun};
 use crate::driving_env::outcome_name;
 use crate::memory::{BranchId, ClipRecord};
 use crate::run_view::{load_frames, RunView};
+use crate::summary::branch_line;
 use crate::trial::{self, DecisionTimes, PairedMerit};
 use ogr_agents::branch_choice;
 use ogr_agents::context::ScorerContext;
@@ -247,7 +248,14 @@ impl Loop<'_> {
         let t = Instant::now();
         let mut policy = start.try_clone()?;
         let mut sim = self.sim()?;
-        let played = self.target_test(s, &mut policy, &mut sim, &mut DecisionTimes::default())?;
+        let played = target_test(
+            &self.cfg,
+            &self.target,
+            s,
+            &mut policy,
+            &mut sim,
+            &mut DecisionTimes::default(),
+        )?;
         self.phases().testing += t.elapsed();
         self.memory
             .record_target_test(self.run, s, None, &played.rows)?;

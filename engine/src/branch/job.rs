@@ -20,25 +20,45 @@
 //!     output.json                BranchOutput, written last: the job finished
 //! ```
 
-use super::branch::BranchRun;
-use super::{io, write_json, Loop, Observer, TrainError, TrainOptions};
+use super::worker::{BranchRun, BranchWorker};
+use crate::agent_calls::{self, CallLog};
 use crate::driving_env::{outcome_by_name, outcome_name, StepTimes};
-use crate::executor::{JobFailure, Local};
-use crate::memory::Memory;
+use crate::files::{io, read_json, write_json, FileError};
+use crate::memory::{Memory, MemoryError};
+use crate::observer::Observer;
 use crate::run_dir::RunDir;
-use crate::train_config::TrainConfig;
+use crate::train_config::{ConfigError, TrainConfig};
 use crate::trial::TrialEpisode;
 use ogr_agents::context::{ClipInfo, Plan};
-use ogr_agents::glue::RegistrySource;
+use ogr_agents::glue::{RegistryLoadError, RegistrySource};
 use ogr_agents::prompts::Prompts;
 use ogr_agents::tasks::{Curriculum, TaskMetrics};
 use ogr_agents::Vlm;
-use ogr_policy::Learner;
-use ogr_sandbox::ReviewStore;
-use serde::de::DeserializeOwned;
+use ogr_policy::{Learner, PolicyError};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
+
+/// Why a job could not run, or its files not be written or imported (a branch that
+/// fails — its reward, its training — is an output with a failure, not this).
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    /// A file of the job could not be read or written.
+    #[error(transparent)]
+    File(#[from] FileError),
+    /// The job's memory failed.
+    #[error(transparent)]
+    Memory(#[from] MemoryError),
+    /// The job's configuration is not usable.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The parent or the trained policy could not be saved or loaded.
+    #[error("policy: {0}")]
+    Policy(#[from] PolicyError),
+    /// The job's registry does not load.
+    #[error("registry: {0}")]
+    Registry(#[from] RegistryLoadError),
+}
 
 /// `job.json`.
 pub const JOB_FILE: &str = "job.json";
@@ -171,7 +191,7 @@ fn relative(root: &Path, path: &Path) -> PathBuf {
 
 impl BranchOutput {
     /// The output of a branch run whose files lie under `out`, `wall` after its start.
-    fn of(r: &BranchRun, out: &Path, wall: Duration) -> BranchOutput {
+    pub(crate) fn of(r: &BranchRun, out: &Path, wall: Duration) -> BranchOutput {
         BranchOutput {
             branch: r.branch,
             failure: r.failure.clone(),
@@ -201,7 +221,11 @@ impl BranchOutput {
     }
 
     /// The branch run it describes, its files in `root` and its policy `policy`.
-    fn into_run(self, policy: Option<Learner>, root: &Path) -> Result<BranchRun, String> {
+    pub(crate) fn into_run(
+        self,
+        policy: Option<Learner>,
+        root: &Path,
+    ) -> Result<BranchRun, String> {
         let episodes = |records: &[EpisodeRecord]| {
             records
                 .iter()
@@ -241,25 +265,15 @@ impl BranchOutput {
     }
 }
 
-fn read_json<T: DeserializeOwned>(path: &Path) -> Result<T, TrainError> {
-    let text = std::fs::read_to_string(path).map_err(|e| io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| {
-        io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::InvalidData, e),
-        )
-    })
-}
-
 /// Writes the files in of `job` into `dir` (emptied first: a resumed stage runs
 /// again): the job, the run's configuration, the registry file and the parent.
-pub(super) fn prepare(
+pub fn prepare(
     dir: &Path,
     job: &BranchJob,
     cfg: &TrainConfig,
     registry: &RegistrySource,
     parent: &Learner,
-) -> Result<(), TrainError> {
+) -> Result<(), JobError> {
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(|e| io(dir, e))?;
     }
@@ -283,7 +297,7 @@ pub fn run_job(
     vlm: &dyn Vlm,
     prompts: &Prompts,
     observer: &dyn Observer,
-) -> Result<BranchOutput, TrainError> {
+) -> Result<BranchOutput, JobError> {
     let t0 = Instant::now();
     let job: BranchJob = read_json(&dir.join(JOB_FILE))?;
     let config = dir.join(CONFIG_FILE);
@@ -295,28 +309,24 @@ pub fn run_job(
         std::fs::remove_dir_all(&out).map_err(|e| io(&out, e))?;
     }
     std::fs::create_dir_all(&out).map_err(|e| io(&out, e))?;
-    let memory = Memory::open(&out.join(MEMORY_FILE))?;
-    let run = memory.start_run("branch-job", &cfg.scenario, cfg.seed, &text)?;
-    let opts = TrainOptions {
-        registry: RegistrySource::File(dir.join(REGISTRY_FILE)),
-        reviews: ReviewStore::new(dir.join("reviews")),
-        vlm,
-        prompts,
-        pause_for_review: false,
-        review_poll: Duration::from_secs(1),
-        observer,
-        executor: &Local,
-    };
+    let registry = RegistrySource::File(dir.join(REGISTRY_FILE)).load()?;
+    let rd = RunDir::new(&out);
     let output = {
-        let lp = Loop::new(RunDir::new(&out), cfg, memory, run, &opts)?;
-        let registry = lp.load_registry()?;
-        let r = lp.branch(&job, &registry, &parent);
+        let memory = Memory::open(&out.join(MEMORY_FILE))?;
+        let run = memory.start_run("branch-job", &cfg.scenario, cfg.seed, &text)?;
+        let log = CallLog {
+            memory: &memory,
+            run,
+            observer,
+            vlm,
+        };
+        let worker = BranchWorker::new(&cfg, &rd, log, agent_calls::agents(&cfg, vlm, prompts))?;
+        let r = worker.run(&job, &registry, &parent);
         if let Some(p) = &r.policy {
             p.save(&out.join(POLICY_DIR))?;
         }
         BranchOutput::of(&r, &out, t0.elapsed())
-        // The loop (and with it the job's memory) closes here, before output.json says
-        // the job is done.
+        // The job's memory closes here, before output.json says the job is done.
     };
     write_json(&out.join(OUTPUT_FILE), &output)?;
     Ok(output)
@@ -324,7 +334,7 @@ pub fn run_job(
 
 /// Moves every file under `from` into `to` at the same relative path, except the
 /// job's own records (its memory, output and checkpoint).
-fn move_files(from: &Path, to: &Path, top: bool) -> Result<(), TrainError> {
+pub(crate) fn move_files(from: &Path, to: &Path, top: bool) -> Result<(), JobError> {
     let entries = std::fs::read_dir(from).map_err(|e| io(from, e))?;
     for entry in entries {
         let entry = entry.map_err(|e| io(from, e))?;
@@ -344,62 +354,4 @@ fn move_files(from: &Path, to: &Path, top: bool) -> Result<(), TrainError> {
         }
     }
     Ok(())
-}
-
-impl Loop<'_> {
-    /// Imports what the job in `dir` wrote (`result`: what its executor said): its
-    /// memory rows into the run's memory and its files into the run directory. A job
-    /// that left no usable output is a failed branch. With the run, the job's own wall
-    /// time (zero without an output).
-    pub(super) fn import(
-        &self,
-        branch: u32,
-        dir: &Path,
-        result: Result<(), JobFailure>,
-    ) -> Result<(BranchRun, Duration), TrainError> {
-        let out = dir.join(OUT_DIR);
-        let output = result.and_then(|()| {
-            read_json::<BranchOutput>(&out.join(OUTPUT_FILE)).map_err(|e| JobFailure {
-                kind: "no-output",
-                message: e.to_string(),
-            })
-        });
-        let output = match output {
-            Ok(o) if o.branch == branch => o,
-            Ok(o) => {
-                let why = format!(
-                    "{}: the job wrote branch {}'s output",
-                    dir.display(),
-                    o.branch
-                );
-                return Ok((BranchRun::untrained(branch, Some(why)), Duration::ZERO));
-            }
-            Err(f) => {
-                return Ok((
-                    BranchRun::untrained(branch, Some(f.to_string())),
-                    Duration::ZERO,
-                ))
-            }
-        };
-        let wall = output.wall;
-        self.memory
-            .import_branch(self.run, &out.join(MEMORY_FILE))?;
-        move_files(&out, self.rd.root(), true)?;
-        // The trained checkpoint is loaded and removed: the stage records the live
-        // branches' checkpoints in the run directory (`checkpoints/`).
-        let policy = if output.trained {
-            let dir = out.join(POLICY_DIR);
-            let policy = Learner::load(&dir)?;
-            std::fs::remove_dir_all(&dir).map_err(|e| io(&dir, e))?;
-            Some(policy)
-        } else {
-            None
-        };
-        let run = output
-            .into_run(policy, self.rd.root())
-            .unwrap_or_else(|why| {
-                BranchRun::untrained(branch, Some(format!("{}: {why}", dir.display())))
-            });
-        Ok((run, wall))
-    }
 }

@@ -1,17 +1,24 @@
-//! The branches: each is written as a job and run by the run's executor ([`super::job`],
-//! `crate::executor`); in the job's process it trains from the parent policy on its
-//! reward and curriculum, then plays the in-training test, the target test and its
-//! clips.
+//! The branch worker: what a branch job runs, in the job's process, with no stage loop.
+//! From the parent policy it trains on the branch's reward and curriculum (the
+//! curriculum regenerated every `curriculum_every` episodes by the curriculum agents,
+//! under the stage's plan), then plays the in-training test on its curriculum's
+//! hardest task, the target test (the same episodes for every branch of the stage) and
+//! the clips among the target test's episodes, stratified by outcome. Everything it
+//! records goes to the job's own memory; the stage loop imports it.
 
-use super::job::{self, BranchJob};
-use super::{derive_seed, CallItem, Loop, TrainError, TARGET_TEST_STREAM};
+use super::job::{BranchJob, JobError};
+use crate::agent_calls::{self, CallLog};
 use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
-use crate::executor::InProcess;
+use crate::files::write_json;
 use crate::memory::{EpisodeSummary, MemoryError};
+use crate::run_dir::RunDir;
 use crate::scalars::{BranchLog, ScalarLogError, UpdateRecord};
+use crate::seeds::{derive_seed, CallItem, TARGET_TEST_STREAM};
+use crate::train_config::{Target, TrainConfig};
 use crate::trial::{self, Capture, DecisionTimes, Driver, TargetTest, TrialEpisode, TrialError};
-use ogr_agents::context::Plan;
-use ogr_agents::tasks::{Curriculum, TaskMetrics};
+use ogr_agents::agents::Agents;
+use ogr_agents::context::{CurriculumAnalystContext, CurriculumGeneratorContext, ScenarioInfo};
+use ogr_agents::tasks::{Curriculum, TaskMetrics, TaskWeight};
 use ogr_policy::{Learner, PolicyError, VecEnv};
 use ogr_sandbox::{EvalError, PrepareError, Registry, RewardProgram, ScriptSource};
 use ogr_sim::render::ClipRecorder;
@@ -22,7 +29,7 @@ use std::time::{Duration, Instant};
 
 /// Why a branch failed (its text is the branch's recorded failure).
 #[derive(Debug, thiserror::Error)]
-pub(super) enum BranchError {
+pub enum BranchError {
     /// The reward does not compile against the registry.
     #[error(transparent)]
     Reward(#[from] PrepareError),
@@ -49,7 +56,7 @@ pub(super) enum BranchError {
     Log(#[from] ScalarLogError),
     /// Regenerating the curriculum failed.
     #[error(transparent)]
-    Curriculum(Box<TrainError>),
+    Curriculum(Box<JobError>),
     /// The curriculum and the target have no task to test on.
     #[error("the target has no task")]
     NoTask,
@@ -67,41 +74,44 @@ pub(super) enum BranchError {
     },
 }
 
-/// One branch's pair, ready to train.
-pub(super) struct BranchPlan {
-    pub(super) branch: u32,
-    pub(super) seed: u64,
-    pub(super) reward: Option<String>,
-    pub(super) curriculum: Curriculum,
-    pub(super) failure: Option<String>,
-    /// The stage's plan (the curricula regenerated within the stage follow it too).
-    pub(super) stage_plan: Plan,
-}
-
-/// What a branch's job returns.
-pub(super) struct BranchRun {
-    pub(super) branch: u32,
-    pub(super) policy: Option<Learner>,
-    pub(super) failure: Option<String>,
-    pub(super) episodes: u32,
-    pub(super) test: Vec<TrialEpisode>,
-    pub(super) test_task: String,
+/// What a branch's job returns: its trained policy or its failure, its tests, clips
+/// and where its time went.
+pub struct BranchRun {
+    /// The branch.
+    pub branch: u32,
+    /// Its trained policy (None when it failed).
+    pub policy: Option<Learner>,
+    /// Why it failed, if it did.
+    pub failure: Option<String>,
+    /// Training episodes played.
+    pub episodes: u32,
+    /// The in-training test: greedy episodes on its curriculum's hardest task.
+    pub test: Vec<TrialEpisode>,
+    /// That task.
+    pub test_task: String,
     /// The target test, one row per target task (empty without one).
-    pub(super) target_test: Vec<TaskMetrics>,
+    pub target_test: Vec<TaskMetrics>,
     /// The target test's episodes (the clips are chosen among them).
-    pub(super) target_episodes: Vec<TrialEpisode>,
-    pub(super) clips: Vec<(TrialEpisode, PathBuf, Vec<PathBuf>)>,
-    pub(super) times: StepTimes,
-    pub(super) policy_time: Duration,
-    pub(super) update_time: Duration,
-    pub(super) agent_time: Duration,
-    pub(super) test_time: Duration,
-    pub(super) render_time: Duration,
+    pub target_episodes: Vec<TrialEpisode>,
+    /// The clips: each episode replayed with the recorder, its GIF and key frames.
+    pub clips: Vec<(TrialEpisode, PathBuf, Vec<PathBuf>)>,
+    /// Simulation and reward time.
+    pub times: StepTimes,
+    /// Policy time (inference and updates).
+    pub policy_time: Duration,
+    /// Of which updates.
+    pub update_time: Duration,
+    /// Agent time (curriculum regenerations).
+    pub agent_time: Duration,
+    /// Test time.
+    pub test_time: Duration,
+    /// Clip rendering time.
+    pub render_time: Duration,
 }
 
 impl BranchRun {
     /// A branch that has not trained (yet): nothing but `failure`, if any.
-    pub(super) fn untrained(branch: u32, failure: Option<String>) -> BranchRun {
+    pub fn untrained(branch: u32, failure: Option<String>) -> BranchRun {
         BranchRun {
             branch,
             policy: None,
@@ -122,115 +132,48 @@ impl BranchRun {
     }
 }
 
-impl Loop<'_> {
-    /// The target test of stage `s` (see [`trial::target_test`]) of `policy`: the same
-    /// episodes for every branch of the stage and for the policy it started from.
-    pub(super) fn target_test(
-        &self,
-        s: u32,
-        policy: &mut Learner,
-        sim: &mut SimEnv,
-        times: &mut DecisionTimes,
-    ) -> Result<TargetTest, TrialError> {
-        let cfg = &self.cfg;
-        if cfg.target_test_episodes == 0 {
-            return Ok(TargetTest::default());
-        }
-        let tasks = self.target.test_tasks();
-        trial::target_test(
-            &mut Driver::Policy(policy),
-            sim,
-            &tasks,
-            cfg.target_test_episodes,
-            |i| {
-                derive_seed(
-                    cfg.seed,
-                    s,
-                    TARGET_TEST_STREAM,
-                    CallItem::TargetTestEpisode(i),
-                )
-            },
-            cfg.decision_interval,
-            times,
-        )
+/// One branch's worker: the run's configuration, the job's memory and files, the
+/// agents that regenerate its curriculum.
+pub struct BranchWorker<'a> {
+    cfg: &'a TrainConfig,
+    target: Target,
+    info: ScenarioInfo,
+    rd: &'a RunDir,
+    log: CallLog<'a>,
+    agents: Agents<'a>,
+}
+
+impl<'a> BranchWorker<'a> {
+    /// A worker writing its files under `rd` (the job's `out/`) and its records to
+    /// `log`, calling the agents through `agents`.
+    pub fn new(
+        cfg: &'a TrainConfig,
+        rd: &'a RunDir,
+        log: CallLog<'a>,
+        agents: Agents<'a>,
+    ) -> Result<Self, JobError> {
+        let target = cfg.target()?;
+        let info = target.info(cfg.task_text.as_deref());
+        Ok(BranchWorker {
+            cfg,
+            target,
+            info,
+            rd,
+            log,
+            agents,
+        })
     }
 
-    /// Trains and tests every branch of `plans` from `start`: each with a reward is
-    /// written as a job ([`super::job`]), the run's executor runs the jobs, and what
-    /// they wrote is imported in branch order. The results in branch order.
-    pub(super) fn train(
-        &self,
-        s: u32,
-        plans: &[BranchPlan],
-        start: &Learner,
-    ) -> Result<Vec<BranchRun>, TrainError> {
-        // What a curriculum regeneration reads of the run, the same for every branch.
-        let parent_target = match self.memory.parent_of(self.run, s)? {
-            Some(p) => self.memory.target_test(self.run, p.stage, Some(p.branch))?,
-            None => Vec::new(),
-        };
-        let t = Instant::now();
-        let mut dirs = Vec::new();
-        for p in plans {
-            let Some(reward) = &p.reward else { continue };
-            let job = BranchJob {
-                stage: s,
-                branch: p.branch,
-                seed: p.seed,
-                reward: reward.clone(),
-                curriculum: p.curriculum.clone(),
-                failure: p.failure.clone(),
-                parent_target: parent_target.clone(),
-                stage_plan: p.stage_plan.clone(),
-            };
-            let dir = self.rd.job(s, p.branch);
-            job::prepare(&dir, &job, &self.cfg, &self.opts.registry, start)?;
-            dirs.push((p.branch, dir));
-        }
-        let paths: Vec<PathBuf> = dirs.iter().map(|(_, d)| d.clone()).collect();
-        let opts = self.opts;
-        let worker = |dir: &std::path::Path| {
-            job::run_job(dir, opts.vlm, opts.prompts, opts.observer)
-                .map(|_| ())
-                .map_err(|e| e.to_string())
-        };
-        let in_process = InProcess {
-            threads: self.cfg.worker_threads(),
-            run: &worker,
-        };
-        let mut files = t.elapsed();
-        let t = Instant::now();
-        let results = opts.executor.execute(&paths, &in_process);
-        let executor_wall = t.elapsed();
-        let t = Instant::now();
-        let mut longest = Duration::ZERO;
-        let mut results = dirs.into_iter().zip(results);
-        let mut runs = Vec::new();
-        for p in plans {
-            if p.reward.is_none() {
-                self.opts.observer.branch_finished(s, p.branch, "no reward");
-                runs.push(BranchRun::untrained(p.branch, p.failure.clone()));
-                continue;
-            }
-            let Some(((b, dir), result)) = results.next() else {
-                break;
-            };
-            let (run, wall) = self.import(b, &dir, result)?;
-            longest = longest.max(wall);
-            runs.push(run);
-        }
-        files += t.elapsed();
-        let mut ph = self.phases();
-        ph.job_files += files;
-        ph.executor_wall += executor_wall;
-        ph.longest_branch += longest;
-        Ok(runs)
+    /// A simulator of the run's scenario and controller.
+    fn sim(&self) -> Result<SimEnv, SimError> {
+        SimEnv::new(self.target.scenario, self.cfg.sim_config())
     }
 
-    /// Trains one branch of a job from `best` and tests it (in the job's process).
-    pub(super) fn branch(&self, job: &BranchJob, registry: &Registry, best: &Learner) -> BranchRun {
+    /// Trains the branch of `job` from `parent` on `registry` and tests it; a failure
+    /// (its reward, its training) is the run's `failure`.
+    pub fn run(&self, job: &BranchJob, registry: &Registry, parent: &Learner) -> BranchRun {
         let mut out = BranchRun::untrained(job.branch, job.failure.clone());
-        match self.train_branch(job, registry, best, &mut out) {
+        match self.train_branch(job, registry, parent, &mut out) {
             Ok(policy) => out.policy = Some(policy),
             Err(why) => out.failure = Some(why.to_string()),
         }
@@ -244,7 +187,7 @@ impl Loop<'_> {
         best: &Learner,
         out: &mut BranchRun,
     ) -> Result<Learner, BranchError> {
-        let cfg = &self.cfg;
+        let cfg = self.cfg;
         let (s, b) = (job.stage, job.branch);
         let src = ScriptSource::rhai(format!("stage{s}-branch{b}.rhai"), job.reward.clone());
         let mut envs = Vec::new();
@@ -304,11 +247,11 @@ impl Loop<'_> {
                     }
                 })
                 .collect();
-            self.memory.record_episodes(self.run, &rows)?;
+            self.log.memory.record_episodes(self.log.run, &rows)?;
             if let Some(u) = &last {
                 log.update(u, &rows)?;
             }
-            self.opts
+            self.log
                 .observer
                 .branch_progress(s, b, out.episodes.min(target), target);
             if let Err(e) = trained {
@@ -344,7 +287,7 @@ impl Loop<'_> {
         let mut sim = self.sim()?;
         let mut times = DecisionTimes::default();
         for i in 0..cfg.test_episodes {
-            let seed = self.seed(s, b, CallItem::TestEpisode(i));
+            let seed = derive_seed(cfg.seed, s, b, CallItem::TestEpisode(i));
             out.test.push(trial::play(
                 &mut Driver::Policy(&mut policy),
                 &mut sim,
@@ -355,7 +298,7 @@ impl Loop<'_> {
                 &mut times,
             )?);
         }
-        let target = self.target_test(s, &mut policy, &mut sim, &mut times)?;
+        let target = target_test(cfg, &self.target, s, &mut policy, &mut sim, &mut times)?;
         out.target_test = target.rows;
         out.target_episodes = target.episodes;
         out.test_time += t.elapsed();
@@ -412,6 +355,118 @@ impl Loop<'_> {
         out.render_time += t.elapsed();
         Ok(policy)
     }
+
+    /// The curriculum of a branch regenerated mid-stage from its own recent episodes,
+    /// under the stage's `plan`.
+    fn regenerate_curriculum(
+        &self,
+        job: &BranchJob,
+        seq: u32,
+        current: &Curriculum,
+    ) -> Result<Option<Curriculum>, JobError> {
+        let cfg = self.cfg;
+        let (s, b, plan) = (job.stage, job.branch, &job.stage_plan);
+        let metrics = self.log.memory.task_metrics(
+            self.log.run,
+            s,
+            b,
+            Some(cfg.schedule.curriculum_every),
+        )?;
+        let actx = CurriculumAnalystContext {
+            scenario: self.info.clone(),
+            stage: s,
+            objective: plan.curriculum_objective.clone(),
+            plan: plan.clone(),
+            metrics: metrics.clone(),
+            previous_curriculum: current.tasks.clone(),
+            dialogue: Vec::new(),
+        };
+        let call = agent_calls::call(cfg.seed, s, b, CallItem::RegeneratedAnalysis(seq));
+        let a = self
+            .agents
+            .analyse_curriculum(&actx, self.target.scenario, call);
+        let Some(analysis) = self.log.settle(s, Some(b), a, "the curriculum is kept")? else {
+            return Ok(None);
+        };
+        // The parent's target test: of the last earlier stage that chose a branch.
+        let target = job.parent_target.clone();
+        let gctx = CurriculumGeneratorContext {
+            scenario: self.info.clone(),
+            stage: s,
+            analysis,
+            plan: plan.clone(),
+            metrics,
+            target,
+            previous_curriculum: current.tasks.clone(),
+            dialogue: Vec::new(),
+        };
+        let call = agent_calls::call(cfg.seed, s, b, CallItem::RegeneratedCurriculum(seq));
+        let g = self
+            .agents
+            .generate_curriculum(&gctx, self.target.scenario, call);
+        let Some(c) = self.log.settle(s, Some(b), g, "the curriculum is kept")? else {
+            return Ok(None);
+        };
+        let c = restrict(&self.target, c);
+        self.log
+            .memory
+            .record_curriculum(self.log.run, s, b, seq, &c)?;
+        write_json(&self.rd.curriculum(s, b, seq), &c.tasks)?;
+        Ok(Some(c))
+    }
+}
+
+/// The target test of stage `s` (see [`trial::target_test`]) of `policy`: the same
+/// episodes for every branch of the stage and for the policy it started from.
+pub fn target_test(
+    cfg: &TrainConfig,
+    target: &Target,
+    s: u32,
+    policy: &mut Learner,
+    sim: &mut SimEnv,
+    times: &mut DecisionTimes,
+) -> Result<TargetTest, TrialError> {
+    if cfg.target_test_episodes == 0 {
+        return Ok(TargetTest::default());
+    }
+    let tasks = target.test_tasks();
+    trial::target_test(
+        &mut Driver::Policy(policy),
+        sim,
+        &tasks,
+        cfg.target_test_episodes,
+        |i| {
+            derive_seed(
+                cfg.seed,
+                s,
+                TARGET_TEST_STREAM,
+                CallItem::TargetTestEpisode(i),
+            )
+        },
+        cfg.decision_interval,
+        times,
+    )
+}
+
+/// Keeps the tasks of `target` in `c` (renormalised); the easiest task when none
+/// is left.
+pub fn restrict(target: &Target, c: Curriculum) -> Curriculum {
+    let allowed: Vec<String> = target.tasks().iter().map(|t| t.to_string()).collect();
+    let mut tasks: Vec<TaskWeight> = c
+        .tasks
+        .into_iter()
+        .filter(|t| allowed.contains(&t.task) && t.weight > 0.0)
+        .collect();
+    let total: f64 = tasks.iter().map(|t| t.weight).sum();
+    if tasks.is_empty() {
+        tasks = vec![TaskWeight {
+            task: allowed[0].clone(),
+            weight: 1.0,
+        }];
+    } else {
+        tasks.iter_mut().for_each(|t| t.weight /= total);
+    }
+    Curriculum { tasks }
 }
 
 /// The clip's summary numbers and behaviour summary beside its GIF (`….json`), where
