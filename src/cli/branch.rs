@@ -2,7 +2,8 @@
 //! its outputs under `DIR/out/` (files out) — what the Ray executor runs on a node —
 //! and the executor `ogr train` and `ogr experiment` hand their branches to.
 
-use super::train::{backend, Bars};
+use super::progress::Bars;
+use super::run_backend::backend;
 use anyhow::{anyhow, Context as _};
 use clap::{Args, Subcommand};
 use ogr_agents::prompts::Prompts;

@@ -2,7 +2,8 @@
 //! runs of the training loop, written as markdown under a results directory.
 
 use super::branch::{executor_of, JobBackend};
-use super::train::{backend, Bars};
+use super::progress::Bars;
+use super::run_backend::backend;
 use super::Context;
 use anyhow::anyhow;
 use clap::Args;

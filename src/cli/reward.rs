@@ -1,14 +1,13 @@
 //! `ogr reward check | test | bench SCRIPT`: reward scripts in isolation.
 
+use super::script::{compile, load};
 use super::Context;
 use anyhow::Context as _;
 use clap::Subcommand;
 use ogr_sandbox::cases::{parse_cases, run_cases};
 use ogr_sandbox::review::proposals;
 use ogr_sandbox::source_text::escaped;
-use ogr_sandbox::{
-    check_and_compile, Frame, Limits, Registry, ReviewStore, RewardProgram, ScriptSource,
-};
+use ogr_sandbox::{check_and_compile, Frame, Limits, Registry, ReviewStore, RewardProgram};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -76,21 +75,6 @@ pub fn run(ctx: &Context, cmd: RewardCommand) -> anyhow::Result<ExitCode> {
         } => super::audit::audit_script(ctx, &script, &scenario, &controller),
         RewardCommand::Bench { script, seconds } => bench_script(ctx, &script, seconds),
     }
-}
-
-pub(super) fn load(script: &Path) -> anyhow::Result<ScriptSource> {
-    ScriptSource::load(script).map_err(|e| anyhow::anyhow!("{e}"))
-}
-
-/// The program of `source`, or the diagnostic to print (a compile error with its caret
-/// excerpt).
-pub(super) fn compile(source: &ScriptSource, registry: &Registry) -> Result<RewardProgram, String> {
-    RewardProgram::compile(source, registry, &Limits::default()).map_err(|e| {
-        match (&e, source.text()) {
-            (ogr_sandbox::PrepareError::Compile(c), Some(text)) => c.render(text),
-            _ => format!("error: {e}\n"),
-        }
-    })
 }
 
 fn check_script(

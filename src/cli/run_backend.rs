@@ -2,9 +2,8 @@
 //! `config.toml` (kind, model, base URL, structured-output mode; never the key), and
 //! the backend `--resume` builds from that record unless `--vlm` says otherwise.
 
-use super::train::backend;
 use anyhow::{anyhow, bail};
-use ogr_agents::backend::{OpenAiConfig, Structured};
+use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig, Record, Replay, Structured};
 use ogr_agents::Vlm;
 use ogr_engine::train_config::BackendRecord;
 use std::path::PathBuf;
@@ -102,4 +101,25 @@ pub fn describe(r: &BackendRecord) -> String {
         ),
         _ => r.kind.clone(),
     }
+}
+
+/// The backend named by `--vlm` (with `--replay` / `--record`).
+pub fn backend(
+    vlm: &str,
+    replay: Option<&PathBuf>,
+    record: Option<&PathBuf>,
+) -> anyhow::Result<Box<dyn Vlm>> {
+    let inner: Box<dyn Vlm> = match vlm {
+        "heuristic" => Box::new(Heuristic),
+        "openai" => Box::new(OpenAi::new(OpenAiConfig::from_env()?)?),
+        "replay" => {
+            let path = replay.ok_or_else(|| anyhow!("--vlm replay needs --replay FILE"))?;
+            Box::new(Replay::open(path)?)
+        }
+        other => bail!("unknown --vlm `{other}`; expected heuristic, openai or replay"),
+    };
+    Ok(match record {
+        Some(path) => Box::new(Record::new(inner, path.clone())?),
+        None => inner,
+    })
 }

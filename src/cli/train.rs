@@ -2,24 +2,22 @@
 //! a trained policy, and the story of a run stage by stage.
 
 use super::branch::{self, JobBackend};
+use super::progress::Bars;
+use super::run_backend::backend;
 use super::Context;
 use anyhow::{anyhow, bail, Context as _};
 use clap::Args;
-use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
-use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig, Record, Replay};
 use ogr_agents::prompts::Prompts;
 use ogr_agents::{Role, Vlm};
 use ogr_engine::memory::Memory;
 use ogr_engine::run_dir::RunDir;
-use ogr_engine::stage_loop::{self, Observer, StageSummary, TrainOptions};
+use ogr_engine::stage_loop::{self, TrainOptions};
 use ogr_engine::train_config::{ExecutorName, Preset, Target, TrainConfig, UserFile};
 use ogr_engine::trial;
 use ogr_policy::Learner;
 use ogr_sandbox::ReviewStore;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Mutex;
 use std::time::Duration;
 
 /// `ogr train` arguments.
@@ -152,108 +150,6 @@ fn resumed(dir: &Path, args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     lay_executor(&mut table, args)?;
     TrainConfig::from_toml(&toml::to_string(&table)?, "the resumed configuration")
         .map_err(|e| anyhow!(e))
-}
-
-/// The backend named by `--vlm` (with `--replay` / `--record`).
-pub fn backend(
-    vlm: &str,
-    replay: Option<&PathBuf>,
-    record: Option<&PathBuf>,
-) -> anyhow::Result<Box<dyn Vlm>> {
-    let inner: Box<dyn Vlm> = match vlm {
-        "heuristic" => Box::new(Heuristic),
-        "openai" => Box::new(OpenAi::new(OpenAiConfig::from_env()?)?),
-        "replay" => {
-            let path = replay.ok_or_else(|| anyhow!("--vlm replay needs --replay FILE"))?;
-            Box::new(Replay::open(path)?)
-        }
-        other => bail!("unknown --vlm `{other}`; expected heuristic, openai or replay"),
-    };
-    Ok(match record {
-        Some(path) => Box::new(Record::new(inner, path.clone())?),
-        None => inner,
-    })
-}
-
-/// Progress bars per branch on a terminal, plain lines otherwise.
-pub struct Bars {
-    mp: Option<MultiProgress>,
-    bars: Mutex<Vec<ProgressBar>>,
-}
-
-impl Bars {
-    /// Bars on stderr when it is a terminal.
-    pub fn new() -> Bars {
-        Bars {
-            mp: std::io::stderr().is_terminal().then(MultiProgress::new),
-            bars: Mutex::new(Vec::new()),
-        }
-    }
-
-    fn say(&self, line: &str) {
-        match &self.mp {
-            Some(mp) => {
-                let _ = mp.println(line);
-            }
-            None => println!("{line}"),
-        }
-    }
-}
-
-impl Observer for Bars {
-    fn stage_started(&self, stage: u32, stages: u32, branches: u32) {
-        self.say(&format!("stage {stage}/{stages}: {branches} branch(es)"));
-        let Some(mp) = &self.mp else { return };
-        let style =
-            ProgressStyle::with_template("  branch {prefix} [{bar:30}] {pos}/{len} episodes {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> ");
-        let mut bars = self.bars.lock().unwrap_or_else(|e| e.into_inner());
-        bars.clear();
-        for b in 0..branches {
-            let bar = mp.add(ProgressBar::new(1));
-            bar.set_style(style.clone());
-            bar.set_prefix(b.to_string());
-            bars.push(bar);
-        }
-    }
-
-    fn branch_progress(&self, _stage: u32, branch: u32, episodes: u32, target: u32) {
-        if let Some(bar) = self
-            .bars
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(branch as usize)
-        {
-            bar.set_length(u64::from(target));
-            bar.set_position(u64::from(episodes));
-        }
-    }
-
-    fn branch_finished(&self, stage: u32, branch: u32, line: &str) {
-        match self
-            .bars
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .get(branch as usize)
-        {
-            Some(bar) => bar.finish_with_message(line.to_string()),
-            None => println!("  stage {stage} branch {branch}: {line}"),
-        }
-    }
-
-    fn stage_finished(&self, s: &StageSummary) {
-        self.say(&s.line());
-        for (variable, id) in &s.reviews {
-            self.say(&format!(
-                "  review request {id}: a generated reward wants `{variable}` (see `ogr review show {id}`)"
-            ));
-        }
-    }
-
-    fn note(&self, message: &str) {
-        self.say(&format!("  {message}"));
-    }
 }
 
 /// Runs `ogr train`.

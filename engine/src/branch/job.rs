@@ -20,6 +20,7 @@
 //!     output.json                BranchOutput, written last: the job finished
 //! ```
 
+pub use super::inputs::BranchJob;
 use super::worker::{BranchRun, BranchWorker};
 use crate::agent_calls::{self, CallLog};
 use crate::driving_env::{outcome_by_name, outcome_name, StepTimes};
@@ -29,10 +30,10 @@ use crate::observer::Observer;
 use crate::run_dir::RunDir;
 use crate::train_config::{ConfigError, TrainConfig};
 use crate::trial::TrialEpisode;
-use ogr_agents::context::{ClipInfo, Plan};
+use ogr_agents::context::ClipInfo;
 use ogr_agents::glue::{RegistryLoadError, RegistrySource};
 use ogr_agents::prompts::Prompts;
-use ogr_agents::tasks::{Curriculum, TaskMetrics};
+use ogr_agents::tasks::TaskMetrics;
 use ogr_agents::Vlm;
 use ogr_policy::{Learner, PolicyError};
 use serde::{Deserialize, Serialize};
@@ -76,27 +77,6 @@ pub const MEMORY_FILE: &str = "memory.sqlite";
 pub const POLICY_DIR: &str = "policy";
 /// `output.json`, in `out/`.
 pub const OUTPUT_FILE: &str = "output.json";
-
-/// A branch's inputs besides the files: everything it reads of the run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct BranchJob {
-    /// The stage.
-    pub stage: u32,
-    /// The branch.
-    pub branch: u32,
-    /// The branch's seed (its policy's and environments').
-    pub seed: u64,
-    /// The reward script (Rhai).
-    pub reward: String,
-    /// The curriculum it starts on.
-    pub curriculum: Curriculum,
-    /// A failure already known when the pair was made (kept with the branch).
-    pub failure: Option<String>,
-    /// The parent's target test (what a regeneration's generator is given).
-    pub parent_target: Vec<TaskMetrics>,
-    /// The stage's plan (the curricula regenerated within the stage follow it too).
-    pub stage_plan: Plan,
-}
 
 /// One test episode as a job writes it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

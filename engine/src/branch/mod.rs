@@ -7,6 +7,7 @@
 //! them (`crate::executor`): this process's threads, or `ogr branch run DIR` on a Ray
 //! node.
 
+mod inputs;
 pub mod job;
 mod worker;
 

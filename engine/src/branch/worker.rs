@@ -6,15 +6,15 @@
 //! the clips among the target test's episodes, stratified by outcome. Everything it
 //! records goes to the job's own memory; the stage loop imports it.
 
-use super::job::{BranchJob, JobError};
+use super::inputs::BranchJob;
 use crate::agent_calls::{self, CallLog};
 use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
-use crate::files::write_json;
+use crate::files::{write_json, FileError};
 use crate::memory::{EpisodeSummary, MemoryError};
 use crate::run_dir::RunDir;
 use crate::scalars::{BranchLog, ScalarLogError, UpdateRecord};
 use crate::seeds::{derive_seed, CallItem, TARGET_TEST_STREAM};
-use crate::train_config::{Target, TrainConfig};
+use crate::train_config::{ConfigError, Target, TrainConfig};
 use crate::trial::{self, Capture, DecisionTimes, Driver, TargetTest, TrialEpisode, TrialError};
 use ogr_agents::agents::Agents;
 use ogr_agents::context::{CurriculumAnalystContext, CurriculumGeneratorContext, ScenarioInfo};
@@ -54,9 +54,12 @@ pub enum BranchError {
     /// The branch's scalar logs could not be written.
     #[error(transparent)]
     Log(#[from] ScalarLogError),
+    /// A file of the branch could not be written.
+    #[error(transparent)]
+    File(#[from] FileError),
     /// Regenerating the curriculum failed.
     #[error(transparent)]
-    Curriculum(Box<JobError>),
+    Curriculum(Box<BranchError>),
     /// The curriculum and the target have no task to test on.
     #[error("the target has no task")]
     NoTask,
@@ -151,7 +154,7 @@ impl<'a> BranchWorker<'a> {
         rd: &'a RunDir,
         log: CallLog<'a>,
         agents: Agents<'a>,
-    ) -> Result<Self, JobError> {
+    ) -> Result<Self, ConfigError> {
         let target = cfg.target()?;
         let info = target.info(cfg.task_text.as_deref());
         Ok(BranchWorker {
@@ -363,7 +366,7 @@ impl<'a> BranchWorker<'a> {
         job: &BranchJob,
         seq: u32,
         current: &Curriculum,
-    ) -> Result<Option<Curriculum>, JobError> {
+    ) -> Result<Option<Curriculum>, BranchError> {
         let cfg = self.cfg;
         let (s, b, plan) = (job.stage, job.branch, &job.stage_plan);
         let metrics = self.log.memory.task_metrics(
