@@ -89,8 +89,10 @@ impl fmt::Display for VarType {
 /// One named signal the host (the simulator, through the engine) provides each step.
 ///
 /// The host is the source of truth for what a signal means: a registry variable with
-/// `source = "<signal>"` takes the signal's description when it gives none, and its
-/// type, unit, range and default must agree with what the host says here.
+/// `source = "<signal>"` takes the signal's description when it gives none, and — for a
+/// signal the host describes (a non-empty description) — its type, unit, range and
+/// default must agree with what the host says here. A signal known by name, type and
+/// unit only ([`SignalInfo::new`]) is not checked beyond its name.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SignalInfo {
     /// The signal's name, as registry `source` fields refer to it.
@@ -515,6 +517,9 @@ impl Checker<'_> {
         range: Option<Option<(f64, f64)>>,
         default: Option<Option<f64>>,
     ) {
+        if sig.description.is_empty() {
+            return;
+        }
         let at = |checker: &Self, field: &Option<Spanned<Value>>, table: u32| {
             field
                 .as_ref()

@@ -71,7 +71,10 @@ fn a_live_run_refuses_a_second_writer_and_a_stop_says_how_to_resume() {
             err.contains(&holder),
             "{second:?} does not name the holder:\n{err}"
         );
-        assert!(!out.contains("resuming"), "{out}");
+        // Refused before the memory is opened: nothing of the run was resumed (the
+        // backend line a resume prints first is not the engine's "resuming … after
+        // stage N").
+        assert!(!out.contains("after stage"), "{out}");
         assert!(t.elapsed() < Duration::from_secs(10), "refused at once");
     }
     assert!(

@@ -18,7 +18,7 @@ fn every_role_renders_with_its_context_block() {
     assert!(r.system.contains("reward analysis agent"));
     assert!(r.user.contains("unsignalized"));
     assert!(
-        r.user.contains("`min_ttc` (float, s, 0..100): "),
+        r.user.contains("`min_ttc` (float, s, 0..10): "),
         "{}",
         r.user
     );
