@@ -227,7 +227,7 @@ pub struct UpdateStats {
     pub clipfrac: f64,
     /// The actor's global gradient norm before clipping.
     pub grad_norm: f64,
-    /// 1 − Var[return − value] / Var[return] of the rollout's values before the update
+    /// 1 − Var\[return − value\] / Var\[return\] of the rollout's values before the update
     /// (1: the critic predicts the returns; 0: no better than their mean).
     pub explained_variance: f64,
     /// The actor's learning rate in this update.

@@ -1,12 +1,12 @@
 //! Static checks of a compiled Rhai reward, before anything runs.
 //!
-//! [`analyse_reward`] walks the whole AST — every branch, every helper function — and
+//! `analyse_reward` walks the whole AST — every branch, every helper function — and
 //! lists each `obs.<name>` the script reads. It also enforces the one rule that makes
 //! that list complete: the observation is only ever read as `obs.<name>`. Dynamic
 //! indexing (`obs["x"]`), aliasing (`let o = obs`) and method calls on `obs` are
 //! rejected, and a helper that receives `obs` must call its parameter `obs` too.
 //!
-//! [`expression_reads`] does the same for a registry `expr`, whose variables are
+//! `expression_reads` does the same for a registry `expr`, whose variables are
 //! plain names.
 
 use crate::error::CompileError;

@@ -1,11 +1,11 @@
 //! The Rhai reward runtime: parse once, derive every form from that one tree,
 //! evaluate many times.
 //!
-//! [`analyse_source`] parses the script once and checks it ([`crate::analysis`]); the
+//! `analyse_source` parses the script once and checks it ([`crate::analysis`]); the
 //! AST it analysed is the only one: [`RhaiReward::compile`] optimises that AST (as
 //! Rhai's own `compile` would) and derives every form from the optimised tree, never
 //! from the source text again. Function bodies are the tree's own statements
-//! ([`crate::fn_bodies`]).
+//! (`crate::fn_bodies`).
 //!
 //! The observation reaches a script as one value of the custom type [`ObsValues`]
 //! (the frame's values), living in a persistent scope; each registry variable has a
@@ -22,7 +22,7 @@
 //!   in its (sorted) key order. Keys are matched to the component list (new keys
 //!   extend it); when the script lowers, the list starts as the lowered one.
 //!
-//! On top, the **lowered** form ([`crate::lowered`]) when the script is in its subset,
+//! On top, the **lowered** form (`crate::lowered`) when the script is in its subset,
 //! with the interpreted plan kept as the reference.
 
 use crate::analysis::{analyse_reward, line_col, straight_line_body, ObsRead};

@@ -46,7 +46,7 @@ pub struct TrainArgs {
     /// The master seed.
     #[arg(long)]
     seed: Option<u64>,
-    /// The run directory (default: runs/<scenario>-<preset>-s<seed>-<time>).
+    /// The run directory (default: `runs/<scenario>-<preset>-s<seed>-<time>`).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the run in this directory after its last completed stage (with the

@@ -1,6 +1,6 @@
 //! `report.md` of a run directory: the story of the run stage by stage (plan,
 //! branches, choice, review requests, faults; the clips in [`clip_report`]), its
-//! figures and learning curves ([`figures`], drawn by [`plots`]) and, at the end, the
+//! figures and learning curves (`figures`, drawn by [`plots`]) and, at the end, the
 //! evaluation table of the final policy beside the untrained one. The stage loop
 //! rewrites it after every stage; the experiments read runs through it.
 

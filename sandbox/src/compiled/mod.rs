@@ -22,7 +22,7 @@
 //!   path Rhai fails on (calls nested too deep, an index out of bounds, `throw`),
 //!   with the message, position and component of the lowered evaluator. Checks are
 //!   emitted inline and branch out; nothing traps on script input.
-//! * imports, all from module `math` (see [`abi::imports`]): the float functions
+//! * imports, all from module `math` (see `abi::imports`): the float functions
 //!   WebAssembly has no exact instruction for, `(f64) -> f64`; `pow rem atan2 hypot
 //!   log: (f64, f64) -> f64`; `ipow: (i64, i64) -> (i64, i32)`, Rhai's checked int
 //!   power. They are host functions running the very Rust functions (`f64::exp`,

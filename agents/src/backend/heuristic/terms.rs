@@ -22,7 +22,7 @@
 //! back to forms over the variables the registry has.
 
 /// One way to write a term: a Rhai expression with placeholders for the scales
-/// (`{d}`, `{e}`, `{p}`, `{s}`, `{t}`, `{c}`, see [`Scales`]) and the variables it reads.
+/// (`{d}`, `{e}`, `{p}`, `{s}`, `{t}`, `{c}`, see `Scales`) and the variables it reads.
 pub struct Variant {
     /// The expression.
     pub expr: &'static str,
