@@ -300,24 +300,3 @@ pub fn accumulate(sums: &mut Vec<f64>, values: &[f64]) {
         *s += v;
     }
 }
-
-/// The memory's name of an outcome.
-pub fn outcome_name(o: Outcome) -> &'static str {
-    match o {
-        Outcome::Success => "success",
-        Outcome::Collision => "collision",
-        Outcome::OffRoad => "off_road",
-        Outcome::Timeout => "timeout",
-    }
-}
-
-/// The outcome [`outcome_name`] names; None for any other text.
-pub fn outcome_by_name(name: &str) -> Option<Outcome> {
-    Some(match name {
-        "success" => Outcome::Success,
-        "collision" => Outcome::Collision,
-        "off_road" => Outcome::OffRoad,
-        "timeout" => Outcome::Timeout,
-        _ => return None,
-    })
-}

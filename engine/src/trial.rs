@@ -11,7 +11,6 @@
 //! ([`crate::behaviour_summary`]).
 
 use crate::behaviour_summary::BehaviourRecorder;
-use crate::driving_env::outcome_name;
 use crate::train_config::Target;
 use ogr_agents::context::ClipInfo;
 use ogr_agents::tasks::TaskMetrics;
@@ -184,7 +183,7 @@ pub fn play(
         info: ClipInfo {
             branch: 0,
             task: task.to_string(),
-            outcome: outcome_name(outcome).to_string(),
+            outcome: outcome.name().to_string(),
             steps,
             mean_speed_ratio: speed_ratio / n,
             min_ttc: if min_ttc.is_finite() { min_ttc } else { 10.0 },

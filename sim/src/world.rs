@@ -39,6 +39,17 @@ impl Outcome {
         }
     }
 
+    /// The outcome [`Outcome::name`] names; None for any other text.
+    pub fn from_name(name: &str) -> Option<Outcome> {
+        Some(match name {
+            "success" => Outcome::Success,
+            "collision" => Outcome::Collision,
+            "off_road" => Outcome::OffRoad,
+            "timeout" => Outcome::Timeout,
+            _ => return None,
+        })
+    }
+
     /// The paper's three metrics: off-road counts as a collision (CR).
     pub fn metric(self) -> &'static str {
         match self {

@@ -718,3 +718,17 @@ fn signals_keep_the_ranges_and_none_values_the_catalogue_states() {
         );
     }
 }
+
+/// An outcome's name is what the memory and a job's files store, and reads back.
+#[test]
+fn outcome_names_read_back() {
+    for o in [
+        Outcome::Success,
+        Outcome::Collision,
+        Outcome::OffRoad,
+        Outcome::Timeout,
+    ] {
+        assert_eq!(Outcome::from_name(o.name()), Some(o));
+    }
+    assert_eq!(Outcome::from_name("crash"), None);
+}

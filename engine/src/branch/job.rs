@@ -23,7 +23,7 @@
 pub use super::inputs::BranchJob;
 use super::worker::{BranchRun, BranchWorker};
 use crate::agent_calls::{self, CallLog};
-use crate::driving_env::{outcome_by_name, outcome_name, StepTimes};
+use crate::driving_env::StepTimes;
 use crate::files::{io, read_json, write_json, FileError};
 use crate::memory::{Memory, MemoryError};
 use crate::observer::Observer;
@@ -36,6 +36,7 @@ use ogr_agents::prompts::Prompts;
 use ogr_agents::tasks::TaskMetrics;
 use ogr_agents::Vlm;
 use ogr_policy::{Learner, PolicyError};
+use ogr_sim::Outcome;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -145,7 +146,7 @@ impl EpisodeRecord {
         EpisodeRecord {
             task: e.task.to_string(),
             seed: e.seed,
-            outcome: outcome_name(e.outcome).into(),
+            outcome: e.outcome.name().into(),
             info: e.info.clone(),
         }
     }
@@ -157,7 +158,7 @@ impl EpisodeRecord {
                 .parse()
                 .map_err(|e| format!("test episode task `{}`: {e}", self.task))?,
             seed: self.seed,
-            outcome: outcome_by_name(&self.outcome)
+            outcome: Outcome::from_name(&self.outcome)
                 .ok_or_else(|| format!("test episode outcome `{}` is unknown", self.outcome))?,
             info: self.info.clone(),
         })

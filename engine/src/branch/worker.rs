@@ -8,7 +8,7 @@
 
 use super::inputs::BranchJob;
 use crate::agent_calls::{self, CallLog};
-use crate::driving_env::{outcome_name, DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
+use crate::driving_env::{DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
 use crate::files::{write_json, FileError};
 use crate::memory::{EpisodeSummary, MemoryError};
 use crate::run_dir::RunDir;
@@ -243,7 +243,7 @@ impl<'a> BranchWorker<'a> {
                         branch: b,
                         episode: out.episodes,
                         task: f.task.to_string(),
-                        outcome: outcome_name(f.outcome).into(),
+                        outcome: f.outcome.name().into(),
                         ret: f.ret,
                         length: f.length,
                         components: f.components.clone(),

@@ -6,7 +6,6 @@
 use super::dispatch::BranchPlan;
 use super::{BranchSummary, CallItem, KeptParent, Loop, TrainError};
 use crate::branch::{target_test, BranchRun};
-use crate::driving_env::outcome_name;
 use crate::memory::{BranchId, ClipRecord};
 use crate::run_view::{load_frames, RunView};
 use crate::summary::branch_line;
@@ -141,7 +140,7 @@ impl Loop<'_> {
                     stage: s,
                     branch: r.branch,
                     task: ep.task.to_string(),
-                    outcome: outcome_name(ep.outcome).into(),
+                    outcome: ep.outcome.name().into(),
                     path: gif.display().to_string(),
                     frames: frame_paths.clone(),
                 },

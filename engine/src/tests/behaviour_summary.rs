@@ -31,7 +31,7 @@ fn clip(e: &ReferenceEpisode) -> ClipInfo {
     ClipInfo {
         branch: 0,
         task: e.task.to_string(),
-        outcome: crate::driving_env::outcome_name(e.outcome).into(),
+        outcome: e.outcome.name().into(),
         steps: e.steps.len() as u32,
         mean_speed_ratio: mean(&|s| s.get(Signal::EgoSpeed) / s.get(Signal::SpeedLimit).max(1e-9)),
         min_ttc: e
@@ -151,7 +151,7 @@ fn episode(outcome: Outcome, i: u64) -> TrialEpisode {
         info: ClipInfo {
             branch: 0,
             task: task.to_string(),
-            outcome: crate::driving_env::outcome_name(outcome).into(),
+            outcome: outcome.name().into(),
             steps: 1,
             mean_speed_ratio: 0.0,
             min_ttc: 10.0,
