@@ -16,6 +16,7 @@
 //!   plots/*.svg              the same plots as vector images
 //! ```
 
+use crate::memory::{Memory, MemoryError, RunId};
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
@@ -181,6 +182,19 @@ impl RunDir {
             .unwrap_or(p)
             .display()
             .to_string()
+    }
+
+    /// The policy the run ended its last completed, choosing stage with: that stage's
+    /// chosen checkpoint, or the initial policy when no stage chose one.
+    pub fn best_policy(&self, memory: &Memory, run: RunId) -> Result<PathBuf, MemoryError> {
+        for s in memory.stage_statuses(run)?.iter().rev() {
+            if let (Some(_), Some(b)) = (&s.completed, s.chosen_branch) {
+                if let Some(p) = memory.policy_path(run, s.stage, b)? {
+                    return Ok(self.root().join(p));
+                }
+            }
+        }
+        Ok(self.initial_policy())
     }
 }
 

@@ -215,6 +215,15 @@ fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
     assert!(dir.join("report.md").is_file());
     let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
     assert!(report.contains("Final policy") && report.contains("| high |"));
+    // The report names the checkpoint the final table is of: the run's best policy.
+    let best = stage_loop::best_policy_path(&memory, run, &ogr_engine::run_dir::RunDir::new(&dir))
+        .unwrap();
+    let named = format!(
+        "Final policy: `{}`",
+        best.strip_prefix(&dir).unwrap().display()
+    );
+    assert!(report.contains(&named), "{named} not in the report");
+    assert!(best.join("meta.json").is_file(), "{}", best.display());
     assert!(dir.join("plots/metrics.png").is_file());
     assert_eq!(out.final_eval.rows.len(), 4);
 

@@ -114,7 +114,14 @@ fn render(
     }
     if let Some((fin, init)) = eval {
         let _ = writeln!(md, "## Evaluation (greedy policy, same seeds)\n");
-        let _ = writeln!(md, "Final policy:\n\n{}", fin.markdown("density"));
+        let policy = rd.best_policy(memory, run)?;
+        let _ = writeln!(
+            md,
+            "Final policy: `{}` (safetensors and `meta.json` with the observation normaliser; `ogr eval {}` evaluates it again)\n\n{}",
+            rd.relative(&policy),
+            rd.root().display(),
+            fin.markdown("density")
+        );
         let _ = writeln!(md, "Untrained policy:\n\n{}", init.markdown("density"));
         let t = &fin.times;
         let _ = writeln!(

@@ -279,14 +279,7 @@ pub fn the_run(memory: &Memory, dir: &Path) -> Result<RunId, TrainError> {
 /// The policy a run ended a stage with: the chosen branch's checkpoint of the last
 /// completed stage that chose one, or the initial policy.
 pub fn best_policy_path(memory: &Memory, run: RunId, rd: &RunDir) -> Result<PathBuf, TrainError> {
-    for s in memory.stage_statuses(run)?.iter().rev() {
-        if let (Some(_), Some(b)) = (&s.completed, s.chosen_branch) {
-            if let Some(p) = memory.policy_path(run, s.stage, b)? {
-                return Ok(rd.root().join(p));
-            }
-        }
-    }
-    Ok(rd.initial_policy())
+    Ok(rd.best_policy(memory, run)?)
 }
 
 /// Continues the run in `dir` after its last completed stage; what a killed process
