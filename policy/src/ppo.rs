@@ -22,7 +22,8 @@ use crate::nets::{layer_sizes, to_host_flat, Activation, Mlp};
 use crate::normalize::{NormalizeSettings, Normalizer};
 use crate::optim::{clip_factor, Adam, AdamConfig};
 use crate::ppo_loss::{
-    policy_grad, reference, value_grad, Minibatch, MinibatchBuffers, PolicyTerms,
+    policy_grad, reference, value_grad, LossCoefs, Minibatch, MinibatchBuffers, PolicyTerms,
+    RolloutRows,
 };
 use crate::rollout::{ReturnWindow, StepBatch, VecEnv};
 use crate::update_threads::{self, UpdateThreads};
@@ -102,6 +103,16 @@ fn default_clip() -> f64 {
 }
 
 impl PpoConfig {
+    /// The coefficients the loss reads.
+    pub(crate) fn loss_coefs(&self) -> LossCoefs {
+        LossCoefs {
+            clip_coef: self.clip_coef,
+            ent_coef: self.ent_coef,
+            vf_coef: self.vf_coef,
+            clip_vloss: self.clip_vloss,
+        }
+    }
+
     /// The paper's values (OGR, section V-A): actor and critic MLPs of 256 then 128 units,
     /// Adam, actor lr 5e-4, critic lr 1e-3, γ = 0.99, ε = 0.2, 50 epochs per update. What the
     /// paper does not state is taken from [`PpoConfig::cleanrl`].
@@ -303,14 +314,14 @@ fn actor_gradients(
     actor: &mut HostMlp,
     dims: &[usize],
     mb: &Minibatch<'_>,
-    c: &PpoConfig,
+    c: &LossCoefs,
 ) -> PolicyTerms {
     actor.gradients(mb.obs, mb.rows(), |z, d| policy_grad(z, dims, mb, c, d))
 }
 
 /// The critic's gradient of `vf_coef` times the value loss on `mb`, into
 /// `critic.grads`; the value loss.
-fn critic_gradients(critic: &mut HostMlp, mb: &Minibatch<'_>, c: &PpoConfig) -> f64 {
+fn critic_gradients(critic: &mut HostMlp, mb: &Minibatch<'_>, c: &LossCoefs) -> f64 {
     critic.gradients(mb.obs, mb.rows(), |v, d| value_grad(v, mb, c, d))
 }
 
@@ -343,6 +354,18 @@ pub(crate) struct RolloutBuffer {
     pub values: Vec<f32>,
     pub rewards: Vec<f32>,
     pub dones: Vec<bool>,
+}
+
+impl RolloutBuffer {
+    /// The rows a minibatch is gathered from.
+    fn rows(&self) -> RolloutRows<'_> {
+        RolloutRows {
+            obs: &self.obs,
+            actions: &self.actions,
+            log_probs: &self.log_probs,
+            values: &self.values,
+        }
+    }
 }
 
 impl Ppo {
@@ -704,8 +727,9 @@ impl Ppo {
                     || -> Result<EpochSums> {
                         let mut sums = EpochSums::default();
                         for idx in minibatches.clone() {
-                            let mb = actor_mb.gather(buf, advantages, returns, idx, c.norm_adv);
-                            let terms = actor_gradients(&mut actor, dims, &mb, c);
+                            let mb =
+                                actor_mb.gather(buf.rows(), advantages, returns, idx, c.norm_adv);
+                            let terms = actor_gradients(&mut actor, dims, &mb, &c.loss_coefs());
                             let (scale, norm) = clip_factor(&[&actor.grads], c.max_grad_norm);
                             actor_opt.step_host(&mut actor.params, &actor.grads, scale)?;
                             sums.add_policy(terms, norm);
@@ -715,8 +739,9 @@ impl Ppo {
                     || -> Result<f64> {
                         let mut v_loss = 0.0;
                         for idx in minibatches.clone() {
-                            let mb = critic_mb.gather(buf, advantages, returns, idx, c.norm_adv);
-                            v_loss += critic_gradients(&mut critic, &mb, c);
+                            let mb =
+                                critic_mb.gather(buf.rows(), advantages, returns, idx, c.norm_adv);
+                            v_loss += critic_gradients(&mut critic, &mb, &c.loss_coefs());
                             let (scale, _) = clip_factor(&[&critic.grads], c.max_grad_norm);
                             critic_opt.step_host(&mut critic.params, &critic.grads, scale)?;
                         }
@@ -728,9 +753,9 @@ impl Ppo {
             } else {
                 // One global norm over both gradients: both networks step together.
                 for idx in minibatches {
-                    let mb = actor_mb.gather(buf, advantages, returns, idx, c.norm_adv);
-                    let terms = actor_gradients(&mut actor, dims, &mb, c);
-                    sums.value_loss += critic_gradients(&mut critic, &mb, c);
+                    let mb = actor_mb.gather(buf.rows(), advantages, returns, idx, c.norm_adv);
+                    let terms = actor_gradients(&mut actor, dims, &mb, &c.loss_coefs());
+                    sums.value_loss += critic_gradients(&mut critic, &mb, &c.loss_coefs());
                     let (scale, norm) =
                         clip_factor(&[&actor.grads, &critic.grads], c.max_grad_norm);
                     actor_opt.step_host(&mut actor.params, &actor.grads, scale)?;
@@ -781,9 +806,14 @@ impl Ppo {
                 order.swap(i, self.rng.random_range(0..=i));
             }
             for idx in order.chunks(total.div_ceil(c.num_minibatches)) {
-                let mb = gathered.gather(buf, advantages, returns, idx, c.norm_adv);
-                let (ga, gc, _, _) =
-                    reference::grads(&self.actor, &self.critic, &self.action_dims, &mb, c)?;
+                let mb = gathered.gather(buf.rows(), advantages, returns, idx, c.norm_adv);
+                let (ga, gc, _, _) = reference::grads(
+                    &self.actor,
+                    &self.critic,
+                    &self.action_dims,
+                    &mb,
+                    &c.loss_coefs(),
+                )?;
                 let (scale_a, _) = clip_factor(&[&ga], c.max_grad_norm);
                 let (scale_c, _) = clip_factor(&[&gc], c.max_grad_norm);
                 self.actor_opt.step(self.actor.params(), &ga, scale_a)?;

@@ -18,7 +18,31 @@
 //! [`reference`] computes the same loss with candle's autograd (the update's former
 //! implementation): the tests check these gradients against it and the bench times both.
 
-use crate::ppo::{PpoConfig, RolloutBuffer};
+/// The loss's coefficients, as `PpoConfig` sets them (`PpoConfig::loss_coefs`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct LossCoefs {
+    /// The surrogate's clipping range ε (and the value's, with `clip_vloss`).
+    pub clip_coef: f64,
+    /// The entropy bonus's weight.
+    pub ent_coef: f64,
+    /// The value loss's weight.
+    pub vf_coef: f64,
+    /// Whether the value loss is clipped around the rollout's values.
+    pub clip_vloss: bool,
+}
+
+/// The rollout's rows a minibatch is gathered from (row-major, one row per step).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RolloutRows<'a> {
+    /// Observations, `(steps, observation_len)`.
+    pub obs: &'a [f32],
+    /// Actions, `(steps, heads)`.
+    pub actions: &'a [usize],
+    /// Log-probabilities of the actions under the rollout's policy.
+    pub log_probs: &'a [f32],
+    /// The critic's values at the rollout.
+    pub values: &'a [f32],
+}
 
 /// One minibatch, gathered from the rollout: `rows` samples, row-major.
 #[derive(Debug, Clone, Copy)]
@@ -60,7 +84,7 @@ impl MinibatchBuffers {
     /// normalising the advantages over the minibatch when `norm_adv`.
     pub fn gather(
         &mut self,
-        buf: &RolloutBuffer,
+        buf: RolloutRows<'_>,
         advantages: &[f32],
         returns: &[f32],
         idx: &[usize],
@@ -80,10 +104,10 @@ impl MinibatchBuffers {
             dst.clear();
             dst.extend(idx.iter().map(|&i| src[i]));
         };
-        pick(&mut self.old_log_probs, &buf.log_probs);
+        pick(&mut self.old_log_probs, buf.log_probs);
         pick(&mut self.advantages, advantages);
         pick(&mut self.returns, returns);
-        pick(&mut self.old_values, &buf.values);
+        pick(&mut self.old_values, buf.values);
         let m = idx.len();
         if norm_adv && m > 1 {
             let adv = &mut self.advantages;
@@ -122,7 +146,7 @@ pub(crate) fn policy_grad(
     logits: &[f32],
     dims: &[usize],
     mb: &Minibatch<'_>,
-    c: &PpoConfig,
+    c: &LossCoefs,
     d_logits: &mut [f32],
 ) -> PolicyTerms {
     let (m, heads) = (mb.rows(), dims.len());
@@ -192,7 +216,7 @@ pub(crate) fn policy_grad(
 pub(crate) fn value_grad(
     values: &[f32],
     mb: &Minibatch<'_>,
-    c: &PpoConfig,
+    c: &LossCoefs,
     d_values: &mut [f32],
 ) -> f64 {
     let m = mb.rows();
@@ -226,12 +250,11 @@ pub(crate) fn value_grad(
 pub(crate) mod reference {
     use candle_core::Tensor;
 
-    use super::{Minibatch, PolicyTerms};
+    use super::{LossCoefs, Minibatch, PolicyTerms};
     use crate::distributions::{actions_tensor, log_prob_and_entropy};
     use crate::error::Result;
     use crate::nets::{host_matrix, Mlp};
     use crate::optim::{host_grads, HostGrads};
-    use crate::ppo::PpoConfig;
 
     /// The actor's and the critic's gradients of the whole loss, the policy figures and
     /// the value loss.
@@ -240,7 +263,7 @@ pub(crate) mod reference {
         critic: &Mlp,
         dims: &[usize],
         mb: &Minibatch<'_>,
-        c: &PpoConfig,
+        c: &LossCoefs,
     ) -> Result<(HostGrads, HostGrads, PolicyTerms, f64)> {
         let dev = &candle_core::Device::Cpu;
         let (m, clip) = (mb.rows(), c.clip_coef);
@@ -342,10 +365,12 @@ mod tests {
             old_values: &old_values,
         };
         for clip_vloss in [true, false] {
-            let c = PpoConfig {
-                clip_vloss,
+            // The paper preset's clipping and value weight, a visible entropy bonus.
+            let c = LossCoefs {
+                clip_coef: 0.2,
                 ent_coef: 0.05,
-                ..PpoConfig::paper()
+                vf_coef: 0.5,
+                clip_vloss,
             };
             let (want_a, want_c, want_terms, want_v) =
                 reference::grads(&actor, &critic, &dims, &mb, &c).unwrap();
