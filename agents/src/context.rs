@@ -312,10 +312,28 @@ pub struct BranchReport {
     pub target: Vec<TaskMetrics>,
     /// Mean behaviour score over its N_S clips.
     pub mean_score: Option<f64>,
+    /// The target test's outcomes, one letter per episode in play order (`S` success,
+    /// `C` collision, `O` off-road, `T` timeout; see `ogr_sim::Outcome::letter`): the
+    /// same episodes for every branch of the stage, so two branches compare episode by
+    /// episode. Empty when the run has no target test.
+    #[serde(default)]
+    pub target_outcomes: String,
+    /// Each scored clip's outcome and behaviour score, in clip order.
+    #[serde(default)]
+    pub clip_scores: Vec<ClipScore>,
     /// The branch's reward components.
     pub components: Vec<String>,
     /// The branch's curriculum.
     pub curriculum: Vec<TaskWeight>,
+}
+
+/// One scored clip as the reflection weighs it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClipScore {
+    /// How the clip's episode ended (`ogr_sim::Outcome::name`).
+    pub outcome: String,
+    /// The scoring agent's behaviour score, 0–10.
+    pub score: f64,
 }
 
 /// Reflection agent context.

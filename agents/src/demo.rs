@@ -256,7 +256,32 @@ pub fn run(
                                 mean_return: 0.0
                             })
                             .collect(),
-                        mean_score: Some(6.0 + b as f64 * 0.5),
+                        mean_score: Some(4.0 + b as f64 * 0.5),
+                        // Ten episodes per target task, as the rates above say.
+                        target_outcomes: (0..3)
+                            .map(|k| {
+                                let sr = ((0.6 - 0.2 * k as f64 + 0.1 * b as f64) * 10.0).round()
+                                    as usize;
+                                let cr = ((0.3 + 0.1 * k as f64 - 0.05 * b as f64) * 10.0).round()
+                                    as usize;
+                                format!(
+                                    "{}{}{}",
+                                    "S".repeat(sr),
+                                    "C".repeat(cr),
+                                    "T".repeat(10 - sr - cr)
+                                )
+                            })
+                            .collect(),
+                        clip_scores: vec![
+                            ClipScore {
+                                outcome: "collision".into(),
+                                score: 1.0 + 0.5 * b as f64
+                            },
+                            ClipScore {
+                                outcome: "success".into(),
+                                score: 7.0 + 0.5 * b as f64
+                            },
+                        ],
                         components: vec!["progress".into(), "safety".into()],
                         curriculum: sample_curriculum()
                     })

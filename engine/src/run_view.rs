@@ -14,8 +14,10 @@
 //! its metrics and trajectories, the analysts' conclusions) is in the new prompt's own
 //! context, so prompts never nest inside each other.
 
-use crate::memory::{BranchId, Memory, MemoryError, RunId};
+use crate::memory::{BranchId, ClipRecord, Memory, MemoryError, RunId};
+use crate::seeds::CallItem;
 use ogr_agents::context::*;
+use ogr_agents::parse::Score;
 use ogr_agents::prompts::CONTEXT_TAG;
 use ogr_agents::tasks::{TaskMetrics, TaskWeight};
 use ogr_agents::Role;
@@ -243,8 +245,9 @@ impl<'a> RunView<'a> {
         })
     }
 
-    /// The reflection agent's context: each branch's latest test result, mean score,
-    /// reward components and curriculum.
+    /// The reflection agent's context: each branch's latest test result, target test
+    /// (with its outcomes episode by episode), mean score and scored clips, reward
+    /// components and curriculum.
     pub fn reflector(&self, stage: u32, branches: &[u32]) -> Result<ReflectorContext, MemoryError> {
         let m = self.memory;
         let mut reports = Vec::new();
@@ -261,10 +264,21 @@ impl<'a> RunView<'a> {
                 },
                 None,
             ));
+            let clip_scores = scored_clips(m, self.run, stage, b)?
+                .into_iter()
+                .filter_map(|(c, s)| {
+                    Some(ClipScore {
+                        outcome: c.outcome,
+                        score: s?.score,
+                    })
+                })
+                .collect();
             reports.push(BranchReport {
                 branch: b,
                 metrics,
                 mean_score,
+                target_outcomes: m.target_outcomes(self.run, stage, Some(b))?,
+                clip_scores,
                 target: m.target_test(self.run, stage, Some(b))?,
                 components: m.reward_components(self.run, stage, b)?,
                 curriculum: m.curriculum(self.run, stage, b)?,
@@ -361,4 +375,29 @@ pub fn clip_summary_path(gif: &std::path::Path) -> std::path::PathBuf {
 pub fn read_clip_summary(gif: &std::path::Path) -> Option<ClipInfo> {
     let text = std::fs::read_to_string(clip_summary_path(gif)).ok()?;
     serde_json::from_str(&text).ok()
+}
+
+/// A branch's clips of `stage`, in recording order, each with the scoring agent's
+/// score (None: not scored, or the answer did not parse).
+pub fn scored_clips(
+    memory: &Memory,
+    run: RunId,
+    stage: u32,
+    branch: u32,
+) -> Result<Vec<(ClipRecord, Option<Score>)>, MemoryError> {
+    let answers = memory.parsed_answers(run, stage, Role::Scorer)?;
+    Ok(memory
+        .clips(run, stage, branch)?
+        .into_iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let item = CallItem::Score(k as u32).number();
+            let score = answers
+                .iter()
+                .rev()
+                .find(|(b, i, _)| *b == branch && *i == item)
+                .and_then(|(_, _, v)| serde_json::from_value(v.clone()).ok());
+            (c, score)
+        })
+        .collect())
 }

@@ -7,7 +7,7 @@
 //! A trial episode is a pure function of (policy, task, seed): actions are greedy, so an
 //! episode chosen for a clip is simply played again with a recorder attached. The clips
 //! of a branch come from its target test — the same seeds for every branch of a stage —
-//! stratified by outcome ([`pick_clips`]); every episode carries its behaviour summary
+//! failures first ([`pick_clips`]); every episode carries its behaviour summary
 //! ([`crate::behaviour_summary`]).
 
 use crate::behaviour_summary::BehaviourRecorder;
@@ -195,68 +195,21 @@ pub fn play(
     })
 }
 
-/// One episode's merit, as [`ogr_agents::branch_choice::merit`] weighs the rates: a
-/// success 1, a collision or road departure −1.5, a timeout −0.5.
-pub fn episode_merit(o: Outcome) -> f64 {
-    match o {
-        Outcome::Success => 1.0,
-        Outcome::Collision | Outcome::OffRoad => -1.5,
-        Outcome::Timeout => -0.5,
-    }
+pub use ogr_agents::branch_choice::{episode_merit, PairedMerit, PAIRED_Z};
+
+/// The merit difference of `a` against `b` on the episodes both played (paired by task
+/// and seed; see [`PairedMerit`]).
+pub fn paired_merit(a: &[TrialEpisode], b: &[TrialEpisode]) -> PairedMerit {
+    PairedMerit::of_pairs(a.iter().filter_map(|x| {
+        let y = b.iter().find(|y| y.task == x.task && y.seed == x.seed)?;
+        Some((x.outcome, y.outcome))
+    }))
 }
 
-/// How many standard errors a paired merit difference must exceed to count: one-sided
-/// 95 % under the normal approximation.
-pub const PAIRED_Z: f64 = 1.645;
-
-/// The merit difference of two policies that played the same episodes (paired by task
-/// and seed), `a` minus `b`: its mean over the pairs and the standard error of that
-/// mean (the sample standard deviation of the differences over √n; infinite with fewer
-/// than two pairs). Pairing removes the episodes' own difficulty from the comparison:
-/// on a 36-episode test two policies 1.5 points of SR apart are not told apart by their
-/// rates, but the pairs say whether one wins the episodes the other loses.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct PairedMerit {
-    /// Pairs compared.
-    pub episodes: u32,
-    /// Mean merit difference per episode.
-    pub mean: f64,
-    /// Its standard error.
-    pub se: f64,
-}
-
-impl PairedMerit {
-    /// `a` against `b` on the episodes both played.
-    pub fn of(a: &[TrialEpisode], b: &[TrialEpisode]) -> PairedMerit {
-        let d: Vec<f64> = a
-            .iter()
-            .filter_map(|x| {
-                let y = b.iter().find(|y| y.task == x.task && y.seed == x.seed)?;
-                Some(episode_merit(x.outcome) - episode_merit(y.outcome))
-            })
-            .collect();
-        let n = d.len() as f64;
-        let mean = if d.is_empty() {
-            0.0
-        } else {
-            d.iter().sum::<f64>() / n
-        };
-        let se = if d.len() < 2 {
-            f64::INFINITY
-        } else {
-            (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() / n.sqrt()
-        };
-        PairedMerit {
-            episodes: d.len() as u32,
-            mean,
-            se,
-        }
-    }
-
-    /// Whether `a` is better beyond the sampling error ([`PAIRED_Z`] standard errors).
-    pub fn a_is_better(&self) -> bool {
-        self.mean > PAIRED_Z * self.se
-    }
+/// The outcomes of `episodes` as one letter each, in order (see
+/// [`ogr_agents::context::BranchReport::target_outcomes`]).
+pub fn outcome_letters(episodes: &[TrialEpisode]) -> String {
+    episodes.iter().map(|e| e.outcome.letter()).collect()
 }
 
 /// SR / CR / TOR of `episodes` under the name `task` (off-road counts as a collision in
@@ -327,11 +280,14 @@ pub fn target_test(
     })
 }
 
-/// Which `n` of `episodes` become clips, stratified by outcome so that the clips
-/// represent the branch: each outcome (collision, off-road, timeout, success, in that
-/// order) gets its share of `n` by largest remainder, every outcome that occurred at
-/// least one clip while `n` allows (taken from the largest share), and within an
-/// outcome the clips are spread evenly over its episodes in play order.
+/// Which `n` of `episodes` become clips, failures first, so that the clips show how the
+/// branch fails (its success rate is already in the numbers): one success is kept when
+/// the branch has any and `n` ≥ 2 (how it drives when it gets through); the other clips
+/// go to its failures — each kind that occurred (collision, off-road, timeout, in that
+/// order) one clip while they last, the rest in proportion to the kinds' counts
+/// (highest count per clip already taken first) — and successes fill what the failures
+/// cannot. Within an outcome the clips are spread evenly over its episodes in play
+/// order; the clips come failures first, then successes.
 pub fn pick_clips(episodes: &[TrialEpisode], n: usize) -> Vec<usize> {
     let order = [
         Outcome::Collision,
@@ -347,37 +303,33 @@ pub fn pick_clips(episodes: &[TrialEpisode], n: usize) -> Vec<usize> {
                 .collect()
         })
         .collect();
-    let total = episodes.len();
-    let n = n.min(total);
-    if n == 0 {
-        return Vec::new();
+    let n = n.min(episodes.len());
+    let failures: usize = groups[..3].iter().map(Vec::len).sum();
+    let successes = groups[3].len();
+    let kept_success = usize::from(successes > 0 && n >= 2);
+    let mut budget = (n - kept_success).min(failures);
+    let mut take = [0usize; 4];
+    // One clip of each failure kind, then by count per clip taken.
+    for k in 0..3 {
+        if budget > 0 && !groups[k].is_empty() {
+            take[k] = 1;
+            budget -= 1;
+        }
     }
-    // Largest remainder of n × share.
-    let mut take: Vec<usize> = groups.iter().map(|g| n * g.len() / total).collect();
-    let mut rest: Vec<usize> = (0..groups.len()).collect();
-    rest.sort_by_key(|&k| (std::cmp::Reverse((n * groups[k].len()) % total), k));
-    let mut left = n - take.iter().sum::<usize>();
-    for &k in &rest {
-        if left == 0 {
+    while budget > 0 {
+        let Some(k) = (0..3)
+            .filter(|&k| take[k] < groups[k].len())
+            .max_by(|&a, &b| {
+                let share = |k: usize| groups[k].len() as f64 / (take[k] + 1) as f64;
+                share(a).total_cmp(&share(b)).then(b.cmp(&a))
+            })
+        else {
             break;
-        }
-        if take[k] < groups[k].len() {
-            take[k] += 1;
-            left -= 1;
-        }
+        };
+        take[k] += 1;
+        budget -= 1;
     }
-    // Every outcome that occurred gets a clip while some other outcome has two.
-    for k in 0..groups.len() {
-        if take[k] == 0 && !groups[k].is_empty() {
-            if let Some(donor) = (0..groups.len())
-                .filter(|&d| take[d] > 1)
-                .max_by_key(|&d| (take[d], std::cmp::Reverse(d)))
-            {
-                take[donor] -= 1;
-                take[k] = 1;
-            }
-        }
-    }
+    take[3] = n - take[..3].iter().sum::<usize>();
     groups
         .iter()
         .zip(&take)

@@ -135,12 +135,25 @@ fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
                 target.iter().map(|t| t.episodes).sum::<u32>(),
                 cfg.target_test_episodes
             );
+            // Its outcomes, one per episode, agree with the rates.
+            let letters = memory.target_outcomes(run, s, Some(b)).unwrap();
+            assert_eq!(letters.len() as u32, cfg.target_test_episodes);
+            let pooled = TaskMetrics::pooled("target", &target).unwrap();
+            let successes = letters.chars().filter(|&c| c == 'S').count() as f64;
+            assert!((successes / letters.len() as f64 - pooled.success_rate).abs() < 1e-9);
             let clips = memory.clips(run, s, b).unwrap();
             assert_eq!(clips.len() as u32, cfg.clips_per_branch);
             for c in &clips {
                 assert!(Path::new(&c.path).is_file(), "{}", c.path);
                 assert_eq!(c.frames.len(), cfg.frames_per_clip);
             }
+            // Each clip's score is read back beside it (what the reflection weighs).
+            let scored = ogr_engine::run_view::scored_clips(&memory, run, s, b).unwrap();
+            assert_eq!(scored.len(), clips.len());
+            assert!(
+                scored.iter().all(|(_, score)| score.is_some()),
+                "{scored:?}"
+            );
         }
         // Curricula were regenerated within the stage (reward_every / curriculum_every).
         let c = rusqlite::Connection::open(dir.join("memory.sqlite")).unwrap();

@@ -50,6 +50,28 @@ impl Outcome {
         })
     }
 
+    /// One letter per outcome ('S', 'C', 'O', 'T'), for a test's outcomes written as
+    /// one string in play order.
+    pub fn letter(self) -> char {
+        match self {
+            Outcome::Success => 'S',
+            Outcome::Collision => 'C',
+            Outcome::OffRoad => 'O',
+            Outcome::Timeout => 'T',
+        }
+    }
+
+    /// The outcome [`Outcome::letter`] writes; None for any other character.
+    pub fn from_letter(c: char) -> Option<Outcome> {
+        Some(match c {
+            'S' => Outcome::Success,
+            'C' => Outcome::Collision,
+            'O' => Outcome::OffRoad,
+            'T' => Outcome::Timeout,
+            _ => return None,
+        })
+    }
+
     /// The paper's three metrics: off-road counts as a collision (CR).
     pub fn metric(self) -> &'static str {
         match self {

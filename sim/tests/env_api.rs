@@ -719,7 +719,7 @@ fn signals_keep_the_ranges_and_none_values_the_catalogue_states() {
     }
 }
 
-/// An outcome's name is what the memory and a job's files store, and reads back.
+/// An outcome's name (and letter) is what the memory and a job's files store, and reads back.
 #[test]
 fn outcome_names_read_back() {
     for o in [
@@ -729,6 +729,8 @@ fn outcome_names_read_back() {
         Outcome::Timeout,
     ] {
         assert_eq!(Outcome::from_name(o.name()), Some(o));
+        assert_eq!(Outcome::from_letter(o.letter()), Some(o));
     }
     assert_eq!(Outcome::from_name("crash"), None);
+    assert_eq!(Outcome::from_letter('X'), None);
 }

@@ -555,6 +555,8 @@ fn orchestrator_scorer_and_reflector_read_the_numbers() {
         metrics: m,
         target: vec![],
         mean_score: Some(s),
+        target_outcomes: String::new(),
+        clip_scores: vec![],
         components: vec![],
         curriculum: vec![],
     };

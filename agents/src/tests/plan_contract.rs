@@ -321,6 +321,82 @@ fn the_orchestrator_reads_who_caused_the_collisions_in_the_clips() {
     assert_eq!(cut_in.pace, Some(Verdict::Hold));
 }
 
+/// The plan moves what decides outcomes, not only shaping: after a stage whose pick
+/// collided in 40 % of its tests the collision cost in the generated reward grows with
+/// that rate, after timeouts the timeout cost does; a clean stage leaves both alone.
+#[test]
+fn the_plan_scales_the_outcome_terms_by_the_rates_it_reads() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts);
+    let registry = registry();
+    let plan_after = |sr: f64, cr: f64| {
+        let ctx = after_stage_one(
+            vec![metrics("high/mode1", sr, cr, 1.0 - sr - cr)],
+            vec![],
+            vec![],
+        );
+        a.orchestrate(&ctx, Scenario::Overtaking, Call::text(2, 0, 0))
+            .expect("plan")
+            .value
+    };
+    let factor = |p: &Plan, t: &str| p.factor(t).unwrap_or(1.0);
+    let crashing = plan_after(0.4, 0.4);
+    let stalling = plan_after(0.6, 0.05);
+    let clean = plan_after(1.0, 0.0);
+    assert!(
+        (factor(&crashing, "collision") - 1.8).abs() < 1e-9,
+        "{crashing:?}"
+    );
+    assert!(
+        (factor(&stalling, "terminal") - 1.35).abs() < 1e-9,
+        "{stalling:?}"
+    );
+    assert!(factor(&stalling, "progress") >= 1.35, "{stalling:?}");
+    assert_eq!(factor(&clean, "collision"), 1.0, "{clean:?}");
+    // Carried through the analyst and the generator into the script's constants.
+    let cost = |p: &Plan, frame: &[(&str, f64)], term: &str| {
+        let mut rctx = reward_analyst(
+            Scenario::Overtaking,
+            vec![metrics("high/mode1", 0.5, 0.3, 0.2)],
+        );
+        rctx.plan = p.clone();
+        let analysis = a
+            .analyse_reward(&rctx, Call::text(2, 0, 1))
+            .expect("ra")
+            .value;
+        let mut ctx = reward_generator(Scenario::Overtaking, analysis, vec![]);
+        ctx.plan = p.clone();
+        let script = a
+            .generate_reward(
+                &ctx,
+                &registry,
+                &Limits::default(),
+                &AcceptAll,
+                Call::text(2, 0, 5),
+            )
+            .expect("reward")
+            .value
+            .script;
+        -value(&component_values(&script, frame), term)
+    };
+    let crash = [("collision", 1.0)];
+    let timeout = [("timeout", 1.0)];
+    assert!(
+        cost(&crashing, &crash, "collision") >= 1.7 * cost(&clean, &crash, "collision"),
+        "{} against {}",
+        cost(&crashing, &crash, "collision"),
+        cost(&clean, &crash, "collision")
+    );
+    let (t_stall, t_clean) = (
+        cost(&stalling, &timeout, "terminal"),
+        cost(&clean, &timeout, "terminal"),
+    );
+    assert!(
+        t_stall > 1.3 * t_clean,
+        "{t_stall} against {t_clean}: {stalling:?}"
+    );
+}
+
 fn scored(a: &Agents<'_>, outcome: &str, progress: f64, b: BehaviourSummary) -> (f64, Vec<String>) {
     let clip = ClipInfo {
         branch: 0,
@@ -423,21 +499,30 @@ fn the_scorer_judges_who_caused_a_collision_and_how_a_success_was_driven() {
     );
 }
 
-fn report(b: u32, sr: f64, cr: f64, n: u32, score: Option<f64>) -> BranchReport {
+fn report(b: u32, sr: f64, cr: f64, n: u32, clips: &[(&str, f64)]) -> BranchReport {
     let mut m = metrics("high/mode1", sr, cr, 1.0 - sr - cr);
     m.episodes = n;
+    let scores: Vec<f64> = clips.iter().map(|c| c.1).collect();
     BranchReport {
         branch: b,
         metrics: metrics("low/mode0", 1.0, 0.0, 0.0),
         target: vec![m],
-        mean_score: score,
+        mean_score: (!clips.is_empty()).then(|| scores.iter().sum::<f64>() / scores.len() as f64),
+        target_outcomes: String::new(),
+        clip_scores: clips
+            .iter()
+            .map(|(o, s)| ClipScore {
+                outcome: (*o).into(),
+                score: *s,
+            })
+            .collect(),
         components: vec![],
         curriculum: vec![],
     }
 }
 
 #[test]
-fn the_reflection_breaks_ties_within_the_noise_by_the_behaviour_score() {
+fn the_reflection_breaks_ties_within_the_noise_by_behaviour_within_the_same_outcomes() {
     let prompts = Prompts::embedded();
     let a = agents(&prompts);
     let reflect = |branches: Vec<BranchReport>| {
@@ -451,36 +536,86 @@ fn the_reflection_breaks_ties_within_the_noise_by_the_behaviour_score() {
             .value
     };
     // 20 episodes: SR 55 % against 50 % is within one standard error (about 0.16 on
-    // the difference); the better-driving branch wins.
+    // the difference). Branch 3 drove better in the same outcomes (its collision and
+    // its success each 1.5 above branch 0's): it wins.
+    let better = [("collision", 2.5), ("success", 8.5)];
+    let worse = [("collision", 1.0), ("success", 7.0)];
     let r = reflect(vec![
-        report(0, 0.55, 0.2, 20, Some(3.0)),
-        report(3, 0.5, 0.2, 20, Some(6.5)),
+        report(0, 0.55, 0.2, 20, &worse),
+        report(3, 0.5, 0.2, 20, &better),
     ]);
     assert_eq!(r.chosen, 3, "{r:?}");
-    assert!(r.why.contains("within one standard error"), "{r:?}");
+    assert!(r.why.contains("within the same outcomes"), "{r:?}");
     // 400 episodes: the same rates are beyond the noise; merit decides.
     let r = reflect(vec![
-        report(0, 0.75, 0.1, 400, Some(3.0)),
-        report(3, 0.6, 0.1, 400, Some(6.5)),
+        report(0, 0.75, 0.1, 400, &worse),
+        report(3, 0.6, 0.1, 400, &better),
     ]);
     assert_eq!(r.chosen, 0, "{r:?}");
     assert!(r.why.contains("beyond the noise"), "{r:?}");
-    // Without scores the tie goes to the merit.
+    // Scores that only echo outcomes decide nothing: branch 3's clips happen to be
+    // successes and branch 0's collisions (mean 7.1 against 1.1), but within each
+    // outcome neither drove better.
     let c = branch_choice::choose(&[
-        report(0, 0.55, 0.2, 20, None),
-        report(3, 0.5, 0.2, 20, None),
+        report(0, 0.55, 0.2, 20, &[("collision", 1.0), ("collision", 1.2)]),
+        report(3, 0.5, 0.2, 20, &[("success", 7.0), ("success", 7.2)]),
     ])
     .unwrap();
+    assert_eq!((c.chosen, c.by_score), (0, false), "{c:?}");
+    assert!(c.why.contains("drove no better"), "{c:?}");
+    // An edge within the scores' own noise decides nothing either: 4.8 against 4.6 on
+    // clips of the same outcome whose scores spread by ±1.
+    let c = branch_choice::choose(&[
+        report(0, 0.55, 0.2, 20, &[("success", 3.6), ("success", 5.6)]),
+        report(3, 0.5, 0.2, 20, &[("success", 3.8), ("success", 5.8)]),
+    ])
+    .unwrap();
+    assert_eq!((c.chosen, c.by_score), (0, false), "{c:?}");
+    // Without scores the tie goes to the merit.
+    let c = branch_choice::choose(&[report(0, 0.55, 0.2, 20, &[]), report(3, 0.5, 0.2, 20, &[])])
+        .unwrap();
     assert_eq!((c.chosen, c.by_score), (0, false));
     assert_eq!(c.tied, vec![0, 3]);
     // Equal scores leave it to the merit too.
+    let same = [("success", 5.0)];
     let c = branch_choice::choose(&[
-        report(3, 0.5, 0.2, 20, Some(5.0)),
-        report(0, 0.55, 0.2, 20, Some(5.0)),
+        report(3, 0.5, 0.2, 20, &same),
+        report(0, 0.55, 0.2, 20, &same),
     ])
     .unwrap();
     assert_eq!((c.chosen, c.by_score), (0, false));
     assert!(c.why.contains("drove no better"), "{c:?}");
+}
+
+#[test]
+fn the_tie_band_is_paired_by_episode_when_the_outcomes_are_known() {
+    // 36 target episodes. Branch 1 loses two episodes branch 0 wins and no other:
+    // SR 100 % against 94 %. Rates alone put that beyond one standard error; episode by
+    // episode, two differences in 36 are within the sampling error.
+    let with = |b: u32, letters: &str| {
+        let n = letters.len() as f64;
+        let count = |c: char| letters.chars().filter(|&x| x == c).count() as f64 / n;
+        let mut r = report(b, count('S'), count('C'), 36, &[]);
+        r.target_outcomes = letters.into();
+        r
+    };
+    let all = "S".repeat(36);
+    let two_lost = format!("CC{}", "S".repeat(34));
+    let c = branch_choice::choose(&[with(0, &all), with(1, &two_lost)]).unwrap();
+    assert_eq!(c.tied, vec![0, 1], "{c:?}");
+    assert!(c.why.contains("paired by episode"), "{c:?}");
+    let mut unpaired = [with(0, &all), with(1, &two_lost)];
+    for r in &mut unpaired {
+        r.target_outcomes.clear();
+    }
+    assert_eq!(branch_choice::choose(&unpaired).unwrap().tied, vec![0]);
+    // Ten episodes lost and none won back is beyond it.
+    let ten_lost = format!("{}{}", "C".repeat(10), "S".repeat(26));
+    let c = branch_choice::choose(&[with(0, &all), with(1, &ten_lost)]).unwrap();
+    assert_eq!(c.tied, vec![0], "{c:?}");
+    // Outcomes of other episodes (another length) are not paired: the rates decide.
+    let c = branch_choice::choose(&[with(0, &all), with(1, "CS")]).unwrap();
+    assert!(!c.why.contains("paired"), "{c:?}");
 }
 
 #[test]

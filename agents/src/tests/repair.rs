@@ -176,6 +176,8 @@ fn structured_roles_repair_bad_json_and_reject_out_of_range_choices() {
         metrics: metrics("low/mode0", 0.5, 0.2, 0.3),
         target: vec![],
         mean_score: None,
+        target_outcomes: String::new(),
+        clip_scores: vec![],
         components: vec![],
         curriculum: vec![],
     };

@@ -3,7 +3,7 @@
 //! curriculum regenerated every `curriculum_every` episodes by the curriculum agents,
 //! under the stage's plan), then plays the in-training test on its curriculum's
 //! hardest task, the target test (the same episodes for every branch of the stage) and
-//! the clips among the target test's episodes, stratified by outcome. Everything it
+//! the clips among the target test's episodes, failures first. Everything it
 //! records goes to the job's own memory; the stage loop imports it.
 
 use super::inputs::BranchJob;
@@ -317,7 +317,7 @@ impl<'a> BranchWorker<'a> {
             0
         };
         // The clips represent the branch on the target test's episodes (the same seeds
-        // for every branch of the stage), stratified by outcome; without a target test,
+        // for every branch of the stage), failures first; without a target test,
         // on its own test.
         let pool = if out.target_episodes.is_empty() {
             &out.test

@@ -3,6 +3,7 @@
 //! per target task, of a branch or of the policy a stage started from).
 
 use super::{Memory, MemoryError, RunId};
+use crate::trial::{outcome_letters, TrialEpisode};
 use ogr_agents::tasks::TaskMetrics;
 use rusqlite::types::ToSql;
 use rusqlite::{params, params_from_iter, Row};
@@ -91,27 +92,61 @@ impl Memory {
     }
 
     /// Records a target test, one row per task: of `branch`, or with `None` of the
-    /// policy stage `stage` started from.
+    /// policy stage `stage` started from; each row with the outcomes of `episodes` on
+    /// its task (none recorded when `episodes` is empty).
     pub fn record_target_test(
         &self,
         run: RunId,
         stage: u32,
         branch: Option<u32>,
         rows: &[TaskMetrics],
+        episodes: &[TrialEpisode],
     ) -> Result<(), MemoryError> {
         let mut c = self.conn();
         let tx = c.transaction().map_err(|e| self.err(e))?;
         for m in rows {
+            let of_task: Vec<TrialEpisode> = episodes
+                .iter()
+                .filter(|e| e.task.to_string() == m.task)
+                .cloned()
+                .collect();
+            let outcomes = (!episodes.is_empty()).then(|| outcome_letters(&of_task));
             tx.execute(
                 &format!(
-                    "INSERT INTO target_tests (run_id, stage, branch, {METRICS})
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)"
+                    "INSERT INTO target_tests (run_id, stage, branch, {METRICS}, outcomes)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"
                 ),
-                params_from_iter(metric_values(&run.0, &stage, &branch, m)),
+                params_from_iter(
+                    metric_values(&run.0, &stage, &branch, m)
+                        .into_iter()
+                        .chain([&outcomes as &dyn ToSql]),
+                ),
             )
             .map_err(|e| self.err(e))?;
         }
         tx.commit().map_err(|e| self.err(e))
+    }
+
+    /// The outcomes of the target test of `branch` at `stage` (with `None`: of the
+    /// policy the stage started from), one letter per episode, task by task in the
+    /// order recorded and in play order within a task: the same episodes in the same
+    /// order for every policy of the stage. Empty when none were recorded (for any row).
+    pub fn target_outcomes(
+        &self,
+        run: RunId,
+        stage: u32,
+        branch: Option<u32>,
+    ) -> Result<String, MemoryError> {
+        let rows: Vec<Option<String>> = self.rows(
+            "SELECT outcomes FROM target_tests WHERE run_id = ?1 AND stage = ?2 AND branch IS ?3 ORDER BY id",
+            params![run.0, stage, branch],
+            |r| r.get(0),
+        )?;
+        Ok(rows
+            .into_iter()
+            .collect::<Option<Vec<String>>>()
+            .map(|v| v.concat())
+            .unwrap_or_default())
     }
 
     /// The target test of `branch` at `stage` (with `None`: of the policy the stage

@@ -81,6 +81,11 @@ pub(super) const MIGRATIONS: &[&str] = &[
     r#"
     ALTER TABLE stages ADD COLUMN picked_branch INTEGER;
     "#,
+    // v5: each target-test row's outcomes, one letter per episode in play order, so
+    // that two policies of a stage compare episode by episode.
+    r#"
+    ALTER TABLE target_tests ADD COLUMN outcomes TEXT;
+    "#,
 ];
 
 /// The schema's migrations, oldest first (for tests that build an older file).

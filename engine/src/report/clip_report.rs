@@ -4,17 +4,9 @@
 
 use crate::memory::{Memory, MemoryError, RunId};
 use crate::run_dir::RunDir;
-use crate::run_view::read_clip_summary;
-use ogr_agents::parse::Score;
-use ogr_agents::Role;
+use crate::run_view::{read_clip_summary, scored_clips};
 use std::fmt::Write as _;
 use std::path::Path;
-
-/// The item number of the scorer's call for a branch's `k`-th clip (see
-/// `stage_loop::CallItem::Score`).
-fn score_item(k: usize) -> u32 {
-    200 + k as u32
-}
 
 /// Min, mean, max and standard deviation of `v` (None when empty).
 pub fn spread(v: &[f64]) -> Option<(f64, f64, f64, f64)> {
@@ -36,17 +28,12 @@ pub fn section(
     run: RunId,
     stage: u32,
 ) -> Result<String, MemoryError> {
-    let scores: Vec<(u32, u32, Score)> = memory
-        .parsed_answers(run, stage, Role::Scorer)?
-        .into_iter()
-        .filter_map(|(b, i, v)| serde_json::from_value(v).ok().map(|s| (b, i, s)))
-        .collect();
     let mut rows = String::new();
     let mut values = Vec::new();
     // Branches in order until one the stage never had (as the stage table counts them).
     let mut b = 0;
     loop {
-        let clips = memory.clips(run, stage, b)?;
+        let clips = scored_clips(memory, run, stage, b)?;
         if clips.is_empty()
             && memory.episode_count(run, stage, b)? == 0
             && memory.branch_failure(run, stage, b)?.is_none()
@@ -54,12 +41,8 @@ pub fn section(
         {
             break;
         }
-        for (k, c) in clips.iter().enumerate() {
-            let score = scores
-                .iter()
-                .rev()
-                .find(|(sb, i, _)| *sb == b && *i == score_item(k))
-                .map(|(_, _, s)| s);
+        for (k, (c, score)) in clips.iter().enumerate() {
+            let score = score.as_ref();
             if let Some(s) = score {
                 values.push(s.score);
             }

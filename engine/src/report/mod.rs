@@ -290,7 +290,7 @@ mod tests {
             .record_evaluation(run, 1, 0, &metrics(1.0), None)
             .unwrap();
         memory
-            .record_target_test(run, 1, Some(0), &[metrics(0.45)])
+            .record_target_test(run, 1, Some(0), &[metrics(0.45)], &[])
             .unwrap();
         memory.record_choice(run, 1, 0).unwrap();
         // Stage 2 picked branch 1 (target 50 %) but kept its parent (target 60 %).
@@ -298,10 +298,10 @@ mod tests {
             .record_evaluation(run, 2, 1, &metrics(0.1), None)
             .unwrap();
         memory
-            .record_target_test(run, 2, Some(1), &[metrics(0.5)])
+            .record_target_test(run, 2, Some(1), &[metrics(0.5)], &[])
             .unwrap();
         memory
-            .record_target_test(run, 2, None, &[metrics(0.6)])
+            .record_target_test(run, 2, None, &[metrics(0.6)], &[])
             .unwrap();
         let one = stage_point(&memory, run, 1, Some(0)).unwrap().unwrap();
         assert_eq!((one.sr, one.kept), (0.45, false));

@@ -9,7 +9,7 @@ use crate::branch::{target_test, BranchRun};
 use crate::memory::{BranchId, ClipRecord};
 use crate::run_view::{load_frames, RunView};
 use crate::summary::branch_line;
-use crate::trial::{self, DecisionTimes, PairedMerit};
+use crate::trial::{self, DecisionTimes};
 use ogr_agents::branch_choice;
 use ogr_agents::context::ScorerContext;
 use ogr_agents::parse::Reflection;
@@ -72,8 +72,13 @@ impl Loop<'_> {
                     Some(&self.rd.relative(&path)),
                 )?;
                 if !r.target_test.is_empty() {
-                    self.memory
-                        .record_target_test(self.run, s, Some(r.branch), &r.target_test)?;
+                    self.memory.record_target_test(
+                        self.run,
+                        s,
+                        Some(r.branch),
+                        &r.target_test,
+                        &r.target_episodes,
+                    )?;
                 }
                 summary.test = Some(metrics);
                 summary.target = TaskMetrics::pooled("target", &r.target_test);
@@ -257,11 +262,11 @@ impl Loop<'_> {
         )?;
         self.phases().testing += t.elapsed();
         self.memory
-            .record_target_test(self.run, s, None, &played.rows)?;
+            .record_target_test(self.run, s, None, &played.rows, &played.episodes)?;
         let Some(parent) = TaskMetrics::pooled("target", &played.rows) else {
             return Ok(None);
         };
-        let paired = PairedMerit::of(&played.episodes, pick_episodes);
+        let paired = trial::paired_merit(&played.episodes, pick_episodes);
         Ok(KeptParent::parent_wins(&paired).then_some(KeptParent {
             instead_of,
             pick,

@@ -13,7 +13,7 @@ use ogr_agents::behaviour::{BehaviourSummary, CollisionCause};
 use ogr_agents::context::{ClipInfo, ScenarioInfo, ScorerContext};
 use ogr_agents::prompts::Prompts;
 use ogr_sim::env::Controller;
-use ogr_sim::{Outcome, Scenario, Signal, Task};
+use ogr_sim::{Outcome, Scenario, Signal};
 
 /// The summary of a recorded episode.
 fn summary(e: &ReferenceEpisode) -> BehaviourSummary {
@@ -143,54 +143,59 @@ fn recorded_episodes_get_summaries_and_scores_that_tell_them_apart() {
 }
 
 fn episode(outcome: Outcome, i: u64) -> TrialEpisode {
-    let task: Task = "low/mode0".parse().unwrap();
-    TrialEpisode {
-        task,
-        seed: i,
-        outcome,
-        info: ClipInfo {
-            branch: 0,
-            task: task.to_string(),
-            outcome: outcome.name().into(),
-            steps: 1,
-            mean_speed_ratio: 0.0,
-            min_ttc: 10.0,
-            mean_abs_jerk: 0.0,
-            lane_changes: 0,
-            progress_ratio: 0.0,
-            behaviour: BehaviourSummary::default(),
-        },
-    }
+    super::fixtures::episode("low/mode0", outcome, i)
 }
 
 #[test]
-fn clips_are_stratified_by_outcome() {
+fn clips_show_the_failures_first_and_one_success() {
     use Outcome::*;
     let outcomes = [
         Success, Collision, Success, Success, Timeout, Collision, Success, Success, Collision,
         Success,
     ];
-    let eps: Vec<TrialEpisode> = outcomes
-        .iter()
-        .enumerate()
-        .map(|(i, o)| episode(*o, i as u64))
-        .collect();
+    let play = |outcomes: &[Outcome]| -> Vec<TrialEpisode> {
+        outcomes
+            .iter()
+            .enumerate()
+            .map(|(i, o)| episode(*o, i as u64))
+            .collect()
+    };
+    let eps = play(&outcomes);
     let of =
         |picked: &[usize]| -> Vec<Outcome> { picked.iter().map(|&i| eps[i].outcome).collect() };
-    // Three clips: one of each outcome that happened.
+    // A mostly successful branch (60 %): its one clip is a failure; two are a failure
+    // and a success; three, one of each failure kind and a success.
+    assert_eq!(of(&pick_clips(&eps, 1)), [Collision]);
+    assert_eq!(of(&pick_clips(&eps, 2)), [Collision, Success]);
     assert_eq!(of(&pick_clips(&eps, 3)), [Collision, Timeout, Success]);
-    // Five: shares by largest remainder, the lone timeout kept.
+    // Five: every failure, and one success.
     let five = pick_clips(&eps, 5);
-    assert_eq!(of(&five), [Collision, Collision, Timeout, Success, Success]);
+    assert_eq!(
+        of(&five),
+        [Collision, Collision, Collision, Timeout, Success]
+    );
     // Spread over each outcome's episodes in play order, never repeated.
-    assert_eq!(five, [1, 5, 4, 0, 6]);
+    assert_eq!(five, [1, 5, 8, 4, 0]);
+    // Successes fill what the failures cannot.
     let mut all = pick_clips(&eps, 10);
+    assert_eq!(of(&all[..4]), [Collision, Collision, Collision, Timeout]);
     all.sort_unstable();
     assert_eq!(all, (0..10).collect::<Vec<_>>());
     assert!(pick_clips(&eps, 0).is_empty());
     assert!(pick_clips(&[], 3).is_empty());
-    // One clip of a mostly successful branch is a success, not its one failure.
-    assert_eq!(of(&pick_clips(&eps, 1)), [Success]);
+    // Without failures every clip is a success; without successes every clip a failure,
+    // the kinds in proportion to their counts after one each.
+    let succeeding = play(&[Success; 5]);
+    let picked: Vec<usize> = pick_clips(&succeeding, 3);
+    assert!(picked.iter().all(|&i| succeeding[i].outcome == Success) && picked.len() == 3);
+    let failing = play(&[
+        Collision, Collision, Collision, Collision, Timeout, Collision, Collision, Timeout,
+    ]);
+    let picked: Vec<Outcome> = pick_clips(&failing, 4)
+        .iter()
+        .map(|&i| failing[i].outcome)
+        .collect();
+    assert_eq!(picked, [Collision, Collision, Collision, Timeout]);
 }
 
 #[test]
@@ -208,7 +213,7 @@ fn key_frames_fall_on_recorded_steps() {
 /// within the noise of the same 36 episodes keeps nothing, a consistent edge does.
 #[test]
 fn a_paired_edge_counts_only_beyond_its_sampling_error() {
-    use crate::trial::PairedMerit;
+    use crate::trial::paired_merit;
     use Outcome::{Collision, Success, Timeout};
     let play = |outcomes: &[Outcome]| -> Vec<TrialEpisode> {
         outcomes
@@ -227,18 +232,18 @@ fn a_paired_edge_counts_only_beyond_its_sampling_error() {
     b[4] = Timeout;
     b[5] = Collision;
     let (a, b) = (play(&a), play(&b));
-    let d = PairedMerit::of(&a, &b);
+    let d = paired_merit(&a, &b);
     assert_eq!(d.episodes, 36);
     assert!(d.mean > 0.0 && !d.a_is_better(), "{d:?}: within the noise");
-    assert!(!PairedMerit::of(&b, &a).a_is_better());
+    assert!(!paired_merit(&b, &a).a_is_better());
     // Ten episodes b wins and a loses, none the other way: beyond it.
     let a2 = play(&[vec![Collision; 10], vec![Success; 26]].concat());
     let b2 = play(&[Success; 36]);
-    let d = PairedMerit::of(&b2, &a2);
+    let d = paired_merit(&b2, &a2);
     assert!(d.a_is_better() && d.mean > 0.0, "{d:?}");
-    assert!(!PairedMerit::of(&a2, &b2).a_is_better());
+    assert!(!paired_merit(&a2, &b2).a_is_better());
     // Identical play: no edge; unpaired episodes are not compared.
-    assert!(!PairedMerit::of(&b2, &b2).a_is_better());
-    assert_eq!(PairedMerit::of(&b2, &[]).episodes, 0);
-    assert!(!PairedMerit::of(&b2, &[]).a_is_better());
+    assert!(!paired_merit(&b2, &b2).a_is_better());
+    assert_eq!(paired_merit(&b2, &[]).episodes, 0);
+    assert!(!paired_merit(&b2, &[]).a_is_better());
 }

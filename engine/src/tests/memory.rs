@@ -239,7 +239,8 @@ fn rewards_curricula_and_reviews_round_trip() {
 fn target_tests_round_trip_feed_the_history_and_are_discarded_with_their_stage() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.db");
-    // A file written by the schema before target tests (v2) gains the table on open.
+    // A file written by the schema before target tests (v2) gains the table (and its
+    // outcomes column, v5) on open.
     {
         let c = rusqlite::Connection::open(&path).unwrap();
         for m in &crate::memory::migrations()[..2] {
@@ -261,8 +262,8 @@ fn target_tests_round_trip_feed_the_history_and_are_discarded_with_their_stage()
     let branch = vec![row("high/mode0", 0.9, 0.1), row("high/mode2", 0.3, 0.6)];
     let parent = vec![row("high/mode0", 0.8, 0.2), row("high/mode2", 0.5, 0.5)];
     for s in 1..=2 {
-        m.record_target_test(run, s, Some(0), &branch).unwrap();
-        m.record_target_test(run, s, None, &parent).unwrap();
+        m.record_target_test(run, s, Some(0), &branch, &[]).unwrap();
+        m.record_target_test(run, s, None, &parent, &[]).unwrap();
     }
     assert_eq!(m.target_test(run, 1, Some(0)).unwrap(), branch);
     assert_eq!(
@@ -271,6 +272,23 @@ fn target_tests_round_trip_feed_the_history_and_are_discarded_with_their_stage()
         "NULL: the parent"
     );
     assert!(m.target_test(run, 1, Some(1)).unwrap().is_empty());
+    assert_eq!(
+        m.target_outcomes(run, 1, Some(0)).unwrap(),
+        "",
+        "none recorded"
+    );
+    // With its episodes, a target test keeps their outcomes, task by task in play order.
+    use ogr_sim::Outcome::{Collision, Success, Timeout};
+    let played = [
+        super::fixtures::episode("high/mode0", Success, 1),
+        super::fixtures::episode("high/mode2", Collision, 2),
+        super::fixtures::episode("high/mode0", Timeout, 3),
+        super::fixtures::episode("high/mode2", Success, 4),
+    ];
+    m.record_target_test(run, 3, Some(0), &branch, &played)
+        .unwrap();
+    assert_eq!(m.target_outcomes(run, 3, Some(0)).unwrap(), "STCS");
+    assert_eq!(m.target_test(run, 3, Some(0)).unwrap(), branch);
     // The chosen branch's history carries its curriculum test, then its target test.
     m.record_evaluation(run, 1, 0, &row("low/mode0", 1.0, 0.0), Some(6.0))
         .unwrap();

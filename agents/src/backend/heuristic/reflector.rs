@@ -1,20 +1,23 @@
 //! The heuristic reflector: the branch the stated rule of [`crate::branch_choice`]
-//! picks (target-test merit first; within a binomial 1-σ band the behaviour score
-//! decides), answered by its id with one line per branch and the one-sentence why.
+//! picks (target-test merit first; among the branches within its sampling error,
+//! paired by episode where it can be, behaviour judged within outcomes decides when it
+//! is beyond the scores' noise), answered by its id with one line per branch and the
+//! one-sentence why.
 
 use super::{json_block, pct};
-use crate::branch_choice::{choose, standing};
+use crate::branch_choice::{behaviour, choose, standing};
 use crate::context::ReflectorContext;
 use std::fmt::Write as _;
 
 pub(super) fn reflect(ctx: &ReflectorContext) -> String {
     let mut out = String::new();
-    for b in &ctx.branches {
+    let (conduct, _) = behaviour(&ctx.branches);
+    for (b, conduct) in ctx.branches.iter().zip(conduct) {
         let s = standing(b);
         let m = &s.measured;
         let _ = writeln!(
             out,
-            "- branch {}: merit {:.3} ± {:.3} (SR {}, CR {}, TOR {} on {}), behaviour score {}",
+            "- branch {}: merit {:.3} ± {:.3} (SR {}, CR {}, TOR {} on {}), behaviour score {}, within outcomes {}",
             b.branch,
             s.merit,
             s.sigma,
@@ -22,7 +25,8 @@ pub(super) fn reflect(ctx: &ReflectorContext) -> String {
             pct(m.collision_rate),
             pct(m.timeout_rate),
             m.task,
-            s.score.map_or("none".into(), |x| format!("{x:.1}"))
+            s.score.map_or("none".into(), |x| format!("{x:.1}")),
+            conduct.map_or("none".into(), |(x, n)| format!("{x:+.1} over {n} clip(s)"))
         );
     }
     let value = match choose(&ctx.branches) {
