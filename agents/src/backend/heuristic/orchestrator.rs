@@ -28,6 +28,12 @@
 //! policy it started from (its pick did worse on the target test): the plan moves on
 //! from what was tried, and the kept policy trains on it.
 //!
+//! Whatever the rule, the plan scales the terms that decide outcomes by the rates it
+//! reads ([`outcome_scales`]): the collision cost ×(1 + 2 CR), the timeout cost and
+//! progress ×(1 + TOR) — a shaping term's cost over a whole episode is a fraction of one
+//! collision, so a plan that moved only those would not move the policy. A rule that
+//! already strengthens one of them keeps the larger factor.
+//!
 //! Then a shaping component that makes up more than half of the return's magnitude is
 //! weakened ×0.7, unless the plan strengthens it; and whatever the rule said of the
 //! pace, a curriculum whose own tasks (those it trained on) reach 80 % SR advances — the
@@ -103,6 +109,20 @@ fn changes(list: &[(&str, f64)]) -> Vec<TermChange> {
             factor: *f,
         })
         .collect()
+}
+
+/// The factors on the outcome terms that the rates `cr` and `tor` ask for (see the
+/// module documentation), rounded to a hundredth; a factor under 1.05 is left out.
+fn outcome_scales(cr: f64, tor: f64) -> Vec<(&'static str, f64)> {
+    let round = |x: f64| (x * 100.0).round() / 100.0;
+    [
+        ("collision", round(1.0 + 2.0 * cr)),
+        ("terminal", round(1.0 + tor)),
+        ("progress", round(1.0 + tor)),
+    ]
+    .into_iter()
+    .filter(|(_, f)| *f >= 1.05)
+    .collect()
 }
 
 /// The density name of a `density/second` task string.
@@ -298,6 +318,17 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
             weakest,
         )
     };
+    // The outcome terms follow the rates; a rule's own larger factor stands.
+    for (term, factor) in outcome_scales(cr, tor) {
+        match reward_changes.iter_mut().find(|c| c.term == term) {
+            Some(c) if c.factor >= 1.0 => c.factor = c.factor.max(factor),
+            Some(_) => {}
+            None => reward_changes.push(TermChange {
+                term: term.into(),
+                factor,
+            }),
+        }
+    }
     // A shaping component that drowns the others is weakened, unless strengthened above.
     let total: f64 = ctx.components.iter().map(|c| c.mean.abs()).sum();
     for c in &ctx.components {
