@@ -819,3 +819,75 @@ fn the_analysts_words_agree_with_their_numbers() {
         }
     }
 }
+
+/// The curriculum a holding plan gets is the one its analyst concludes: once the last
+/// curriculum's own numbers say its difficulty is mastered, the regenerated curriculum
+/// moves on (the plan's pace alone would keep the first stage on the empty road);
+/// while it is being learned, it stays.
+#[test]
+fn a_holding_plan_moves_on_once_its_curriculum_is_mastered() {
+    let prompts = Prompts::embedded();
+    let a = agents(&prompts, 0.0);
+    let sc = Scenario::Overtaking;
+    let level = |t: &str| {
+        let t: ogr_sim::Task = t.parse().unwrap();
+        t.density.index() + t.mode.index()
+    };
+    let first_two: Vec<String> = scenario(sc).tasks.iter().take(2).cloned().collect();
+    for (sr, moves_on) in [(1.0, true), (0.5, false)] {
+        let plan = Plan {
+            pace: Some(Verdict::Hold),
+            diagnosis: "no policy has been trained yet".into(),
+            focus_tasks: first_two.clone(),
+            ..Plan::default()
+        };
+        let previous: Vec<TaskWeight> = first_two
+            .iter()
+            .map(|t| TaskWeight {
+                task: t.clone(),
+                weight: 0.5,
+            })
+            .collect();
+        let rows: Vec<TaskMetrics> = first_two
+            .iter()
+            .map(|t| metrics(t, sr, 0.0, 1.0 - sr))
+            .collect();
+        let actx = CurriculumAnalystContext {
+            plan: plan.clone(),
+            scenario: scenario(sc),
+            stage: 1,
+            objective: "x".into(),
+            metrics: rows.clone(),
+            previous_curriculum: previous.clone(),
+            dialogue: vec![],
+        };
+        let analysis = a
+            .analyse_curriculum(&actx, sc, Call::text(1, 0, 0))
+            .expect("analysis")
+            .value;
+        let gctx = CurriculumGeneratorContext {
+            plan,
+            scenario: scenario(sc),
+            stage: 1,
+            analysis: analysis.clone(),
+            metrics: rows,
+            target: vec![],
+            previous_curriculum: previous.clone(),
+            dialogue: vec![],
+        };
+        let c = a
+            .generate_curriculum(&gctx, sc, Call::text(1, 0, 1))
+            .expect("curriculum")
+            .value;
+        let hardest = |ws: &[TaskWeight]| {
+            ws.iter()
+                .filter(|w| w.weight > 0.0)
+                .map(|w| level(&w.task))
+                .max()
+                .unwrap()
+        };
+        let case = format!("SR {sr}: {analysis:?} → {c:?}");
+        assert_eq!(analysis.verdict == Verdict::Advance, moves_on, "{case}");
+        assert_eq!(hardest(&c.tasks) > hardest(&previous), moves_on, "{case}");
+    }
+}

@@ -7,6 +7,56 @@ use super::{json_block, level, pct, rates, toward};
 use crate::context::{CurriculumAnalysis, CurriculumAnalystContext, Verdict};
 use crate::tasks::{TaskMetrics, TaskWeight};
 
+/// What the numbers of the last curriculum say on their own.
+pub(super) struct Reading {
+    /// The curriculum's hardest trained task.
+    pub hardest: String,
+    /// The success rate there (the overall one when it has no row).
+    pub hard_sr: f64,
+    /// Advance when that task is mastered (SR ≥ 80 % with CR < 15 % overall), retreat
+    /// when the curriculum overall succeeds under 30 %, else hold.
+    pub own: Verdict,
+}
+
+/// The reading of `metrics` (the episodes of the last curriculum) for `curriculum`.
+pub(super) fn reading(metrics: &[TaskMetrics], curriculum: &[TaskWeight]) -> Reading {
+    let hardest = curriculum
+        .iter()
+        .filter(|t| t.weight > 0.0)
+        .max_by_key(|t| level(&t.task).unwrap_or(0))
+        .map(|t| t.task.clone())
+        .unwrap_or_default();
+    let (sr, cr, _, _) = rates(metrics);
+    let hard_sr = metrics
+        .iter()
+        .find(|m| m.task == hardest)
+        .map_or(sr, |m| m.success_rate);
+    let own = if hard_sr >= 0.8 && cr < 0.15 {
+        Verdict::Advance
+    } else if sr < 0.3 {
+        Verdict::Retreat
+    } else {
+        Verdict::Hold
+    };
+    Reading {
+        hardest,
+        hard_sr,
+        own,
+    }
+}
+
+/// The verdict a curriculum follows under `pace` (the plan's, if it sets one) when the
+/// numbers alone say `own`: a plan that holds, holds while the difficulty is being
+/// learned — once it is mastered the curriculum moves on within the stage instead of
+/// spending the rest of it on tasks it already drives; any other pace stands.
+pub(super) fn under_pace(pace: Option<Verdict>, own: Verdict) -> Verdict {
+    match pace {
+        Some(Verdict::Hold) if own == Verdict::Advance => Verdict::Advance,
+        Some(p) => p,
+        None => own,
+    }
+}
+
 pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
     let trained: Vec<&TaskWeight> = ctx
         .previous_curriculum
@@ -74,32 +124,16 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
             json_block(&serde_json::to_value(&a).unwrap_or_default())
         );
     }
-    let hardest = trained
-        .iter()
-        .max_by_key(|t| level(&t.task).unwrap_or(0))
-        .map(|t| t.task.clone())
-        .unwrap_or_default();
-    let hard_metrics = ctx.metrics.iter().find(|m| m.task == hardest);
+    let Reading {
+        hardest,
+        hard_sr,
+        own,
+    } = reading(&ctx.metrics, &ctx.previous_curriculum);
     let (sr, cr, tor, _) = rates(&ctx.metrics);
-    let hard_sr = hard_metrics.map_or(sr, |m| m.success_rate);
-    let own = if hard_sr >= 0.8 && cr < 0.15 {
-        Verdict::Advance
-    } else if sr < 0.3 {
-        Verdict::Retreat
-    } else {
-        Verdict::Hold
-    };
     // The hardest task already at the task set's top level has nowhere to advance to.
     let top = ctx.scenario.tasks.iter().filter_map(|t| level(t)).max();
     let at_top = level(&hardest).is_some() && level(&hardest) >= top;
-    // A plan that holds, holds while the difficulty is being learned: once it is
-    // mastered the curriculum moves on within the stage instead of spending the rest
-    // of it on tasks it already drives.
-    let asked = match plan.pace {
-        Some(Verdict::Hold) if own == Verdict::Advance => Verdict::Advance,
-        Some(p) => p,
-        None => own,
-    };
+    let asked = under_pace(plan.pace, own);
     let verdict = if asked == Verdict::Advance && at_top {
         Verdict::Hold
     } else {

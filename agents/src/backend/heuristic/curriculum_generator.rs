@@ -1,9 +1,11 @@
 //! The heuristic curriculum generator: task weights at the verdict's difficulty level
-//! (the plan's pace when it sets one, else the analyst's verdict), with the level below
+//! (the plan's pace when it sets one — a hold ending once the last curriculum's own
+//! numbers say it is mastered, as the analyst applies it — else the analyst's verdict), with the level below
 //! kept, the analyst's focus tasks, the plan's focus tasks (each its share, up to one
 //! level beyond the target level), the weakest target task and a little rehearsal of
 //! every lighter density.
 
+use super::curriculum_analyst::{reading, under_pace};
 use super::{json_block, level, toward, Helper};
 use crate::context::{CurriculumGeneratorContext, Verdict};
 
@@ -47,7 +49,13 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
         .filter_map(|t| level(t))
         .max()
         .unwrap_or(0);
-    let verdict = ctx.plan.pace.unwrap_or(ctx.analysis.verdict);
+    // The plan's pace, as the analyst applies it: a hold ends once the last
+    // curriculum's own numbers say its difficulty is mastered.
+    let own = reading(&ctx.metrics, &ctx.previous_curriculum).own;
+    let verdict = match ctx.plan.pace {
+        Some(p) => under_pace(Some(p), own),
+        None => ctx.analysis.verdict,
+    };
     let target = match (current, verdict) {
         (None, _) => 0,
         (Some(c), Verdict::Advance) => (c + 1).min(max_level),
