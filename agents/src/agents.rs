@@ -180,6 +180,9 @@ pub struct AgentError {
     pub kind: AgentErrorKind,
     /// Every call made.
     pub exchanges: Vec<Exchange>,
+    /// Variables the reward generator's attempts asked for before it gave up (empty
+    /// for the other roles): filed for review like a successful reward's.
+    pub reviews: Vec<ReviewDraft>,
 }
 
 /// A variable a generated reward asked for that the registry lacks: becomes a review
@@ -427,16 +430,25 @@ impl<'a> Agents<'a> {
         let (rendered, ctx) = self
             .fit(Role::RewardGenerator, ctx)
             .map_err(|e| self.error(Role::RewardGenerator, call.key, e.into(), Vec::new()))?;
-        let mut answer = self.converse(
+        let answer = self.converse(
             Role::RewardGenerator,
             rendered,
             &ctx.dialogue,
             call,
             None,
             |t| accept(t, &mut reviews),
-        )?;
-        answer.value.reviews = reviews;
-        Ok(answer)
+        );
+        // What the attempts asked for reaches the caller whether or not one succeeded.
+        match answer {
+            Ok(mut a) => {
+                a.value.reviews = reviews;
+                Ok(a)
+            }
+            Err(mut e) => {
+                e.reviews = reviews;
+                Err(e)
+            }
+        }
     }
 
     fn error(
@@ -451,6 +463,7 @@ impl<'a> Agents<'a> {
             key,
             kind,
             exchanges,
+            reviews: Vec::new(),
         }
     }
 

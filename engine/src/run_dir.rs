@@ -6,6 +6,8 @@
 //!   config.toml              the resolved configuration (what --resume reads)
 //!   memory.sqlite            the memory module
 //!   rewards/stage2-branch1.rhai
+//!   rewards/stage2-branch1-asked-1a2b3c4d.rhai  a script that asked for a variable
+//!                            (a review request's script_path), when not the final one
 //!   curricula/stage2-branch1-0.json
 //!   checkpoints/initial/     the untrained policy (seeded)
 //!   checkpoints/stage2/branch1/
@@ -123,6 +125,16 @@ impl RunDir {
         self.root
             .join("rewards")
             .join(format!("stage{stage}-branch{branch}.rhai"))
+    }
+
+    /// A script of a branch's reward generator that asked for a variable the registry
+    /// lacks, by the first 8 hex digits of its hash: what a review request points at
+    /// when the asking script is not the branch's final reward.
+    pub fn asking_script(&self, stage: u32, branch: u32, hash: &str) -> PathBuf {
+        let short: String = hash.chars().take(8).collect();
+        self.root
+            .join("rewards")
+            .join(format!("stage{stage}-branch{branch}-asked-{short}.rhai"))
     }
 
     /// A branch's `seq`-th curriculum of a stage.

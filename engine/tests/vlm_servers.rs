@@ -385,3 +385,82 @@ fn a_stage_whose_every_branch_fails_stops_the_run_with_the_reason() {
     let (memory, run) = run_memory(&dir);
     assert_eq!(memory.last_completed_stage(run).unwrap(), 0);
 }
+
+/// A model that answers as the heuristic does, except that its first reward reads two
+/// variables the registry lacks; asked to do without them it asks again (`complies`
+/// false) or writes the heuristic's reward.
+struct AsksForTwo {
+    complies: bool,
+}
+
+const ASKING_REWARD: &str = "```rhai\nfn reward(obs) {\n    #{ progress: 0.1 * obs.ego_speed - obs.lateral_accel, comfort: -0.01 * obs.jerk_norm }\n}\n```\n";
+
+impl Vlm for AsksForTwo {
+    fn call(
+        &self,
+        req: &ogr_agents::VlmRequest,
+    ) -> Result<ogr_agents::VlmResponse, ogr_agents::VlmError> {
+        let mut r = Heuristic.call(req)?;
+        if req.role == Role::RewardGenerator && (req.key.attempt == 0 || !self.complies) {
+            r.text = ASKING_REWARD.into();
+        }
+        Ok(r)
+    }
+    fn name(&self) -> String {
+        "asks-for-two".into()
+    }
+}
+
+/// The review requests of `reviews`, each checked to point at the script that asked:
+/// a file of the run whose SHA-256 is the request's `script_hash` and which reads the
+/// variable.
+fn requests_point_at_their_scripts(reviews: &Path, run: &Path) -> Vec<String> {
+    let (requests, bad) = ReviewStore::new(reviews).list().unwrap();
+    assert!(bad.is_empty(), "{bad:?}");
+    for r in &requests {
+        let path = run.join(&r.script_path);
+        let text = std::fs::read_to_string(&path)
+            .unwrap_or_else(|e| panic!("{}: {e} ({r:?})", path.display()));
+        let hash = ogr_sandbox::ScriptSource::rhai("x", text.clone()).hash();
+        assert_eq!(hash, r.script_hash, "{r:?}");
+        assert!(text.contains(&format!("obs.{}", r.variable)), "{r:?}: {text}");
+    }
+    let mut vars: Vec<String> = requests.into_iter().map(|r| r.variable).collect();
+    vars.sort();
+    vars
+}
+
+#[test]
+fn every_variable_a_failed_or_repaired_reward_asked_for_is_filed_pointing_at_the_asking_script()
+{
+    for complies in [false, true] {
+        let tmp = tempfile::tempdir().unwrap();
+        let prompts = Prompts::embedded();
+        let server = LoopbackServer::start(
+            ServerSpec::new(Dialect::Vllm, "qwen"),
+            Arc::new(AsksForTwo { complies }),
+        )
+        .unwrap();
+        let c = client(&server, "qwen");
+        let dir = tmp.path().join("run");
+        let cfg = TrainConfig {
+            schedule: Schedule {
+                total_episodes: 4,
+                ..paper_schedule_tiny().schedule
+            },
+            ..paper_schedule_tiny()
+        };
+        let out = stage_loop::start(&dir, cfg, &options(tmp.path(), &c, &prompts));
+        // Without a reward every branch fails; with the repaired one the stage trains.
+        assert_eq!(out.is_ok(), complies, "{:?}", out.err());
+        assert_eq!(
+            requests_point_at_their_scripts(&tmp.path().join("reviews"), &dir),
+            ["jerk_norm", "lateral_accel"],
+            "complies: {complies}"
+        );
+        let (memory, run) = run_memory(&dir);
+        let rows = memory.reviews(run).unwrap();
+        assert!(rows.iter().all(|r| r.request_id.is_some()), "{rows:?}");
+        assert!(rows.len() >= 2, "{rows:?}");
+    }
+}

@@ -17,7 +17,7 @@ use ogr_agents::context::{CurriculumAnalysis, Plan, RewardAnalysis, Verdict};
 use ogr_agents::tasks::Curriculum;
 use ogr_agents::Role;
 use ogr_sandbox::{Registry, RewardProgram, ScriptSource};
-use std::path::Path;
+use std::path::PathBuf;
 
 /// What a stage's generators work from: the plan and the two analyses.
 #[derive(Debug, Clone)]
@@ -162,7 +162,7 @@ impl Loop<'_> {
             let path = self.rd.reward(s, b);
             write_file(&path, &r.script)?;
             self.memory.record_reward(self.run, s, b, r)?;
-            self.file_reviews(s, b, &r.reviews, &path)?;
+            self.file_reviews(s, b, &r.reviews, Some(r))?;
         }
         let curriculum = match cfg.method {
             m if m.generates_curricula() => self.generate_curriculum(s, b, view, analyses)?,
@@ -221,6 +221,7 @@ impl Loop<'_> {
             Err(e) => e,
         };
         self.memory.record_exchanges(self.run, &e.exchanges, None)?;
+        self.file_reviews(s, b, &e.reviews, None)?;
         // A reward the audit kept rejecting fails its branch: an older reward is no
         // answer to a plan that asked for a new one, and training on a reward that pays
         // crashing is worse than not training.
@@ -290,15 +291,18 @@ impl Loop<'_> {
         )
     }
 
-    /// Files the variables a generated reward asked for as review requests. A variable
-    /// that already has a pending request is not filed again (a maintainer answers each
-    /// variable once); the branch's row points at the existing request.
+    /// Files the variables a branch's reward generator asked for as review requests,
+    /// whether or not it ended with a reward (`last`). Each request points at the
+    /// script that asked: the final reward when that is the one, else a copy kept
+    /// beside it ([`crate::run_dir::RunDir::asking_script`]). A variable that already
+    /// has a pending request is not filed again (a maintainer answers each variable
+    /// once); the branch's row points at the existing request.
     pub(super) fn file_reviews(
         &self,
         s: u32,
         b: u32,
         drafts: &[ReviewDraft],
-        script: &Path,
+        last: Option<&GeneratedReward>,
     ) -> Result<(), TrainError> {
         if drafts.is_empty() {
             return Ok(());
@@ -309,8 +313,9 @@ impl Loop<'_> {
             let id = match pending.iter().find(|r| r.variable == d.variable) {
                 Some(r) => r.id.clone(),
                 None => {
+                    let script = self.asking_script(s, b, d, last)?;
                     let filed =
-                        file_reviews(store, std::slice::from_ref(d), &self.rd.relative(script))?;
+                        file_reviews(store, std::slice::from_ref(d), &self.rd.relative(&script))?;
                     filed
                         .into_iter()
                         .next()
@@ -321,6 +326,28 @@ impl Loop<'_> {
             self.memory.record_review(self.run, s, b, d, Some(&id))?;
         }
         Ok(())
+    }
+}
+
+impl Loop<'_> {
+    /// Where the script that asked for `d` lies: the branch's reward when it is that
+    /// script, else a copy written under `rewards/` (once: the name holds its hash).
+    fn asking_script(
+        &self,
+        s: u32,
+        b: u32,
+        d: &ReviewDraft,
+        last: Option<&GeneratedReward>,
+    ) -> Result<PathBuf, TrainError> {
+        let hash = ScriptSource::rhai(d.origin.clone(), d.script.clone()).hash();
+        if last.is_some_and(|r| r.hash == hash) {
+            return Ok(self.rd.reward(s, b));
+        }
+        let path = self.rd.asking_script(s, b, &hash);
+        if !path.exists() {
+            write_file(&path, &d.script)?;
+        }
+        Ok(path)
     }
 }
 
