@@ -77,9 +77,11 @@ fn vlm_check_reports_what_the_server_accepts_and_its_exact_error() {
         out.contains("text        FAILED") && out.contains("try pulling it first"),
         "{out}"
     );
-    // A text-only llama.cpp server: text accepted, image refused with its words.
+    // A text-only llama.cpp server: text accepted; the frames refused with its words,
+    // and what a run does about it.
     let s = server(ServerSpec {
         vision: false,
+        context_tokens: Some(4096),
         ..ServerSpec::new(Dialect::LlamaCpp, "m")
     });
     let (code, out, _) = ogr(
@@ -87,12 +89,46 @@ fn vlm_check_reports_what_the_server_accepts_and_its_exact_error() {
         &[("OGR_VLM_BASE_URL", &s.url), ("OGR_VLM_MODEL", "m")],
         tmp.path(),
     );
-    assert_eq!(code, 1, "{out}");
-    assert!(
-        out.contains("text        accepted") && out.contains("mmproj"),
-        "{out}"
+    println!("{out}");
+    assert_eq!(code, 0, "{out}");
+    for words in [
+        "context     4096 tokens (llama.cpp /props n_ctx)",
+        "text        accepted",
+        "8 frame(s) of 512x384 px: the model takes no images: clips are scored",
+        "mmproj",
+        "structured  off",
+    ] {
+        assert!(out.contains(words), "`{words}` in {out}");
+    }
+    // vLLM limiting images a request: the check finds the limit a run would hit (its
+    // probe holds as many frames as a run's largest request), and the context size.
+    let s = server(ServerSpec {
+        max_images: Some(4),
+        context_tokens: Some(16384),
+        ..ServerSpec::new(Dialect::Vllm, "m")
+    });
+    let (code, out, _) = ogr(
+        &["vlm", "check", "--frames", "6"],
+        &[("OGR_VLM_BASE_URL", &s.url), ("OGR_VLM_MODEL", "m")],
+        tmp.path(),
     );
-    assert!(out.contains("structured  off"), "{out}");
+    println!("{out}");
+    assert_eq!(code, 0, "{out}");
+    for words in [
+        "context     16384 tokens (vLLM /v1/models max_model_len)",
+        "6 frame(s) of 512x384 px: at most 4 image(s) a request",
+        "At most 4 image(s) may be provided in one prompt",
+    ] {
+        assert!(out.contains(words), "`{words}` in {out}");
+    }
+    // OpenAI reports no context size.
+    let s = server(ServerSpec::new(Dialect::OpenAi, "gpt-4o"));
+    let (_, out, _) = ogr(
+        &["vlm", "check", "--no-image"],
+        &[("OGR_VLM_BASE_URL", &s.url), ("OGR_VLM_MODEL", "gpt-4o")],
+        tmp.path(),
+    );
+    assert!(out.contains("context     unknown"), "{out}");
 }
 
 #[test]

@@ -571,8 +571,11 @@ impl<'a> Agents<'a> {
                 Ok(r) => (r.text.clone(), r.truncated),
                 Err(e) => {
                     let e = e.clone();
-                    // A request over the server's context: smaller, and again.
-                    let shrunk = e.is_context_limit().then(|| dialog.shrink()).flatten();
+                    // A request over the server's context, or with images it does not
+                    // take: smaller, and again.
+                    let shrunk = (e.is_context_limit() || e.image_refusal().is_some())
+                        .then(|| dialog.shrink())
+                        .flatten();
                     // An empty reply: asked again, as a repair round.
                     let empty = matches!(e, VlmError::EmptyChoices { .. })
                         && fixes < self.settings.repair_rounds;

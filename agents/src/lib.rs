@@ -62,5 +62,6 @@ pub mod vlm;
 mod tests;
 
 pub use vlm::{
-    CallKey, Message, Part, Role, Sampling, Speaker, Usage, Vlm, VlmError, VlmRequest, VlmResponse,
+    CallKey, ImageNeed, Message, Part, Role, Sampling, Speaker, Usage, Vlm, VlmError, VlmRequest,
+    VlmResponse,
 };

@@ -14,7 +14,9 @@
 //! | unknown model | 404 `model_not_found` | 404 `NotFoundError` | 404 "try pulling it first" | served model only |
 //! | bad key | 401 | 401 | — | 401 |
 //! | reasoning model | `temperature` ≠ 1 and `max_tokens` refused | — | — | — |
-//! | image without vision | 400 | 400 | 400 | 500 "mmproj" |
+//! | image without vision | 400 "image_url is only supported by certain models" | 400 "not a multimodal model" | 500 "missing data required for image input" | 500 "mmproj" |
+//! | images a request (`max_images`) | — | 400 "At most k image(s) may be provided in one prompt." (`--limit-mm-per-prompt`) | — | — |
+//! | body size (`max_body_bytes`) | a proxy in front of any of them: 413 "Request Entity Too Large" (nginx's `client_max_body_size`) ||||
 //! | context length | — | 400 over `max_model_len` ("maximum context length") | silently cut | 400 over `n_ctx` ("exceeds the available context size") |
 
 use crate::prompts::REPAIR_TAG;
@@ -99,6 +101,10 @@ pub struct ServerSpec {
     pub reasoning_model: bool,
     /// Context window in tokens (4 characters a token), where the dialect enforces one.
     pub context_tokens: Option<usize>,
+    /// Most images one request may hold (vLLM's `--limit-mm-per-prompt`).
+    pub max_images: Option<usize>,
+    /// Largest request body in bytes (a proxy's limit, answered before the server).
+    pub max_body_bytes: Option<usize>,
     /// Faults by request index (0-based, over every request the server reads).
     pub faults: Vec<(usize, Fault)>,
     /// From this request index on, every request gets this fault.
@@ -117,6 +123,8 @@ impl ServerSpec {
             vision: true,
             reasoning_model: false,
             context_tokens: None,
+            max_images: None,
+            max_body_bytes: None,
             faults: Vec::new(),
             fail_from: None,
         }
@@ -206,11 +214,20 @@ impl State {
         };
         let i = self.next.fetch_add(1, Ordering::SeqCst);
         let body: Value = serde_json::from_slice(&raw).unwrap_or(Value::Null);
+        let too_large = self
+            .spec
+            .max_body_bytes
+            .filter(|max| raw.len() > *max)
+            .map(|_| Fault::Raw {
+                status: 413,
+                headers: vec![("Content-Type".into(), "text/html".into())],
+                body: "<html>\r\n<head><title>413 Request Entity Too Large</title></head>\r\n<body>\r\n<center><h1>413 Request Entity Too Large</h1></center>\r\n<hr><center>nginx</center>\r\n</body>\r\n</html>\r\n".into(),
+            });
         if let Some(Fault::Raw {
             status,
             headers: extra,
             body: text,
-        }) = self.fault(i)
+        }) = too_large.or_else(|| self.fault(i))
         {
             self.record(request_line, headers, body, status);
             let mut head = format!("HTTP/1.1 {status} X\r\n");
@@ -283,6 +300,9 @@ impl State {
             return (*code, serde_json::from_str(text).unwrap_or(json!(text)));
         }
         // 2. The endpoint, the key, the model.
+        if let Some(info) = self.info(line, body) {
+            return info;
+        }
         if !line.starts_with("POST ") || !line.contains("/v1/chat/completions") {
             return self.error(404, "not_found", &format!("no route for `{line}`"));
         }
@@ -380,6 +400,49 @@ impl State {
         )
     }
 
+    /// What the dialect's informational endpoints say of the served model (its
+    /// context size: `context_tokens`, else a size of the model's own): vLLM's
+    /// `GET /v1/models` with `max_model_len`, every dialect's `/v1/models` without it,
+    /// llama.cpp's `GET /props`, Ollama's `POST /api/show`. None: not such a request.
+    fn info(&self, line: &str, body: &Value) -> Option<Answer> {
+        let spec = &self.spec;
+        let ctx = spec.context_tokens.unwrap_or(32_768);
+        let path = line.split_whitespace().nth(1).unwrap_or("");
+        let method = line.split_whitespace().next().unwrap_or("");
+        Some(match (method, path, spec.dialect) {
+            ("GET", "/v1/models", d) => {
+                let mut m = json!({"id": spec.model, "object": "model", "created": 0, "owned_by": "loopback"});
+                if d == Dialect::Vllm {
+                    m["max_model_len"] = json!(ctx);
+                }
+                (200, json!({"object": "list", "data": [m]}))
+            }
+            ("GET", "/props", Dialect::LlamaCpp) => (
+                200,
+                json!({"default_generation_settings": {"n_ctx": ctx, "params": {}},
+                       "total_slots": 1, "model_path": format!("{}.gguf", spec.model)}),
+            ),
+            ("POST", "/api/show", Dialect::Ollama) => {
+                if body["model"] != spec.model.as_str() {
+                    return Some((404, json!({"error": format!("model '{}' not found", body["model"])})));
+                }
+                let parameters = spec
+                    .context_tokens
+                    .map_or(String::new(), |c| format!("num_ctx                        {c}"));
+                (
+                    200,
+                    json!({"parameters": parameters, "details": {"family": "qwen25vl"},
+                           "model_info": {"general.architecture": "qwen25vl", "qwen25vl.context_length": 128_000},
+                           "capabilities": if spec.vision { json!(["completion", "vision"]) } else { json!(["completion"]) }}),
+                )
+            }
+            ("GET", _, _) | ("POST", "/api/show", _) => {
+                self.error(404, "not_found", &format!("no route for `{line}`"))
+            }
+            _ => return None,
+        })
+    }
+
     /// The dialect's refusal of a request over its context window: vLLM counts the
     /// prompt and the reply limit, llama.cpp the prompt against its slot's `n_ctx`.
     fn over_context(&self, body: &Value, prompt_chars: usize) -> Option<Answer> {
@@ -454,10 +517,11 @@ impl State {
                                     )));
                                 }
                                 if !spec.vision {
-                                    return Err(if spec.dialect == Dialect::LlamaCpp {
-                                        self.error(500, "server_error", "image input is not supported - hint: if this is unexpected, you may need to provide the mmproj")
-                                    } else {
-                                        bad(format!("{} is not a multimodal model", spec.model))
+                                    return Err(match spec.dialect {
+                                        Dialect::LlamaCpp => self.error(500, "server_error", "image input is not supported - hint: if this is unexpected, you may need to provide the mmproj"),
+                                        Dialect::Ollama => self.error(500, "api_error", "this model is missing data required for image input"),
+                                        Dialect::OpenAi => bad("Invalid content type. image_url is only supported by certain models.".into()),
+                                        Dialect::Vllm => bad(format!("{} is not a multimodal model", spec.model)),
                                     });
                                 }
                             }
@@ -475,6 +539,13 @@ impl State {
                     )))
                 }
             }
+        }
+        if let Some(k) = spec.max_images.filter(|k| request_images(body) > *k) {
+            return Err(self.error(
+                400,
+                "BadRequestError",
+                &format!("At most {k} image(s) may be provided in one prompt."),
+            ));
         }
         Ok(())
     }

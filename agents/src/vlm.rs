@@ -422,6 +422,18 @@ impl VlmError {
     }
 }
 
+/// The images the largest request of a run sends: how many, and of what size (what
+/// a preflight probes, so that a server's limits are known before the first stage).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ImageNeed {
+    /// Frames in one request.
+    pub count: usize,
+    /// Frame width (px).
+    pub width: u32,
+    /// Frame height (px).
+    pub height: u32,
+}
+
 /// A vision-language model (or anything that answers like one).
 pub trait Vlm: Send + Sync {
     /// Answers one request.
@@ -430,10 +442,13 @@ pub trait Vlm: Send + Sync {
     /// A short name recorded with every call ("heuristic", "openai:gpt-4o", "replay").
     fn name(&self) -> String;
 
-    /// Checks, before a run, that the backend answers at all (and accepts an image
-    /// when `images`); backends without a server to reach have nothing to check.
-    fn preflight(&self, _images: bool) -> Result<(), VlmError> {
-        Ok(())
+    /// Checks, before a run, that the backend answers at all, and what it accepts of
+    /// the run's largest image request when `images` says one (fewer, smaller or no
+    /// frames, learned from the server's refusals and kept for the run's requests).
+    /// Returns warnings of what the run will do differently; backends without a server
+    /// to reach have nothing to check.
+    fn preflight(&self, _images: Option<ImageNeed>) -> Result<Vec<String>, VlmError> {
+        Ok(Vec::new())
     }
 }
 
@@ -444,7 +459,7 @@ impl<T: Vlm + ?Sized> Vlm for Box<T> {
     fn name(&self) -> String {
         (**self).name()
     }
-    fn preflight(&self, images: bool) -> Result<(), VlmError> {
+    fn preflight(&self, images: Option<ImageNeed>) -> Result<Vec<String>, VlmError> {
         (**self).preflight(images)
     }
 }
@@ -456,7 +471,7 @@ impl<T: Vlm + ?Sized> Vlm for std::sync::Arc<T> {
     fn name(&self) -> String {
         (**self).name()
     }
-    fn preflight(&self, images: bool) -> Result<(), VlmError> {
+    fn preflight(&self, images: Option<ImageNeed>) -> Result<Vec<String>, VlmError> {
         (**self).preflight(images)
     }
 }

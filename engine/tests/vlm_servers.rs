@@ -1,7 +1,8 @@
 //! Whole runs through real HTTP against loopback servers that validate like vLLM,
 //! Ollama and llama.cpp (the heuristic expert answering behind them): the paper's
 //! schedule on a tiny budget with its prompt sizes, a recorded transcript replayed
-//! exactly, a backend that is wrong from the start, and one that goes away mid-run.
+//! exactly, a backend that is wrong from the start, one that goes away mid-run, one
+//! that takes fewer or no images, and rewards that ask for variables.
 
 use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig, Record, Replay};
 use ogr_agents::glue::RegistrySource;
@@ -175,30 +176,6 @@ fn a_backend_that_cannot_answer_stops_the_run_before_anything_is_written() {
         assert!(text.contains(words), "`{words}` in: {text}");
     }
     assert!(!dir.exists(), "nothing written");
-    // A text-only llama.cpp server when the scorer will be sent clips.
-    let server = LoopbackServer::start(
-        ServerSpec {
-            vision: false,
-            ..ServerSpec::new(Dialect::LlamaCpp, "m")
-        },
-        Arc::new(Heuristic),
-    )
-    .unwrap();
-    let c = client(&server, "m");
-    let e = stage_loop::start(
-        &dir,
-        paper_schedule_tiny(),
-        &options(tmp.path(), &c, &prompts),
-    )
-    .unwrap_err();
-    assert!(e.to_string().contains("mmproj"), "{e}");
-    let seen = server.seen();
-    assert_eq!(
-        seen.len(),
-        3,
-        "one text request, one image request retried once"
-    );
-    assert!(seen[0].status == 200 && seen[1].status == 500 && seen[2].status == 500);
 }
 
 #[test]
@@ -462,5 +439,78 @@ fn every_variable_a_failed_or_repaired_reward_asked_for_is_filed_pointing_at_the
         let rows = memory.reviews(run).unwrap();
         assert!(rows.iter().all(|r| r.request_id.is_some()), "{rows:?}");
         assert!(rows.len() >= 2, "{rows:?}");
+    }
+}
+
+/// Every note a run gives.
+#[derive(Default)]
+struct Notes(std::sync::Mutex<Vec<String>>);
+
+impl ogr_engine::observer::Observer for Notes {
+    fn note(&self, message: &str) {
+        self.0.lock().unwrap().push(message.to_string());
+    }
+}
+
+#[test]
+fn a_run_against_a_server_that_takes_fewer_or_no_images_warns_and_scores_every_clip() {
+    for (spec, limit, words) in [
+        (
+            ServerSpec {
+                vision: false,
+                ..ServerSpec::new(Dialect::Ollama, "qwen")
+            },
+            0,
+            "takes no images",
+        ),
+        (
+            ServerSpec {
+                max_images: Some(1),
+                ..ServerSpec::new(Dialect::Vllm, "qwen")
+            },
+            1,
+            "at most 1 image(s) a request",
+        ),
+    ] {
+        let tmp = tempfile::tempdir().unwrap();
+        let prompts = Prompts::embedded();
+        let server = LoopbackServer::start(spec, Arc::new(Heuristic)).unwrap();
+        let c = client(&server, "qwen");
+        let notes = Notes::default();
+        let opts = TrainOptions {
+            observer: &notes,
+            ..options(tmp.path(), &c, &prompts)
+        };
+        let cfg = TrainConfig::preset(Preset::Tiny);
+        let dir = tmp.path().join("run");
+        stage_loop::start(&dir, cfg, &opts).unwrap();
+        let notes = notes.0.into_inner().unwrap();
+        assert!(
+            notes
+                .iter()
+                .any(|n| n.starts_with("warning: openai:qwen") && n.contains(words)),
+            "{notes:?}"
+        );
+        // After the check, every request is answered and holds at most the limit.
+        let seen = server.seen();
+        let probes = seen
+            .iter()
+            .position(|s| s.status == 200 && s.body.to_string().contains("frames are attached"))
+            .unwrap();
+        let mut scored = 0;
+        for s in &seen[probes + 1..] {
+            assert_eq!(s.status, 200, "{}", s.body);
+            let images = s.body.to_string().matches(r#""type":"image_url""#).count();
+            assert!(images <= limit, "{images} images");
+            let system = s.body["messages"][0]["content"].as_str().unwrap_or("");
+            scored += usize::from(ogr_agents::loopback::role_of_system(system) == Some(Role::Scorer));
+        }
+        assert!(scored > 0);
+        let (memory, run) = run_memory(&dir);
+        let usage = vlm_usage::usage(&memory, run).unwrap();
+        assert!(
+            usage.iter().all(|u| u.fallbacks == 0 && u.errors == 0),
+            "{usage:?}"
+        );
     }
 }

@@ -1,10 +1,13 @@
-//! `ogr vlm check`: one text request and one image request (and one with a JSON schema
-//! when structured output is on) to the backend `--vlm openai` would use, with the
-//! model, the latency, what it accepts and the server's exact words otherwise.
+//! `ogr vlm check`: the server's context size where it reports one, one text request
+//! and one request with a run's frames (and one with a JSON schema when structured
+//! output is on) to the backend `--vlm openai` would use, with the model, the latency,
+//! what it accepts of the frames and the server's exact words otherwise.
 
 use clap::Subcommand;
 use ogr_agents::backend::probe::{probe, ProbeResult};
+use ogr_agents::backend::server_info::context_size;
 use ogr_agents::backend::{OpenAi, OpenAiConfig, Structured};
+use ogr_agents::ImageNeed;
 use std::process::ExitCode;
 
 /// VLM backend subcommands.
@@ -17,12 +20,16 @@ pub enum VlmCommand {
         /// Skip the image request (a text-only model, or a run without clips).
         #[arg(long)]
         no_image: bool,
+        /// Frames in the image request: the most one request of the run sends (the
+        /// orchestrator's two clips of `frames_per_clip`, 4 by default).
+        #[arg(long, default_value_t = 8)]
+        frames: usize,
     },
 }
 
 /// Runs a vlm subcommand.
 pub fn run(cmd: VlmCommand) -> anyhow::Result<ExitCode> {
-    let VlmCommand::Check { no_image } = cmd;
+    let VlmCommand::Check { no_image, frames } = cmd;
     let client = OpenAi::new(OpenAiConfig::from_env()?)?;
     let cfg = client.config();
     let structured = cfg.structured != Structured::Off;
@@ -31,10 +38,37 @@ pub fn run(cmd: VlmCommand) -> anyhow::Result<ExitCode> {
         ogr_agents::Vlm::name(&client),
         client.url()
     );
-    let report = probe(&client, !no_image, structured);
+    match context_size(cfg) {
+        Some(c) => {
+            print!("context     {} tokens ({})", c.tokens, c.source);
+            match c.note {
+                Some(n) => println!(": {n}"),
+                None => println!(),
+            }
+        }
+        None => println!("context     unknown (the server reports no context size)"),
+    }
+    let need = ImageNeed {
+        count: frames,
+        width: ogr_sim::render::WIDTH as u32,
+        height: ogr_sim::render::HEIGHT as u32,
+    };
+    let report = probe(&client, (!no_image).then_some(need), structured);
     line("text", &report.text);
     match &report.image {
-        Some(r) => line("image", r),
+        Some(r) => {
+            line("image", r);
+            let limits = client.image_limits();
+            if r.is_ok() {
+                println!(
+                    "            {} frame(s) of {}x{} px: {}",
+                    need.count,
+                    need.width,
+                    need.height,
+                    limits.describe()
+                );
+            }
+        }
         None => println!("image       not checked (--no-image)"),
     }
     match &report.structured {

@@ -9,11 +9,16 @@
 //! honouring `Retry-After` (seconds or an HTTP date), within a budget of waiting per
 //! call ([`OpenAiConfig::retry_budget`]); a 429 that names a spent quota
 //! ([`super::retry::NOT_RATE_LIMITS`]), other 4xx replies, bad JSON and empty choices
-//! are errors at once.
+//! are errors at once. A refusal of a request's images ([`super::images`]: a text-only
+//! model, too many images, too large a request) is not retried as it was: the client
+//! keeps the limit it shows and sends the request again with fewer, smaller or no
+//! frames, and every later request within that limit.
 
+use super::images::{largest_side, ImageLimits};
 use super::reply::decode_completion;
 use super::retry::{is_quota_error, retry_after};
-use crate::vlm::{Part, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
+use crate::vlm::{ImageNeed, Part, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
+use std::sync::Mutex;
 use base64::Engine as _;
 use serde_json::{json, Value};
 use std::time::{Duration, Instant, SystemTime};
@@ -195,6 +200,7 @@ pub struct OpenAi {
     config: OpenAiConfig,
     agent: ureq::Agent,
     url: String,
+    images: Mutex<ImageLimits>,
 }
 
 impl std::fmt::Debug for OpenAi {
@@ -228,7 +234,21 @@ impl OpenAi {
             .timeout(config.timeout)
             .build();
         let url = format!("{}/chat/completions", config.base_url.trim_end_matches('/'));
-        Ok(Self { config, agent, url })
+        Ok(Self {
+            config,
+            agent,
+            url,
+            images: Mutex::new(ImageLimits::default()),
+        })
+    }
+
+    /// What the server has shown it accepts of a request's images so far (learned from
+    /// its refusals; none known at first).
+    pub fn image_limits(&self) -> ImageLimits {
+        self.images
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .clone()
     }
 
     /// The endpoint called.
@@ -318,7 +338,10 @@ impl OpenAi {
                     .chars()
                     .take(500)
                     .collect();
-                if (status == 429 && !is_quota_error(&body)) || status >= 500 {
+                // A refusal of the images (llama.cpp's and Ollama's are 500s) is not
+                // retried as it was: `call` sends fewer or smaller frames.
+                let images = super::images::refusal(status, &body).is_some();
+                if !images && ((status == 429 && !is_quota_error(&body)) || status >= 500) {
                     Err(Failure::Transient(
                         format!("HTTP {status}: {body}"),
                         retry_after,
@@ -370,8 +393,9 @@ fn is_timeout(e: &(dyn std::error::Error + 'static)) -> bool {
     false
 }
 
-impl Vlm for OpenAi {
-    fn call(&self, req: &VlmRequest) -> Result<VlmResponse, VlmError> {
+impl OpenAi {
+    /// One request, with its retries.
+    fn send(&self, req: &VlmRequest) -> Result<VlmResponse, VlmError> {
         let start = Instant::now();
         let body = self.body(req).to_string();
         let mut wait = self.config.backoff;
@@ -432,17 +456,59 @@ impl Vlm for OpenAi {
             Failure::Fatal(e) => e,
         })
     }
+}
+
+impl Vlm for OpenAi {
+    fn call(&self, req: &VlmRequest) -> Result<VlmResponse, VlmError> {
+        let start = Instant::now();
+        loop {
+            let cut = self.image_limits().apply(req);
+            let sent = cut.as_ref().unwrap_or(req);
+            match self.send(sent) {
+                Ok(mut r) => {
+                    r.latency = start.elapsed();
+                    return Ok(r);
+                }
+                Err(e) => {
+                    let tightened = e.image_refusal().is_some_and(|refusal| {
+                        let words = match &e {
+                            VlmError::Status { body, .. } => body.as_str(),
+                            _ => "",
+                        };
+                        self.images.lock().unwrap_or_else(|p| p.into_inner()).tighten(
+                            refusal,
+                            sent.image_count(),
+                            largest_side(&sent.messages),
+                            words,
+                        )
+                    });
+                    if !tightened {
+                        return Err(e);
+                    }
+                }
+            }
+        }
+    }
 
     fn name(&self) -> String {
         format!("openai:{}", self.config.model)
     }
 
-    fn preflight(&self, images: bool) -> Result<(), VlmError> {
+    fn preflight(&self, images: Option<ImageNeed>) -> Result<Vec<String>, VlmError> {
         let report = super::probe::probe(self, images, false);
         report.text.map(|_| ())?;
         if let Some(image) = report.image {
             image.map(|_| ())?;
         }
-        Ok(())
+        let limits = self.image_limits();
+        Ok(if limits.is_none() {
+            Vec::new()
+        } else {
+            vec![format!(
+                "{} does not take the run's frames as rendered: {}",
+                self.name(),
+                limits.describe()
+            )]
+        })
     }
 }

@@ -1,9 +1,11 @@
-//! A short check of a backend before a long run: one text request, one with an image
-//! when the run will send clips, and one with a JSON schema when structured output is
-//! on. The run's preflight and `ogr vlm check` both use it.
+//! A short check of a backend before a long run: one text request, one with as many
+//! frames of the size the run will send in its largest request (when it sends clips),
+//! and one with a JSON schema when structured output is on. The run's preflight and
+//! `ogr vlm check` both use it.
 
 use crate::vlm::{
-    CallKey, Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest, VlmResponse,
+    CallKey, ImageNeed, Message, Part, Role, Sampling, Speaker, Vlm, VlmError, VlmRequest,
+    VlmResponse,
 };
 use std::time::Duration;
 
@@ -17,7 +19,7 @@ pub struct ProbeReport {
     pub backend: String,
     /// The text request.
     pub text: ProbeResult,
-    /// The image request (None when not asked for).
+    /// The image request of the run's frames (None when not asked for).
     pub image: Option<ProbeResult>,
     /// The structured-output request (None when not asked for); a reply that is not
     /// the JSON asked for is an error here.
@@ -40,11 +42,22 @@ impl ProbeReport {
 
 /// A 32×32 test image (four coloured quadrants) as PNG bytes.
 pub fn test_png() -> Vec<u8> {
-    let (w, h) = (32, 32);
+    test_frame(32, 32, 0)
+}
+
+/// A `width`×`height` test frame, the `k`-th of a clip (four coloured quadrants and a
+/// bar whose place is `k`), as PNG bytes.
+pub fn test_frame(width: u32, height: u32, k: usize) -> Vec<u8> {
+    let (w, h) = (width.max(2) as usize, height.max(2) as usize);
+    let bar = (k * 7) % w.max(1);
     let pixels = (0..w * h)
         .map(|i| {
             let (x, y) = (i % w, i / w);
-            1 + u8::from(x >= w / 2) + 2 * u8::from(y >= h / 2)
+            if x.abs_diff(bar) < (w / 32).max(1) {
+                11
+            } else {
+                1 + u8::from(x >= w / 2) + 2 * u8::from(y >= h / 2)
+            }
         })
         .collect();
     ogr_sim::render::Frame {
@@ -74,26 +87,25 @@ fn request(role: Role, parts: Vec<Part>, schema: Option<serde_json::Value>) -> V
     }
 }
 
-/// Sends the text request, then the image request when `image`, then the schema
-/// request when `structured`, to `vlm`.
-pub fn probe(vlm: &dyn Vlm, image: bool, structured: bool) -> ProbeReport {
+/// Sends the text request, then the image request of `images` (that many frames of
+/// that size, as a scorer's request sends them) when asked, then the schema request
+/// when `structured`, to `vlm`.
+pub fn probe(vlm: &dyn Vlm, images: Option<ImageNeed>, structured: bool) -> ProbeReport {
     let answer = |r: Result<VlmResponse, VlmError>| r.map(|r| (r.latency, r.text));
     let text = answer(vlm.call(&request(
         Role::Orchestrator,
         vec![Part::Text("Reply with the single word: ok".into())],
         None,
     )));
-    let image = image.then(|| {
-        answer(vlm.call(&request(
-            Role::Scorer,
-            vec![
-                Part::Text(
-                    "How many coloured squares does this image show? Reply with a number.".into(),
-                ),
-                Part::Png(test_png()),
-            ],
-            None,
-        )))
+    let image = images.map(|need| {
+        let mut parts = vec![Part::Text(format!(
+            "How many frames are attached? Reply with a number (they are {} of {}x{} px).",
+            need.count, need.width, need.height
+        ))];
+        parts.extend(
+            (0..need.count.max(1)).map(|k| Part::Png(test_frame(need.width, need.height, k))),
+        );
+        answer(vlm.call(&request(Role::Scorer, parts, None)))
     });
     let structured = structured.then(|| {
         let schema = serde_json::json!({

@@ -3,6 +3,7 @@
 mod budget;
 mod fixtures;
 mod heuristic;
+mod images;
 mod openai;
 mod parse;
 mod plan_contract;

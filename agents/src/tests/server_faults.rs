@@ -59,7 +59,7 @@ fn analysis() -> RewardAnalysis {
     .value
 }
 
-fn scorer_ctx() -> crate::context::ScorerContext {
+pub(super) fn scorer_ctx() -> crate::context::ScorerContext {
     let clip = crate::context::ClipInfo {
         branch: 0,
         task: "medium/mode1".into(),
@@ -133,7 +133,12 @@ fn answers_as_tool_calls_parse_like_content_answers() {
         let c = client(&s.url, |c| {
             c.structured = crate::backend::Structured::JsonSchema
         });
-        let report = probe(&c, true, true);
+        let need = ImageNeed {
+            count: 2,
+            width: 64,
+            height: 48,
+        };
+        let report = probe(&c, Some(need), true);
         assert!(report.first_error().is_none(), "{report:?}");
     }
     // Ollama's native layer sends the arguments as an object.

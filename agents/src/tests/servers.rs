@@ -3,7 +3,6 @@
 
 use super::fixtures::{metrics, reward_analyst, scenario};
 use crate::agents::{Agents, Call};
-use crate::backend::probe::probe;
 use crate::backend::reply::{decode_completion, strip_think};
 use crate::backend::{Heuristic, OpenAi, OpenAiConfig, Structured};
 use crate::context::OrchestratorContext;
@@ -325,23 +324,6 @@ fn structured_output_goes_in_each_servers_own_field_and_only_when_asked() {
     ));
 }
 
-#[test]
-fn the_probe_tells_a_text_only_model_from_a_vision_model() {
-    let s = server(ServerSpec {
-        vision: false,
-        ..ServerSpec::new(Dialect::LlamaCpp, "m")
-    });
-    let c = client(&s.url, "m", |_| {});
-    let report = probe(&c, true, false);
-    assert!(report.text.is_ok(), "{:?}", report.text);
-    let e = report.image.unwrap().unwrap_err();
-    assert!(e.to_string().contains("mmproj"), "{e}");
-    assert!(c.preflight(false).is_ok());
-    assert!(c.preflight(true).is_err());
-    let s = server(ServerSpec::new(Dialect::Vllm, "m"));
-    assert!(client(&s.url, "m", |_| {}).preflight(true).is_ok());
-}
-
 /// A one-message request of no agent's prompt (the server answers "ok").
 fn probe_request() -> VlmRequest {
     VlmRequest {
@@ -355,5 +337,31 @@ fn probe_request() -> VlmRequest {
         },
         response_schema: None,
         key: CallKey::default(),
+    }
+}
+
+#[test]
+fn each_server_reports_its_context_size_where_it_can_and_openai_does_not() {
+    use crate::backend::server_info::context_size;
+    for (dialect, ctx, tokens, source) in [
+        (Dialect::Vllm, Some(8192), Some(8192), "vLLM /v1/models max_model_len"),
+        (Dialect::LlamaCpp, Some(4096), Some(4096), "llama.cpp /props n_ctx"),
+        (Dialect::Ollama, Some(8192), Some(8192), "Ollama /api/show num_ctx"),
+        (Dialect::Ollama, None, Some(128_000), "Ollama /api/show model_info context_length"),
+        (Dialect::OpenAi, Some(8192), None, ""),
+    ] {
+        let s = server(ServerSpec {
+            context_tokens: ctx,
+            ..ServerSpec::new(dialect, "m")
+        });
+        let c = client(&s.url, "m", |_| {});
+        let got = context_size(c.config());
+        assert_eq!(got.as_ref().map(|c| c.tokens), tokens, "{dialect:?} {ctx:?}");
+        assert_eq!(got.as_ref().map_or("", |c| c.source), source, "{dialect:?}");
+        // Only Ollama's model length (not what it serves) comes with a warning.
+        assert_eq!(
+            got.and_then(|c| c.note).is_some(),
+            dialect == Dialect::Ollama && ctx.is_none()
+        );
     }
 }

@@ -32,7 +32,7 @@ use ogr_agents::agents::{AgentError, Agents, Answer, Call};
 use ogr_agents::context::{variables_of, ScenarioInfo};
 use ogr_agents::glue::{RegistryLoadError, RegistrySource};
 use ogr_agents::prompts::Prompts;
-use ogr_agents::Vlm;
+use ogr_agents::{ImageNeed, Vlm};
 use ogr_policy::{Learner, PolicyError};
 use ogr_sandbox::review::ReviewError;
 use ogr_sandbox::{Registry, ReviewStore};
@@ -204,14 +204,26 @@ pub struct RunOutcome {
 
 /// Checks that the backend answers (with an image when the run's scorer will be sent
 /// clips) before anything is written or trained.
+/// The probe is the run's largest image request (the orchestrator's two clips of
+/// frames, else one clip's, at the rendered size); what the server does not take of it
+/// is said, and the run's requests are cut to fit.
 fn preflight(cfg: &TrainConfig, opts: &TrainOptions<'_>) -> Result<(), TrainError> {
-    let images = cfg.method.uses_clips() && cfg.clips_per_branch > 0;
-    opts.vlm
+    let images = (cfg.method.uses_clips() && cfg.clips_per_branch > 0).then(|| ImageNeed {
+        count: cfg.frames_per_clip * if cfg.method.orchestrates() { 2 } else { 1 },
+        width: ogr_sim::render::WIDTH as u32,
+        height: ogr_sim::render::HEIGHT as u32,
+    });
+    let warnings = opts
+        .vlm
         .preflight(images)
         .map_err(|error| TrainError::BackendCheck {
             backend: opts.vlm.name(),
             error,
-        })
+        })?;
+    for w in warnings {
+        opts.observer.note(&format!("warning: {w}"));
+    }
+    Ok(())
 }
 
 /// Starts a new run in `dir` (which must not hold a run yet).
