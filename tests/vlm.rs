@@ -234,6 +234,20 @@ fn resume_keeps_the_runs_backend_and_stops_while_it_is_dead() {
             .any(|r| r.body.get("response_format").is_some()),
         "the recorded structured-output mode is used"
     );
+    // `ogr inspect` and report.md say which backend and model answered each stage.
+    let (code, out, err) = ogr(&["inspect", "run"], &[], tmp.path());
+    assert_eq!(code, 0, "{out}{err}");
+    let lines: Vec<&str> = out.lines().filter(|l| l.starts_with("VLM: ")).collect();
+    assert!(!lines.is_empty(), "{out}");
+    for l in &lines {
+        assert!(l.ends_with("answered by openai:gpt-4o"), "{l}");
+    }
+    let report = std::fs::read_to_string(tmp.path().join("run/report.md")).unwrap();
+    assert!(
+        report.contains("- agents: VLM: ") && report.contains("| answered by |"),
+        "{report}"
+    );
+    assert!(!report.contains("heuristic"), "{report}");
     // `--vlm` still chooses another backend, and says so.
     let (code, out, err) = ogr(
         &["train", "--resume", "run", "--vlm", "heuristic"],

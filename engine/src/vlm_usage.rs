@@ -29,6 +29,9 @@ pub struct RoleUsage {
     /// Answered calls whose token counts the backend did not report (their tokens are
     /// unknown, not zero).
     pub uncounted: u32,
+    /// The backends that answered (`openai:<model>`, `heuristic`, …), in the order
+    /// they first did; a backend whose every call failed is not among them.
+    pub backends: Vec<String>,
 }
 
 /// Every (stage, role) the run called, in stage then role order.
@@ -46,6 +49,9 @@ pub fn usage(memory: &Memory, run: RunId) -> Result<Vec<RoleUsage>, MemoryError>
         u.prompt_tokens += c.prompt_tokens.unwrap_or(0);
         u.completion_tokens += c.completion_tokens.unwrap_or(0);
         u.uncounted += u32::from(!c.failed && c.prompt_tokens.is_none());
+        if !c.failed && !u.backends.contains(&c.backend) {
+            u.backends.push(c.backend);
+        }
     }
     for f in memory.faults(run)? {
         let role = f
@@ -95,22 +101,29 @@ pub fn stage_total(usage: &[RoleUsage], stage: u32) -> RoleUsage {
             t.prompt_tokens += u.prompt_tokens;
             t.completion_tokens += u.completion_tokens;
             t.uncounted += u.uncounted;
+            for b in &u.backends {
+                if !t.backends.contains(b) {
+                    t.backends.push(b.clone());
+                }
+            }
             t
         },
     )
 }
 
 /// One line for the end of a stage: `VLM: 23 calls, 2 repairs, 1 fallback, 0 errors,
-/// 41.2k prompt + 6.1k reply tokens` (`tokens unknown` when the backend counted none).
+/// 41.2k prompt + 6.1k reply tokens, answered by openai:qwen2.5vl` (`tokens unknown`
+/// when the backend counted none; `answered by none` when no call was answered).
 pub fn stage_line(usage: &[RoleUsage], stage: u32) -> String {
     let t = stage_total(usage, stage);
     format!(
-        "VLM: {} calls, {} repairs, {} fallbacks, {} errors, {}",
+        "VLM: {} calls, {} repairs, {} fallbacks, {} errors, {}, answered by {}",
         t.calls,
         t.repairs,
         t.fallbacks,
         t.errors,
-        t.tokens()
+        t.tokens(),
+        t.answered_by()
     )
 }
 
@@ -134,6 +147,15 @@ impl RoleUsage {
         s
     }
 
+    /// The backends that answered, joined (`none` when no call was answered).
+    pub fn answered_by(&self) -> String {
+        if self.backends.is_empty() {
+            "none".into()
+        } else {
+            self.backends.join(", ")
+        }
+    }
+
     /// A token count for a table cell: the number, or `unknown` when no answered call
     /// was counted.
     fn cell(&self, n: u64) -> String {
@@ -148,13 +170,14 @@ impl RoleUsage {
 /// The per-stage, per-role table (markdown).
 pub fn table(usage: &[RoleUsage]) -> String {
     let mut s = String::from(
-        "| stage | role | calls | repairs | errors | fallbacks | largest prompt (chars) | prompt tokens | reply tokens |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| stage | role | answered by | calls | repairs | errors | fallbacks | largest prompt (chars) | prompt tokens | reply tokens |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for u in usage {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             u.stage,
             u.role.map_or("all", Role::name),
+            u.answered_by(),
             u.calls,
             u.repairs,
             u.errors,

@@ -176,7 +176,7 @@ impl Memory {
     /// One row per agent call of the run, in order, as the usage tallies read it.
     pub fn call_sizes(&self, run: RunId) -> Result<Vec<CallSize>, MemoryError> {
         let rows = self.rows(
-            "SELECT stage, role, attempt, system, messages, error IS NOT NULL, prompt_tokens, completion_tokens
+            "SELECT stage, role, attempt, system, messages, error IS NOT NULL, prompt_tokens, completion_tokens, backend
                FROM agent_calls WHERE run_id = ?1 ORDER BY id",
             params![run.0],
             |r| {
@@ -189,11 +189,12 @@ impl Memory {
                     r.get::<_, bool>(5)?,
                     r.get::<_, Option<i64>>(6)?,
                     r.get::<_, Option<i64>>(7)?,
+                    r.get::<_, String>(8)?,
                 ))
             },
         )?;
         rows.into_iter()
-            .map(|(stage, role, attempt, system, messages, failed, pt, ct)| {
+            .map(|(stage, role, attempt, system, messages, failed, pt, ct, backend)| {
                 let role: Role = role.parse().map_err(|e: ogr_agents::vlm::UnknownRole| {
                     MemoryError::Corrupt {
                         path: self.path().to_string(),
@@ -219,6 +220,7 @@ impl Memory {
                     failed,
                     prompt_tokens: pt.map(|x| x.max(0) as u64),
                     completion_tokens: ct.map(|x| x.max(0) as u64),
+                    backend,
                 })
             })
             .collect()
@@ -242,4 +244,6 @@ pub struct CallSize {
     pub prompt_tokens: Option<u64>,
     /// Reply tokens, where the backend counted them.
     pub completion_tokens: Option<u64>,
+    /// The backend asked (`openai:<model>`, `heuristic`, …).
+    pub backend: String,
 }

@@ -134,6 +134,7 @@ fn render(
     }
     let statuses = memory.stage_statuses(run)?;
     let history = memory.stage_history(run)?;
+    let usage = crate::vlm_usage::usage(memory, run)?;
     let mut points = Vec::new();
     let mut stages = Vec::new();
     let _ = writeln!(md, "## Stages\n");
@@ -151,8 +152,13 @@ fn render(
         );
         if let Some(h) = h {
             let _ = writeln!(md, "- reward objective: {}", h.reward_objective);
-            let _ = writeln!(md, "- curriculum objective: {}\n", h.curriculum_objective);
+            let _ = writeln!(md, "- curriculum objective: {}", h.curriculum_objective);
         }
+        let _ = writeln!(
+            md,
+            "- agents: {}\n",
+            crate::vlm_usage::stage_line(&usage, st.stage)
+        );
         let _ = writeln!(
             md,
             "| branch | components | test task | SR % | CR % | TOR % | target SR % | target CR % | score | episodes | status |\n|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---|"
@@ -229,14 +235,13 @@ fn render(
             "\nSee them with `ogr review list`; accept one once the registry has the variable.\n"
         );
     }
-    let usage = crate::vlm_usage::usage(memory, run)?;
     let _ = writeln!(md, "## Agent calls\n");
     if usage.is_empty() {
         let _ = writeln!(md, "None.\n");
     } else {
         let _ = writeln!(
             md,
-            "Per stage and role: calls (first asks and repair rounds), repairs, backend errors, fallbacks, the largest prompt in characters and the tokens the backend counted.\n"
+            "Per stage and role: the backend (and model) that answered, calls (first asks and repair rounds), repairs, backend errors, fallbacks, the largest prompt in characters and the tokens the backend counted.\n"
         );
         md.push_str(&crate::vlm_usage::table(&usage));
         md.push('\n');
