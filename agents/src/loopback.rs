@@ -424,11 +424,14 @@ impl State {
             ),
             ("POST", "/api/show", Dialect::Ollama) => {
                 if body["model"] != spec.model.as_str() {
-                    return Some((404, json!({"error": format!("model '{}' not found", body["model"])})));
+                    return Some((
+                        404,
+                        json!({"error": format!("model '{}' not found", body["model"])}),
+                    ));
                 }
-                let parameters = spec
-                    .context_tokens
-                    .map_or(String::new(), |c| format!("num_ctx                        {c}"));
+                let parameters = spec.context_tokens.map_or(String::new(), |c| {
+                    format!("num_ctx                        {c}")
+                });
                 (
                     200,
                     json!({"parameters": parameters, "details": {"family": "qwen25vl"},

@@ -400,7 +400,10 @@ fn requests_point_at_their_scripts(reviews: &Path, run: &Path) -> Vec<String> {
             .unwrap_or_else(|e| panic!("{}: {e} ({r:?})", path.display()));
         let hash = ogr_sandbox::ScriptSource::rhai("x", text.clone()).hash();
         assert_eq!(hash, r.script_hash, "{r:?}");
-        assert!(text.contains(&format!("obs.{}", r.variable)), "{r:?}: {text}");
+        assert!(
+            text.contains(&format!("obs.{}", r.variable)),
+            "{r:?}: {text}"
+        );
     }
     let mut vars: Vec<String> = requests.into_iter().map(|r| r.variable).collect();
     vars.sort();
@@ -408,8 +411,7 @@ fn requests_point_at_their_scripts(reviews: &Path, run: &Path) -> Vec<String> {
 }
 
 #[test]
-fn every_variable_a_failed_or_repaired_reward_asked_for_is_filed_pointing_at_the_asking_script()
-{
+fn every_variable_a_failed_or_repaired_reward_asked_for_is_filed_pointing_at_the_asking_script() {
     for complies in [false, true] {
         let tmp = tempfile::tempdir().unwrap();
         let prompts = Prompts::embedded();
@@ -503,7 +505,8 @@ fn a_run_against_a_server_that_takes_fewer_or_no_images_warns_and_scores_every_c
             let images = s.body.to_string().matches(r#""type":"image_url""#).count();
             assert!(images <= limit, "{images} images");
             let system = s.body["messages"][0]["content"].as_str().unwrap_or("");
-            scored += usize::from(ogr_agents::loopback::role_of_system(system) == Some(Role::Scorer));
+            scored +=
+                usize::from(ogr_agents::loopback::role_of_system(system) == Some(Role::Scorer));
         }
         assert!(scored > 0);
         let (memory, run) = run_memory(&dir);

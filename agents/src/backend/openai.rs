@@ -18,9 +18,9 @@ use super::images::{largest_side, ImageLimits};
 use super::reply::decode_completion;
 use super::retry::{is_quota_error, retry_after};
 use crate::vlm::{ImageNeed, Part, Speaker, Vlm, VlmError, VlmRequest, VlmResponse};
-use std::sync::Mutex;
 use base64::Engine as _;
 use serde_json::{json, Value};
+use std::sync::Mutex;
 use std::time::{Duration, Instant, SystemTime};
 
 /// Client settings.
@@ -475,12 +475,15 @@ impl Vlm for OpenAi {
                             VlmError::Status { body, .. } => body.as_str(),
                             _ => "",
                         };
-                        self.images.lock().unwrap_or_else(|p| p.into_inner()).tighten(
-                            refusal,
-                            sent.image_count(),
-                            largest_side(&sent.messages),
-                            words,
-                        )
+                        self.images
+                            .lock()
+                            .unwrap_or_else(|p| p.into_inner())
+                            .tighten(
+                                refusal,
+                                sent.image_count(),
+                                largest_side(&sent.messages),
+                                words,
+                            )
                     });
                     if !tightened {
                         return Err(e);

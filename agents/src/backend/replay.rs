@@ -88,10 +88,7 @@ impl<B: Vlm> Vlm for Record<B> {
     fn name(&self) -> String {
         self.inner.name()
     }
-    fn preflight(
-        &self,
-        images: Option<crate::vlm::ImageNeed>,
-    ) -> Result<Vec<String>, VlmError> {
+    fn preflight(&self, images: Option<crate::vlm::ImageNeed>) -> Result<Vec<String>, VlmError> {
         self.inner.preflight(images)
     }
 }

@@ -37,7 +37,8 @@ pub fn context_size(cfg: &OpenAiConfig) -> Option<ContextSize> {
         Some(k) => r.set("Authorization", &format!("Bearer {k}")),
         None => r,
     };
-    let get = |url: String| -> Option<Value> { auth(agent.get(&url)).call().ok()?.into_json().ok() };
+    let get =
+        |url: String| -> Option<Value> { auth(agent.get(&url)).call().ok()?.into_json().ok() };
     let base = cfg.base_url.trim_end_matches('/');
     let root = root(base);
     if let Some(models) = get(format!("{base}/models")) {

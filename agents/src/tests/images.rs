@@ -93,14 +93,26 @@ fn a_text_only_model_is_found_by_the_check_and_its_clips_are_scored_from_text() 
             .unwrap_or_else(|e| panic!("{dialect:?}: {e}"));
         assert!(c.image_limits().text_only(), "{dialect:?}");
         assert_eq!(warnings.len(), 1, "{dialect:?}: {warnings:?}");
-        for words in ["openai:m", "takes no images", "behaviour summaries", "server said"] {
-            assert!(warnings[0].contains(words), "{dialect:?}: `{words}` in {}", warnings[0]);
+        for words in [
+            "openai:m",
+            "takes no images",
+            "behaviour summaries",
+            "server said",
+        ] {
+            assert!(
+                warnings[0].contains(words),
+                "{dialect:?}: `{words}` in {}",
+                warnings[0]
+            );
         }
         // A refusal of images is not retried (llama.cpp's and Ollama's are 500s): the
         // text probe, the refused image probe, the image probe without its frames.
         let seen = s.seen();
         assert_eq!(seen.len(), 3, "{dialect:?}");
-        assert!(seen[1].status >= 400 && seen[2].status == 200, "{dialect:?}");
+        assert!(
+            seen[1].status >= 400 && seen[2].status == 200,
+            "{dialect:?}"
+        );
         // The run's scorer call goes out once, without frames and saying so.
         score(&c, &frames(4));
         let last = &s.seen()[3..];

@@ -344,10 +344,30 @@ fn probe_request() -> VlmRequest {
 fn each_server_reports_its_context_size_where_it_can_and_openai_does_not() {
     use crate::backend::server_info::context_size;
     for (dialect, ctx, tokens, source) in [
-        (Dialect::Vllm, Some(8192), Some(8192), "vLLM /v1/models max_model_len"),
-        (Dialect::LlamaCpp, Some(4096), Some(4096), "llama.cpp /props n_ctx"),
-        (Dialect::Ollama, Some(8192), Some(8192), "Ollama /api/show num_ctx"),
-        (Dialect::Ollama, None, Some(128_000), "Ollama /api/show model_info context_length"),
+        (
+            Dialect::Vllm,
+            Some(8192),
+            Some(8192),
+            "vLLM /v1/models max_model_len",
+        ),
+        (
+            Dialect::LlamaCpp,
+            Some(4096),
+            Some(4096),
+            "llama.cpp /props n_ctx",
+        ),
+        (
+            Dialect::Ollama,
+            Some(8192),
+            Some(8192),
+            "Ollama /api/show num_ctx",
+        ),
+        (
+            Dialect::Ollama,
+            None,
+            Some(128_000),
+            "Ollama /api/show model_info context_length",
+        ),
         (Dialect::OpenAi, Some(8192), None, ""),
     ] {
         let s = server(ServerSpec {
@@ -356,7 +376,11 @@ fn each_server_reports_its_context_size_where_it_can_and_openai_does_not() {
         });
         let c = client(&s.url, "m", |_| {});
         let got = context_size(c.config());
-        assert_eq!(got.as_ref().map(|c| c.tokens), tokens, "{dialect:?} {ctx:?}");
+        assert_eq!(
+            got.as_ref().map(|c| c.tokens),
+            tokens,
+            "{dialect:?} {ctx:?}"
+        );
         assert_eq!(got.as_ref().map_or("", |c| c.source), source, "{dialect:?}");
         // Only Ollama's model length (not what it serves) comes with a warning.
         assert_eq!(

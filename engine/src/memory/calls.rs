@@ -194,35 +194,37 @@ impl Memory {
             },
         )?;
         rows.into_iter()
-            .map(|(stage, role, attempt, system, messages, failed, pt, ct, backend)| {
-                let role: Role = role.parse().map_err(|e: ogr_agents::vlm::UnknownRole| {
-                    MemoryError::Corrupt {
-                        path: self.path().to_string(),
-                        what: "agent_calls.role",
-                        message: e.to_string(),
-                    }
-                })?;
-                let messages: serde_json::Value = serde_json::from_str(&messages)
-                    .map_err(|e| self.corrupt("agent_calls.messages", e))?;
-                let text: usize = messages
-                    .as_array()
-                    .into_iter()
-                    .flatten()
-                    .flat_map(|m| m["parts"].as_array().into_iter().flatten())
-                    .filter_map(|p| p["text"].as_str())
-                    .map(str::len)
-                    .sum();
-                Ok(CallSize {
-                    stage,
-                    role,
-                    attempt,
-                    prompt_chars: system.len() + text,
-                    failed,
-                    prompt_tokens: pt.map(|x| x.max(0) as u64),
-                    completion_tokens: ct.map(|x| x.max(0) as u64),
-                    backend,
-                })
-            })
+            .map(
+                |(stage, role, attempt, system, messages, failed, pt, ct, backend)| {
+                    let role: Role = role.parse().map_err(|e: ogr_agents::vlm::UnknownRole| {
+                        MemoryError::Corrupt {
+                            path: self.path().to_string(),
+                            what: "agent_calls.role",
+                            message: e.to_string(),
+                        }
+                    })?;
+                    let messages: serde_json::Value = serde_json::from_str(&messages)
+                        .map_err(|e| self.corrupt("agent_calls.messages", e))?;
+                    let text: usize = messages
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .flat_map(|m| m["parts"].as_array().into_iter().flatten())
+                        .filter_map(|p| p["text"].as_str())
+                        .map(str::len)
+                        .sum();
+                    Ok(CallSize {
+                        stage,
+                        role,
+                        attempt,
+                        prompt_chars: system.len() + text,
+                        failed,
+                        prompt_tokens: pt.map(|x| x.max(0) as u64),
+                        completion_tokens: ct.map(|x| x.max(0) as u64),
+                        backend,
+                    })
+                },
+            )
             .collect()
     }
 }
