@@ -180,9 +180,6 @@ pub struct AgentError {
     pub kind: AgentErrorKind,
     /// Every call made.
     pub exchanges: Vec<Exchange>,
-    /// Variables the reward generator's attempts asked for before it gave up (empty
-    /// for the other roles): filed for review like a successful reward's.
-    pub reviews: Vec<ReviewDraft>,
 }
 
 /// A variable a generated reward asked for that the registry lacks: becomes a review
@@ -217,6 +214,16 @@ pub struct GeneratedReward {
     /// Variables it reads.
     pub reads: Vec<String>,
     /// Variables asked for along the way (by reads in rejected attempts or proposals).
+    pub reviews: Vec<ReviewDraft>,
+}
+
+/// What the reward generator gave: its answer (or why none), and the variables its
+/// attempts asked for in either case (review drafts: none is lost when it fails).
+#[derive(Debug)]
+pub struct RewardAttempt {
+    /// The reward, or why none.
+    pub answer: Result<Answer<GeneratedReward>, AgentError>,
+    /// Every variable an attempt read or proposed that the registry lacks.
     pub reviews: Vec<ReviewDraft>,
 }
 
@@ -345,7 +352,8 @@ impl<'a> Agents<'a> {
     /// The reward generator: a script that compiles in the sandbox against `registry`
     /// and evaluates on a default frame. Compile errors go back with the caret excerpt
     /// (up to `repair_rounds` times); reads of missing variables become review drafts
-    /// and one request to do without them.
+    /// (in the answer's [`GeneratedReward::reviews`]) and one request to do without
+    /// them. [`Agents::attempt_reward`] also gives the drafts of a failed generation.
     pub fn generate_reward(
         &self,
         ctx: &RewardGeneratorContext,
@@ -354,6 +362,24 @@ impl<'a> Agents<'a> {
         judge: &dyn RewardJudge,
         call: Call<'_>,
     ) -> Result<Answer<GeneratedReward>, AgentError> {
+        let RewardAttempt { answer, reviews } =
+            self.attempt_reward(ctx, registry, limits, judge, call);
+        answer.map(|mut a| {
+            a.value.reviews = reviews;
+            a
+        })
+    }
+
+    /// [`Agents::generate_reward`], with the variables every attempt asked for beside
+    /// the answer, whether or not one attempt succeeded.
+    pub fn attempt_reward(
+        &self,
+        ctx: &RewardGeneratorContext,
+        registry: &Registry,
+        limits: &Limits,
+        judge: &dyn RewardJudge,
+        call: Call<'_>,
+    ) -> RewardAttempt {
         let origin = format!("stage{}-branch{}.rhai", call.key.stage, call.key.branch);
         let mut reviews: Vec<ReviewDraft> = Vec::new();
         let accept = |text: &str, reviews: &mut Vec<ReviewDraft>| -> Step<GeneratedReward> {
@@ -427,9 +453,15 @@ impl<'a> Agents<'a> {
                 reviews: Vec::new(),
             })
         };
-        let (rendered, ctx) = self
-            .fit(Role::RewardGenerator, ctx)
-            .map_err(|e| self.error(Role::RewardGenerator, call.key, e.into(), Vec::new()))?;
+        let (rendered, ctx) = match self.fit(Role::RewardGenerator, ctx) {
+            Ok(fitted) => fitted,
+            Err(e) => {
+                return RewardAttempt {
+                    answer: Err(self.error(Role::RewardGenerator, call.key, e.into(), Vec::new())),
+                    reviews,
+                }
+            }
+        };
         let answer = self.converse(
             Role::RewardGenerator,
             rendered,
@@ -438,17 +470,7 @@ impl<'a> Agents<'a> {
             None,
             |t| accept(t, &mut reviews),
         );
-        // What the attempts asked for reaches the caller whether or not one succeeded.
-        match answer {
-            Ok(mut a) => {
-                a.value.reviews = reviews;
-                Ok(a)
-            }
-            Err(mut e) => {
-                e.reviews = reviews;
-                Err(e)
-            }
-        }
+        RewardAttempt { answer, reviews }
     }
 
     fn error(
@@ -463,7 +485,6 @@ impl<'a> Agents<'a> {
             key,
             kind,
             exchanges,
-            reviews: Vec::new(),
         }
     }
 

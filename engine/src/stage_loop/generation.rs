@@ -208,20 +208,22 @@ impl Loop<'_> {
             Some(a) => a,
             None => &AcceptAll,
         };
-        let generated = self.timed(|| {
+        let attempt = self.timed(|| {
             self.agents
-                .generate_reward(&ctx, registry, &cfg.limits, judge, call)
+                .attempt_reward(&ctx, registry, &cfg.limits, judge, call)
         });
-        self.health.observe(generated.as_ref().err());
-        let e = match generated {
-            Ok(a) => {
+        self.health.observe(attempt.answer.as_ref().err());
+        let e = match attempt.answer {
+            Ok(mut a) => {
                 self.memory.record_exchanges(self.run, &a.exchanges, None)?;
+                a.value.reviews = attempt.reviews;
                 return Ok((Some(a.value), None));
             }
             Err(e) => e,
         };
         self.memory.record_exchanges(self.run, &e.exchanges, None)?;
-        self.file_reviews(s, b, &e.reviews, None)?;
+        // What the failed attempts asked for is filed all the same.
+        self.file_reviews(s, b, &attempt.reviews, None)?;
         // A reward the audit kept rejecting fails its branch: an older reward is no
         // answer to a plan that asked for a new one, and training on a reward that pays
         // crashing is worse than not training.
