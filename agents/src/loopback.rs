@@ -18,6 +18,7 @@
 //! | images a request (`max_images`) | — | 400 "At most k image(s) may be provided in one prompt." (`--limit-mm-per-prompt`) | — | — |
 //! | body size (`max_body_bytes`) | a proxy in front of any of them: 413 "Request Entity Too Large" (nginx's `client_max_body_size`) ||||
 //! | context length | — | 400 over `max_model_len` ("maximum context length") | silently cut | 400 over `n_ctx` ("exceeds the available context size") |
+//! | context size reported | — | `GET /v1/models` `max_model_len` | `POST /api/show` (`num_ctx` in `parameters`, the model's `context_length`) | `GET /props` `default_generation_settings.n_ctx` |
 
 use crate::prompts::REPAIR_TAG;
 use crate::vlm::{CallKey, Message, Part, Role, Sampling, Speaker, Vlm, VlmRequest, MAX_WIRE_SEED};
