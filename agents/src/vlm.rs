@@ -450,6 +450,12 @@ pub trait Vlm: Send + Sync {
     fn preflight(&self, _images: Option<ImageNeed>) -> Result<Vec<String>, VlmError> {
         Ok(Vec::new())
     }
+
+    /// Warnings of what the backend changed in the run's requests since it was last
+    /// asked (a limit on images a refusal showed mid-run), each once.
+    fn take_warnings(&self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 impl<T: Vlm + ?Sized> Vlm for Box<T> {
@@ -462,6 +468,9 @@ impl<T: Vlm + ?Sized> Vlm for Box<T> {
     fn preflight(&self, images: Option<ImageNeed>) -> Result<Vec<String>, VlmError> {
         (**self).preflight(images)
     }
+    fn take_warnings(&self) -> Vec<String> {
+        (**self).take_warnings()
+    }
 }
 
 impl<T: Vlm + ?Sized> Vlm for std::sync::Arc<T> {
@@ -473,5 +482,8 @@ impl<T: Vlm + ?Sized> Vlm for std::sync::Arc<T> {
     }
     fn preflight(&self, images: Option<ImageNeed>) -> Result<Vec<String>, VlmError> {
         (**self).preflight(images)
+    }
+    fn take_warnings(&self) -> Vec<String> {
+        (**self).take_warnings()
     }
 }

@@ -201,6 +201,7 @@ pub struct OpenAi {
     agent: ureq::Agent,
     url: String,
     images: Mutex<ImageLimits>,
+    warnings: Mutex<Vec<String>>,
 }
 
 impl std::fmt::Debug for OpenAi {
@@ -239,6 +240,7 @@ impl OpenAi {
             agent,
             url,
             images: Mutex::new(ImageLimits::default()),
+            warnings: Mutex::new(Vec::new()),
         })
     }
 
@@ -461,16 +463,17 @@ impl OpenAi {
 impl Vlm for OpenAi {
     fn call(&self, req: &VlmRequest) -> Result<VlmResponse, VlmError> {
         let start = Instant::now();
-        loop {
+        let mut tightened = false;
+        let result = loop {
             let cut = self.image_limits().apply(req);
             let sent = cut.as_ref().unwrap_or(req);
             match self.send(sent) {
                 Ok(mut r) => {
                     r.latency = start.elapsed();
-                    return Ok(r);
+                    break Ok(r);
                 }
                 Err(e) => {
-                    let tightened = e.image_refusal().is_some_and(|refusal| {
+                    let smaller = e.image_refusal().is_some_and(|refusal| {
                         let words = match &e {
                             VlmError::Status { body, .. } => body.as_str(),
                             _ => "",
@@ -485,20 +488,39 @@ impl Vlm for OpenAi {
                                 words,
                             )
                     });
-                    if !tightened {
-                        return Err(e);
+                    if !smaller {
+                        break Err(e);
                     }
+                    tightened = true;
                 }
             }
+        };
+        if tightened {
+            let warning = format!(
+                "{} refused a request's frames: {}",
+                self.name(),
+                self.image_limits().describe()
+            );
+            self.warnings
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(warning);
         }
+        result
     }
 
     fn name(&self) -> String {
         format!("openai:{}", self.config.model)
     }
 
+    fn take_warnings(&self) -> Vec<String> {
+        std::mem::take(&mut *self.warnings.lock().unwrap_or_else(|p| p.into_inner()))
+    }
+
     fn preflight(&self, images: Option<ImageNeed>) -> Result<Vec<String>, VlmError> {
         let report = super::probe::probe(self, images, false);
+        // What the probe taught is said once, below.
+        self.take_warnings();
         report.text.map(|_| ())?;
         if let Some(image) = report.image {
             image.map(|_| ())?;

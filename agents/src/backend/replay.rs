@@ -91,6 +91,9 @@ impl<B: Vlm> Vlm for Record<B> {
     fn preflight(&self, images: Option<crate::vlm::ImageNeed>) -> Result<Vec<String>, VlmError> {
         self.inner.preflight(images)
     }
+    fn take_warnings(&self) -> Vec<String> {
+        self.inner.take_warnings()
+    }
 }
 
 /// Serves a recording back.

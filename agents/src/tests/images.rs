@@ -172,6 +172,10 @@ fn a_proxy_limiting_the_body_gets_smaller_frames_and_a_run_without_the_check_ada
     });
     let c = client(&s.url);
     score(&c, &frames(8));
+    let warnings = c.take_warnings();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("openai:m refused a request's frames: frames shrunk to"));
+    assert!(c.take_warnings().is_empty(), "said once");
     let seen = s.seen();
     assert_eq!(seen[0].status, 413);
     let last = seen.last().unwrap();

@@ -425,6 +425,11 @@ impl<'a> Loop<'a> {
     /// row for good (stage `s` is left incomplete, for `--resume`).
     /// Also stops it when most of the stage's agent calls got no answer.
     fn check_backend(&self, s: u32) -> Result<(), TrainError> {
+        // What the backend changed mid-stage (fewer, smaller or no frames) is said.
+        for w in self.opts.vlm.take_warnings() {
+            self.opts.observer.note(&format!("warning: {w}"));
+            self.fault(s, None, "vlm-images", w)?;
+        }
         if let Some((failures, last)) = self.health.gone(self.cfg.vlm.stop_after_failures) {
             return Err(TrainError::BackendGone {
                 stage: s,
