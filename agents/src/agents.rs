@@ -217,6 +217,16 @@ pub struct GeneratedReward {
     pub reviews: Vec<ReviewDraft>,
 }
 
+/// What the reward generator gave: its answer (or why none), and the variables its
+/// attempts asked for in either case (review drafts: none is lost when it fails).
+#[derive(Debug)]
+pub struct RewardAttempt {
+    /// The reward, or why none.
+    pub answer: Result<Answer<GeneratedReward>, AgentError>,
+    /// Every variable an attempt read or proposed that the registry lacks.
+    pub reviews: Vec<ReviewDraft>,
+}
+
 enum Step<T> {
     Done(T),
     /// Fix the reply (counts against `repair_rounds`).
@@ -342,7 +352,8 @@ impl<'a> Agents<'a> {
     /// The reward generator: a script that compiles in the sandbox against `registry`
     /// and evaluates on a default frame. Compile errors go back with the caret excerpt
     /// (up to `repair_rounds` times); reads of missing variables become review drafts
-    /// and one request to do without them.
+    /// (in the answer's [`GeneratedReward::reviews`]) and one request to do without
+    /// them. [`Agents::attempt_reward`] also gives the drafts of a failed generation.
     pub fn generate_reward(
         &self,
         ctx: &RewardGeneratorContext,
@@ -351,6 +362,24 @@ impl<'a> Agents<'a> {
         judge: &dyn RewardJudge,
         call: Call<'_>,
     ) -> Result<Answer<GeneratedReward>, AgentError> {
+        let RewardAttempt { answer, reviews } =
+            self.attempt_reward(ctx, registry, limits, judge, call);
+        answer.map(|mut a| {
+            a.value.reviews = reviews;
+            a
+        })
+    }
+
+    /// [`Agents::generate_reward`], with the variables every attempt asked for beside
+    /// the answer, whether or not one attempt succeeded.
+    pub fn attempt_reward(
+        &self,
+        ctx: &RewardGeneratorContext,
+        registry: &Registry,
+        limits: &Limits,
+        judge: &dyn RewardJudge,
+        call: Call<'_>,
+    ) -> RewardAttempt {
         let origin = format!("stage{}-branch{}.rhai", call.key.stage, call.key.branch);
         let mut reviews: Vec<ReviewDraft> = Vec::new();
         let accept = |text: &str, reviews: &mut Vec<ReviewDraft>| -> Step<GeneratedReward> {
@@ -424,19 +453,24 @@ impl<'a> Agents<'a> {
                 reviews: Vec::new(),
             })
         };
-        let (rendered, ctx) = self
-            .fit(Role::RewardGenerator, ctx)
-            .map_err(|e| self.error(Role::RewardGenerator, call.key, e.into(), Vec::new()))?;
-        let mut answer = self.converse(
+        let (rendered, ctx) = match self.fit(Role::RewardGenerator, ctx) {
+            Ok(fitted) => fitted,
+            Err(e) => {
+                return RewardAttempt {
+                    answer: Err(self.error(Role::RewardGenerator, call.key, e.into(), Vec::new())),
+                    reviews,
+                }
+            }
+        };
+        let answer = self.converse(
             Role::RewardGenerator,
             rendered,
             &ctx.dialogue,
             call,
             None,
             |t| accept(t, &mut reviews),
-        )?;
-        answer.value.reviews = reviews;
-        Ok(answer)
+        );
+        RewardAttempt { answer, reviews }
     }
 
     fn error(
@@ -558,8 +592,11 @@ impl<'a> Agents<'a> {
                 Ok(r) => (r.text.clone(), r.truncated),
                 Err(e) => {
                     let e = e.clone();
-                    // A request over the server's context: smaller, and again.
-                    let shrunk = e.is_context_limit().then(|| dialog.shrink()).flatten();
+                    // A request over the server's context, or with images it does not
+                    // take: smaller, and again.
+                    let shrunk = (e.is_context_limit() || e.image_refusal().is_some())
+                        .then(|| dialog.shrink())
+                        .flatten();
                     // An empty reply: asked again, as a repair round.
                     let empty = matches!(e, VlmError::EmptyChoices { .. })
                         && fixes < self.settings.repair_rounds;

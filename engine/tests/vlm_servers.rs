@@ -1,7 +1,8 @@
 //! Whole runs through real HTTP against loopback servers that validate like vLLM,
 //! Ollama and llama.cpp (the heuristic expert answering behind them): the paper's
 //! schedule on a tiny budget with its prompt sizes, a recorded transcript replayed
-//! exactly, a backend that is wrong from the start, and one that goes away mid-run.
+//! exactly, a backend that is wrong from the start, one that goes away mid-run, one
+//! that takes fewer or no images, and rewards that ask for variables.
 
 use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig, Record, Replay};
 use ogr_agents::glue::RegistrySource;
@@ -175,30 +176,6 @@ fn a_backend_that_cannot_answer_stops_the_run_before_anything_is_written() {
         assert!(text.contains(words), "`{words}` in: {text}");
     }
     assert!(!dir.exists(), "nothing written");
-    // A text-only llama.cpp server when the scorer will be sent clips.
-    let server = LoopbackServer::start(
-        ServerSpec {
-            vision: false,
-            ..ServerSpec::new(Dialect::LlamaCpp, "m")
-        },
-        Arc::new(Heuristic),
-    )
-    .unwrap();
-    let c = client(&server, "m");
-    let e = stage_loop::start(
-        &dir,
-        paper_schedule_tiny(),
-        &options(tmp.path(), &c, &prompts),
-    )
-    .unwrap_err();
-    assert!(e.to_string().contains("mmproj"), "{e}");
-    let seen = server.seen();
-    assert_eq!(
-        seen.len(),
-        3,
-        "one text request, one image request retried once"
-    );
-    assert!(seen[0].status == 200 && seen[1].status == 500 && seen[2].status == 500);
 }
 
 #[test]
@@ -384,4 +361,159 @@ fn a_stage_whose_every_branch_fails_stops_the_run_with_the_reason() {
     }
     let (memory, run) = run_memory(&dir);
     assert_eq!(memory.last_completed_stage(run).unwrap(), 0);
+}
+
+/// A model that answers as the heuristic does, except that its first reward reads two
+/// variables the registry lacks; asked to do without them it asks again (`complies`
+/// false) or writes the heuristic's reward.
+struct AsksForTwo {
+    complies: bool,
+}
+
+const ASKING_REWARD: &str = "```rhai\nfn reward(obs) {\n    #{ progress: 0.1 * obs.ego_speed - obs.lateral_accel, comfort: -0.01 * obs.jerk_norm }\n}\n```\n";
+
+impl Vlm for AsksForTwo {
+    fn call(
+        &self,
+        req: &ogr_agents::VlmRequest,
+    ) -> Result<ogr_agents::VlmResponse, ogr_agents::VlmError> {
+        let mut r = Heuristic.call(req)?;
+        if req.role == Role::RewardGenerator && (req.key.attempt == 0 || !self.complies) {
+            r.text = ASKING_REWARD.into();
+        }
+        Ok(r)
+    }
+    fn name(&self) -> String {
+        "asks-for-two".into()
+    }
+}
+
+/// The review requests of `reviews`, each checked to point at the script that asked:
+/// a file of the run whose SHA-256 is the request's `script_hash` and which reads the
+/// variable.
+fn requests_point_at_their_scripts(reviews: &Path, run: &Path) -> Vec<String> {
+    let (requests, bad) = ReviewStore::new(reviews).list().unwrap();
+    assert!(bad.is_empty(), "{bad:?}");
+    for r in &requests {
+        let path = run.join(&r.script_path);
+        let text = std::fs::read_to_string(&path)
+            .unwrap_or_else(|e| panic!("{}: {e} ({r:?})", path.display()));
+        let hash = ogr_sandbox::ScriptSource::rhai("x", text.clone()).hash();
+        assert_eq!(hash, r.script_hash, "{r:?}");
+        assert!(
+            text.contains(&format!("obs.{}", r.variable)),
+            "{r:?}: {text}"
+        );
+    }
+    let mut vars: Vec<String> = requests.into_iter().map(|r| r.variable).collect();
+    vars.sort();
+    vars
+}
+
+#[test]
+fn every_variable_a_failed_or_repaired_reward_asked_for_is_filed_pointing_at_the_asking_script() {
+    for complies in [false, true] {
+        let tmp = tempfile::tempdir().unwrap();
+        let prompts = Prompts::embedded();
+        let server = LoopbackServer::start(
+            ServerSpec::new(Dialect::Vllm, "qwen"),
+            Arc::new(AsksForTwo { complies }),
+        )
+        .unwrap();
+        let c = client(&server, "qwen");
+        let dir = tmp.path().join("run");
+        let cfg = TrainConfig {
+            schedule: Schedule {
+                total_episodes: 4,
+                ..paper_schedule_tiny().schedule
+            },
+            ..paper_schedule_tiny()
+        };
+        let out = stage_loop::start(&dir, cfg, &options(tmp.path(), &c, &prompts));
+        // Without a reward every branch fails; with the repaired one the stage trains.
+        assert_eq!(out.is_ok(), complies, "{:?}", out.err());
+        assert_eq!(
+            requests_point_at_their_scripts(&tmp.path().join("reviews"), &dir),
+            ["jerk_norm", "lateral_accel"],
+            "complies: {complies}"
+        );
+        let (memory, run) = run_memory(&dir);
+        let rows = memory.reviews(run).unwrap();
+        assert!(rows.iter().all(|r| r.request_id.is_some()), "{rows:?}");
+        assert!(rows.len() >= 2, "{rows:?}");
+    }
+}
+
+/// Every note a run gives.
+#[derive(Default)]
+struct Notes(std::sync::Mutex<Vec<String>>);
+
+impl ogr_engine::observer::Observer for Notes {
+    fn note(&self, message: &str) {
+        self.0.lock().unwrap().push(message.to_string());
+    }
+}
+
+#[test]
+fn a_run_against_a_server_that_takes_fewer_or_no_images_warns_and_scores_every_clip() {
+    for (spec, limit, words) in [
+        (
+            ServerSpec {
+                vision: false,
+                ..ServerSpec::new(Dialect::Ollama, "qwen")
+            },
+            0,
+            "takes no images",
+        ),
+        (
+            ServerSpec {
+                max_images: Some(1),
+                ..ServerSpec::new(Dialect::Vllm, "qwen")
+            },
+            1,
+            "at most 1 image(s) a request",
+        ),
+    ] {
+        let tmp = tempfile::tempdir().unwrap();
+        let prompts = Prompts::embedded();
+        let server = LoopbackServer::start(spec, Arc::new(Heuristic)).unwrap();
+        let c = client(&server, "qwen");
+        let notes = Notes::default();
+        let opts = TrainOptions {
+            observer: &notes,
+            ..options(tmp.path(), &c, &prompts)
+        };
+        let cfg = TrainConfig::preset(Preset::Tiny);
+        let dir = tmp.path().join("run");
+        stage_loop::start(&dir, cfg, &opts).unwrap();
+        let notes = notes.0.into_inner().unwrap();
+        assert!(
+            notes
+                .iter()
+                .any(|n| n.starts_with("warning: openai:qwen") && n.contains(words)),
+            "{notes:?}"
+        );
+        // After the check, every request is answered and holds at most the limit.
+        let seen = server.seen();
+        let probes = seen
+            .iter()
+            .position(|s| s.status == 200 && s.body.to_string().contains("frames are attached"))
+            .unwrap();
+        let mut scored = 0;
+        for s in &seen[probes + 1..] {
+            assert_eq!(s.status, 200, "{}", s.body);
+            let images = s.body.to_string().matches(r#""type":"image_url""#).count();
+            assert!(images <= limit, "{images} images");
+            let system = s.body["messages"][0]["content"].as_str().unwrap_or("");
+            scored +=
+                usize::from(ogr_agents::loopback::role_of_system(system) == Some(Role::Scorer));
+        }
+        assert!(scored > 0);
+        let (memory, run) = run_memory(&dir);
+        let usage = vlm_usage::usage(&memory, run).unwrap();
+        assert!(
+            usage.iter().all(|u| u.fallbacks == 0 && u.errors == 0),
+            "{usage:?}"
+        );
+    }
 }
