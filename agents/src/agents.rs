@@ -16,8 +16,8 @@ use crate::vlm::{
 };
 use ogr_sandbox::review::Proposal;
 use ogr_sandbox::{
-    check, Frame, Limits, ObsRead, PrepareError, Registry, ReviewRequest, ReviewStore,
-    RewardProgram, ScriptSource,
+    check_and_compile_on, Limits, ObsRead, Registry, ReviewRequest, ReviewStore, RewardProgram,
+    ScriptSource, Trial,
 };
 use ogr_sim::Scenario;
 use serde::Serialize;
@@ -155,6 +155,12 @@ pub struct Rejection {
 pub trait RewardJudge: Sync {
     /// `Ok` to accept `program`, or why not.
     fn judge(&self, program: &mut RewardProgram) -> Result<(), Rejection>;
+
+    /// Recorded frames a new script is checked on before it is judged (see
+    /// `ogr_sandbox::check_on`); `None`: the registry's defaults alone.
+    fn trial(&self) -> Option<&Trial> {
+        None
+    }
 }
 
 /// A judge that accepts every reward.
@@ -340,7 +346,8 @@ impl<'a> Agents<'a> {
     }
 
     /// The reward generator: a script that compiles in the sandbox against `registry`
-    /// and evaluates on a default frame. Compile errors go back with the caret excerpt
+    /// and passes its check on the judge's recorded frames (or the registry's defaults
+    /// when it has none: `RewardJudge::trial`). Compile errors go back with the caret excerpt
     /// (up to `repair_rounds` times); reads of missing variables become review drafts
     /// and one request to do without them.
     pub fn generate_reward(
@@ -364,14 +371,18 @@ impl<'a> Agents<'a> {
                 }
             }
             let source = ScriptSource::rhai(origin.clone(), script.clone());
-            let missing = match check(&source, registry, limits) {
+            // Judged on the judge's recorded frames (a failure there, or a mean cost
+            // over the budget, goes back for repair), else on the registry's defaults.
+            let no_frames = Trial::default();
+            let trial = judge.trial().unwrap_or(&no_frames);
+            let (missing, program) = match check_and_compile_on(&source, registry, limits, trial) {
                 Err(e) => {
                     return Step::Fix(format!(
                         "The script does not compile:\n{}",
                         e.render(&script)
                     ))
                 }
-                Ok(c) => c.missing,
+                Ok((c, program)) => (c.missing, program),
             };
             if !missing.is_empty() {
                 let names: Vec<String> = missing.iter().map(|m| m.name.clone()).collect();
@@ -397,21 +408,9 @@ impl<'a> Agents<'a> {
                     names,
                 );
             }
-            let mut program = match RewardProgram::compile(&source, registry, limits) {
-                Ok(p) => p,
-                Err(PrepareError::Compile(e)) => {
-                    return Step::Fix(format!(
-                        "The script does not compile:\n{}",
-                        e.render(&script)
-                    ))
-                }
-                Err(e @ PrepareError::Missing { .. }) => return Step::Fix(e.to_string()),
+            let Some(mut program) = program else {
+                return Step::Fix("The script does not compile: no program although nothing is missing".into());
             };
-            if let Err(e) = program.evaluate(&Frame::defaults(registry)) {
-                return Step::Fix(format!(
-                    "The script fails when evaluated on a frame of default values: {e}"
-                ));
-            }
             if let Err(r) = judge.judge(&mut program) {
                 return Step::Judged(r);
             }

@@ -26,7 +26,9 @@
 use crate::driving_env::accumulate;
 use crate::train_config::Target;
 use ogr_agents::agents::{Rejection, RewardJudge};
-use ogr_sandbox::{EvalError, Frame, FrameBuilder, Registry, RewardProgram};
+use ogr_sandbox::{
+    EvalError, Frame, FrameBuilder, FrameSite, Registry, RewardProgram, Trial, TrialFrame,
+};
 use ogr_sim::env::{lane_keeping_driver, Controller};
 use ogr_sim::{Action, Env as SimEnv, EnvConfig, Outcome, Signal, Signals, SimError, Task};
 use rand::{Rng, SeedableRng};
@@ -37,6 +39,9 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 /// A timeout that covered less than this share of the route counts as [`OutcomeClass::Stopped`].
 pub const STOPPED_BELOW: f64 = 0.25;
+
+/// Steps of each reference episode a reward is checked on ([`Library::trial`]).
+pub const TRIAL_STEPS_PER_EPISODE: usize = 20;
 
 /// The dawdler waits whenever it is ahead of this share of the route per share of time.
 const DAWDLE_SHARE: f64 = 0.6;
@@ -254,6 +259,33 @@ impl Library {
         Ok(library)
     }
 
+    /// The frames a reward is checked on (see `ogr_sandbox::trial`): from each episode,
+    /// [`TRIAL_STEPS_PER_EPISODE`] steps evenly spread over it, its last step (where
+    /// the outcome is set) included, each named by task, driver and step.
+    pub fn trial(&self, registry: &Registry) -> Result<Trial, EvalError> {
+        let mut builder = FrameBuilder::new(registry)?;
+        let mut frames = Vec::new();
+        for e in &self.episodes {
+            let n = e.steps.len();
+            let k = TRIAL_STEPS_PER_EPISODE.min(n);
+            // Step indices n·(j+1)/k − 1 for j < k: ascending, distinct, the last n − 1.
+            for j in 0..k {
+                let i = n * (j + 1) / k - 1;
+                let mut frame = Frame::defaults(registry);
+                builder.fill(&e.steps[i].0, &mut frame)?;
+                frames.push(TrialFrame {
+                    site: FrameSite {
+                        task: e.task.to_string(),
+                        episode: e.driver.name().to_string(),
+                        step: i + 1,
+                    },
+                    frame,
+                });
+            }
+        }
+        Ok(Trial { frames })
+    }
+
     /// How many episodes fall in `class`.
     pub fn count(&self, class: OutcomeClass) -> usize {
         self.episodes.iter().filter(|e| e.class == class).count()
@@ -450,14 +482,33 @@ pub fn audit(
 
 /// The audit as the judge of generated rewards: a reward whose outcomes are out of order
 /// goes back to the generator with the table ([`Audit::markdown`]) and the violations.
+/// Its [`Library::trial`] is what the generator checks a new script on.
 pub struct AuditJudge<'a> {
     /// The registry the rewards compile against.
     pub registry: &'a Registry,
     /// The reference episodes of the run's target and controller.
     pub library: Arc<Library>,
+    /// The library's frames a script is checked on.
+    pub trial: Trial,
+}
+
+impl<'a> AuditJudge<'a> {
+    /// The judge over `library`, with its trial frames for `registry`.
+    pub fn new(registry: &'a Registry, library: Arc<Library>) -> Result<Self, EvalError> {
+        let trial = library.trial(registry)?;
+        Ok(Self {
+            registry,
+            library,
+            trial,
+        })
+    }
 }
 
 impl RewardJudge for AuditJudge<'_> {
+    fn trial(&self) -> Option<&Trial> {
+        Some(&self.trial)
+    }
+
     fn judge(&self, program: &mut RewardProgram) -> Result<(), Rejection> {
         match audit(program, self.registry, &self.library) {
             Ok(a) if a.ordered() => Ok(()),

@@ -11,6 +11,8 @@
 //!   against the registry, evaluated every step into named components.
 //! * [`review`] — review requests for variables a script wants but the registry lacks.
 //! * [`cases`] — unit tests of rewards in isolation.
+//! * [`trial`] — the recorded frames a script is judged on when it is checked, and
+//!   its mean cost per evaluation on them.
 //! * [`compiled`] — Rhai rewards compiled to WebAssembly (the fast path
 //!   [`RewardProgram`] picks when a script lowers), and the cache of their native code.
 //!
@@ -58,6 +60,7 @@ mod rhai_engine;
 pub mod rhai_runtime;
 pub mod script_log;
 pub mod source_text;
+pub mod trial;
 mod wasm_bound;
 mod wasm_clock;
 mod wasm_limits;
@@ -70,8 +73,10 @@ pub use error::{CompileError, EvalError, EvalErrorKind, RegistryError, RegistryE
 pub use frame::{Frame, FrameBuilder};
 pub use limits::Limits;
 pub use program::{
-    check, check_and_compile, PrepareError, RewardProgram, ScriptCheck, ScriptKind, ScriptSource,
+    check, check_and_compile, check_and_compile_on, check_on, PrepareError, RewardProgram,
+    ScriptCheck, ScriptKind, ScriptSource,
 };
 pub use registry::{Registry, SignalCatalogue, SignalInfo, VarIndex, VarType, Variable};
 pub use review::{ReviewRequest, ReviewStatus, ReviewStore};
 pub use script_log::ScriptLog;
+pub use trial::{Cost, CostUnit, FrameSite, Trial, TrialFrame};

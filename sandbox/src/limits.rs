@@ -13,6 +13,11 @@ use std::time::Duration;
 pub struct Limits {
     /// Rhai: operations per evaluation (each expression node counts one).
     pub max_operations: u64,
+    /// Rhai: mean operations per evaluation over the recorded frames a script is
+    /// checked on (counted by the interpreter, whatever form the script runs in): a
+    /// reward within `max_operations` on every step may still cost every training step
+    /// and every audit that much. See `trial`.
+    pub max_mean_operations: u64,
     /// Rhai: nesting depth of function calls.
     pub max_call_depth: usize,
     /// Rhai: nesting depth of expressions at global level.
@@ -40,6 +45,9 @@ pub struct Limits {
     pub max_log_line_len: usize,
     /// WebAssembly: fuel per evaluation (about one unit per instruction).
     pub wasm_fuel: u64,
+    /// WebAssembly: mean fuel per evaluation over the recorded frames a module is
+    /// checked on (a module statically bounded within it counts its bound).
+    pub wasm_max_mean_fuel: u64,
     /// WebAssembly: linear memory, in bytes.
     pub wasm_memory_bytes: usize,
     /// WebAssembly: native stack the module may use, in bytes.
@@ -72,6 +80,7 @@ impl Default for Limits {
     fn default() -> Self {
         Self {
             max_operations: 100_000,
+            max_mean_operations: 5_000,
             max_call_depth: 16,
             // Rhai counts every operator of a chain (`a + b + c` is depth 2): 256
             // admits a 200-term sum, and bounds the parser's recursion on nesting.
@@ -87,6 +96,7 @@ impl Default for Limits {
             max_log_lines: 64,
             max_log_line_len: 256,
             wasm_fuel: 1_000_000,
+            wasm_max_mean_fuel: 50_000,
             wasm_memory_bytes: 16 * 1024 * 1024,
             wasm_stack_bytes: 256 * 1024,
             wasm_max_functions: 1_000,

@@ -3,9 +3,10 @@
 //! [`ScriptSource`] is a script as received (Rhai text, `.wat` text or a `.wasm`
 //! binary). [`check`] lists what it reads and which of those the registry lacks —
 //! a normal outcome from which review requests are made — and, when nothing is
-//! missing, evaluates the script once on the registry's defaults, so a script that
-//! cannot run (a name it never defines, a method on the wrong receiver, a start
-//! function that runs away) is a compile-time problem with its position.
+//! missing, judges the script on recorded frames ([`check_on`], see [`crate::trial`];
+//! the registry's defaults when there are none), so a script that cannot run (a name
+//! it never defines, a method on the wrong receiver, a start function that runs away)
+//! or costs too much per evaluation is a compile-time problem with its position.
 //! [`RewardProgram::compile`] binds a script to a registry once (from the same one
 //! parse); [`RewardProgram::evaluate`] then runs it per step without parsing,
 //! allocating or looking names up. A panic anywhere in an evaluation is caught and
@@ -26,6 +27,7 @@ use crate::registry::Registry;
 use crate::rhai_engine::panic_message;
 use crate::rhai_runtime::{analyse_source, Analysed as RhaiAnalysed, RhaiReward};
 use crate::source_text::escaped;
+use crate::trial::{run_trial, Cost, CostUnit, FrameSite, Trial, TrialFailure};
 use crate::wasm_runtime::{compile_module, ModuleShape, WasmReward};
 use sha2::{Digest, Sha256};
 use std::fmt;
@@ -139,9 +141,13 @@ pub struct ScriptCheck {
     pub reads: Vec<ObsRead>,
     /// The reads the registry does not define.
     pub missing: Vec<ObsRead>,
-    /// Mistakes the registry's types reveal that do not stop the script (a bool
-    /// compared with a number), in source order.
+    /// Mistakes that do not stop the script: those the registry's types reveal (a
+    /// bool compared with a number), in source order, then a failure only on the
+    /// registry's defaults (see [`check_on`]).
     pub warnings: Vec<CompileError>,
+    /// The mean cost per evaluation on the frames the script was judged on (`None`
+    /// when it was not bound: variables are missing).
+    pub cost: Option<Cost>,
 }
 
 /// A script parsed and checked once, before it is bound to a registry.
@@ -181,64 +187,101 @@ fn missing_reads(analysed: &Analysed, registry: &Registry) -> Vec<ObsRead> {
         .collect()
 }
 
-/// Lists what `source` reads and which of those `registry` lacks; when none is
-/// missing, binds the script and evaluates it once on the registry's defaults
-/// ([`Frame::defaults`]), within the limits. A failing evaluation is a
-/// [`CompileError`] at the failure's position.
+/// [`check_on`] with no recorded frames: the script is judged on the registry's
+/// defaults alone, and a failure there is a refusal.
 pub fn check(
     source: &ScriptSource,
     registry: &Registry,
     limits: &Limits,
 ) -> Result<ScriptCheck, CompileError> {
-    checked(source, registry, limits).map(|(c, _)| c)
+    check_on(source, registry, limits, &Trial::default())
 }
 
-/// [`check`], and when nothing is missing the program too, from the same one parse
-/// and (for WebAssembly) the same one compilation: what `ogr reward check` reports.
+/// Lists what `source` reads and which of those `registry` lacks; when none is
+/// missing, binds the script and judges it on the frames of `trial` (see
+/// [`crate::trial`]), within the limits: a failing evaluation is a [`CompileError`]
+/// at the failure's position naming the frame, and so is a mean cost per evaluation
+/// over the budget. A failure on the registry's defaults ([`Frame::defaults`]) that
+/// no recorded frame shares is a warning naming the variables read as 0; with no
+/// recorded frames the defaults are the only frame, and a failure there is a refusal.
+pub fn check_on(
+    source: &ScriptSource,
+    registry: &Registry,
+    limits: &Limits,
+    trial: &Trial,
+) -> Result<ScriptCheck, CompileError> {
+    checked(source, registry, limits, trial).map(|(c, _)| c)
+}
+
+/// [`check_and_compile_on`] with no recorded frames (see [`check`]).
 pub fn check_and_compile(
     source: &ScriptSource,
     registry: &Registry,
     limits: &Limits,
 ) -> Result<(ScriptCheck, Option<RewardProgram>), CompileError> {
-    let (checked, runtime) = checked(source, registry, limits)?;
+    check_and_compile_on(source, registry, limits, &Trial::default())
+}
+
+/// [`check_on`], and when nothing is missing the program too, from the same one parse
+/// and (for WebAssembly) the same one compilation: what `ogr reward check` reports.
+pub fn check_and_compile_on(
+    source: &ScriptSource,
+    registry: &Registry,
+    limits: &Limits,
+    trial: &Trial,
+) -> Result<(ScriptCheck, Option<RewardProgram>), CompileError> {
+    let (checked, runtime) = checked(source, registry, limits, trial)?;
     Ok((
         checked,
         runtime.map(|r| RewardProgram::from_runtime(r, source, limits)),
     ))
 }
 
-/// [`check`], keeping the runtime it bound (when nothing is missing).
+/// [`check_on`], keeping the runtime it bound (when nothing is missing).
 fn checked(
     source: &ScriptSource,
     registry: &Registry,
     limits: &Limits,
+    trial: &Trial,
 ) -> Result<(ScriptCheck, Option<Runtime>), CompileError> {
     let analysed = analyse(source, limits)?;
     let reads = analysed.reads().to_vec();
     let missing = missing_reads(&analysed, registry);
-    let warnings = match &analysed {
+    let mut warnings = match &analysed {
         Analysed::Rhai(a) => crate::analysis::type_warnings(&a.ast, registry, &source.origin),
         Analysed::Wasm(..) => Vec::new(),
     };
     let mut bound = None;
+    let mut cost = None;
     if missing.is_empty() {
         let mut runtime = bind(analysed, source, registry, limits)?;
-        // Exactly the frame the engine's reward generator evaluates a new script on.
-        let frame = Frame::defaults(registry);
-        if let Err(e) = guarded(|| runtime.evaluate(&frame)) {
-            let component = e
-                .component
-                .as_deref()
-                .map(|c| format!(" (component `{}`)", escaped(c)))
-                .unwrap_or_default();
-            return Err(CompileError::new(
-                &source.origin,
-                e.pos,
-                format!(
-                    "evaluated once on the registry's defaults, the script fails{component}: {} error: {}",
-                    e.kind, e.message
-                ),
-            ));
+        // The registry's defaults: exactly the frame the engine's reward generator
+        // used to evaluate a new script on; the only one when nothing was recorded.
+        let defaults = Frame::defaults(registry);
+        let frames: Vec<(Option<&FrameSite>, &Frame)> = if trial.frames.is_empty() {
+            vec![(None, &defaults)]
+        } else {
+            trial
+                .frames
+                .iter()
+                .map(|f| (Some(&f.site), &f.frame))
+                .collect()
+        };
+        let unit = CostUnit::of(source.kind);
+        let judged = run_trial(frames.into_iter(), unit, unit.budget(limits), |f| {
+            guarded(|| runtime.evaluate_costed(f))
+        });
+        let refuse = |pos, failure: TrialFailure| {
+            CompileError::new(&source.origin, pos, failure.message())
+        };
+        cost = Some(judged.map_err(|failure| match &failure {
+            TrialFailure::Fails { error, .. } => refuse(error.pos, failure.clone()),
+            TrialFailure::TooCostly { .. } => refuse(Default::default(), failure),
+        })?);
+        if !trial.frames.is_empty() {
+            if let Err(e) = guarded(|| runtime.evaluate(&defaults)) {
+                warnings.push(defaults_warning(&e, &reads, registry, trial, &source.origin));
+            }
         }
         bound = Some(runtime);
     }
@@ -247,14 +290,66 @@ fn checked(
             reads,
             missing,
             warnings,
+            cost,
         },
         bound,
     ))
 }
 
+/// The warning for a script that fails on the registry's defaults but on none of
+/// the recorded frames: the variables it reads that have no default (read as 0),
+/// else those it reads at their defaults.
+fn defaults_warning(
+    e: &EvalError,
+    reads: &[ObsRead],
+    registry: &Registry,
+    trial: &Trial,
+    origin: &str,
+) -> CompileError {
+    let mut named: Vec<&str> = Vec::new();
+    let mut zeroed = Vec::new();
+    for r in reads {
+        let Some(v) = registry.index_of(&r.name).map(|i| &registry.variables()[i.0]) else {
+            continue;
+        };
+        if named.contains(&v.name.as_str()) {
+            continue;
+        }
+        named.push(&v.name);
+        if v.default.is_none() {
+            let range = v
+                .range
+                .map(|(lo, hi)| format!(", range {lo} to {hi}"))
+                .unwrap_or_default();
+            zeroed.push(format!("`{}` (no default{range})", escaped(&v.name)));
+        }
+    }
+    let which = if zeroed.is_empty() {
+        let at: Vec<String> = named.iter().map(|n| format!("`{}`", escaped(n))).collect();
+        format!("it reads {} at their defaults", at.join(", "))
+    } else {
+        format!("read as 0: {}", zeroed.join(", "))
+    };
+    let component = e
+        .component
+        .as_deref()
+        .map(|c| format!(" (component `{}`)", escaped(c)))
+        .unwrap_or_default();
+    CompileError::new(
+        origin,
+        e.pos,
+        format!(
+            "on the registry's defaults the script fails{component}: {} error: {}; it runs on all {} recorded frames, so this is taken for values no road has ({which}); guard the expression if they can occur",
+            e.kind,
+            e.message,
+            trial.frames.len()
+        ),
+    )
+}
+
 /// Runs one evaluation, catching a panic as an error of class `runtime`: the last
 /// line of defence, should any runtime still panic on some input.
-fn guarded(f: impl FnOnce() -> Result<f64, EvalError>) -> Result<f64, EvalError> {
+fn guarded<T>(f: impl FnOnce() -> Result<T, EvalError>) -> Result<T, EvalError> {
     catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|p| {
         Err(EvalError::new(
             EvalErrorKind::Runtime,
@@ -339,6 +434,15 @@ impl Runtime {
         match self {
             Runtime::Rhai(r) => r.evaluate(frame),
             Runtime::Wasm(w) => w.evaluate(frame),
+        }
+    }
+
+    /// One evaluation's deterministic cost (see [`CostUnit`]): Rhai by the
+    /// interpreter's count, WebAssembly by its fuel.
+    fn evaluate_costed(&mut self, frame: &Frame) -> Result<u64, EvalError> {
+        match self {
+            Runtime::Rhai(r) => r.interpreted_operations(frame),
+            Runtime::Wasm(w) => w.evaluate(frame).map(|_| w.fuel_used()),
         }
     }
 }
@@ -506,7 +610,7 @@ mod tests {
 
     #[test]
     fn a_panic_in_an_evaluation_is_a_runtime_error() {
-        let e = guarded(|| panic!("the runtime broke")).unwrap_err();
+        let e = guarded::<f64>(|| panic!("the runtime broke")).unwrap_err();
         assert_eq!(e.kind, EvalErrorKind::Runtime);
         assert!(e.message.contains("the runtime broke"), "{}", e.message);
         assert_eq!(guarded(|| Ok(1.5)), Ok(1.5));

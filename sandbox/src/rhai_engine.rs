@@ -276,6 +276,11 @@ impl RhaiCore {
         self.clock.reset();
     }
 
+    /// The operations Rhai counted since the last [`RhaiCore::begin`].
+    pub(crate) fn operations(&self) -> u64 {
+        self.global.num_operations
+    }
+
     /// Runs `stmts` in the current scope (whose `let`s stay for later statements). A
     /// panic inside Rhai is caught and returned as an error of class `runtime`.
     pub(crate) fn run(&mut self, stmts: &[Stmt]) -> Result<Dynamic, EvalError> {

@@ -312,9 +312,26 @@ impl RhaiReward {
         {
             return program.evaluate(frame.values(), locals, &mut self.values);
         }
+        self.interpret(frame)
+    }
+
+    /// Evaluates `frame` with the interpreter, whatever form the script runs in, and
+    /// counts the operations Rhai spent: the deterministic cost of one evaluation
+    /// (see `trial`). The interpreter is the reference every form agrees with.
+    pub(crate) fn interpreted_operations(&mut self, frame: &Frame) -> Result<u64, EvalError> {
+        self.interpret(frame)?;
+        Ok(self.core.operations())
+    }
+
+    /// Runs the interpreted plan (the lowered form's reference, when it has one).
+    fn interpret(&mut self, frame: &Frame) -> Result<f64, EvalError> {
         self.core.obs_mut().copy_from_slice(frame.values());
-        match &self.plan {
-            Plan::Lowered { .. } => unreachable!("handled above"),
+        let plan = match &self.plan {
+            Plan::Lowered { interpreted, .. } => interpreted.as_ref(),
+            plan => plan,
+        };
+        match plan {
+            Plan::Lowered { .. } => unreachable!("an interpreted plan is never lowered"),
             Plan::Straight { prefix, parts } => {
                 // The body of `reward` runs as inside its call: at call level 1.
                 self.core.begin(1);
@@ -335,23 +352,22 @@ impl RhaiReward {
             Plan::Call { call, pos } => {
                 self.core.begin(0);
                 let value = self.core.run(call)?;
-                let pos = *pos;
                 let map = value.try_cast::<Map>().ok_or_else(|| {
                     EvalError::new(
                         EvalErrorKind::BadReturn,
                         "`reward` must return a map of components, e.g. #{ progress: 1.0 }",
                     )
-                    .at(pos)
+                    .at(*pos)
                 })?;
                 self.values.iter_mut().for_each(|v| *v = 0.0);
                 let mut total = 0.0;
                 for (key, value) in &map {
-                    let v = component_number(value, key, pos)?;
+                    let v = component_number(value, key, *pos)?;
                     let k = match self.components.iter().position(|c| c == key.as_str()) {
                         Some(k) => k,
                         None => {
                             if let Some(why) = component_name_problem(key) {
-                                return Err(EvalError::new(EvalErrorKind::BadReturn, why).at(pos));
+                                return Err(EvalError::new(EvalErrorKind::BadReturn, why).at(*pos));
                             }
                             self.components.push(key.to_string());
                             self.values.push(0.0);

@@ -158,6 +158,8 @@ pub(crate) struct ModuleShape {
     /// Whether evaluations run under fuel (false when the module's run time is
     /// statically bounded within the budget, see `wasm_bound`).
     pub metered: bool,
+    /// The static bound on one evaluation's fuel, when the code has one.
+    pub bound: Option<u64>,
     /// The mutable globals, reset before every evaluation to their value after
     /// instantiation, so no evaluation sees state another left.
     pub mutable_globals: Vec<u32>,
@@ -264,8 +266,10 @@ pub(crate) fn compile_module(
     let rewritten = wasm_rewrite::rewrite(&binary, &iface, &inlines)
         .map_err(|e| fail(format!("cannot inline the module's imports: {e}")))?;
     // Bounded on the rewritten code, which is what runs (its imports are inlined).
-    let metered = crate::wasm_bound::instruction_bound(&rewritten, ENTRY)
-        .is_none_or(|b| b > limits.wasm_fuel);
+    // Within the mean-cost budget as well, so that an unmetered module's cost per
+    // evaluation is known without fuel: its bound (see `trial`).
+    let bound = crate::wasm_bound::instruction_bound(&rewritten, ENTRY);
+    let metered = bound.is_none_or(|b| b > limits.wasm_fuel.min(limits.wasm_max_mean_fuel));
     let engine = if metered {
         wasm_engine(limits)
     } else {
@@ -284,6 +288,7 @@ pub(crate) fn compile_module(
             reads,
             components,
             metered,
+            bound,
             mutable_globals: iface.mutable_globals.clone(),
         },
     ))
@@ -408,6 +413,18 @@ impl WasmReward {
     /// within the budget by its code alone).
     pub fn metered(&self) -> bool {
         self.shape.metered
+    }
+
+    /// The fuel the last successful evaluation consumed (metered), or the module's
+    /// static bound on it (unmetered): one evaluation's deterministic cost.
+    pub(crate) fn fuel_used(&self) -> u64 {
+        match (self.shape.metered, self.shape.bound) {
+            (false, Some(bound)) => bound,
+            _ => {
+                let left = self.live.store.get_fuel().unwrap_or(0);
+                self.limits.wasm_fuel.saturating_sub(left)
+            }
+        }
     }
 
     /// Evaluates the reward on `frame`; returns the total.

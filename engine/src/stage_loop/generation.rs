@@ -200,7 +200,7 @@ impl Loop<'_> {
         let ctx = view.reward_generator(s, b, &analyses.reward, &analyses.plan)?;
         let audit = if cfg.reward_audit {
             let library = Library::cached(&self.target, cfg.sim_config().controller)?;
-            Some(AuditJudge { registry, library })
+            Some(AuditJudge::new(registry, library)?)
         } else {
             None
         };

@@ -89,6 +89,10 @@ pub enum TrainError {
     /// The simulator could not be built for the run's scenario.
     #[error(transparent)]
     Sim(#[from] SimError),
+    /// The registry's derived variables fail on a recorded reference episode, so no
+    /// reward can be checked on its frames.
+    #[error("the registry fails on a reference episode: {0}")]
+    Reference(#[from] ogr_sandbox::EvalError),
     /// A test or evaluation episode could not be played.
     #[error("trial: {0}")]
     Trial(#[from] TrialError),

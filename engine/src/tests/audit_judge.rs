@@ -108,10 +108,7 @@ fn every_embedded_reward_passes_the_audit() {
                     &Limits::default(),
                 )
                 .unwrap();
-                let judge = AuditJudge {
-                    registry: &registry,
-                    library: library.clone(),
-                };
+                let judge = AuditJudge::new(&registry, library.clone()).unwrap();
                 if let Err(rejection) = judge.judge(&mut p) {
                     panic!(
                         "{name}, history {h}, sample {sample}:\n{}\n{}",
@@ -171,10 +168,7 @@ fn generate_audited(
         Controller::PurePursuit,
     )
     .unwrap();
-    let judge = AuditJudge {
-        registry: &registry,
-        library,
-    };
+    let judge = AuditJudge::new(&registry, library).unwrap();
     let prompts = Prompts::embedded();
     Agents::new(vlm, &prompts).generate_reward(
         &generator_context(),

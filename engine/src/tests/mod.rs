@@ -4,4 +4,5 @@ mod audit_judge;
 mod behaviour_summary;
 mod fixtures;
 mod memory;
+mod reward_trial;
 mod run_view;
