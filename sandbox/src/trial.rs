@@ -179,13 +179,12 @@ impl TrialFailure {
                     format!(" over {of} recorded frame(s)")
                 };
                 format!(
-                    "the script costs {:.0} {} per evaluation on average{over}; the budget is {} ({}: it bounds the time every training step and every audit spends in the reward; raise `{}` in the run configuration's `[limits]` table, or with `--limits FILE` for `ogr reward`, default {})",
+                    "the script costs {:.0} {unit} per evaluation on average{over}; the budget is {} {unit}, which bounds the time every training step and every audit spends in the reward (to change it, set `{}` in the `[limits]` table of the run configuration, or of a file given to `ogr reward check|audit --limits FILE`; default {})",
                     measured.mean,
-                    measured.unit,
                     measured.budget,
-                    measured.unit,
                     measured.unit.limit_name(),
-                    measured.unit.default_budget()
+                    measured.unit.default_budget(),
+                    unit = measured.unit,
                 )
             }
         }

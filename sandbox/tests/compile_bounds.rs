@@ -168,7 +168,12 @@ fn modules_shaped_to_slow_the_compiler_are_refused_quickly() {
 
 #[test]
 fn the_worst_modules_within_the_bounds_compile_in_bounded_time() {
-    let limits = Limits::default();
+    // What one evaluation of these modules costs (tens of thousands of fuel units,
+    // over the mean budget) is not what this test bounds: the budget is lifted.
+    let limits = Limits {
+        wasm_max_mean_fuel: u64::MAX,
+        ..Limits::default()
+    };
     let product = limits.wasm_max_locals_nesting as u32;
     // Each per-body bound at its limit together with the product of locals and
     // nesting: nested loops (the SSA builder's worst case) around a body as large as

@@ -1,12 +1,12 @@
 //! `ogr reward audit SCRIPT`: a reward's mean return by outcome on the reference
 //! episodes, and whether it orders them right (exit status 4 when not).
 
-use super::script::{compile, load};
+use super::reward::Reference;
+use super::script::{self, load};
 use super::Context;
 use anyhow::anyhow;
-use ogr_engine::audit::{audit, Library};
-use ogr_engine::train_config::Target;
-use ogr_sim::env::Controller;
+use ogr_engine::audit::audit;
+use ogr_sandbox::check_and_compile_on;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -14,46 +14,50 @@ use std::time::Instant;
 /// Exit status of a reward whose outcomes are out of order.
 pub const WRONG_ORDER: u8 = 4;
 
-/// Runs `ogr reward audit`.
-pub fn audit_script(
-    ctx: &Context,
-    script: &Path,
-    scenario: &str,
-    controller: &str,
-) -> anyhow::Result<ExitCode> {
-    let target = Target::parse(scenario).map_err(|e| anyhow!(e))?;
-    let controller = match controller {
-        "mpc" => Controller::Mpc,
-        "pure-pursuit" => Controller::PurePursuit,
-        other => {
-            return Err(anyhow!(
-                "unknown controller `{other}`; expected mpc or pure-pursuit"
-            ))
-        }
-    };
+/// Runs `ogr reward audit`: the script is checked on the library's frames first (as
+/// `reward check` does), so one that fails there or costs more than the budget is
+/// refused before the whole library is evaluated.
+pub fn audit_script(ctx: &Context, script: &Path, on: Reference<'_>) -> anyhow::Result<ExitCode> {
+    let controller = script::controller(on.controller)?;
     let registry = ctx.load_registry()?;
     let source = load(script)?;
-    let mut program = match compile(&source, &registry) {
-        Ok(p) => p,
-        Err(msg) => {
-            eprint!("{msg}");
+    let limits = script::limits(on.limits)?;
+    let t = Instant::now();
+    let (library, trial) = script::reference(&registry, on.scenario, controller)?;
+    let recorded = t.elapsed();
+    let mut program = match check_and_compile_on(&source, &registry, &limits, &trial) {
+        Ok((c, Some(p))) => {
+            for w in &c.warnings {
+                eprint!("{}", script::rendered(&source, w).replacen("error: ", "warning: ", 1));
+            }
+            p
+        }
+        Ok((c, None)) => {
+            let names: Vec<&str> = c.missing.iter().map(|m| m.name.as_str()).collect();
+            eprintln!(
+                "error: {}: reads variables the registry lacks: {}",
+                source.origin,
+                names.join(", ")
+            );
+            return Ok(ExitCode::FAILURE);
+        }
+        Err(e) => {
+            eprint!("{}", script::rendered(&source, &e));
             return Ok(ExitCode::FAILURE);
         }
     };
-    let t = Instant::now();
-    let library = Library::cached(&target, controller)?;
-    let recorded = t.elapsed();
     let report = audit(&mut program, &registry, &library).map_err(|e| {
         anyhow!(
             "{}: the reward fails on a reference episode: {e}",
             source.origin
         )
     })?;
+    let drivers = ogr_engine::audit::ReferenceDriver::ALL.len();
     println!(
-        "{}: {} reference episodes ({} tasks × 5 drivers, recorded in {:.1} s)\n",
+        "{}: {} reference episodes ({} tasks × {drivers} drivers, recorded in {:.1} s)\n",
         source.origin,
         library.episodes.len(),
-        target.tasks().len(),
+        library.episodes.len() / drivers,
         recorded.as_secs_f64()
     );
     print!("{}", report.markdown());

@@ -1,13 +1,13 @@
 //! `ogr reward check | test | bench SCRIPT`: reward scripts in isolation.
 
-use super::script::{compile, load};
+use super::script::{self, compile, load};
 use super::Context;
 use anyhow::Context as _;
 use clap::Subcommand;
 use ogr_sandbox::cases::{parse_cases, run_cases};
 use ogr_sandbox::review::proposals;
 use ogr_sandbox::source_text::escaped;
-use ogr_sandbox::{check_and_compile, Frame, Limits, Registry, ReviewStore, RewardProgram};
+use ogr_sandbox::{check_and_compile_on, Frame, Registry, ReviewStore, RewardProgram};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -25,6 +25,18 @@ pub enum RewardCommand {
         /// Where the request comes from, recorded in it.
         #[arg(long, default_value = "ogr reward check")]
         origin: String,
+        /// The target whose reference episodes' frames the script is judged on (a
+        /// failure there is refused, one only on the registry's defaults is a warning;
+        /// its mean cost per evaluation is held to the budget).
+        #[arg(long, default_value = "overtaking")]
+        scenario: String,
+        /// The controller of those episodes: pure-pursuit (fast to record) or mpc.
+        #[arg(long, default_value = "pure-pursuit")]
+        controller: String,
+        /// A TOML file of sandbox limits (the fields of a run configuration's
+        /// `[limits]` table, e.g. `max_mean_operations = 20000`); defaults otherwise.
+        #[arg(long)]
+        limits: Option<PathBuf>,
     },
     /// Run the cases of a TOML file against a script.
     Test {
@@ -48,6 +60,9 @@ pub enum RewardCommand {
         /// pure-pursuit (faster, a little different signals).
         #[arg(long, default_value = "mpc")]
         controller: String,
+        /// A TOML file of sandbox limits, as for `reward check`.
+        #[arg(long)]
+        limits: Option<PathBuf>,
     },
     /// Print nanoseconds per evaluation and the one-off compile time.
     Bench {
@@ -66,15 +81,45 @@ pub fn run(ctx: &Context, cmd: RewardCommand) -> anyhow::Result<ExitCode> {
             script,
             request,
             origin,
-        } => check_script(ctx, &script, request, &origin),
+            scenario,
+            controller,
+            limits,
+        } => {
+            let on = Reference {
+                scenario: &scenario,
+                controller: &controller,
+                limits: limits.as_deref(),
+            };
+            check_script(ctx, &script, request, &origin, on)
+        }
         RewardCommand::Test { script, cases } => test_script(ctx, &script, &cases),
         RewardCommand::Audit {
             script,
             scenario,
             controller,
-        } => super::audit::audit_script(ctx, &script, &scenario, &controller),
+            limits,
+        } => super::audit::audit_script(
+            ctx,
+            &script,
+            Reference {
+                scenario: &scenario,
+                controller: &controller,
+                limits: limits.as_deref(),
+            },
+        ),
         RewardCommand::Bench { script, seconds } => bench_script(ctx, &script, seconds),
     }
+}
+
+/// The reference episodes a script is judged on, and the limits it is held to.
+#[derive(Clone, Copy)]
+pub struct Reference<'a> {
+    /// The target whose episodes are recorded.
+    pub scenario: &'a str,
+    /// Their controller.
+    pub controller: &'a str,
+    /// A TOML file of limits, or the defaults.
+    pub limits: Option<&'a Path>,
 }
 
 fn check_script(
@@ -82,19 +127,17 @@ fn check_script(
     script: &Path,
     request: bool,
     origin: &str,
+    on: Reference<'_>,
 ) -> anyhow::Result<ExitCode> {
     let registry = ctx.load_registry()?;
     let source = load(script)?;
+    let limits = script::limits(on.limits)?;
+    let (_, trial) = script::reference(&registry, on.scenario, script::controller(on.controller)?)?;
     // One parse and one compilation serve the check and the report of the program.
-    let (checked, program) = match check_and_compile(&source, &registry, &Limits::default()) {
+    let (checked, program) = match check_and_compile_on(&source, &registry, &limits, &trial) {
         Ok(c) => c,
         Err(e) => {
-            eprint!(
-                "{}",
-                source
-                    .text()
-                    .map_or_else(|| format!("error: {e}\n"), |t| e.render(t))
-            );
+            eprint!("{}", script::rendered(&source, &e));
             return Ok(ExitCode::FAILURE);
         }
     };
@@ -141,6 +184,12 @@ fn check_script(
                     }
                 );
                 println!("runtime:  {}", program.runtime_name());
+                if let Some(cost) = &checked.cost {
+                    println!(
+                        "cost:     {cost} (on the reference frames of {}, {})",
+                        on.scenario, on.controller
+                    );
+                }
                 if let Some(why) = program.not_lowered() {
                     println!("lowered:  no, because {why}");
                 }

@@ -1,8 +1,14 @@
 //! A reward script as the reward commands load and compile it: `reward check`, `test`,
-//! `bench` and `audit` read the file and print a compile error the same way.
+//! `bench` and `audit` read the file and print a compile error the same way; `check`
+//! and `audit` judge it on the reference episodes' frames under the limits given.
 
-use ogr_sandbox::{Limits, Registry, RewardProgram, ScriptSource};
+use anyhow::{anyhow, Context as _};
+use ogr_engine::audit::Library;
+use ogr_engine::train_config::Target;
+use ogr_sandbox::{CompileError, Limits, Registry, RewardProgram, ScriptSource, Trial};
+use ogr_sim::env::Controller;
 use std::path::Path;
+use std::sync::Arc;
 
 /// The script at `script` (`.rhai`, `.wat` or `.wasm`).
 pub(super) fn load(script: &Path) -> anyhow::Result<ScriptSource> {
@@ -18,4 +24,59 @@ pub(super) fn compile(source: &ScriptSource, registry: &Registry) -> Result<Rewa
             _ => format!("error: {e}\n"),
         }
     })
+}
+
+/// `e` as printed: with its caret excerpt when the script is text.
+pub(super) fn rendered(source: &ScriptSource, e: &CompileError) -> String {
+    source
+        .text()
+        .map_or_else(|| format!("error: {e}\n"), |t| e.render(t))
+}
+
+/// The limits of `file` — its `[limits]` table (a run configuration's will do), or
+/// when it has none its top-level fields — or the defaults; fields left out keep
+/// their defaults.
+pub(super) fn limits(file: Option<&Path>) -> anyhow::Result<Limits> {
+    let Some(file) = file else {
+        return Ok(Limits::default());
+    };
+    let text =
+        std::fs::read_to_string(file).with_context(|| format!("reading {}", file.display()))?;
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+    let limits = match table.remove("limits") {
+        Some(toml::Value::Table(t)) => t,
+        Some(_) => return Err(anyhow!("{}: `limits` must be a table", file.display())),
+        None => table,
+    };
+    limits
+        .try_into()
+        .map_err(|e| anyhow!("{}: [limits]: {e}", file.display()))
+}
+
+/// The controller named `name`.
+pub(super) fn controller(name: &str) -> anyhow::Result<Controller> {
+    match name {
+        "mpc" => Ok(Controller::Mpc),
+        "pure-pursuit" => Ok(Controller::PurePursuit),
+        other => Err(anyhow!(
+            "unknown controller `{other}`; expected mpc or pure-pursuit"
+        )),
+    }
+}
+
+/// The reference episodes of `scenario` under `controller`, and the frames a script
+/// is checked on ([`Library::trial`]).
+pub(super) fn reference(
+    registry: &Registry,
+    scenario: &str,
+    controller: Controller,
+) -> anyhow::Result<(Arc<Library>, Trial)> {
+    let target = Target::parse(scenario).map_err(|e| anyhow!(e))?;
+    let library = Library::cached(&target, controller)?;
+    let trial = library
+        .trial(registry)
+        .map_err(|e| anyhow!("the registry fails on a reference episode: {e}"))?;
+    Ok((library, trial))
 }

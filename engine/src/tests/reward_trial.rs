@@ -244,19 +244,45 @@ fn the_costliest_reward_the_budget_admits_audits_in_bounded_time() {
         c.cost.unwrap(),
         t.elapsed().as_secs_f64()
     );
-    // Over the budget by a fifth: refused with the measured cost, the budget and the knob.
-    let e = check_on(
-        &ScriptSource::rhai("costly.rhai", looping(n * 6 / 5)),
-        &registry,
-        &limits,
-        &trial,
-    )
-    .unwrap_err()
-    .to_string();
+    // Over the budget by a fifth, and near the per-evaluation limit (the kind of
+    // reward that made an audit take a minute): refused with the measured cost, the
+    // budget and the knob, in bounded time.
+    for rounds in [n * 6 / 5, n * 15] {
+        let t = Instant::now();
+        let e = check_on(
+            &ScriptSource::rhai("costly.rhai", looping(rounds)),
+            &registry,
+            &limits,
+            &trial,
+        )
+        .unwrap_err()
+        .to_string();
+        println!("refused in {:.2} s: {e}", t.elapsed().as_secs_f64());
+        assert!(
+            e.contains("Rhai operations per evaluation on average")
+                && e.contains(&format!("the budget is {}", limits.max_mean_operations))
+                && e.contains("max_mean_operations"),
+            "{e}"
+        );
+    }
+    // The same in WebAssembly: a loop of 10,000 rounds a step, within the fuel of one
+    // evaluation, over the mean budget.
+    let wat = r#"(module
+  (import "obs" "speed_ratio" (func $r (result f64)))
+  (import "reward" "speed" (func $s (param f64)))
+  (func (export "reward") (local $i i64)
+    (loop $l
+      (local.set $i (i64.add (local.get $i) (i64.const 1)))
+      (br_if $l (i64.lt_s (local.get $i) (i64.const 10000))))
+    (call $s (call $r))))"#;
+    let e = check_on(&ScriptSource::wasm("costly.wat", wat), &registry, &limits, &trial)
+        .unwrap_err()
+        .to_string();
+    println!("{e}");
     assert!(
-        e.contains("Rhai operations per evaluation on average")
-            && e.contains(&format!("the budget is {}", limits.max_mean_operations))
-            && e.contains("max_mean_operations"),
+        e.contains("units of WebAssembly fuel per evaluation on average")
+            && e.contains(&format!("the budget is {}", limits.wasm_max_mean_fuel))
+            && e.contains("wasm_max_mean_fuel"),
         "{e}"
     );
 }
