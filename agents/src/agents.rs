@@ -409,7 +409,9 @@ impl<'a> Agents<'a> {
                 );
             }
             let Some(mut program) = program else {
-                return Step::Fix("The script does not compile: no program although nothing is missing".into());
+                return Step::Fix(
+                    "The script does not compile: no program although nothing is missing".into(),
+                );
             };
             if let Err(r) = judge.judge(&mut program) {
                 return Step::Judged(r);

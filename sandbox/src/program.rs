@@ -271,16 +271,21 @@ fn checked(
         let judged = run_trial(frames.into_iter(), unit, unit.budget(limits), |f| {
             guarded(|| runtime.evaluate_costed(f))
         });
-        let refuse = |pos, failure: TrialFailure| {
-            CompileError::new(&source.origin, pos, failure.message())
-        };
+        let refuse =
+            |pos, failure: TrialFailure| CompileError::new(&source.origin, pos, failure.message());
         cost = Some(judged.map_err(|failure| match &failure {
             TrialFailure::Fails { error, .. } => refuse(error.pos, failure.clone()),
             TrialFailure::TooCostly { .. } => refuse(Default::default(), failure),
         })?);
         if !trial.frames.is_empty() {
             if let Err(e) = guarded(|| runtime.evaluate(&defaults)) {
-                warnings.push(defaults_warning(&e, &reads, registry, trial, &source.origin));
+                warnings.push(defaults_warning(
+                    &e,
+                    &reads,
+                    registry,
+                    trial,
+                    &source.origin,
+                ));
             }
         }
         bound = Some(runtime);
@@ -309,7 +314,10 @@ fn defaults_warning(
     let mut named: Vec<&str> = Vec::new();
     let mut zeroed = Vec::new();
     for r in reads {
-        let Some(v) = registry.index_of(&r.name).map(|i| &registry.variables()[i.0]) else {
+        let Some(v) = registry
+            .index_of(&r.name)
+            .map(|i| &registry.variables()[i.0])
+        else {
             continue;
         };
         if named.contains(&v.name.as_str()) {

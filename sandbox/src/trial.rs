@@ -224,7 +224,11 @@ pub(crate) fn run_trial<'a>(
         }
     }
     Ok(Cost {
-        mean: if done == 0 { 0.0 } else { sum as f64 / done as f64 },
+        mean: if done == 0 {
+            0.0
+        } else {
+            sum as f64 / done as f64
+        },
         max,
         frames: done,
         unit,

@@ -15,9 +15,10 @@
 //! Anything else imported is refused at compile time (no WASI, no other modules).
 //! Each evaluation gets a fresh fuel budget and a wall-clock deadline (see
 //! `wasm_clock`; fuel alone does not bound the time of bulk operations) — unless the
-//! module's code is statically bounded within that budget (no loops, no recursion, no
-//! indirect calls, no bulk memory or table operations; see `wasm_bound`), in which
-//! case it runs without metering, since the budget could never run out. A start
+//! module's code is statically bounded within that budget and the mean-cost budget
+//! (`Limits::wasm_max_mean_fuel`; no loops, no recursion, no indirect calls, no bulk
+//! memory or table operations; see `wasm_bound`), in which case it runs without
+//! metering, since the budget could never run out, and its bound is its cost. A start
 //! function runs under the same fuel and deadline when the module is instantiated.
 //! Before anything is compiled the module's shape is bounded (`wasm_limits`: functions,
 //! locals, nesting, body size, table and element entries...), so compiling takes

@@ -85,11 +85,15 @@ fn a_reward_within_every_per_evaluation_limit_is_refused_over_the_mean_cost_budg
     for (source, unit, budget) in costly {
         // One evaluation is within its limits (no recorded frames: the defaults alone
         // are evaluated once, which the budget allows once too).
-        let once = check(&source, &common::registry(), &Limits {
-            max_mean_operations: u64::MAX,
-            wasm_max_mean_fuel: u64::MAX,
-            ..Limits::default()
-        })
+        let once = check(
+            &source,
+            &common::registry(),
+            &Limits {
+                max_mean_operations: u64::MAX,
+                wasm_max_mean_fuel: u64::MAX,
+                ..Limits::default()
+            },
+        )
         .unwrap_or_else(|e| panic!("{}: {e}", source.origin));
         let per_eval = once.cost.unwrap().mean;
         assert!(per_eval > budget as f64, "{}: {per_eval}", source.origin);
@@ -146,7 +150,10 @@ fn the_cost_of_rhai_is_the_interpreters_count_in_every_form() {
         .unwrap()
         .cost
         .unwrap();
-    assert!(cost.mean > 0.0 && cost.mean < 20.0 && cost.max as f64 == cost.mean, "{cost}");
+    assert!(
+        cost.mean > 0.0 && cost.mean < 20.0 && cost.max as f64 == cost.mean,
+        "{cost}"
+    );
 }
 
 #[test]
@@ -164,7 +171,10 @@ fn a_failure_on_a_recorded_frame_names_it_and_one_on_the_defaults_alone_warns() 
         "{e}"
     );
     // Fails only where the gap is 50 (its default), never on a recorded frame.
-    let zero = ScriptSource::rhai("zero.rhai", "fn reward(obs) { #{ s: 1.0 / (obs.gap - 50.0) } }");
+    let zero = ScriptSource::rhai(
+        "zero.rhai",
+        "fn reward(obs) { #{ s: 1.0 / (obs.gap - 50.0) } }",
+    );
     let c = judged(&zero, &Limits::default()).unwrap();
     assert_eq!(c.warnings.len(), 1, "{:?}", c.warnings);
     let w = c.warnings[0].to_string();

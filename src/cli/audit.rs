@@ -28,7 +28,10 @@ pub fn audit_script(ctx: &Context, script: &Path, on: Reference<'_>) -> anyhow::
     let mut program = match check_and_compile_on(&source, &registry, &limits, &trial) {
         Ok((c, Some(p))) => {
             for w in &c.warnings {
-                eprint!("{}", script::rendered(&source, w).replacen("error: ", "warning: ", 1));
+                eprint!(
+                    "{}",
+                    script::rendered(&source, w).replacen("error: ", "warning: ", 1)
+                );
             }
             p
         }

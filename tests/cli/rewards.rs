@@ -110,3 +110,47 @@ fn a_cases_file_without_cases_is_an_error() {
         assert!(!out.contains("0 passed"), "{out}");
     }
 }
+
+#[test]
+fn check_judges_on_reference_frames_warns_of_an_impossible_default_and_holds_the_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    // speed_limit has no default (read as 0) but is never 0 on a road: a warning.
+    let sane = path(
+        "sane.rhai",
+        "fn reward(obs) {\n    #{ speed: obs.ego_speed / obs.speed_limit }\n}\n",
+    );
+    let (code, out, err) = ogr(&["reward", "check", &sane], dir.path());
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        err.contains("warning: ") && err.contains("read as 0: `speed_limit` (no default"),
+        "{err}"
+    );
+    assert!(
+        out.contains("cost:     ") && out.contains("Rhai operations per evaluation on average"),
+        "{out}"
+    );
+    // Within every per-step limit, over the mean budget: refused, saying how to change it.
+    let costly = path(
+        "costly.rhai",
+        "fn reward(obs) {\n    let i = 0;\n    while i < 2000 { i += 1; }\n    #{ speed: obs.speed_ratio }\n}\n",
+    );
+    let (code, out, err) = ogr(&["reward", "check", &costly], dir.path());
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(
+        err.contains("the budget is 5000 Rhai operations") && err.contains("max_mean_operations"),
+        "{err}"
+    );
+    // The knob, from a run configuration's [limits] table.
+    let limits = path("limits.toml", "[limits]\nmax_mean_operations = 50000\n");
+    let (code, out, err) = ogr(
+        &["reward", "check", &costly, "--limits", &limits],
+        dir.path(),
+    );
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("the budget is 50000"), "{out}");
+}

@@ -50,7 +50,10 @@ fn heuristic_rewards(registry: &Registry) -> Vec<(String, String)> {
         previous_script: None,
         dialogue: vec![],
     };
-    let analysis = agents.analyse_reward(&ra, Call::text(1, 0, 0)).unwrap().value;
+    let analysis = agents
+        .analyse_reward(&ra, Call::text(1, 0, 0))
+        .unwrap()
+        .value;
     (0..4u32)
         .map(|sample| {
             let ctx = RewardGeneratorContext {
@@ -107,7 +110,10 @@ fn shipped_rewards_cost_a_tenth_of_the_budget_or_less() {
     let limits = Limits::default();
     let (mut worst_rhai, mut worst_wasm) = (0.0f64, 0.0f64);
     let mut checked = 0;
-    println!("mean cost per evaluation on {} reference frames (overtaking, pure pursuit):", trial.frames.len());
+    println!(
+        "mean cost per evaluation on {} reference frames (overtaking, pure pursuit):",
+        trial.frames.len()
+    );
     for source in shipped(&registry) {
         let c = check_on(&source, &registry, &limits, &trial)
             .unwrap_or_else(|e| panic!("{}: {e}", source.origin));
@@ -115,7 +121,10 @@ fn shipped_rewards_cost_a_tenth_of_the_budget_or_less() {
         let Some(cost) = c.cost else { continue };
         checked += 1;
         let origin = source.origin.rsplit('/').next().unwrap_or(&source.origin);
-        println!("  {origin:<36} {:>8.1} {} (max {})", cost.mean, cost.unit, cost.max);
+        println!(
+            "  {origin:<36} {:>8.1} {} (max {})",
+            cost.mean, cost.unit, cost.max
+        );
         let worst = match cost.unit {
             CostUnit::RhaiOperations => &mut worst_rhai,
             CostUnit::WasmFuel => &mut worst_wasm,
@@ -185,7 +194,8 @@ fn a_reward_failing_on_a_real_frame_is_refused_naming_the_frame() {
         .iter()
         .find(|f| f.frame.get(collision) != 0.0)
         .expect("the reference episodes collide");
-    let script = "fn reward(obs) {\n  if obs.collision { throw \"crashed\"; }\n  #{ alive: 0.1 }\n}";
+    let script =
+        "fn reward(obs) {\n  if obs.collision { throw \"crashed\"; }\n  #{ alive: 0.1 }\n}";
     let e = check_on(
         &ScriptSource::rhai("crash.rhai", script),
         &registry,
@@ -275,9 +285,14 @@ fn the_costliest_reward_the_budget_admits_audits_in_bounded_time() {
       (local.set $i (i64.add (local.get $i) (i64.const 1)))
       (br_if $l (i64.lt_s (local.get $i) (i64.const 10000))))
     (call $s (call $r))))"#;
-    let e = check_on(&ScriptSource::wasm("costly.wat", wat), &registry, &limits, &trial)
-        .unwrap_err()
-        .to_string();
+    let e = check_on(
+        &ScriptSource::wasm("costly.wat", wat),
+        &registry,
+        &limits,
+        &trial,
+    )
+    .unwrap_err()
+    .to_string();
     println!("{e}");
     assert!(
         e.contains("units of WebAssembly fuel per evaluation on average")
