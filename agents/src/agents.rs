@@ -206,7 +206,7 @@ pub struct ReviewDraft {
     pub read: Option<ObsRead>,
 }
 
-/// A reward that compiles against the registry and evaluates on a default frame.
+/// A reward that compiles against the registry and passes its check (see `generate_reward`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct GeneratedReward {
     /// The Rhai text.
