@@ -23,7 +23,7 @@ use crate::compiled::CompiledReward;
 use crate::error::{CompileError, EvalError, EvalErrorKind};
 use crate::frame::Frame;
 use crate::limits::Limits;
-use crate::registry::Registry;
+use crate::registry::{Registry, VarIndex};
 use crate::rhai_engine::panic_message;
 use crate::rhai_runtime::{analyse_source, Analysed as RhaiAnalysed, RhaiReward};
 use crate::source_text::escaped;
@@ -279,11 +279,19 @@ fn checked(
         })?);
         if !trial.frames.is_empty() {
             if let Err(e) = guarded(|| runtime.evaluate(&defaults)) {
+                // Whether the defaults pass with variable `i` as on the first frame.
+                let recorded = &trial.frames[0].frame;
+                let passes_with = |i: VarIndex| {
+                    let mut f = defaults.clone();
+                    f.set(i, recorded.get(i));
+                    guarded(|| runtime.evaluate(&f)).is_ok()
+                };
                 warnings.push(defaults_warning(
                     &e,
                     &reads,
                     registry,
-                    trial,
+                    trial.frames.len(),
+                    passes_with,
                     &source.origin,
                 ));
             }
@@ -302,41 +310,62 @@ fn checked(
 }
 
 /// The warning for a script that fails on the registry's defaults but on none of
-/// the recorded frames: the variables it reads that have no default (read as 0),
-/// else those it reads at their defaults.
+/// the `frames` recorded: the variables it reads that have no default (read as 0),
+/// else those it reads at their defaults — of those, the ones that alone make the
+/// defaults pass when given a recorded value (`passes_with`), if any do.
 fn defaults_warning(
     e: &EvalError,
     reads: &[ObsRead],
     registry: &Registry,
-    trial: &Trial,
+    frames: usize,
+    mut passes_with: impl FnMut(VarIndex) -> bool,
     origin: &str,
 ) -> CompileError {
-    let mut named: Vec<&str> = Vec::new();
-    let mut zeroed = Vec::new();
-    for r in reads {
-        let Some(v) = registry
-            .index_of(&r.name)
-            .map(|i| &registry.variables()[i.0])
-        else {
-            continue;
-        };
-        if named.contains(&v.name.as_str()) {
-            continue;
+    let mut read: Vec<VarIndex> = Vec::new();
+    for i in reads.iter().filter_map(|r| registry.index_of(&r.name)) {
+        if !read.contains(&i) {
+            read.push(i);
         }
-        named.push(&v.name);
-        if v.default.is_none() {
+    }
+    let var = |i: VarIndex| &registry.variables()[i.0];
+    let zeroed: Vec<VarIndex> = read
+        .iter()
+        .copied()
+        .filter(|&i| var(i).default.is_none())
+        .collect();
+    let candidates = if zeroed.is_empty() {
+        read
+    } else {
+        zeroed.clone()
+    };
+    let culprits: Vec<VarIndex> = candidates
+        .iter()
+        .copied()
+        .filter(|&i| passes_with(i))
+        .collect();
+    let shown = if culprits.is_empty() {
+        candidates
+    } else {
+        culprits
+    };
+    let names: Vec<String> = shown
+        .iter()
+        .map(|&i| {
+            let v = var(i);
             let range = v
                 .range
                 .map(|(lo, hi)| format!(", range {lo} to {hi}"))
                 .unwrap_or_default();
-            zeroed.push(format!("`{}` (no default{range})", escaped(&v.name)));
-        }
-    }
+            match v.default {
+                None => format!("`{}` (no default{range})", escaped(&v.name)),
+                Some(d) => format!("`{}` = {d}{range}", escaped(&v.name)),
+            }
+        })
+        .collect();
     let which = if zeroed.is_empty() {
-        let at: Vec<String> = named.iter().map(|n| format!("`{}`", escaped(n))).collect();
-        format!("it reads {} at their defaults", at.join(", "))
+        format!("read at their defaults: {}", names.join(", "))
     } else {
-        format!("read as 0: {}", zeroed.join(", "))
+        format!("read as 0: {}", names.join(", "))
     };
     let component = e
         .component
@@ -348,9 +377,7 @@ fn defaults_warning(
         e.pos,
         format!(
             "on the registry's defaults the script fails{component}: {} error: {}; it runs on all {} recorded frames, so this is taken for values no road has ({which}); guard the expression if they can occur",
-            e.kind,
-            e.message,
-            trial.frames.len()
+            e.kind, e.message, frames
         ),
     )
 }

@@ -181,7 +181,7 @@ fn a_failure_on_a_recorded_frame_names_it_and_one_on_the_defaults_alone_warns() 
     assert!(
         w.contains("on the registry's defaults the script fails")
             && w.contains("component `s` is inf")
-            && w.contains("it reads `gap` at their defaults")
+            && w.contains("read at their defaults: `gap` = 50, range 0 to 200)")
             && w.contains("all 200 recorded frames"),
         "{w}"
     );

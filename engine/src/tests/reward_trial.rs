@@ -155,7 +155,7 @@ fn a_sane_reward_failing_only_on_an_impossible_default_is_accepted_with_a_warnin
         ),
         (
             "route_length",
-            "fn reward(obs) { #{ progress: obs.progress / obs.route_length } }",
+            "fn reward(obs) { #{ progress: obs.progress / obs.route_length - 0.001 * obs.distance_to_goal } }",
         ),
         (
             "lane_count",
@@ -177,7 +177,9 @@ fn a_sane_reward_failing_only_on_an_impossible_default_is_accepted_with_a_warnin
         assert!(
             w[0].contains("on the registry's defaults the script fails")
                 && w[0].contains(&format!("read as 0: `{variable}` (no default"))
-                && w[0].contains(&format!("all {} recorded frames", trial.frames.len())),
+                && w[0].contains(&format!("all {} recorded frames", trial.frames.len()))
+                // Only the variable that alone makes the defaults fail is named.
+                && w[0].matches("(no default").count() == 1,
             "{script}: {}",
             w[0]
         );
