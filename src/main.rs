@@ -42,8 +42,8 @@ struct Cli {
 enum Command {
     /// Run the OGR loop: orchestrate, generate rewards and curricula, train, reflect.
     Train(cli::train::TrainArgs),
-    /// Print SR / CR / TOR per density for a run's final policy or a checkpoint.
-    Eval(cli::train::EvalArgs),
+    /// Print SR / CR / TOR per density (or on one --task) for a run's final policy or a checkpoint.
+    Eval(cli::eval::EvalArgs),
     /// Tell a run's story stage by stage.
     Inspect(cli::train::InspectArgs),
     /// Reproduce one of the paper's tables (table1, evolution, generalization, compat, timing).
@@ -119,7 +119,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Train(a) => cli::train::train(&ctx, a),
-        Command::Eval(a) => cli::train::eval(a),
+        Command::Eval(a) => cli::eval::eval(a),
         Command::Inspect(a) => cli::train::inspect(a),
         Command::Experiment(a) => cli::experiment::run(&ctx, a),
         Command::Branch(c) => cli::branch::run(c),

@@ -38,6 +38,7 @@ pub mod experiment;
 pub mod files;
 pub mod memory;
 pub mod observer;
+pub mod own_reward;
 pub mod report;
 pub mod run_dir;
 pub mod run_view;

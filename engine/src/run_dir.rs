@@ -5,7 +5,8 @@
 //!   lock                     the writer's advisory lock and PID (RunDir::lock)
 //!   config.toml              the resolved configuration (what --resume reads)
 //!   memory.sqlite            the memory module
-//!   rewards/stage2-branch1.rhai
+//!   own_reward.rhai          the user's reward file (`ogr train --reward`), or .wat
+//!   rewards/stage2-branch1.rhai  each branch's reward (.wat for a WebAssembly one)
 //!   curricula/stage2-branch1-0.json
 //!   checkpoints/initial/     the untrained policy (seeded)
 //!   checkpoints/stage2/branch1/
@@ -17,6 +18,7 @@
 //! ```
 
 use crate::memory::{Memory, MemoryError, RunId};
+use crate::own_reward::RewardLanguage;
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
@@ -118,11 +120,18 @@ impl RunDir {
         self.root.join("memory.sqlite")
     }
 
-    /// A branch's reward script.
-    pub fn reward(&self, stage: u32, branch: u32) -> PathBuf {
+    /// A branch's reward script, named for its language.
+    pub fn reward(&self, stage: u32, branch: u32, language: RewardLanguage) -> PathBuf {
+        self.root.join("rewards").join(format!(
+            "stage{stage}-branch{branch}.{}",
+            language.extension()
+        ))
+    }
+
+    /// The copy of the user's reward file a run trains on (`ogr train --reward`).
+    pub fn own_reward(&self, language: RewardLanguage) -> PathBuf {
         self.root
-            .join("rewards")
-            .join(format!("stage{stage}-branch{branch}.rhai"))
+            .join(format!("own_reward.{}", language.extension()))
     }
 
     /// A branch's `seq`-th curriculum of a stage.

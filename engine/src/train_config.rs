@@ -11,6 +11,7 @@
 //! assert_eq!(TrainConfig::from_toml(&text, "quick.toml").unwrap(), quick);
 //! ```
 
+use crate::own_reward::RewardFileRecord;
 use ogr_agents::budget::{PerRole, DEFAULT_MAX_TOKENS, DEFAULT_PROMPT_CHARS};
 use ogr_agents::context::ScenarioInfo;
 use ogr_agents::glue::RegistryRecord;
@@ -519,6 +520,11 @@ pub struct TrainConfig {
     /// configurations written by hand leave it out).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub registry: Option<RegistryRecord>,
+    /// The reward file every branch trains on instead of a generated reward
+    /// (`ogr train --reward FILE`; `crate::own_reward`): checked and audited before the
+    /// run starts, kept in the run directory, recorded here with its SHA-256.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reward_file: Option<RewardFileRecord>,
     /// The agents' reply and prompt budgets and the run's patience with a backend that
     /// is gone. Configurations written before the section existed get its defaults.
     #[serde(default)]
@@ -686,6 +692,7 @@ impl TrainConfig {
             branch_cpus: 1.0,
             branch_gpus: 0.0,
             registry: None,
+            reward_file: None,
             vlm: VlmConfig::default(),
         };
         match p {

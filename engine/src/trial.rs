@@ -387,20 +387,13 @@ pub fn evaluate(
     let mut rows = Vec::new();
     let mut times = DecisionTimes::default();
     for d in Density::ALL {
-        let tasks = target.tasks_at(d);
-        let mut played = Vec::new();
-        for i in 0..episodes {
-            let task = tasks[i as usize % tasks.len()];
-            played.push(play(
-                driver,
-                sim,
-                task,
-                eval_seed(seed, d.index(), i),
-                decision_interval,
-                None,
-                &mut times,
-            )?);
-        }
+        let deal = Deal {
+            tasks: &target.tasks_at(d),
+            episodes,
+            seed,
+            density: d,
+        };
+        let played = deal.play(driver, sim, decision_interval, &mut times)?;
         rows.push(metrics(d.name(), &played));
     }
     Ok(EvalTable {
@@ -408,4 +401,63 @@ pub fn evaluate(
         rows,
         times,
     })
+}
+
+/// Evaluates `driver` on one task of `target` (`ogr eval --task`): `episodes` episodes
+/// from the seeds of its density's row in [`evaluate`], one row named for the task.
+pub fn evaluate_task(
+    driver: &mut Driver<'_>,
+    sim: &mut SimEnv,
+    target: &Target,
+    task: Task,
+    episodes: u32,
+    seed: u64,
+    decision_interval: usize,
+) -> Result<EvalTable, TrialError> {
+    let mut times = DecisionTimes::default();
+    let deal = Deal {
+        tasks: &[task],
+        episodes,
+        seed,
+        density: task.density,
+    };
+    let played = deal.play(driver, sim, decision_interval, &mut times)?;
+    Ok(EvalTable {
+        target: target.name(),
+        rows: vec![metrics(&task.to_string(), &played)],
+        times,
+    })
+}
+
+/// Evaluation episodes of one row: `episodes` dealt over `tasks` in turn, from the
+/// seeds of `density`.
+struct Deal<'t> {
+    tasks: &'t [Task],
+    episodes: u32,
+    seed: u64,
+    density: Density,
+}
+
+impl Deal<'_> {
+    fn play(
+        &self,
+        driver: &mut Driver<'_>,
+        sim: &mut SimEnv,
+        decision_interval: usize,
+        times: &mut DecisionTimes,
+    ) -> Result<Vec<TrialEpisode>, TrialError> {
+        (0..self.episodes)
+            .map(|i| {
+                play(
+                    driver,
+                    sim,
+                    self.tasks[i as usize % self.tasks.len()],
+                    eval_seed(self.seed, self.density.index(), i),
+                    decision_interval,
+                    None,
+                    times,
+                )
+            })
+            .collect()
+    }
 }

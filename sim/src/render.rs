@@ -591,6 +591,27 @@ impl ClipRecorder {
             .collect()
     }
 
+    /// Writes the clip as `ogr sim render` does: a GIF of every frame a tenth of a
+    /// second apart, or, when `out` ends in `.png`, the last frame. Returns the frames
+    /// written.
+    pub fn save(&self, out: &Path) -> Result<usize, SimError> {
+        let png = out
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+        if !png {
+            self.save_gif(out, 10)?;
+            return Ok(self.frames.len());
+        }
+        self.frames
+            .last()
+            .ok_or_else(|| SimError::Render {
+                path: out.display().to_string(),
+                message: "no frame".into(),
+            })?
+            .save_png(out)?;
+        Ok(1)
+    }
+
     /// Writes the frames as a looping GIF, `delay_cs` hundredths of a second apart.
     pub fn save_gif(&self, path: &Path, delay_cs: u16) -> Result<(), SimError> {
         let err = |m: String| SimError::Render {
@@ -676,22 +697,7 @@ pub fn render_demo_clip(
         }
     }
     rec.finish(&env);
-    let png = out
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("png"));
-    let frames = if png {
-        rec.frames
-            .last()
-            .ok_or_else(|| SimError::Render {
-                path: out.display().to_string(),
-                message: "no frame".into(),
-            })?
-            .save_png(out)?;
-        1
-    } else {
-        rec.save_gif(out, 10)?;
-        rec.frames.len()
-    };
+    let frames = rec.save(out)?;
     let progress = env.world().map(|w| w.progress).unwrap_or(0.0);
     Ok(ClipSummary {
         path: out.to_path_buf(),

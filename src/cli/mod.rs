@@ -5,6 +5,7 @@ pub mod agents;
 pub mod audit;
 pub mod bench_train;
 pub mod branch;
+pub mod eval;
 pub mod experiment;
 pub mod interrupt;
 pub mod progress;

@@ -1,34 +1,48 @@
 //! `ogr sim render …` and `ogr bench sim`: watch a scenario, measure the world.
 
+use super::eval::{task_of, Trained};
 use clap::{Args, Subcommand};
 use ogr_engine::train_config::Target;
+use ogr_engine::trial::{self, Capture, DecisionTimes};
+use ogr_sim::render::ClipRecorder;
 use ogr_sim::scenario::{TaskMode, Turn};
 use ogr_sim::{Outcome, Scenario, Task};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Simulator subcommands.
 #[derive(Subcommand)]
 pub enum SimCommand {
-    /// Render a scenario driven by the built-in lane-keeping driver to a GIF (or a PNG).
+    /// Render a scenario driven by the built-in lane-keeping driver, or by a trained
+    /// policy (--policy), to a GIF (or a PNG).
     Render(RenderArgs),
 }
 
 /// Arguments of `ogr sim render`.
 #[derive(Args)]
+#[command(
+    after_help = "Examples:\n  ogr sim render --scenario overtaking --task high/mode2 --out demo.gif\n  ogr sim render --policy runs/my-run --task high/mode2 --out policy.gif\n  ogr sim render --policy runs/my-run/checkpoints/stage2/branch1 --scenario merging --task low/mode0 --out last.png"
+)]
 pub struct RenderArgs {
     /// A scenario as `ogr train` names it (`overtaking`, `merging`,
-    /// `intersection-left`, `-straight`, `-right`), or `intersection`.
-    #[arg(long, value_parser = scenario_name)]
-    scenario: (Scenario, Option<Turn>),
+    /// `intersection-left`, `-straight`, `-right`), or `intersection` (default with
+    /// --policy: the run's; overtaking for a bare checkpoint).
+    #[arg(long, value_parser = scenario_name, required_unless_present = "policy")]
+    scenario: Option<(Scenario, Option<Turn>)>,
+    /// Drive with a trained policy instead of the lane keeper: a run directory (its
+    /// final policy) or a checkpoint directory. The policy decides greedily, with the
+    /// run's executor and decision interval, and the episode is played to its end.
+    #[arg(long)]
+    policy: Option<PathBuf>,
     /// A task such as `high/mode2` (overtaking, merging) or `medium/left` (intersection).
     #[arg(long)]
     task: Task,
     /// The episode seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Steps to simulate at most.
-    #[arg(long, default_value_t = 300)]
+    /// Steps to simulate at most (the lane keeper; a --policy episode is played to its
+    /// end).
+    #[arg(long, default_value_t = 300, conflicts_with = "policy")]
     steps: usize,
     /// The output file: `.gif` for a clip, `.png` for the last frame.
     #[arg(long)]
@@ -64,8 +78,11 @@ pub fn count(n: usize, noun: &str) -> String {
 /// Runs a simulator subcommand.
 pub fn run(cmd: SimCommand) -> anyhow::Result<ExitCode> {
     match cmd {
+        SimCommand::Render(a) if a.policy.is_some() => render_policy(&a),
         SimCommand::Render(a) => {
-            let (scenario, turn) = a.scenario;
+            let Some((scenario, turn)) = a.scenario else {
+                anyhow::bail!("--scenario is required without --policy");
+            };
             if let (Some(want), TaskMode::Turn(got)) = (turn, a.task.mode) {
                 if want != got {
                     anyhow::bail!(
@@ -91,6 +108,49 @@ pub fn run(cmd: SimCommand) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// `ogr sim render --policy`: one greedy episode of the trained policy, recorded every
+/// step and written as the lane keeper's clip is.
+fn render_policy(a: &RenderArgs) -> anyhow::Result<ExitCode> {
+    let path = a.policy.as_deref().unwrap_or(Path::new("."));
+    let mut trained = Trained::open(path)?;
+    let target = match a.scenario {
+        Some((scenario, turn)) => Target { scenario, turn },
+        None => trained.target(None)?,
+    };
+    let task = task_of(&target, a.task)?;
+    let mut sim = ogr_sim::Env::new(target.scenario, trained.sim_config()?)?;
+    let interval = trained.decision_interval(None);
+    let mut recorder = ClipRecorder::new(1);
+    let capture = Capture {
+        recorder: &mut recorder,
+        key_frames: 1,
+    };
+    let episode = trial::play(
+        &mut trial::Driver::Policy(&mut trained.policy),
+        &mut sim,
+        task,
+        a.seed,
+        interval,
+        Some(capture),
+        &mut DecisionTimes::default(),
+    )
+    .map_err(|e| anyhow::anyhow!(e))?;
+    let frames = recorder.save(&a.out)?;
+    println!(
+        "{}: {} {} seed {} driven by {} (a decision every {}): {} over {}, {}",
+        a.out.display(),
+        target.name(),
+        task,
+        a.seed,
+        trained.path.display(),
+        count(interval, "step"),
+        count(frames, "frame"),
+        count(episode.info.steps as usize, "step"),
+        ended(Some(episode.outcome))
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `ogr bench sim [--quick]`: the world-step, MPC (counters: solves, QP iterations, the

@@ -1,5 +1,5 @@
-//! `ogr train`, `ogr eval` and `ogr inspect`: the training loop, the evaluation table of
-//! a trained policy, and the story of a run stage by stage.
+//! `ogr train` and `ogr inspect`: the training loop and the story of a run stage by
+//! stage.
 
 use super::branch::{self, JobBackend};
 use super::progress::Bars;
@@ -13,8 +13,6 @@ use ogr_engine::memory::Memory;
 use ogr_engine::run_dir::RunDir;
 use ogr_engine::stage_loop::{self, TrainOptions};
 use ogr_engine::train_config::{ExecutorName, Preset, Target, TrainConfig, UserFile};
-use ogr_engine::trial;
-use ogr_policy::Learner;
 use ogr_sandbox::ReviewStore;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -22,6 +20,9 @@ use std::time::Duration;
 
 /// `ogr train` arguments.
 #[derive(Args)]
+#[command(
+    after_help = "Examples:\n  ogr train --preset quick                       the OGR loop on overtaking\n  ogr train --scenario merging --seed 3 --out runs/m3\n  ogr train --reward my_reward.rhai              every branch trains on your reward\n  ogr train --resume runs/m3                     continue after the last completed stage"
+)]
 pub struct TrainArgs {
     /// A TOML file of settings laid over the preset (any field of `config.toml`).
     #[arg(long)]
@@ -46,13 +47,19 @@ pub struct TrainArgs {
     /// The master seed.
     #[arg(long)]
     seed: Option<u64>,
+    /// Train every branch of every stage on this reward file (`.rhai`, `.wat` or
+    /// `.wasm`, as `ogr reward check` reads it) instead of generated rewards: checked
+    /// against the registry and audited first, kept in the run directory (the other
+    /// agents work as usual).
+    #[arg(long)]
+    reward: Option<PathBuf>,
     /// The run directory (default: `runs/<scenario>-<preset>-s<seed>-<time>`).
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the run in this directory after its last completed stage (with the
     /// run's own configuration: --config, --preset, --seed, --scenario and --out are
     /// refused beside it).
-    #[arg(long, conflicts_with_all = ["config", "preset", "seed", "scenario", "out"])]
+    #[arg(long, conflicts_with_all = ["config", "preset", "seed", "scenario", "out", "reward"])]
     resume: Option<PathBuf>,
     /// Wait at each stage boundary while review requests are pending.
     #[arg(long)]
@@ -67,26 +74,6 @@ pub struct TrainArgs {
     /// The Ray dashboard's address (default http://127.0.0.1:8265).
     #[arg(long)]
     ray_address: Option<String>,
-}
-
-/// `ogr eval` arguments.
-#[derive(Args)]
-pub struct EvalArgs {
-    /// A run directory (its final policy) or a checkpoint directory.
-    path: PathBuf,
-    /// Episodes per density (at least 1).
-    #[arg(long, default_value_t = 100, value_parser = super::at_least_one, allow_negative_numbers = true)]
-    episodes: u32,
-    /// The scenario (default: the run's; overtaking for a bare checkpoint).
-    #[arg(long)]
-    scenario: Option<String>,
-    /// Seed of the evaluation episodes.
-    #[arg(long, default_value_t = 7)]
-    seed: u64,
-    /// Simulation steps each decision is held for (default: the run's; 1 for a bare
-    /// checkpoint).
-    #[arg(long)]
-    decision_interval: Option<usize>,
 }
 
 /// `ogr inspect` arguments.
@@ -125,6 +112,13 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
             anyhow!("--seed {seed}: a seed is at most 2^63 − 1 = {} (config.toml holds it as a TOML integer)", i64::MAX)
         })?;
         flags.insert("seed".into(), toml::Value::Integer(seed));
+    }
+    if let Some(path) = &args.reward {
+        // Absolute, so that config.toml names the file wherever the run is read.
+        let path = std::path::absolute(path).unwrap_or_else(|_| path.clone());
+        let mut record = toml::Table::new();
+        record.insert("source".into(), path.display().to_string().into());
+        flags.insert("reward_file".into(), toml::Value::Table(record));
     }
     lay_executor(&mut flags, args)?;
     TrainConfig::layered(base, file, flags).map_err(|e| anyhow!(e))
@@ -219,13 +213,16 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
                 )),
             };
             println!(
-                "run {}: {} stage(s) × {} branch(es) × {} episodes on {} ({} backend)",
+                "run {}: {} stage(s) × {} branch(es) × {} episodes on {} ({} backend{})",
                 dir.display(),
                 cfg.schedule.stages(),
                 cfg.branches,
                 cfg.schedule.reward_every,
                 cfg.scenario,
-                vlm.name()
+                vlm.name(),
+                cfg.reward_file
+                    .as_ref()
+                    .map_or(String::new(), |r| format!("; reward file {}", r.source))
             );
             super::interrupt::watch(dir.clone());
             stage_loop::start(&dir, cfg, &opts)?
@@ -273,78 +270,16 @@ fn summary(rd: &RunDir) -> anyhow::Result<String> {
     let run = stage_loop::the_run(&memory, rd.root())?;
     let policy = stage_loop::best_policy_path(&memory, run, rd)?;
     let dir = super::interrupt::shell_word(&rd.root().display().to_string());
+    let hardest = stage_loop::read_config(rd.root())?
+        .target()?
+        .tasks()
+        .last()
+        .map_or(String::new(), ToString::to_string);
     Ok(format!(
-        "\nfinal policy: {}\nreport:       {}\nevaluate it:  ogr eval {dir}\nits story:    ogr inspect {dir}\n",
+        "\nfinal policy: {}\nreport:       {}\nevaluate it:  ogr eval {dir} [--task {hardest}]\nwatch it:     ogr sim render --policy {dir} --task {hardest} --out policy.gif\nits story:    ogr inspect {dir}\n",
         policy.display(),
         rd.report().display()
     ))
-}
-
-/// Runs `ogr eval`.
-pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
-    let rd = RunDir::new(&args.path);
-    let (policy_path, cfg) = if rd.config().exists() {
-        let cfg = stage_loop::read_config(&args.path)?;
-        let memory = Memory::open(&rd.memory())?;
-        let run = stage_loop::the_run(&memory, &args.path)?;
-        (stage_loop::best_policy_path(&memory, run, &rd)?, Some(cfg))
-    } else {
-        (args.path.clone(), None)
-    };
-    let scenario = args
-        .scenario
-        .clone()
-        .or(cfg.as_ref().map(|c| c.scenario.clone()))
-        .unwrap_or_else(|| "overtaking".into());
-    let target = Target::parse(&scenario).map_err(|e| anyhow!(e))?;
-    let mut policy = Learner::load(&policy_path)
-        .map_err(|e| anyhow!("{e}"))
-        .with_context(|| format!("loading the policy {}", policy_path.display()))?;
-    let sim_cfg = match &cfg {
-        Some(c) => c.sim_config(),
-        // A bare checkpoint: the layout its input size belongs to.
-        None => {
-            let n = policy.observation_len();
-            let layout = ogr_sim::observation::Layout::for_len(n).ok_or_else(|| {
-                anyhow!(
-                    "{}: the policy takes {n} observation values, which no observation layout has ({})",
-                    policy_path.display(),
-                    ogr_sim::observation::Layout::ALL
-                        .map(|l| format!("{} {}", l.name(), l.obs_len()))
-                        .join(", ")
-                )
-            })?;
-            ogr_sim::EnvConfig {
-                observation: layout,
-                ..Default::default()
-            }
-        }
-    };
-    let mut sim = ogr_sim::Env::new(target.scenario, sim_cfg)?;
-    let interval = args
-        .decision_interval
-        .or(cfg.as_ref().map(|c| c.decision_interval))
-        .unwrap_or(1);
-    let table = trial::evaluate(
-        &mut trial::Driver::Policy(&mut policy),
-        &mut sim,
-        &target,
-        args.episodes,
-        args.seed,
-        interval,
-    )
-    .map_err(|e| anyhow!(e))?;
-    println!("{} — {}\n", target.name(), policy_path.display());
-    println!("{}", table.markdown("density"));
-    let t = &table.times;
-    println!(
-        "executor time per control step (MPC step, plus policy inference when it decides): mean {:.3} ms, max {:.3} ms, min {:.3} ms over {} steps",
-        t.mean().as_secs_f64() * 1e3,
-        t.max.as_secs_f64() * 1e3,
-        t.min.unwrap_or_default().as_secs_f64() * 1e3,
-        t.count
-    );
-    Ok(ExitCode::SUCCESS)
 }
 
 fn show(v: &serde_json::Value, key: &str) -> String {

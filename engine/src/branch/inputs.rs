@@ -1,6 +1,7 @@
 //! What a branch is given besides its files ([`BranchJob`], the job's `job.json`): read
 //! by the worker, written by the stage loop.
 
+use crate::own_reward::RewardLanguage;
 use ogr_agents::context::Plan;
 use ogr_agents::tasks::{Curriculum, TaskMetrics};
 use serde::{Deserialize, Serialize};
@@ -14,8 +15,11 @@ pub struct BranchJob {
     pub branch: u32,
     /// The branch's seed (its policy's and environments').
     pub seed: u64,
-    /// The reward script (Rhai).
+    /// The reward script, in `reward_language`.
     pub reward: String,
+    /// The reward's language (Rhai unless the run trains on a WebAssembly reward file).
+    #[serde(default, skip_serializing_if = "RewardLanguage::is_rhai")]
+    pub reward_language: RewardLanguage,
     /// The curriculum it starts on.
     pub curriculum: Curriculum,
     /// A failure already known when the pair was made (kept with the branch).

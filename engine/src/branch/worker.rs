@@ -20,7 +20,7 @@ use ogr_agents::agents::Agents;
 use ogr_agents::context::{CurriculumAnalystContext, CurriculumGeneratorContext, ScenarioInfo};
 use ogr_agents::tasks::{Curriculum, TaskMetrics, TaskWeight};
 use ogr_policy::{Learner, PolicyError, VecEnv};
-use ogr_sandbox::{EvalError, PrepareError, Registry, RewardProgram, ScriptSource};
+use ogr_sandbox::{EvalError, PrepareError, Registry, RewardProgram};
 use ogr_sim::render::ClipRecorder;
 use ogr_sim::{Env as SimEnv, SimError};
 use std::ops::ControlFlow;
@@ -192,7 +192,9 @@ impl<'a> BranchWorker<'a> {
     ) -> Result<Learner, BranchError> {
         let cfg = self.cfg;
         let (s, b) = (job.stage, job.branch);
-        let src = ScriptSource::rhai(format!("stage{s}-branch{b}.rhai"), job.reward.clone());
+        let src = job
+            .reward_language
+            .source(&format!("stage{s}-branch{b}"), &job.reward);
         let mut envs = Vec::new();
         for _ in 0..cfg.envs_per_branch {
             let program = RewardProgram::compile(&src, registry, &cfg.limits)?;

@@ -9,13 +9,14 @@ mod figures;
 pub mod plots;
 
 use crate::memory::{Memory, MemoryError, RunId};
+use crate::own_reward::RewardLanguage;
 use crate::run_dir::RunDir;
 use crate::train_config::TrainConfig;
 use crate::trial::EvalTable;
 use figures::{StageBranches, StagePoint};
-use ogr_agents::glue::RegistryRecord;
 use ogr_agents::tasks::TaskMetrics;
 use std::fmt::Write as _;
+use std::path::Path;
 
 /// Why `report.md` could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -80,10 +81,10 @@ fn stage_point(
     }))
 }
 
-/// The registry the run started with, as its `config.toml` records it.
-fn registry_record(rd: &RunDir) -> Option<RegistryRecord> {
+/// The run's `config.toml`, when it reads.
+fn recorded_config(rd: &RunDir) -> Option<TrainConfig> {
     let text = std::fs::read_to_string(rd.config()).ok()?;
-    TrainConfig::from_toml(&text, "config.toml").ok()?.registry
+    TrainConfig::from_toml(&text, "config.toml").ok()
 }
 
 fn render(
@@ -105,11 +106,22 @@ fn render(
         "Configuration: [`config.toml`](config.toml). Memory: `memory.sqlite` (inspect with `ogr inspect {}`).\n",
         rd.root().display()
     );
-    if let Some(r) = registry_record(rd) {
+    let cfg = recorded_config(rd);
+    if let Some(r) = cfg.as_ref().and_then(|c| c.registry.as_ref()) {
         let _ = writeln!(
             md,
             "Observation registry: `{}` (sha256 `{}`).\n",
             r.source, r.sha256
+        );
+    }
+    if let Some(r) = cfg.as_ref().and_then(|c| c.reward_file.as_ref()) {
+        let kept = rd.own_reward(RewardLanguage::of(Path::new(&r.source)));
+        let _ = writeln!(
+            md,
+            "Reward: the reward file `{}` (sha256 `{}`, kept as `{}`), trained on by every branch instead of a generated reward.\n",
+            r.source,
+            r.sha256,
+            rd.relative(&kept)
         );
     }
     if let Some((fin, init)) = eval {

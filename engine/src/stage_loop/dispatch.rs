@@ -51,6 +51,7 @@ impl Loop<'_> {
                 branch: p.branch,
                 seed: p.seed,
                 reward: reward.clone(),
+                reward_language: self.reward_language(),
                 curriculum: p.curriculum.clone(),
                 failure: p.failure.clone(),
                 parent_target: parent_target.clone(),

@@ -8,6 +8,7 @@ use crate::audit::{AuditJudge, Library};
 use crate::baselines;
 use crate::branch::restrict;
 use crate::memory::BranchId;
+use crate::own_reward::RewardLanguage;
 use crate::run_view::{load_frames, RunView};
 use crate::train_config::{Method, TrainConfig};
 use ogr_agents::agents::{
@@ -91,7 +92,7 @@ impl Loop<'_> {
         plan: Plan,
     ) -> Result<Analyses, TrainError> {
         let method = self.cfg.method;
-        let ra = if method.generates_rewards() {
+        let ra = if self.fixed_reward(s, 0).is_none() {
             let a = self.timed(|| {
                 view.reward_analyst(s, &plan).map(|ctx| {
                     self.agents
@@ -146,20 +147,15 @@ impl Loop<'_> {
     ) -> Result<BranchPlan, TrainError> {
         let cfg = &self.cfg;
         let seed = self.seed(s, b, CallItem::Branch);
-        let origin = format!("stage{s}-branch{b}.rhai");
-        let (reward, failure) = if cfg.method.generates_rewards() {
-            self.generate_reward(s, b, view, registry, analyses, parent)?
-        } else {
-            match script_reward(&origin, baselines::EXPERT_REWARD, registry, cfg) {
+        let (reward, failure) = match self.fixed_reward(s, b) {
+            None => self.generate_reward(s, b, view, registry, analyses, parent)?,
+            Some((src, what)) => match script_reward(&src, registry, cfg) {
                 Ok(r) => (Some(r), None),
-                Err(e) => (
-                    None,
-                    Some(format!("the expert reward does not compile: {e}")),
-                ),
-            }
+                Err(e) => (None, Some(format!("{what} does not compile: {e}"))),
+            },
         };
         if let Some(r) = &reward {
-            let path = self.rd.reward(s, b);
+            let path = self.rd.reward(s, b, self.reward_language());
             write_file(&path, &r.script)?;
             self.memory.record_reward(self.run, s, b, r)?;
             self.file_reviews(s, b, &r.reviews, &path)?;
@@ -182,6 +178,28 @@ impl Loop<'_> {
             failure,
             stage_plan: analyses.plan.clone(),
         })
+    }
+
+    /// The reward branch `b` of stage `s` trains on when none is generated, and what it
+    /// is in words: the user's reward file (`ogr train --reward`), else the expert reward
+    /// of a method that generates none.
+    pub(super) fn fixed_reward(&self, s: u32, b: u32) -> Option<(ScriptSource, &'static str)> {
+        let stem = format!("stage{s}-branch{b}");
+        match &self.own_reward {
+            Some(own) => Some((own.script(&stem), "the reward file")),
+            None if !self.cfg.method.generates_rewards() => Some((
+                ScriptSource::rhai(format!("{stem}.rhai"), baselines::EXPERT_REWARD),
+                "the expert reward",
+            )),
+            None => None,
+        }
+    }
+
+    /// The language of the run's rewards: the reward file's, else Rhai.
+    pub(super) fn reward_language(&self) -> RewardLanguage {
+        self.own_reward
+            .as_ref()
+            .map_or(RewardLanguage::Rhai, |o| o.language)
     }
 
     /// The reward generator's script for a branch; on failure the parent's reward, or
@@ -245,7 +263,11 @@ impl Loop<'_> {
             ),
         )?;
         Ok(
-            match script_reward(&format!("stage{s}-branch{b}.rhai"), &script, registry, cfg) {
+            match script_reward(
+                &ScriptSource::rhai(format!("stage{s}-branch{b}.rhai"), script),
+                registry,
+                cfg,
+            ) {
                 Ok(r) => (Some(r), None),
                 Err(err) => (
                     None,
@@ -326,19 +348,17 @@ impl Loop<'_> {
 
 /// A script compiled against the registry, as the loop records rewards.
 fn script_reward(
-    origin: &str,
-    script: &str,
+    src: &ScriptSource,
     registry: &Registry,
     cfg: &TrainConfig,
 ) -> Result<GeneratedReward, ogr_sandbox::PrepareError> {
-    let src = ScriptSource::rhai(origin, script);
-    let p = RewardProgram::compile(&src, registry, &cfg.limits)?;
+    let p = RewardProgram::compile(src, registry, &cfg.limits)?;
     Ok(GeneratedReward {
         hash: src.hash(),
         components: p.components().to_vec(),
         reads: p.reads().iter().map(|r| r.name.clone()).collect(),
-        script: script.to_string(),
-        origin: origin.to_string(),
+        script: src.text().unwrap_or_default().to_string(),
+        origin: src.origin.clone(),
         reviews: Vec::new(),
     })
 }

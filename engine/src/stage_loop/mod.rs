@@ -23,6 +23,7 @@ use crate::branch::JobError;
 use crate::executor::Executor;
 use crate::files::FileError;
 use crate::memory::{Memory, MemoryError, RunId};
+use crate::own_reward::{OwnReward, OwnRewardError};
 use crate::report::{self, ReportError};
 use crate::run_dir::RunDir;
 use crate::run_view::RunView;
@@ -89,6 +90,9 @@ pub enum TrainError {
     /// The simulator could not be built for the run's scenario.
     #[error(transparent)]
     Sim(#[from] SimError),
+    /// The user's reward file cannot train the run (`ogr train --reward`).
+    #[error(transparent)]
+    OwnReward(#[from] OwnRewardError),
     /// A test or evaluation episode could not be played.
     #[error("trial: {0}")]
     Trial(#[from] TrialError),
@@ -231,10 +235,20 @@ pub fn start(
     // A registry that does not load, or a backend that does not answer, stops the run
     // before anything is written; the configuration records which registry it started
     // with.
-    let (_, record) = opts.registry.load_recorded()?;
+    let (registry, record) = opts.registry.load_recorded()?;
+    // The user's reward file is checked and audited before anything is trained.
+    let own = cfg
+        .reward_file
+        .as_ref()
+        .map(|r| OwnReward::read(Path::new(&r.source)));
+    let own = own.transpose()?;
+    if let Some(o) = &own {
+        o.check(&registry, &cfg)?;
+    }
     preflight(&cfg, opts)?;
     let cfg = TrainConfig {
         registry: Some(record),
+        reward_file: own.as_ref().map(OwnReward::record),
         ..cfg
     };
     std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
@@ -244,6 +258,9 @@ pub fn start(
     };
     if occupied() {
         return Err(TrainError::Occupied(dir.to_path_buf()));
+    }
+    if let Some(o) = &own {
+        o.keep(&rd)?;
     }
     let text = cfg.to_toml()?;
     std::fs::write(rd.config(), &text).map_err(|e| io(&rd.config(), e))?;
@@ -322,6 +339,8 @@ struct Loop<'a> {
     info: ScenarioInfo,
     phases: Mutex<PhaseTimes>,
     health: health::Health,
+    /// The user's reward file, trained on instead of generated rewards.
+    own_reward: Option<OwnReward>,
 }
 
 impl<'a> Loop<'a> {
@@ -335,6 +354,8 @@ impl<'a> Loop<'a> {
         let target = cfg.target()?;
         let agents = agent_calls::agents(&cfg, opts.vlm, opts.prompts);
         let info = target.info(cfg.task_text.as_deref());
+        let own_reward = cfg.reward_file.as_ref();
+        let own_reward = own_reward.map(|r| OwnReward::kept(&rd, r)).transpose()?;
         Ok(Loop {
             rd,
             cfg,
@@ -346,6 +367,7 @@ impl<'a> Loop<'a> {
             info,
             phases: Mutex::new(PhaseTimes::default()),
             health: health::Health::default(),
+            own_reward,
         })
     }
 

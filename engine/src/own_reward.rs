@@ -1,0 +1,256 @@
+//! A reward the user wrote (`ogr train --reward FILE`): read, then checked and audited
+//! as a generated reward is (it compiles against the registry, reads only variables the
+//! registry has, evaluates on the registry's defaults, and — when the run audits its
+//! rewards — orders the outcomes of the reference episodes), kept in the run directory
+//! (`own_reward.rhai` or `own_reward.wat`) and trained on by every branch of every stage
+//! in place of the reward generator's. A resumed run reads its kept copy.
+//!
+//! A `.wasm` binary is kept as its text form (`wasmprinter`), so that every reward a
+//! run records is text: the branches' reward files, the memory's scripts.
+
+use crate::audit::{AuditJudge, Library};
+use crate::files::{io, FileError};
+use crate::run_dir::RunDir;
+use crate::train_config::{ConfigError, TrainConfig};
+use ogr_agents::agents::RewardJudge;
+use ogr_sandbox::{check_and_compile, PrepareError, Registry, ScriptSource};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The language of a reward a run trains on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RewardLanguage {
+    /// A Rhai script (`fn reward(obs)`): every generated reward.
+    #[default]
+    Rhai,
+    /// A WebAssembly module as text (the ABI of ARCHITECTURE.md).
+    Wat,
+}
+
+impl RewardLanguage {
+    /// The language of a file: `.wat` and `.wasm` are WebAssembly, anything else Rhai
+    /// (as `ogr reward check` reads it).
+    pub fn of(path: &Path) -> RewardLanguage {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("wat" | "wasm") => RewardLanguage::Wat,
+            _ => RewardLanguage::Rhai,
+        }
+    }
+
+    /// The extension of a file in this language (`rhai` or `wat`).
+    pub fn extension(self) -> &'static str {
+        match self {
+            RewardLanguage::Rhai => "rhai",
+            RewardLanguage::Wat => "wat",
+        }
+    }
+
+    /// `text` as a script of this language named `stem.<extension>`.
+    pub fn source(self, stem: &str, text: &str) -> ScriptSource {
+        let origin = format!("{stem}.{}", self.extension());
+        match self {
+            RewardLanguage::Rhai => ScriptSource::rhai(origin, text),
+            RewardLanguage::Wat => ScriptSource::wasm(origin, text.as_bytes()),
+        }
+    }
+
+    /// Serde's `skip_serializing_if`: Rhai is left out of `job.json`.
+    pub fn is_rhai(&self) -> bool {
+        *self == RewardLanguage::Rhai
+    }
+}
+
+/// Which reward file a run trains on: `[reward_file]` of its `config.toml`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardFileRecord {
+    /// The file as it was named (`ogr train --reward` records it absolute).
+    pub source: String,
+    /// SHA-256 of the text the run keeps (filled in when the run starts).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub sha256: String,
+}
+
+/// Why a reward file cannot be trained on.
+#[derive(Debug, thiserror::Error)]
+pub enum OwnRewardError {
+    /// The file cannot be read.
+    #[error("the reward file {}: {source}", .path.display())]
+    Unreadable {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A `.wasm` file that is no WebAssembly module, or a Rhai file that is not UTF-8.
+    #[error("the reward file {}: {message}", .path.display())]
+    Unusable {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// The reward does not compile, reads variables the registry lacks, or fails on
+    /// the registry's defaults (the problem at its line, with the excerpt).
+    #[error("the reward file {origin} cannot train a run:\n{problem}")]
+    Refused {
+        /// The file.
+        origin: String,
+        /// What the checks found.
+        problem: String,
+    },
+    /// The audit found the outcomes out of order.
+    #[error("the reward file {origin} fails the reward audit (the run's `reward_audit`): the outcomes of the reference episodes must be ordered success > timeout > stopped > collision\n{table}(see `ogr reward audit {origin}`)")]
+    Audit {
+        /// The file.
+        origin: String,
+        /// The audit's table, or why it could not run.
+        table: String,
+    },
+    /// The run's kept copy is not the text it started with.
+    #[error("{}: the run's copy of its reward file ({source_file}) has changed since the run started (sha256 {found}, recorded {recorded}); restore it to resume", .path.display())]
+    Changed {
+        /// The kept copy.
+        path: PathBuf,
+        /// The file the run started with.
+        source_file: String,
+        /// Its hash now.
+        found: String,
+        /// Its hash in `config.toml`.
+        recorded: String,
+    },
+    /// The run's configuration is not usable (its target, for the audit).
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The reference episodes could not be recorded.
+    #[error(transparent)]
+    Sim(#[from] ogr_sim::SimError),
+    /// The kept copy could not be read or written.
+    #[error(transparent)]
+    File(#[from] FileError),
+}
+
+/// A reward file, read.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OwnReward {
+    /// The file as named.
+    pub source: String,
+    /// Its language.
+    pub language: RewardLanguage,
+    /// Its text (a `.wasm` binary printed as `.wat`).
+    pub text: String,
+}
+
+impl OwnReward {
+    /// Reads the reward file at `path`.
+    pub fn read(path: &Path) -> Result<OwnReward, OwnRewardError> {
+        let bytes = std::fs::read(path).map_err(|source| OwnRewardError::Unreadable {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let unusable = |message: String| OwnRewardError::Unusable {
+            path: path.to_path_buf(),
+            message,
+        };
+        let text = if path.extension().is_some_and(|e| e == "wasm") {
+            wasmprinter::print_bytes(&bytes)
+                .map_err(|e| unusable(format!("not a WebAssembly module: {e}")))?
+        } else {
+            String::from_utf8(bytes).map_err(|_| unusable("the file is not UTF-8 text".into()))?
+        };
+        Ok(OwnReward {
+            source: path.display().to_string(),
+            language: RewardLanguage::of(path),
+            text,
+        })
+    }
+
+    /// The reward as a script named `stem` (its extension the language's).
+    pub fn script(&self, stem: &str) -> ScriptSource {
+        self.language.source(stem, &self.text)
+    }
+
+    /// Checks the reward as the stage loop checks a generated one, before anything is
+    /// trained: it compiles against `registry`, reads only variables it defines,
+    /// evaluates on its defaults and, when `cfg.reward_audit` is on, orders the outcomes
+    /// of the reference episodes. Every problem names the file (and its line).
+    pub fn check(&self, registry: &Registry, cfg: &TrainConfig) -> Result<(), OwnRewardError> {
+        let refused = |problem: String| OwnRewardError::Refused {
+            origin: self.source.clone(),
+            problem,
+        };
+        let src = ScriptSource {
+            origin: self.source.clone(),
+            ..self.script("reward")
+        };
+        let (checked, program) = check_and_compile(&src, registry, &cfg.limits).map_err(|e| {
+            let rendered = e.render(&self.text);
+            refused(rendered.trim_start_matches("error: ").to_string())
+        })?;
+        let Some(mut program) = program else {
+            return Err(refused(
+                PrepareError::Missing {
+                    origin: self.source.clone(),
+                    missing: checked.missing,
+                }
+                .to_string(),
+            ));
+        };
+        if !cfg.reward_audit {
+            return Ok(());
+        }
+        let library = Library::cached(&cfg.target()?, cfg.sim_config().controller)?;
+        let judge = AuditJudge { registry, library };
+        judge
+            .judge(&mut program)
+            .map_err(|r| OwnRewardError::Audit {
+                origin: self.source.clone(),
+                table: r.problem,
+            })
+    }
+
+    /// What `config.toml` records of it.
+    pub fn record(&self) -> RewardFileRecord {
+        RewardFileRecord {
+            source: self.source.clone(),
+            sha256: sha256_hex(&self.text),
+        }
+    }
+
+    /// Keeps the text in the run directory (`own_reward.<extension>`).
+    pub fn keep(&self, rd: &RunDir) -> Result<(), OwnRewardError> {
+        Ok(crate::files::write_file(
+            &rd.own_reward(self.language),
+            &self.text,
+        )?)
+    }
+
+    /// The copy a run kept of the reward file `record` names, refused when it is no
+    /// longer the text the run started with.
+    pub fn kept(rd: &RunDir, record: &RewardFileRecord) -> Result<OwnReward, OwnRewardError> {
+        let language = RewardLanguage::of(Path::new(&record.source));
+        let path = rd.own_reward(language);
+        let text = std::fs::read_to_string(&path).map_err(|e| io(&path, e))?;
+        let found = sha256_hex(&text);
+        if found != record.sha256 {
+            return Err(OwnRewardError::Changed {
+                path,
+                source_file: record.source.clone(),
+                found,
+                recorded: record.sha256.clone(),
+            });
+        }
+        Ok(OwnReward {
+            source: record.source.clone(),
+            language,
+            text,
+        })
+    }
+}
+
+/// SHA-256 of `text` as lowercase hex (the sandbox's script hash).
+fn sha256_hex(text: &str) -> String {
+    ScriptSource::rhai("", text).hash()
+}
