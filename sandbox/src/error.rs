@@ -153,7 +153,7 @@ impl fmt::Display for EvalError {
 
 /// One problem in an observation registry file.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}: {}field `{field}`: {message}", variable.as_ref().map(|v| format!("variable `{v}`, ")).unwrap_or_default())]
+#[error("{file}:{line}: {}{message}", place(.variable.as_deref(), .field))]
 pub struct RegistryError {
     /// The registry file.
     pub file: String,
@@ -161,10 +161,22 @@ pub struct RegistryError {
     pub line: u32,
     /// The variable concerned, when its name is known.
     pub variable: Option<String>,
-    /// The field concerned (`name`, `type`, `range`, ...).
+    /// The field concerned (`name`, `type`, `range`, ...); empty for a problem of the
+    /// file as a whole (it cannot be read, or is not TOML).
     pub field: String,
     /// What is wrong.
     pub message: String,
+}
+
+/// Where in an entry a registry problem is, as its message starts: ``variable `v`,
+/// field `f`: `` — each part only when known.
+fn place(variable: Option<&str>, field: &str) -> String {
+    match (variable, field.is_empty()) {
+        (Some(v), false) => format!("variable `{v}`, field `{field}`: "),
+        (Some(v), true) => format!("variable `{v}`: "),
+        (None, false) => format!("field `{field}`: "),
+        (None, true) => String::new(),
+    }
 }
 
 /// Every problem found in a registry file, in file order.

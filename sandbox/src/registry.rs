@@ -259,7 +259,7 @@ impl Registry {
                 file: file.clone(),
                 line: 0,
                 variable: None,
-                field: "-".into(),
+                field: String::new(),
                 message: format!("cannot read the registry: {e}"),
             }])
         })?;
@@ -281,7 +281,7 @@ impl Registry {
                 file: file.into(),
                 line,
                 variable: None,
-                field: "-".into(),
+                field: String::new(),
                 message: format!("not valid registry TOML: {}", e.message().trim()),
             }])
         })?;

@@ -124,6 +124,9 @@ fn malformed_toml_names_the_line() {
     let e = errors("[[variable]]\nname = \"speed\"\ntype = \n");
     assert_eq!(e[0].line, 3);
     assert!(e[0].message.starts_with("not valid registry TOML"));
+    // A problem of the file as a whole names no field.
+    let shown = e[0].to_string();
+    assert!(shown.starts_with("reg.toml:3: not valid registry TOML"), "{shown}");
 }
 
 #[test]
