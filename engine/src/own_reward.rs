@@ -11,9 +11,11 @@
 use crate::audit::{AuditJudge, Library};
 use crate::files::{io, FileError};
 use crate::run_dir::RunDir;
+use crate::suggest::did_you_mean;
 use crate::train_config::{ConfigError, TrainConfig};
 use ogr_agents::agents::RewardJudge;
-use ogr_sandbox::{check_and_compile, PrepareError, Registry, ScriptSource};
+use ogr_sandbox::source_text::escaped;
+use ogr_sandbox::{check_and_compile, Registry, ScriptSource};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -190,13 +192,22 @@ impl OwnReward {
             refused(rendered.trim_start_matches("error: ").to_string())
         })?;
         let Some(mut program) = program else {
-            return Err(refused(
-                PrepareError::Missing {
-                    origin: self.source.clone(),
-                    missing: checked.missing,
-                }
-                .to_string(),
-            ));
+            let names = registry.variables().iter().map(|v| v.name.as_str());
+            let lines: Vec<String> = checked
+                .missing
+                .iter()
+                .map(|m| {
+                    format!(
+                        "{}:{}: `{}` is not in the registry {}{}",
+                        self.source,
+                        m.pos,
+                        escaped(&m.name),
+                        registry.file(),
+                        did_you_mean(&m.name, names.clone())
+                    )
+                })
+                .collect();
+            return Err(refused(lines.join("\n")));
         };
         if !cfg.reward_audit {
             return Ok(());

@@ -126,7 +126,10 @@ fn malformed_toml_names_the_line() {
     assert!(e[0].message.starts_with("not valid registry TOML"));
     // A problem of the file as a whole names no field.
     let shown = e[0].to_string();
-    assert!(shown.starts_with("reg.toml:3: not valid registry TOML"), "{shown}");
+    assert!(
+        shown.starts_with("reg.toml:3: not valid registry TOML"),
+        "{shown}"
+    );
 }
 
 #[test]

@@ -240,8 +240,9 @@ fn a_reward_file_that_fails_a_check_is_refused_before_training() {
         "fn reward(obs) {\n    #{ speed: obs.ego_sped }\n}\n",
     );
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("missing.rhai"), "{err}");
-    assert!(err.contains("ego_sped"), "{err}");
+    assert!(err.contains("missing.rhai:2:"), "{err}");
+    assert!(err.contains("`ego_sped` is not in the registry"), "{err}");
+    assert!(err.contains("did you mean `ego_speed`?"), "{err}");
     // A reward that pays for crashing: the audit's verdict and table.
     let (code, _, err) = train(
         "crash.rhai",
