@@ -169,7 +169,27 @@ fn a_run_trained_on_a_reward_file_is_evaluated_and_watched_on_a_chosen_task() {
     assert_eq!(code, 2, "{out}{err}");
     assert!(err.contains("not a task of overtaking"), "{err}");
 
-    // A resumed run reads its own copy, and refuses one that has changed.
+    // A resumed run trains on its own copy, whatever became of the file since: stage 2
+    // left unfinished (as a killed process leaves it) is trained again on the copy.
+    let c = rusqlite::Connection::open(run.join("memory.sqlite")).unwrap();
+    c.execute("UPDATE stages SET completed = NULL WHERE stage = 2", [])
+        .unwrap();
+    drop(c);
+    for b in 0..2 {
+        std::fs::remove_file(run.join(format!("rewards/stage2-branch{b}.rhai"))).unwrap();
+    }
+    std::fs::write(&file, "fn reward(obs) { #{ other: obs.ego_speed } }\n").unwrap();
+    let (code, out, err) = ogr(&["train", "--resume", "r"], tmp.path());
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("resuming") || err.contains("resuming"),
+        "{out}{err}"
+    );
+    let rewards = branch_rewards(&run);
+    assert_eq!(rewards.len(), 4);
+    assert!(rewards.iter().all(|(_, text)| *text == script));
+    assert!(recorded_scripts(&run).iter().all(|s| *s == script));
+    // A copy that has changed is refused.
     std::fs::write(
         run.join("own_reward.rhai"),
         "fn reward(obs) { #{ a: 1.0 } }\n",
