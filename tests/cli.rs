@@ -3,6 +3,8 @@
 mod closed_pipe;
 #[path = "cli/config.rs"]
 mod config;
+#[path = "cli/numbers.rs"]
+mod numbers;
 #[path = "cli/own_reward.rs"]
 mod own_reward;
 #[path = "cli/rewards.rs"]

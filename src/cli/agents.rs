@@ -19,7 +19,7 @@ pub enum AgentsCommand {
         #[arg(long)]
         role: String,
         /// The sampling seed (different seeds give the parallel answers).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, value_parser = crate::cli::seed, allow_negative_numbers = true, default_value_t = 0)]
         seed: u64,
         /// A directory of prompt templates overriding the embedded ones.
         #[arg(long)]

@@ -26,7 +26,7 @@ pub struct BenchTrainArgs {
     #[arg(long)]
     quick: bool,
     /// The master seed.
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, value_parser = super::seed, allow_negative_numbers = true, default_value_t = 7)]
     seed: u64,
     /// Keep the run in this directory (by default a temporary one, removed afterwards).
     #[arg(long)]

@@ -34,11 +34,11 @@ pub struct EvalArgs {
     #[arg(long)]
     scenario: Option<String>,
     /// Seed of the evaluation episodes.
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, value_parser = super::seed, allow_negative_numbers = true, default_value_t = 7)]
     seed: u64,
     /// Simulation steps each decision is held for (default: the run's; 1 for a bare
     /// checkpoint).
-    #[arg(long)]
+    #[arg(long, value_parser = super::decision_interval, allow_negative_numbers = true)]
     decision_interval: Option<usize>,
 }
 

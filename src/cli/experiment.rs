@@ -25,7 +25,7 @@ pub struct ExperimentArgs {
     #[arg(long, default_value_t = 1, value_parser = super::at_least_one, allow_negative_numbers = true)]
     seeds: u32,
     /// The first seed.
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, value_parser = super::seed, allow_negative_numbers = true, default_value_t = 7)]
     seed: u64,
     /// Evaluation episodes per density (at least 1).
     #[arg(long, default_value_t = 100, value_parser = super::at_least_one, allow_negative_numbers = true)]

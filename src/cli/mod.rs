@@ -75,6 +75,34 @@ pub fn at_least_one(s: &str) -> Result<u32, String> {
     }
 }
 
+/// A seed (`--seed`): a whole number from 0 to 2^64 − 1, with a clear message for a
+/// negative number or a word instead of clap's "unexpected argument".
+pub fn seed(s: &str) -> Result<u64, String> {
+    match s.trim().parse::<i128>() {
+        Ok(n) if n < 0 => Err(format!(
+            "{n} is not allowed: a seed is a whole number from 0"
+        )),
+        Ok(n) => u64::try_from(n).map_err(|_| format!("{n} is more than {}", u64::MAX)),
+        Err(_) => Err(format!(
+            "`{s}` is not a whole number (a seed is one from 0)"
+        )),
+    }
+}
+
+/// Simulation steps a decision is held for (`--decision-interval`): 1 to
+/// [`MAX_DECISION_INTERVAL`](ogr_engine::train_config::MAX_DECISION_INTERVAL), as a
+/// run's configuration allows.
+pub fn decision_interval(s: &str) -> Result<usize, String> {
+    let max = ogr_engine::train_config::MAX_DECISION_INTERVAL;
+    match s.trim().parse::<i64>() {
+        Ok(n) if (1..=max as i64).contains(&n) => Ok(n as usize),
+        Ok(n) => Err(format!(
+            "{n} is not allowed: it must be from 1 to {max} (5 s at 0.1 s per step)"
+        )),
+        Err(_) => Err(format!("`{s}` is not a whole number (from 1 to {max})")),
+    }
+}
+
 /// Rows as text columns, each as wide as its widest cell (the last one unpadded), so
 /// no long value pushes the rest of its row out of line.
 pub fn columns(rows: &[Vec<String>]) -> String {

@@ -38,12 +38,12 @@ pub struct RenderArgs {
     #[arg(long)]
     task: Task,
     /// The episode seed.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, value_parser = super::seed, allow_negative_numbers = true, default_value_t = 0)]
     seed: u64,
     /// Steps to simulate at most (the lane keeper; a --policy episode is played to its
     /// end).
-    #[arg(long, default_value_t = 300, conflicts_with = "policy")]
-    steps: usize,
+    #[arg(long, default_value_t = 300, conflicts_with = "policy", value_parser = super::at_least_one, allow_negative_numbers = true)]
+    steps: u32,
     /// The output file: `.gif` for a clip, `.png` for the last frame.
     #[arg(long)]
     out: PathBuf,
@@ -93,8 +93,13 @@ pub fn run(cmd: SimCommand) -> anyhow::Result<ExitCode> {
                     );
                 }
             }
-            let summary =
-                ogr_sim::render::render_demo_clip(scenario, a.task, a.seed, a.steps, &a.out)?;
+            let summary = ogr_sim::render::render_demo_clip(
+                scenario,
+                a.task,
+                a.seed,
+                a.steps as usize,
+                &a.out,
+            )?;
             println!(
                 "{}: {} {} seed {}: {} over {}, {}",
                 summary.path.display(),

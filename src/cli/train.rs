@@ -45,7 +45,7 @@ pub struct TrainArgs {
     #[arg(long, default_value = "quick")]
     preset: String,
     /// The master seed.
-    #[arg(long)]
+    #[arg(long, value_parser = super::seed, allow_negative_numbers = true)]
     seed: Option<u64>,
     /// Train every branch of every stage on this reward file (`.rhai`, `.wat` or
     /// `.wasm`, as `ogr reward check` reads it) instead of generated rewards: checked
