@@ -310,6 +310,12 @@ pub fn inspect(args: InspectArgs) -> anyhow::Result<ExitCode> {
         cfg.schedule.stages(),
         cfg.branches
     );
+    if let Some(r) = &cfg.reward_file {
+        println!(
+            "reward file {} (sha256 {}): every branch trains on it\n",
+            r.source, r.sha256
+        );
+    }
     let history = memory.stage_history(run)?;
     let usage = ogr_engine::vlm_usage::usage(&memory, run)?;
     for st in memory.stage_statuses(run)? {

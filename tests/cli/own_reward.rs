@@ -102,6 +102,12 @@ fn a_run_trained_on_a_reward_file_is_evaluated_and_watched_on_a_chosen_task() {
         out.contains("watch it:     ogr sim render --policy"),
         "{out}"
     );
+    let (code, story, err) = ogr(&["inspect", "r"], tmp.path());
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        story.contains(&format!("reward file {absolute} (sha256 ")),
+        "{story}"
+    );
 
     // One task: one row, named for it.
     let (code, out, err) = ogr(
