@@ -265,3 +265,72 @@ impl OwnReward {
 fn sha256_hex(text: &str) -> String {
     ScriptSource::rhai("", text).hash()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train_config::Preset;
+    use ogr_sandbox::{Frame, RewardProgram};
+
+    fn registry() -> Registry {
+        crate::glue::load_registry(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),
+        )
+        .unwrap()
+    }
+
+    fn example(name: &str) -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../examples/rewards")
+            .join(name)
+    }
+
+    /// The total of `reward` on the registry's defaults.
+    fn total(reward: &OwnReward, registry: &Registry) -> f64 {
+        let src = reward.script("t");
+        let mut p = RewardProgram::compile(&src, registry, &Default::default()).unwrap();
+        p.evaluate(&Frame::defaults(registry)).unwrap()
+    }
+
+    #[test]
+    fn a_wasm_binary_is_kept_as_text_that_computes_the_same_reward() {
+        let registry = registry();
+        let wat = OwnReward::read(&example("overtaking.wat")).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("overtaking.wasm");
+        std::fs::write(&path, wat::parse_str(&wat.text).unwrap()).unwrap();
+        let wasm = OwnReward::read(&path).unwrap();
+        assert_eq!(wasm.language, RewardLanguage::Wat);
+        assert!(wasm.text.starts_with("(module"), "{}", wasm.text);
+        assert_eq!(
+            total(&wasm, &registry).to_bits(),
+            total(&wat, &registry).to_bits()
+        );
+        wasm.check(&registry, &TrainConfig::preset(Preset::Tiny))
+            .unwrap();
+        // What is not a module is refused, naming the file.
+        std::fs::write(&path, b"\0asm junk").unwrap();
+        let e = OwnReward::read(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("overtaking.wasm: not a WebAssembly module"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_kept_copy_is_read_back_only_while_unchanged() {
+        let rhai = OwnReward::read(&example("overtaking.rhai")).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let rd = RunDir::new(dir.path());
+        rhai.keep(&rd).unwrap();
+        let record = rhai.record();
+        assert_eq!(OwnReward::kept(&rd, &record).unwrap(), rhai);
+        std::fs::write(
+            rd.own_reward(RewardLanguage::Rhai),
+            "fn reward(obs) { 1.0 }",
+        )
+        .unwrap();
+        let e = OwnReward::kept(&rd, &record).unwrap_err();
+        assert!(matches!(e, OwnRewardError::Changed { .. }), "{e}");
+    }
+}
