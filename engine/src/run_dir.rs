@@ -5,7 +5,8 @@
 //!   lock                     the writer's advisory lock and PID (RunDir::lock)
 //!   config.toml              the resolved configuration (what --resume reads)
 //!   memory.sqlite            the memory module
-//!   rewards/stage2-branch1.rhai
+//!   own_reward.rhai          the user's reward file (`ogr train --reward`), or .wat
+//!   rewards/stage2-branch1.rhai  each branch's reward (.wat for a WebAssembly one)
 //!   rewards/stage2-branch1-asked-1a2b3c4d.rhai  a script that asked for a variable
 //!                            (a review request's script_path), when not the final one
 //!   curricula/stage2-branch1-0.json
@@ -19,6 +20,7 @@
 //! ```
 
 use crate::memory::{Memory, MemoryError, RunId};
+use crate::own_reward::RewardLanguage;
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
@@ -120,11 +122,18 @@ impl RunDir {
         self.root.join("memory.sqlite")
     }
 
-    /// A branch's reward script.
-    pub fn reward(&self, stage: u32, branch: u32) -> PathBuf {
+    /// A branch's reward script, named for its language.
+    pub fn reward(&self, stage: u32, branch: u32, language: RewardLanguage) -> PathBuf {
+        self.root.join("rewards").join(format!(
+            "stage{stage}-branch{branch}.{}",
+            language.extension()
+        ))
+    }
+
+    /// The copy of the user's reward file a run trains on (`ogr train --reward`).
+    pub fn own_reward(&self, language: RewardLanguage) -> PathBuf {
         self.root
-            .join("rewards")
-            .join(format!("stage{stage}-branch{branch}.rhai"))
+            .join(format!("own_reward.{}", language.extension()))
     }
 
     /// A script of a branch's reward generator that asked for a variable the registry
