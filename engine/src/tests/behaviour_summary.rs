@@ -146,6 +146,15 @@ fn episode(outcome: Outcome, i: u64) -> TrialEpisode {
     super::fixtures::episode("low/mode0", outcome, i)
 }
 
+/// Episodes that ended in `outcomes`, seeds 0, 1, … in order.
+fn play(outcomes: &[Outcome]) -> Vec<TrialEpisode> {
+    outcomes
+        .iter()
+        .enumerate()
+        .map(|(i, o)| episode(*o, i as u64))
+        .collect()
+}
+
 #[test]
 fn clips_show_the_failures_first_and_one_success() {
     use Outcome::*;
@@ -153,13 +162,6 @@ fn clips_show_the_failures_first_and_one_success() {
         Success, Collision, Success, Success, Timeout, Collision, Success, Success, Collision,
         Success,
     ];
-    let play = |outcomes: &[Outcome]| -> Vec<TrialEpisode> {
-        outcomes
-            .iter()
-            .enumerate()
-            .map(|(i, o)| episode(*o, i as u64))
-            .collect()
-    };
     let eps = play(&outcomes);
     let of =
         |picked: &[usize]| -> Vec<Outcome> { picked.iter().map(|&i| eps[i].outcome).collect() };
@@ -215,13 +217,6 @@ fn key_frames_fall_on_recorded_steps() {
 fn a_paired_edge_counts_only_beyond_its_sampling_error() {
     use crate::trial::paired_merit;
     use Outcome::{Collision, Success, Timeout};
-    let play = |outcomes: &[Outcome]| -> Vec<TrialEpisode> {
-        outcomes
-            .iter()
-            .enumerate()
-            .map(|(i, o)| episode(*o, i as u64))
-            .collect()
-    };
     // 36 episodes, both crash in the first; then a crashes in two that b wins, b in
     // three that a wins (SR 0.92 against 0.89): an edge within the noise either way.
     let mut a = vec![Success; 36];
