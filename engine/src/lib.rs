@@ -40,6 +40,7 @@ pub mod memory;
 pub mod observer;
 pub mod own_reward;
 pub mod report;
+pub mod reward_file;
 pub mod run_dir;
 pub mod run_view;
 pub mod scalars;

@@ -20,7 +20,7 @@
 //! ```
 
 use crate::memory::{Memory, MemoryError, RunId};
-use crate::own_reward::RewardLanguage;
+use crate::reward_file::RewardLanguage;
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};

@@ -11,7 +11,7 @@
 //! assert_eq!(TrainConfig::from_toml(&text, "quick.toml").unwrap(), quick);
 //! ```
 
-use crate::own_reward::RewardFileRecord;
+use crate::reward_file::RewardFileRecord;
 use ogr_agents::budget::{PerRole, DEFAULT_MAX_TOKENS, DEFAULT_PROMPT_CHARS};
 use ogr_agents::context::ScenarioInfo;
 use ogr_agents::glue::RegistryRecord;

@@ -43,6 +43,16 @@ pub enum ScriptKind {
     Wasm,
 }
 
+impl ScriptKind {
+    /// The unit a script of this kind's cost is counted in.
+    pub fn cost_unit(self) -> CostUnit {
+        match self {
+            ScriptKind::Rhai => CostUnit::RhaiOperations,
+            ScriptKind::Wasm => CostUnit::WasmFuel,
+        }
+    }
+}
+
 impl fmt::Display for ScriptKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
@@ -267,7 +277,7 @@ fn checked(
                 .map(|f| (Some(&f.site), &f.frame))
                 .collect()
         };
-        let unit = CostUnit::of(source.kind);
+        let unit = source.kind.cost_unit();
         let judged = run_trial(frames.into_iter(), unit, unit.budget(limits), |f| {
             guarded(|| runtime.evaluate_costed(f))
         });

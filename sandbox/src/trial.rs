@@ -14,7 +14,6 @@
 use crate::error::EvalError;
 use crate::frame::Frame;
 use crate::limits::Limits;
-use crate::program::ScriptKind;
 use std::fmt;
 
 /// Where a trial frame was recorded.
@@ -67,14 +66,6 @@ pub enum CostUnit {
 }
 
 impl CostUnit {
-    /// The unit of a script of `kind`.
-    pub fn of(kind: ScriptKind) -> Self {
-        match kind {
-            ScriptKind::Rhai => Self::RhaiOperations,
-            ScriptKind::Wasm => Self::WasmFuel,
-        }
-    }
-
     /// The budget `limits` set for the mean cost in this unit.
     pub fn budget(self, limits: &Limits) -> u64 {
         match self {

@@ -1,7 +1,7 @@
 //! `ogr reward audit SCRIPT`: a reward's mean return by outcome on the reference
 //! episodes, and whether it orders them right (exit status 4 when not).
 
-use super::reward::Reference;
+use super::script::Reference;
 use super::script::{self, load};
 use super::Context;
 use anyhow::anyhow;

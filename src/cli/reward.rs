@@ -1,6 +1,6 @@
 //! `ogr reward check | test | bench SCRIPT`: reward scripts in isolation.
 
-use super::script::{self, compile, load};
+use super::script::{self, compile, load, Reference};
 use super::Context;
 use anyhow::Context as _;
 use clap::Subcommand;
@@ -109,17 +109,6 @@ pub fn run(ctx: &Context, cmd: RewardCommand) -> anyhow::Result<ExitCode> {
         ),
         RewardCommand::Bench { script, seconds } => bench_script(ctx, &script, seconds),
     }
-}
-
-/// The reference episodes a script is judged on, and the limits it is held to.
-#[derive(Clone, Copy)]
-pub struct Reference<'a> {
-    /// The target whose episodes are recorded.
-    pub scenario: &'a str,
-    /// Their controller.
-    pub controller: &'a str,
-    /// A TOML file of limits, or the defaults.
-    pub limits: Option<&'a Path>,
 }
 
 fn check_script(

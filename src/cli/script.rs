@@ -80,3 +80,14 @@ pub(super) fn reference(
         .map_err(|e| anyhow!("the registry fails on a reference episode: {e}"))?;
     Ok((library, trial))
 }
+
+/// The reference episodes a script is judged on, and the limits it is held to.
+#[derive(Clone, Copy)]
+pub struct Reference<'a> {
+    /// The target whose episodes are recorded.
+    pub scenario: &'a str,
+    /// Their controller.
+    pub controller: &'a str,
+    /// A TOML file of limits, or the defaults.
+    pub limits: Option<&'a Path>,
+}

@@ -1,7 +1,7 @@
 //! What a branch is given besides its files ([`BranchJob`], the job's `job.json`): read
 //! by the worker, written by the stage loop.
 
-use crate::own_reward::RewardLanguage;
+use crate::reward_file::RewardLanguage;
 use ogr_agents::context::Plan;
 use ogr_agents::tasks::{Curriculum, TaskMetrics};
 use serde::{Deserialize, Serialize};

@@ -9,7 +9,7 @@ mod figures;
 pub mod plots;
 
 use crate::memory::{Memory, MemoryError, RunId};
-use crate::own_reward::RewardLanguage;
+use crate::reward_file::RewardLanguage;
 use crate::run_dir::RunDir;
 use crate::train_config::TrainConfig;
 use crate::trial::EvalTable;

@@ -8,7 +8,7 @@ use crate::audit::{AuditJudge, Library};
 use crate::baselines;
 use crate::branch::restrict;
 use crate::memory::BranchId;
-use crate::own_reward::RewardLanguage;
+use crate::reward_file::RewardLanguage;
 use crate::run_view::{load_frames, RunView};
 use crate::train_config::{Method, TrainConfig};
 use ogr_agents::agents::{
