@@ -504,6 +504,34 @@ impl<'a> AuditJudge<'a> {
     }
 }
 
+/// The judge of a run without the audit (`reward_audit = false`): every reward that
+/// compiles and runs is accepted, but it is still checked on the reference episodes'
+/// frames ([`Library::trial`]) — real observations, not the registry's defaults, so a
+/// reward that divides by a variable whose default no road has is not refused.
+pub struct FramesJudge {
+    /// The library's frames a script is checked on.
+    pub trial: Trial,
+}
+
+impl FramesJudge {
+    /// The judge with `library`'s trial frames for `registry`.
+    pub fn new(registry: &Registry, library: &Library) -> Result<Self, EvalError> {
+        Ok(Self {
+            trial: library.trial(registry)?,
+        })
+    }
+}
+
+impl RewardJudge for FramesJudge {
+    fn trial(&self) -> Option<&Trial> {
+        Some(&self.trial)
+    }
+
+    fn judge(&self, _: &mut RewardProgram) -> Result<(), Rejection> {
+        Ok(())
+    }
+}
+
 impl RewardJudge for AuditJudge<'_> {
     fn trial(&self) -> Option<&Trial> {
         Some(&self.trial)

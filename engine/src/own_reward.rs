@@ -1,6 +1,6 @@
 //! A reward the user wrote (`ogr train --reward FILE`): read, then checked and audited
 //! as a generated reward is (it compiles against the registry, reads only variables the
-//! registry has, evaluates on the registry's defaults, and — when the run audits its
+//! registry has, evaluates on the reference episodes' frames, and — when the run audits its
 //! rewards — orders the outcomes of the reference episodes), kept in the run directory
 //! (`own_reward.rhai` or `own_reward.wat`) and trained on by every branch of every stage
 //! in place of the reward generator's. A resumed run reads its kept copy.
@@ -16,7 +16,7 @@ use crate::suggest::did_you_mean;
 use crate::train_config::{ConfigError, TrainConfig};
 use ogr_agents::agents::RewardJudge;
 use ogr_sandbox::source_text::escaped;
-use ogr_sandbox::{check_and_compile_on, Registry, ScriptSource, Trial};
+use ogr_sandbox::{check_and_compile_on, EvalError, Registry, ScriptSource};
 use std::path::{Path, PathBuf};
 
 /// Why a reward file cannot be trained on.
@@ -122,8 +122,9 @@ impl OwnReward {
 
     /// Checks the reward as the stage loop checks a generated one, before anything is
     /// trained: it compiles against `registry`, reads only variables it defines, and
-    /// evaluates — when `cfg.reward_audit` is on, on the reference episodes' frames within
-    /// the mean-cost budget and then ordering their outcomes; else on its defaults. Every problem names the file (and its line).
+    /// evaluates on the reference episodes' frames within the mean-cost budget; when
+    /// `cfg.reward_audit` is on, the outcomes of those episodes must then be ordered.
+    /// Every problem names the file (and its line).
     pub fn check(&self, registry: &Registry, cfg: &TrainConfig) -> Result<(), OwnRewardError> {
         let refused = |problem: String| OwnRewardError::Refused {
             origin: self.source.clone(),
@@ -133,22 +134,12 @@ impl OwnReward {
             origin: self.source.clone(),
             ..self.script("reward")
         };
-        // With the audit on, judged as a generated reward is: on the reference episodes'
-        // frames (and their mean cost), then by the outcomes' order; else on the
-        // registry's defaults.
-        let judge =
-            if cfg.reward_audit {
-                let library = Library::cached(&cfg.target()?, cfg.sim_config().controller)?;
-                Some(AuditJudge::new(registry, library).map_err(|e| {
-                    refused(format!("the registry fails on a reference episode: {e}"))
-                })?)
-            } else {
-                None
-            };
-        let no_frames = Trial::default();
-        let trial = judge.as_ref().map_or(&no_frames, |j| &j.trial);
+        let library = Library::cached(&cfg.target()?, cfg.sim_config().controller)?;
+        let frames_fail =
+            |e: EvalError| refused(format!("the registry fails on a reference episode: {e}"));
+        let trial = library.trial(registry).map_err(frames_fail)?;
         let (checked, program) =
-            check_and_compile_on(&src, registry, &cfg.limits, trial).map_err(|e| {
+            check_and_compile_on(&src, registry, &cfg.limits, &trial).map_err(|e| {
                 let rendered = e.render(&self.text);
                 refused(rendered.trim_start_matches("error: ").to_string())
             })?;
@@ -170,8 +161,13 @@ impl OwnReward {
                 .collect();
             return Err(refused(lines.join("\n")));
         };
-        let Some(judge) = judge else {
+        if !cfg.reward_audit {
             return Ok(());
+        }
+        let judge = AuditJudge {
+            registry,
+            library,
+            trial,
         };
         judge
             .judge(&mut program)

@@ -410,9 +410,11 @@ fn human_in_the_loop(pause: bool) -> Maintainer {
 
 #[test]
 fn a_reward_that_blows_its_budget_mid_training_fails_its_branch_only() {
-    // Cheap at the start of an episode, a runaway loop once the ego has moved.
+    // Cheap on every frame the reward is checked on (the reference episodes' trial
+    // frames sample no step 44: `ogr reward check` on this script passes), a runaway
+    // loop at step 44 of a training episode.
     let vlm = Wants {
-        script: "fn reward(obs) {\n    if obs.progress > 5.0 {\n        let i = 0;\n        while i < 100000000 { i += 1; }\n    }\n    #{ progress: obs.progress_step }\n}",
+        script: "fn reward(obs) {\n    if obs.step == 44 {\n        let i = 0;\n        while i < 100000000 { i += 1; }\n    }\n    #{ progress: obs.progress_step }\n}",
     };
     let tmp = tempfile::tempdir().unwrap();
     let prompts = Prompts::embedded();
@@ -447,6 +449,36 @@ fn a_reward_that_blows_its_budget_mid_training_fails_its_branch_only() {
         .unwrap()
         .unwrap()
         .contains("budget"));
+}
+
+#[test]
+fn an_unaudited_run_judges_generated_rewards_on_real_frames_not_on_the_defaults() {
+    // `speed_limit` has no default (0 on the defaults, never 0 on a road): on the
+    // defaults alone this reward is NaN; on the reference episodes' frames it is sane.
+    let script = "fn reward(obs) {\n    #{ speed: obs.ego_speed / obs.speed_limit }\n}";
+    let vlm = Wants { script };
+    let tmp = tempfile::tempdir().unwrap();
+    let prompts = Prompts::embedded();
+    let dir = tmp.path().join("run");
+    let out = stage_loop::start(
+        &dir,
+        unaudited(),
+        &options(
+            &root().join("observation_registry.toml"),
+            &tmp.path().join("reviews"),
+            &vlm,
+            &prompts,
+            &Quiet,
+        ),
+    )
+    .unwrap();
+    let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
+    let run = stage_loop::the_run(&memory, &dir).unwrap();
+    for (s, stage) in (1..).zip(&out.stages) {
+        assert!(stage.branches[0].failure.is_none(), "stage {s}");
+        let kept = memory.reward_script(run, s, 0).unwrap().unwrap();
+        assert!(kept.contains("obs.ego_speed / obs.speed_limit"), "{kept}");
+    }
 }
 
 /// A loopback OpenAI-compatible server: the first requests fail (500, a garbage body,

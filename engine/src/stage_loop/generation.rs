@@ -4,7 +4,7 @@
 
 use super::dispatch::BranchPlan;
 use super::{write_file, write_json, CallItem, Loop, TrainError};
-use crate::audit::{AuditJudge, Library};
+use crate::audit::{AuditJudge, FramesJudge, Library};
 use crate::baselines;
 use crate::branch::restrict;
 use crate::memory::BranchId;
@@ -12,7 +12,7 @@ use crate::reward_file::RewardLanguage;
 use crate::run_view::{load_frames, RunView};
 use crate::train_config::{Method, TrainConfig};
 use ogr_agents::agents::{
-    file_reviews, AcceptAll, AgentErrorKind, GeneratedReward, ReviewDraft, RewardJudge,
+    file_reviews, AgentErrorKind, GeneratedReward, ReviewDraft, RewardJudge,
 };
 use ogr_agents::context::{CurriculumAnalysis, Plan, RewardAnalysis, Verdict};
 use ogr_agents::tasks::Curriculum;
@@ -216,16 +216,15 @@ impl Loop<'_> {
         let cfg = &self.cfg;
         let call = self.call(s, b, CallItem::Reward);
         let ctx = view.reward_generator(s, b, &analyses.reward, &analyses.plan)?;
-        let audit = if cfg.reward_audit {
-            let library = Library::cached(&self.target, cfg.sim_config().controller)?;
-            Some(AuditJudge::new(registry, library)?)
+        // Checked on the reference episodes' frames either way; ordered by outcome only
+        // with the audit on.
+        let library = Library::cached(&self.target, cfg.sim_config().controller)?;
+        let judge: Box<dyn RewardJudge> = if cfg.reward_audit {
+            Box::new(AuditJudge::new(registry, library)?)
         } else {
-            None
+            Box::new(FramesJudge::new(registry, &library)?)
         };
-        let judge: &dyn RewardJudge = match &audit {
-            Some(a) => a,
-            None => &AcceptAll,
-        };
+        let judge = judge.as_ref();
         let attempt = self.timed(|| {
             self.agents
                 .attempt_reward(&ctx, registry, &cfg.limits, judge, call)
