@@ -138,8 +138,8 @@ impl OwnReward {
         let frames_fail =
             |e: EvalError| refused(format!("the registry fails on a reference episode: {e}"));
         let trial = library.trial(registry).map_err(frames_fail)?;
-        let (checked, program) =
-            check_and_compile_on(&src, registry, &cfg.limits, &trial).map_err(|e| {
+        let (checked, program) = check_and_compile_on(&src, registry, &cfg.limits, &trial)
+            .map_err(|e| {
                 let rendered = e.render(&self.text);
                 refused(rendered.trim_start_matches("error: ").to_string())
             })?;

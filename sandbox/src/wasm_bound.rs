@@ -17,10 +17,10 @@
 //!
 //! An instruction is not a unit of time when it works on a length: `memory.fill`,
 //! `memory.copy`, `memory.init`, `table.fill`, `table.copy`, `table.init` and
-//! `table.grow` touch as many bytes or elements as their operand says, and fuel counts
-//! each as one instruction too. A module with any of them is therefore not bounded
-//! here; it keeps fuel *and* the wall-clock deadline of metered engines (see
-//! `wasm_runtime`), which is what bounds a fan-out of large fills.
+//! `table.grow` touch as many bytes or elements as their operand says (wasmtime
+//! charges their fuel by that length, which no static count knows). A module with any
+//! of them is therefore not bounded here; it keeps fuel *and* the wall-clock deadline
+//! of metered engines (see `wasm_runtime`).
 
 use wasmparser::{Operator, Parser, Payload};
 

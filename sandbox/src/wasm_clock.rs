@@ -1,8 +1,10 @@
 //! The wall-clock deadline of metered WebAssembly.
 //!
-//! Fuel counts instructions, but an instruction that works on a length (`memory.fill`
-//! of 16 MiB, say) costs one unit of fuel and milliseconds of time, so fuel alone
-//! does not bound an evaluation's time. Engines that meter fuel also enable wasmtime's
+//! Fuel counts instructions, and wasmtime charges an instruction that works on a
+//! length (`memory.fill` of 16 MiB, say) per byte or entry
+//! (`sandbox/tests/trial.rs::bulk_operations_cost_their_length_in_the_mean_cost`); but
+//! a unit of fuel is not a unit of time (a byte of `memory.fill` is far cheaper than a
+//! call), so fuel alone does not bound an evaluation's time. Engines that meter fuel also enable wasmtime's
 //! epoch interruption: one background thread advances their epoch every [`TICK`], and
 //! each store is given a deadline of [`Limits::wall_clock_ms`] in ticks before it is
 //! instantiated (start functions included) and before every call. Code that runs past

@@ -14,7 +14,8 @@
 //!
 //! Anything else imported is refused at compile time (no WASI, no other modules).
 //! Each evaluation gets a fresh fuel budget and a wall-clock deadline (see
-//! `wasm_clock`; fuel alone does not bound the time of bulk operations) — unless the
+//! `wasm_clock`; fuel is charged per byte of a bulk operation, the deadline is the
+//! backstop for everything fuel does not measure) — unless the
 //! module's code is statically bounded within that budget and the mean-cost budget
 //! (`Limits::wasm_max_mean_fuel`; no loops, no recursion, no indirect calls, no bulk
 //! memory or table operations; see `wasm_bound`), in which case it runs without

@@ -186,3 +186,54 @@ fn a_failure_on_a_recorded_frame_names_it_and_one_on_the_defaults_alone_warns() 
         "{w}"
     );
 }
+
+/// A module doing one bulk operation of `len` bytes (or table entries) per evaluation,
+/// and nothing else that costs.
+fn wasm_bulk(op: &str, len: u32) -> String {
+    let (decl, call) = match op {
+        "memory.fill" => (
+            String::new(),
+            format!("(memory.fill (i32.const 0) (i32.const 7) (i32.const {len}))"),
+        ),
+        "memory.copy" => (
+            String::new(),
+            format!("(memory.copy (i32.const 0) (i32.const 8) (i32.const {len}))"),
+        ),
+        "memory.init" => (
+            format!("(data $d \"{}\")", "x".repeat(len as usize)),
+            format!("(memory.init $d (i32.const 0) (i32.const 0) (i32.const {len}))"),
+        ),
+        "table.fill" => (
+            "(table 9000 9000 funcref)".into(),
+            format!("(table.fill 0 (i32.const 0) (ref.null func) (i32.const {len}))"),
+        ),
+        other => panic!("no case for {other}"),
+    };
+    format!(
+        r#"(module
+  (import "reward" "s" (func $s (param f64)))
+  (memory 4 4) {decl}
+  (func (export "reward") {call} (call $s (f64.const 1))))"#
+    )
+}
+
+#[test]
+fn bulk_operations_cost_their_length_in_the_mean_cost() {
+    // One instruction that works on a length is not one unit of work: wasmtime charges
+    // fuel per byte (per entry for tables), so a reward built on one big `memory.fill`
+    // is held to the budget like a loop of the same length.
+    let limits = Limits {
+        wasm_max_mean_fuel: 5_000,
+        ..Limits::default()
+    };
+    for op in ["memory.fill", "memory.copy", "memory.init", "table.fill"] {
+        let small = ScriptSource::wasm("bulk.wat", wasm_bulk(op, 100).as_bytes());
+        judged(&small, &limits).unwrap_or_else(|e| panic!("{op} of 100: {e}"));
+        let big = ScriptSource::wasm("bulk.wat", wasm_bulk(op, 8_000).as_bytes());
+        let e = judged(&big, &limits).expect_err(op);
+        assert!(
+            e.contains("per evaluation on average") && e.contains("the budget is 5000"),
+            "{op} of 8000: {e}"
+        );
+    }
+}

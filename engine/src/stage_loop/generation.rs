@@ -11,9 +11,7 @@ use crate::memory::BranchId;
 use crate::reward_file::RewardLanguage;
 use crate::run_view::{load_frames, RunView};
 use crate::train_config::{Method, TrainConfig};
-use ogr_agents::agents::{
-    file_reviews, AgentErrorKind, GeneratedReward, ReviewDraft, RewardJudge,
-};
+use ogr_agents::agents::{file_reviews, AgentErrorKind, GeneratedReward, ReviewDraft, RewardJudge};
 use ogr_agents::context::{CurriculumAnalysis, Plan, RewardAnalysis, Verdict};
 use ogr_agents::tasks::Curriculum;
 use ogr_agents::Role;
