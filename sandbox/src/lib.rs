@@ -55,6 +55,7 @@ pub mod limits;
 mod lowered;
 pub mod program;
 pub mod registry;
+mod registry_file;
 pub mod review;
 mod rhai_engine;
 pub mod rhai_runtime;
