@@ -231,31 +231,16 @@ impl State {
         }) = too_large.or_else(|| self.fault(i))
         {
             self.record(request_line, headers, body, status);
-            let mut head = format!("HTTP/1.1 {status} X\r\n");
-            if !extra
+            let extra: Vec<(&str, &str)> = extra
                 .iter()
-                .any(|(k, _)| k.eq_ignore_ascii_case("content-type"))
-            {
-                head.push_str("Content-Type: application/json\r\n");
-            }
-            for (k, v) in &extra {
-                head.push_str(&format!("{k}: {v}\r\n"));
-            }
-            let out = format!(
-                "{head}Content-Length: {}\r\nConnection: close\r\n\r\n{text}",
-                text.len()
-            );
-            let _ = stream.write_all(out.as_bytes());
+                .map(|(k, v)| (k.as_str(), v.as_str()))
+                .collect();
+            write_response(&mut stream, status, &extra, &text);
             return;
         }
         let (status, reply) = self.answer(i, &request_line, &headers, &body);
         self.record(request_line, headers, body, status);
-        let text = reply.to_string();
-        let out = format!(
-            "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
-            text.len()
-        );
-        let _ = stream.write_all(out.as_bytes());
+        write_response(&mut stream, status, &[], &reply.to_string());
     }
 
     fn record(
@@ -613,6 +598,27 @@ pub fn read_request(stream: &TcpStream) -> Option<RawRequest> {
     let mut body = vec![0; len];
     reader.read_exact(&mut body).ok()?;
     Some((request_line.trim_end().to_string(), headers, body))
+}
+
+/// Writes one HTTP/1.1 response and closes the exchange: the status line, a JSON
+/// content type unless `headers` give one, the extra `headers`, the body's length and
+/// `Connection: close`. A client that already hung up is not an error of the server.
+pub fn write_response(stream: &mut impl Write, status: u16, headers: &[(&str, &str)], body: &str) {
+    let mut head = format!("HTTP/1.1 {status} X\r\n");
+    if !headers
+        .iter()
+        .any(|(k, _)| k.eq_ignore_ascii_case("content-type"))
+    {
+        head.push_str("Content-Type: application/json\r\n");
+    }
+    for (k, v) in headers {
+        head.push_str(&format!("{k}: {v}\r\n"));
+    }
+    let out = format!(
+        "{head}Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    );
+    let _ = stream.write_all(out.as_bytes());
 }
 
 /// The role whose system text this is (each template's first sentence names it).

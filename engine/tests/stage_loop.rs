@@ -4,6 +4,7 @@
 
 use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig};
 use ogr_agents::glue::RegistrySource;
+use ogr_agents::loopback::{read_request, write_response};
 use ogr_agents::prompts::Prompts;
 use ogr_agents::tasks::TaskMetrics;
 use ogr_agents::{Role, Vlm, VlmError, VlmRequest, VlmResponse};
@@ -11,7 +12,6 @@ use ogr_engine::memory::Memory;
 use ogr_engine::stage_loop::{self, KeptParent, Observer, Quiet, StageSummary, TrainOptions};
 use ogr_engine::train_config::{Preset, TrainConfig};
 use ogr_sandbox::{ReviewStatus, ReviewStore};
-use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -494,36 +494,15 @@ fn flaky_server() -> (String, Arc<AtomicUsize>) {
             let Ok(mut stream) = stream else { return };
             let seen = seen.clone();
             std::thread::spawn(move || {
-                let mut reader = BufReader::new(stream.try_clone().unwrap());
-                let mut len = 0usize;
-                let mut line = String::new();
-                reader.read_line(&mut line).unwrap();
-                loop {
-                    let mut h = String::new();
-                    reader.read_line(&mut h).unwrap();
-                    let h = h.trim_end();
-                    if h.is_empty() {
-                        break;
-                    }
-                    if let Some((k, v)) = h.split_once(':') {
-                        if k.eq_ignore_ascii_case("content-length") {
-                            len = v.trim().parse().unwrap();
-                        }
-                    }
-                }
-                let mut body = vec![0; len];
-                reader.read_exact(&mut body).unwrap();
+                let Some((_, _, body)) = read_request(&stream) else {
+                    return;
+                };
                 let body: serde_json::Value = serde_json::from_slice(&body).unwrap();
                 // The run's check before stage 1 names no agent: it gets an answer and
                 // leaves the faults to the agents' calls.
                 let system = body["messages"][0]["content"].as_str().unwrap_or("");
                 if ogr_agents::loopback::role_of_system(system).is_none() {
-                    let text = completion("ok");
-                    let out = format!(
-                        "HTTP/1.1 200 X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
-                        text.len()
-                    );
-                    let _ = stream.write_all(out.as_bytes());
+                    write_response(&mut stream, 200, &[], &completion("ok"));
                     return;
                 }
                 let n = seen.fetch_add(1, Ordering::SeqCst);
@@ -537,11 +516,7 @@ fn flaky_server() -> (String, Arc<AtomicUsize>) {
                     3 => (200, completion("I would rather not answer that.")),
                     _ => (200, completion(&heuristic_reply(&body))),
                 };
-                let out = format!(
-                    "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
-                    text.len()
-                );
-                let _ = stream.write_all(out.as_bytes());
+                write_response(&mut stream, status, &[], &text);
             });
         }
     });

@@ -3,7 +3,6 @@
 use crate::backend::{OpenAi, OpenAiConfig, Structured};
 use crate::vlm::*;
 use base64::Engine as _;
-use std::io::Write;
 use std::net::TcpListener;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -84,13 +83,7 @@ impl Server {
                     });
                     let r = replies[i.min(replies.len() - 1)].clone();
                     std::thread::sleep(r.delay);
-                    let mut out = format!("HTTP/1.1 {} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n", r.status, r.body.len());
-                    for (k, v) in &r.headers {
-                        out.push_str(&format!("{k}: {v}\r\n"));
-                    }
-                    out.push_str("\r\n");
-                    out.push_str(&r.body);
-                    let _ = stream.write_all(out.as_bytes());
+                    crate::loopback::write_response(&mut stream, r.status, &r.headers, &r.body);
                 });
             }
         });

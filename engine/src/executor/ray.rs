@@ -301,7 +301,7 @@ impl Executor for Ray {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::io::{BufRead, BufReader, Read, Write};
+    use ogr_agents::loopback::{read_request, write_response};
     use std::net::TcpListener;
     use std::sync::atomic::{AtomicUsize, Ordering};
     use std::sync::Arc;
@@ -360,23 +360,9 @@ mod tests {
         std::thread::spawn(move || {
             for stream in listener.incoming() {
                 let Ok(mut stream) = stream else { return };
-                let mut reader = BufReader::new(stream.try_clone().unwrap());
-                let (mut line, mut len) = (String::new(), 0usize);
-                reader.read_line(&mut line).unwrap();
-                loop {
-                    let mut h = String::new();
-                    reader.read_line(&mut h).unwrap();
-                    if h.trim_end().is_empty() {
-                        break;
-                    }
-                    if let Some((k, v)) = h.trim_end().split_once(':') {
-                        if k.eq_ignore_ascii_case("content-length") {
-                            len = v.trim().parse().unwrap();
-                        }
-                    }
-                }
-                let mut body = vec![0; len];
-                reader.read_exact(&mut body).unwrap();
+                let Some((line, _, body)) = read_request(&stream) else {
+                    continue;
+                };
                 let path = line.split_whitespace().nth(1).unwrap_or("").to_string();
                 let reply = if line.starts_with("POST /api/jobs/") {
                     let n = count.fetch_add(1, Ordering::SeqCst);
@@ -396,12 +382,7 @@ mod tests {
                 } else {
                     json!({"ray_version": "test"})
                 };
-                let text = reply.to_string();
-                let out = format!(
-                    "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}",
-                    text.len()
-                );
-                let _ = stream.write_all(out.as_bytes());
+                write_response(&mut stream, 200, &[], &reply.to_string());
             }
         });
         (url, submitted)
