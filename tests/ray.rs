@@ -2,7 +2,7 @@
 //! tiny preset trained and a two-run experiment run with `--executor ray` and with the
 //! local executor, and the runs' tables compared byte for byte. Ray comes from `scripts/ray-venv.sh` (a virtual
 //! environment cached under target/); without Python the test says so loudly and
-//! skips. The head is stopped whatever happens (the guard's `Drop`).
+//! skips, unless `OGR_REQUIRE_RAY` is set (`.ci/run` sets it), when it fails. The head is stopped whatever happens (the guard's `Drop`).
 
 #[path = "common/runs.rs"]
 mod runs;
@@ -23,12 +23,18 @@ fn ray_command() -> Option<PathBuf> {
     let script = root().join("scripts/ray-venv.sh");
     let out = Command::new(&script).output().unwrap();
     if !out.status.success() {
-        eprintln!(
-            "\n*** SKIPPED: the Ray test needs Python and PyPI; {} failed ({}):\n{}\n",
+        let why = format!(
+            "the Ray test needs Python and PyPI; {} failed ({}):\n{}",
             script.display(),
             out.status,
             String::from_utf8_lossy(&out.stderr)
         );
+        // CI installs Ray and says so: there a missing Ray is a failure, not a skip.
+        assert!(
+            std::env::var_os("OGR_REQUIRE_RAY").is_none(),
+            "OGR_REQUIRE_RAY is set, but {why}"
+        );
+        eprintln!("\n*** SKIPPED: {why}\n");
         return None;
     }
     Some(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
