@@ -2,6 +2,7 @@
 //! why the parent was kept, when it was), the one-line summaries the CLI prints, and
 //! where the time went.
 
+use crate::branch::BranchFailure;
 use crate::trial::PairedMerit;
 use ogr_agents::tasks::TaskMetrics;
 use serde::Serialize;
@@ -19,7 +20,7 @@ pub struct BranchSummary {
     /// Mean clip score.
     pub mean_score: Option<f64>,
     /// Why it failed, when it did.
-    pub failure: Option<String>,
+    pub failure: Option<BranchFailure>,
     /// Training episodes recorded.
     pub episodes: u32,
 }

@@ -8,6 +8,7 @@ use ogr_agents::loopback::{read_request, write_response};
 use ogr_agents::prompts::Prompts;
 use ogr_agents::tasks::TaskMetrics;
 use ogr_agents::{Role, Vlm, VlmError, VlmRequest, VlmResponse};
+use ogr_engine::branch::FailureKind;
 use ogr_engine::memory::Memory;
 use ogr_engine::stage_loop::{self, KeptParent, Observer, Quiet, StageSummary, TrainOptions};
 use ogr_engine::train_config::{Preset, TrainConfig};
@@ -433,7 +434,9 @@ fn a_reward_that_blows_its_budget_mid_training_fails_its_branch_only() {
     .unwrap();
     for s in &out.stages {
         let b0 = &s.branches[0];
-        let why = b0.failure.as_deref().expect("branch 0 fails");
+        let failure = b0.failure.as_ref().expect("branch 0 fails");
+        assert_eq!(failure.kind, FailureKind::Reward);
+        let why = &failure.message;
         assert!(why.contains("budget"), "{why}");
         assert!(s.branches[1].failure.is_none());
         assert_eq!(s.pick(), Some(1), "a failed branch cannot win");

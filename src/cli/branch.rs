@@ -91,7 +91,7 @@ pub fn run(command: BranchCommand) -> anyhow::Result<ExitCode> {
         out.branch,
         out.episodes,
         out.failure
-            .as_deref()
+            .as_ref()
             .map_or("trained and tested".to_string(), |f| format!("failed: {f}"))
     );
     Ok(ExitCode::SUCCESS)

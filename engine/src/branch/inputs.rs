@@ -1,6 +1,7 @@
 //! What a branch is given besides its files ([`BranchJob`], the job's `job.json`): read
 //! by the worker, written by the stage loop.
 
+use super::failure::BranchFailure;
 use crate::reward_file::RewardLanguage;
 use ogr_agents::context::Plan;
 use ogr_agents::tasks::{Curriculum, TaskMetrics};
@@ -23,7 +24,7 @@ pub struct BranchJob {
     /// The curriculum it starts on.
     pub curriculum: Curriculum,
     /// A failure already known when the pair was made (kept with the branch).
-    pub failure: Option<String>,
+    pub failure: Option<BranchFailure>,
     /// The parent's target test (what a regeneration's generator is given).
     pub parent_target: Vec<TaskMetrics>,
     /// The stage's plan (the curricula regenerated within the stage follow it too).

@@ -20,6 +20,7 @@
 //!     output.json                BranchOutput, written last: the job finished
 //! ```
 
+use super::failure::BranchFailure;
 pub use super::inputs::BranchJob;
 use super::worker::{BranchRun, BranchWorker};
 use crate::agent_calls::{self, CallLog};
@@ -110,7 +111,7 @@ pub struct BranchOutput {
     /// The branch.
     pub branch: u32,
     /// Why it failed, if it did.
-    pub failure: Option<String>,
+    pub failure: Option<BranchFailure>,
     /// Whether `out/policy/` holds its trained checkpoint.
     pub trained: bool,
     /// Training episodes played.

@@ -7,9 +7,11 @@
 //! them (`crate::executor`): this process's threads, or `ogr branch run DIR` on a Ray
 //! node.
 
+mod failure;
 mod inputs;
 pub mod job;
 mod worker;
 
+pub use failure::{BranchFailure, FailureKind};
 pub use job::{run_job, BranchJob, BranchOutput, JobError};
 pub use worker::{restrict, target_test, BranchError, BranchRun, BranchWorker};

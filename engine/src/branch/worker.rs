@@ -6,6 +6,7 @@
 //! the clips among the target test's episodes, failures first. Everything it
 //! records goes to the job's own memory; the stage loop imports it.
 
+use super::failure::{BranchFailure, FailureKind};
 use super::inputs::BranchJob;
 use crate::agent_calls::{self, CallLog};
 use crate::driving_env::{DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
@@ -77,6 +78,18 @@ pub enum BranchError {
     },
 }
 
+impl BranchError {
+    /// The kind of failure this is for the branch's record: the reward's own
+    /// (compiling, building its environments, failing mid-training), else training's.
+    pub fn kind(&self) -> FailureKind {
+        match self {
+            Self::Reward(_) | Self::Env(_) | Self::RewardFailed(_) => FailureKind::Reward,
+            Self::Curriculum(inner) => inner.kind(),
+            _ => FailureKind::Training,
+        }
+    }
+}
+
 /// What a branch's job returns: its trained policy or its failure, its tests, clips
 /// and where its time went.
 pub struct BranchRun {
@@ -85,7 +98,7 @@ pub struct BranchRun {
     /// Its trained policy (None when it failed).
     pub policy: Option<Learner>,
     /// Why it failed, if it did.
-    pub failure: Option<String>,
+    pub failure: Option<BranchFailure>,
     /// Training episodes played.
     pub episodes: u32,
     /// The in-training test: greedy episodes on its curriculum's hardest task.
@@ -114,7 +127,7 @@ pub struct BranchRun {
 
 impl BranchRun {
     /// A branch that has not trained (yet): nothing but `failure`, if any.
-    pub fn untrained(branch: u32, failure: Option<String>) -> BranchRun {
+    pub fn untrained(branch: u32, failure: Option<BranchFailure>) -> BranchRun {
         BranchRun {
             branch,
             policy: None,
@@ -178,7 +191,7 @@ impl<'a> BranchWorker<'a> {
         let mut out = BranchRun::untrained(job.branch, job.failure.clone());
         match self.train_branch(job, registry, parent, &mut out) {
             Ok(policy) => out.policy = Some(policy),
-            Err(why) => out.failure = Some(why.to_string()),
+            Err(why) => out.failure = Some(BranchFailure::new(why.kind(), why.to_string())),
         }
         out
     }

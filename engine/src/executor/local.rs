@@ -1,7 +1,7 @@
 //! The local executor: the jobs on worker threads of this process, as many at once as
 //! the run's `threads` asks (`TrainConfig::worker_threads`).
 
-use super::{Executor, InProcess, JobFailure};
+use super::{Executor, InProcess, JobFailure, JobFailureKind};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -24,9 +24,9 @@ impl Executor for Local {
                 scope.spawn(|| loop {
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     let Some(dir) = jobs.get(i) else { break };
-                    let r = (in_process.run)(dir).map_err(|message| JobFailure {
-                        kind: "failed",
-                        message,
+                    let r = (in_process.run)(dir).map_err(|e| JobFailure {
+                        kind: JobFailureKind::Failed,
+                        message: e.to_string(),
                     });
                     results
                         .lock()

@@ -12,13 +12,47 @@ mod ray;
 pub use local::Local;
 pub use ray::{Ray, RayError, RaySettings};
 
+/// What happened to a job that left no output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum JobFailureKind {
+    /// The job ran and ended with an error.
+    Failed,
+    /// Its node went away (also after the one retry).
+    Lost,
+    /// The cluster stopped it.
+    Stopped,
+    /// The cluster could not be asked.
+    Unreachable,
+    /// It ended well but its output file is missing or unreadable.
+    NoOutput,
+}
+
+impl JobFailureKind {
+    /// The name in messages and faults: `failed`, `lost`, `stopped`, `unreachable`,
+    /// `no-output`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Failed => "failed",
+            Self::Lost => "lost",
+            Self::Stopped => "stopped",
+            Self::Unreachable => "unreachable",
+            Self::NoOutput => "no-output",
+        }
+    }
+}
+
+impl std::fmt::Display for JobFailureKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// Why a job left no output.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct JobFailure {
-    /// The executor's name for what happened: `failed` (the job ran and exited with an
-    /// error), `lost` (its node went away, also after the retry), `stopped` or
-    /// `unreachable` (the cluster could not be asked).
-    pub kind: &'static str,
+    /// What happened.
+    pub kind: JobFailureKind,
     /// What happened, with the job's log tail where there is one.
     pub message: String,
 }
@@ -29,13 +63,17 @@ impl std::fmt::Display for JobFailure {
     }
 }
 
+/// Why a job run in this process ended with an error (the job's own error type; the
+/// executor only reports it).
+pub type JobRunError = Box<dyn std::error::Error + Send + Sync>;
+
 /// How to run a job in this process: the stage loop's worker, and how many of them
 /// the run allows at once (its `threads`).
 pub struct InProcess<'a> {
     /// Worker threads the run asks for.
     pub threads: usize,
     /// Runs the job in a directory on the calling thread.
-    pub run: &'a (dyn Fn(&Path) -> Result<(), String> + Sync),
+    pub run: &'a (dyn Fn(&Path) -> Result<(), JobRunError> + Sync),
 }
 
 /// Runs a stage's branch jobs.

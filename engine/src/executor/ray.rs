@@ -8,7 +8,7 @@
 //! shared volume under KubeRay): the job reads its files in and writes its files out
 //! there, and the stage loop imports them once the job has ended.
 
-use super::{Executor, InProcess, JobFailure};
+use super::{Executor, InProcess, JobFailure, JobFailureKind};
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -212,7 +212,7 @@ impl Ray {
     /// was lost with its node.
     fn run_one(&self, dir: &Path, attempt: u32) -> Result<(), JobFailure> {
         let unreachable = |e: RayError| JobFailure {
-            kind: "unreachable",
+            kind: JobFailureKind::Unreachable,
             message: e.to_string(),
         };
         let id = self.submit(dir, attempt).map_err(unreachable)?;
@@ -238,9 +238,9 @@ impl Ray {
                 }
                 status => {
                     let kind = match status {
-                        "STOPPED" => "stopped",
-                        _ if LOST.contains(&st.error_type.as_str()) => "lost",
-                        _ => "failed",
+                        "STOPPED" => JobFailureKind::Stopped,
+                        _ if LOST.contains(&st.error_type.as_str()) => JobFailureKind::Lost,
+                        _ => JobFailureKind::Failed,
                     };
                     return Err(JobFailure {
                         kind,
@@ -288,7 +288,7 @@ impl Executor for Ray {
                 .map(|h| {
                     h.join().unwrap_or_else(|_| {
                         Err(JobFailure {
-                            kind: "failed",
+                            kind: JobFailureKind::Failed,
                             message: "the thread following the job panicked".into(),
                         })
                     })
@@ -345,7 +345,7 @@ mod tests {
         let r = ray.execute(&[PathBuf::from("/nonexistent/job")], &unused);
         assert_eq!(r.len(), 1);
         let f = r[0].clone().unwrap_err();
-        assert_eq!(f.kind, "unreachable");
+        assert_eq!(f.kind, JobFailureKind::Unreachable);
         assert!(f.message.contains("127.0.0.1:1/api/jobs/"), "{}", f.message);
     }
 
@@ -421,7 +421,7 @@ mod tests {
     fn a_job_lost_twice_is_a_lost_branch_with_its_log() {
         let (r, submitted) = run_against(vec![("FAILED", "JOB_SUPERVISOR_ACTOR_DIED")]);
         let f = r.unwrap_err();
-        assert_eq!((f.kind, submitted), ("lost", 2));
+        assert_eq!((f.kind, submitted), (JobFailureKind::Lost, 2));
         assert!(f.message.contains("ray job sub1 FAILED"), "{}", f.message);
         assert!(
             f.message.contains("the reward does not compile"),
@@ -434,7 +434,7 @@ mod tests {
     fn a_failed_job_is_not_retried_and_keeps_its_log() {
         let (r, submitted) = run_against(vec![("FAILED", "JOB_ENTRYPOINT_COMMAND_ERROR")]);
         let f = r.unwrap_err();
-        assert_eq!((f.kind, submitted), ("failed", 1));
+        assert_eq!((f.kind, submitted), (JobFailureKind::Failed, 1));
         assert!(
             f.message.contains("JOB_ENTRYPOINT_COMMAND_ERROR: the end"),
             "{}",
@@ -446,6 +446,9 @@ mod tests {
     #[test]
     fn a_stopped_job_is_a_stopped_branch() {
         let (r, submitted) = run_against(vec![("STOPPED", "")]);
-        assert_eq!((r.unwrap_err().kind, submitted), ("stopped", 1));
+        assert_eq!(
+            (r.unwrap_err().kind, submitted),
+            (JobFailureKind::Stopped, 1)
+        );
     }
 }

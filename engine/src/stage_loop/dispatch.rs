@@ -7,8 +7,8 @@ use super::{io, Loop, TrainError};
 use crate::branch::job::{
     self, BranchJob, BranchOutput, MEMORY_FILE, OUTPUT_FILE, OUT_DIR, POLICY_DIR,
 };
-use crate::branch::BranchRun;
-use crate::executor::{InProcess, JobFailure};
+use crate::branch::{BranchFailure, BranchRun, FailureKind};
+use crate::executor::{InProcess, JobFailure, JobFailureKind, JobRunError};
 use crate::files::read_json;
 use ogr_agents::context::Plan;
 use ogr_agents::tasks::Curriculum;
@@ -22,7 +22,7 @@ pub(super) struct BranchPlan {
     pub(super) seed: u64,
     pub(super) reward: Option<String>,
     pub(super) curriculum: Curriculum,
-    pub(super) failure: Option<String>,
+    pub(super) failure: Option<BranchFailure>,
     /// The stage's plan (the curricula regenerated within the stage follow it too).
     pub(super) stage_plan: Plan,
 }
@@ -66,7 +66,7 @@ impl Loop<'_> {
         let worker = |dir: &std::path::Path| {
             job::run_job(dir, opts.vlm, opts.prompts, opts.observer)
                 .map(|_| ())
-                .map_err(|e| e.to_string())
+                .map_err(JobRunError::from)
         };
         let in_process = InProcess {
             threads: self.cfg.worker_threads(),
@@ -114,23 +114,29 @@ impl Loop<'_> {
         let out = dir.join(OUT_DIR);
         let output = result.and_then(|()| {
             read_json::<BranchOutput>(&out.join(OUTPUT_FILE)).map_err(|e| JobFailure {
-                kind: "no-output",
+                kind: JobFailureKind::NoOutput,
                 message: e.to_string(),
             })
         });
         let output = match output {
             Ok(o) if o.branch == branch => o,
             Ok(o) => {
-                let why = format!(
-                    "{}: the job wrote branch {}'s output",
-                    dir.display(),
-                    o.branch
+                let why = BranchFailure::new(
+                    FailureKind::Job(JobFailureKind::NoOutput),
+                    format!(
+                        "{}: the job wrote branch {}'s output",
+                        dir.display(),
+                        o.branch
+                    ),
                 );
                 return Ok((BranchRun::untrained(branch, Some(why)), Duration::ZERO));
             }
             Err(f) => {
                 return Ok((
-                    BranchRun::untrained(branch, Some(f.to_string())),
+                    BranchRun::untrained(
+                        branch,
+                        Some(BranchFailure::new(FailureKind::Job(f.kind), f.to_string())),
+                    ),
                     Duration::ZERO,
                 ))
             }
@@ -152,7 +158,9 @@ impl Loop<'_> {
         let run = output
             .into_run(policy, self.rd.root())
             .unwrap_or_else(|why| {
-                BranchRun::untrained(branch, Some(format!("{}: {why}", dir.display())))
+                let why = format!("{}: {why}", dir.display());
+                let kind = FailureKind::Job(JobFailureKind::NoOutput);
+                BranchRun::untrained(branch, Some(BranchFailure::new(kind, why)))
             });
         Ok((run, wall))
     }

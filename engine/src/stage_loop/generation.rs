@@ -6,7 +6,7 @@ use super::dispatch::BranchPlan;
 use super::{write_file, write_json, CallItem, Loop, TrainError};
 use crate::audit::{AuditJudge, FramesJudge, Library};
 use crate::baselines;
-use crate::branch::restrict;
+use crate::branch::{restrict, BranchFailure, FailureKind};
 use crate::memory::BranchId;
 use crate::reward_file::RewardLanguage;
 use crate::run_view::{load_frames, RunView};
@@ -149,7 +149,13 @@ impl Loop<'_> {
             None => self.generate_reward(s, b, view, registry, analyses, parent)?,
             Some((src, what)) => match script_reward(&src, registry, cfg) {
                 Ok(r) => (Some(r), None),
-                Err(e) => (None, Some(format!("{what} does not compile: {e}"))),
+                Err(e) => (
+                    None,
+                    Some(BranchFailure::new(
+                        FailureKind::Reward,
+                        format!("{what} does not compile: {e}"),
+                    )),
+                ),
             },
         };
         if let Some(r) = &reward {
@@ -210,7 +216,7 @@ impl Loop<'_> {
         registry: &Registry,
         analyses: &Analyses,
         parent: Option<BranchId>,
-    ) -> Result<(Option<GeneratedReward>, Option<String>), TrainError> {
+    ) -> Result<(Option<GeneratedReward>, Option<BranchFailure>), TrainError> {
         let cfg = &self.cfg;
         let call = self.call(s, b, CallItem::Reward);
         let ctx = view.reward_generator(s, b, &analyses.reward, &analyses.plan)?;
@@ -244,14 +250,26 @@ impl Loop<'_> {
         // crashing is worse than not training.
         if let AgentErrorKind::Rejected { .. } = e.kind {
             self.fault(s, Some(b), "reward-audit", e.to_string())?;
-            return Ok((None, Some(format!("no reward passed the audit: {e}"))));
+            return Ok((
+                None,
+                Some(BranchFailure::new(
+                    FailureKind::NoReward,
+                    format!("no reward passed the audit: {e}"),
+                )),
+            ));
         }
         let fallback = match parent {
             Some(p) => self.memory.reward_script(self.run, p.stage, p.branch)?,
             None => None,
         };
         let Some(script) = fallback else {
-            return Ok((None, Some(format!("no usable reward: {e}"))));
+            return Ok((
+                None,
+                Some(BranchFailure::new(
+                    FailureKind::NoReward,
+                    format!("no usable reward: {e}"),
+                )),
+            ));
         };
         self.fault(
             s,
@@ -271,8 +289,11 @@ impl Loop<'_> {
                 Ok(r) => (Some(r), None),
                 Err(err) => (
                     None,
-                    Some(format!(
-                        "no usable reward: {e}; the parent's reward no longer compiles: {err}"
+                    Some(BranchFailure::new(
+                        FailureKind::NoReward,
+                        format!(
+                            "no usable reward: {e}; the parent's reward no longer compiles: {err}"
+                        ),
                     )),
                 ),
             },

@@ -488,7 +488,7 @@ impl<'a> Loop<'a> {
                 format!(
                     "  branch {}: {}",
                     b.branch,
-                    b.failure.as_deref().unwrap_or("no test")
+                    b.failure.as_ref().map_or("no test", |f| f.message.as_str())
                 )
             })
             .collect();

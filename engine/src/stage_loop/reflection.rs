@@ -52,8 +52,8 @@ impl Loop<'_> {
             };
             if let Some(why) = &r.failure {
                 self.memory
-                    .record_branch_failure(self.run, s, r.branch, why)?;
-                self.fault(s, Some(r.branch), "branch-failed", why.clone())?;
+                    .record_branch_failure(self.run, s, r.branch, &why.message)?;
+                self.fault(s, Some(r.branch), "branch-failed", why.message.clone())?;
             }
             if let (None, Some(policy)) = (&r.failure, &r.policy) {
                 let metrics = trial::metrics(&r.test_task, &r.test);
