@@ -45,12 +45,13 @@ pub const REPAIR_TAG: &str = "repair";
 #[derive(Debug, thiserror::Error)]
 pub enum PromptError {
     /// An override file could not be read.
-    #[error("{path}: {message}")]
+    #[error("{}: {source}", path.display())]
     Read {
         /// The file.
-        path: String,
-        /// The I/O error.
-        message: String,
+        path: std::path::PathBuf,
+        /// What failed.
+        #[source]
+        source: std::io::Error,
     },
     /// A template has a syntax error or failed to render (undefined variable, ...).
     #[error("prompt template {name}: {message}")]
@@ -99,9 +100,9 @@ impl Prompts {
         for (role, text) in EMBEDDED {
             let path = dir.join(template_name(role));
             let text = if path.exists() {
-                std::fs::read_to_string(&path).map_err(|e| PromptError::Read {
-                    path: path.display().to_string(),
-                    message: e.to_string(),
+                std::fs::read_to_string(&path).map_err(|source| PromptError::Read {
+                    path: path.clone(),
+                    source,
                 })?
             } else {
                 text.to_string()

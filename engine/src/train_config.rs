@@ -35,6 +35,9 @@ pub enum ConfigError {
     /// A preset name [`Preset::parse`] does not know.
     #[error("unknown preset `{0}`; expected tiny, quick or paper")]
     UnknownPreset(String),
+    /// A method name that is not one of [`Method::ALL`].
+    #[error("unknown method `{0}`; expected one of {names}", names = Method::ALL.map(Method::name).join(", "))]
+    UnknownMethod(String),
     /// A value a run cannot start with (the message names the field and the bound).
     #[error("{0}")]
     Invalid(String),
@@ -339,17 +342,11 @@ impl Method {
     ];
 
     /// The method named `name` (its kebab-case name), or the names there are.
-    pub fn parse(name: &str) -> Result<Method, String> {
+    pub fn parse(name: &str) -> Result<Method, ConfigError> {
         Method::ALL
             .into_iter()
             .find(|m| m.name() == name)
-            .ok_or_else(|| {
-                let names: Vec<&str> = Method::ALL.iter().map(|m| m.name()).collect();
-                format!(
-                    "unknown method `{name}`; expected one of {}",
-                    names.join(", ")
-                )
-            })
+            .ok_or_else(|| ConfigError::UnknownMethod(name.to_string()))
     }
 
     /// The kebab-case name (as in `config.toml`).

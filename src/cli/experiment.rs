@@ -89,7 +89,7 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
     let methods = args
         .methods
         .iter()
-        .map(|m| Method::parse(m.trim()).map_err(|e| anyhow!(e)))
+        .map(|m| Method::parse(m.trim()).map_err(anyhow::Error::from))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let settings = ExperimentSettings {
         preset,

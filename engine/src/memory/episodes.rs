@@ -5,6 +5,7 @@
 use super::{Memory, MemoryError, RunId};
 use ogr_agents::context::ComponentTrajectory;
 use ogr_agents::tasks::TaskMetrics;
+use ogr_sim::Outcome;
 use rusqlite::params;
 use std::collections::BTreeMap;
 
@@ -114,37 +115,17 @@ impl Memory {
             },
         )?;
         let mut order: Vec<String> = Vec::new();
-        let mut acc: BTreeMap<String, [f64; 6]> = BTreeMap::new();
+        let mut tallies: BTreeMap<String, Tally> = BTreeMap::new();
         for (task, outcome, ret) in rows {
-            if !acc.contains_key(&task) {
+            if !tallies.contains_key(&task) {
                 order.push(task.clone());
             }
-            let a = acc.entry(task).or_default();
-            a[0] += 1.0;
-            match outcome.as_str() {
-                "success" => a[1] += 1.0,
-                "collision" => a[2] += 1.0,
-                "timeout" => a[3] += 1.0,
-                "off_road" => a[4] += 1.0,
-                _ => {}
-            }
-            a[5] += ret;
+            tallies
+                .entry(task)
+                .or_default()
+                .add(Outcome::from_name(&outcome), ret);
         }
-        Ok(order
-            .into_iter()
-            .map(|t| {
-                let a = acc[&t];
-                TaskMetrics {
-                    task: t,
-                    episodes: a[0] as u32,
-                    success_rate: a[1] / a[0],
-                    collision_rate: a[2] / a[0],
-                    timeout_rate: a[3] / a[0],
-                    off_road_rate: a[4] / a[0],
-                    mean_return: a[5] / a[0],
-                }
-            })
-            .collect())
+        Ok(order.into_iter().map(|t| tallies[&t].metrics(&t)).collect())
     }
 
     /// Per-component mean, min and max of the per-episode sums over a branch's last
@@ -201,5 +182,46 @@ impl Memory {
                 }
             })
             .collect())
+    }
+}
+
+/// Episodes of one task counted by outcome, with their summed return.
+#[derive(Debug, Default, Clone, Copy)]
+struct Tally {
+    episodes: u32,
+    success: u32,
+    collision: u32,
+    timeout: u32,
+    off_road: u32,
+    returns: f64,
+}
+
+impl Tally {
+    /// Counts one episode (`None`: an outcome this build does not know, counted only
+    /// as an episode).
+    fn add(&mut self, outcome: Option<Outcome>, ret: f64) {
+        self.episodes += 1;
+        match outcome {
+            Some(Outcome::Success) => self.success += 1,
+            Some(Outcome::Collision) => self.collision += 1,
+            Some(Outcome::Timeout) => self.timeout += 1,
+            Some(Outcome::OffRoad) => self.off_road += 1,
+            None => {}
+        }
+        self.returns += ret;
+    }
+
+    /// The rates of `task` (training's: a collision is a collision, off-road apart).
+    fn metrics(&self, task: &str) -> TaskMetrics {
+        let n = f64::from(self.episodes);
+        TaskMetrics {
+            task: task.to_string(),
+            episodes: self.episodes,
+            success_rate: f64::from(self.success) / n,
+            collision_rate: f64::from(self.collision) / n,
+            timeout_rate: f64::from(self.timeout) / n,
+            off_road_rate: f64::from(self.off_road) / n,
+            mean_return: self.returns / n,
+        }
     }
 }
