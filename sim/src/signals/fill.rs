@@ -10,6 +10,25 @@ use crate::scenario::LANE_WIDTH;
 use crate::vehicle::CAR_LENGTH;
 use crate::world::{Outcome, World, EGO_LENGTH};
 
+/// The speed limit signalled when the ego is on no lane (m/s).
+const NO_LANE_SPEED_LIMIT: f64 = 10.0;
+/// Lateral offset from the lane's centre line beyond which the ego is between lanes,
+/// i.e. changing lane (m).
+const BETWEEN_LANES_OFFSET: f64 = 1.0;
+/// Vehicles farther than this from the ego are in no corridor, window or
+/// time-to-collision check (m).
+const NEIGHBOUR_RANGE: f64 = 100.0;
+/// Half-width of the ego's corridor: a vehicle within it ahead or behind sets the
+/// front or rear gap (m).
+const CORRIDOR_HALF_WIDTH: f64 = 2.0;
+/// Half-length of the window beside the ego in which a vehicle makes a side lane busy
+/// (m).
+const SIDE_WINDOW_HALF_LENGTH: f64 = 15.0;
+/// Vehicles within this distance count for the time to collision (m).
+const TTC_RANGE: f64 = 50.0;
+/// Closing speeds at or below this give no time to collision (m/s).
+const MIN_CLOSING_SPEED: f64 = 0.1;
+
 /// What the environment knows of a step beyond the world's state.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct StepFacts<'a> {
@@ -67,7 +86,7 @@ fn lane_and_route(s: &mut Signals, w: &World, f: &StepFacts<'_>) {
     let lane = w.ego_lane();
     let limit = lane
         .map(|(l, _)| w.net.lanes[l].speed_limit)
-        .unwrap_or(10.0);
+        .unwrap_or(NO_LANE_SPEED_LIMIT);
     s.set(Signal::SpeedLimit, limit);
     s.set(Signal::SpeedOverLimit, (w.ego.v - limit).max(0.0));
     let mut between = false;
@@ -78,7 +97,7 @@ fn lane_and_route(s: &mut Signals, w: &World, f: &StepFacts<'_>) {
         s.set(Signal::LaneIndex, ln.index_on_road as f64);
         s.set(Signal::LaneCount, w.net.roads[ln.road].lane_count as f64);
         s.set_bool(Signal::OnRamp, ln.kind == LaneKind::Ramp);
-        between = pr.lateral.abs() > 1.0;
+        between = pr.lateral.abs() > BETWEEN_LANES_OFFSET;
     }
     let dir = f.action.lane_change_dir();
     s.set_bool(Signal::LaneChange, dir != 0 || f.changing_lane || between);
@@ -137,12 +156,12 @@ fn neighbours(s: &mut Signals, w: &World) {
         if dist <= NEARBY_RADIUS {
             nearby += 1;
         }
-        if dist > 100.0 {
+        if dist > NEIGHBOUR_RANGE {
             continue;
         }
         let l = to_local(d, ego.psi);
         let half = 0.5 * (EGO_LENGTH + CAR_LENGTH);
-        if l.y.abs() < 2.0 {
+        if l.y.abs() < CORRIDOR_HALF_WIDTH {
             if l.x > 0.0 && l.x - half < fg {
                 fg = (l.x - half).max(0.0);
                 fv = sv.v;
@@ -151,17 +170,17 @@ fn neighbours(s: &mut Signals, w: &World) {
                 rv = sv.v;
             }
         }
-        if l.x.abs() < 15.0 {
+        if l.x.abs() < SIDE_WINDOW_HALF_LENGTH {
             if l.y > 0.5 * LANE_WIDTH && l.y < 1.5 * LANE_WIDTH {
                 left_busy = true;
             } else if l.y < -0.5 * LANE_WIDTH && l.y > -1.5 * LANE_WIDTH {
                 right_busy = true;
             }
         }
-        if dist < 50.0 && dist > 1e-6 {
+        if dist < TTC_RANGE && dist > 1e-6 {
             let vr = heading_vec(p.psi) * sv.v - ev;
             let closing = -d.dot(&vr) / dist;
-            if closing > 0.1 {
+            if closing > MIN_CLOSING_SPEED {
                 ttc = ttc.min(((dist - EGO_LENGTH) / closing).max(0.0));
             }
         }
@@ -194,7 +213,7 @@ fn target_lane(s: &mut Signals, w: &World, f: &StepFacts<'_>) {
     if w.ego_present {
         let around = lane_neighbours(w);
         if let Some(lead) = around[lane_slot_index(0, 0)] {
-            if lead.closing > 0.1 {
+            if lead.closing > MIN_CLOSING_SPEED {
                 ttc = (lead.gap / lead.closing).min(TTC_MAX);
             }
         }
