@@ -8,11 +8,12 @@ use crate::geometry::{heading_vec, to_local, Vec2};
 use crate::mpc::{Mpc, MpcConfig};
 use crate::observation::{self, Layout};
 use crate::road::LaneKind;
-use crate::scenario::{self, Scenario, ScenarioOptions, Task, LANE_WIDTH};
+use crate::scenario::{self, Scenario, ScenarioOptions, ScenarioSpec, Task, LANE_WIDTH};
 use crate::signals::{self, Signal, Signals, StepFacts};
 use crate::world::{Outcome, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::sync::Arc;
 
 /// Which low-level controller turns the decoded action into inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -86,6 +87,7 @@ pub struct EpisodeStats {
 #[derive(Debug)]
 pub struct Env {
     scenario: Scenario,
+    spec: Arc<ScenarioSpec>,
     cfg: EnvConfig,
     mpc: Mpc,
     world: Option<World>,
@@ -103,12 +105,19 @@ pub struct Env {
 }
 
 impl Env {
-    /// A new environment for `scenario`.
+    /// A new environment for built-in `scenario` (its shipped file).
     pub fn new(scenario: Scenario, cfg: EnvConfig) -> Result<Env, SimError> {
+        let spec = Arc::new(scenario::builtin::spec(scenario)?.clone());
+        Self::with_spec(spec, cfg)
+    }
+
+    /// A new environment for the scenario `spec` (a scenario file's).
+    pub fn with_spec(spec: Arc<ScenarioSpec>, cfg: EnvConfig) -> Result<Env, SimError> {
         let mpc = Mpc::new(cfg.mpc.clone())?;
         let n = cfg.mpc.horizon;
         Ok(Env {
-            scenario,
+            scenario: spec.kind(),
+            spec,
             mpc,
             world: None,
             task: None,
@@ -126,9 +135,14 @@ impl Env {
         })
     }
 
-    /// The scenario.
+    /// The scenario's family (the built-in it resembles: its task kinds).
     pub fn scenario(&self) -> Scenario {
         self.scenario
+    }
+
+    /// The scenario this environment builds.
+    pub fn spec(&self) -> &ScenarioSpec {
+        &self.spec
     }
 
     /// The task of the current episode.
@@ -204,7 +218,7 @@ impl Env {
     pub fn reset(&mut self, seed: u64, task: Task, obs: &mut [f32]) -> Result<Signals, SimError> {
         self.check_buffer(obs)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut layout = scenario::build(self.scenario, &task, &self.cfg.options, &mut rng)?;
+        let mut layout = scenario::build_spec(&self.spec, &task, &self.cfg.options, &mut rng)?;
         if let Some(m) = self.cfg.max_steps {
             layout.max_steps = m;
         }

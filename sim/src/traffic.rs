@@ -42,6 +42,10 @@ pub struct Sv {
     pub active: bool,
     /// Connector reserved for crossing the intersection.
     pub reserved: Option<LaneId>,
+    /// A named vehicle of a scenario file: it changes lanes only when an event says so.
+    pub scripted: bool,
+    /// A scripted brake in progress: (deceleration m/s², speed to brake down to m/s).
+    pub brake: Option<(f64, f64)>,
 }
 
 impl Sv {
@@ -60,6 +64,8 @@ impl Sv {
             parked: false,
             active: true,
             reserved: None,
+            scripted: false,
+            brake: None,
         }
     }
 
@@ -322,6 +328,8 @@ impl Traffic {
             let v = &self.vehicles[i];
             let a = if !v.active || v.parked {
                 0.0
+            } else if let Some((decel, _)) = v.brake {
+                -decel
             } else {
                 idm::accel(&v.params.idm, v.v, self.leader(i, net, ego))
             };
@@ -338,7 +346,15 @@ impl Traffic {
             if !v.active || v.parked {
                 continue;
             }
-            let v_new = (v.v + a * dt).max(0.0);
+            let mut v_new = (v.v + a * dt).max(0.0);
+            if let Some((_, to)) = v.brake {
+                // A scripted brake ends at its speed, which the driver then keeps.
+                if v_new <= to {
+                    v_new = to;
+                    v.brake = None;
+                    v.params.idm.v0 = to.max(1.0);
+                }
+            }
             v.s += 0.5 * (v.v + v_new) * dt;
             v.v = v_new;
             v.accel = a;
@@ -378,6 +394,7 @@ impl Traffic {
         let me = &self.vehicles[i];
         if !me.active
             || me.parked
+            || me.scripted
             || me.from_lane.is_some()
             || me.lat != 0.0
             || me.v < 2.0
@@ -456,15 +473,50 @@ impl Traffic {
             }
         }
         if let Some((t, s_t)) = choice {
-            let old = self.vehicles[i].lane;
-            let to_left = net.lanes[old].left == Some(t);
-            let w = net.lanes[t].width;
-            let v = &mut self.vehicles[i];
-            v.from_lane = Some(old);
-            v.lane = t;
-            v.s = s_t;
-            v.lat = if to_left { -w } else { w };
-            self.build_occupancy(net.lanes.len());
+            self.begin_lane_change(i, t, s_t, net);
+        }
+    }
+
+    /// Starts vehicle `i`'s move onto lane `t` at station `s_t` there.
+    fn begin_lane_change(&mut self, i: usize, t: LaneId, s_t: f64, net: &RoadNetwork) {
+        let old = self.vehicles[i].lane;
+        let to_left = net.lanes[old].left == Some(t);
+        let w = net.lanes[t].width;
+        let v = &mut self.vehicles[i];
+        v.from_lane = Some(old);
+        v.lane = t;
+        v.s = s_t;
+        v.lat = if to_left { -w } else { w };
+        self.build_occupancy(net.lanes.len());
+    }
+
+    /// A scripted lane change of vehicle `i` to its left or right neighbour lane, at
+    /// once; false (nothing done) when there is no such lane or it is already moving.
+    pub fn force_lane_change(&mut self, i: usize, left: bool, net: &RoadNetwork) -> bool {
+        let Some(me) = self.vehicles.get(i) else {
+            return false;
+        };
+        if !me.active || me.parked || me.from_lane.is_some() || me.lat != 0.0 {
+            return false;
+        }
+        let lane = &net.lanes[me.lane];
+        let Some(t) = (if left { lane.left } else { lane.right }) else {
+            return false;
+        };
+        let s_t = me.s + lane.station0 - net.lanes[t].station0;
+        if s_t < 0.0 || s_t > net.lanes[t].length() {
+            return false;
+        }
+        self.begin_lane_change(i, t, s_t, net);
+        true
+    }
+
+    /// A scripted brake of vehicle `i` at `decel` m/s² down to `to_speed` m/s.
+    pub fn force_brake(&mut self, i: usize, decel: f64, to_speed: f64) {
+        if let Some(v) = self.vehicles.get_mut(i) {
+            if v.active && !v.parked && v.v > to_speed {
+                v.brake = Some((decel, to_speed));
+            }
         }
     }
 

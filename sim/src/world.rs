@@ -4,6 +4,7 @@
 use crate::collision::boxes_overlap;
 use crate::geometry::{heading_vec, Pose, Vec2};
 use crate::road::{LaneId, LaneKind, RoadNetwork, Route};
+use crate::scenario::spec::{EventAction, EventSpec, Trigger};
 use crate::scenario::{Layout, SuccessRule};
 use crate::traffic::{EgoView, Traffic};
 use crate::vehicle::{BicycleLimits, BicycleState, CAR_LENGTH, CAR_WIDTH};
@@ -133,6 +134,8 @@ pub struct World {
     pub sv_collision_total: usize,
     ego_loc: Option<(LaneId, crate::road::Projection)>,
     ego_on_road: bool,
+    /// Scripted events and whether each has fired.
+    pub events: Vec<(EventSpec, bool)>,
 }
 
 impl World {
@@ -173,6 +176,7 @@ impl World {
             sv_collision_total: 0,
             ego_loc: None,
             ego_on_road: true,
+            events: layout.events.into_iter().map(|e| (e, false)).collect(),
         };
         w.update_projection(true);
         w.update_collisions();
@@ -286,6 +290,9 @@ impl World {
                 self.ego_input[1] + lim.steer_rate_max * dt,
             )
             .clamp(-lim.steer_max, lim.steer_max);
+        if !self.events.is_empty() {
+            self.fire_events();
+        }
         let view = self.ego_view();
         if self.ego_present {
             self.ego = self.ego.step(a, d, dt, &lim);
@@ -296,6 +303,53 @@ impl World {
         self.steps += 1;
         self.update_collisions();
         [a, d]
+    }
+
+    /// Fires every scripted event whose trigger holds now (each once).
+    fn fire_events(&mut self) {
+        let time = self.steps as f64 * self.dt;
+        let ego = self.ego_pose().pos;
+        for k in 0..self.events.len() {
+            let (e, fired) = &self.events[k];
+            let i = e.vehicle;
+            let Some(pose) = self.traffic.poses.get(i) else {
+                continue;
+            };
+            let due = match e.trigger {
+                Trigger::Time(t) => time >= t,
+                Trigger::EgoWithin(d) => self.ego_present && (pose.pos - ego).norm() <= d,
+            };
+            if *fired || !due {
+                continue;
+            }
+            match e.action {
+                EventAction::Brake {
+                    decel_mps2,
+                    to_speed_mps,
+                } => self.traffic.force_brake(i, decel_mps2, to_speed_mps),
+                EventAction::ChangeLane { left } => {
+                    self.traffic.force_lane_change(i, left, &self.net);
+                }
+                EventAction::CutIn => {
+                    if let Some(left) = self.towards_ego(i) {
+                        self.traffic.force_lane_change(i, left, &self.net);
+                    }
+                }
+            }
+            self.events[k].1 = true;
+        }
+    }
+
+    /// Which way (left: true) vehicle `i` moves to come one lane closer to the ego's
+    /// lane on the same road; None when it is in it or the ego is on no lane of its road.
+    fn towards_ego(&self, i: usize) -> Option<bool> {
+        let (ego_lane, _) = self.ego_loc?;
+        let mine = &self.net.lanes[self.traffic.vehicles[i].lane];
+        let theirs = &self.net.lanes[ego_lane];
+        if theirs.road != mine.road || theirs.id == mine.id {
+            return None;
+        }
+        Some(theirs.index_on_road < mine.index_on_road)
     }
 
     /// Whether the ego's centre is off the drivable surface.

@@ -49,7 +49,7 @@ fn episode(env: &mut Env, task: ogr_sim::Task, seed: u64, h: &mut Fnv) {
             (state % ACTION_DIMS[0] as u64) as usize,
             ((state >> 8) % ACTION_DIMS[1] as u64) as usize,
             // Mostly keep the lane: a change every few steps at most.
-            if (state >> 16) % 8 == 0 {
+            if (state >> 16).is_multiple_of(8) {
                 ((state >> 24) % 3) as usize
             } else {
                 1
@@ -118,5 +118,9 @@ fn builtin_episodes_are_unchanged() {
         .filter(|((_, g), (_, p))| g != p)
         .map(|((s, g), _)| format!("{s} (got {g:#018x})"))
         .collect();
-    assert!(changed.is_empty(), "episodes changed: {}", changed.join(", "));
+    assert!(
+        changed.is_empty(),
+        "episodes changed: {}",
+        changed.join(", ")
+    );
 }

@@ -1,23 +1,15 @@
 //! Unsignalized four-way intersection, two lanes per direction, right-hand traffic.
 //! The ego approaches from the south; its movement is the task (left, straight, right).
 
+use super::spec::{Flow, IntersectionEgo, IntersectionRoad, ScenarioSpec};
 use super::{ego_at, make_sv, Layout, SuccessRule, Task, TaskMode, LANE_WIDTH, WAYPOINT_SPACING};
 use crate::error::SimError;
 use crate::geometry::Vec2;
 use crate::road::{astar, Junction, LaneId, LaneKind, RoadNetwork, Route};
-use crate::scenario::{Scenario, Turn};
+use crate::scenario::Turn;
 use crate::vehicle::CAR_LENGTH;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-
-/// Half the side of the junction square (m); stop lines sit on its edges.
-pub const JUNCTION_HALF: f64 = 12.0;
-/// Distance from the centre to the far end of each arm (m).
-pub const ARM_END: f64 = 100.0;
-/// Speed limit (m/s).
-pub const SPEED_LIMIT: f64 = 12.0;
-/// Goal distance along the exit lane (m).
-pub const GOAL_ON_EXIT: f64 = 30.0;
 
 /// Rotates `p` by `k` quarter turns counter-clockwise.
 fn rot(p: Vec2, k: usize) -> Vec2 {
@@ -55,22 +47,24 @@ pub(crate) struct Junction4 {
     pub connectors: Vec<[Vec<(LaneId, LaneId, LaneId)>; 3]>,
 }
 
-pub(crate) fn network() -> Junction4 {
+pub(crate) fn network(road: &IntersectionRoad) -> Junction4 {
     let mut net = RoadNetwork::default();
     let w = LANE_WIDTH;
-    let h = JUNCTION_HALF;
+    let h = road.junction_half_m;
+    let arm_end = road.arm_end_m;
+    let limit = road.speed_limit_mps;
+    let clearance = road.conflict_clearance_m;
     let mut arms = Vec::new();
     for k in 0..4 {
         let mut inbound = [0; 2];
         let mut outbound = [0; 2];
         for (i, x) in [0.5 * w, 1.5 * w].into_iter().enumerate() {
-            let a = rot(Vec2::new(x, -ARM_END), k);
+            let a = rot(Vec2::new(x, -arm_end), k);
             let b = rot(Vec2::new(x, -h), k);
-            inbound[i] = net.add_lane(&[a, b], w, SPEED_LIMIT, LaneKind::Normal, 2 * k, i, 0.0);
+            inbound[i] = net.add_lane(&[a, b], w, limit, LaneKind::Normal, 2 * k, i, 0.0);
             let c = rot(Vec2::new(-x, -h), k);
-            let d = rot(Vec2::new(-x, -ARM_END), k);
-            outbound[i] =
-                net.add_lane(&[c, d], w, SPEED_LIMIT, LaneKind::Normal, 2 * k + 1, i, 0.0);
+            let d = rot(Vec2::new(-x, -arm_end), k);
+            outbound[i] = net.add_lane(&[c, d], w, limit, LaneKind::Normal, 2 * k + 1, i, 0.0);
         }
         net.set_neighbours(inbound[0], inbound[1]);
         net.set_neighbours(outbound[0], outbound[1]);
@@ -101,7 +95,7 @@ pub(crate) fn network() -> Junction4 {
                     bezier(p0, h_in, p3, h_out, 0.552 * r)
                 }
             };
-            let c = net.add_lane(&pts, w, SPEED_LIMIT, LaneKind::Connector, road, 0, 0.0);
+            let c = net.add_lane(&pts, w, limit, LaneKind::Connector, road, 0, 0.0);
             road += 1;
             net.lanes[entry].successors.push(c);
             net.lanes[c].successors.push(exit);
@@ -113,7 +107,7 @@ pub(crate) fn network() -> Junction4 {
         centre: Vec2::zeros(),
         half: h,
     });
-    net.compute_conflicts(CAR_WIDTH_CLEARANCE);
+    net.compute_conflicts(clearance);
     Junction4 {
         net,
         arms,
@@ -121,23 +115,28 @@ pub(crate) fn network() -> Junction4 {
     }
 }
 
-/// Connectors closer than this (m) at any point conflict.
-const CAR_WIDTH_CLEARANCE: f64 = 2.6;
-
-pub(super) fn build(task: &Task, rng: &mut ChaCha8Rng) -> Result<Layout, SimError> {
+pub(super) fn build(
+    spec: &ScenarioSpec,
+    road: &IntersectionRoad,
+    ego_spec: &IntersectionEgo,
+    task: &Task,
+    rng: &mut ChaCha8Rng,
+) -> Result<Layout, SimError> {
     let turn = match task.mode {
         TaskMode::Turn(t) => t,
         TaskMode::Speed(_) => Turn::Straight,
     };
-    let j = network();
+    let limit = road.speed_limit_mps;
+    let j = network(road);
     let net = j.net;
-    // Ego: south arm, a random lane, 33–58 m before the stop line.
+    // Ego: south arm, a random lane, at a random station of its approach.
     let ego_lane_idx = rng.random_range(0..2);
     let ego_lane = j.arms[0].inbound[ego_lane_idx];
     let app_len = net.lanes[ego_lane].length();
-    let ego_s = rng.random_range(30.0..55.0);
+    let ego_s = rng.random_range(ego_spec.start_m.0..ego_spec.start_m.1);
     let (p, h) = net.lanes[ego_lane].centre.pose_at(ego_s);
-    let ego = ego_at(p, h, SPEED_LIMIT * rng.random_range(0.3..0.6));
+    let (lo, hi) = ego_spec.speed;
+    let ego = ego_at(p, h, limit * rng.random_range(lo..hi));
     let moves = &j.connectors[0][turn as usize];
     // Prefer the movement that starts in the ego's own lane, otherwise change lanes first.
     let &(_, conn, exit) = moves.iter().find(|m| m.0 == ego_lane).unwrap_or(&moves[0]);
@@ -147,21 +146,39 @@ pub(super) fn build(task: &Task, rng: &mut ChaCha8Rng) -> Result<Layout, SimErro
         .map(|s| s.lane)
         .find(|&l| net.lanes[l].kind == LaneKind::Connector)
         .unwrap_or(conn);
-    let route = Route::build(&net, steps, ego_s, GOAL_ON_EXIT, WAYPOINT_SPACING);
+    let route = Route::build(
+        &net,
+        steps,
+        ego_s,
+        ego_spec.goal_on_exit_m,
+        WAYPOINT_SPACING,
+    );
 
-    let count = task.density.vehicle_count(Scenario::Intersection);
+    let t = &spec.traffic;
+    let Flow::Junction {
+        stop_short_m,
+        clear_behind_ego_m,
+        desired_speed,
+        approach_speed,
+    } = &t.flow
+    else {
+        return Err(SimError::Build(
+            "an intersection's traffic needs junction placement".into(),
+        ));
+    };
+    let count = spec.vehicle_count(task.density);
     let mut traffic: Vec<crate::traffic::Sv> = Vec::with_capacity(count);
     let mut tries = 0;
-    while traffic.len() < count && tries < 400 * count.max(1) {
+    while traffic.len() < count && tries < t.placement_tries * count.max(1) {
         tries += 1;
         let arm = rng.random_range(0..4);
         let li = rng.random_range(0..2);
         let lane = j.arms[arm].inbound[li];
-        let s = rng.random_range(0.0..app_len - 6.0);
-        if arm == 0 && s > ego_s - 16.0 {
+        let s = rng.random_range(0.0..app_len - stop_short_m);
+        if arm == 0 && s > ego_s - clear_behind_ego_m {
             continue;
         }
-        if !super::spacing_ok(&traffic, lane, s, 14.0) {
+        if !super::spacing_ok(&traffic, lane, s, t.min_spacing_m) {
             continue;
         }
         let choices: Vec<&(LaneId, LaneId, LaneId)> = j.connectors[arm]
@@ -173,29 +190,25 @@ pub(super) fn build(task: &Task, rng: &mut ChaCha8Rng) -> Result<Layout, SimErro
             continue;
         };
         let id = traffic.len();
-        let mut sv = make_sv(
-            id,
-            lane,
-            s,
-            SPEED_LIMIT * rng.random_range(0.8..1.0),
-            SPEED_LIMIT,
-            rng,
-        );
+        let v_base = limit * rng.random_range(desired_speed.0..desired_speed.1);
+        let mut sv = make_sv(id, lane, s, v_base, limit, t, rng);
+        // Slow enough to stop at the line at 2 m/s² with 3 m to spare.
         let d = app_len - s - CAR_LENGTH * 0.5 - 1.0;
         sv.v =
             sv.v.min((2.0 * 2.0 * (d - 3.0).max(0.0)).sqrt())
-                .min(sv.params.idm.v0 * rng.random_range(0.6..0.9));
+                .min(sv.params.idm.v0 * rng.random_range(approach_speed.0..approach_speed.1));
         sv.path = vec![c, x];
         traffic.push(sv);
     }
-    super::settle_speeds(&mut traffic);
+    super::settle_speeds(&mut traffic, 0);
     Ok(Layout {
         net,
         route,
         ego,
         traffic,
-        max_steps: 300,
+        max_steps: spec.max_steps,
         success: SuccessRule::ReachGoal,
         ego_connector: Some(connector),
+        events: Vec::new(),
     })
 }

@@ -1,20 +1,28 @@
 //! Scenario builders: seeded, traffic-rule-compliant placement of the ego and the
-//! surrounding vehicles on the paper's three road layouts.
+//! surrounding vehicles on three road families (straight multi-lane, on-ramp,
+//! four-way intersection), each read from a [`ScenarioSpec`] — the validated form of a
+//! scenario file ([`file`]). The paper's three scenarios are shipped files
+//! ([`builtin`]).
 
+pub mod builtin;
+pub mod file;
 mod intersection;
 mod merging;
 mod overtaking;
+pub mod spec;
 mod task;
 
+pub use spec::ScenarioSpec;
 pub use task::{Density, Scenario, SpeedMode, Task, TaskMode, Turn};
 
 use crate::error::SimError;
 use crate::geometry::Vec2;
 use crate::road::{LaneId, RoadNetwork, Route};
 use crate::traffic::Sv;
-use crate::vehicle::{BicycleState, DrivingStyle, CAR_LENGTH};
+use crate::vehicle::{BicycleState, CAR_LENGTH};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
+use spec::{EventSpec, ModeSpeeds, RoadSpec, TrafficSpec};
 
 /// Lane width used by every scenario (m).
 pub const LANE_WIDTH: f64 = 3.5;
@@ -54,59 +62,108 @@ pub struct Layout {
     pub success: SuccessRule,
     /// The connector the ego crosses the intersection on, if any.
     pub ego_connector: Option<LaneId>,
+    /// Scripted events, their `vehicle` an index into `traffic`.
+    pub events: Vec<EventSpec>,
 }
 
-/// Builds the layout of `scenario` for `task`, drawing every random choice from `rng`.
+/// Builds the layout of built-in `scenario` for `task`, drawing every random choice
+/// from `rng`.
 pub fn build(
     scenario: Scenario,
     task: &Task,
     opts: &ScenarioOptions,
     rng: &mut ChaCha8Rng,
 ) -> Result<Layout, SimError> {
-    scenario.check_task(task)?;
-    match scenario {
-        Scenario::Overtaking => overtaking::build(task, opts, rng),
-        Scenario::Merging => merging::build(task, rng),
-        Scenario::Intersection => intersection::build(task, rng),
+    build_spec(builtin::spec(scenario)?, task, opts, rng)
+}
+
+/// Builds the layout of `spec` for `task`, drawing every random choice from `rng`.
+pub fn build_spec(
+    spec: &ScenarioSpec,
+    task: &Task,
+    opts: &ScenarioOptions,
+    rng: &mut ChaCha8Rng,
+) -> Result<Layout, SimError> {
+    spec.check_task(task)?;
+    match &spec.road {
+        RoadSpec::Straight(road, ego) => overtaking::build(spec, road, ego, task, opts, rng),
+        RoadSpec::OnRamp(road, ego) => merging::build(spec, road, ego, task, rng),
+        RoadSpec::Intersection(road, ego) => intersection::build(spec, road, ego, task, rng),
     }
 }
 
 /// Desired-speed base (m/s) for a vehicle under a speed mode; `ahead` says whether it
 /// starts ahead of the ego.
-pub(crate) fn mode_speed(mode: SpeedMode, limit: f64, ahead: bool, rng: &mut ChaCha8Rng) -> f64 {
-    let (lo, hi) = match mode {
-        SpeedMode::Mode0 => (0.7, 0.8),
-        SpeedMode::Mode1 => (0.45, 1.0),
-        SpeedMode::Mode2 => {
-            if ahead {
-                (0.3, 0.55)
-            } else {
-                (0.7, 1.0)
-            }
-        }
-    };
+pub(crate) fn mode_speed(
+    modes: &[ModeSpeeds; 3],
+    mode: SpeedMode,
+    limit: f64,
+    ahead: bool,
+    rng: &mut ChaCha8Rng,
+) -> f64 {
+    let m = &modes[mode as usize];
+    let (lo, hi) = if ahead { m.ahead } else { m.behind };
     limit * rng.random_range(lo..hi)
 }
 
-/// Makes an SV with a style drawn from `rng`; its initial speed never exceeds `limit`
-/// (aggressive drivers may speed up beyond it later).
+/// Makes an SV with a style drawn from `rng` by the traffic's mix; its initial speed
+/// never exceeds `limit` (aggressive drivers may speed up beyond it later).
 pub(crate) fn make_sv(
     id: usize,
     lane: LaneId,
     s: f64,
     v_base: f64,
     limit: f64,
+    traffic: &TrafficSpec,
     rng: &mut ChaCha8Rng,
 ) -> Sv {
-    let style = DrivingStyle::sample(rng);
+    let style = traffic.styles.pick(rng.random());
     let params = style.params(v_base, rng);
-    let v = (params.idm.v0 * rng.random_range(0.85..1.0)).min(limit);
+    let (lo, hi) = traffic.initial_speed;
+    let v = (params.idm.v0 * rng.random_range(lo..hi)).min(limit);
     Sv::new(id, lane, s, v, params)
 }
 
+/// The spec's named vehicles on `lanes` (main-road lanes, 0 = leftmost), scripted: they
+/// keep their lane unless an event moves them, and want their given speed.
+pub(crate) fn place_named(spec: &ScenarioSpec, lanes: &[LaneId], rng: &mut ChaCha8Rng) -> Vec<Sv> {
+    spec.vehicles
+        .iter()
+        .enumerate()
+        .map(|(id, n)| {
+            let mut params = n.style.params(n.speed_mps, rng);
+            params.idm.v0 = n.speed_mps.max(1.0);
+            let mut sv = Sv::new(id, lanes[n.lane], n.s_m, n.speed_mps, params);
+            sv.scripted = true;
+            sv
+        })
+        .collect()
+}
+
+/// The spec's events with their vehicles as indices into the traffic, where the named
+/// vehicles start at `first`.
+pub(crate) fn events_of(spec: &ScenarioSpec, first: usize) -> Vec<EventSpec> {
+    spec.events
+        .iter()
+        .map(|e| EventSpec {
+            vehicle: first + e.vehicle,
+            ..e.clone()
+        })
+        .collect()
+}
+
 /// Caps initial speeds lane by lane so nobody starts closing in on a leader faster than
-/// it can comfortably absorb: v_follower ≤ v_leader + (gap − 8 m) / 2 s.
-pub(crate) fn settle_speeds(traffic: &mut [Sv]) {
+/// it can comfortably absorb: v_follower ≤ v_leader + (gap − 8 m) / 2 s. The first
+/// `named` vehicles keep their scripted speeds (those behind them are still capped).
+pub(crate) fn settle_speeds(traffic: &mut [Sv], named: usize) {
+    let scripted: Vec<f64> = traffic[..named].iter().map(|v| v.v).collect();
+    settle(traffic);
+    for (v, s) in traffic.iter_mut().zip(scripted) {
+        v.v = s;
+    }
+}
+
+fn settle(traffic: &mut [Sv]) {
     let n = traffic.len();
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&a, &b| traffic[b].s.total_cmp(&traffic[a].s).then(a.cmp(&b)));
