@@ -63,6 +63,9 @@ enum Command {
     /// Watch the driving simulator.
     #[command(subcommand)]
     Sim(cli::sim::SimCommand),
+    /// Check scenario files, print the built-in ones.
+    #[command(subcommand)]
+    Scenario(cli::scenario::ScenarioCommand),
     /// Check the VLM server `--vlm openai` would use.
     #[command(subcommand)]
     Vlm(cli::vlm::VlmCommand),
@@ -128,6 +131,7 @@ fn main() -> ExitCode {
         Command::Review(c) => cli::review::run(&ctx, c),
         Command::Agents(c) => cli::agents::run(&ctx, c),
         Command::Sim(c) => cli::sim::run(c),
+        Command::Scenario(c) => cli::scenario::run(c),
         Command::Vlm(c) => cli::vlm::run(c),
         Command::Bench(BenchCommand::Sim { quick }) => cli::sim::bench(quick),
         Command::Bench(BenchCommand::Train(a)) => cli::bench_train::run(&ctx, a),

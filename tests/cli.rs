@@ -11,6 +11,8 @@ mod own_reward;
 mod rewards;
 #[path = "cli/runs.rs"]
 mod runs;
+#[path = "cli/scenarios.rs"]
+mod scenarios;
 
 use std::process::Command;
 

@@ -20,8 +20,9 @@ use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, PpoConfig};
 use ogr_sandbox::Limits;
 use ogr_sim::env::Controller;
 use ogr_sim::scenario::{Density, TaskMode, Turn};
-use ogr_sim::{EnvConfig, Scenario, Task, ACTION_DIMS};
+use ogr_sim::{EnvConfig, Scenario, ScenarioSpec, Task, ACTION_DIMS};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 mod layers;
 pub use layers::{merge, UserFile};
@@ -433,6 +434,11 @@ pub struct TrainConfig {
     /// The task text the agents read; the scenario's default when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task_text: Option<String>,
+    /// A scenario file's text (`docs/SCENARIOS.md`, `ogr train --scenario-file`) built
+    /// instead of the built-in scenario of `scenario`'s family; kept in the run's
+    /// configuration, so a resume, an evaluation and every branch build the same roads.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scenario_file: Option<String>,
     /// Master seed: every branch, episode and agent call derives from it.
     pub seed: u64,
     /// Stage cadence.
@@ -640,6 +646,7 @@ impl TrainConfig {
             method: Method::Ogr,
             scenario: "overtaking".into(),
             task_text: None,
+            scenario_file: None,
             seed: 7,
             schedule: Schedule {
                 total_episodes: 5000,
@@ -769,9 +776,30 @@ impl TrainConfig {
         Target::parse(&self.scenario)
     }
 
+    /// The scenario file's scenario, when the run has one (None also when its text does
+    /// not parse, which [`TrainConfig::validate`] refuses).
+    pub fn scenario_spec(&self) -> Option<Arc<ScenarioSpec>> {
+        let text = self.scenario_file.as_deref()?;
+        ogr_sim::scenario::file::parse(text, "scenario_file")
+            .ok()
+            .map(Arc::new)
+    }
+
     /// Checks the values a run cannot start with.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        self.target()?;
+        let target = self.target()?;
+        if let Some(text) = &self.scenario_file {
+            let spec = ogr_sim::scenario::file::parse(text, "scenario_file")
+                .map_err(|e| invalid(e.to_string().trim_end().to_string()))?;
+            if spec.kind() != target.scenario {
+                return Err(invalid(format!(
+                    "scenario_file `{}` is of the {} family, but scenario = \"{}\"",
+                    spec.name,
+                    spec.kind(),
+                    self.scenario
+                )));
+            }
+        }
         self.schedule.check()?;
         let positive = [
             ("branches", self.branches as usize),
@@ -889,6 +917,7 @@ impl TrainConfig {
             },
             observation: self.observation.layout(),
             lane_change_gap_check: self.lane_change_gap_check,
+            scenario: self.scenario_spec(),
             ..EnvConfig::default()
         }
     }

@@ -43,6 +43,9 @@ pub struct EnvConfig {
     /// ([`gap_accepted`]). Not the paper's executor, which changes lanes as told: off by
     /// default.
     pub lane_change_gap_check: bool,
+    /// A scenario file's scenario to build instead of the built-in one [`Env::new`]
+    /// names (its family must be that one).
+    pub scenario: Option<Arc<ScenarioSpec>>,
 }
 
 impl Default for EnvConfig {
@@ -55,6 +58,7 @@ impl Default for EnvConfig {
             ego_present: true,
             observation: Layout::default(),
             lane_change_gap_check: false,
+            scenario: None,
         }
     }
 }
@@ -105,9 +109,20 @@ pub struct Env {
 }
 
 impl Env {
-    /// A new environment for built-in `scenario` (its shipped file).
+    /// A new environment for built-in `scenario` (its shipped file), or for the
+    /// scenario file `cfg.scenario` of that family.
     pub fn new(scenario: Scenario, cfg: EnvConfig) -> Result<Env, SimError> {
-        let spec = Arc::new(scenario::builtin::spec(scenario)?.clone());
+        let spec = match &cfg.scenario {
+            Some(spec) if spec.kind() == scenario => spec.clone(),
+            Some(spec) => {
+                return Err(SimError::Build(format!(
+                    "scenario file `{}` is of the {} family, not {scenario}",
+                    spec.name,
+                    spec.kind()
+                )))
+            }
+            None => Arc::new(scenario::builtin::spec(scenario)?.clone()),
+        };
         Self::with_spec(spec, cfg)
     }
 

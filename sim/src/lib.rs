@@ -69,6 +69,6 @@ pub use action::{Action, ACTION_DIMS};
 pub use env::{Env, EnvConfig, Step};
 pub use error::SimError;
 pub use observation::OBS_LEN;
-pub use scenario::{Scenario, Task};
+pub use scenario::{Scenario, ScenarioSpec, Task};
 pub use signals::{catalogue, catalogue_markdown, Signal, SignalKind, SignalSpec, Signals};
 pub use world::Outcome;

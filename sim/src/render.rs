@@ -10,12 +10,13 @@ use crate::error::SimError;
 use crate::geometry::{heading_vec, Vec2};
 use crate::observation::OBS_LEN;
 use crate::road::LaneKind;
-use crate::scenario::{Scenario, Task};
+use crate::scenario::{Scenario, ScenarioSpec, Task};
 use crate::vehicle::{CAR_LENGTH, CAR_WIDTH};
 use crate::world::{Outcome, World, EGO_LENGTH, EGO_WIDTH};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Frame width (px).
 pub const WIDTH: usize = 512;
@@ -652,8 +653,10 @@ impl ClipRecorder {
 pub struct ClipSummary {
     /// The file written.
     pub path: PathBuf,
-    /// Scenario.
+    /// Scenario (a scenario file's family).
     pub scenario: Scenario,
+    /// The scenario's name (a scenario file's own).
+    pub name: String,
     /// Task.
     pub task: Task,
     /// Seed.
@@ -679,7 +682,22 @@ pub fn render_demo_clip(
     out: &Path,
 ) -> Result<ClipSummary, SimError> {
     scenario.check_task(&task)?;
-    let mut env = Env::new(scenario, EnvConfig::default())?;
+    let spec = Arc::new(crate::scenario::builtin::spec(scenario)?.clone());
+    render_spec_clip(spec, task, seed, steps, out)
+}
+
+/// [`render_demo_clip`] for any scenario, a scenario file's `spec` included.
+pub fn render_spec_clip(
+    spec: Arc<ScenarioSpec>,
+    task: Task,
+    seed: u64,
+    steps: usize,
+    out: &Path,
+) -> Result<ClipSummary, SimError> {
+    spec.check_task(&task)?;
+    let name = spec.name.clone();
+    let mut env = Env::with_spec(spec, EnvConfig::default())?;
+    let scenario = env.scenario();
     let mut obs = vec![0.0f32; OBS_LEN];
     let mut sig = env.reset(seed, task, &mut obs)?;
     let mut rec = ClipRecorder::new(1);
@@ -702,6 +720,7 @@ pub fn render_demo_clip(
     Ok(ClipSummary {
         path: out.to_path_buf(),
         scenario,
+        name,
         task,
         seed,
         frames,

@@ -33,6 +33,10 @@ pub struct EvalArgs {
     /// The scenario (default: the run's; overtaking for a bare checkpoint).
     #[arg(long)]
     scenario: Option<String>,
+    /// Evaluate on a scenario file (`docs/SCENARIOS.md`) instead of the built-in
+    /// scenario; --scenario, if given, must be of its family.
+    #[arg(long)]
+    scenario_file: Option<PathBuf>,
     /// Seed of the evaluation episodes.
     #[arg(long, value_parser = super::seed, allow_negative_numbers = true, default_value_t = 7)]
     seed: u64,
@@ -133,9 +137,25 @@ pub fn task_of(target: &Target, task: Task) -> anyhow::Result<Task> {
 /// Runs `ogr eval`.
 pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let mut trained = Trained::open(&args.path)?;
-    let target = trained.target(args.scenario.as_deref())?;
+    let mut cfg = trained.sim_config()?;
+    let spec = match &args.scenario_file {
+        Some(path) => Some(super::sim::load_scenario_file(Some(path))?),
+        None => None,
+    };
+    let name = match (&args.scenario, &spec) {
+        (None, Some(spec)) => Some(super::sim::file_target(spec)),
+        (given, _) => given.clone(),
+    };
+    let target = trained.target(name.as_deref())?;
+    if let Some(spec) = spec {
+        cfg.scenario = Some(std::sync::Arc::new(spec));
+    }
     let task = args.task.map(|t| task_of(&target, t)).transpose()?;
-    let mut sim = ogr_sim::Env::new(target.scenario, trained.sim_config()?)?;
+    let shown = match &cfg.scenario {
+        Some(spec) => format!("{} (scenario file `{}`)", target.name(), spec.name),
+        None => target.name(),
+    };
+    let mut sim = ogr_sim::Env::new(target.scenario, cfg)?;
     let interval = trained.decision_interval(args.decision_interval);
     let mut driver = trial::Driver::Policy(&mut trained.policy);
     let (table, title) = match task {
@@ -164,7 +184,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
         ),
     };
     let table = table.map_err(|e| anyhow!(e))?;
-    println!("{} — {}\n", target.name(), trained.path.display());
+    println!("{shown} — {}\n", trained.path.display());
     println!("{}", table.markdown(title));
     let t = &table.times;
     println!(

@@ -13,6 +13,7 @@ pub mod registry;
 pub mod review;
 pub mod reward;
 pub mod run_backend;
+pub mod scenario;
 pub mod script;
 pub mod sim;
 pub mod train;

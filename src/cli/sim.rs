@@ -27,8 +27,11 @@ pub struct RenderArgs {
     /// A scenario as `ogr train` names it (`overtaking`, `merging`,
     /// `intersection-left`, `-straight`, `-right`), or `intersection` (default with
     /// --policy: the run's; overtaking for a bare checkpoint).
-    #[arg(long, value_parser = scenario_name, required_unless_present = "policy")]
+    #[arg(long, value_parser = scenario_name, required_unless_present_any = ["policy", "scenario_file"])]
     scenario: Option<(Scenario, Option<Turn>)>,
+    /// A scenario file instead of a built-in scenario (`docs/SCENARIOS.md`).
+    #[arg(long, conflicts_with = "scenario")]
+    scenario_file: Option<PathBuf>,
     /// Drive with a trained policy instead of the lane keeper: a run directory (its
     /// final policy) or a checkpoint directory. The policy decides greedily, with the
     /// run's executor and decision interval, and the episode is played to its end.
@@ -79,6 +82,18 @@ pub fn count(n: usize, noun: &str) -> String {
 pub fn run(cmd: SimCommand) -> anyhow::Result<ExitCode> {
     match cmd {
         SimCommand::Render(a) if a.policy.is_some() => render_policy(&a),
+        SimCommand::Render(a) if a.scenario_file.is_some() => {
+            let spec = load_scenario_file(a.scenario_file.as_deref())?;
+            let summary = ogr_sim::render::render_spec_clip(
+                std::sync::Arc::new(spec),
+                a.task,
+                a.seed,
+                a.steps as usize,
+                &a.out,
+            )?;
+            print_clip(&summary);
+            Ok(ExitCode::SUCCESS)
+        }
         SimCommand::Render(a) => {
             let Some((scenario, turn)) = a.scenario else {
                 anyhow::bail!("--scenario is required without --policy");
@@ -100,19 +115,39 @@ pub fn run(cmd: SimCommand) -> anyhow::Result<ExitCode> {
                 a.steps as usize,
                 &a.out,
             )?;
-            println!(
-                "{}: {} {} seed {}: {} over {}, {}",
-                summary.path.display(),
-                summary.scenario,
-                summary.task,
-                summary.seed,
-                count(summary.frames, "frame"),
-                count(summary.steps, "step"),
-                ended(summary.outcome)
-            );
+            print_clip(&summary);
             Ok(ExitCode::SUCCESS)
         }
     }
+}
+
+/// The one line a rendered clip's summary prints.
+fn print_clip(summary: &ogr_sim::render::ClipSummary) {
+    println!(
+        "{}: {} {} seed {}: {} over {}, {}",
+        summary.path.display(),
+        summary.name,
+        summary.task,
+        summary.seed,
+        count(summary.frames, "frame"),
+        count(summary.steps, "step"),
+        ended(summary.outcome)
+    );
+}
+
+/// The `ogr train` target name of a scenario file's family: `overtaking`, `merging`,
+/// or for an intersection `intersection-<movement of its first target task>`.
+pub fn file_target(spec: &ogr_sim::ScenarioSpec) -> String {
+    match (spec.kind(), spec.target_tasks.first().map(|t| t.mode)) {
+        (Scenario::Intersection, Some(TaskMode::Turn(t))) => format!("intersection-{}", t.name()),
+        (kind, _) => kind.name().to_string(),
+    }
+}
+
+/// The scenario file at `path`, validated; its problems, all of them, as the error.
+pub fn load_scenario_file(path: Option<&Path>) -> anyhow::Result<ogr_sim::ScenarioSpec> {
+    let path = path.ok_or_else(|| anyhow::anyhow!("no scenario file given"))?;
+    ogr_sim::scenario::file::load(path).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))
 }
 
 /// `ogr sim render --policy`: one greedy episode of the trained policy, recorded every
@@ -120,12 +155,19 @@ pub fn run(cmd: SimCommand) -> anyhow::Result<ExitCode> {
 fn render_policy(a: &RenderArgs) -> anyhow::Result<ExitCode> {
     let path = a.policy.as_deref().unwrap_or(Path::new("."));
     let mut trained = Trained::open(path)?;
-    let target = match a.scenario {
-        Some((scenario, turn)) => Target { scenario, turn },
-        None => trained.target(None)?,
+    let mut cfg = trained.sim_config()?;
+    let target = match (a.scenario, &a.scenario_file) {
+        (Some((scenario, turn)), _) => Target { scenario, turn },
+        (None, Some(path)) => {
+            let spec = load_scenario_file(Some(path))?;
+            let target = Target::parse(&file_target(&spec)).map_err(|e| anyhow::anyhow!(e))?;
+            cfg.scenario = Some(std::sync::Arc::new(spec));
+            target
+        }
+        (None, None) => trained.target(None)?,
     };
     let task = task_of(&target, a.task)?;
-    let mut sim = ogr_sim::Env::new(target.scenario, trained.sim_config()?)?;
+    let mut sim = ogr_sim::Env::new(target.scenario, cfg)?;
     let interval = trained.decision_interval(None);
     let mut recorder = ClipRecorder::new(1);
     let capture = Capture {

@@ -30,6 +30,12 @@ pub struct TrainArgs {
     /// overtaking, merging, intersection-left, intersection-straight or intersection-right.
     #[arg(long)]
     scenario: Option<String>,
+    /// Train on a scenario file (`docs/SCENARIOS.md`) instead of the built-in scenario:
+    /// its family sets --scenario (an intersection file: the movement of its first
+    /// target task), its `description` the agents' task text unless the config sets
+    /// one; its text is kept in the run's config.toml.
+    #[arg(long)]
+    scenario_file: Option<PathBuf>,
     /// The VLM backend: heuristic (embedded, no network; the default), openai
     /// (OGR_VLM_* variables) or replay (answers from a recording, see --replay). With
     /// --resume, the run's own backend unless given.
@@ -59,7 +65,7 @@ pub struct TrainArgs {
     /// Continue the run in this directory after its last completed stage (with the
     /// run's own configuration: --config, --preset, --seed, --scenario and --out are
     /// refused beside it).
-    #[arg(long, conflicts_with_all = ["config", "preset", "seed", "scenario", "out", "reward"])]
+    #[arg(long, conflicts_with_all = ["config", "preset", "seed", "scenario", "scenario_file", "out", "reward"])]
     resume: Option<PathBuf>,
     /// Wait at each stage boundary while review requests are pending.
     #[arg(long)]
@@ -107,6 +113,14 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         Target::parse(s).map_err(|e| anyhow!(e))?;
         flags.insert("scenario".into(), toml::Value::String(s.clone()));
     }
+    let scenario_file = match &args.scenario_file {
+        Some(path) => Some(lay_scenario_file(
+            &mut flags,
+            path,
+            args.scenario.as_deref(),
+        )?),
+        None => None,
+    };
     if let Some(seed) = args.seed {
         let seed = i64::try_from(seed).map_err(|_| {
             anyhow!("--seed {seed}: a seed is at most 2^63 − 1 = {} (config.toml holds it as a TOML integer)", i64::MAX)
@@ -121,7 +135,38 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         flags.insert("reward_file".into(), toml::Value::Table(record));
     }
     lay_executor(&mut flags, args)?;
-    TrainConfig::layered(base, file, flags).map_err(|e| anyhow!(e))
+    let mut cfg = TrainConfig::layered(base, file, flags).map_err(|e| anyhow!(e))?;
+    if let (Some(spec), None) = (scenario_file, &cfg.task_text) {
+        cfg.task_text = Some(spec.description);
+    }
+    Ok(cfg)
+}
+
+/// `--scenario-file`: its text and family target laid over the flags (a --scenario
+/// given beside it must be of its family); the parsed file.
+fn lay_scenario_file(
+    flags: &mut toml::Table,
+    path: &std::path::Path,
+    scenario: Option<&str>,
+) -> anyhow::Result<ogr_sim::ScenarioSpec> {
+    let spec = super::sim::load_scenario_file(Some(path))?;
+    let text = std::fs::read_to_string(path)?;
+    let target = match (scenario, spec.kind()) {
+        (Some(s), kind) => {
+            let t = Target::parse(s).map_err(|e| anyhow!(e))?;
+            if t.scenario != kind {
+                anyhow::bail!(
+                    "--scenario {s} is not of the family of {} ({kind})",
+                    path.display()
+                );
+            }
+            s.to_string()
+        }
+        (None, _) => super::sim::file_target(&spec),
+    };
+    flags.insert("scenario".into(), toml::Value::String(target));
+    flags.insert("scenario_file".into(), toml::Value::String(text));
+    Ok(spec)
 }
 
 /// `--executor` and `--ray-address` laid over a configuration's table.

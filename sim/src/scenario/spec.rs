@@ -26,7 +26,8 @@ pub struct ScenarioSpec {
     pub vehicles: Vec<NamedVehicle>,
     /// Scripted events of named vehicles.
     pub events: Vec<EventSpec>,
-    /// The task set, easiest first.
+    /// The task set the file lists, easiest first (training draws from its family's
+    /// task set; see `docs/SCENARIOS.md`).
     pub tasks: Vec<Task>,
     /// The target test's tasks (equally weighted).
     pub target_tasks: Vec<Task>,
@@ -278,25 +279,11 @@ impl ScenarioSpec {
         self.traffic.counts[density.index()]
     }
 
-    /// Checks that `task` is one of this scenario's tasks.
+    /// Checks that `task` is of this scenario's family (density × speed mode, or ×
+    /// movement for the intersection). Every such task can be built, listed in
+    /// [`ScenarioSpec::tasks`] or not: the file defines traffic for every density.
     pub fn check_task(&self, task: &Task) -> Result<(), SimError> {
-        self.kind().check_task(task)?;
-        if self.tasks.contains(task) {
-            Ok(())
-        } else {
-            Err(SimError::TaskMismatch {
-                scenario: self.name.clone(),
-                task: task.to_string(),
-                reason: format!(
-                    "its tasks are {}",
-                    self.tasks
-                        .iter()
-                        .map(Task::to_string)
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            })
-        }
+        self.kind().check_task(task)
     }
 
     /// The speed mode of `task` (the middle one for a movement).
