@@ -98,3 +98,21 @@ fn a_timed_lane_change_fires_at_its_time() {
     assert!(run[..10].iter().all(|r| r.1 == 2), "{:?}", &run[..12]);
     assert!(run[10..].iter().all(|r| r.1 == 3), "{:?}", &run[..12]);
 }
+
+#[test]
+fn the_format_doc_shows_the_example_as_shipped() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let doc = std::fs::read_to_string(root.join("docs/SCENARIOS.md")).expect("doc");
+    let file = std::fs::read_to_string(root.join("examples/scenarios/four-lane-cut-in.toml"))
+        .expect("example");
+    let shown = doc
+        .split("```toml\n")
+        .nth(1)
+        .and_then(|b| b.split("```").next())
+        .expect("a toml block");
+    let body = &file[file.find("name = ").expect("name")..];
+    assert_eq!(
+        shown, body,
+        "docs/SCENARIOS.md's example differs from the shipped file"
+    );
+}
