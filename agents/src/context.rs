@@ -47,13 +47,11 @@ impl ScenarioInfo {
         Self::new(scenario, Self::default_text(scenario))
     }
 
-    /// A short default task text for `scenario`.
+    /// The default task text for `scenario`: the `description` of its shipped
+    /// scenario file (`sim/scenarios/*.toml`; empty only if that file were broken,
+    /// which the simulator's tests rule out).
     pub fn default_text(scenario: Scenario) -> &'static str {
-        match scenario {
-            Scenario::Overtaking => "Drive along a straight multi-lane road to the goal, overtaking slower vehicles safely and efficiently while respecting the speed limit.",
-            Scenario::Merging => "Merge from the on-ramp onto the main road before the ramp ends, finding a safe gap in the main-road traffic, then drive to the goal.",
-            Scenario::Intersection => "Cross the unsignalized four-way intersection with the given movement (left, straight or right), yielding where needed, without collision and without stalling.",
-        }
+        ogr_sim::scenario::builtin::spec(scenario).map_or("", |s| s.description.as_str())
     }
 }
 

@@ -29,7 +29,7 @@ pub struct ScenarioSpec {
     /// The task set the file lists, easiest first (training draws from its family's
     /// task set; see `docs/SCENARIOS.md`).
     pub tasks: Vec<Task>,
-    /// The target test's tasks (equally weighted).
+    /// The target tasks (the built-ins: their high-density ones).
     pub target_tasks: Vec<Task>,
 }
 

@@ -158,7 +158,7 @@ fn read(r: &mut Reader, top: &Tbl) -> Option<ScenarioSpec> {
     Some(spec)
 }
 
-/// `[tasks]`: densities × (speed modes | movements), and the target test's tasks.
+/// `[tasks]`: densities × (speed modes | movements), and the target tasks.
 fn read_tasks(r: &mut Reader, top: &Tbl, kind: Scenario) -> Option<(Vec<Task>, Vec<Task>)> {
     let t = r.table(top, "tasks", "tasks", true)?;
     let second_key = if kind == Scenario::Intersection {
@@ -216,11 +216,7 @@ fn read_tasks(r: &mut Reader, top: &Tbl, kind: Scenario) -> Option<(Vec<Task>, V
     }
     let listed = r.strings(&t, "target")?;
     if listed.is_empty() {
-        r.problem(
-            t.line,
-            "tasks.target",
-            "the target test needs at least one task",
-        );
+        r.problem(t.line, "tasks.target", "list at least one target task");
     }
     let mut target = Vec::new();
     for (s, line) in listed {

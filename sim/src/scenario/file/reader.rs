@@ -4,7 +4,6 @@
 
 use super::ScenarioProblem;
 use crate::scenario::spec::Span;
-use std::ops::Range;
 use toml::de::{DeTable, DeValue};
 use toml::Spanned;
 
@@ -86,13 +85,13 @@ impl<'t> Reader<'t> {
         v
     }
 
-    /// A number (integer or float) in `range`, from a value at `field`.
+    /// A number (integer or float) in `[lo, hi]`, from a value at `field`.
     pub fn number_of(
         &mut self,
         v: &Spanned<DeValue>,
         field: &str,
-        range: Range<f64>,
-        inclusive_end: bool,
+        lo: f64,
+        hi: f64,
     ) -> Option<f64> {
         let line = self.line(v.span().start);
         let x = match v.get_ref() {
@@ -113,18 +112,8 @@ impl<'t> Reader<'t> {
             self.problem(line, field, "expected a finite number");
             return None;
         };
-        let above = if inclusive_end {
-            x > range.end
-        } else {
-            x >= range.end
-        };
-        if x < range.start || above {
-            let end = if inclusive_end { "]" } else { ")" };
-            self.problem(
-                line,
-                field,
-                format!("{x} is out of range [{}, {}{end}", range.start, range.end),
-            );
+        if x < lo || x > hi {
+            self.problem(line, field, format!("{x} is out of range [{lo}, {hi}]"));
             return None;
         }
         Some(x)
@@ -133,7 +122,7 @@ impl<'t> Reader<'t> {
     /// Required number `key` of `t` in `[lo, hi]`.
     pub fn num(&mut self, t: &Tbl, key: &str, lo: f64, hi: f64) -> Option<f64> {
         let v = self.need(t, key)?;
-        self.number_of(v, &Self::field(t, key), lo..hi, true)
+        self.number_of(v, &Self::field(t, key), lo, hi)
     }
 
     /// Required non-negative integer `key` of `t` in `[lo, hi]`.
@@ -257,8 +246,8 @@ impl<'t> Reader<'t> {
                 return None;
             }
         };
-        let lo = self.number_of(&items[0], field, min..max, true);
-        let hi = self.number_of(&items[1], field, min..max, true);
+        let lo = self.number_of(&items[0], field, min, max);
+        let hi = self.number_of(&items[1], field, min, max);
         let (lo, hi) = (lo?, hi?);
         if lo >= hi {
             self.problem(line, field, format!("low {lo} must be below high {hi}"));

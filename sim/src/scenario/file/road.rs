@@ -25,6 +25,8 @@ pub(super) struct Shape {
     pub length_m: f64,
     /// Approach length from an arm's end to its stop line (intersection) (m).
     pub approach_m: f64,
+    /// A straight road's ego lane and start station, when valid.
+    pub ego_start: Option<(usize, f64)>,
 }
 
 /// `[road]` and `[ego]`: the road (`None` when either has a problem, recorded) and its
@@ -67,6 +69,7 @@ fn straight(r: &mut Reader, t: &Tbl, e: &Tbl) -> (Option<RoadSpec>, Shape) {
         lanes: lanes.unwrap_or(8),
         length_m: length_m.unwrap_or(MAX_LENGTH),
         approach_m: MAX_LENGTH,
+        ego_start: lane.zip(start_m),
     };
     (
         straight_spec(
@@ -176,6 +179,7 @@ fn on_ramp(r: &mut Reader, t: &Tbl, e: &Tbl) -> (Option<RoadSpec>, Shape) {
         lanes: 2,
         length_m: length_m.unwrap_or(MAX_LENGTH),
         approach_m: MAX_LENGTH,
+        ego_start: None,
     };
     let spec = (|| {
         main_lanes?;
@@ -262,6 +266,7 @@ fn intersection(r: &mut Reader, t: &Tbl, e: &Tbl) -> (Option<RoadSpec>, Shape) {
             (Some(a), Some(h)) if a > h => a - h,
             _ => MAX_LENGTH,
         },
+        ego_start: None,
     };
     let spec = (|| {
         let road = IntersectionRoad {

@@ -189,3 +189,45 @@ fn no_file_panics_the_loader_or_the_builders() {
         "some harmless variants (a dropped comment) must parse"
     );
 }
+
+#[test]
+fn named_vehicles_are_unique_and_clear_of_each_other_and_the_ego() {
+    let base = builtin::text(Scenario::Overtaking);
+    let text = format!(
+        "{base}
+[[vehicle]]
+name = \"a\"
+lane = 1
+s_m = 102.0
+speed_mps = 10.0
+
+[[vehicle]]
+name = \"b\"
+lane = 0
+s_m = 150.0
+speed_mps = 10.0
+
+[[vehicle]]
+name = \"b\"
+lane = 2
+s_m = 150.0
+speed_mps = 10.0
+
+[[vehicle]]
+name = \"c\"
+lane = 0
+s_m = 153.0
+speed_mps = 10.0
+"
+    );
+    let errs = parse(&text, "v.toml").unwrap_err();
+    let has = |field: &str, what: &str| {
+        errs.0
+            .iter()
+            .any(|p| p.field == field && p.message.contains(what))
+    };
+    assert!(has("vehicle[0].s_m", "on the ego's lane 1"), "{errs}");
+    assert!(has("vehicle[2].name", "duplicate: `b`"), "{errs}");
+    assert!(has("vehicle[3].s_m", "overlaps vehicle `b`"), "{errs}");
+    assert_eq!(errs.0.len(), 3, "{errs}");
+}

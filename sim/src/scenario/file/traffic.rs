@@ -232,6 +232,17 @@ pub(super) fn read_vehicles(
             );
             continue;
         }
+        if let Some((ego_lane, ego_s)) = road
+            .ego_start
+            .filter(|&(l, s)| l == lane && (s - s_m).abs() < CAR_LENGTH + 2.0)
+        {
+            let msg = format!(
+                "on the ego's lane {ego_lane}, less than {} m from its start at {ego_s} m",
+                CAR_LENGTH + 2.0
+            );
+            r.problem(t.line, format!("{path}.s_m"), msg);
+            continue;
+        }
         if let Some((o, _)) = out
             .iter()
             .find(|(o, _)| o.lane == lane && (o.s_m - s_m).abs() < CAR_LENGTH + 1.0)
