@@ -74,6 +74,29 @@ pub struct Target {
     pub scenario: Scenario,
     /// The intersection movement, when the target is one.
     pub turn: Option<Turn>,
+    /// A scenario file's task list and target tasks, when the run trains on one
+    /// ([`TrainConfig::target`]): the tasks are restricted to them.
+    pub file: Option<(TaskSet, TaskSet)>,
+}
+
+/// A set of tasks of one family, one bit per task (density × second level).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskSet(u16);
+
+impl TaskSet {
+    /// The set holding `tasks`.
+    pub fn of(tasks: &[Task]) -> TaskSet {
+        TaskSet(tasks.iter().fold(0, |bits, t| bits | Self::bit(t)))
+    }
+
+    /// Whether `task` is in the set.
+    pub fn contains(self, task: &Task) -> bool {
+        self.0 & Self::bit(task) != 0
+    }
+
+    fn bit(task: &Task) -> u16 {
+        1 << (task.density.index() * 3 + task.mode.index())
+    }
 }
 
 impl Target {
@@ -97,7 +120,11 @@ impl Target {
             "intersection-right" => (Scenario::Intersection, Some(Turn::Right)),
             _ => return Err(ConfigError::UnknownScenario(name.to_string())),
         };
-        Ok(Target { scenario, turn })
+        Ok(Target {
+            scenario,
+            turn,
+            file: None,
+        })
     }
 
     /// The name `parse` reads back.
@@ -118,6 +145,7 @@ impl Target {
                 (Some(turn), TaskMode::Turn(m)) => m == turn,
                 _ => true,
             })
+            .filter(|t| self.file.is_none_or(|(tasks, _)| tasks.contains(t)))
             .collect()
     }
 
@@ -141,7 +169,18 @@ impl Target {
     /// The target task distribution of the baselines without a curriculum: the hardest
     /// density's tasks, equally weighted.
     pub fn target_tasks(&self) -> Vec<(Task, f64)> {
-        let tasks = self.tasks_at(Density::High);
+        let mut tasks = self.tasks_at(Density::High);
+        if let Some((_, target)) = self.file {
+            // A scenario file's own target tasks (those of this target's movement).
+            let own: Vec<Task> = self
+                .tasks()
+                .into_iter()
+                .filter(|t| target.contains(t))
+                .collect();
+            if !own.is_empty() {
+                tasks = own;
+            }
+        }
         let w = 1.0 / tasks.len() as f64;
         tasks.into_iter().map(|t| (t, w)).collect()
     }
@@ -771,9 +810,13 @@ impl TrainConfig {
         }
     }
 
-    /// The target this run trains.
+    /// The target this run trains: with a scenario file, restricted to its tasks.
     pub fn target(&self) -> Result<Target, ConfigError> {
-        Target::parse(&self.scenario)
+        let mut target = Target::parse(&self.scenario)?;
+        if let Some(spec) = self.scenario_spec() {
+            target.file = Some((TaskSet::of(&spec.tasks), TaskSet::of(&spec.target_tasks)));
+        }
+        Ok(target)
     }
 
     /// The scenario file's scenario, when the run has one (None also when its text does
@@ -797,6 +840,12 @@ impl TrainConfig {
                     spec.name,
                     spec.kind(),
                     self.scenario
+                )));
+            }
+            if target.tasks().is_empty() {
+                return Err(invalid(format!(
+                    "scenario_file `{}` lists no task of scenario = \"{}\"",
+                    spec.name, self.scenario
                 )));
             }
         }

@@ -387,8 +387,13 @@ pub fn evaluate(
     let mut rows = Vec::new();
     let mut times = DecisionTimes::default();
     for d in Density::ALL {
+        let tasks = target.tasks_at(d);
+        if tasks.is_empty() {
+            // A scenario file's target may leave a density out.
+            continue;
+        }
         let deal = Deal {
-            tasks: &target.tasks_at(d),
+            tasks: &tasks,
             episodes,
             seed,
             density: d,

@@ -157,7 +157,11 @@ fn render_policy(a: &RenderArgs) -> anyhow::Result<ExitCode> {
     let mut trained = Trained::open(path)?;
     let mut cfg = trained.sim_config()?;
     let target = match (a.scenario, &a.scenario_file) {
-        (Some((scenario, turn)), _) => Target { scenario, turn },
+        (Some((scenario, turn)), _) => Target {
+            scenario,
+            turn,
+            file: None,
+        },
         (None, Some(path)) => {
             let spec = load_scenario_file(Some(path))?;
             let target = Target::parse(&file_target(&spec)).map_err(|e| anyhow::anyhow!(e))?;

@@ -93,6 +93,11 @@ fn the_example_renders_trains_with_the_tiny_preset_and_evaluates() {
         dir.path(),
     );
     assert_eq!(code, 0, "{out}{err}");
+    // It trains and evaluates the file's tasks: densities empty to medium, no high.
+    assert!(
+        out.contains("| medium |") && !out.contains("| high |"),
+        "{out}"
+    );
     // The run keeps the file's text and its description as the agents' task text.
     let config = std::fs::read_to_string(dir.path().join("r/config.toml")).unwrap();
     assert!(config.contains("scenario_file = "), "{config}");

@@ -26,8 +26,7 @@ pub struct ScenarioSpec {
     pub vehicles: Vec<NamedVehicle>,
     /// Scripted events of named vehicles.
     pub events: Vec<EventSpec>,
-    /// The task set the file lists, easiest first (training draws from its family's
-    /// task set; see `docs/SCENARIOS.md`).
+    /// The task set the file lists, easiest first (what a run on the file trains).
     pub tasks: Vec<Task>,
     /// The target tasks (the built-ins: their high-density ones).
     pub target_tasks: Vec<Task>,
