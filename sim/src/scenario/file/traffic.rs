@@ -223,8 +223,7 @@ pub(super) fn read_vehicles(
         else {
             continue;
         };
-        if let Some((first, l)) = out.iter().find(|(o, _)| o.name == name) {
-            let _ = first;
+        if let Some((_, l)) = out.iter().find(|(o, _)| o.name == name) {
             r.problem(
                 line,
                 format!("{path}.name"),
