@@ -20,8 +20,9 @@ use ogr_policy::{Algorithm, Learner, PolicyError, Ppo, PpoConfig};
 use ogr_sandbox::Limits;
 use ogr_sim::env::Controller;
 use ogr_sim::scenario::{Density, TaskMode, Turn};
-use ogr_sim::{EnvConfig, Scenario, Task, ACTION_DIMS};
+use ogr_sim::{EnvConfig, Scenario, ScenarioSpec, Task, ACTION_DIMS};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 mod layers;
 pub use layers::{merge, UserFile};
@@ -76,6 +77,29 @@ pub struct Target {
     pub scenario: Scenario,
     /// The intersection movement, when the target is one.
     pub turn: Option<Turn>,
+    /// A scenario file's task list and target tasks, when the run trains on one
+    /// ([`TrainConfig::target`]): the tasks are restricted to them.
+    pub file: Option<(TaskSet, TaskSet)>,
+}
+
+/// A set of tasks of one family, one bit per task (density × second level).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskSet(u16);
+
+impl TaskSet {
+    /// The set holding `tasks`.
+    pub fn of(tasks: &[Task]) -> TaskSet {
+        TaskSet(tasks.iter().fold(0, |bits, t| bits | Self::bit(t)))
+    }
+
+    /// Whether `task` is in the set.
+    pub fn contains(self, task: &Task) -> bool {
+        self.0 & Self::bit(task) != 0
+    }
+
+    fn bit(task: &Task) -> u16 {
+        1 << (task.density.index() * 3 + task.mode.index())
+    }
 }
 
 impl Target {
@@ -99,7 +123,11 @@ impl Target {
             "intersection-right" => (Scenario::Intersection, Some(Turn::Right)),
             _ => return Err(ConfigError::UnknownScenario(name.to_string())),
         };
-        Ok(Target { scenario, turn })
+        Ok(Target {
+            scenario,
+            turn,
+            file: None,
+        })
     }
 
     /// The name `parse` reads back.
@@ -120,6 +148,7 @@ impl Target {
                 (Some(turn), TaskMode::Turn(m)) => m == turn,
                 _ => true,
             })
+            .filter(|t| self.file.is_none_or(|(tasks, _)| tasks.contains(t)))
             .collect()
     }
 
@@ -143,7 +172,18 @@ impl Target {
     /// The target task distribution of the baselines without a curriculum: the hardest
     /// density's tasks, equally weighted.
     pub fn target_tasks(&self) -> Vec<(Task, f64)> {
-        let tasks = self.tasks_at(Density::High);
+        let mut tasks = self.tasks_at(Density::High);
+        if let Some((_, target)) = self.file {
+            // A scenario file's own target tasks (those of this target's movement).
+            let own: Vec<Task> = self
+                .tasks()
+                .into_iter()
+                .filter(|t| target.contains(t))
+                .collect();
+            if !own.is_empty() {
+                tasks = own;
+            }
+        }
         let w = 1.0 / tasks.len() as f64;
         tasks.into_iter().map(|t| (t, w)).collect()
     }
@@ -430,6 +470,11 @@ pub struct TrainConfig {
     /// The task text the agents read; the scenario's default when absent.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task_text: Option<String>,
+    /// A scenario file's text (`docs/SCENARIOS.md`, `ogr train --scenario-file`) built
+    /// instead of the built-in scenario of `scenario`'s family; kept in the run's
+    /// configuration, so a resume, an evaluation and every branch build the same roads.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scenario_file: Option<String>,
     /// Master seed: every branch, episode and agent call derives from it.
     pub seed: u64,
     /// Stage cadence.
@@ -637,6 +682,7 @@ impl TrainConfig {
             method: Method::Ogr,
             scenario: "overtaking".into(),
             task_text: None,
+            scenario_file: None,
             seed: 7,
             schedule: Schedule {
                 total_episodes: 5000,
@@ -761,14 +807,45 @@ impl TrainConfig {
         }
     }
 
-    /// The target this run trains.
+    /// The target this run trains: with a scenario file, restricted to its tasks.
     pub fn target(&self) -> Result<Target, ConfigError> {
-        Target::parse(&self.scenario)
+        let mut target = Target::parse(&self.scenario)?;
+        if let Some(spec) = self.scenario_spec() {
+            target.file = Some((TaskSet::of(&spec.tasks), TaskSet::of(&spec.target_tasks)));
+        }
+        Ok(target)
+    }
+
+    /// The scenario file's scenario, when the run has one (None also when its text does
+    /// not parse, which [`TrainConfig::validate`] refuses).
+    pub fn scenario_spec(&self) -> Option<Arc<ScenarioSpec>> {
+        let text = self.scenario_file.as_deref()?;
+        ogr_sim::scenario::file::parse(text, "scenario_file")
+            .ok()
+            .map(Arc::new)
     }
 
     /// Checks the values a run cannot start with.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        self.target()?;
+        let target = self.target()?;
+        if let Some(text) = &self.scenario_file {
+            let spec = ogr_sim::scenario::file::parse(text, "scenario_file")
+                .map_err(|e| invalid(e.to_string().trim_end().to_string()))?;
+            if spec.kind() != target.scenario {
+                return Err(invalid(format!(
+                    "scenario_file `{}` is of the {} family, but scenario = \"{}\"",
+                    spec.name,
+                    spec.kind(),
+                    self.scenario
+                )));
+            }
+            if target.tasks().is_empty() {
+                return Err(invalid(format!(
+                    "scenario_file `{}` lists no task of scenario = \"{}\"",
+                    spec.name, self.scenario
+                )));
+            }
+        }
         self.schedule.check()?;
         let positive = [
             ("branches", self.branches as usize),
@@ -886,6 +963,7 @@ impl TrainConfig {
             },
             observation: self.observation.layout(),
             lane_change_gap_check: self.lane_change_gap_check,
+            scenario: self.scenario_spec(),
             ..EnvConfig::default()
         }
     }

@@ -8,11 +8,12 @@ use crate::geometry::{heading_vec, to_local, Vec2};
 use crate::mpc::{Mpc, MpcConfig};
 use crate::observation::{self, Layout};
 use crate::road::LaneKind;
-use crate::scenario::{self, Scenario, ScenarioOptions, Task, LANE_WIDTH};
+use crate::scenario::{self, Scenario, ScenarioOptions, ScenarioSpec, Task, LANE_WIDTH};
 use crate::signals::{self, Signal, Signals, StepFacts};
 use crate::world::{Outcome, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use std::sync::Arc;
 
 /// Which low-level controller turns the decoded action into inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -42,6 +43,9 @@ pub struct EnvConfig {
     /// ([`gap_accepted`]). Not the paper's executor, which changes lanes as told: off by
     /// default.
     pub lane_change_gap_check: bool,
+    /// A scenario file's scenario to build instead of the built-in one [`Env::new`]
+    /// names (its family must be that one).
+    pub scenario: Option<Arc<ScenarioSpec>>,
 }
 
 impl Default for EnvConfig {
@@ -54,6 +58,7 @@ impl Default for EnvConfig {
             ego_present: true,
             observation: Layout::default(),
             lane_change_gap_check: false,
+            scenario: None,
         }
     }
 }
@@ -86,6 +91,7 @@ pub struct EpisodeStats {
 #[derive(Debug)]
 pub struct Env {
     scenario: Scenario,
+    spec: Arc<ScenarioSpec>,
     cfg: EnvConfig,
     mpc: Mpc,
     world: Option<World>,
@@ -103,12 +109,30 @@ pub struct Env {
 }
 
 impl Env {
-    /// A new environment for `scenario`.
+    /// A new environment for built-in `scenario` (its shipped file), or for the
+    /// scenario file `cfg.scenario` of that family.
     pub fn new(scenario: Scenario, cfg: EnvConfig) -> Result<Env, SimError> {
+        let spec = match &cfg.scenario {
+            Some(spec) if spec.kind() == scenario => spec.clone(),
+            Some(spec) => {
+                return Err(SimError::Build(format!(
+                    "scenario file `{}` is of the {} family, not {scenario}",
+                    spec.name,
+                    spec.kind()
+                )))
+            }
+            None => Arc::new(scenario::builtin::spec(scenario)?.clone()),
+        };
+        Self::with_spec(spec, cfg)
+    }
+
+    /// A new environment for the scenario `spec` (a scenario file's).
+    pub fn with_spec(spec: Arc<ScenarioSpec>, cfg: EnvConfig) -> Result<Env, SimError> {
         let mpc = Mpc::new(cfg.mpc.clone())?;
         let n = cfg.mpc.horizon;
         Ok(Env {
-            scenario,
+            scenario: spec.kind(),
+            spec,
             mpc,
             world: None,
             task: None,
@@ -126,9 +150,14 @@ impl Env {
         })
     }
 
-    /// The scenario.
+    /// The scenario's family (the built-in it resembles: its task kinds).
     pub fn scenario(&self) -> Scenario {
         self.scenario
+    }
+
+    /// The scenario this environment builds.
+    pub fn spec(&self) -> &ScenarioSpec {
+        &self.spec
     }
 
     /// The task of the current episode.
@@ -204,7 +233,7 @@ impl Env {
     pub fn reset(&mut self, seed: u64, task: Task, obs: &mut [f32]) -> Result<Signals, SimError> {
         self.check_buffer(obs)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let mut layout = scenario::build(self.scenario, &task, &self.cfg.options, &mut rng)?;
+        let mut layout = scenario::build_spec(&self.spec, &task, &self.cfg.options, &mut rng)?;
         if let Some(m) = self.cfg.max_steps {
             layout.max_steps = m;
         }
