@@ -63,6 +63,57 @@ fn train_then_eval_then_inspect() {
     assert!(out.contains("| high |"), "{out}");
     assert!(out.contains("simulation"), "{out}");
     let dir = tmp.path().join("r");
+    // Where the result is: the summary names the checkpoint, the report and the
+    // commands; the memory keeps the final table as printed, and every in-training
+    // test its mean return.
+    let c = rusqlite::Connection::open(dir.join("memory.sqlite")).unwrap();
+    let (checkpoint, rows): (String, Vec<String>) = {
+        let mut st = c
+            .prepare("SELECT checkpoint, density, success_rate, collision_rate, timeout_rate, episodes FROM final_evaluations WHERE policy = 'final' ORDER BY id")
+            .unwrap();
+        let rows: Vec<(String, String)> = st
+            .query_map([], |r| {
+                Ok((
+                    r.get(0)?,
+                    format!(
+                        "| {} | {:.1} | {:.1} | {:.1} | {} |",
+                        r.get::<_, String>(1)?,
+                        100.0 * r.get::<_, f64>(2)?,
+                        100.0 * r.get::<_, f64>(3)?,
+                        100.0 * r.get::<_, f64>(4)?,
+                        r.get::<_, u32>(5)?
+                    ),
+                ))
+            })
+            .unwrap()
+            .map(Result::unwrap)
+            .collect();
+        (rows[0].0.clone(), rows.into_iter().map(|r| r.1).collect())
+    };
+    assert_eq!(rows.len(), 4);
+    for row in &rows {
+        assert!(out.contains(row.as_str()), "{row} not in\n{out}");
+    }
+    assert!(checkpoint.starts_with("checkpoints/stage"), "{checkpoint}");
+    assert!(
+        out.contains(&format!("final policy: {}", dir.join(&checkpoint).display()))
+            || out.contains(&format!("final policy: r/{checkpoint}")),
+        "{out}"
+    );
+    for line in ["report:       ", "ogr eval ", "ogr sim render --policy "] {
+        assert!(out.contains(line), "{line} missing in\n{out}");
+    }
+    let returns: Vec<f64> = c
+        .prepare("SELECT mean_return FROM evaluations")
+        .unwrap()
+        .query_map([], |r| r.get(0))
+        .unwrap()
+        .map(Result::unwrap)
+        .collect();
+    assert!(
+        !returns.is_empty() && returns.iter().all(|r| *r != 0.0 && r.is_finite()),
+        "{returns:?}"
+    );
     for f in [
         "config.toml",
         "memory.sqlite",

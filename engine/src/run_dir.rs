@@ -13,7 +13,8 @@
 //!   checkpoints/initial/     the untrained policy (seeded)
 //!   checkpoints/stage2/branch1/
 //!   clips/stage2/branch1-clip0.gif, branch1-clip0-frame0.png, …
-//!   jobs/stage2/branch1/     the branch's job: files in, and out/ (branch::job)
+//!   jobs/stage2/branch1/     the branch's job: files in, and out/ (branch::job); read
+//!                            only while its stage runs (deletable once the run ends)
 //!   logs/stage2/branch1/     metrics.csv and events.out.tfevents.* (one row per update)
 //!   report.md, plots/*.png   written at the end (and rewritten after each stage)
 //!   plots/*.svg              the same plots as vector images

@@ -15,6 +15,7 @@ use crate::train_config::Target;
 use ogr_agents::context::ClipInfo;
 use ogr_agents::tasks::TaskMetrics;
 use ogr_policy::{ActMode, Learner, PolicyError};
+use ogr_sandbox::{EvalError, Frame, FrameBuilder, Registry, RewardProgram};
 use ogr_sim::env::lane_keeping_driver;
 use ogr_sim::render::ClipRecorder;
 use ogr_sim::scenario::Density;
@@ -123,6 +124,77 @@ pub struct Capture<'a> {
     pub key_frames: usize,
 }
 
+/// A reward program that sums the return of trial episodes (a branch's own reward, so
+/// that its in-training test reports a mean return): evaluated on every simulation
+/// step, as in training, without any effect on the driver's actions.
+pub struct TrialReward {
+    builder: FrameBuilder,
+    frame: Frame,
+    program: RewardProgram,
+    ret: f64,
+    failed: bool,
+}
+
+impl TrialReward {
+    /// `program`, compiled against `registry`, scoring trial episodes.
+    pub fn new(registry: &Registry, program: RewardProgram) -> Result<TrialReward, EvalError> {
+        Ok(TrialReward {
+            builder: FrameBuilder::new(registry)?,
+            frame: Frame::defaults(registry),
+            program,
+            ret: 0.0,
+            failed: false,
+        })
+    }
+
+    fn observe(&mut self, signals: &Signals) {
+        if self.failed {
+            return;
+        }
+        match self
+            .builder
+            .fill(&signals.0, &mut self.frame)
+            .and_then(|()| self.program.evaluate(&self.frame))
+        {
+            Ok(r) => self.ret += r,
+            Err(_) => self.failed = true,
+        }
+    }
+
+    /// The return summed since the last call, `None` when the reward failed on a step
+    /// of it (the episode itself is played out all the same).
+    fn take(&mut self) -> Option<f64> {
+        let r = (!self.failed).then_some(self.ret);
+        (self.ret, self.failed) = (0.0, false);
+        r
+    }
+
+    /// Plays one episode as [`play`] does and its return under this reward.
+    pub fn play(
+        &mut self,
+        driver: &mut Driver<'_>,
+        sim: &mut SimEnv,
+        task: Task,
+        seed: u64,
+        decision_interval: usize,
+        times: &mut DecisionTimes,
+    ) -> Result<(TrialEpisode, Option<f64>), TrialError> {
+        self.take();
+        let ep = play_with(driver, sim, task, seed, decision_interval, None, Some(self), times)?;
+        Ok((ep, self.take()))
+    }
+}
+
+/// The mean of the returns that were scored (0 when none was).
+pub fn mean_return(returns: &[Option<f64>]) -> f64 {
+    let scored: Vec<f64> = returns.iter().flatten().copied().collect();
+    if scored.is_empty() {
+        0.0
+    } else {
+        scored.iter().sum::<f64>() / scored.len() as f64
+    }
+}
+
 /// Plays one episode of `task` from `seed`, the driver deciding every
 /// `decision_interval` simulation steps; renders into `capture` when given.
 pub fn play(
@@ -131,7 +203,21 @@ pub fn play(
     task: Task,
     seed: u64,
     decision_interval: usize,
+    capture: Option<Capture<'_>>,
+    times: &mut DecisionTimes,
+) -> Result<TrialEpisode, TrialError> {
+    play_with(driver, sim, task, seed, decision_interval, capture, None, times)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn play_with(
+    driver: &mut Driver<'_>,
+    sim: &mut SimEnv,
+    task: Task,
+    seed: u64,
+    decision_interval: usize,
     mut capture: Option<Capture<'_>>,
+    mut reward: Option<&mut TrialReward>,
     times: &mut DecisionTimes,
 ) -> Result<TrialEpisode, TrialError> {
     let mut obs = vec![0.0f32; sim.observation_len()];
@@ -159,6 +245,9 @@ pub fn play(
             c.recorder.record(sim);
         }
         let s = &step.signals;
+        if let Some(r) = reward.as_deref_mut() {
+            r.observe(s);
+        }
         steps += 1;
         speed_ratio += s.get(Signal::EgoSpeed) / s.get(Signal::SpeedLimit).max(1e-9);
         jerk += s.get(Signal::EgoJerk).abs();

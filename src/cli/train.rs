@@ -276,8 +276,9 @@ fn summary(rd: &RunDir) -> anyhow::Result<String> {
         .last()
         .map_or(String::new(), ToString::to_string);
     Ok(format!(
-        "\nfinal policy: {}\nreport:       {}\nevaluate it:  ogr eval {dir} [--task {hardest}]\nwatch it:     ogr sim render --policy {dir} --task {hardest} --out policy.gif\nits story:    ogr inspect {dir}\n",
+        "\nfinal policy: {}\nits table:    above, in {} § Evaluation and in memory.sqlite (table final_evaluations)\nreport:       {}\nevaluate it:  ogr eval {dir} [--task {hardest}]\nwatch it:     ogr sim render --policy {dir} --task {hardest} --out policy.gif\nits story:    ogr inspect {dir}\n",
         policy.display(),
+        rd.report().display(),
         rd.report().display()
     ))
 }

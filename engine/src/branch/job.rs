@@ -119,6 +119,9 @@ pub struct BranchOutput {
     pub test: Vec<EpisodeRecord>,
     /// The task it was tested on.
     pub test_task: String,
+    /// The test's mean return under the branch's reward.
+    #[serde(default)]
+    pub test_return: f64,
     /// The target test, one row per target task.
     pub target_test: Vec<TaskMetrics>,
     /// The target test's episodes (the clips are chosen among them).
@@ -180,6 +183,7 @@ impl BranchOutput {
             episodes: r.episodes,
             test: r.test.iter().map(EpisodeRecord::of).collect(),
             test_task: r.test_task.clone(),
+            test_return: r.test_return,
             target_test: r.target_test.clone(),
             target_episodes: r.target_episodes.iter().map(EpisodeRecord::of).collect(),
             clips: r
@@ -233,6 +237,7 @@ impl BranchOutput {
             episodes: self.episodes,
             test,
             test_task: self.test_task,
+            test_return: self.test_return,
             target_test: self.target_test,
             target_episodes,
             clips,

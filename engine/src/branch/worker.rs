@@ -15,7 +15,9 @@ use crate::run_dir::RunDir;
 use crate::scalars::{BranchLog, ScalarLogError, UpdateRecord};
 use crate::seeds::{derive_seed, CallItem, TARGET_TEST_STREAM};
 use crate::train_config::{ConfigError, Target, TrainConfig};
-use crate::trial::{self, Capture, DecisionTimes, Driver, TargetTest, TrialEpisode, TrialError};
+use crate::trial::{
+    self, Capture, DecisionTimes, Driver, TargetTest, TrialEpisode, TrialError, TrialReward,
+};
 use ogr_agents::agents::Agents;
 use ogr_agents::context::{CurriculumAnalystContext, CurriculumGeneratorContext, ScenarioInfo};
 use ogr_agents::tasks::{Curriculum, TaskMetrics, TaskWeight};
@@ -92,6 +94,9 @@ pub struct BranchRun {
     pub test: Vec<TrialEpisode>,
     /// That task.
     pub test_task: String,
+    /// The in-training test's mean return under the branch's reward (over the
+    /// episodes on which the reward could be evaluated; 0 when none could).
+    pub test_return: f64,
     /// The target test, one row per target task (empty without one).
     pub target_test: Vec<TaskMetrics>,
     /// The target test's episodes (the clips are chosen among them).
@@ -122,6 +127,7 @@ impl BranchRun {
             episodes: 0,
             test: Vec::new(),
             test_task: String::new(),
+            test_return: 0.0,
             target_test: Vec::new(),
             target_episodes: Vec::new(),
             clips: Vec::new(),
@@ -291,18 +297,25 @@ impl<'a> BranchWorker<'a> {
         out.test_task = task.to_string();
         let mut sim = self.sim()?;
         let mut times = DecisionTimes::default();
+        let mut scorer = TrialReward::new(
+            registry,
+            RewardProgram::compile(&src, registry, &cfg.limits)?,
+        )?;
+        let mut returns = Vec::new();
         for i in 0..cfg.test_episodes {
             let seed = derive_seed(cfg.seed, s, b, CallItem::TestEpisode(i));
-            out.test.push(trial::play(
+            let (episode, ret) = scorer.play(
                 &mut Driver::Policy(&mut policy),
                 &mut sim,
                 task,
                 seed,
                 cfg.decision_interval,
-                None,
                 &mut times,
-            )?);
+            )?;
+            out.test.push(episode);
+            returns.push(ret);
         }
+        out.test_return = trial::mean_return(&returns);
         let target = target_test(cfg, &self.target, s, &mut policy, &mut sim, &mut times)?;
         out.target_test = target.rows;
         out.target_episodes = target.episodes;

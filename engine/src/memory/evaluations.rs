@@ -1,6 +1,7 @@
 //! The `evaluations` and `target_tests` tables: each branch's in-training test (on its
 //! curriculum's hardest task, with the mean clip score) and the target tests (one row
-//! per target task, of a branch or of the policy a stage started from).
+//! per target task, of a branch or of the policy a stage started from), and the
+//! `final_evaluations` a finished run ends with.
 
 use super::{Memory, MemoryError, RunId};
 use crate::trial::{outcome_letters, TrialEpisode};
@@ -12,7 +13,7 @@ use rusqlite::{params, params_from_iter, Row};
 const METRICS: &str = "task, episodes, success_rate, collision_rate, timeout_rate, off_road_rate";
 
 /// The metrics in a row that starts with the [`METRICS`] columns (`mean_return` 0: a
-/// target test does not record returns).
+/// target test and a final evaluation do not record returns).
 fn metrics_of(r: &Row<'_>) -> rusqlite::Result<TaskMetrics> {
     Ok(TaskMetrics {
         task: r.get(0)?,
@@ -164,5 +165,77 @@ impl Memory {
             params![run.0, stage, branch],
             metrics_of,
         )
+    }
+
+    /// Records the evaluation a run ends with, replacing any earlier one of the run
+    /// (a finished run evaluated again): for each table, which policy it is
+    /// (`"final"`, `"untrained"`), that policy's checkpoint relative to the run
+    /// directory, and its rows (one per density).
+    pub fn record_final_evaluation(
+        &self,
+        run: RunId,
+        tables: &[(&str, &str, &[TaskMetrics])],
+    ) -> Result<(), MemoryError> {
+        let mut c = self.conn();
+        let tx = c.transaction().map_err(|e| self.err(e))?;
+        tx.execute(
+            "DELETE FROM final_evaluations WHERE run_id = ?1",
+            params![run.0],
+        )
+        .map_err(|e| self.err(e))?;
+        for (policy, checkpoint, rows) in tables {
+            for m in *rows {
+                tx.execute(
+                    "INSERT INTO final_evaluations (run_id, policy, checkpoint, density, episodes,
+                     success_rate, collision_rate, timeout_rate, off_road_rate)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                    params![
+                        run.0,
+                        policy,
+                        checkpoint,
+                        m.task,
+                        m.episodes,
+                        m.success_rate,
+                        m.collision_rate,
+                        m.timeout_rate,
+                        m.off_road_rate
+                    ],
+                )
+                .map_err(|e| self.err(e))?;
+            }
+        }
+        tx.commit().map_err(|e| self.err(e))
+    }
+
+    /// The final evaluation of `policy` (`"final"`, `"untrained"`): its checkpoint and
+    /// its rows in the order recorded; `None` when the run has not ended with one.
+    pub fn final_evaluation(
+        &self,
+        run: RunId,
+        policy: &str,
+    ) -> Result<Option<(String, Vec<TaskMetrics>)>, MemoryError> {
+        let rows: Vec<(String, TaskMetrics)> = self.rows(
+            "SELECT checkpoint, density, episodes, success_rate, collision_rate, timeout_rate,
+             off_road_rate FROM final_evaluations WHERE run_id = ?1 AND policy = ?2 ORDER BY id",
+            params![run.0, policy],
+            |r| {
+                Ok((
+                    r.get(0)?,
+                    TaskMetrics {
+                        task: r.get(1)?,
+                        episodes: r.get(2)?,
+                        success_rate: r.get(3)?,
+                        collision_rate: r.get(4)?,
+                        timeout_rate: r.get(5)?,
+                        off_road_rate: r.get(6)?,
+                        mean_return: 0.0,
+                    },
+                ))
+            },
+        )?;
+        let Some(checkpoint) = rows.first().map(|r| r.0.clone()) else {
+            return Ok(None);
+        };
+        Ok(Some((checkpoint, rows.into_iter().map(|r| r.1).collect())))
     }
 }

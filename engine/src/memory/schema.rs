@@ -86,6 +86,16 @@ pub(super) const MIGRATIONS: &[&str] = &[
     r#"
     ALTER TABLE target_tests ADD COLUMN outcomes TEXT;
     "#,
+    // v6: the evaluation a finished run ends with (`report.md`'s table), per density:
+    // of the final policy (`policy` 'final', its checkpoint relative to the run
+    // directory) and of the untrained one ('untrained').
+    r#"
+    CREATE TABLE final_evaluations (
+        id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL REFERENCES runs(id),
+        policy TEXT NOT NULL, checkpoint TEXT NOT NULL, density TEXT NOT NULL,
+        episodes INTEGER NOT NULL, success_rate REAL NOT NULL, collision_rate REAL NOT NULL,
+        timeout_rate REAL NOT NULL, off_road_rate REAL NOT NULL);
+    "#,
 ];
 
 /// The schema's migrations, oldest first (for tests that build an older file).

@@ -56,7 +56,10 @@ impl Loop<'_> {
                 self.fault(s, Some(r.branch), "branch-failed", why.clone())?;
             }
             if let (None, Some(policy)) = (&r.failure, &r.policy) {
-                let metrics = trial::metrics(&r.test_task, &r.test);
+                let metrics = TaskMetrics {
+                    mean_return: r.test_return,
+                    ..trial::metrics(&r.test_task, &r.test)
+                };
                 let mean_score = self.score_clips(s, r)?;
                 self.memory
                     .record_evaluation(self.run, s, r.branch, &metrics, mean_score)?;

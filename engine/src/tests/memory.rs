@@ -410,3 +410,56 @@ fn concurrent_first_opens_migrate_once() {
     let m = Memory::open(&path).unwrap();
     assert!(m.check_consistency().unwrap().is_empty());
 }
+
+#[test]
+fn a_final_evaluation_round_trips_replaces_an_earlier_one_and_reaches_an_old_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.db");
+    // A file of the schema before final evaluations (v5) gains the table on open.
+    {
+        let c = rusqlite::Connection::open(&path).unwrap();
+        for m in &crate::memory::migrations()[..5] {
+            c.execute_batch(m).unwrap();
+        }
+        c.pragma_update(None, "user_version", 5).unwrap();
+    }
+    let m = Memory::open(&path).unwrap();
+    let run = m.start_run("r", "overtaking", 7, "{}").unwrap();
+    assert_eq!(m.final_evaluation(run, "final").unwrap(), None);
+    let row = |density: &str, sr: f64| ogr_agents::tasks::TaskMetrics {
+        task: density.into(),
+        episodes: 40,
+        success_rate: sr,
+        collision_rate: 1.0 - sr,
+        timeout_rate: 0.0,
+        off_road_rate: 0.25 * (1.0 - sr),
+        mean_return: 0.0,
+    };
+    let first = vec![row("empty", 1.0), row("high", 0.5)];
+    let untrained = vec![row("empty", 0.1), row("high", 0.0)];
+    m.record_final_evaluation(
+        run,
+        &[
+            ("final", "checkpoints/stage2/branch1", &first),
+            ("untrained", "checkpoints/initial", &untrained),
+        ],
+    )
+    .unwrap();
+    assert_eq!(
+        m.final_evaluation(run, "final").unwrap(),
+        Some(("checkpoints/stage2/branch1".to_string(), first))
+    );
+    assert_eq!(
+        m.final_evaluation(run, "untrained").unwrap(),
+        Some(("checkpoints/initial".to_string(), untrained.clone()))
+    );
+    // Evaluated again, the run keeps the last evaluation only.
+    let again = vec![row("empty", 0.9)];
+    m.record_final_evaluation(run, &[("final", "checkpoints/stage4/branch0", &again)])
+        .unwrap();
+    assert_eq!(
+        m.final_evaluation(run, "final").unwrap(),
+        Some(("checkpoints/stage4/branch0".to_string(), again))
+    );
+    assert_eq!(m.final_evaluation(run, "untrained").unwrap(), None);
+}

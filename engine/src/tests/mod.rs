@@ -6,3 +6,4 @@ mod fixtures;
 mod memory;
 mod reward_trial;
 mod run_view;
+mod trial_reward;
