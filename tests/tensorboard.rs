@@ -45,7 +45,7 @@ fn tensorboard_reads_every_branch_of_every_stage_as_a_run() {
     let tmp = tempfile::tempdir().unwrap();
     let rd = RunDir::new(tmp.path().join("run"));
     for (stage, branch) in [(1, 0), (1, 1), (2, 0)] {
-        let mut log = BranchLog::create(&rd.logs(stage, branch), &["progress".into()]).unwrap();
+        let mut log = BranchLog::create(&rd.logs(stage, branch), &["progress".into()], 0).unwrap();
         for k in 1..=3u64 {
             log.update(
                 &UpdateRecord {
@@ -60,6 +60,8 @@ fn tensorboard_reads_every_branch_of_every_stage_as_a_run() {
             .unwrap();
         }
     }
+    // Stage 1 chose branch 1: its run's name says so.
+    rd.mark_chosen_logs(1, Some(1)).unwrap();
     let reader = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/read_tfevents.py");
     let out = Command::new(venv_python())
         .arg(&reader)
@@ -77,14 +79,14 @@ fn tensorboard_reads_every_branch_of_every_stage_as_a_run() {
         names,
         [
             "run/logs/stage1/branch0",
-            "run/logs/stage1/branch1",
+            "run/logs/stage1/branch1-chosen",
             "run/logs/stage2/branch0"
         ]
     );
     let b0 = &runs["run/logs/stage1/branch0"];
     assert_eq!(
-        b0["train/entropy"],
-        serde_json::json!([[1100, 1.75], [1200, 1.5], [1300, 1.25]])
+        b0["train/entropy_loss"],
+        serde_json::json!([[1100, -1.75], [1200, -1.5], [1300, -1.25]])
     );
     assert_eq!(
         b0["rollout/ep_rew_mean"],
@@ -95,7 +97,7 @@ fn tensorboard_reads_every_branch_of_every_stage_as_a_run() {
         serde_json::json!([1300, 1.0])
     );
     assert_eq!(
-        runs["run/logs/stage1/branch1"]["rollout/collision_rate"][0],
+        runs["run/logs/stage1/branch1-chosen"]["rollout/collision_rate"][0],
         serde_json::json!([1100, 1.0])
     );
     assert_eq!(

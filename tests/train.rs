@@ -138,10 +138,27 @@ fn train_then_eval_then_inspect() {
         report.contains("![learning](plots/learning.png)"),
         "{report}"
     );
-    for stage in 1..=2 {
+    let rd = ogr_engine::run_dir::RunDir::new(&dir);
+    for stage in 1..=2i64 {
         for branch in 0..2 {
-            check_branch_logs(&dir.join(format!("logs/stage{stage}/branch{branch}")));
+            check_branch_logs(&rd.branch_logs(stage as u32, branch));
         }
+        // TensorBoard's run names (the directories) mark the branch the stage chose.
+        let chosen: Option<i64> = c
+            .query_row(
+                "SELECT chosen_branch FROM stages WHERE stage = ?1",
+                [stage],
+                |r| r.get(0),
+            )
+            .unwrap();
+        let mut marked: Vec<String> = std::fs::read_dir(dir.join(format!("logs/stage{stage}")))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with("-chosen"))
+            .collect();
+        marked.sort();
+        let expected: Vec<String> = chosen.map(|b| format!("branch{b}-chosen")).into_iter().collect();
+        assert_eq!(marked, expected, "stage {stage}");
     }
     let gifs = std::fs::read_dir(dir.join("clips/stage1"))
         .unwrap()
@@ -251,9 +268,12 @@ fn check_branch_logs(logs: &Path) {
         "time/episodes",
         "rollout/ep_rew_mean",
         "rollout/success_rate",
-        "train/policy_loss",
+        "time/fps",
+        "train/policy_gradient_loss",
         "train/approx_kl",
-        "train/entropy",
+        "train/entropy_loss",
+        "train/clip_fraction",
+        "train/learning_rate",
         "train/explained_variance",
     ] {
         assert!(

@@ -15,16 +15,28 @@
 //!   clips/stage2/branch1-clip0.gif, branch1-clip0-frame0.png, …
 //!   jobs/stage2/branch1/     the branch's job: files in, and out/ (branch::job); read
 //!                            only while its stage runs (deletable once the run ends)
-//!   logs/stage2/branch1/     metrics.csv and events.out.tfevents.* (one row per update)
+//!   logs/stage2/branch1/     metrics.csv and events.out.tfevents.* (one row per update);
+//!                            `branch1-chosen/` once stage 2 chose branch 1
 //!   report.md, plots/*.png   written at the end (and rewritten after each stage)
 //!   plots/*.svg              the same plots as vector images
 //! ```
 
+use crate::files::{io, FileError};
 use crate::memory::{Memory, MemoryError, RunId};
 use crate::reward_file::RewardLanguage;
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
+
+/// The suffix that marks the log directory of a stage's chosen branch.
+const CHOSEN: &str = "-chosen";
+
+/// `dir` with the chosen branch's mark.
+fn chosen_mark(dir: &Path) -> PathBuf {
+    let mut name = dir.file_name().unwrap_or_default().to_os_string();
+    name.push(CHOSEN);
+    dir.with_file_name(name)
+}
 
 /// Why a run directory could not be locked for writing.
 #[derive(Debug, thiserror::Error)]
@@ -172,12 +184,57 @@ impl RunDir {
         self.root.join("clips").join(format!("stage{stage}"))
     }
 
-    /// A branch's scalar logs (`metrics.csv`, TensorBoard events).
+    /// Where a branch writes its scalar logs (`metrics.csv`, TensorBoard events).
     pub fn logs(&self, stage: u32, branch: u32) -> PathBuf {
         self.root
             .join("logs")
             .join(format!("stage{stage}"))
             .join(format!("branch{branch}"))
+    }
+
+    /// Where a branch's scalar logs are read: [`RunDir::logs`], or with the mark of
+    /// the branch its stage chose ([`RunDir::mark_chosen_logs`]).
+    pub fn branch_logs(&self, stage: u32, branch: u32) -> PathBuf {
+        let marked = chosen_mark(&self.logs(stage, branch));
+        if marked.is_dir() {
+            marked
+        } else {
+            self.logs(stage, branch)
+        }
+    }
+
+    /// Renames the log directory of the branch stage `stage` chose to
+    /// `branch<b>-chosen`, so that TensorBoard's run names (their directories) mark it,
+    /// and takes the mark off any other (left by an attempt of the stage a killed run
+    /// made: a fresh `branch<b>` replaces a stale marked one).
+    pub fn mark_chosen_logs(&self, stage: u32, chosen: Option<u32>) -> Result<(), FileError> {
+        let dir = self.root.join("logs").join(format!("stage{stage}"));
+        let Ok(entries) = std::fs::read_dir(&dir) else {
+            return Ok(());
+        };
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let Some(b) = name
+                .strip_prefix("branch")
+                .and_then(|n| n.strip_suffix(CHOSEN))
+                .and_then(|n| n.parse::<u32>().ok())
+            else {
+                continue;
+            };
+            let plain = self.logs(stage, b);
+            if plain.exists() {
+                std::fs::remove_dir_all(e.path()).map_err(|err| io(&e.path(), err))?;
+            } else if chosen != Some(b) {
+                std::fs::rename(e.path(), &plain).map_err(|err| io(&e.path(), err))?;
+            }
+        }
+        if let Some(b) = chosen {
+            let plain = self.logs(stage, b);
+            if plain.is_dir() {
+                std::fs::rename(&plain, chosen_mark(&plain)).map_err(|err| io(&plain, err))?;
+            }
+        }
+        Ok(())
     }
 
     /// `report.md`.
@@ -223,6 +280,42 @@ impl RunDir {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_chosen_branchs_logs_are_marked_and_a_stale_mark_gives_way() {
+        let tmp = tempfile::tempdir().unwrap();
+        let rd = RunDir::new(tmp.path());
+        for b in 0..3 {
+            std::fs::create_dir_all(rd.logs(1, b)).unwrap();
+            std::fs::write(rd.logs(1, b).join("metrics.csv"), format!("{b}")).unwrap();
+        }
+        rd.mark_chosen_logs(1, Some(2)).unwrap();
+        assert!(rd.logs(1, 1).is_dir() && !rd.logs(1, 2).exists());
+        assert!(rd.branch_logs(1, 2).ends_with("stage1/branch2-chosen"));
+        assert_eq!(
+            std::fs::read_to_string(rd.branch_logs(1, 2).join("metrics.csv")).unwrap(),
+            "2"
+        );
+        // The stage run again (after a kill) writes branch2 afresh and chooses branch 0:
+        // the fresh logs replace the stale marked ones, and only branch 0 is marked.
+        std::fs::create_dir_all(rd.logs(1, 2)).unwrap();
+        std::fs::write(rd.logs(1, 2).join("metrics.csv"), "fresh").unwrap();
+        rd.mark_chosen_logs(1, Some(0)).unwrap();
+        let mut names: Vec<String> = std::fs::read_dir(tmp.path().join("logs/stage1"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(names, ["branch0-chosen", "branch1", "branch2"]);
+        assert_eq!(
+            std::fs::read_to_string(rd.branch_logs(1, 2).join("metrics.csv")).unwrap(),
+            "fresh"
+        );
+        // A stage that kept its parent marks none; a stage with no logs is no error.
+        rd.mark_chosen_logs(1, None).unwrap();
+        assert!(rd.branch_logs(1, 0).ends_with("stage1/branch0"));
+        rd.mark_chosen_logs(7, Some(0)).unwrap();
+    }
 
     #[test]
     fn a_second_lock_is_refused_with_the_holders_pid_until_the_first_is_dropped() {

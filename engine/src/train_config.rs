@@ -261,6 +261,15 @@ impl Preset {
             _ => Err(ConfigError::UnknownPreset(name.to_string())),
         }
     }
+
+    /// The name [`Preset::parse`] reads: `tiny`, `quick` or `paper`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Tiny => "tiny",
+            Preset::Quick => "quick",
+            Preset::Paper => "paper",
+        }
+    }
 }
 
 /// Which low-level controller executes the policy's decisions.

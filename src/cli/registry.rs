@@ -64,7 +64,7 @@ pub fn run(ctx: &Context, cmd: RegistryCommand) -> anyhow::Result<ExitCode> {
             rows.extend(ogr_sim::catalogue().iter().map(|s| {
                 vec![
                     s.name.to_string(),
-                    format!("{:?}", s.kind).to_lowercase(),
+                    s.kind.name().to_string(),
                     s.unit.to_string(),
                     if exposed(s.name) { "yes" } else { "-" }.to_string(),
                     s.description.to_string(),

@@ -218,7 +218,7 @@ impl<'a> BranchWorker<'a> {
         let mut curriculum = job.curriculum.clone();
         let mut seq = 0;
         let mut next_curriculum = cfg.schedule.curriculum_every;
-        let mut log = BranchLog::create(&self.rd.logs(s, b), &components)?;
+        let mut log = BranchLog::create(&self.rd.logs(s, b), &components, policy.env_steps())?;
         while out.episodes < target {
             let t = Instant::now();
             let mut update = Duration::ZERO;

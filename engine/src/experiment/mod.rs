@@ -327,10 +327,10 @@ fn write(settings: &ExperimentSettings, e: Experiment, body: &str) -> Result<Pat
     })?;
     let path = settings.out.join(format!("{}.md", e.name()));
     let text = format!(
-        "# {}\n\nCommand: `{}`\n\nPreset `{:?}`, {} seed(s) from {}, {} evaluation episodes per density; run directories (each with its `config.toml`) under `{}/`.\n\n{body}",
+        "# {}\n\nCommand: `{}`\n\nPreset `{}`, {} seed(s) from {}, {} evaluation episodes per density; run directories (each with its `config.toml`) under `{}/`.\n\n{body}",
         e.name(),
         settings.command,
-        settings.preset,
+        settings.preset.name(),
         settings.seeds,
         settings.seed,
         settings.eval_episodes,

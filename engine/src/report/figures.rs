@@ -228,7 +228,7 @@ fn read_curves(rd: &RunDir, stages: &[StageBranches]) -> Vec<BranchCurves> {
     for st in stages {
         let mut lengths = Vec::new();
         for b in 0..st.branches {
-            let Ok(text) = std::fs::read_to_string(rd.logs(st.stage, b).join(CSV_FILE)) else {
+            let Ok(text) = std::fs::read_to_string(rd.branch_logs(st.stage, b).join(CSV_FILE)) else {
                 continue;
             };
             let table = MetricsTable::parse(&text);
@@ -350,7 +350,8 @@ fn components_per_branch(stage: u32, curves: &[&BranchCurves]) -> Figure {
 }
 
 fn ppo(stage: u32, curves: &[&BranchCurves]) -> Figure {
-    let panel = |title: &str, y_label: &str, column: &str| Panel {
+    // `scale`: SB3's `entropy_loss` is minus the entropy, drawn as the entropy.
+    let panel = |title: &str, y_label: &str, column: &str, scale: f64| Panel {
         title: title.into(),
         x_label: "environment steps (lineage)".into(),
         y_label: y_label.into(),
@@ -364,7 +365,7 @@ fn ppo(stage: u32, curves: &[&BranchCurves]) -> Figure {
                     c.branch,
                     if c.chosen { " (chosen)" } else { "" }
                 ),
-                points: c.series("time/total_timesteps", 0.0, column, 1.0),
+                points: c.series("time/total_timesteps", 0.0, column, scale),
                 colour: c.branch as usize,
                 emphasis: if c.chosen {
                     Emphasis::Highlight
@@ -378,19 +379,31 @@ fn ppo(stage: u32, curves: &[&BranchCurves]) -> Figure {
         title: format!("Stage {stage}: the learner per update"),
         columns: 2,
         panels: vec![
-            panel("policy loss", "clipped surrogate loss", "train/policy_loss"),
-            panel("value loss", "value loss (reward²)", "train/value_loss"),
-            panel("approximate KL", "KL divergence (nats)", "train/approx_kl"),
-            panel("entropy", "entropy (nats)", "train/entropy"),
+            panel(
+                "policy loss",
+                "clipped surrogate loss",
+                "train/policy_gradient_loss",
+                1.0,
+            ),
+            panel("value loss", "value loss (reward²)", "train/value_loss", 1.0),
+            panel(
+                "approximate KL",
+                "KL divergence (nats)",
+                "train/approx_kl",
+                1.0,
+            ),
+            panel("entropy", "entropy (nats)", "train/entropy_loss", -1.0),
             panel(
                 "explained variance",
                 "explained variance (1)",
                 "train/explained_variance",
+                1.0,
             ),
             panel(
                 "clip fraction",
                 "clipped ratios (fraction)",
-                "train/clipfrac",
+                "train/clip_fraction",
+                1.0,
             ),
         ],
     }

@@ -12,10 +12,11 @@
 //! | `time/total_timesteps` | the learner's environment steps (policy decisions), counted over its lineage: a branch continues its parent's count, so the stages line up on one x axis |
 //! | `time/episodes` | training episodes of this branch so far |
 //! | `time/time_elapsed` | seconds since the branch started training |
+//! | `time/fps` | this branch's environment steps per second of `time/time_elapsed` |
 //! | `rollout/ep_rew_mean`, `rollout/ep_len_mean` | mean return and length (decisions) of the last [`WINDOW`] episodes |
 //! | `rollout/success_rate`, `rollout/collision_rate`, `rollout/timeout_rate` | their outcomes (collision includes leaving the road) |
 //! | `rollout/ep_rew/<component>` | mean per-episode sum of each reward component |
-//! | `train/<name>` | the learner's figures of the update (PPO: `policy_loss`, `value_loss`, `entropy`, `approx_kl`, `clipfrac`, `grad_norm`, `explained_variance`, `actor_lr`, `epochs`, `update_seconds`) |
+//! | `train/<name>` | the learner's figures of the update under Stable-Baselines3's names where SB3 logs the same figure ([`SB3_KEYS`]; PPO: `policy_gradient_loss`, `value_loss`, `entropy_loss` (minus the entropy, as SB3 logs it), `approx_kl`, `clip_fraction`, `explained_variance`, `learning_rate`; and ours: `grad_norm`, `epochs`, `update_seconds`; DQN: `loss`, `rollout/exploration_rate`; SAC: `critic_loss`, `actor_loss`, `ent_coef`, `entropy_loss`) |
 //!
 //! TensorBoard's step is `time/total_timesteps`.
 
@@ -26,6 +27,28 @@ use crate::memory::EpisodeSummary;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
+
+/// The learner's figures that Stable-Baselines3 logs under another key: the learner's
+/// name, SB3's key and the factor from one to the other (SB3's `entropy_loss` is the
+/// loss's entropy term, minus the entropy). Other figures are `train/<name>`.
+pub const SB3_KEYS: &[(&str, &str, f64)] = &[
+    ("policy_loss", "train/policy_gradient_loss", 1.0),
+    ("entropy", "train/entropy_loss", -1.0),
+    ("clipfrac", "train/clip_fraction", 1.0),
+    ("actor_lr", "train/learning_rate", 1.0),
+    ("td_loss", "train/loss", 1.0),
+    ("epsilon", "rollout/exploration_rate", 1.0),
+    ("q_loss", "train/critic_loss", 1.0),
+    ("alpha", "train/ent_coef", 1.0),
+];
+
+/// The key and value a learner's figure `name` = `v` is logged as.
+fn logged(name: &str, v: f64) -> (String, f64) {
+    match SB3_KEYS.iter().find(|(n, ..)| *n == name) {
+        Some((_, key, factor)) => (key.to_string(), v * factor),
+        None => (format!("train/{name}"), v),
+    }
+}
 
 /// Episodes the `rollout/` scalars average over (Stable-Baselines3's window).
 pub const WINDOW: usize = 100;
@@ -71,6 +94,7 @@ pub struct BranchLog {
     window: VecDeque<WindowEpisode>,
     components: Vec<String>,
     started: Instant,
+    start_steps: u64,
     iterations: u64,
     episodes: u64,
 }
@@ -78,8 +102,13 @@ pub struct BranchLog {
 impl BranchLog {
     /// Starts the logs in `dir`, replacing what a killed run left there; `components`
     /// are the branch reward's component names known at the start (a component first
-    /// seen in a later episode gets its column then).
-    pub fn create(dir: &Path, components: &[String]) -> Result<BranchLog, ScalarLogError> {
+    /// seen in a later episode gets its column then); `start_steps`: the learner's
+    /// environment steps before the branch (its parent's count).
+    pub fn create(
+        dir: &Path,
+        components: &[String],
+        start_steps: u64,
+    ) -> Result<BranchLog, ScalarLogError> {
         let err = |path: &Path| {
             let path = path.to_path_buf();
             move |source| ScalarLogError { path, source }
@@ -96,6 +125,7 @@ impl BranchLog {
             window: VecDeque::with_capacity(WINDOW),
             components: components.to_vec(),
             started: Instant::now(),
+            start_steps,
             iterations: 0,
             episodes: 0,
         })
@@ -147,13 +177,16 @@ impl BranchLog {
     /// The row of an update: time, then the episode window (empty cells until an
     /// episode has finished), then the learner's figures.
     fn row(&self, update: &UpdateRecord) -> Vec<(String, Option<f64>)> {
+        let elapsed = self.started.elapsed().as_secs_f64();
         let mut row = vec![
             ("time/iterations".to_string(), Some(self.iterations as f64)),
             ("time/total_timesteps".into(), Some(update.env_steps as f64)),
             ("time/episodes".into(), Some(self.episodes as f64)),
+            ("time/time_elapsed".into(), Some(elapsed)),
             (
-                "time/time_elapsed".into(),
-                Some(self.started.elapsed().as_secs_f64()),
+                "time/fps".into(),
+                (elapsed > 0.0)
+                    .then(|| update.env_steps.saturating_sub(self.start_steps) as f64 / elapsed),
             ),
         ];
         let n = self.window.len() as f64;
@@ -180,7 +213,8 @@ impl BranchLog {
             row.push((format!("rollout/ep_rew/{c}"), sum));
         }
         for (name, v) in &update.stats {
-            row.push((format!("train/{name}"), Some(*v)));
+            let (key, v) = logged(name, *v);
+            row.push((key, Some(v)));
         }
         row
     }
@@ -207,10 +241,10 @@ mod tests {
     fn each_update_is_a_csv_row_and_an_event_with_the_same_scalars() {
         let dir = tempfile::tempdir().unwrap();
         let logs = dir.path().join("logs/stage1/branch0");
-        let mut log = BranchLog::create(&logs, &["progress".into(), "crash".into()]).unwrap();
+        let mut log = BranchLog::create(&logs, &["progress".into(), "crash".into()], 0).unwrap();
         let update = |steps| UpdateRecord {
             env_steps: steps,
-            stats: vec![("entropy", 1.5), ("approx_kl", 0.01)],
+            stats: vec![("entropy", 1.5), ("approx_kl", 0.01), ("clipfrac", 0.25)],
         };
         log.update(&update(64), &[]).unwrap();
         log.update(
@@ -221,10 +255,17 @@ mod tests {
         let table =
             csv::MetricsTable::parse(&std::fs::read_to_string(logs.join(CSV_FILE)).unwrap());
         assert_eq!(table.rows.len(), 2);
+        // Under Stable-Baselines3's keys, with its signs.
         assert_eq!(
-            table.column("train/entropy").unwrap(),
-            vec![Some(1.5), Some(1.5)]
+            table.column("train/entropy_loss").unwrap(),
+            vec![Some(-1.5), Some(-1.5)]
         );
+        assert_eq!(table.column("train/clip_fraction").unwrap()[0], Some(0.25));
+        assert_eq!(table.column("train/approx_kl").unwrap()[0], Some(0.01));
+        assert!(table.column("train/entropy").is_none());
+        assert!(table.column("train/clipfrac").is_none());
+        let fps = table.column("time/fps").unwrap();
+        assert!(fps.iter().all(|f| f.is_some_and(|f| f > 0.0)), "{fps:?}");
         assert_eq!(
             table.column("rollout/ep_rew_mean").unwrap(),
             vec![None, Some(2.0)]
@@ -248,7 +289,7 @@ mod tests {
             .scalars
             .contains(&("rollout/collision_rate".into(), 0.5)));
         // A rerun of the branch starts its logs afresh.
-        BranchLog::create(&logs, &[]).unwrap();
+        BranchLog::create(&logs, &[], 0).unwrap();
         assert_eq!(std::fs::read_to_string(logs.join(CSV_FILE)).unwrap(), "");
     }
 
@@ -256,7 +297,7 @@ mod tests {
     fn a_component_first_seen_late_gets_its_column() {
         let dir = tempfile::tempdir().unwrap();
         let logs = dir.path().join("logs/stage1/branch0");
-        let mut log = BranchLog::create(&logs, &["progress".into()]).unwrap();
+        let mut log = BranchLog::create(&logs, &["progress".into()], 0).unwrap();
         let update = UpdateRecord {
             env_steps: 64,
             stats: Vec::new(),

@@ -639,6 +639,7 @@ impl<'a> Loop<'a> {
         self.check_trained(s, &summaries)?;
         // 6. Choose the branch that seeds the next stage (or keep the parent).
         let (chosen, kept_parent, note) = self.choose(s, &view, start, &summaries, &runs)?;
+        self.rd.mark_chosen_logs(s, chosen)?;
         self.check_backend(s)?;
         // 7. Close the stage: what it raised, and its completion.
         let reviews = self.stage_reviews(s)?;
