@@ -114,7 +114,7 @@ pub(crate) fn section(rd: &RunDir, points: &[StagePoint], stages: &[StageBranche
             &mut md,
             stage_components(points),
             "components",
-            "**Reward components per stage.** The chosen branch's mean per-episode sum of each reward component during training, one line per component (components differ between stages when the generated reward does).",
+            "**Reward components per stage.** The chosen branch's mean per-episode sum of each reward component during training, one panel per component, each on its own scale (components differ between stages when the generated reward does).",
         );
     }
     let curves = read_curves(rd, stages);
@@ -183,6 +183,8 @@ fn stage_metrics(points: &[StagePoint]) -> Figure {
     }
 }
 
+/// One small panel per component (their scales differ by orders of magnitude: on one
+/// axis the small ones would lie on top of each other near 0).
 fn stage_components(points: &[StagePoint]) -> Figure {
     let mut names: Vec<&str> = Vec::new();
     for p in points {
@@ -192,33 +194,34 @@ fn stage_components(points: &[StagePoint]) -> Figure {
             }
         }
     }
-    let lines = names
+    let panels = names
         .iter()
         .enumerate()
-        .map(|(i, n)| Line {
-            label: (*n).to_string(),
-            points: points
-                .iter()
-                .filter_map(|p| {
-                    let v = p.components.iter().find(|(m, _)| m == n)?.1;
-                    Some((f64::from(p.stage), v))
-                })
-                .collect(),
-            colour: i,
-            emphasis: Emphasis::Normal,
+        .map(|(i, n)| Panel {
+            title: (*n).to_string(),
+            x_label: "stage".into(),
+            y_label: "mean sum per episode".into(),
+            y_range: None,
+            whole_x: true,
+            lines: vec![Line {
+                label: String::new(),
+                points: points
+                    .iter()
+                    .filter_map(|p| {
+                        let v = p.components.iter().find(|(m, _)| m == n)?.1;
+                        Some((f64::from(p.stage), v))
+                    })
+                    .collect(),
+                colour: i,
+                emphasis: Emphasis::Normal,
+            }],
         })
         .collect();
     Figure {
-        title: "Chosen branch's reward components per stage".into(),
-        columns: 1,
-        panels: vec![Panel {
-            title: String::new(),
-            x_label: "stage".into(),
-            y_label: "mean sum per episode (reward)".into(),
-            y_range: None,
-            whole_x: true,
-            lines,
-        }],
+        title: "Chosen branch's reward components per stage (reward units, each on its own scale)"
+            .into(),
+        columns: 3,
+        panels,
     }
 }
 

@@ -6,6 +6,7 @@
 
 pub mod clip_report;
 mod figures;
+pub mod glyphs;
 pub mod plots;
 
 use crate::memory::{Memory, MemoryError, RunId};

@@ -2,10 +2,12 @@
 //! label), ticks, a legend, drawn with plotters as PNG and as SVG side by side.
 //!
 //! Text in the PNG is rasterised from Noto Sans Regular, which the `notosans` crate
-//! compiles into the binary (plotters' `ab_glyph` font path): nothing is read from the
-//! system or fetched at run time. The SVG names the `sans-serif` family and leaves the
-//! glyphs to the viewer.
+//! compiles into the binary (laid out by plotters' `ab_glyph` font path, drawn glyph by
+//! glyph by [`super::glyphs`]): nothing is read from the system or fetched at run time.
+//! The SVG names the `sans-serif` family and leaves the glyphs to the viewer. A legend
+//! stands in a strip to the right of its plot, never over the data.
 
+use super::glyphs::Glyphs;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -89,10 +91,8 @@ pub const PALETTE: [RGBColor; 8] = [
 const PANEL_WIDTH: u32 = 640;
 const PANEL_HEIGHT: u32 = 320;
 const TITLE_HEIGHT: u32 = 40;
-/// Legend entries drawn inside a panel; more go in a strip to its right.
-const LEGEND_INSIDE: usize = 4;
-/// The width of that strip (px).
-const LEGEND_STRIP: u32 = 170;
+/// The width of the legend's strip to the right of a plot (px).
+const LEGEND_STRIP: u32 = 180;
 
 fn register_font() {
     static FONT: Once = Once::new();
@@ -119,7 +119,7 @@ pub fn save(fig: &Figure, dir: &Path, stem: &str) -> Result<(), PlotError> {
         move |e: String| PlotError { path, message: e }
     };
     draw(
-        BitMapBackend::new(&png, size).into_drawing_area(),
+        Glyphs(BitMapBackend::new(&png, size)).into_drawing_area(),
         fig,
         rows,
         columns,
@@ -188,13 +188,12 @@ fn draw_panel<DB: DrawingBackend>(
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let ((x0, x1), (y0, y1)) = ranges(panel);
     let labelled: Vec<&Line> = panel.lines.iter().filter(|l| !l.label.is_empty()).collect();
-    // Many legend entries would hide the lines: they go in a strip to the right.
-    let strip = labelled.len() > LEGEND_INSIDE;
+    // The legend goes in a strip to the right of the plot, where it hides no line.
+    let strip = !labelled.is_empty();
+    let (w, _) = area.dim_in_pixel();
     let (plot, legend) = if strip {
-        let (w, _) = area.dim_in_pixel();
         area.split_horizontally(w.saturating_sub(LEGEND_STRIP))
     } else {
-        let (w, _) = area.dim_in_pixel();
         area.split_horizontally(w)
     };
     let mut chart = ChartBuilder::on(&plot)
@@ -211,8 +210,11 @@ fn draw_panel<DB: DrawingBackend>(
         }
     };
     let tick = |y: &f64| {
+        // A tick a rounding error off 0 is 0; one a rounding error under 0.01, 0.01.
         let a = y.abs();
-        if a != 0.0 && !(1e-2..1e5).contains(&a) {
+        if a < 1e-12 {
+            "0".to_string()
+        } else if !(0.00995..1e5).contains(&a) {
             format!("{y:.1e}")
         } else {
             let s = format!("{y:.3}");
@@ -241,15 +243,10 @@ fn draw_panel<DB: DrawingBackend>(
             .filter(|(x, y)| x.is_finite() && y.is_finite())
             .collect();
         let few = pts.len() <= 24;
-        let series = if line.colour >= PALETTE.len() {
-            chart.draw_series(DashedLineSeries::new(pts.clone(), 8, 5, style))?
+        if line.colour >= PALETTE.len() {
+            chart.draw_series(DashedLineSeries::new(pts.clone(), 8, 5, style))?;
         } else {
-            chart.draw_series(LineSeries::new(pts.clone(), style))?
-        };
-        if !line.label.is_empty() && !strip {
-            series
-                .label(line.label.as_str())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            chart.draw_series(LineSeries::new(pts.clone(), style))?;
         }
         if few {
             let r = if line.emphasis == Emphasis::Highlight {
@@ -279,14 +276,6 @@ fn draw_panel<DB: DrawingBackend>(
                 ("sans-serif", 14).into_font(),
             ))?;
         }
-    } else if !labelled.is_empty() {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(180, 180, 180))
-            .label_font(("sans-serif", 14))
-            .draw()?;
     }
     Ok(())
 }
@@ -385,6 +374,67 @@ mod tests {
         let a = std::fs::read(dir.path().join("a.png")).unwrap();
         let b = std::fs::read(dir.path().join("b.png")).unwrap();
         assert_ne!(a, b);
+    }
+
+    #[test]
+    fn legends_stand_beside_the_data_not_on_it() {
+        // Lines over the whole x range, in every corner: wherever a legend stood inside
+        // the plot it would cover one. Each label must lie right of every data point.
+        let corners = |c: usize, up: bool| Line {
+            label: format!("line {c} with a long label (chosen)"),
+            points: (0..=50)
+                .map(|i| (f64::from(i), if up { f64::from(i) } else { 50.0 - f64::from(i) }))
+                .collect(),
+            colour: c,
+            emphasis: Emphasis::Normal,
+        };
+        let few = Panel {
+            title: "few".into(),
+            lines: vec![corners(0, true), corners(1, false)],
+            ..Panel::default()
+        };
+        let many = Panel {
+            title: "many".into(),
+            lines: (0..9).map(|c| corners(c, c % 2 == 0)).collect(),
+            ..Panel::default()
+        };
+        let fig = Figure {
+            title: "legends".into(),
+            columns: 2,
+            panels: vec![few, many],
+        };
+        let dir = tempfile::tempdir().unwrap();
+        save(&fig, dir.path(), "l").unwrap();
+        let svg = std::fs::read_to_string(dir.path().join("l.svg")).unwrap();
+        let attr = |tag: &str, name: &str| -> Option<String> {
+            let (_, rest) = tag.split_once(&format!(" {name}=\""))?;
+            Some(rest.split_once('"')?.0.to_string())
+        };
+        // The data lines (stroke 2) by panel: the left panel's and the right one's.
+        let mut rightmost = [0i32; 2];
+        for tag in svg.split("<polyline").skip(1) {
+            if attr(tag, "stroke-width").as_deref() != Some("2") {
+                continue;
+            }
+            for p in attr(tag, "points").unwrap().split_whitespace() {
+                let x: i32 = p.split_once(',').unwrap().0.parse().unwrap();
+                let k = usize::from(x >= PANEL_WIDTH as i32);
+                rightmost[k] = rightmost[k].max(x);
+            }
+        }
+        let mut labels = 0;
+        for t in svg.split("<text").skip(1) {
+            let (tag, rest) = t.split_once('>').unwrap();
+            let text = rest.split_once("</text>").unwrap().0.trim();
+            if !text.starts_with("line ") {
+                continue;
+            }
+            labels += 1;
+            let x: i32 = attr(tag, "x").unwrap().parse().unwrap();
+            let k = usize::from(x >= PANEL_WIDTH as i32);
+            assert!(x > rightmost[k], "{text} at x {x}, data up to {}", rightmost[k]);
+        }
+        assert_eq!(labels, 11);
     }
 
     #[test]
