@@ -43,6 +43,11 @@ pub enum RegistrySource {
     File(PathBuf),
     /// [`EMBEDDED_REGISTRY`].
     Embedded,
+    /// No registry named and none in the directory when the command started: the
+    /// embedded registry until `DIR/observation_registry.toml` appears (a maintainer's
+    /// copy with a variable a review asked for), that file from then on. Every read
+    /// looks again, so a paused run takes up the file written while it waited.
+    Local(PathBuf),
 }
 
 /// Which registry a run used: what `config.toml` and `report.md` record.
@@ -90,32 +95,45 @@ impl RegistrySource {
                 Ok(if local.is_file() {
                     RegistrySource::File(local)
                 } else {
-                    RegistrySource::Embedded
+                    RegistrySource::Local(dir.to_path_buf())
                 })
             }
         }
     }
 
+    /// What the source reads now: a [`RegistrySource::Local`] is the file once it
+    /// exists, else the embedded registry.
+    pub fn current(&self) -> RegistrySource {
+        match self {
+            RegistrySource::Local(dir) => {
+                let local = dir.join(REGISTRY_FILE_NAME);
+                if local.is_file() {
+                    RegistrySource::File(local)
+                } else {
+                    RegistrySource::Embedded
+                }
+            }
+            other => other.clone(),
+        }
+    }
+
     /// The path, or `"embedded"`: how messages and records name the source.
     pub fn name(&self) -> String {
-        match self {
+        match self.current() {
             RegistrySource::File(p) => p.display().to_string(),
-            RegistrySource::Embedded => EMBEDDED_NAME.to_string(),
+            _ => EMBEDDED_NAME.to_string(),
         }
     }
 
     /// The registry text.
     pub fn text(&self) -> Result<Cow<'static, str>, RegistryLoadError> {
-        match self {
+        match self.current() {
             RegistrySource::File(path) => {
-                std::fs::read_to_string(path)
+                std::fs::read_to_string(&path)
                     .map(Cow::Owned)
-                    .map_err(|source| RegistryLoadError::Unreadable {
-                        path: path.clone(),
-                        source,
-                    })
+                    .map_err(|source| RegistryLoadError::Unreadable { path, source })
             }
-            RegistrySource::Embedded => Ok(Cow::Borrowed(EMBEDDED_REGISTRY)),
+            _ => Ok(Cow::Borrowed(EMBEDDED_REGISTRY)),
         }
     }
 
@@ -126,10 +144,11 @@ impl RegistrySource {
 
     /// [`RegistrySource::load`], with the record of what was read.
     pub fn load_recorded(&self) -> Result<(Registry, RegistryRecord), RegistryLoadError> {
-        let text = self.text()?;
-        let registry = Registry::parse(&text, &self.name(), &sim_catalogue())?;
+        let now = self.current();
+        let text = now.text()?;
+        let registry = Registry::parse(&text, &now.name(), &sim_catalogue())?;
         let record = RegistryRecord {
-            source: self.name(),
+            source: now.name(),
             sha256: sha256_hex(text.as_bytes()),
         };
         Ok((registry, record))
@@ -156,12 +175,34 @@ mod tests {
     fn without_a_name_or_a_local_file_the_embedded_registry_is_used() {
         let dir = tempfile::tempdir().unwrap();
         let src = RegistrySource::resolve(None, dir.path()).unwrap();
-        assert_eq!(src, RegistrySource::Embedded);
+        assert_eq!(src.current(), RegistrySource::Embedded);
         let (registry, record) = src.load_recorded().unwrap();
         assert!(registry.index_of("ego_speed").is_some());
         assert_eq!(record.source, "embedded");
         assert_eq!(record.sha256, sha256_hex(EMBEDDED_REGISTRY.as_bytes()));
         assert_eq!(record.sha256.len(), 64);
+    }
+
+    #[test]
+    fn a_registry_written_into_the_directory_later_is_read_from_then_on() {
+        // What `ogr review accept` meets in a paused run that started on the embedded
+        // registry: the maintainer's copy, with the variable, appears in the directory.
+        let dir = tempfile::tempdir().unwrap();
+        let src = RegistrySource::resolve(None, dir.path()).unwrap();
+        assert!(src.load().unwrap().index_of("speed_twice").is_none());
+        let text = format!(
+            "{EMBEDDED_REGISTRY}\n[[variable]]\nname = \"speed_twice\"\ntype = \"float\"\nunit = \"m/s\"\nrange = [0.0, 100.0]\ndescription = \"Twice the ego speed.\"\nexpr = 'ego_speed * 2.0'\n"
+        );
+        let file = dir.path().join(REGISTRY_FILE_NAME);
+        std::fs::write(&file, &text).unwrap();
+        let (registry, record) = src.load_recorded().unwrap();
+        assert!(registry.index_of("speed_twice").is_some());
+        assert_eq!(record.source, file.display().to_string());
+        assert_eq!(record.sha256, sha256_hex(text.as_bytes()));
+        assert_eq!(src.current(), RegistrySource::File(file.clone()));
+        // Removed again, the embedded registry is back.
+        std::fs::remove_file(&file).unwrap();
+        assert_eq!(src.load_recorded().unwrap().1.source, "embedded");
     }
 
     #[test]

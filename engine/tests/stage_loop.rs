@@ -307,6 +307,7 @@ struct Maintainer {
     on_pause: bool,
     accepted: Mutex<Vec<String>>,
     pauses: Mutex<Vec<String>>,
+    notes: Mutex<Vec<String>>,
 }
 
 impl Maintainer {
@@ -317,11 +318,15 @@ impl Maintainer {
             on_pause,
             accepted: Mutex::new(Vec::new()),
             pauses: Mutex::new(Vec::new()),
+            notes: Mutex::new(Vec::new()),
         }
     }
 
+    /// Adds the variable to the registry file (a copy of the embedded registry when
+    /// the run started without one) and accepts the request.
     fn answer(&self) {
-        let mut text = std::fs::read_to_string(&self.registry).unwrap();
+        let mut text = std::fs::read_to_string(&self.registry)
+            .unwrap_or_else(|_| ogr_agents::glue::EMBEDDED_REGISTRY.to_string());
         text.push_str("\n[[variable]]\nname = \"lateral_accel\"\ntype = \"float\"\nunit = \"m/s^2\"\nrange = [-20.0, 20.0]\ndescription = \"Lateral acceleration of the ego.\"\ndefault = 0.0\nsource = \"lateral_accel\"\n");
         std::fs::write(&self.registry, text).unwrap();
         let registry = ogr_agents::glue::load_registry(&self.registry).unwrap();
@@ -341,6 +346,7 @@ impl Observer for Maintainer {
     }
 
     fn note(&self, message: &str) {
+        self.notes.lock().unwrap().push(message.to_string());
         if message.starts_with("paused") {
             self.pauses.lock().unwrap().push(message.to_string());
             if self.on_pause {
@@ -367,10 +373,35 @@ fn pause_for_review_waits_until_the_request_is_answered() {
     assert!(m.pauses.lock().unwrap()[0].contains("lateral_accel"));
 }
 
+#[test]
+fn a_paused_run_on_the_embedded_registry_takes_up_the_file_written_for_the_review() {
+    let m = human_in_the_loop_from(true, true);
+    assert_eq!(m.pauses.lock().unwrap().len(), 1);
+    let notes = m.notes.lock().unwrap();
+    assert!(
+        notes.iter().any(|n| n.starts_with("stage 2 reads the registry ")
+            && n.contains("observation_registry.toml")
+            && n.contains("before it: embedded")),
+        "{notes:#?}"
+    );
+}
+
 fn human_in_the_loop(pause: bool) -> Maintainer {
+    human_in_the_loop_from(pause, false)
+}
+
+/// A generated reward asks for `lateral_accel`; the maintainer adds it after stage 1
+/// (at the pause, with `pause`) to the registry file, or, with `embedded`, to a copy of
+/// the embedded registry written into the directory the run found none in.
+fn human_in_the_loop_from(pause: bool, embedded: bool) -> Maintainer {
     let tmp = tempfile::tempdir().unwrap();
-    let registry = tmp.path().join("registry.toml");
-    std::fs::copy(root().join("observation_registry.toml"), &registry).unwrap();
+    let registry = if embedded {
+        tmp.path().join(ogr_agents::glue::REGISTRY_FILE_NAME)
+    } else {
+        let r = tmp.path().join("registry.toml");
+        std::fs::copy(root().join("observation_registry.toml"), &r).unwrap();
+        r
+    };
     let reviews = tmp.path().join("reviews");
     let maintainer = Maintainer::new(&registry, &reviews, pause);
     let vlm = Wants {
@@ -379,6 +410,10 @@ fn human_in_the_loop(pause: bool) -> Maintainer {
     let prompts = Prompts::embedded();
     let dir = tmp.path().join("run");
     let mut opts = options(&registry, &reviews, &vlm, &prompts, &maintainer);
+    if embedded {
+        opts.registry = RegistrySource::resolve(None, tmp.path()).unwrap();
+        assert_eq!(opts.registry.current(), RegistrySource::Embedded);
+    }
     opts.pause_for_review = pause;
     let out = stage_loop::start(&dir, unaudited(), &opts).unwrap();
     // Stage 1: the request was raised and training went on without the variable.
@@ -404,6 +439,24 @@ fn human_in_the_loop(pause: bool) -> Maintainer {
     assert!(memory.episode_count(run, 2, 0).unwrap() >= tiny().schedule.reward_every);
     assert!(out.stages[1].branches[0].failure.is_none());
     assert!(out.stages[1].reviews.is_empty());
+    // Each stage's registry is recorded: a switch shows in the memory and the report.
+    let registries: Vec<(u32, String)> = memory
+        .stage_registries(run)
+        .unwrap()
+        .into_iter()
+        .map(|(s, r)| (s, r.source))
+        .collect();
+    let file = registry.display().to_string();
+    if embedded {
+        assert_eq!(registries, [(1, "embedded".to_string()), (2, file.clone())]);
+        let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        assert!(
+            report.contains(&format!("From stage 2 on, the registry read is `{file}`")),
+            "{report}"
+        );
+    } else {
+        assert_eq!(registries, [(1, file.clone()), (2, file)]);
+    }
     drop(opts);
     maintainer
 }

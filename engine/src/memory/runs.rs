@@ -1,8 +1,9 @@
 //! The `runs` and `stages` tables: a run's identity, each stage's plan, picked and
-//! chosen branch, and the stage history the orchestrator reads.
+//! chosen branch, the registry it read, and the stage history the orchestrator reads.
 
 use super::{now, BranchId, Memory, MemoryError, RunId};
 use ogr_agents::context::StageRecord;
+use ogr_agents::glue::RegistryRecord;
 use rusqlite::params;
 
 impl Memory {
@@ -42,6 +43,39 @@ impl Memory {
             "INSERT INTO stages (run_id, stage, reward_objective, curriculum_objective, started) VALUES (?1, ?2, ?3, ?4, ?5)
              ON CONFLICT(run_id, stage) DO UPDATE SET reward_objective = excluded.reward_objective, curriculum_objective = excluded.curriculum_objective",
             params![run.0, stage, reward_objective, curriculum_objective, now()],
+        )
+    }
+
+    /// Records which registry stage `stage` read (creating the stage row on first use).
+    pub fn record_stage_registry(
+        &self,
+        run: RunId,
+        stage: u32,
+        registry: &RegistryRecord,
+    ) -> Result<(), MemoryError> {
+        self.execute(
+            "INSERT INTO stages (run_id, stage, registry_source, registry_sha256, started) VALUES (?1, ?2, ?3, ?4, ?5)
+             ON CONFLICT(run_id, stage) DO UPDATE SET registry_source = excluded.registry_source, registry_sha256 = excluded.registry_sha256",
+            params![run.0, stage, registry.source, registry.sha256, now()],
+        )
+    }
+
+    /// The registry each stage read, in stage order (stages that recorded none, as
+    /// before schema v7, are left out).
+    pub fn stage_registries(&self, run: RunId) -> Result<Vec<(u32, RegistryRecord)>, MemoryError> {
+        self.rows(
+            "SELECT stage, registry_source, registry_sha256 FROM stages
+             WHERE run_id = ?1 AND registry_source IS NOT NULL AND registry_sha256 IS NOT NULL ORDER BY stage",
+            params![run.0],
+            |r| {
+                Ok((
+                    r.get(0)?,
+                    RegistryRecord {
+                        source: r.get(1)?,
+                        sha256: r.get(2)?,
+                    },
+                ))
+            },
         )
     }
 

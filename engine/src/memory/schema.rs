@@ -96,6 +96,12 @@ pub(super) const MIGRATIONS: &[&str] = &[
         episodes INTEGER NOT NULL, success_rate REAL NOT NULL, collision_rate REAL NOT NULL,
         timeout_rate REAL NOT NULL, off_road_rate REAL NOT NULL);
     "#,
+    // v7: the registry each stage read (a run may switch: a maintainer's file appears
+    // while it is paused for review, or a resume finds another).
+    r#"
+    ALTER TABLE stages ADD COLUMN registry_source TEXT;
+    ALTER TABLE stages ADD COLUMN registry_sha256 TEXT;
+    "#,
 ];
 
 /// The schema's migrations, oldest first (for tests that build an older file).

@@ -115,6 +115,18 @@ fn render(
             r.source, r.sha256
         );
     }
+    // Every switch of registry during the run, stage by stage.
+    let mut before = cfg.as_ref().and_then(|c| c.registry.clone());
+    for (stage, r) in memory.stage_registries(run)? {
+        if before.as_ref().is_some_and(|b| *b != r) {
+            let _ = writeln!(
+                md,
+                "From stage {stage} on, the registry read is `{}` (sha256 `{}`).\n",
+                r.source, r.sha256
+            );
+        }
+        before = Some(r);
+    }
     if let Some(r) = cfg.as_ref().and_then(|c| c.reward_file.as_ref()) {
         let kept = rd.own_reward(RewardLanguage::of(Path::new(&r.source)));
         let _ = writeln!(

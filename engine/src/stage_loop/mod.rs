@@ -323,7 +323,9 @@ pub fn resume(dir: &Path, opts: &TrainOptions<'_>) -> Result<RunOutcome, TrainEr
     // Held until the run returns; refused at once while another process writes it.
     let _lock = rd.lock()?;
     preflight(&cfg, opts)?;
-    let (_, record) = opts.registry.load_recorded()?;
+    // A registry that does not load stops the resume before anything is discarded;
+    // one other than the last stage's is said by the stage that reads it.
+    opts.registry.load_recorded()?;
     let memory = Memory::open(&rd.memory())?;
     let run = the_run(&memory, dir)?;
     let done = memory.last_completed_stage(run)?;
@@ -332,12 +334,6 @@ pub fn resume(dir: &Path, opts: &TrainOptions<'_>) -> Result<RunOutcome, TrainEr
         "resuming {} after stage {done} ({removed} episode(s) of the unfinished stage discarded)",
         dir.display()
     ));
-    if let Some(started) = cfg.registry.as_ref().filter(|r| **r != record) {
-        opts.observer.note(&format!(
-            "the registry is now {} (sha256 {}); the run started with {} (sha256 {})",
-            record.source, record.sha256, started.source, started.sha256
-        ));
-    }
     let path = best_policy_path(&memory, run, &rd)?;
     let policy = Learner::load(&path)?;
     Loop::new(rd, cfg, memory, run, opts)?.run(done + 1, policy)
@@ -585,8 +581,30 @@ impl<'a> Loop<'a> {
         }
     }
 
-    fn load_registry(&self) -> Result<Registry, TrainError> {
-        Ok(self.opts.registry.load()?)
+    /// The registry stage `s` reads, recorded with the stage; a registry other than
+    /// the one the stage before read (or the run started with) is said, so that every
+    /// switch of a run shows, in the memory (`stages.registry_*`), `report.md` and
+    /// the terminal.
+    fn load_registry(&self, s: u32) -> Result<Registry, TrainError> {
+        let (registry, record) = self.opts.registry.load_recorded()?;
+        let before = self
+            .memory
+            .stage_registries(self.run)?
+            .into_iter()
+            .rfind(|(stage, _)| *stage < s)
+            .map(|(_, r)| r)
+            .or_else(|| self.cfg.registry.clone());
+        if let Some(b) = before.filter(|b| *b != record) {
+            self.opts.observer.note(&format!(
+                "stage {s} reads the registry {} (sha256 {}); before it: {} (sha256 {})",
+                record.source,
+                short(&record.sha256),
+                b.source,
+                short(&b.sha256)
+            ));
+        }
+        self.memory.record_stage_registry(self.run, s, &record)?;
+        Ok(registry)
     }
 
     /// One stage, phase by phase; returns its summary and the chosen branch's policy.
@@ -603,7 +621,7 @@ impl<'a> Loop<'a> {
         self.health.begin_stage();
         // 1. Reload the registry: a maintainer may have added variables since the last
         //    stage.
-        let registry = self.load_registry()?;
+        let registry = self.load_registry(s)?;
         let view = RunView::new(
             &self.memory,
             self.run,
@@ -701,4 +719,9 @@ fn write_file(path: &Path, text: &str) -> Result<(), TrainError> {
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), TrainError> {
     Ok(crate::files::write_json(path, value)?)
+}
+
+/// The first 12 hex digits of a SHA-256, enough to tell registries apart in a line.
+fn short(sha256: &str) -> &str {
+    &sha256[..sha256.len().min(12)]
 }
