@@ -16,7 +16,7 @@ mod cli;
 #[global_allocator]
 static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -25,7 +25,12 @@ const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (", env!("OGR_COMMIT"
 
 /// OGR-rs: VLM-designed rewards and curricula for driving-policy learning.
 #[derive(Parser)]
-#[command(name = "ogr", version = VERSION, about)]
+#[command(
+    name = "ogr",
+    version = VERSION,
+    about,
+    after_help = "Start here:\n  ogr train --preset quick              the OGR loop on overtaking (heuristic agents, no network)\n  ogr eval RUN                          the final policy's SR / CR / TOR per density\n  ogr sim render --policy RUN --task high/mode2 --out run.gif\n  ogr completions bash > ~/.local/share/bash-completion/completions/ogr\n\n`ogr COMMAND --help` shows each command's options and examples."
+)]
 struct Cli {
     /// The observation registry file [default: ./observation_registry.toml if there is
     /// one, else the registry compiled into ogr].
@@ -45,17 +50,32 @@ enum Command {
     /// Print SR / CR / TOR per density (or on one --task) for a run's final policy or a checkpoint.
     Eval(cli::eval::EvalArgs),
     /// Tell a run's story stage by stage.
+    #[command(
+        after_help = "Examples:\n  ogr inspect runs/my-run            plan, rewards, curricula, tests and choice of every stage\n  ogr inspect runs/my-run | less"
+    )]
     Inspect(cli::train::InspectArgs),
     /// Reproduce one of the paper's tables (table1, evolution, generalization, compat, timing).
+    #[command(
+        after_help = "Examples:\n  ogr experiment table1 --preset tiny          Table I at test scale (seconds)\n  ogr experiment evolution --seeds 3 --preset quick"
+    )]
     Experiment(cli::experiment::ExperimentArgs),
     /// Validate and list the observation registry.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  ogr registry check                            the registry a run would read, as a table\n  ogr registry check my_registry.toml\n  ogr registry signals                          the simulator's signals a variable can read"
+    )]
     Registry(cli::registry::RegistryCommand),
     /// Check, test and benchmark a reward script in isolation.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  ogr reward check examples/rewards/overtaking.rhai\n  ogr reward test examples/rewards/overtaking.rhai --cases examples/rewards/overtaking.cases.toml\n  ogr reward audit examples/rewards/overtaking.rhai      success > timeout > stopped > collision?\n  ogr train --preset quick --reward examples/rewards/overtaking.rhai"
+    )]
     Reward(cli::reward::RewardCommand),
     /// List and answer review requests for missing variables.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  ogr review list\n  ogr review show lateral_accel-6fd962df\n  ogr review accept lateral_accel-6fd962df --comment \"added to observation_registry.toml\"\n  ogr review reject lateral_accel-6fd962df --why \"not observable\""
+    )]
     Review(cli::review::ReviewCommand),
     /// Show what one agent role is asked and answers (embedded heuristic backend).
     #[command(subcommand)]
@@ -64,7 +84,10 @@ enum Command {
     #[command(subcommand)]
     Sim(cli::sim::SimCommand),
     /// Check the VLM server `--vlm openai` would use.
-    #[command(subcommand)]
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  OGR_VLM_BASE_URL=http://localhost:11434/v1 OGR_VLM_MODEL=qwen2.5vl ogr vlm check\n  ogr vlm check --no-image                      a text-only model"
+    )]
     Vlm(cli::vlm::VlmCommand),
     /// Print the figures of a hot path.
     #[command(subcommand)]
@@ -72,6 +95,14 @@ enum Command {
     /// Run one branch job (what a Ray node runs for `--executor ray`).
     #[command(subcommand)]
     Branch(cli::branch::BranchCommand),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
+    #[command(
+        after_help = "Examples:\n  ogr completions bash > ~/.local/share/bash-completion/completions/ogr\n  ogr completions zsh > ~/.zfunc/_ogr              (with fpath+=~/.zfunc before compinit)\n  ogr completions fish > ~/.config/fish/completions/ogr.fish"
+    )]
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
 }
 
 #[derive(Subcommand)]
@@ -131,6 +162,10 @@ fn main() -> ExitCode {
         Command::Vlm(c) => cli::vlm::run(c),
         Command::Bench(BenchCommand::Sim { quick }) => cli::sim::bench(quick),
         Command::Bench(BenchCommand::Train(a)) => cli::bench_train::run(&ctx, a),
+        Command::Completions { shell } => {
+            clap_complete::generate(shell, &mut Cli::command(), "ogr", &mut std::io::stdout());
+            Ok(ExitCode::SUCCESS)
+        }
     };
     match result {
         Ok(code) => code,

@@ -3,6 +3,8 @@
 mod closed_pipe;
 #[path = "cli/config.rs"]
 mod config;
+#[path = "cli/first_hour.rs"]
+mod first_hour;
 #[path = "cli/numbers.rs"]
 mod numbers;
 #[path = "cli/own_reward.rs"]

@@ -307,3 +307,33 @@ fn a_seed_past_what_the_configuration_holds_is_refused_by_name() {
     );
     assert!(!tmp.path().join("run").exists());
 }
+
+#[test]
+fn vlm_check_on_a_closed_port_answers_at_once() {
+    // A port nothing listens on: bound, then closed.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let tmp = tempfile::tempdir().unwrap();
+    let url = format!("http://127.0.0.1:{port}/v1");
+    let started = std::time::Instant::now();
+    let (code, out, err) = ogr(
+        &["vlm", "check"],
+        &[
+            ("OGR_VLM_BASE_URL", url.as_str()),
+            ("OGR_VLM_MODEL", "m"),
+            ("OGR_VLM_STRUCTURED", "json_schema"),
+        ],
+        tmp.path(),
+    );
+    let took = started.elapsed();
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(out.contains("text        FAILED"), "{out}");
+    assert!(out.contains("image       not checked (no server)"), "{out}");
+    assert!(out.contains("structured  not checked (no server)"), "{out}");
+    // One try and one retry after half a second, then nothing more (it took 15 s
+    // with the run's retries on every request).
+    assert!(took < std::time::Duration::from_secs(4), "{took:?}\n{out}");
+}

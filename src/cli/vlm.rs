@@ -15,7 +15,7 @@ use std::process::ExitCode;
 pub enum VlmCommand {
     /// Check the OpenAI-compatible server named by OGR_VLM_BASE_URL (or
     /// OPENAI_BASE_URL), OGR_VLM_MODEL and OGR_VLM_API_KEY (or OPENAI_API_KEY) before a
-    /// long run.
+    /// long run (one retry at most; a closed port answers at once).
     Check {
         /// Skip the image request (a text-only model, or a run without clips).
         #[arg(long)]
@@ -30,7 +30,11 @@ pub enum VlmCommand {
 /// Runs a vlm subcommand.
 pub fn run(cmd: VlmCommand) -> anyhow::Result<ExitCode> {
     let VlmCommand::Check { no_image, frames } = cmd;
-    let client = OpenAi::new(OpenAiConfig::from_env()?)?;
+    // A check answers in seconds: one retry at most (a refused connection is not
+    // worth the run's four backoffs), and once no server answers, nothing more is sent.
+    let mut config = OpenAiConfig::from_env()?;
+    config.max_retries = config.max_retries.min(1);
+    let client = OpenAi::new(config)?;
     let cfg = client.config();
     let structured = cfg.structured != Structured::Off;
     println!(
@@ -69,10 +73,14 @@ pub fn run(cmd: VlmCommand) -> anyhow::Result<ExitCode> {
                 );
             }
         }
+        None if report.no_server => println!("image       not checked (no server)"),
         None => println!("image       not checked (--no-image)"),
     }
     match &report.structured {
         Some(r) => line("structured", r),
+        None if report.no_server && structured => {
+            println!("structured  not checked (no server)")
+        }
         None => println!(
             "structured  off (set OGR_VLM_STRUCTURED to json_schema, ollama or llama.cpp to check it)"
         ),

@@ -24,6 +24,9 @@ pub struct ProbeReport {
     /// The structured-output request (None when not asked for); a reply that is not
     /// the JSON asked for is an error here.
     pub structured: Option<ProbeResult>,
+    /// The text request found no server at the address: the other requests were not
+    /// sent (each would only wait through its retries for the same answer).
+    pub no_server: bool,
 }
 
 impl ProbeReport {
@@ -89,7 +92,7 @@ fn request(role: Role, parts: Vec<Part>, schema: Option<serde_json::Value>) -> V
 
 /// Sends the text request, then the image request of `images` (that many frames of
 /// that size, as a scorer's request sends them) when asked, then the schema request
-/// when `structured`, to `vlm`.
+/// when `structured`, to `vlm`; when no server answers the text request, nothing more.
 pub fn probe(vlm: &dyn Vlm, images: Option<ImageNeed>, structured: bool) -> ProbeReport {
     let answer = |r: Result<VlmResponse, VlmError>| r.map(|r| (r.latency, r.text));
     let text = answer(vlm.call(&request(
@@ -97,6 +100,9 @@ pub fn probe(vlm: &dyn Vlm, images: Option<ImageNeed>, structured: bool) -> Prob
         vec![Part::Text("Reply with the single word: ok".into())],
         None,
     )));
+    let no_server = matches!(text, Err(VlmError::Unreachable { .. }));
+    let images = images.filter(|_| !no_server);
+    let structured = structured && !no_server;
     let image = images.map(|need| {
         let mut parts = vec![Part::Text(format!(
             "How many frames are attached? Reply with a number (they are {} of {}x{} px).",
@@ -137,6 +143,7 @@ pub fn probe(vlm: &dyn Vlm, images: Option<ImageNeed>, structured: bool) -> Prob
     });
     ProbeReport {
         backend: vlm.name(),
+        no_server,
         text,
         image,
         structured,
