@@ -96,8 +96,10 @@ fn train_then_eval_then_inspect() {
     }
     assert!(checkpoint.starts_with("checkpoints/stage"), "{checkpoint}");
     assert!(
-        out.contains(&format!("final policy: {}", dir.join(&checkpoint).display()))
-            || out.contains(&format!("final policy: r/{checkpoint}")),
+        out.contains(&format!(
+            "final policy: {}",
+            dir.join(&checkpoint).display()
+        )) || out.contains(&format!("final policy: r/{checkpoint}")),
         "{out}"
     );
     for line in ["report:       ", "ogr eval ", "ogr sim render --policy "] {
@@ -157,7 +159,10 @@ fn train_then_eval_then_inspect() {
             .filter(|n| n.ends_with("-chosen"))
             .collect();
         marked.sort();
-        let expected: Vec<String> = chosen.map(|b| format!("branch{b}-chosen")).into_iter().collect();
+        let expected: Vec<String> = chosen
+            .map(|b| format!("branch{b}-chosen"))
+            .into_iter()
+            .collect();
         assert_eq!(marked, expected, "stage {stage}");
     }
     let gifs = std::fs::read_dir(dir.join("clips/stage1"))

@@ -128,11 +128,9 @@ impl RegistrySource {
     /// The registry text.
     pub fn text(&self) -> Result<Cow<'static, str>, RegistryLoadError> {
         match self.current() {
-            RegistrySource::File(path) => {
-                std::fs::read_to_string(&path)
-                    .map(Cow::Owned)
-                    .map_err(|source| RegistryLoadError::Unreadable { path, source })
-            }
+            RegistrySource::File(path) => std::fs::read_to_string(&path)
+                .map(Cow::Owned)
+                .map_err(|source| RegistryLoadError::Unreadable { path, source }),
             _ => Ok(Cow::Borrowed(EMBEDDED_REGISTRY)),
         }
     }

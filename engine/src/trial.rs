@@ -180,7 +180,16 @@ impl TrialReward {
         times: &mut DecisionTimes,
     ) -> Result<(TrialEpisode, Option<f64>), TrialError> {
         self.take();
-        let ep = play_with(driver, sim, task, seed, decision_interval, None, Some(self), times)?;
+        let ep = play_with(
+            driver,
+            sim,
+            task,
+            seed,
+            decision_interval,
+            None,
+            Some(self),
+            times,
+        )?;
         Ok((ep, self.take()))
     }
 }
@@ -206,7 +215,16 @@ pub fn play(
     capture: Option<Capture<'_>>,
     times: &mut DecisionTimes,
 ) -> Result<TrialEpisode, TrialError> {
-    play_with(driver, sim, task, seed, decision_interval, capture, None, times)
+    play_with(
+        driver,
+        sim,
+        task,
+        seed,
+        decision_interval,
+        capture,
+        None,
+        times,
+    )
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -379,9 +379,11 @@ fn a_paused_run_on_the_embedded_registry_takes_up_the_file_written_for_the_revie
     assert_eq!(m.pauses.lock().unwrap().len(), 1);
     let notes = m.notes.lock().unwrap();
     assert!(
-        notes.iter().any(|n| n.starts_with("stage 2 reads the registry ")
-            && n.contains("observation_registry.toml")
-            && n.contains("before it: embedded")),
+        notes
+            .iter()
+            .any(|n| n.starts_with("stage 2 reads the registry ")
+                && n.contains("observation_registry.toml")
+                && n.contains("before it: embedded")),
         "{notes:#?}"
     );
 }

@@ -330,7 +330,11 @@ mod tests {
                 "{now:#?}"
             );
             for b in 0..3 {
-                bars.branch_finished(stage, b, &format!("{} episodes; test low/mode1: SR 30%", 120 + b));
+                bars.branch_finished(
+                    stage,
+                    b,
+                    &format!("{} episodes; test low/mode1: SR 30%", 120 + b),
+                );
                 std::thread::sleep(std::time::Duration::from_millis(6));
             }
             bars.stage_finished(&summary(stage));
@@ -345,7 +349,10 @@ mod tests {
             .flat_map(|s| {
                 let mut v = vec![format!("stage {s}/2: 3 branch(es)")];
                 v.extend((0..3).map(|b| {
-                    format!("  stage {s} branch {b}: {} episodes; test low/mode1: SR 30%", 120 + b)
+                    format!(
+                        "  stage {s} branch {b}: {} episodes; test low/mode1: SR 30%",
+                        120 + b
+                    )
                 }));
                 v.push(summary(s).line());
                 v
@@ -354,7 +361,9 @@ mod tests {
         assert_eq!(results, expected.iter().collect::<Vec<_>>(), "{lines:#?}");
         // No bar is left on the screen: a bar's text never repeats a result line's.
         assert!(
-            lines.iter().all(|l| !l.contains("episodes,") && !l.contains("] ")),
+            lines
+                .iter()
+                .all(|l| !l.contains("episodes,") && !l.contains("] ")),
             "{lines:#?}"
         );
     }

@@ -78,7 +78,12 @@ fn every_main_command_shows_examples_the_command_line_accepts() {
             let mut with_help: Vec<&str> = example.iter().map(String::as_str).collect();
             with_help.push("--help");
             let (code, _, err) = ogr(&with_help, tmp.path());
-            assert_eq!(code, 0, "the example `ogr {}` is refused: {err}", example.join(" "));
+            assert_eq!(
+                code,
+                0,
+                "the example `ogr {}` is refused: {err}",
+                example.join(" ")
+            );
             checked += 1;
         }
     }
@@ -96,10 +101,15 @@ fn version_names_the_commit_and_completions_cover_the_commands() {
         .and_then(|r| r.strip_suffix(')'))
         .unwrap_or_else(|| panic!("{out}"));
     assert!(
-        commit == "unknown" || (commit.len() == 12 && commit.chars().all(|c| c.is_ascii_hexdigit())),
+        commit == "unknown"
+            || (commit.len() == 12 && commit.chars().all(|c| c.is_ascii_hexdigit())),
         "{out}"
     );
-    for (shell, mark) in [("bash", "_ogr()"), ("zsh", "#compdef ogr"), ("fish", "complete -c ogr")] {
+    for (shell, mark) in [
+        ("bash", "_ogr()"),
+        ("zsh", "#compdef ogr"),
+        ("fish", "complete -c ogr"),
+    ] {
         let (code, out, err) = ogr(&["completions", shell], tmp.path());
         assert_eq!(code, 0, "{shell}: {err}");
         assert!(out.contains(mark), "{shell}: {out:.200}");
@@ -109,5 +119,8 @@ fn version_names_the_commit_and_completions_cover_the_commands() {
     }
     let (code, _, err) = ogr(&["completions", "tcsh"], tmp.path());
     assert_eq!(code, 2);
-    assert!(err.contains("bash") && err.contains("zsh") && err.contains("fish"), "{err}");
+    assert!(
+        err.contains("bash") && err.contains("zsh") && err.contains("fish"),
+        "{err}"
+    );
 }

@@ -231,7 +231,8 @@ fn read_curves(rd: &RunDir, stages: &[StageBranches]) -> Vec<BranchCurves> {
     for st in stages {
         let mut lengths = Vec::new();
         for b in 0..st.branches {
-            let Ok(text) = std::fs::read_to_string(rd.branch_logs(st.stage, b).join(CSV_FILE)) else {
+            let Ok(text) = std::fs::read_to_string(rd.branch_logs(st.stage, b).join(CSV_FILE))
+            else {
                 continue;
             };
             let table = MetricsTable::parse(&text);
@@ -388,7 +389,12 @@ fn ppo(stage: u32, curves: &[&BranchCurves]) -> Figure {
                 "train/policy_gradient_loss",
                 1.0,
             ),
-            panel("value loss", "value loss (reward²)", "train/value_loss", 1.0),
+            panel(
+                "value loss",
+                "value loss (reward²)",
+                "train/value_loss",
+                1.0,
+            ),
             panel(
                 "approximate KL",
                 "KL divergence (nats)",

@@ -249,13 +249,10 @@ mod tests {
         // box (to within the last glyph's side bearing), or labels drift off their ticks.
         let font = font().unwrap().as_scaled(16.0);
         for text in ["clipped surrogate loss", "timeout rate (TOR)", "0.25"] {
-            let width: f32 = text
-                .chars()
-                .map(|c| font.h_advance(font.glyph_id(c)))
-                .sum();
+            let width: f32 = text.chars().map(|c| font.h_advance(font.glyph_id(c))).sum();
             let cols = inked_columns(text, 16.0);
             let (first, last) = (cols[0], *cols.last().unwrap());
-            assert!(first >= 0 && first <= 2, "{text}: ink starts at {first}");
+            assert!((0..=2).contains(&first), "{text}: ink starts at {first}");
             assert!(
                 (last as f32 - width).abs() <= 3.0,
                 "{text}: ink ends at {last}, layout width {width}"

@@ -383,7 +383,16 @@ mod tests {
         let corners = |c: usize, up: bool| Line {
             label: format!("line {c} with a long label (chosen)"),
             points: (0..=50)
-                .map(|i| (f64::from(i), if up { f64::from(i) } else { 50.0 - f64::from(i) }))
+                .map(|i| {
+                    (
+                        f64::from(i),
+                        if up {
+                            f64::from(i)
+                        } else {
+                            50.0 - f64::from(i)
+                        },
+                    )
+                })
                 .collect(),
             colour: c,
             emphasis: Emphasis::Normal,
@@ -432,7 +441,11 @@ mod tests {
             labels += 1;
             let x: i32 = attr(tag, "x").unwrap().parse().unwrap();
             let k = usize::from(x >= PANEL_WIDTH as i32);
-            assert!(x > rightmost[k], "{text} at x {x}, data up to {}", rightmost[k]);
+            assert!(
+                x > rightmost[k],
+                "{text} at x {x}, data up to {}",
+                rightmost[k]
+            );
         }
         assert_eq!(labels, 11);
     }

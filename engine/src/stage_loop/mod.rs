@@ -532,7 +532,9 @@ impl<'a> Loop<'a> {
         let final_eval = eval(&mut best, &mut sim)?;
         let mut initial = Learner::load(&self.rd.initial_policy())?;
         let initial_eval = eval(&mut initial, &mut sim)?;
-        let checkpoint = self.rd.relative(&self.rd.best_policy(&self.memory, self.run)?);
+        let checkpoint = self
+            .rd
+            .relative(&self.rd.best_policy(&self.memory, self.run)?);
         let untrained = self.rd.relative(&self.rd.initial_policy());
         self.memory.record_final_evaluation(
             self.run,

@@ -40,25 +40,57 @@ fn a_scored_trial_episode_returns_its_reward_summed_over_every_step() {
     // One per step: the return counts the steps, decisions held or not.
     let mut count = scorer("fn reward(obs) { #{ step: 1.0 } }");
     let (episode, ret) = count
-        .play(&mut Driver::LaneKeepingRule, &mut sim(), task, 11, 2, &mut times)
+        .play(
+            &mut Driver::LaneKeepingRule,
+            &mut sim(),
+            task,
+            11,
+            2,
+            &mut times,
+        )
         .unwrap();
     assert_eq!(episode, plain, "scoring does not change the episode");
     assert_eq!(ret, Some(f64::from(plain.info.steps)));
     // The same scorer scores its next episode from zero.
     let (_, again) = count
-        .play(&mut Driver::LaneKeepingRule, &mut sim(), task, 11, 2, &mut times)
+        .play(
+            &mut Driver::LaneKeepingRule,
+            &mut sim(),
+            task,
+            11,
+            2,
+            &mut times,
+        )
         .unwrap();
     assert_eq!(again, ret);
     // A reward of the speed: the return is the speed summed, not a count.
     let (_, speed) = scorer("fn reward(obs) { #{ speed: obs.ego_speed } }")
-        .play(&mut Driver::LaneKeepingRule, &mut sim(), task, 11, 2, &mut times)
+        .play(
+            &mut Driver::LaneKeepingRule,
+            &mut sim(),
+            task,
+            11,
+            2,
+            &mut times,
+        )
         .unwrap();
     let speed = speed.unwrap();
-    assert!(speed > 0.0 && speed != f64::from(plain.info.steps), "{speed}");
+    assert!(
+        speed > 0.0 && speed != f64::from(plain.info.steps),
+        "{speed}"
+    );
     // A reward that fails on a step scores nothing; the episode is still played out.
-    let (failed, none) = scorer("fn reward(obs) { #{ bad: 1.0 / (obs.ego_speed - obs.ego_speed) } }")
-        .play(&mut Driver::LaneKeepingRule, &mut sim(), task, 11, 2, &mut times)
-        .unwrap();
+    let (failed, none) =
+        scorer("fn reward(obs) { #{ bad: 1.0 / (obs.ego_speed - obs.ego_speed) } }")
+            .play(
+                &mut Driver::LaneKeepingRule,
+                &mut sim(),
+                task,
+                11,
+                2,
+                &mut times,
+            )
+            .unwrap();
     assert_eq!(none, None);
     assert_eq!(failed, plain);
     assert_eq!(mean_return(&[Some(2.0), None, Some(4.0)]), 3.0);
