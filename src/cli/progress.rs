@@ -107,16 +107,12 @@ impl Observer for Bars {
         st.clear_bars();
         self.say(&format!("stage {stage}/{stages}: {branches} branch(es)"));
         let Some(mp) = &self.mp else { return };
-        // A new run (an experiment runs several) starts its overall line afresh.
-        if st.overall.is_none() || stage <= st.stage || stages != st.stages {
+        // A new run (an experiment runs several) starts its overall line afresh, drawn
+        // once the first branch says how many episodes a stage has.
+        if stage <= st.stage || stages != st.stages {
             if let Some(o) = st.overall.take() {
                 o.finish_and_clear();
             }
-            let o = mp.add(ProgressBar::new(0));
-            o.set_style(style(
-                "{prefix} [{bar:30}] {pos}/{len} episodes, {elapsed} elapsed, about {eta} left",
-            ));
-            st.overall = Some(o);
             st.target = 0;
         }
         (st.stage, st.stages, st.branches) = (stage, stages, branches);
@@ -142,6 +138,15 @@ impl Observer for Bars {
         if let Some(Some(bar)) = st.bars.get(branch as usize) {
             bar.set_length(u64::from(target));
             bar.set_position(u64::from(episodes));
+        }
+        if first && st.overall.is_none() {
+            if let Some(mp) = &self.mp {
+                let o = mp.insert(0, ProgressBar::new(1));
+                o.set_style(style(
+                    "{prefix} [{bar:30}] {pos}/{len} episodes, {elapsed} elapsed, about {eta} left",
+                ));
+                st.overall = Some(o);
+            }
         }
         st.update_overall();
         if first {
