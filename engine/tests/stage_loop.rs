@@ -696,3 +696,81 @@ fn a_cluster_that_does_not_answer_fails_every_branch_and_the_run_stops_saying_wh
         .count();
     assert_eq!(failed, 2, "one fault per branch of the stage");
 }
+
+/// Keeps the notes a run says.
+#[derive(Default)]
+struct Notes(Mutex<Vec<String>>);
+
+impl Observer for Notes {
+    fn note(&self, message: &str) {
+        self.0.lock().unwrap().push(message.to_string());
+    }
+}
+
+#[test]
+fn every_registry_switch_of_a_resumed_run_is_recorded_at_the_stage_that_reads_it() {
+    let tmp = tempfile::tempdir().unwrap();
+    let shipped = std::fs::read_to_string(root().join("observation_registry.toml")).unwrap();
+    let registry = |name: &str| {
+        let path = tmp.path().join(name);
+        std::fs::write(&path, format!("{shipped}\n# {name}\n")).unwrap();
+        path
+    };
+    let (a, b) = (registry("a.toml"), registry("b.toml"));
+    let (reviews, prompts) = (tmp.path().join("reviews"), Prompts::embedded());
+    let dir = tmp.path().join("run");
+    stage_loop::start(
+        &dir,
+        tiny(),
+        &options(&a, &reviews, &Heuristic, &prompts, &Quiet),
+    )
+    .unwrap();
+    let sources = || {
+        let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
+        let run = stage_loop::the_run(&memory, &dir).unwrap();
+        let s: Vec<(u32, String)> = memory
+            .stage_registries(run)
+            .unwrap()
+            .into_iter()
+            .map(|(s, r)| (s, r.source))
+            .collect();
+        (memory, run, s)
+    };
+    let name = |p: &Path| p.display().to_string();
+    assert_eq!(sources().2, [(1, name(&a)), (2, name(&a))]);
+    // As if killed in stage 2, resumed on b, then killed again and resumed on a: each
+    // resume's stage records the registry it read and says the switch.
+    for to in [&b, &a] {
+        let (memory, run, _) = sources();
+        memory.discard_stages_after(run, 1).unwrap();
+        drop(memory);
+        let notes = Notes::default();
+        stage_loop::resume(&dir, &options(to, &reviews, &Heuristic, &prompts, &notes)).unwrap();
+        assert_eq!(sources().2, [(1, name(&a)), (2, name(to))]);
+        let said = notes.0.lock().unwrap();
+        let switches: Vec<&String> = said
+            .iter()
+            .filter(|n| n.starts_with("stage 2 reads the registry"))
+            .collect();
+        if to == &a {
+            // Back on a: stage 1 read a, so stage 2 on a is no switch.
+            assert!(switches.is_empty(), "{said:#?}");
+        } else {
+            assert_eq!(switches.len(), 1, "{said:#?}");
+            assert!(
+                switches[0].contains(&name(to))
+                    && switches[0].contains(&format!("before it: {}", name(&a))),
+                "{said:#?}"
+            );
+        }
+        let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+        assert_eq!(
+            report.contains(&format!(
+                "From stage 2 on, the registry read is `{}`",
+                name(&b)
+            )),
+            to == &b,
+            "{report}"
+        );
+    }
+}
