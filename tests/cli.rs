@@ -258,9 +258,13 @@ fn bench_prints_figures_for_both_runtimes() {
 #[test]
 fn sim_render_writes_a_gif_for_each_scenario() {
     let dir = tempfile::tempdir().unwrap();
+    // Every name `ogr train` takes, and the bare `intersection`.
     for (scenario, task) in [
         ("overtaking", "low/mode1"),
         ("merging", "medium/mode0"),
+        ("intersection-left", "low/left"),
+        ("intersection-straight", "medium/straight"),
+        ("intersection-right", "high/right"),
         ("intersection", "low/left"),
     ] {
         let out = dir.path().join(format!("{scenario}.gif"));
@@ -284,6 +288,13 @@ fn sim_render_writes_a_gif_for_each_scenario() {
         assert_eq!(code, 0, "{stdout}{err}");
         let bytes = std::fs::read(&out).unwrap();
         assert_eq!(&bytes[..6], b"GIF89a");
+        // Plain words, no Rust Debug names (`None`, `Some(…)`) nor "1 frames".
+        assert!(
+            stdout.contains("41 frames over 40 steps")
+                && !stdout.contains("None")
+                && !stdout.contains("Some("),
+            "{stdout}"
+        );
     }
     let (code, _, err) = ogr(
         &[
