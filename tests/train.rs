@@ -63,6 +63,59 @@ fn train_then_eval_then_inspect() {
     assert!(out.contains("| high |"), "{out}");
     assert!(out.contains("simulation"), "{out}");
     let dir = tmp.path().join("r");
+    // Where the result is: the summary names the checkpoint, the report and the
+    // commands; the memory keeps the final table as printed, and every in-training
+    // test its mean return.
+    let c = rusqlite::Connection::open(dir.join("memory.sqlite")).unwrap();
+    let (checkpoint, rows): (String, Vec<String>) = {
+        let mut st = c
+            .prepare("SELECT checkpoint, density, success_rate, collision_rate, timeout_rate, episodes FROM final_evaluations WHERE policy = 'final' ORDER BY id")
+            .unwrap();
+        let rows: Vec<(String, String)> = st
+            .query_map([], |r| {
+                Ok((
+                    r.get(0)?,
+                    format!(
+                        "| {} | {:.1} | {:.1} | {:.1} | {} |",
+                        r.get::<_, String>(1)?,
+                        100.0 * r.get::<_, f64>(2)?,
+                        100.0 * r.get::<_, f64>(3)?,
+                        100.0 * r.get::<_, f64>(4)?,
+                        r.get::<_, u32>(5)?
+                    ),
+                ))
+            })
+            .unwrap()
+            .map(Result::unwrap)
+            .collect();
+        (rows[0].0.clone(), rows.into_iter().map(|r| r.1).collect())
+    };
+    assert_eq!(rows.len(), 4);
+    for row in &rows {
+        assert!(out.contains(row.as_str()), "{row} not in\n{out}");
+    }
+    assert!(checkpoint.starts_with("checkpoints/stage"), "{checkpoint}");
+    assert!(
+        out.contains(&format!(
+            "final policy: {}",
+            dir.join(&checkpoint).display()
+        )) || out.contains(&format!("final policy: r/{checkpoint}")),
+        "{out}"
+    );
+    for line in ["report:       ", "ogr eval ", "ogr sim render --policy "] {
+        assert!(out.contains(line), "{line} missing in\n{out}");
+    }
+    let returns: Vec<f64> = c
+        .prepare("SELECT mean_return FROM evaluations")
+        .unwrap()
+        .query_map([], |r| r.get(0))
+        .unwrap()
+        .map(Result::unwrap)
+        .collect();
+    assert!(
+        !returns.is_empty() && returns.iter().all(|r| *r != 0.0 && r.is_finite()),
+        "{returns:?}"
+    );
     for f in [
         "config.toml",
         "memory.sqlite",
@@ -87,10 +140,30 @@ fn train_then_eval_then_inspect() {
         report.contains("![learning](plots/learning.png)"),
         "{report}"
     );
-    for stage in 1..=2 {
+    let rd = ogr_engine::run_dir::RunDir::new(&dir);
+    for stage in 1..=2i64 {
         for branch in 0..2 {
-            check_branch_logs(&dir.join(format!("logs/stage{stage}/branch{branch}")));
+            check_branch_logs(&rd.branch_logs(stage as u32, branch));
         }
+        // TensorBoard's run names (the directories) mark the branch the stage chose.
+        let chosen: Option<i64> = c
+            .query_row(
+                "SELECT chosen_branch FROM stages WHERE stage = ?1",
+                [stage],
+                |r| r.get(0),
+            )
+            .unwrap();
+        let mut marked: Vec<String> = std::fs::read_dir(dir.join(format!("logs/stage{stage}")))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with("-chosen"))
+            .collect();
+        marked.sort();
+        let expected: Vec<String> = chosen
+            .map(|b| format!("branch{b}-chosen"))
+            .into_iter()
+            .collect();
+        assert_eq!(marked, expected, "stage {stage}");
     }
     let gifs = std::fs::read_dir(dir.join("clips/stage1"))
         .unwrap()
@@ -200,9 +273,12 @@ fn check_branch_logs(logs: &Path) {
         "time/episodes",
         "rollout/ep_rew_mean",
         "rollout/success_rate",
-        "train/policy_loss",
+        "time/fps",
+        "train/policy_gradient_loss",
         "train/approx_kl",
-        "train/entropy",
+        "train/entropy_loss",
+        "train/clip_fraction",
+        "train/learning_rate",
         "train/explained_variance",
     ] {
         assert!(

@@ -86,6 +86,22 @@ pub(super) const MIGRATIONS: &[&str] = &[
     r#"
     ALTER TABLE target_tests ADD COLUMN outcomes TEXT;
     "#,
+    // v6: the evaluation a finished run ends with (`report.md`'s table), per density:
+    // of the final policy (`policy` 'final', its checkpoint relative to the run
+    // directory) and of the untrained one ('untrained').
+    r#"
+    CREATE TABLE final_evaluations (
+        id INTEGER PRIMARY KEY, run_id INTEGER NOT NULL REFERENCES runs(id),
+        policy TEXT NOT NULL, checkpoint TEXT NOT NULL, density TEXT NOT NULL,
+        episodes INTEGER NOT NULL, success_rate REAL NOT NULL, collision_rate REAL NOT NULL,
+        timeout_rate REAL NOT NULL, off_road_rate REAL NOT NULL);
+    "#,
+    // v7: the registry each stage read (a run may switch: a maintainer's file appears
+    // while it is paused for review, or a resume finds another).
+    r#"
+    ALTER TABLE stages ADD COLUMN registry_source TEXT;
+    ALTER TABLE stages ADD COLUMN registry_sha256 TEXT;
+    "#,
 ];
 
 /// The schema's migrations, oldest first (for tests that build an older file).

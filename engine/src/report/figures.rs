@@ -114,7 +114,7 @@ pub(crate) fn section(rd: &RunDir, points: &[StagePoint], stages: &[StageBranche
             &mut md,
             stage_components(points),
             "components",
-            "**Reward components per stage.** The chosen branch's mean per-episode sum of each reward component during training, one line per component (components differ between stages when the generated reward does).",
+            "**Reward components per stage.** The chosen branch's mean per-episode sum of each reward component during training, one panel per component, each on its own scale (components differ between stages when the generated reward does).",
         );
     }
     let curves = read_curves(rd, stages);
@@ -183,6 +183,8 @@ fn stage_metrics(points: &[StagePoint]) -> Figure {
     }
 }
 
+/// One small panel per component (their scales differ by orders of magnitude: on one
+/// axis the small ones would lie on top of each other near 0).
 fn stage_components(points: &[StagePoint]) -> Figure {
     let mut names: Vec<&str> = Vec::new();
     for p in points {
@@ -192,33 +194,34 @@ fn stage_components(points: &[StagePoint]) -> Figure {
             }
         }
     }
-    let lines = names
+    let panels = names
         .iter()
         .enumerate()
-        .map(|(i, n)| Line {
-            label: (*n).to_string(),
-            points: points
-                .iter()
-                .filter_map(|p| {
-                    let v = p.components.iter().find(|(m, _)| m == n)?.1;
-                    Some((f64::from(p.stage), v))
-                })
-                .collect(),
-            colour: i,
-            emphasis: Emphasis::Normal,
+        .map(|(i, n)| Panel {
+            title: (*n).to_string(),
+            x_label: "stage".into(),
+            y_label: "mean sum per episode".into(),
+            y_range: None,
+            whole_x: true,
+            lines: vec![Line {
+                label: String::new(),
+                points: points
+                    .iter()
+                    .filter_map(|p| {
+                        let v = p.components.iter().find(|(m, _)| m == n)?.1;
+                        Some((f64::from(p.stage), v))
+                    })
+                    .collect(),
+                colour: i,
+                emphasis: Emphasis::Normal,
+            }],
         })
         .collect();
     Figure {
-        title: "Chosen branch's reward components per stage".into(),
-        columns: 1,
-        panels: vec![Panel {
-            title: String::new(),
-            x_label: "stage".into(),
-            y_label: "mean sum per episode (reward)".into(),
-            y_range: None,
-            whole_x: true,
-            lines,
-        }],
+        title: "Chosen branch's reward components per stage (reward units, each on its own scale)"
+            .into(),
+        columns: 3,
+        panels,
     }
 }
 
@@ -228,7 +231,8 @@ fn read_curves(rd: &RunDir, stages: &[StageBranches]) -> Vec<BranchCurves> {
     for st in stages {
         let mut lengths = Vec::new();
         for b in 0..st.branches {
-            let Ok(text) = std::fs::read_to_string(rd.logs(st.stage, b).join(CSV_FILE)) else {
+            let Ok(text) = std::fs::read_to_string(rd.branch_logs(st.stage, b).join(CSV_FILE))
+            else {
                 continue;
             };
             let table = MetricsTable::parse(&text);
@@ -350,7 +354,8 @@ fn components_per_branch(stage: u32, curves: &[&BranchCurves]) -> Figure {
 }
 
 fn ppo(stage: u32, curves: &[&BranchCurves]) -> Figure {
-    let panel = |title: &str, y_label: &str, column: &str| Panel {
+    // `scale`: SB3's `entropy_loss` is minus the entropy, drawn as the entropy.
+    let panel = |title: &str, y_label: &str, column: &str, scale: f64| Panel {
         title: title.into(),
         x_label: "environment steps (lineage)".into(),
         y_label: y_label.into(),
@@ -364,7 +369,7 @@ fn ppo(stage: u32, curves: &[&BranchCurves]) -> Figure {
                     c.branch,
                     if c.chosen { " (chosen)" } else { "" }
                 ),
-                points: c.series("time/total_timesteps", 0.0, column, 1.0),
+                points: c.series("time/total_timesteps", 0.0, column, scale),
                 colour: c.branch as usize,
                 emphasis: if c.chosen {
                     Emphasis::Highlight
@@ -378,19 +383,36 @@ fn ppo(stage: u32, curves: &[&BranchCurves]) -> Figure {
         title: format!("Stage {stage}: the learner per update"),
         columns: 2,
         panels: vec![
-            panel("policy loss", "clipped surrogate loss", "train/policy_loss"),
-            panel("value loss", "value loss (reward²)", "train/value_loss"),
-            panel("approximate KL", "KL divergence (nats)", "train/approx_kl"),
-            panel("entropy", "entropy (nats)", "train/entropy"),
+            panel(
+                "policy loss",
+                "clipped surrogate loss",
+                "train/policy_gradient_loss",
+                1.0,
+            ),
+            panel(
+                "value loss",
+                "value loss (reward²)",
+                "train/value_loss",
+                1.0,
+            ),
+            panel(
+                "approximate KL",
+                "KL divergence (nats)",
+                "train/approx_kl",
+                1.0,
+            ),
+            panel("entropy", "entropy (nats)", "train/entropy_loss", -1.0),
             panel(
                 "explained variance",
                 "explained variance (1)",
                 "train/explained_variance",
+                1.0,
             ),
             panel(
                 "clip fraction",
                 "clipped ratios (fraction)",
-                "train/clipfrac",
+                "train/clip_fraction",
+                1.0,
             ),
         ],
     }
