@@ -13,12 +13,14 @@ impl<'a> Lowerer<'a> {
     /// native function.
     pub(super) fn call(&mut self, call: &'a FnCallExpr, pos: Position) -> R<Val> {
         let name = call.name.as_str();
-        if matches!(name, "print" | "debug") && !self.helpers.contains_key(&(name, call.args.len()))
-        {
-            return Err(refuse(
-                format!("`{name}` (the lowered forms keep no log)"),
-                pos,
-            ));
+        let helper = self.helpers.contains_key(&(name, call.args.len()));
+        if matches!(name, "print" | "debug") && !helper {
+            return self.print(name, &call.args, pos);
+        }
+        if let ("Fn", [Expr::StringConstant(f, _)], false) = (name, &call.args[..], helper) {
+            if is_identifier(f) {
+                return Ok(Val::FnPtr(f.to_string()));
+            }
         }
         let args: Vec<&Expr> = call.args.iter().collect();
         let vals = self.operands(&args)?;
@@ -27,6 +29,10 @@ impl<'a> Lowerer<'a> {
         }
         if let Some(helper) = self.helpers.get(&(name, vals.len())) {
             return self.inline(name, helper, vals, None, pos);
+        }
+        if let (Some(Val::FnPtr(f)), "call") = (vals.first(), name) {
+            let f = f.clone();
+            return self.call_pointer(&f, vals[1..].to_vec(), pos);
         }
         if matches!(name, "Fn" | "curry" | "call") || name.starts_with("anon$") {
             return Err(refuse("a function pointer or closure", pos));
@@ -40,6 +46,10 @@ impl<'a> Lowerer<'a> {
         let at = line_col(pos);
         if args.contains(&Val::Never) {
             return Ok(Val::Never);
+        }
+        let args = beside_float(name, args, &["+", "-", "*", "/", "%", "**", "==", "!=", "<", "<=", ">", ">="], pos)?;
+        if let ("+", [Val::Map(_), Val::Map(_)]) = (name, args.as_slice()) {
+            return self.map_merge(args, pos);
         }
         let cmp = match name {
             "==" => Some(Cmp::Eq),
@@ -128,6 +138,119 @@ impl<'a> Lowerer<'a> {
         })
     }
 
+    /// `print(x)` / `debug(x)` without a helper of that name. The interpreter appends
+    /// the text to the script's bounded log, which only `RewardProgram::log` reads
+    /// (nothing on the training path), so the lowered forms drop it; what the
+    /// argument computes is still evaluated, in Rhai's order, for its faults, and the
+    /// text it may build must stay within Rhai's string limit (else refused).
+    fn print(&mut self, name: &str, args: &'a [Expr], pos: Position) -> R<Val> {
+        let redefined = ["to_string", "to_debug", "print", "debug"];
+        if self.helpers.keys().any(|(n, _)| redefined.contains(n)) {
+            return Err(refuse(
+                format!("`{name}` in a script that defines `to_string`, `to_debug`, `print` or `debug`"),
+                pos,
+            ));
+        }
+        let [arg] = args else {
+            return Err(refuse(format!("`{name}` of {} arguments", args.len()), pos));
+        };
+        let len = self.printed(arg)?;
+        let max = self.bounds.max_string_len;
+        if max > 0 && len > max {
+            return Err(refuse(
+                format!("a `{name}` whose text may exceed Rhai's {max}-byte string limit"),
+                pos,
+            ));
+        }
+        Ok(Val::Unit)
+    }
+
+    /// The most bytes the text of `e` may take in a `print`: string constants,
+    /// interpolations, `+` with a string side and `to_string` are walked, every other
+    /// operand is evaluated (a number, bool or `()`: at most [`PRINTED_VALUE`] bytes).
+    fn printed(&mut self, e: &'a Expr) -> R<usize> {
+        self.work(6, e.position())?;
+        match e {
+            Expr::StringConstant(s, _) => Ok(s.len()),
+            Expr::InterpolatedString(parts, _) => {
+                let mut len = 0;
+                for p in parts.iter() {
+                    len += self.printed(p)?;
+                }
+                Ok(len)
+            }
+            Expr::FnCall(call, _) if call.op_token.is_some() && call.name == "+" && call.args.len() == 2 && call.args.iter().any(is_text) => {
+                Ok(self.printed(&call.args[0])? + self.printed(&call.args[1])?)
+            }
+            Expr::FnCall(call, _) if matches!(call.name.as_str(), "to_string" | "to_debug") && call.args.len() == 1 => {
+                self.printed(&call.args[0])
+            }
+            Expr::Dot(x, _, _) if is_to_string(&x.rhs) => self.printed(&x.lhs),
+            other => {
+                let v = self.expr(other)?;
+                match self.simple(v) {
+                    Val::F(_) | Val::I(_) | Val::B(_) | Val::Num(_) | Val::Unit | Val::Never => {
+                        Ok(PRINTED_VALUE)
+                    }
+                    v => Err(refuse(
+                        format!("printing {}", v.type_name()),
+                        other.position(),
+                    )),
+                }
+            }
+        }
+    }
+
+    /// `f.call(args)` / `call(f, args)` of a pointer to `name` without curried
+    /// arguments: the script function of that name and arity (inlined), else the
+    /// native one, as Rhai resolves it (no `this`).
+    pub(super) fn call_pointer(&mut self, name: &str, args: Vec<Val>, pos: Position) -> R<Val> {
+        let helpers = self.helpers;
+        let found = helpers
+            .iter()
+            .find(|((n, arity), _)| *n == name && *arity == args.len());
+        if let Some((&(key, _), helper)) = found {
+            return self.inline(key, helper, args, None, pos);
+        }
+        self.native(name, args, pos, false)
+    }
+
+    /// `x in items` (`contains`), as Rhai's array package runs it: `item == x` for
+    /// each item in order until one holds; an item of another type with no `==` for
+    /// the pair is not equal.
+    fn contains(&mut self, items: &[Val], x: &Val, pos: Position) -> R<Val> {
+        let x = self.simple(x.clone());
+        let mut any = B::Const(false);
+        for item in items {
+            let eq = match (item, &x) {
+                (Val::B(_), Val::F(_) | Val::I(_)) | (Val::F(_) | Val::I(_), Val::B(_)) => {
+                    Val::B(B::Const(false))
+                }
+                (Val::Unit, Val::Unit) => Val::B(B::Const(true)),
+                (Val::Unit, Val::F(_) | Val::I(_) | Val::B(_))
+                | (Val::F(_) | Val::I(_) | Val::B(_), Val::Unit) => Val::B(B::Const(false)),
+                _ => self.operator("==", vec![item.clone(), x.clone()], pos)?,
+            };
+            let Val::B(eq) = eq else {
+                return Err(refuse(format!("`in` on an array of {}", item.type_name()), pos));
+            };
+            any = fold::b_or(any, eq);
+        }
+        Ok(Val::B(any))
+    }
+
+    /// `a + b` (and `a += b`) on two maps: Rhai's merge, `b`'s entries replacing `a`'s.
+    fn map_merge(&mut self, args: Vec<Val>, pos: Position) -> R<Val> {
+        let mut it = args.into_iter();
+        let (Some(Val::Map(mut a)), Some(Val::Map(b))) = (it.next(), it.next()) else {
+            return Err(refuse("operator `+` on two maps", pos));
+        };
+        self.work(a.len() as u64 + b.len() as u64, pos)?;
+        a.extend(b);
+        self.check_map(&a, pos)?;
+        Ok(Val::Map(a))
+    }
+
     /// A function of Rhai's packages, or of the sandbox (`clamp`, `ceil`, `powf`).
     /// `getter` marks the property form (`x.floor`).
     pub(super) fn native(
@@ -156,6 +279,7 @@ impl<'a> Lowerer<'a> {
             "is_odd",
             "is_even",
         ];
+        let args = beside_float(name, args, &["min", "max", "to_float"], pos)?;
         if getter && !getters.contains(&name) {
             return Err(refuse(
                 format!("property `{name}` of {}", types(&args)),
@@ -196,7 +320,7 @@ impl<'a> Lowerer<'a> {
                 Val::F(fold::f_bin(FOp::Hypot, a.clone(), b.clone()))
             }
             ("log", [Val::F(a), Val::F(b)]) => Val::F(fold::f_bin(FOp::Log, a.clone(), b.clone())),
-            ("to_float", [Val::F(a)]) => Val::F(a.clone()),
+            ("to_float", [Val::F(a) | Val::Num(a)]) => Val::F(a.clone()),
             ("to_float", [Val::I(a)]) => Val::F(fold::f_from_int(a.clone())),
             ("to_int", [Val::I(a)]) => Val::I(a.clone()),
             ("to_int", [Val::F(a)]) => Val::I(I::ToInt(f(a), at)),
@@ -209,6 +333,7 @@ impl<'a> Lowerer<'a> {
             ("is_even", [Val::I(a)]) => Val::B(B::TestI(ITest::Even, i(a))),
             ("PI", []) => Val::F(F::Const(std::f64::consts::PI)),
             ("E", []) => Val::F(F::Const(std::f64::consts::E)),
+            ("contains", [Val::Array(items), x]) => self.contains(items, x, pos)?,
             ("len", [Val::Array(a)]) => Val::I(I::Const(a.len() as i64)),
             ("len", [Val::Map(m)]) => Val::I(I::Const(m.len() as i64)),
             ("print" | "debug", _) => {
@@ -269,8 +394,10 @@ impl<'a> Lowerer<'a> {
         let this = this.map(|t| self.simple(t));
         let outer = self.env.len();
         let saved_env = std::mem::replace(&mut self.env, Env::function(params, this));
-        let saved_ret = std::mem::replace(&mut self.ret, Ret::Helper(None));
+        let saved_ret = std::mem::replace(&mut self.ret, Ret::Helper(None, None));
         let saved_helper = self.helper.replace(name);
+        let saved_expr = std::mem::take(&mut self.in_expr);
+        let saved_loops = std::mem::take(&mut self.loops);
         self.outer_vars += outer;
         self.depth += 1;
         let result = self
@@ -279,6 +406,8 @@ impl<'a> Lowerer<'a> {
         self.depth -= 1;
         self.outer_vars -= outer;
         self.helper = saved_helper;
+        self.in_expr = saved_expr;
+        self.loops = saved_loops;
         self.ret = saved_ret;
         self.env = saved_env;
         result.map_err(|e| {
@@ -295,4 +424,65 @@ impl<'a> Lowerer<'a> {
 fn types(args: &[Val]) -> String {
     let names: Vec<&str> = args.iter().map(Val::type_name).collect();
     format!("({})", names.join(", "))
+}
+
+/// The arguments with a value that is an int on some paths and a float on others
+/// ([`Val::Num`]) read as the float it is held as, where that is Rhai's answer on every
+/// path: beside a float in an operator of `ops` (the int converts, as in Rhai), or
+/// alone in `to_float`; anything else depends on the path's type and is refused.
+fn beside_float(name: &str, args: Vec<Val>, ops: &[&str], pos: Position) -> R<Vec<Val>> {
+    if !args.iter().any(|a| matches!(a, Val::Num(_))) {
+        return Ok(args);
+    }
+    let floats = args.iter().filter(|a| matches!(a, Val::F(_))).count();
+    let settled = ops.contains(&name)
+        && (args.len() == 2 && floats == 1 || args.len() == 1 && name == "to_float");
+    if !settled {
+        return Err(refuse(
+            format!(
+                "`{name}` on {} where a value is an int on some paths and a float on others: its result would depend on the path (write the int as a float, `10.0`)",
+                types(&args)
+            ),
+            pos,
+        ));
+    }
+    Ok(args
+        .into_iter()
+        .map(|a| match a {
+            Val::Num(f) => Val::F(f),
+            a => a,
+        })
+        .collect())
+}
+
+/// Whether `s` is a name Rhai's `Fn` accepts (an identifier, not a closure's).
+fn is_identifier(s: &str) -> bool {
+    let mut chars = s.chars();
+    chars
+        .next()
+        .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+}
+
+/// The most bytes Rhai's text of a number, bool or `()` takes (a float is written
+/// in full below 1e13 and above 1e-13, else in exponent form).
+const PRINTED_VALUE: usize = 48;
+
+/// Whether `e` is text in a `print` argument: a string, an interpolation, a `+`
+/// with a text side, `to_string`.
+fn is_text(e: &Expr) -> bool {
+    match e {
+        Expr::StringConstant(..) | Expr::InterpolatedString(..) => true,
+        Expr::FnCall(call, _) => {
+            (call.op_token.is_some() && call.name == "+" && call.args.iter().any(is_text))
+                || matches!(call.name.as_str(), "to_string" | "to_debug")
+        }
+        Expr::Dot(x, _, _) => is_to_string(&x.rhs),
+        _ => false,
+    }
+}
+
+/// Whether a chain's link is `.to_string()` / `.to_debug()`.
+fn is_to_string(e: &Expr) -> bool {
+    matches!(e, Expr::MethodCall(call, _) if matches!(call.name.as_str(), "to_string" | "to_debug") && call.args.is_empty())
 }

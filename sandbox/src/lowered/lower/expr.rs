@@ -12,6 +12,13 @@ use std::collections::BTreeMap;
 impl<'a> Lowerer<'a> {
     /// Lowers an expression to its value, emitting the steps it needs first.
     pub(super) fn expr(&mut self, e: &'a Expr) -> R<Val> {
+        self.in_expr += 1;
+        let v = self.node(e);
+        self.in_expr -= 1;
+        v
+    }
+
+    fn node(&mut self, e: &'a Expr) -> R<Val> {
         self.work(6, e.position())?;
         Ok(match e {
             Expr::FloatConstant(f, _) => Val::F(F::Const(**f)),
@@ -69,6 +76,9 @@ impl<'a> Lowerer<'a> {
                 Val::Map(m)
             }
             Expr::Dot(x, flags, _) => {
+                if let Some(v) = self.push(&x.lhs, &x.rhs)? {
+                    return Ok(v);
+                }
                 let base = self.expr(&x.lhs)?;
                 self.chain(base, Link::Dot, &x.rhs, *flags)?
             }
@@ -109,6 +119,39 @@ impl<'a> Lowerer<'a> {
             vals.push(v);
         }
         Ok(vals)
+    }
+
+    /// `var.push(x)` on an array variable (Rhai's in-place append; `()`), when no
+    /// helper is named `push`: the array grows by the value, evaluated now. `None`
+    /// for any other chain.
+    fn push(&mut self, lhs: &'a Expr, rhs: &'a Expr) -> R<Option<Val>> {
+        let (Expr::Variable(var, _, _), Expr::MethodCall(call, pos)) = (lhs, rhs) else {
+            return Ok(None);
+        };
+        let name = var.1.as_str();
+        if call.name.as_str() != "push"
+            || call.args.len() != 1
+            || self.helpers.contains_key(&("push", 1))
+            || !matches!(self.env.get(name), Some(Val::Array(_)))
+        {
+            return Ok(None);
+        }
+        let v = self.expr(&call.args[0])?;
+        let v = self.simple(v);
+        if v == Val::Never {
+            return Ok(Some(Val::Never));
+        }
+        let max = self.bounds.max_array_len;
+        if let Some(Val::Array(items)) = self.env.get_mut(name) {
+            if max > 0 && items.len() >= max {
+                return Err(refuse(
+                    format!("`push` past {max} elements (Rhai's array limit)"),
+                    *pos,
+                ));
+            }
+            items.push(v);
+        }
+        Ok(Some(Val::Unit))
     }
 
     /// `obs.<name>`: the registry variable, typed as the registry says.
@@ -303,6 +346,12 @@ impl<'a> Lowerer<'a> {
         let args: Vec<&Expr> = call.args.iter().collect();
         let vals = self.operands(&args)?;
         let name = call.name.as_str();
+        if let (Val::FnPtr(f), "call") = (&base, name) {
+            if !self.helpers.contains_key(&("call", vals.len())) {
+                let f = f.clone();
+                return self.call_pointer(&f, vals, pos);
+            }
+        }
         if let Some(helper) = self.helpers.get(&(name, vals.len())) {
             return self.inline(name, helper, vals, Some(base), pos);
         }
@@ -334,6 +383,12 @@ fn constant(d: &Dynamic, pos: Position) -> R<Val> {
     }
     if d.is_unit() {
         return Ok(Val::Unit);
+    }
+    if let Some(f) = d.read_lock::<rhai::FnPtr>() {
+        if f.curry().is_empty() && !f.fn_name().starts_with("anon$") {
+            return Ok(Val::FnPtr(f.fn_name().to_string()));
+        }
+        return Err(refuse("a closure or a curried function pointer", pos));
     }
     if let Some(a) = d.read_lock::<rhai::Array>() {
         return a

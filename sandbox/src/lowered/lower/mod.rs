@@ -87,6 +87,7 @@ struct Bounds {
     max_variables: usize,
     max_array_len: usize,
     max_map_len: usize,
+    max_string_len: usize,
 }
 
 /// The most work (about one unit per Rhai operation) a lowered program may hold,
@@ -103,6 +104,7 @@ impl From<&Limits> for Bounds {
             max_variables: l.max_variables,
             max_array_len: l.max_array_len,
             max_map_len: l.max_map_len,
+            max_string_len: l.max_string_len,
         }
     }
 }
@@ -111,8 +113,10 @@ impl From<&Limits> for Bounds {
 enum Ret {
     /// `reward` in the call shape: a map of components.
     Reward,
-    /// A helper: the slots its first returned value was given, once known.
-    Helper(Option<Val>),
+    /// A helper: the slots its first returned value was given, once known, and for
+    /// an int, the float slot every int path also writes (a later path may return a
+    /// float: then the value is either, [`Val::Num`], read from that slot).
+    Helper(Option<Val>, Option<usize>),
 }
 
 struct Lowerer<'a> {
@@ -133,6 +137,12 @@ struct Lowerer<'a> {
     outputs: BTreeMap<String, usize>,
     /// The innermost inlined helper, for refusals.
     helper: Option<&'a str>,
+    /// Expressions being lowered around the current point, in the current function
+    /// (`continue`, `break` and flagged `return`s only at statement level).
+    in_expr: usize,
+    /// For each loop around the current point in the current function, `in_expr`
+    /// at the loop.
+    loops: Vec<usize>,
 }
 
 /// Lowers the reward of `ast` (which defines `fn reward(obs)`).
@@ -192,6 +202,8 @@ impl<'a> Lowerer<'a> {
             ret: Ret::Reward,
             outputs: BTreeMap::new(),
             helper: None,
+            in_expr: 0,
+            loops: Vec::new(),
         }
     }
 
@@ -382,6 +394,11 @@ impl<'a> Lowerer<'a> {
                 self.emit(Step::B(s, b));
                 Val::B(B::Local(s))
             }
+            Val::Num(f) => {
+                let s = self.slot_f();
+                self.emit(Step::F(s, f));
+                Val::Num(F::Local(s))
+            }
             Val::Map(m) => Val::Map(m.into_iter().map(|(k, v)| (k, self.simple(v))).collect()),
             Val::Array(a) => Val::Array(a.into_iter().map(|v| self.simple(v)).collect()),
             v => v,
@@ -394,6 +411,7 @@ impl<'a> Lowerer<'a> {
             Val::F(_) => Val::F(F::Local(self.slot_f())),
             Val::I(_) => Val::I(I::Local(self.slot_i())),
             Val::B(_) => Val::B(B::Local(self.slot_b())),
+            Val::Num(_) => Val::Num(F::Local(self.slot_f())),
             Val::Map(m) => Val::Map(
                 m.iter()
                     .map(|(k, v)| (k.clone(), self.shape_of(v)))
@@ -421,6 +439,10 @@ impl<'a> Lowerer<'a> {
             (Val::F(F::Local(s)), Val::F(f)) => self.emit(Step::F(*s, f)),
             (Val::I(I::Local(s)), Val::I(i)) => self.emit(Step::I(*s, i)),
             (Val::B(B::Local(s)), Val::B(b)) => self.emit(Step::B(*s, b)),
+            (Val::Num(F::Local(s)), v @ (Val::F(_) | Val::I(_) | Val::Num(_))) => {
+                let f = v.as_f().unwrap_or(F::Const(0.0));
+                self.emit(Step::F(*s, f));
+            }
             (Val::Map(a), Val::Map(b)) if a.len() == b.len() && a.keys().eq(b.keys()) => {
                 for ((_, sa), (_, vb)) in a.iter().zip(b) {
                     self.write(sa, vb, what, pos)?;
@@ -432,6 +454,7 @@ impl<'a> Lowerer<'a> {
                 }
             }
             (Val::Unit, Val::Unit) | (Val::Obs, Val::Obs) => {}
+            (Val::FnPtr(a), Val::FnPtr(b)) if *a == b => {}
             (_, v) => return Err(mismatch(&v)),
         }
         Ok(())
@@ -476,6 +499,15 @@ impl<'a> Lowerer<'a> {
             }
             (Val::F(_), Val::F(_)) | (Val::I(_), Val::I(_)) | (Val::B(_), Val::B(_)) => {
                 let shape = self.shape_of(&a);
+                let (sa, sb) = steps;
+                self.within(sa, |me| me.write(&shape, a, what, pos))?;
+                self.within(sb, |me| me.write(&shape, b, what, pos))?;
+                Ok(shape)
+            }
+            // An int on one path and a float on the other (`if c { 10 } else { 0.0 }`):
+            // a float slot both write, read only where Rhai converts the int anyway.
+            (Val::F(_) | Val::I(_) | Val::Num(_), Val::F(_) | Val::I(_) | Val::Num(_)) => {
+                let shape = Val::Num(F::Local(self.slot_f()));
                 let (sa, sb) = steps;
                 self.within(sa, |me| me.write(&shape, a, what, pos))?;
                 self.within(sb, |me| me.write(&shape, b, what, pos))?;
@@ -584,6 +616,9 @@ fn pure_if(c: &B, a: &Val, b: &Val) -> Option<Val> {
         (Val::F(x), Val::F(y)) => Val::F(F::If(c, Box::new(x.clone()), Box::new(y.clone()))),
         (Val::I(x), Val::I(y)) => Val::I(I::If(c, Box::new(x.clone()), Box::new(y.clone()))),
         (Val::B(x), Val::B(y)) => Val::B(B::If(c, Box::new(x.clone()), Box::new(y.clone()))),
+        (Val::F(_) | Val::I(_) | Val::Num(_), Val::F(_) | Val::I(_) | Val::Num(_)) => {
+            Val::Num(F::If(c, Box::new(a.as_f()?), Box::new(b.as_f()?)))
+        }
         _ => return None,
     })
 }

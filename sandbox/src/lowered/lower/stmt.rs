@@ -5,7 +5,7 @@ use super::value::Val;
 use super::{fold, refuse, Lowerer, Ret, MAX_TRIPS, R};
 use crate::analysis::line_col;
 use crate::error::EvalErrorKind;
-use crate::lowered::ir::{Cmp, Step, B, I};
+use crate::lowered::ir::{Cmp, Step, B, F, I};
 use rhai::{
     ASTFlags, ASTNode, BinaryExpr, Dynamic, Expr, FlowControl, Ident, OpAssignment, Position,
 };
@@ -41,15 +41,74 @@ impl<'a> Lowerer<'a> {
     /// (computed only when `want`).
     pub(super) fn block(&mut self, stmts: &[&'a Stmt], want: bool) -> R<Val> {
         self.env.push();
-        let mut last = Val::Unit;
-        let result = (|| {
-            for (k, s) in stmts.iter().enumerate() {
-                last = self.stmt(s, want && k + 1 == stmts.len())?;
-            }
-            Ok(last)
-        })();
+        let result = self.statements(stmts, want);
         self.env.pop();
         result
+    }
+
+    /// Statements in the current scope. After one that may have run `continue`,
+    /// `break` or `return` (a flag now true on some path), the rest runs only on the
+    /// paths where none did.
+    fn statements(&mut self, stmts: &[&'a Stmt], want: bool) -> R<Val> {
+        let mut last = Val::Unit;
+        for (k, s) in stmts.iter().enumerate() {
+            let is_last = k + 1 == stmts.len();
+            last = self.stmt(s, want && is_last)?;
+            if is_last {
+                break;
+            }
+            match self.flags(&[CONTINUED, BROKEN, RETURNED]) {
+                None => {}
+                Some(B::Const(true)) => return Ok(if want { Val::Never } else { Val::Unit }),
+                Some(_) if want => {
+                    return Err(refuse(
+                        "`continue`, `break` or `return` on some paths of a block whose value is used",
+                        s.position(),
+                    ))
+                }
+                Some(skip) => {
+                    let rest = &stmts[k + 1..];
+                    self.branch(
+                        fold::b_not(skip),
+                        false,
+                        s.position(),
+                        |me| {
+                            me.env.push();
+                            let r = me.statements(rest, false);
+                            me.env.pop();
+                            r
+                        },
+                        |_| Ok(Val::Unit),
+                    )?;
+                    return Ok(Val::Unit);
+                }
+            }
+        }
+        Ok(last)
+    }
+
+    /// The disjunction of the control flags `names` (innermost binding of each) that
+    /// may be true here; `None` when all are false.
+    fn flags(&self, names: &[&str]) -> Option<B> {
+        let mut acc: Option<B> = None;
+        for name in names {
+            if let Some(Val::B(b)) = self.env.get(name) {
+                if *b != B::Const(false) {
+                    acc = Some(match acc {
+                        None => b.clone(),
+                        Some(a) => fold::b_or(a, b.clone()),
+                    });
+                }
+            }
+        }
+        acc
+    }
+
+    /// Sets a control flag (on this path).
+    fn raise(&mut self, name: &str) {
+        if let Some(v) = self.env.get_mut(name) {
+            *v = Val::B(B::Const(true));
+        }
     }
 
     /// A value whose statement's value is not used: evaluated now, for its faults.
@@ -84,10 +143,13 @@ impl<'a> Lowerer<'a> {
                 let v = self.call(call, *pos)?;
                 self.discard(v, want)
             }
-            Stmt::Expr(e) => {
-                let v = self.expr(e)?;
-                self.discard(v, want)
-            }
+            Stmt::Expr(e) => match e.as_ref() {
+                Expr::Stmt(b) if !want => self.block(&refs(b.statements()), false)?,
+                e => {
+                    let v = self.expr(e)?;
+                    self.discard(v, want)
+                }
+            },
             Stmt::Block(b) => self.block(&refs(b.statements()), want)?,
             Stmt::If(flow, pos) => self.if_stmt(flow, want, *pos)?,
             Stmt::Switch(x, pos) => self.switch(&x.0, &x.1, want, *pos)?,
@@ -97,21 +159,24 @@ impl<'a> Lowerer<'a> {
                 Val::Unit
             }
             Stmt::While(x, pos) => {
-                let what = if matches!(x.expr, Expr::Unit(..) | Expr::BoolConstant(true, ..)) {
-                    "a `loop`"
-                } else {
-                    "a `while` loop"
-                };
-                return Err(refuse(what, *pos));
+                self.while_loop(x, *pos)?;
+                Val::Unit
             }
             Stmt::Do(_, _, pos) => return Err(refuse("a `do` loop", *pos)),
-            Stmt::BreakLoop(_, flags, pos) => {
-                let what = if flags.contains(ASTFlags::BREAK) {
-                    "`break`"
-                } else {
-                    "`continue`"
-                };
-                return Err(refuse(what, *pos));
+            Stmt::BreakLoop(value, flags, pos) => {
+                let brk = flags.contains(ASTFlags::BREAK);
+                let what = if brk { "`break`" } else { "`continue`" };
+                if value.is_some() {
+                    return Err(refuse("`break` with a value", *pos));
+                }
+                if self.loops.last() != Some(&self.in_expr) {
+                    return Err(refuse(
+                        format!("{what} inside an expression in a loop"),
+                        *pos,
+                    ));
+                }
+                self.raise(if brk { BROKEN } else { CONTINUED });
+                Val::Unit
             }
             Stmt::Return(e, flags, pos) if flags.contains(ASTFlags::BREAK) => {
                 // `throw`: the value is evaluated (for its faults), then the evaluation
@@ -134,11 +199,19 @@ impl<'a> Lowerer<'a> {
                 };
                 self.fail(EvalErrorKind::Runtime, message, *pos)
             }
+            // A `return` inside a loop or a `switch` case, at statement level: the
+            // value is returned on this path, and the flag skips the rest.
+            Stmt::Return(e, _, pos) if self.in_expr == 0 && self.env.get(RETURNED).is_some() => {
+                let v = match e {
+                    Some(e) => self.expr(e)?,
+                    None => Val::Unit,
+                };
+                self.ret(v, *pos)?;
+                self.raise(RETURNED);
+                Val::Unit
+            }
             Stmt::Return(_, _, pos) => {
-                return Err(refuse(
-                    "an early `return` inside a loop, a `switch` case or an expression",
-                    *pos,
-                ))
+                return Err(refuse("an early `return` inside an expression", *pos))
             }
             Stmt::TryCatch(_, pos) => return Err(refuse("`try` / `catch`", *pos)),
             other => {
@@ -314,19 +387,108 @@ impl<'a> Lowerer<'a> {
             ));
         }
         let body = refs(flow.body.statements());
-        for (k, item) in items.into_iter().enumerate() {
-            self.work(2, pos)?;
-            self.env.push();
-            self.check_variables(pos)?;
-            if let Some(c) = counter {
-                self.env.bind(c.name.as_str(), Val::I(I::Const(k as i64)));
+        self.in_loop(|me| {
+            for (k, item) in items.into_iter().enumerate() {
+                let mut binds = vec![(var.name.as_str(), item)];
+                if let Some(c) = counter {
+                    binds.insert(0, (c.name.as_str(), Val::I(I::Const(k as i64))));
+                }
+                match me.flags(&[BROKEN, RETURNED]) {
+                    None => {
+                        me.iterate(binds, &body, pos)?;
+                    }
+                    Some(B::Const(true)) => break,
+                    Some(stop) => {
+                        me.branch(
+                            fold::b_not(stop),
+                            false,
+                            pos,
+                            |me| me.iterate(binds, &body, pos),
+                            |_| Ok(Val::Unit),
+                        )?;
+                    }
+                };
             }
-            self.env.bind(var.name.as_str(), item);
-            let r = self.block(&body, false);
-            self.env.pop();
-            r?;
-        }
-        Ok(())
+            Ok(())
+        })
+    }
+
+    /// Runs `f` (the unrolled iterations of one loop) with the loop's `break` flag.
+    fn in_loop(&mut self, f: impl FnOnce(&mut Self) -> R<()>) -> R<()> {
+        self.env.push();
+        self.env.bind(BROKEN, Val::B(B::Const(false)));
+        self.loops.push(self.in_expr);
+        let r = f(self);
+        self.loops.pop();
+        self.env.pop();
+        r
+    }
+
+    /// One iteration: the body in a scope of its own holding `binds` and the
+    /// iteration's `continue` flag.
+    fn iterate(&mut self, binds: Vec<(&str, Val)>, body: &[&'a Stmt], pos: Position) -> R<Val> {
+        self.work(2, pos)?;
+        self.env.push();
+        let r = self.check_variables(pos).and_then(|()| {
+            for (name, v) in binds {
+                self.env.bind(name, v);
+            }
+            self.env.bind(CONTINUED, Val::B(B::Const(false)));
+            self.block(body, false)
+        });
+        self.env.pop();
+        r.map(|_| Val::Unit)
+    }
+
+    /// `while c { body }` and `loop { body }`, unrolled while the condition (on the
+    /// paths that have not broken out) is known at compile time, up to
+    /// [`MAX_TRIPS`] iterations, as Rhai runs them: the condition before each one.
+    fn while_loop(&mut self, x: &'a FlowControl, pos: Position) -> R<()> {
+        let forever = matches!(x.expr, Expr::Unit(..) | Expr::BoolConstant(true, ..));
+        let what = if forever { "a `loop`" } else { "a `while` loop" };
+        let body = refs(x.body.statements());
+        self.in_loop(|me| {
+            for _ in 0..=MAX_TRIPS {
+                let stop = me.flags(&[BROKEN, RETURNED]);
+                if stop == Some(B::Const(true)) {
+                    return Ok(());
+                }
+                let mut more = false;
+                let mut once = |me: &mut Self| -> R<Val> {
+                    let c = if forever {
+                        B::Const(true)
+                    } else {
+                        me.cond(&x.expr)?
+                    };
+                    match c {
+                        B::Const(false) => Ok(Val::Unit),
+                        B::Const(true) => {
+                            more = true;
+                            me.iterate(Vec::new(), &body, pos)
+                        }
+                        _ => Err(refuse(
+                            format!("{what} whose condition is not known at compile time (only loops with a constant trip count are unrolled)"),
+                            x.expr.position(),
+                        )),
+                    }
+                };
+                match stop {
+                    None => {
+                        once(me)?;
+                    }
+                    Some(stop) => {
+                        me.branch(fold::b_not(stop), false, pos, once, |_| Ok(Val::Unit))?;
+                    }
+                }
+                if !more {
+                    return Ok(());
+                }
+            }
+            Err(refuse(
+                format!("{what} not known to end within {MAX_TRIPS} iterations (at most {MAX_TRIPS} are unrolled)"),
+                pos,
+            ))
+        })
     }
 
     /// The items a `for` loop visits: a range with constant ends, or an array.
@@ -391,40 +553,56 @@ impl<'a> Lowerer<'a> {
         pos: Position,
     ) -> R<Val> {
         let v = self.expr(scrutinee)?;
-        let x = match self.simple(v) {
-            Val::I(x) => x,
+        let (x, tests, ranges) = match self.simple(v) {
+            Val::I(x) => {
+                let consts = int_cases(cases).ok_or_else(|| {
+                    refuse(
+                        format!("a `switch` whose cases are not all ints within ±{PROBE}"),
+                        pos,
+                    )
+                })?;
+                let tests = consts
+                    .into_iter()
+                    .map(|(c, blocks)| (fold::cmp_i(Cmp::Eq, x.clone(), I::Const(c)), blocks))
+                    .collect();
+                (x, tests, cases.ranges.iter().collect())
+            }
+            // On a bool: the `true` and `false` cases; a range never matches a bool.
+            Val::B(b) => {
+                let tests = bool_cases(cases, &b).ok_or_else(|| {
+                    refuse("a `switch` on a bool whose cases are not `true` / `false`", pos)
+                })?;
+                (I::Const(0), tests, Vec::new())
+            }
             Val::Never => return Ok(Val::Never),
             other => {
                 return Err(refuse(
-                    format!("`switch` on {} (only ints are lowered)", other.type_name()),
+                    format!(
+                        "`switch` on {} (only ints and bools are lowered)",
+                        other.type_name()
+                    ),
                     scrutinee.position(),
                 ))
             }
         };
-        let consts = int_cases(cases).ok_or_else(|| {
-            refuse(
-                format!("a `switch` whose cases are not all ints within ±{PROBE}"),
-                pos,
-            )
-        })?;
         let sw = Switch {
             x,
-            ranges: cases.ranges.iter().collect(),
+            ranges,
             default: cases.def_case,
             exprs: &cases.expressions,
             want,
             pos,
         };
-        self.switch_consts(&sw, &consts)
+        self.switch_consts(&sw, &tests)
     }
 
-    fn switch_consts(&mut self, sw: &Switch<'a>, consts: &[(i64, Vec<usize>)]) -> R<Val> {
-        let Some(((c, blocks), rest)) = consts.split_first() else {
+    /// The constant cases in Rhai's order: the first whose test holds.
+    fn switch_consts(&mut self, sw: &Switch<'a>, consts: &[(B, Vec<usize>)]) -> R<Val> {
+        let Some(((test, blocks), rest)) = consts.split_first() else {
             return self.switch_ranges(sw, &sw.ranges);
         };
-        let test = fold::cmp_i(Cmp::Eq, sw.x.clone(), I::Const(*c));
         self.branch(
-            test,
+            test.clone(),
             sw.want,
             sw.pos,
             |me| me.switch_blocks(sw, blocks),
@@ -489,6 +667,10 @@ impl<'a> Lowerer<'a> {
     }
 
     fn case_body(&mut self, e: &'a Expr, want: bool) -> R<Val> {
+        if let (Expr::Stmt(b), false) = (e, want) {
+            // A statement's case: its block at statement level (`continue` may end it).
+            return self.block(&refs(b.statements()), false);
+        }
         let v = self.expr(e)?;
         Ok(self.discard(v, want))
     }
@@ -501,18 +683,19 @@ impl<'a> Lowerer<'a> {
             let v = self.block(stmts, true)?;
             return match self.ret {
                 Ret::Reward => self.ret(v, end).map(|()| Val::Unit),
-                Ret::Helper(_) => Ok(v),
+                Ret::Helper(..) => Ok(v),
             };
         }
         self.env.push();
+        self.env.bind(RETURNED, Val::B(B::Const(false)));
         let frame = Frame {
             stmts: stmts.to_vec(),
             next: 0,
         };
         self.run(vec![frame], Val::Unit, end)?;
         Ok(match &self.ret {
-            Ret::Helper(Some(shape)) => shape.clone(),
-            Ret::Helper(None) => Val::Never,
+            Ret::Helper(Some(shape), _) => shape.clone(),
+            Ret::Helper(None, _) => Val::Never,
             Ret::Reward => Val::Unit,
         })
     }
@@ -532,9 +715,18 @@ impl<'a> Lowerer<'a> {
             };
             top.next += 1;
             let want = cont.iter().all(|f| f.next == f.stmts.len());
-            if !has_return(s) {
+            if !has_return(s) || !matches!(s, Stmt::Return(..) | Stmt::Block(..) | Stmt::If(..)) {
+                // Also a loop or `switch` that may return: the flag says on which paths.
                 last = self.stmt(s, want)?;
-                continue;
+                match self.flags(&[RETURNED]) {
+                    None => continue,
+                    Some(B::Const(true)) => return Ok(()),
+                    Some(returned) => {
+                        let ((), rest) = self.sub(|me| me.run(cont, last, end))?;
+                        self.emit(Step::If(returned, Vec::new(), rest));
+                        return Ok(());
+                    }
+                }
             }
             self.work(2, s.position())?;
             match s {
@@ -588,7 +780,7 @@ impl<'a> Lowerer<'a> {
                 }
                 other => {
                     return Err(refuse(
-                        "an early `return` inside a loop, a `switch` case or an expression",
+                        "an early `return` inside an expression",
                         other.position(),
                     ))
                 }
@@ -598,20 +790,35 @@ impl<'a> Lowerer<'a> {
 
     /// The function returns `v` on this path.
     pub(super) fn ret(&mut self, v: Val, pos: Position) -> R<()> {
-        match &mut self.ret {
-            Ret::Reward => self.return_components(v, pos),
-            Ret::Helper(shape) => {
-                if v == Val::Never {
-                    return Ok(());
-                }
-                let shape = match shape.take() {
-                    Some(s) => s,
-                    None => self.shape_of(&v),
-                };
-                self.ret = Ret::Helper(Some(shape.clone()));
-                self.write(&shape, v, "the returned value", pos)
-            }
+        let (shape, twin) = match &mut self.ret {
+            Ret::Reward => return self.return_components(v, pos),
+            Ret::Helper(shape, twin) => (shape.take(), *twin),
+        };
+        if v == Val::Never {
+            self.ret = Ret::Helper(shape, twin);
+            return Ok(());
         }
+        let (shape, twin) = match (shape, twin, &v) {
+            // A float returned first, an int now (or the reverse, through the int's
+            // float twin): the value is either, held as a float.
+            (Some(Val::F(F::Local(s))), _, Val::I(_) | Val::Num(_)) => {
+                (Val::Num(F::Local(s)), None)
+            }
+            (Some(Val::I(I::Local(_))), Some(t), Val::F(_) | Val::Num(_)) => {
+                (Val::Num(F::Local(t)), None)
+            }
+            (Some(s), t, _) => (s, t),
+            // An int first: every int path also writes it as a float to a twin slot,
+            // in case a later path returns a float.
+            (None, _, Val::I(_)) => (self.shape_of(&v), Some(self.slot_f())),
+            (None, _, _) => (self.shape_of(&v), None),
+        };
+        self.ret = Ret::Helper(Some(shape.clone()), twin);
+        self.write(&shape, v, "the returned value", pos)?;
+        if let (Val::I(I::Local(s)), Some(t)) = (&shape, twin) {
+            self.emit(Step::F(t, F::FromInt(Box::new(I::Local(*s)))));
+        }
+        Ok(())
     }
 
     /// `reward` returns `v`: each key's value goes to its component's slot.
@@ -680,6 +887,12 @@ impl<'a> Lowerer<'a> {
     }
 }
 
+/// The control flags, bound as names no script can write: `continue` (per
+/// iteration), `break` (per loop) and `return` (per function body).
+const CONTINUED: &str = "$continue";
+const BROKEN: &str = "$break";
+const RETURNED: &str = "$return";
+
 /// How far from zero the int cases of a `switch` are looked for.
 const PROBE: i64 = 4096;
 
@@ -721,8 +934,33 @@ fn int_cases(cases: &SwitchCasesCollection) -> Option<Vec<(i64, Vec<usize>)>> {
     (found.len() == constants).then_some(found)
 }
 
+/// The cases of a `switch` on the bool `b`: `b` for the `true` case, `!b` for the
+/// `false` one, with their blocks; `None` unless those are all its constant cases.
+fn bool_cases(cases: &SwitchCasesCollection, b: &B) -> Option<Vec<(B, Vec<usize>)>> {
+    let of_ranges: Vec<usize> = cases.ranges.iter().map(RangeCase::index).collect();
+    let constants = cases
+        .cases
+        .values()
+        .filter(|l| !l.blocks.iter().all(|k| of_ranges.contains(k)))
+        .count();
+    let mut found = Vec::new();
+    for value in [true, false] {
+        if let Some(list) = cases.cases.get(&switch_hash(&Dynamic::from_bool(value))) {
+            // Tested after the `true` case's test failed, `false` needs no test.
+            let test = match (value, found.is_empty()) {
+                (true, _) => b.clone(),
+                (false, true) => fold::b_not(b.clone()),
+                (false, false) => B::Const(true),
+            };
+            found.push((test, list.blocks.to_vec()));
+        }
+    }
+    (found.len() == constants).then_some(found)
+}
+
 /// What a `switch` lowering carries from case to case.
 struct Switch<'a> {
+    /// The int scrutinee the ranges test (unused on a bool: no ranges).
     x: I,
     ranges: Vec<&'a RangeCase>,
     default: Option<usize>,

@@ -18,6 +18,12 @@ pub(super) enum Val {
     Map(BTreeMap<String, Val>),
     /// An array of known length.
     Array(Vec<Val>),
+    /// A number that is an int on some paths and a float on others, held as its float
+    /// value: read only where Rhai converts an int to a float anyway (a component, an
+    /// operand beside a float), so both give the same answer.
+    Num(F),
+    /// A function pointer to a named function without curried arguments (`Fn("f")`).
+    FnPtr(String),
     /// The value of a path that has already failed (any type).
     Never,
 }
@@ -33,6 +39,8 @@ impl Val {
             Self::Obs => "the observation",
             Self::Map(_) => "map",
             Self::Array(_) => "array",
+            Self::Num(_) => "an int on some paths and a float on others",
+            Self::FnPtr(_) => "a function pointer",
             Self::Never => "(a failed path)",
         }
     }
@@ -44,7 +52,8 @@ impl Val {
             Self::F(f) => matches!(f, F::Const(_) | F::Obs(_) | F::Local(_)),
             Self::I(i) => matches!(i, I::Const(_) | I::Obs(_) | I::Local(_)),
             Self::B(b) => matches!(b, B::Const(_) | B::Obs(_) | B::Local(_)),
-            Self::Unit | Self::Obs | Self::Never => true,
+            Self::Num(f) => matches!(f, F::Const(_) | F::Obs(_) | F::Local(_)),
+            Self::Unit | Self::Obs | Self::Never | Self::FnPtr(_) => true,
             Self::Map(m) => m.values().all(Self::is_simple),
             Self::Array(a) => a.iter().all(Self::is_simple),
         }
@@ -71,7 +80,7 @@ impl Val {
     /// mixed operation).
     pub(super) fn as_f(&self) -> Option<F> {
         match self {
-            Self::F(f) => Some(f.clone()),
+            Self::F(f) | Self::Num(f) => Some(f.clone()),
             Self::I(i) => Some(F::FromInt(Box::new(i.clone()))),
             _ => None,
         }
