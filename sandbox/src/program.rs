@@ -629,7 +629,9 @@ impl RewardProgram {
         }
     }
 
-    /// Lines the script printed so far (Rhai only; WebAssembly has no print).
+    /// Lines the script printed so far, when it runs in the interpreter (the lowered
+    /// and compiled forms evaluate `print` / `debug` arguments but keep no log:
+    /// nothing on the training path reads it; WebAssembly has no print).
     pub fn log(&self) -> Vec<String> {
         match &self.runtime {
             Runtime::Rhai(r) => r.log().lines().to_vec(),

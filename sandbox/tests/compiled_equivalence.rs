@@ -129,8 +129,8 @@ fn after_an_error_the_compiled_program_evaluates_normally_again() {
 fn scripts_outside_the_subset_say_why_they_are_not_compiled() {
     for (src, why) in [
         (
-            "fn reward(obs) { let s = 0.0; let i = 0; while i < 3 { s += obs.speed; i += 1; } #{ a: s } }",
-            "not in lowered form: a `while` loop at 1:42",
+            "fn reward(obs) { let s = 0.0; while s < obs.speed { s += 1.0; } #{ a: s } }",
+            "not in lowered form: a `while` loop whose condition is not known at compile time",
         ),
         (
             "fn reward(obs) { let label = \"fast\"; #{ a: label.len() * 1.0 } }",

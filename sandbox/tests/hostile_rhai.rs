@@ -236,6 +236,12 @@ fn print_is_captured_and_bounded() {
         "fn reward(obs) { for i in 0..1000 { print(`line ${i}`); } #{ a: 1.0 } }",
     )
     .unwrap();
+    // The compiled form drops the log (nothing on the training path reads it) but
+    // runs the script; the log is the interpreter's.
+    assert_eq!(p.not_compiled(), None);
+    p.evaluate(&common::frame(&common::registry())).unwrap();
+    assert!(p.log().is_empty());
+    p.force_interpreter();
     p.evaluate(&common::frame(&common::registry())).unwrap();
     let log = p.log();
     assert_eq!(log.len(), 64);

@@ -129,16 +129,20 @@ fn unsupported_shapes_fall_back_to_the_interpreter_with_a_reason() {
             "a `while` loop",
         ),
         (
-            "fn reward(obs) { #{ a: if obs.collision { 1.0 } else { 1 } } }",
+            "fn reward(obs) { let b = if obs.collision { 1.0 } else { false }; #{ a: 1.0 } }",
             "different types",
+        ),
+        (
+            "fn reward(obs) { let b = if obs.collision { 1.0 } else { 1 }; #{ a: b / 2 } }",
+            "an int on some paths and a float on others",
         ),
         (
             "fn reward(obs) { #{ a: sqrt(obs.lane) } }",
             "outside the lowered subset",
         ),
         (
-            "fn reward(obs) { for x in [1.0, 2.0] { if obs.collision { return #{ a: x }; } } #{ a: 0.0 } }",
-            "early `return`",
+            "fn reward(obs) { let x = if obs.collision { return #{ a: 1.0 }; } else { 2.0 }; #{ a: x } }",
+            "early `return` inside an expression",
         ),
     ] {
         let p = common::compile_rhai(src).unwrap();

@@ -63,6 +63,7 @@ impl<'a> Lowerer<'a> {
                         *pos,
                     ));
                 }
+                self.check_nested(vals.iter(), *pos)?;
                 let vals = vals.into_iter().map(|v| self.simple(v)).collect();
                 Val::Array(vals)
             }
@@ -140,6 +141,9 @@ impl<'a> Lowerer<'a> {
         let v = self.simple(v);
         if v == Val::Never {
             return Ok(Some(Val::Never));
+        }
+        if let Some(Val::Array(items)) = self.env.get(name) {
+            self.check_nested(items.iter().chain([&v]), *pos)?;
         }
         let max = self.bounds.max_array_len;
         if let Some(Val::Array(items)) = self.env.get_mut(name) {

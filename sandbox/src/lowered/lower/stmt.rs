@@ -450,8 +450,16 @@ impl<'a> Lowerer<'a> {
         self.in_loop(|me| {
             for _ in 0..=MAX_TRIPS {
                 let stop = me.flags(&[BROKEN, RETURNED]);
-                if stop == Some(B::Const(true)) {
-                    return Ok(());
+                match &stop {
+                    Some(B::Const(true)) => return Ok(()),
+                    // Broken out of on some paths only: the trip count is the run's.
+                    Some(_) if forever => {
+                        return Err(refuse(
+                            "a `loop` whose `break` depends on run-time values (only loops with a constant trip count are unrolled)",
+                            pos,
+                        ))
+                    }
+                    _ => {}
                 }
                 let mut more = false;
                 let mut once = |me: &mut Self| -> R<Val> {
@@ -882,6 +890,28 @@ impl<'a> Lowerer<'a> {
         let max = self.bounds.max_map_len;
         if max > 0 && m.len() > max {
             return Err(refuse(format!("a map of more than {max} entries"), pos));
+        }
+        self.check_nested(m.values(), pos)
+    }
+
+    /// Refuses maps and arrays nested past Rhai's size limits (Rhai counts nested
+    /// entries; here maps' and arrays' together, against the smaller limit).
+    pub(super) fn check_nested<'v>(
+        &self,
+        items: impl Iterator<Item = &'v Val>,
+        pos: Position,
+    ) -> R<()> {
+        let limits = [self.bounds.max_map_len, self.bounds.max_array_len];
+        let max = limits.into_iter().filter(|&l| l > 0).min().unwrap_or(0);
+        let mut count = 0;
+        for v in items {
+            count += 1 + v.nested(max);
+            if max > 0 && count > max {
+                return Err(refuse(
+                    format!("maps and arrays nested past {max} entries"),
+                    pos,
+                ));
+            }
         }
         Ok(())
     }

@@ -86,6 +86,23 @@ impl Val {
         }
     }
 
+    /// The entries of the maps and arrays inside the value, counted up to `cap`.
+    pub(super) fn nested(&self, cap: usize) -> usize {
+        let items: Box<dyn Iterator<Item = &Val>> = match self {
+            Self::Map(m) => Box::new(m.values()),
+            Self::Array(a) => Box::new(a.iter()),
+            _ => return 0,
+        };
+        let mut n = 0;
+        for v in items {
+            n += 1 + v.nested(cap);
+            if cap > 0 && n > cap {
+                break;
+            }
+        }
+        n
+    }
+
     /// Whether the value is a float or an int.
     pub(super) fn is_number(&self) -> bool {
         matches!(self, Self::F(_) | Self::I(_))
