@@ -372,7 +372,7 @@ pub fn random_script(rng: &mut Rng) -> String {
 impl ScriptGen<'_> {
     /// A float from a construct beyond plain expressions.
     fn rich_float(&mut self, d: u32) -> String {
-        match self.rng.below(14) {
+        match self.rng.below(15) {
             0 => format!("({}).abs()", self.expr(Ty::F, d)),
             1 => {
                 let f = *self.rng.pick(&["min", "max"]);
@@ -455,6 +455,14 @@ impl ScriptGen<'_> {
                 ]),
                 self.expr(Ty::F, d)
             ),
+            13 if !self.this => {
+                // `shape` (every rich script has it) through a constant `Fn`.
+                let (a, b) = (self.expr(Ty::F, d), self.expr(Ty::F, d));
+                match self.rng.below(2) {
+                    0 => format!("Fn(\"shape\").call({a}, {b})"),
+                    _ => format!("call(Fn(\"shape\"), {a}, {b})"),
+                }
+            }
             _ => format!("hypot({}, {})", self.expr(Ty::F, d), self.expr(Ty::F, d)),
         }
     }
@@ -557,7 +565,7 @@ impl ScriptGen<'_> {
 
     fn statement(&mut self, depth: u32, out: &mut String, ret: Ret<'_>) {
         let e = 2;
-        match self.rng.below(if depth == 0 { 4 } else { 11 }) {
+        match self.rng.below(if depth == 0 { 4 } else { 18 }) {
             0 => {
                 let ty = *self.rng.pick(&[Ty::F, Ty::F, Ty::I, Ty::B]);
                 let name = self.fresh("v");
@@ -701,6 +709,16 @@ impl ScriptGen<'_> {
                         .map(|(k, t)| format!("{k}: {}", self.expr(*t, 1)))
                         .collect();
                     let _ = writeln!(out, "let {name} = #{{ {} }};", entries.join(", "));
+                    // Sometimes merged with one before it (`+`: its keys win).
+                    let keys = match self.maps.last().cloned() {
+                        Some((other, mut theirs)) if self.rng.below(2) == 0 => {
+                            let _ = writeln!(out, "{name} = {other} + {name};");
+                            theirs.retain(|(k, _)| !keys.iter().any(|(j, _)| j == k));
+                            theirs.extend(keys);
+                            theirs
+                        }
+                        _ => keys,
+                    };
                     self.maps.push((name, keys));
                 } else {
                     let name = self.fresh("a");
@@ -710,12 +728,155 @@ impl ScriptGen<'_> {
                     self.arrays.push((name, len));
                 }
             }
+            11 => self.pushed_array(out),
+            12 => self.printed(out),
+            13 => self.while_loop(out),
+            14 => self.controlled_loop(out, ret),
+            15 => self.bool_switch(out),
+            16 => self.int_or_float(out),
             _ => {
                 // A guard that throws.
                 let c = self.expr(Ty::B, 1);
                 let _ = writeln!(out, "if {c} && {c} {{ throw \"rejected\"; }}");
             }
         }
+    }
+
+    /// `let a = []; a.push(..)` zero to three times (ints and floats, some under an
+    /// `if` of equal lengths), then a loop over it.
+    fn pushed_array(&mut self, out: &mut String) {
+        let a = self.fresh("arr");
+        let acc = self.fresh("acc");
+        let _ = writeln!(out, "let {a} = [];\nlet {acc} = 0.0;");
+        for _ in 0..self.rng.below(4) {
+            let ty = *self.rng.pick(&[Ty::F, Ty::F, Ty::I]);
+            let v = self.expr(ty, 2);
+            if self.rng.below(3) == 0 {
+                let (c, w) = (self.expr(Ty::B, 1), self.expr(ty, 1));
+                let _ = writeln!(out, "if {c} {{ {a}.push({v}); }} else {{ {a}.push({w}); }}");
+            } else {
+                let _ = writeln!(out, "{a}.push({v});");
+            }
+        }
+        let x = self.fresh("x");
+        let _ = writeln!(out, "for {x} in {a} {{ {acc} += {x}; }}");
+        self.scope.push((acc, Ty::F));
+    }
+
+    /// `print` and `debug` of text built from values (their faults still count).
+    fn printed(&mut self, out: &mut String) {
+        let (f, i, b) = (
+            self.expr(Ty::F, 2),
+            self.expr(Ty::I, 2),
+            self.expr(Ty::B, 1),
+        );
+        match self.rng.below(3) {
+            0 => {
+                let _ = writeln!(out, "print(\"f \" + {f} + \" i \" + {i});");
+            }
+            1 => {
+                let _ = writeln!(out, "print(`${{{f}}} and ${{{i}}} / ${{{b}}}`);");
+            }
+            _ => {
+                let _ = writeln!(out, "debug({i});\nprint({b});");
+            }
+        }
+    }
+
+    /// A `while` or `loop` with a constant trip count (0 to 4), accumulating.
+    fn while_loop(&mut self, out: &mut String) {
+        let (w, acc) = (self.fresh("w"), self.fresh("acc"));
+        let n = self.rng.below(5);
+        let _ = writeln!(out, "let {w} = 0;\nlet {acc} = 0.0;");
+        let mark = self.scope.len();
+        self.scope.push((w.clone(), Ty::I));
+        let body = self.expr(Ty::F, 2);
+        self.scope.truncate(mark);
+        if self.rng.below(2) == 0 {
+            let _ = writeln!(out, "while {w} < {n} {{ {acc} += {body}; {w} += 1; }}");
+        } else {
+            let _ = writeln!(
+                out,
+                "loop {{ if {w} >= {n} {{ break; }} {w} += 1; {acc} += {body}; }}"
+            );
+        }
+        self.scope.push((acc, Ty::F));
+    }
+
+    /// A loop whose body may `continue`, `break` or `return` (on a run-time or a
+    /// constant condition), in the middle of the body or in a nested block.
+    fn controlled_loop(&mut self, out: &mut String, ret: Ret<'_>) {
+        let (x, acc) = (self.fresh("x"), self.fresh("acc"));
+        let n = 1 + self.rng.below(4);
+        let _ = writeln!(out, "let {acc} = 0.0;");
+        let mark = self.scope.len();
+        self.scope.push((x.clone(), Ty::I));
+        let mut body = String::new();
+        for _ in 0..1 + self.rng.below(3) {
+            let c = if self.rng.below(2) == 0 {
+                format!("{x} == {}", self.rng.below(n + 1))
+            } else {
+                self.expr(Ty::B, 1)
+            };
+            let what = match self.rng.below(4) {
+                0 => "break;".to_string(),
+                1 => {
+                    let v = match ret {
+                        Ret::Map(keys) => format!("#{{ {}: {} }}", keys[0], self.expr(Ty::F, 1)),
+                        Ret::Value(ty) => self.expr(ty, 1),
+                    };
+                    format!("return {v};")
+                }
+                _ => "continue;".to_string(),
+            };
+            let step = self.expr(Ty::F, 1);
+            if self.rng.below(3) == 0 {
+                let _ = write!(body, "{{ {acc} += 0.5; if {c} {{ {what} }} }} {acc} += {step}; ");
+            } else {
+                let _ = write!(body, "if {c} {{ {acc} -= 1.0; {what} }} {acc} += {step}; ");
+            }
+        }
+        self.scope.truncate(mark);
+        let _ = writeln!(out, "for {x} in 0..{n} {{ {body}}}");
+        self.scope.push((acc, Ty::F));
+    }
+
+    /// `switch` on a bool: as a statement, or as an expression with `_`.
+    fn bool_switch(&mut self, out: &mut String) {
+        let b = self.expr(Ty::B, 1);
+        let (t, f) = (self.expr(Ty::F, 1), self.expr(Ty::F, 1));
+        let name = self.fresh("s");
+        if self.rng.below(2) == 0 {
+            let _ = writeln!(
+                out,
+                "let {name} = 0.0;\nswitch {b} {{ true => {{ {name} = {t}; }}, false => {{ {name} -= {f}; }} }}"
+            );
+        } else {
+            let _ = writeln!(out, "let {name} = switch {b} {{ true => {t}, _ => {f} }};");
+        }
+        self.scope.push((name, Ty::F));
+    }
+
+    /// An int on one path and a float on another, read where Rhai converts the int
+    /// (beside a float, `max` with a float, as a float), or in `in` of an array.
+    fn int_or_float(&mut self, out: &mut String) {
+        let (c, i, f) = (
+            self.expr(Ty::B, 1),
+            self.expr(Ty::I, 1),
+            self.expr(Ty::F, 1),
+        );
+        let n = self.fresh("n");
+        let v = self.fresh("v");
+        let (g, k) = (self.expr(Ty::F, 1), self.expr(Ty::I, 1));
+        let _ = writeln!(out, "let {n} = 0.0;\nif {c} {{ {n} = {i}; }} else {{ {n} += {f}; }}");
+        let read = match self.rng.below(4) {
+            0 => format!("{n} * {g}"),
+            1 => format!("max({n}, {g})"),
+            2 => format!("if {k} in [0, 1, {}] {{ {n} + 1.5 }} else {{ {g} }}", self.rng.pick(&INT_LITS)),
+            _ => format!("if {g} in [0.5, -0.0, {k}] {{ {n} - 0.5 }} else {{ {n} / {g} }}"),
+        };
+        let _ = writeln!(out, "let {v} = {read};");
+        self.scope.push((v, Ty::F));
     }
 }
 
@@ -731,11 +892,16 @@ enum Ret<'a> {
 /// A random script from the whole grammar: helpers with statements and early
 /// returns (some called as methods with `this`, one recursive), then a `reward` body
 /// of statements (bindings, assignments, `op=`, `if` statements, early returns of
-/// maps, loops over ranges and arrays, `switch`, maps and arrays built up, `throw`)
-/// ending in a map literal or in a map built in a variable.
+/// maps, loops over ranges and arrays, `switch` on ints and bools, maps and arrays
+/// built up — `push`, map `+` — `throw`, `print` / `debug`, `while` / `loop` with
+/// constant trip counts, `continue` / `break` / `return` inside loops, `in`, a value
+/// int on one path and float on another, `Fn("shape").call(..)`) ending in a map
+/// literal or in a map built in a variable.
 pub fn rich_script(rng: &mut Rng) -> String {
     let mut out = String::new();
     let mut helpers: Vec<Helper> = Vec::new();
+    // Called through function pointers (`obs` cannot be passed to `call`).
+    out.push_str("fn shape(x, k) { if x > k { x - k } else { k * 0.5 } }\n");
     if rng.below(3) == 0 {
         // A recursive helper, bounded by a constant or by an observation.
         out.push_str("fn rec(x, n) { if n <= 0 { x } else { 0.5 * rec(x, n - 1) + 1.0 } }\n");

@@ -73,6 +73,7 @@ impl<'a> Lowerer<'a> {
                         false,
                         s.position(),
                         |me| {
+                            me.clear(&[CONTINUED, BROKEN, RETURNED]);
                             me.env.push();
                             let r = me.statements(rest, false);
                             me.env.pop();
@@ -102,6 +103,15 @@ impl<'a> Lowerer<'a> {
             }
         }
         acc
+    }
+
+    /// Clears control flags: on a path where they are known to be false.
+    fn clear(&mut self, names: &[&str]) {
+        for name in names {
+            if let Some(v @ Val::B(_)) = self.env.get_mut(name) {
+                *v = Val::B(B::Const(false));
+            }
+        }
     }
 
     /// Sets a control flag (on this path).
@@ -403,7 +413,10 @@ impl<'a> Lowerer<'a> {
                             fold::b_not(stop),
                             false,
                             pos,
-                            |me| me.iterate(binds, &body, pos),
+                            |me| {
+                                me.clear(&[BROKEN, RETURNED]);
+                                me.iterate(binds, &body, pos)
+                            },
                             |_| Ok(Val::Unit),
                         )?;
                     }
@@ -485,7 +498,11 @@ impl<'a> Lowerer<'a> {
                         once(me)?;
                     }
                     Some(stop) => {
-                        me.branch(fold::b_not(stop), false, pos, once, |_| Ok(Val::Unit))?;
+                        let go = |me: &mut Self| {
+                            me.clear(&[BROKEN, RETURNED]);
+                            once(me)
+                        };
+                        me.branch(fold::b_not(stop), false, pos, go, |_| Ok(Val::Unit))?;
                     }
                 }
                 if !more {
@@ -730,7 +747,10 @@ impl<'a> Lowerer<'a> {
                     None => continue,
                     Some(B::Const(true)) => return Ok(()),
                     Some(returned) => {
-                        let ((), rest) = self.sub(|me| me.run(cont, last, end))?;
+                        let ((), rest) = self.sub(|me| {
+                            me.clear(&[RETURNED]);
+                            me.run(cont, last, end)
+                        })?;
                         self.emit(Step::If(returned, Vec::new(), rest));
                         return Ok(());
                     }
