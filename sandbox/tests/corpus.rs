@@ -28,28 +28,48 @@ fn corpus() -> Vec<(String, String)> {
     scripts
 }
 
+/// The two sets, by file-name prefix: the first one, and a second written later in
+/// other models' styles (see the README).
+const SETS: [(&str, &[&str]); 2] = [
+    ("first set", &["gpt4o_", "open7b_", "engineer_", "unusual_"]),
+    ("second set", &["qwen_", "llama_", "deepseek_", "mistral_", "phi3_"]),
+];
+
 #[test]
 fn most_of_the_corpus_compiles_and_every_form_agrees() {
     let registry = common::shipped_registry();
     let scripts = corpus();
-    assert!(scripts.len() >= 40, "{} scripts", scripts.len());
+    assert!(scripts.len() >= 70, "{} scripts", scripts.len());
     let mut tally = Tally::default();
-    let mut not_compiled = Vec::new();
-    for (k, (name, src)) in scripts.iter().enumerate() {
-        let program = run_forms(src, &registry, FRAMES, 0xC0FFEE + k as u64, &mut tally)
-            .unwrap_or_else(|| panic!("{name} does not compile"));
-        if let Some(why) = program.not_compiled() {
-            not_compiled.push(format!("{name}: {} ({why})", program.runtime_name()));
+    let mut shares = Vec::new();
+    for (set, prefixes) in SETS {
+        let (mut n, mut compiled, mut not_compiled) = (0, 0, Vec::new());
+        for (k, (name, src)) in scripts.iter().enumerate() {
+            if !prefixes.iter().any(|p| name.starts_with(p)) {
+                continue;
+            }
+            let program = run_forms(src, &registry, FRAMES, 0xC0FFEE + k as u64, &mut tally)
+                .unwrap_or_else(|| panic!("{name} does not compile"));
+            n += 1;
+            match program.not_compiled() {
+                None => compiled += 1,
+                Some(why) => {
+                    not_compiled.push(format!("{name}: {} ({why})", program.runtime_name()))
+                }
+            }
         }
+        let share = compiled as f64 / n as f64;
+        eprintln!(
+            "{set}: compiled to WebAssembly: {compiled} of {n} ({:.0} %); not compiled:\n  {}",
+            100.0 * share,
+            not_compiled.join("\n  ")
+        );
+        shares.push((set, share));
     }
+    // Every script belongs to a set.
+    assert_eq!(tally.scripts, scripts.len(), "a script outside the sets' prefixes");
     tally.assert_clean("corpus");
-    let share = tally.compiled as f64 / tally.scripts as f64;
-    eprintln!(
-        "compiled to WebAssembly: {} of {} ({:.0} %); not compiled:\n  {}",
-        tally.compiled,
-        tally.scripts,
-        100.0 * share,
-        not_compiled.join("\n  ")
-    );
-    assert!(share >= 0.9, "only {:.0} % compiled", 100.0 * share);
+    for (set, share) in shares {
+        assert!(share >= 0.9, "{set}: only {:.0} % compiled", 100.0 * share);
+    }
 }

@@ -209,3 +209,21 @@ fn a_constant_function_pointer_called() {
         }",
     );
 }
+
+#[test]
+fn a_chains_arguments_are_evaluated_before_its_base_as_in_rhai() {
+    // Both the base (a helper that throws) and the argument (`to_int` of ∞) fault
+    // on some frames: Rhai evaluates the argument first (found by the fuzzer).
+    compiles_and_agrees(
+        "chain order",
+        "fn h(obs) { if obs.collision { throw \"rejected\"; } obs.lane_index }
+         fn reward(obs) {
+            let a = [1.0, 2.0];
+            #{
+                m: h(obs).max((obs.ego_speed / obs.ego_accel).to_int()),
+                i: a[obs.lane_index % 2].min((1.0 / obs.ego_accel).to_int()),
+                k: (obs.lane_offset).clamp(-(obs.ego_jerk * 1e17).to_int().to_float(), 3.0)
+            }
+        }",
+    );
+}

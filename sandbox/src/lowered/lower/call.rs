@@ -440,7 +440,7 @@ fn beside_float(name: &str, args: Vec<Val>, ops: &[&str], pos: Position) -> R<Ve
     if !settled {
         return Err(refuse(
             format!(
-                "`{name}` on {} where a value is an int on some paths and a float on others: its result would depend on the path (write the int as a float, `10.0`)",
+                "`{name}` on {}, where a value is an int on some paths and a float on others: the result would depend on the path (write the int as a float, `10.0`)",
                 types(&args)
             ),
             pos,

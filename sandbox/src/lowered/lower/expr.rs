@@ -76,16 +76,29 @@ impl<'a> Lowerer<'a> {
                 self.check_map(&m, *pos)?;
                 Val::Map(m)
             }
-            Expr::Dot(x, flags, _) => {
-                if let Some(v) = self.push(&x.lhs, &x.rhs)? {
-                    return Ok(v);
+            Expr::Dot(x, flags, _) | Expr::Index(x, flags, _) => {
+                let link = if matches!(e, Expr::Dot(..)) {
+                    Link::Dot
+                } else {
+                    Link::Index
+                };
+                if link == Link::Dot {
+                    if let Some(v) = self.push(&x.lhs, &x.rhs)? {
+                        return Ok(v);
+                    }
                 }
-                let base = self.expr(&x.lhs)?;
-                self.chain(base, Link::Dot, &x.rhs, *flags)?
-            }
-            Expr::Index(x, flags, _) => {
-                let base = self.expr(&x.lhs)?;
-                self.chain(base, Link::Index, &x.rhs, *flags)?
+                // Rhai evaluates the chain's arguments (left to right), then its base,
+                // then the links.
+                let mut exprs = Vec::new();
+                chain_arguments(link, &x.rhs, *flags, &mut exprs);
+                let vals = self.operands(&exprs)?;
+                let vals = vals.into_iter().map(|v| self.simple(v)).collect();
+                self.pending.push(vals);
+                let v = self
+                    .expr(&x.lhs)
+                    .and_then(|base| self.chain(base, link, &x.rhs, *flags));
+                self.pending.pop();
+                v?
             }
             Expr::StringConstant(_, pos) | Expr::InterpolatedString(_, pos) => {
                 return Err(refuse("a string", *pos))
@@ -224,6 +237,12 @@ impl<'a> Lowerer<'a> {
     /// `base[index]`: an array element (a constant index, or a variable one chosen
     /// among the elements), or a map entry by a string constant.
     fn index(&mut self, base: Val, index: &'a Expr, pos: Position) -> R<Val> {
+        // Evaluated before the base (a literal is read here, when it is used).
+        let computed = if is_literal(index) {
+            None
+        } else {
+            Some(self.argument(index)?)
+        };
         match base {
             Val::Map(m) => match index {
                 Expr::StringConstant(key, _) => {
@@ -235,8 +254,10 @@ impl<'a> Lowerer<'a> {
                 )),
             },
             Val::Array(items) => {
-                let i = self.expr(index)?;
-                let i = self.simple(i);
+                let i = match computed {
+                    Some(i) => i,
+                    None => self.argument(index)?,
+                };
                 match i {
                     Val::I(I::Const(_)) => {
                         match self.const_index(&i, items.len(), index.position())? {
@@ -347,8 +368,10 @@ impl<'a> Lowerer<'a> {
     /// does not count `this`), else the native function with `base` first.
     fn method(&mut self, base: Val, call: &'a FnCallExpr, pos: Position) -> R<Val> {
         let base = self.simple(base);
-        let args: Vec<&Expr> = call.args.iter().collect();
-        let vals = self.operands(&args)?;
+        let mut vals = Vec::with_capacity(call.args.len());
+        for a in call.args.iter() {
+            vals.push(self.argument(a)?);
+        }
         let name = call.name.as_str();
         if let (Val::FnPtr(f), "call") = (&base, name) {
             if !self.helpers.contains_key(&("call", vals.len())) {
@@ -362,6 +385,53 @@ impl<'a> Lowerer<'a> {
         let mut all = vec![base];
         all.extend(vals);
         self.native(name, all, pos, false)
+    }
+}
+
+impl<'a> Lowerer<'a> {
+    /// A chain's argument or index: evaluated before the chain's base (see
+    /// [`chain_arguments`]), or a literal, lowered here.
+    fn argument(&mut self, e: &'a Expr) -> R<Val> {
+        if !is_literal(e) {
+            if let Some(v) = self.pending.last_mut().and_then(|q| q.pop_front()) {
+                return Ok(v);
+            }
+        }
+        let v = self.expr(e)?;
+        Ok(self.simple(v))
+    }
+}
+
+/// Whether `e` is a literal (a chain's literal index is read where it is used).
+fn is_literal(e: &Expr) -> bool {
+    e.get_literal_value(None).is_some()
+}
+
+/// The arguments of a chain's method calls and its indices that are not literals,
+/// in the order Rhai evaluates them before the chain's base (its
+/// `eval_dot_index_chain_arguments`): left to right, link by link.
+fn chain_arguments<'a>(link: Link, rhs: &'a Expr, flags: ASTFlags, out: &mut Vec<&'a Expr>) {
+    let term = |link: Link, e: &'a Expr, out: &mut Vec<&'a Expr>| match (link, e) {
+        (Link::Dot, Expr::MethodCall(call, _)) => {
+            out.extend(call.args.iter().filter(|a| !is_literal(a)))
+        }
+        (Link::Dot, _) => {}
+        (Link::Index, index) if !is_literal(index) => out.push(index),
+        (Link::Index, _) => {}
+    };
+    if link == Link::Index && flags.contains(ASTFlags::BREAK) {
+        return term(link, rhs, out);
+    }
+    match rhs {
+        Expr::Dot(x, inner, _) => {
+            term(link, &x.lhs, out);
+            chain_arguments(Link::Dot, &x.rhs, *inner, out);
+        }
+        Expr::Index(x, inner, _) => {
+            term(link, &x.lhs, out);
+            chain_arguments(Link::Index, &x.rhs, *inner, out);
+        }
+        last => term(link, last, out),
     }
 }
 

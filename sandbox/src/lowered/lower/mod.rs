@@ -143,6 +143,9 @@ struct Lowerer<'a> {
     /// For each loop around the current point in the current function, `in_expr`
     /// at the loop.
     loops: Vec<usize>,
+    /// For each chain being lowered, innermost last: its arguments, evaluated before
+    /// its base as in Rhai, in the order its links take them.
+    pending: Vec<std::collections::VecDeque<Val>>,
 }
 
 /// Lowers the reward of `ast` (which defines `fn reward(obs)`).
@@ -204,6 +207,7 @@ impl<'a> Lowerer<'a> {
             helper: None,
             in_expr: 0,
             loops: Vec::new(),
+            pending: Vec::new(),
         }
     }
 
@@ -513,6 +517,18 @@ impl<'a> Lowerer<'a> {
                 self.within(sb, |me| me.write(&shape, b, what, pos))?;
                 Ok(shape)
             }
+            (Val::Array(x), Val::Array(y)) => Err(refuse(
+                format!(
+                    "{what} is an array of {} elements on one branch and {} on the other (only arrays of one length on every path are lowered)",
+                    x.len(),
+                    y.len()
+                ),
+                pos,
+            )),
+            (Val::Map(_), Val::Map(_)) => Err(refuse(
+                format!("{what} is a map whose keys differ on the two branches"),
+                pos,
+            )),
             _ => Err(refuse(
                 format!(
                     "{what} has different types on the two branches: {} and {}",

@@ -39,7 +39,7 @@ impl Val {
             Self::Obs => "the observation",
             Self::Map(_) => "map",
             Self::Array(_) => "array",
-            Self::Num(_) => "an int on some paths and a float on others",
+            Self::Num(_) => "int or float",
             Self::FnPtr(_) => "a function pointer",
             Self::Never => "(a failed path)",
         }
