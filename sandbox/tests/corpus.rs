@@ -32,7 +32,10 @@ fn corpus() -> Vec<(String, String)> {
 /// other models' styles (see the README).
 const SETS: [(&str, &[&str]); 2] = [
     ("first set", &["gpt4o_", "open7b_", "engineer_", "unusual_"]),
-    ("second set", &["qwen_", "llama_", "deepseek_", "mistral_", "phi3_"]),
+    (
+        "second set",
+        &["qwen_", "llama_", "deepseek_", "mistral_", "phi3_"],
+    ),
 ];
 
 #[test]
@@ -67,7 +70,11 @@ fn most_of_the_corpus_compiles_and_every_form_agrees() {
         shares.push((set, share));
     }
     // Every script belongs to a set.
-    assert_eq!(tally.scripts, scripts.len(), "a script outside the sets' prefixes");
+    assert_eq!(
+        tally.scripts,
+        scripts.len(),
+        "a script outside the sets' prefixes"
+    );
     tally.assert_clean("corpus");
     for (set, share) in shares {
         assert!(share >= 0.9, "{set}: only {:.0} % compiled", 100.0 * share);

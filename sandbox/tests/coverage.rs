@@ -16,11 +16,7 @@ fn compiles_and_agrees(what: &str, src: &str) {
     let p = run_forms(src, &registry, FRAMES, 0xC0DE, &mut tally)
         .unwrap_or_else(|| panic!("{what}: Rhai refused it"));
     tally.assert_clean(what);
-    assert_eq!(
-        p.not_compiled(),
-        None,
-        "{what} is not compiled:\n{src}"
-    );
+    assert_eq!(p.not_compiled(), None, "{what} is not compiled:\n{src}");
 }
 
 /// Asserts `src` runs (in the interpreter) and is not lowered, for a reason naming `why`.

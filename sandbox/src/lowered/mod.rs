@@ -4,7 +4,9 @@
 //!
 //! Generated rewards are mostly "`let`s over `obs.<name>`, arithmetic, `if`/`else`,
 //! maths functions, helpers, a map of components", often with early `return`
-//! guards, a map built up in a variable, small loops over constants and `switch`.
+//! guards, a map built up in a variable (or an array with `push`), small loops over
+//! constants (`for`, and `while` with a constant bound, with `continue` / `break`),
+//! `switch`, and `print` lines while debugging.
 //! [`lower`] turns such a script (the very AST the interpreter runs) into [`ir`]:
 //! typed trees — every node's type (`float`, `int` or `bool`) known in advance — and
 //! the ordered steps that bind them to slots. [`eval`] runs them.

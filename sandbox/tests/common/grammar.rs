@@ -831,7 +831,10 @@ impl ScriptGen<'_> {
             };
             let step = self.expr(Ty::F, 1);
             if self.rng.below(3) == 0 {
-                let _ = write!(body, "{{ {acc} += 0.5; if {c} {{ {what} }} }} {acc} += {step}; ");
+                let _ = write!(
+                    body,
+                    "{{ {acc} += 0.5; if {c} {{ {what} }} }} {acc} += {step}; "
+                );
             } else {
                 let _ = write!(body, "if {c} {{ {acc} -= 1.0; {what} }} {acc} += {step}; ");
             }
@@ -868,11 +871,17 @@ impl ScriptGen<'_> {
         let n = self.fresh("n");
         let v = self.fresh("v");
         let (g, k) = (self.expr(Ty::F, 1), self.expr(Ty::I, 1));
-        let _ = writeln!(out, "let {n} = 0.0;\nif {c} {{ {n} = {i}; }} else {{ {n} += {f}; }}");
+        let _ = writeln!(
+            out,
+            "let {n} = 0.0;\nif {c} {{ {n} = {i}; }} else {{ {n} += {f}; }}"
+        );
         let read = match self.rng.below(4) {
             0 => format!("{n} * {g}"),
             1 => format!("max({n}, {g})"),
-            2 => format!("if {k} in [0, 1, {}] {{ {n} + 1.5 }} else {{ {g} }}", self.rng.pick(&INT_LITS)),
+            2 => format!(
+                "if {k} in [0, 1, {}] {{ {n} + 1.5 }} else {{ {g} }}",
+                self.rng.pick(&INT_LITS)
+            ),
             _ => format!("if {g} in [0.5, -0.0, {k}] {{ {n} - 0.5 }} else {{ {n} / {g} }}"),
         };
         let _ = writeln!(out, "let {v} = {read};");

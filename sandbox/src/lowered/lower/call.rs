@@ -47,7 +47,14 @@ impl<'a> Lowerer<'a> {
         if args.contains(&Val::Never) {
             return Ok(Val::Never);
         }
-        let args = beside_float(name, args, &["+", "-", "*", "/", "%", "**", "==", "!=", "<", "<=", ">", ">="], pos)?;
+        let args = beside_float(
+            name,
+            args,
+            &[
+                "+", "-", "*", "/", "%", "**", "==", "!=", "<", "<=", ">", ">=",
+            ],
+            pos,
+        )?;
         if let ("+", [Val::Map(_), Val::Map(_)]) = (name, args.as_slice()) {
             return self.map_merge(args, pos);
         }
@@ -147,7 +154,9 @@ impl<'a> Lowerer<'a> {
         let redefined = ["to_string", "to_debug", "print", "debug"];
         if self.helpers.keys().any(|(n, _)| redefined.contains(n)) {
             return Err(refuse(
-                format!("`{name}` in a script that defines `to_string`, `to_debug`, `print` or `debug`"),
+                format!(
+                    "`{name}` in a script that defines `to_string`, `to_debug`, `print` or `debug`"
+                ),
                 pos,
             ));
         }
@@ -179,10 +188,18 @@ impl<'a> Lowerer<'a> {
                 }
                 Ok(len)
             }
-            Expr::FnCall(call, _) if call.op_token.is_some() && call.name == "+" && call.args.len() == 2 && call.args.iter().any(is_text) => {
+            Expr::FnCall(call, _)
+                if call.op_token.is_some()
+                    && call.name == "+"
+                    && call.args.len() == 2
+                    && call.args.iter().any(is_text) =>
+            {
                 Ok(self.printed(&call.args[0])? + self.printed(&call.args[1])?)
             }
-            Expr::FnCall(call, _) if matches!(call.name.as_str(), "to_string" | "to_debug") && call.args.len() == 1 => {
+            Expr::FnCall(call, _)
+                if matches!(call.name.as_str(), "to_string" | "to_debug")
+                    && call.args.len() == 1 =>
+            {
                 self.printed(&call.args[0])
             }
             Expr::Dot(x, _, _) if is_to_string(&x.rhs) => self.printed(&x.lhs),
@@ -232,7 +249,10 @@ impl<'a> Lowerer<'a> {
                 _ => self.operator("==", vec![item.clone(), x.clone()], pos)?,
             };
             let Val::B(eq) = eq else {
-                return Err(refuse(format!("`in` on an array of {}", item.type_name()), pos));
+                return Err(refuse(
+                    format!("`in` on an array of {}", item.type_name()),
+                    pos,
+                ));
             };
             any = fold::b_or(any, eq);
         }

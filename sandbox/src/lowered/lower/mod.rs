@@ -5,10 +5,13 @@
 //! a constant, an observation, a slot, or a map or array of those. A `let` or an
 //! assignment evaluates its expression into a fresh slot (static single assignment);
 //! an `if` statement lowers both branches into their own step lists and merges the
-//! variables they change into slots both write; loops over constant ranges and array
-//! literals are unrolled; helpers are inlined with their arguments bound to their
-//! parameters; an early `return` splits the rest of the function into the branch that
-//! continues. Constants fold (with the evaluator's functions), so loop indices, array
+//! variables they change into slots both write; loops over constant ranges and
+//! arrays, and `while` / `loop` with a trip count known at compile time, are
+//! unrolled; helpers are inlined with their arguments bound to their parameters; an
+//! early `return` splits the rest of the function into the branch that continues.
+//! `continue`, `break` and a `return` inside a loop or `switch` case set a control
+//! flag (a bool bound under a name no script can write); what follows on the same
+//! path runs under `if !flag`. Constants fold (with the evaluator's functions), so loop indices, array
 //! indices and bounded recursion are resolved at compile time.
 //!
 //! The result gives the interpreter's answer on every frame, or lowering refuses:

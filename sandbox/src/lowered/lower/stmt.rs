@@ -60,12 +60,10 @@ impl<'a> Lowerer<'a> {
             match self.flags(&[CONTINUED, BROKEN, RETURNED]) {
                 None => {}
                 Some(B::Const(true)) => return Ok(if want { Val::Never } else { Val::Unit }),
-                Some(_) if want => {
-                    return Err(refuse(
-                        "`continue`, `break` or `return` on some paths of a block whose value is used",
-                        s.position(),
-                    ))
-                }
+                Some(_) if want => return Err(refuse(
+                    "`continue`, `break` or `return` on some paths of a block whose value is used",
+                    s.position(),
+                )),
                 Some(skip) => {
                     let rest = &stmts[k + 1..];
                     self.branch(
@@ -458,7 +456,11 @@ impl<'a> Lowerer<'a> {
     /// [`MAX_TRIPS`] iterations, as Rhai runs them: the condition before each one.
     fn while_loop(&mut self, x: &'a FlowControl, pos: Position) -> R<()> {
         let forever = matches!(x.expr, Expr::Unit(..) | Expr::BoolConstant(true, ..));
-        let what = if forever { "a `loop`" } else { "a `while` loop" };
+        let what = if forever {
+            "a `loop`"
+        } else {
+            "a `while` loop"
+        };
         let body = refs(x.body.statements());
         self.in_loop(|me| {
             for _ in 0..=MAX_TRIPS {
@@ -595,7 +597,10 @@ impl<'a> Lowerer<'a> {
             // On a bool: the `true` and `false` cases; a range never matches a bool.
             Val::B(b) => {
                 let tests = bool_cases(cases, &b).ok_or_else(|| {
-                    refuse("a `switch` on a bool whose cases are not `true` / `false`", pos)
+                    refuse(
+                        "a `switch` on a bool whose cases are not `true` / `false`",
+                        pos,
+                    )
                 })?;
                 (I::Const(0), tests, Vec::new())
             }
