@@ -32,12 +32,13 @@ fn trial(n: usize) -> Trial {
 }
 
 /// A Rhai reward of about `n` loop rounds; `compiled` unrolls a constant range (the
-/// compiled subset), otherwise a `while` loop runs in the interpreter.
+/// compiled subset), otherwise a `while` loop whose bound is read at run time runs in
+/// the interpreter.
 fn rhai_loop(n: u64, compiled: bool) -> String {
     if compiled {
         format!("fn reward(obs) {{\n  let s = 0.0;\n  for i in 0..{n} {{ s += obs.speed; }}\n  #{{ s: s * 1e-6 }}\n}}")
     } else {
-        format!("fn reward(obs) {{\n  let s = 0.0;\n  let i = 0;\n  while i < {n} {{ s += obs.speed; i += 1; }}\n  #{{ s: s * 1e-6 }}\n}}")
+        format!("fn reward(obs) {{\n  let s = 0.0;\n  let i = 0;\n  while i < {n} + obs.lane * 0 {{ s += obs.speed; i += 1; }}\n  #{{ s: s * 1e-6 }}\n}}")
     }
 }
 
@@ -135,6 +136,9 @@ fn the_cost_of_rhai_is_the_interpreters_count_in_every_form() {
     let (_, program) =
         ogr_sandbox::check_and_compile(&source, &common::registry(), &limits).unwrap();
     assert_eq!(program.unwrap().runtime_name(), "rhai (compiled wasm)");
+    let w = ScriptSource::rhai("w.rhai", rhai_loop(50, false));
+    let (_, program) = ogr_sandbox::check_and_compile(&w, &common::registry(), &limits).unwrap();
+    assert_ne!(program.unwrap().runtime_name(), "rhai (compiled wasm)");
     // Both are counted; the `while` loop spends a comparison and an increment more
     // per round than the range.
     assert!(
