@@ -172,9 +172,27 @@ fn an_int_and_a_float_on_two_paths() {
             #{ progress: p, bonus: b * 1.0 + bonus(obs), crash: c, m: min(c, 0.5) }
         }",
     );
-    // Used where Rhai's answer depends on the type (int division here), it is refused.
+    // Beside ints, each path computes with its own type (int division, checked int
+    // arithmetic near i64's edges, `abs`, comparisons).
+    compiles_and_agrees(
+        "int / float with ints",
+        "fn reward(obs) {
+            let r = 0;
+            if obs.ego_speed > 10.0 { r = r + 1; }
+            if obs.ego_speed > 25.0 { r = r + 0.5; }
+            if obs.collision == true { r = r - 10; }
+            let b = if obs.success { 9223372036854775807 } else { 0.5 };
+            let c = if obs.lane_index > 1 { b + obs.lane_index } else { 0 };
+            #{ r: r, third: r / 3, big: c, a: abs(r) * 1.0, more: if r > 0 { 1.0 } else { 0.0 } }
+        }",
+    );
+    // Two such values together: the type depends on both paths; refused.
     stays_interpreted(
-        "fn reward(obs) { let b = if obs.success { 10 } else { 0.5 }; #{ b: b / 3 } }",
+        "fn reward(obs) {
+            let b = if obs.success { 10 } else { 0.5 };
+            let d = if obs.collision { 1 } else { 0.25 };
+            #{ b: b - d }
+        }",
         "an int on some paths and a float on others",
     );
 }

@@ -133,7 +133,7 @@ fn unsupported_shapes_fall_back_to_the_interpreter_with_a_reason() {
             "different types",
         ),
         (
-            "fn reward(obs) { let b = if obs.collision { 1.0 } else { 1 }; #{ a: b / 2 } }",
+            "fn reward(obs) { let b = if obs.collision { 1.0 } else { 1 }; #{ a: b / b } }",
             "an int on some paths and a float on others",
         ),
         (

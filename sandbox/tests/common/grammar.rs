@@ -861,7 +861,8 @@ impl ScriptGen<'_> {
     }
 
     /// An int on one path and a float on another, read where Rhai converts the int
-    /// (beside a float, `max` with a float, as a float), or in `in` of an array.
+    /// (beside a float, `max` with a float, as a float), beside ints (each path with
+    /// its own type: int division, checked arithmetic), or in `in` of an array.
     fn int_or_float(&mut self, out: &mut String) {
         let (c, i, f) = (
             self.expr(Ty::B, 1),
@@ -875,7 +876,11 @@ impl ScriptGen<'_> {
             out,
             "let {n} = 0.0;\nif {c} {{ {n} = {i}; }} else {{ {n} += {f}; }}"
         );
-        let read = match self.rng.below(4) {
+        let read = match self.rng.below(7) {
+            // Beside ints: each path computes with its own type.
+            4 => format!("({n} - {k}) * 0.5"),
+            5 => format!("if {n} >= {k} {{ abs({n}) * 1.0 }} else {{ ({n} / {k}) * {g} }}"),
+            6 => format!("max({n}, {k}) + 0.0"),
             0 => format!("{n} * {g}"),
             1 => format!("max({n}, {g})"),
             2 => format!(

@@ -47,14 +47,15 @@ impl<'a> Lowerer<'a> {
         if args.contains(&Val::Never) {
             return Ok(Val::Never);
         }
-        let args = beside_float(
-            name,
-            args,
-            &[
-                "+", "-", "*", "/", "%", "**", "==", "!=", "<", "<=", ">", ">=",
-            ],
-            pos,
-        )?;
+        const OPS: [&str; 12] = [
+            "+", "-", "*", "/", "%", "**", "==", "!=", "<", "<=", ">", ">=",
+        ];
+        if OPS.contains(&name) {
+            if let Some(v) = self.by_type(name, &args, None, pos) {
+                return v;
+            }
+        }
+        let args = beside_float(name, args, &OPS, pos)?;
         if let ("+", [Val::Map(_), Val::Map(_)]) = (name, args.as_slice()) {
             return self.map_merge(args, pos);
         }
@@ -232,6 +233,45 @@ impl<'a> Lowerer<'a> {
         self.native(name, args, pos, false)
     }
 
+    /// An operator (`native: None`) or a native function (`Some(getter)`) on one
+    /// int-or-float value and ints: on each path what Rhai computes for that path's
+    /// type (the int path's faults only there), merged. `None` for other arguments.
+    fn by_type(
+        &mut self,
+        name: &str,
+        args: &[Val],
+        native: Option<bool>,
+        pos: Position,
+    ) -> Option<R<Val>> {
+        let duals: Vec<usize> = (0..args.len())
+            .filter(|&k| matches!(args[k], Val::Num(_)))
+            .collect();
+        let [k] = duals[..] else {
+            return None;
+        };
+        if !args.iter().all(|a| matches!(a, Val::Num(_) | Val::I(_))) {
+            return None;
+        }
+        let Val::Num(d) = &args[k] else {
+            return None;
+        };
+        let d = (**d).clone();
+        let (mut fa, mut ia) = (args.to_vec(), args.to_vec());
+        fa[k] = Val::F(d.f);
+        ia[k] = Val::I(d.i);
+        let apply = move |me: &mut Self, args: Vec<Val>| match native {
+            Some(getter) => me.native(name, args, pos, getter),
+            None => me.operator(name, args, pos),
+        };
+        Some(self.branch(
+            d.is_float,
+            true,
+            pos,
+            |me| apply(me, fa),
+            |me| apply(me, ia),
+        ))
+    }
+
     /// `x in items` (`contains`), as Rhai's array package runs it: `item == x` for
     /// each item in order until one holds; an item of another type with no `==` for
     /// the pair is not equal.
@@ -299,6 +339,11 @@ impl<'a> Lowerer<'a> {
             "is_odd",
             "is_even",
         ];
+        if ["abs", "min", "max", "sign", "to_int", "is_zero"].contains(&name) {
+            if let Some(v) = self.by_type(name, &args, Some(getter), pos) {
+                return v;
+            }
+        }
         let args = beside_float(name, args, &["min", "max", "to_float"], pos)?;
         if getter && !getters.contains(&name) {
             return Err(refuse(
@@ -340,7 +385,8 @@ impl<'a> Lowerer<'a> {
                 Val::F(fold::f_bin(FOp::Hypot, a.clone(), b.clone()))
             }
             ("log", [Val::F(a), Val::F(b)]) => Val::F(fold::f_bin(FOp::Log, a.clone(), b.clone())),
-            ("to_float", [Val::F(a) | Val::Num(a)]) => Val::F(a.clone()),
+            ("to_float", [Val::F(a)]) => Val::F(a.clone()),
+            ("to_float", [Val::Num(d)]) => Val::F(d.f.clone()),
             ("to_float", [Val::I(a)]) => Val::F(fold::f_from_int(a.clone())),
             ("to_int", [Val::I(a)]) => Val::I(a.clone()),
             ("to_int", [Val::F(a)]) => Val::I(I::ToInt(f(a), at)),
@@ -414,7 +460,7 @@ impl<'a> Lowerer<'a> {
         let this = this.map(|t| self.simple(t));
         let outer = self.env.len();
         let saved_env = std::mem::replace(&mut self.env, Env::function(params, this));
-        let saved_ret = std::mem::replace(&mut self.ret, Ret::Helper(None, None));
+        let saved_ret = std::mem::replace(&mut self.ret, Ret::Helper(None, Default::default()));
         let saved_helper = self.helper.replace(name);
         let saved_expr = std::mem::take(&mut self.in_expr);
         let saved_loops = std::mem::take(&mut self.loops);
@@ -447,9 +493,10 @@ fn types(args: &[Val]) -> String {
 }
 
 /// The arguments with a value that is an int on some paths and a float on others
-/// ([`Val::Num`]) read as the float it is held as, where that is Rhai's answer on every
-/// path: beside a float in an operator of `ops` (the int converts, as in Rhai), or
-/// alone in `to_float`; anything else depends on the path's type and is refused.
+/// ([`Val::Num`]) read as its float, where that is Rhai's answer on every path:
+/// beside a float in an operator of `ops` (the int converts, as in Rhai), or alone in
+/// `to_float`. (Beside ints it is split by path first: `Lowerer::by_type`.) Anything
+/// else — two such values, other functions — depends on the paths and is refused.
 fn beside_float(name: &str, args: Vec<Val>, ops: &[&str], pos: Position) -> R<Vec<Val>> {
     if !args.iter().any(|a| matches!(a, Val::Num(_))) {
         return Ok(args);
@@ -469,7 +516,7 @@ fn beside_float(name: &str, args: Vec<Val>, ops: &[&str], pos: Position) -> R<Ve
     Ok(args
         .into_iter()
         .map(|a| match a {
-            Val::Num(f) => Val::F(f),
+            Val::Num(d) => Val::F(d.f),
             a => a,
         })
         .collect())

@@ -36,7 +36,7 @@ use crate::registry::Registry;
 use crate::source_text::{escaped, LineCol};
 use rhai::{Expr, Position, Stmt, AST};
 use std::collections::{BTreeMap, HashMap};
-use value::{Env, Val};
+use value::{Dual, Env, Val};
 
 /// Why a script stays in the interpreter: the construct and its position.
 pub(crate) type Unsupported = String;
@@ -116,10 +116,17 @@ impl From<&Limits> for Bounds {
 enum Ret {
     /// `reward` in the call shape: a map of components.
     Reward,
-    /// A helper: the slots its first returned value was given, once known, and for
-    /// an int, the float slot every int path also writes (a later path may return a
-    /// float: then the value is either, [`Val::Num`], read from that slot).
-    Helper(Option<Val>, Option<usize>),
+    /// A helper: the slots its first returned value was given, once known (a number
+    /// gets int-or-float slots: a later path may return the other type), and whether
+    /// an int and a float were returned.
+    Helper(Option<Val>, Returned),
+}
+
+/// The types of the numbers a helper returned so far.
+#[derive(Debug, Clone, Copy, Default)]
+struct Returned {
+    int: bool,
+    float: bool,
 }
 
 struct Lowerer<'a> {
@@ -401,10 +408,17 @@ impl<'a> Lowerer<'a> {
                 self.emit(Step::B(s, b));
                 Val::B(B::Local(s))
             }
-            Val::Num(f) => {
-                let s = self.slot_f();
-                self.emit(Step::F(s, f));
-                Val::Num(F::Local(s))
+            Val::Num(d) => {
+                let d = *d;
+                let parts = (
+                    self.simple(Val::B(d.is_float)),
+                    self.simple(Val::I(d.i)),
+                    self.simple(Val::F(d.f)),
+                );
+                let (Val::B(is_float), Val::I(i), Val::F(f)) = parts else {
+                    unreachable!("simple keeps the type")
+                };
+                Val::Num(Box::new(Dual { is_float, i, f }))
             }
             Val::Map(m) => Val::Map(m.into_iter().map(|(k, v)| (k, self.simple(v))).collect()),
             Val::Array(a) => Val::Array(a.into_iter().map(|v| self.simple(v)).collect()),
@@ -418,7 +432,7 @@ impl<'a> Lowerer<'a> {
             Val::F(_) => Val::F(F::Local(self.slot_f())),
             Val::I(_) => Val::I(I::Local(self.slot_i())),
             Val::B(_) => Val::B(B::Local(self.slot_b())),
-            Val::Num(_) => Val::Num(F::Local(self.slot_f())),
+            Val::Num(_) => self.dual_slots(),
             Val::Map(m) => Val::Map(
                 m.iter()
                     .map(|(k, v)| (k.clone(), self.shape_of(v)))
@@ -426,6 +440,41 @@ impl<'a> Lowerer<'a> {
             ),
             Val::Array(a) => Val::Array(a.iter().map(|v| self.shape_of(v)).collect()),
             other => other.clone(),
+        }
+    }
+
+    /// Fresh slots for an int-or-float value.
+    fn dual_slots(&mut self) -> Val {
+        Val::Num(Box::new(Dual {
+            is_float: B::Local(self.slot_b()),
+            i: I::Local(self.slot_i()),
+            f: F::Local(self.slot_f()),
+        }))
+    }
+
+    /// Writes a number into the slots of an int-or-float value: which it is, the
+    /// int (on an int path) and the float (the int as `f64` on an int path).
+    fn write_dual(&mut self, d: &Dual, v: Val) {
+        let (B::Local(t), I::Local(si), F::Local(sf)) = (&d.is_float, &d.i, &d.f) else {
+            return;
+        };
+        let (t, si, sf) = (*t, *si, *sf);
+        match v {
+            Val::I(x) => {
+                self.emit(Step::I(si, x));
+                self.emit(Step::F(sf, F::FromInt(Box::new(I::Local(si)))));
+                self.emit(Step::B(t, B::Const(false)));
+            }
+            Val::F(x) => {
+                self.emit(Step::F(sf, x));
+                self.emit(Step::B(t, B::Const(true)));
+            }
+            Val::Num(x) => {
+                self.emit(Step::I(si, x.i));
+                self.emit(Step::F(sf, x.f));
+                self.emit(Step::B(t, x.is_float));
+            }
+            _ => {}
         }
     }
 
@@ -446,10 +495,7 @@ impl<'a> Lowerer<'a> {
             (Val::F(F::Local(s)), Val::F(f)) => self.emit(Step::F(*s, f)),
             (Val::I(I::Local(s)), Val::I(i)) => self.emit(Step::I(*s, i)),
             (Val::B(B::Local(s)), Val::B(b)) => self.emit(Step::B(*s, b)),
-            (Val::Num(F::Local(s)), v @ (Val::F(_) | Val::I(_) | Val::Num(_))) => {
-                let f = v.as_f().unwrap_or(F::Const(0.0));
-                self.emit(Step::F(*s, f));
-            }
+            (Val::Num(d), v @ (Val::F(_) | Val::I(_) | Val::Num(_))) => self.write_dual(d, v),
             (Val::Map(a), Val::Map(b)) if a.len() == b.len() && a.keys().eq(b.keys()) => {
                 for ((_, sa), (_, vb)) in a.iter().zip(b) {
                     self.write(sa, vb, what, pos)?;
@@ -514,7 +560,7 @@ impl<'a> Lowerer<'a> {
             // An int on one path and a float on the other (`if c { 10 } else { 0.0 }`):
             // a float slot both write, read only where Rhai converts the int anyway.
             (Val::F(_) | Val::I(_) | Val::Num(_), Val::F(_) | Val::I(_) | Val::Num(_)) => {
-                let shape = Val::Num(F::Local(self.slot_f()));
+                let shape = self.dual_slots();
                 let (sa, sb) = steps;
                 self.within(sa, |me| me.write(&shape, a, what, pos))?;
                 self.within(sb, |me| me.write(&shape, b, what, pos))?;
@@ -635,9 +681,6 @@ fn pure_if(c: &B, a: &Val, b: &Val) -> Option<Val> {
         (Val::F(x), Val::F(y)) => Val::F(F::If(c, Box::new(x.clone()), Box::new(y.clone()))),
         (Val::I(x), Val::I(y)) => Val::I(I::If(c, Box::new(x.clone()), Box::new(y.clone()))),
         (Val::B(x), Val::B(y)) => Val::B(B::If(c, Box::new(x.clone()), Box::new(y.clone()))),
-        (Val::F(_) | Val::I(_) | Val::Num(_), Val::F(_) | Val::I(_) | Val::Num(_)) => {
-            Val::Num(F::If(c, Box::new(a.as_f()?), Box::new(b.as_f()?)))
-        }
         _ => return None,
     })
 }

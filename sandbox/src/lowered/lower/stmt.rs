@@ -5,7 +5,7 @@ use super::value::Val;
 use super::{fold, refuse, Lowerer, Ret, MAX_TRIPS, R};
 use crate::analysis::line_col;
 use crate::error::EvalErrorKind;
-use crate::lowered::ir::{Cmp, Step, B, F, I};
+use crate::lowered::ir::{Cmp, Step, B, I};
 use rhai::{
     ASTFlags, ASTNode, BinaryExpr, Dynamic, Expr, FlowControl, Ident, OpAssignment, Position,
 };
@@ -724,6 +724,14 @@ impl<'a> Lowerer<'a> {
         };
         self.run(vec![frame], Val::Unit, end)?;
         Ok(match &self.ret {
+            // A number of one type on every path is that type.
+            Ret::Helper(Some(Val::Num(d)), seen) if !(seen.int && seen.float) => {
+                if seen.int {
+                    Val::I(d.i.clone())
+                } else {
+                    Val::F(d.f.clone())
+                }
+            }
             Ret::Helper(Some(shape), _) => shape.clone(),
             Ret::Helper(None, _) => Val::Never,
             Ret::Reward => Val::Unit,
@@ -823,35 +831,28 @@ impl<'a> Lowerer<'a> {
 
     /// The function returns `v` on this path.
     pub(super) fn ret(&mut self, v: Val, pos: Position) -> R<()> {
-        let (shape, twin) = match &mut self.ret {
+        let (shape, mut seen) = match &mut self.ret {
             Ret::Reward => return self.return_components(v, pos),
-            Ret::Helper(shape, twin) => (shape.take(), *twin),
+            Ret::Helper(shape, seen) => (shape.take(), *seen),
         };
-        if v == Val::Never {
-            self.ret = Ret::Helper(shape, twin);
-            return Ok(());
+        match &v {
+            Val::I(_) => seen.int = true,
+            Val::F(_) => seen.float = true,
+            Val::Num(_) => (seen.int, seen.float) = (true, true),
+            _ => {}
         }
-        let (shape, twin) = match (shape, twin, &v) {
-            // A float returned first, an int now (or the reverse, through the int's
-            // float twin): the value is either, held as a float.
-            (Some(Val::F(F::Local(s))), _, Val::I(_) | Val::Num(_)) => {
-                (Val::Num(F::Local(s)), None)
-            }
-            (Some(Val::I(I::Local(_))), Some(t), Val::F(_) | Val::Num(_)) => {
-                (Val::Num(F::Local(t)), None)
-            }
-            (Some(s), t, _) => (s, t),
-            // An int first: every int path also writes it as a float to a twin slot,
-            // in case a later path returns a float.
-            (None, _, Val::I(_)) => (self.shape_of(&v), Some(self.slot_f())),
-            (None, _, _) => (self.shape_of(&v), None),
+        let shape = match shape {
+            Some(s) => Some(s),
+            None if v == Val::Never => None,
+            // A number: int-or-float slots, in case another path returns the other.
+            None if matches!(v, Val::I(_) | Val::F(_) | Val::Num(_)) => Some(self.dual_slots()),
+            None => Some(self.shape_of(&v)),
         };
-        self.ret = Ret::Helper(Some(shape.clone()), twin);
-        self.write(&shape, v, "the returned value", pos)?;
-        if let (Val::I(I::Local(s)), Some(t)) = (&shape, twin) {
-            self.emit(Step::F(t, F::FromInt(Box::new(I::Local(*s)))));
+        self.ret = Ret::Helper(shape.clone(), seen);
+        match shape {
+            Some(shape) => self.write(&shape, v, "the returned value", pos),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     /// `reward` returns `v`: each key's value goes to its component's slot.

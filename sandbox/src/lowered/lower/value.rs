@@ -18,10 +18,8 @@ pub(super) enum Val {
     Map(BTreeMap<String, Val>),
     /// An array of known length.
     Array(Vec<Val>),
-    /// A number that is an int on some paths and a float on others, held as its float
-    /// value: read only where Rhai converts an int to a float anyway (a component, an
-    /// operand beside a float), so both give the same answer.
-    Num(F),
+    /// A number that is an int on some paths and a float on others ([`Dual`]).
+    Num(Box<Dual>),
     /// A function pointer to a named function without curried arguments (`Fn("f")`).
     FnPtr(String),
     /// The value of a path that has already failed (any type).
@@ -52,7 +50,11 @@ impl Val {
             Self::F(f) => matches!(f, F::Const(_) | F::Obs(_) | F::Local(_)),
             Self::I(i) => matches!(i, I::Const(_) | I::Obs(_) | I::Local(_)),
             Self::B(b) => matches!(b, B::Const(_) | B::Obs(_) | B::Local(_)),
-            Self::Num(f) => matches!(f, F::Const(_) | F::Obs(_) | F::Local(_)),
+            Self::Num(d) => {
+                matches!(d.is_float, B::Const(_) | B::Local(_))
+                    && matches!(d.i, I::Const(_) | I::Local(_))
+                    && matches!(d.f, F::Const(_) | F::Local(_))
+            }
             Self::Unit | Self::Obs | Self::Never | Self::FnPtr(_) => true,
             Self::Map(m) => m.values().all(Self::is_simple),
             Self::Array(a) => a.iter().all(Self::is_simple),
@@ -80,7 +82,8 @@ impl Val {
     /// mixed operation).
     pub(super) fn as_f(&self) -> Option<F> {
         match self {
-            Self::F(f) | Self::Num(f) => Some(f.clone()),
+            Self::F(f) => Some(f.clone()),
+            Self::Num(d) => Some(d.f.clone()),
             Self::I(i) => Some(F::FromInt(Box::new(i.clone()))),
             _ => None,
         }
@@ -107,6 +110,17 @@ impl Val {
     pub(super) fn is_number(&self) -> bool {
         matches!(self, Self::F(_) | Self::I(_))
     }
+}
+
+/// A value that is an int on some paths and a float on others, as Rhai's dynamic
+/// value is: which it is on this path (`is_float`), the int (read only where it is
+/// one) and its float (on an int path the int as `f64`, so reading it where Rhai
+/// converts the int anyway — a component, beside a float — needs no test).
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Dual {
+    pub(super) is_float: B,
+    pub(super) i: I,
+    pub(super) f: F,
 }
 
 /// The names in scope: one list per nested block, innermost last, plus `this`.
