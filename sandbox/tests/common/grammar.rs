@@ -884,10 +884,10 @@ impl ScriptGen<'_> {
             0 => format!("{n} * {g}"),
             1 => format!("max({n}, {g})"),
             2 => format!(
-                "if {k} in [0, 1, {}] {{ {n} + 1.5 }} else {{ {g} }}",
+                "if ({k}) in [0, 1, {}] {{ {n} + 1.5 }} else {{ {g} }}",
                 self.rng.pick(&INT_LITS)
             ),
-            _ => format!("if {g} in [0.5, -0.0, {k}] {{ {n} - 0.5 }} else {{ {n} / {g} }}"),
+            _ => format!("if ({g}) in [0.5, -0.0, {k}] {{ {n} - 0.5 }} else {{ {n} / {g} }}"),
         };
         let _ = writeln!(out, "let {v} = {read};");
         self.scope.push((v, Ty::F));
