@@ -5,10 +5,13 @@
 //! a constant, an observation, a slot, or a map or array of those. A `let` or an
 //! assignment evaluates its expression into a fresh slot (static single assignment);
 //! an `if` statement lowers both branches into their own step lists and merges the
-//! variables they change into slots both write; loops over constant ranges and array
-//! literals are unrolled; helpers are inlined with their arguments bound to their
-//! parameters; an early `return` splits the rest of the function into the branch that
-//! continues. Constants fold (with the evaluator's functions), so loop indices, array
+//! variables they change into slots both write; loops over constant ranges and
+//! arrays, and `while` / `loop` with a trip count known at compile time, are
+//! unrolled; helpers are inlined with their arguments bound to their parameters; an
+//! early `return` splits the rest of the function into the branch that continues.
+//! `continue`, `break` and a `return` inside a loop or `switch` case set a control
+//! flag (a bool bound under a name no script can write); what follows on the same
+//! path runs under `if !flag`. Constants fold (with the evaluator's functions), so loop indices, array
 //! indices and bounded recursion are resolved at compile time.
 //!
 //! The result gives the interpreter's answer on every frame, or lowering refuses:
@@ -33,7 +36,7 @@ use crate::registry::Registry;
 use crate::source_text::{escaped, LineCol};
 use rhai::{Expr, Position, Stmt, AST};
 use std::collections::{BTreeMap, HashMap};
-use value::{Env, Val};
+use value::{Dual, Env, Val};
 
 /// Why a script stays in the interpreter: the construct and its position.
 pub(crate) type Unsupported = String;
@@ -87,6 +90,7 @@ struct Bounds {
     max_variables: usize,
     max_array_len: usize,
     max_map_len: usize,
+    max_string_len: usize,
 }
 
 /// The most work (about one unit per Rhai operation) a lowered program may hold,
@@ -103,6 +107,7 @@ impl From<&Limits> for Bounds {
             max_variables: l.max_variables,
             max_array_len: l.max_array_len,
             max_map_len: l.max_map_len,
+            max_string_len: l.max_string_len,
         }
     }
 }
@@ -111,8 +116,17 @@ impl From<&Limits> for Bounds {
 enum Ret {
     /// `reward` in the call shape: a map of components.
     Reward,
-    /// A helper: the slots its first returned value was given, once known.
-    Helper(Option<Val>),
+    /// A helper: the slots its first returned value was given, once known (a number
+    /// gets int-or-float slots: a later path may return the other type), and whether
+    /// an int and a float were returned.
+    Helper(Option<Val>, Returned),
+}
+
+/// The types of the numbers a helper returned so far.
+#[derive(Debug, Clone, Copy, Default)]
+struct Returned {
+    int: bool,
+    float: bool,
 }
 
 struct Lowerer<'a> {
@@ -133,6 +147,15 @@ struct Lowerer<'a> {
     outputs: BTreeMap<String, usize>,
     /// The innermost inlined helper, for refusals.
     helper: Option<&'a str>,
+    /// Expressions being lowered around the current point, in the current function
+    /// (`continue`, `break` and flagged `return`s only at statement level).
+    in_expr: usize,
+    /// For each loop around the current point in the current function, `in_expr`
+    /// at the loop.
+    loops: Vec<usize>,
+    /// For each chain being lowered, innermost last: its arguments, evaluated before
+    /// its base as in Rhai, in the order its links take them.
+    pending: Vec<std::collections::VecDeque<Val>>,
 }
 
 /// Lowers the reward of `ast` (which defines `fn reward(obs)`).
@@ -192,6 +215,9 @@ impl<'a> Lowerer<'a> {
             ret: Ret::Reward,
             outputs: BTreeMap::new(),
             helper: None,
+            in_expr: 0,
+            loops: Vec::new(),
+            pending: Vec::new(),
         }
     }
 
@@ -382,6 +408,18 @@ impl<'a> Lowerer<'a> {
                 self.emit(Step::B(s, b));
                 Val::B(B::Local(s))
             }
+            Val::Num(d) => {
+                let d = *d;
+                let parts = (
+                    self.simple(Val::B(d.is_float)),
+                    self.simple(Val::I(d.i)),
+                    self.simple(Val::F(d.f)),
+                );
+                let (Val::B(is_float), Val::I(i), Val::F(f)) = parts else {
+                    unreachable!("simple keeps the type")
+                };
+                Val::Num(Box::new(Dual { is_float, i, f }))
+            }
             Val::Map(m) => Val::Map(m.into_iter().map(|(k, v)| (k, self.simple(v))).collect()),
             Val::Array(a) => Val::Array(a.into_iter().map(|v| self.simple(v)).collect()),
             v => v,
@@ -394,6 +432,7 @@ impl<'a> Lowerer<'a> {
             Val::F(_) => Val::F(F::Local(self.slot_f())),
             Val::I(_) => Val::I(I::Local(self.slot_i())),
             Val::B(_) => Val::B(B::Local(self.slot_b())),
+            Val::Num(_) => self.dual_slots(),
             Val::Map(m) => Val::Map(
                 m.iter()
                     .map(|(k, v)| (k.clone(), self.shape_of(v)))
@@ -401,6 +440,41 @@ impl<'a> Lowerer<'a> {
             ),
             Val::Array(a) => Val::Array(a.iter().map(|v| self.shape_of(v)).collect()),
             other => other.clone(),
+        }
+    }
+
+    /// Fresh slots for an int-or-float value.
+    fn dual_slots(&mut self) -> Val {
+        Val::Num(Box::new(Dual {
+            is_float: B::Local(self.slot_b()),
+            i: I::Local(self.slot_i()),
+            f: F::Local(self.slot_f()),
+        }))
+    }
+
+    /// Writes a number into the slots of an int-or-float value: which it is, the
+    /// int (on an int path) and the float (the int as `f64` on an int path).
+    fn write_dual(&mut self, d: &Dual, v: Val) {
+        let (B::Local(t), I::Local(si), F::Local(sf)) = (&d.is_float, &d.i, &d.f) else {
+            return;
+        };
+        let (t, si, sf) = (*t, *si, *sf);
+        match v {
+            Val::I(x) => {
+                self.emit(Step::I(si, x));
+                self.emit(Step::F(sf, F::FromInt(Box::new(I::Local(si)))));
+                self.emit(Step::B(t, B::Const(false)));
+            }
+            Val::F(x) => {
+                self.emit(Step::F(sf, x));
+                self.emit(Step::B(t, B::Const(true)));
+            }
+            Val::Num(x) => {
+                self.emit(Step::I(si, x.i));
+                self.emit(Step::F(sf, x.f));
+                self.emit(Step::B(t, x.is_float));
+            }
+            _ => {}
         }
     }
 
@@ -421,6 +495,7 @@ impl<'a> Lowerer<'a> {
             (Val::F(F::Local(s)), Val::F(f)) => self.emit(Step::F(*s, f)),
             (Val::I(I::Local(s)), Val::I(i)) => self.emit(Step::I(*s, i)),
             (Val::B(B::Local(s)), Val::B(b)) => self.emit(Step::B(*s, b)),
+            (Val::Num(d), v @ (Val::F(_) | Val::I(_) | Val::Num(_))) => self.write_dual(d, v),
             (Val::Map(a), Val::Map(b)) if a.len() == b.len() && a.keys().eq(b.keys()) => {
                 for ((_, sa), (_, vb)) in a.iter().zip(b) {
                     self.write(sa, vb, what, pos)?;
@@ -432,6 +507,7 @@ impl<'a> Lowerer<'a> {
                 }
             }
             (Val::Unit, Val::Unit) | (Val::Obs, Val::Obs) => {}
+            (Val::FnPtr(a), Val::FnPtr(b)) if *a == b => {}
             (_, v) => return Err(mismatch(&v)),
         }
         Ok(())
@@ -481,6 +557,27 @@ impl<'a> Lowerer<'a> {
                 self.within(sb, |me| me.write(&shape, b, what, pos))?;
                 Ok(shape)
             }
+            // An int on one path and a float on the other (`if c { 10 } else { 0.0 }`):
+            // a float slot both write, read only where Rhai converts the int anyway.
+            (Val::F(_) | Val::I(_) | Val::Num(_), Val::F(_) | Val::I(_) | Val::Num(_)) => {
+                let shape = self.dual_slots();
+                let (sa, sb) = steps;
+                self.within(sa, |me| me.write(&shape, a, what, pos))?;
+                self.within(sb, |me| me.write(&shape, b, what, pos))?;
+                Ok(shape)
+            }
+            (Val::Array(x), Val::Array(y)) => Err(refuse(
+                format!(
+                    "{what} is an array of {} elements on one branch and {} on the other (only arrays of one length on every path are lowered)",
+                    x.len(),
+                    y.len()
+                ),
+                pos,
+            )),
+            (Val::Map(_), Val::Map(_)) => Err(refuse(
+                format!("{what} is a map whose keys differ on the two branches"),
+                pos,
+            )),
             _ => Err(refuse(
                 format!(
                     "{what} has different types on the two branches: {} and {}",
