@@ -18,7 +18,6 @@ pub(crate) enum Layout {
 impl Layout {
     /// Row and column strides (in elements) of a `(rows, cols)` operand stored this way.
     fn strides(self, rows: usize, cols: usize) -> (isize, isize) {
-        let _ = rows;
         match self {
             Layout::Plain => (cols as isize, 1),
             Layout::Transposed => (1, rows as isize),

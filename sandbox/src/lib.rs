@@ -62,6 +62,7 @@ pub mod rhai_runtime;
 pub mod script_log;
 pub mod source_text;
 pub mod trial;
+pub mod utc;
 mod wasm_bound;
 mod wasm_clock;
 mod wasm_limits;

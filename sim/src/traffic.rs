@@ -339,7 +339,7 @@ impl Traffic {
         #[allow(clippy::needless_range_loop)]
         for i in 0..n {
             if (self.steps + i as u64).is_multiple_of(MOBIL_PERIOD_STEPS) {
-                self.try_lane_change(i, net, ego, accels[i]);
+                self.try_lane_change(i, net, ego);
             }
         }
         for (v, &a) in self.vehicles.iter_mut().zip(accels.iter()) {
@@ -390,7 +390,7 @@ impl Traffic {
         self.update_poses(net);
     }
 
-    fn try_lane_change(&mut self, i: usize, net: &RoadNetwork, ego: &EgoView, a_now: f64) {
+    fn try_lane_change(&mut self, i: usize, net: &RoadNetwork, ego: &EgoView) {
         let me = &self.vehicles[i];
         if !me.active
             || me.parked
@@ -409,7 +409,6 @@ impl Traffic {
         let cur_leader = self
             .leader(i, net, ego)
             .map(|(gap, v)| Neighbour { gap, v });
-        let _ = a_now;
         let mut choice: Option<(LaneId, f64)> = None;
         for (target, bias) in [(lane.left, -0.05), (lane.right, 0.05)] {
             let Some(t) = target else { continue };

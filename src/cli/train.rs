@@ -252,7 +252,7 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
                     cfg.scenario,
                     args.preset,
                     cfg.seed,
-                    ogr_sandbox::review::utc_now()
+                    ogr_sandbox::utc::utc_now()
                         .replace([':', '-'], "")
                         .trim_end_matches('Z')
                 )),

@@ -224,10 +224,8 @@ impl Ray {
                     last_ok = Instant::now();
                     st
                 }
-                Err(e) if last_ok.elapsed() < self.settings.patience => {
-                    let _ = e;
-                    continue;
-                }
+                // A poll that fails within the patience is retried.
+                Err(_) if last_ok.elapsed() < self.settings.patience => continue,
                 Err(e) => return Err(unreachable(e)),
             };
             match st.status.as_str() {

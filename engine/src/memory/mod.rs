@@ -101,7 +101,7 @@ impl std::fmt::Debug for Memory {
 }
 
 fn now() -> String {
-    ogr_sandbox::review::utc_now()
+    ogr_sandbox::utc::utc_now()
 }
 
 impl Memory {

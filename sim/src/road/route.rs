@@ -184,8 +184,7 @@ impl Route {
             if i == last {
                 goal_s = start_acc + (s1 - s0);
                 // Extend 40 m past the lane end so waypoints ahead always exist.
-                let (pe, he) = centre.point_extrapolated(centre.length() + 40.0);
-                let _ = he;
+                let (pe, _) = centre.point_extrapolated(centre.length() + 40.0);
                 pts.push(pe);
             }
             ranges.push((start_acc, acc));

@@ -786,7 +786,7 @@ impl<'a> Lowerer<'a> {
                     });
                     last = Val::Unit;
                 }
-                Stmt::If(flow, pos) => {
+                Stmt::If(flow, _) => {
                     let c = self.cond(&flow.expr)?;
                     let arms = [refs(flow.body.statements()), refs(flow.branch.statements())];
                     let arm = |cont: &Vec<Frame<'a>>, k: usize| {
@@ -815,7 +815,6 @@ impl<'a> Lowerer<'a> {
                         me.run(other, Val::Unit, end)
                     })?;
                     self.env = saved;
-                    let _ = pos;
                     self.emit(Step::If(c, sa, sb));
                     return Ok(());
                 }
