@@ -1,7 +1,7 @@
 //! Scenario builders: seeded, traffic-rule-compliant placement of the ego and the
 //! surrounding vehicles on three road families (straight multi-lane, on-ramp,
 //! four-way intersection), each read from a [`ScenarioSpec`] — the validated form of a
-//! scenario file ([`file`]). The paper's three scenarios are shipped files
+//! scenario file ([`mod@file`]). The paper's three scenarios are shipped files
 //! ([`builtin`]).
 
 pub mod builtin;
