@@ -56,6 +56,23 @@ fn unaudited() -> TrainConfig {
     }
 }
 
+/// An unaudited run of `vlm` in `dir` (its reviews beside it, in `tmp`), quiet.
+fn unaudited_run(vlm: &dyn Vlm, tmp: &Path, dir: &Path) -> ogr_engine::stage_loop::RunOutcome {
+    let prompts = Prompts::embedded();
+    stage_loop::start(
+        dir,
+        unaudited(),
+        &options(
+            &root().join("observation_registry.toml"),
+            &tmp.join("reviews"),
+            vlm,
+            &prompts,
+            &Quiet,
+        ),
+    )
+    .unwrap()
+}
+
 /// Every training episode of a run: (stage, branch, episode, task, outcome, return bits).
 fn episodes(memory: &Path) -> Vec<(u32, u32, u32, String, String, u64)> {
     let c = rusqlite::Connection::open(memory).unwrap();
@@ -473,20 +490,8 @@ fn a_reward_that_blows_its_budget_mid_training_fails_its_branch_only() {
         script: "fn reward(obs) {\n    if obs.step == 44 {\n        let i = 0;\n        while i < 100000000 { i += 1; }\n    }\n    #{ progress: obs.progress_step }\n}",
     };
     let tmp = tempfile::tempdir().unwrap();
-    let prompts = Prompts::embedded();
     let dir = tmp.path().join("run");
-    let out = stage_loop::start(
-        &dir,
-        unaudited(),
-        &options(
-            &root().join("observation_registry.toml"),
-            &tmp.path().join("reviews"),
-            &vlm,
-            &prompts,
-            &Quiet,
-        ),
-    )
-    .unwrap();
+    let out = unaudited_run(&vlm, tmp.path(), &dir);
     for s in &out.stages {
         let b0 = &s.branches[0];
         let failure = b0.failure.as_ref().expect("branch 0 fails");
@@ -516,20 +521,8 @@ fn an_unaudited_run_judges_generated_rewards_on_real_frames_not_on_the_defaults(
     let script = "fn reward(obs) {\n    #{ speed: obs.ego_speed / obs.speed_limit }\n}";
     let vlm = Wants { script };
     let tmp = tempfile::tempdir().unwrap();
-    let prompts = Prompts::embedded();
     let dir = tmp.path().join("run");
-    let out = stage_loop::start(
-        &dir,
-        unaudited(),
-        &options(
-            &root().join("observation_registry.toml"),
-            &tmp.path().join("reviews"),
-            &vlm,
-            &prompts,
-            &Quiet,
-        ),
-    )
-    .unwrap();
+    let out = unaudited_run(&vlm, tmp.path(), &dir);
     let memory = Memory::open(&dir.join("memory.sqlite")).unwrap();
     let run = stage_loop::the_run(&memory, &dir).unwrap();
     for (s, stage) in (1..).zip(&out.stages) {
