@@ -89,7 +89,9 @@ pub struct ExperimentSettings {
 pub struct Row {
     /// Row label (method, stage, scenario, …).
     pub label: String,
-    /// Per density (empty, low, medium, high): (SR, CR, TOR) as (mean, std) in percent.
+    /// The densities of the cells, in order (those the evaluation tables have).
+    pub densities: Vec<String>,
+    /// Per density: (SR, CR, TOR) as (mean, std) in percent.
     pub cells: Vec<[(f64, f64); 3]>,
 }
 
@@ -122,13 +124,18 @@ pub fn row(label: &str, tables: &[EvalTable]) -> Row {
         .collect();
     Row {
         label: label.to_string(),
+        densities: tables
+            .first()
+            .map(|t| t.rows.iter().map(|m| m.task.clone()).collect())
+            .unwrap_or_default(),
         cells,
     }
 }
 
-/// Rows as a markdown table shaped like the paper's: SR / CR / TOR per density.
+/// Rows as a markdown table shaped like the paper's: SR / CR / TOR per density (the
+/// first row's densities head the columns).
 pub fn markdown(first: &str, rows: &[Row], seeds: u32) -> String {
-    let densities = ["empty", "low", "medium", "high"];
+    let densities = rows.first().map_or(&[][..], |r| &r.densities[..]);
     let mut s = format!("| {first} |");
     for d in densities {
         let _ = write!(s, " {d} SR % | {d} CR % | {d} TOR % |");
