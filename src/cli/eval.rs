@@ -139,11 +139,11 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
     let mut trained = Trained::open(&args.path)?;
     let mut cfg = trained.sim_config()?;
     let spec = match &args.scenario_file {
-        Some(path) => Some(super::sim::load_scenario_file(Some(path))?),
+        Some(path) => Some(super::scenario::load_scenario_file(Some(path))?),
         None => None,
     };
     let name = match (&args.scenario, &spec) {
-        (None, Some(spec)) => Some(super::sim::file_target(spec)),
+        (None, Some(spec)) => Some(super::scenario::file_target(spec)),
         (given, _) => given.clone(),
     };
     let target = trained.target(name.as_deref())?;

@@ -3,7 +3,7 @@
 
 use clap::Subcommand;
 use ogr_sim::scenario::spec::{EventAction, RoadSpec, Trigger};
-use ogr_sim::scenario::{builtin, file, Scenario, ScenarioSpec};
+use ogr_sim::scenario::{builtin, file, Scenario, ScenarioSpec, TaskMode};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -151,4 +151,19 @@ fn summary(spec: &ScenarioSpec) -> String {
         );
     }
     out
+}
+
+/// The `ogr train` target name of a scenario file's family: `overtaking`, `merging`,
+/// or for an intersection `intersection-<movement of its first target task>`.
+pub fn file_target(spec: &ogr_sim::ScenarioSpec) -> String {
+    match (spec.kind(), spec.target_tasks.first().map(|t| t.mode)) {
+        (Scenario::Intersection, Some(TaskMode::Turn(t))) => format!("intersection-{}", t.name()),
+        (kind, _) => kind.name().to_string(),
+    }
+}
+
+/// The scenario file at `path`, validated; its problems, all of them, as the error.
+pub fn load_scenario_file(path: Option<&std::path::Path>) -> anyhow::Result<ogr_sim::ScenarioSpec> {
+    let path = path.ok_or_else(|| anyhow::anyhow!("no scenario file given"))?;
+    ogr_sim::scenario::file::load(path).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))
 }

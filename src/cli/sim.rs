@@ -1,6 +1,7 @@
 //! `ogr sim render …` and `ogr bench sim`: watch a scenario, measure the world.
 
 use super::eval::{task_of, Trained};
+use super::scenario::{file_target, load_scenario_file};
 use clap::{Args, Subcommand};
 use ogr_engine::train_config::Target;
 use ogr_engine::trial::{self, Capture, DecisionTimes};
@@ -133,21 +134,6 @@ fn print_clip(summary: &ogr_sim::render::ClipSummary) {
         count(summary.steps, "step"),
         ended(summary.outcome)
     );
-}
-
-/// The `ogr train` target name of a scenario file's family: `overtaking`, `merging`,
-/// or for an intersection `intersection-<movement of its first target task>`.
-pub fn file_target(spec: &ogr_sim::ScenarioSpec) -> String {
-    match (spec.kind(), spec.target_tasks.first().map(|t| t.mode)) {
-        (Scenario::Intersection, Some(TaskMode::Turn(t))) => format!("intersection-{}", t.name()),
-        (kind, _) => kind.name().to_string(),
-    }
-}
-
-/// The scenario file at `path`, validated; its problems, all of them, as the error.
-pub fn load_scenario_file(path: Option<&Path>) -> anyhow::Result<ogr_sim::ScenarioSpec> {
-    let path = path.ok_or_else(|| anyhow::anyhow!("no scenario file given"))?;
-    ogr_sim::scenario::file::load(path).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))
 }
 
 /// `ogr sim render --policy`: one greedy episode of the trained policy, recorded every

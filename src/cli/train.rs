@@ -149,7 +149,7 @@ fn lay_scenario_file(
     path: &std::path::Path,
     scenario: Option<&str>,
 ) -> anyhow::Result<ogr_sim::ScenarioSpec> {
-    let spec = super::sim::load_scenario_file(Some(path))?;
+    let spec = super::scenario::load_scenario_file(Some(path))?;
     let text = std::fs::read_to_string(path)?;
     let target = match (scenario, spec.kind()) {
         (Some(s), kind) => {
@@ -162,7 +162,7 @@ fn lay_scenario_file(
             }
             s.to_string()
         }
-        (None, _) => super::sim::file_target(&spec),
+        (None, _) => super::scenario::file_target(&spec),
     };
     flags.insert("scenario".into(), toml::Value::String(target));
     flags.insert("scenario_file".into(), toml::Value::String(text));
