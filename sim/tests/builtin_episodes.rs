@@ -14,23 +14,9 @@ use ogr_sim::action::{Action, ACTION_DIMS};
 use ogr_sim::env::{Controller, Env, EnvConfig};
 use ogr_sim::scenario::{Scenario, ScenarioOptions};
 
-/// FNV-1a over 64-bit words.
-struct Fnv(u64);
-
-impl Fnv {
-    fn new() -> Fnv {
-        Fnv(0xcbf2_9ce4_8422_2325)
-    }
-    fn word(&mut self, w: u64) {
-        for b in w.to_le_bytes() {
-            self.0 ^= b as u64;
-            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-    fn f(&mut self, x: f64) {
-        self.word(x.to_bits());
-    }
-}
+#[path = "common/fnv.rs"]
+mod fnv;
+use fnv::Fnv;
 
 /// Steps per episode at most (enough for lane changes, merges and crossings to start).
 const STEPS: usize = 120;

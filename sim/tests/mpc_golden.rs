@@ -19,20 +19,9 @@
 use ogr_sim::mpc::{Mpc, MpcConfig, QpMethod};
 use ogr_sim::vehicle::BicycleState;
 
-/// FNV-1a over 64-bit words.
-struct Fnv(u64);
-
-impl Fnv {
-    fn new() -> Fnv {
-        Fnv(0xcbf2_9ce4_8422_2325)
-    }
-    fn word(&mut self, w: u64) {
-        for b in w.to_le_bytes() {
-            self.0 ^= b as u64;
-            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-}
+#[path = "common/fnv.rs"]
+mod fnv;
+use fnv::Fnv;
 
 /// A reference generator: (state, stage k in 1..=N, dt) -> (x, y, ψ, v).
 type RefFn = fn(&BicycleState, usize, f64) -> [f64; 4];
