@@ -179,6 +179,47 @@ fn table1_and_evolution_run_every_method_as_defined() {
         );
     }
 
+    // A second run of the table trains nothing and evaluates no final policy again:
+    // each run's final evaluation, recorded in its memory, gives the same table ...
+    let (_, again) =
+        with_options(tmp.path(), |o| experiment::run(Experiment::Table1, &s, o)).unwrap();
+    assert_eq!(again, table);
+    // ... and what the run recorded is what evaluating its final checkpoint gives.
+    let ogr = dir(Method::Ogr);
+    let cfg = stage_loop::read_config(&ogr).unwrap();
+    let target = cfg.target().unwrap();
+    let policy = experiment::TrainedRun::open(&ogr)
+        .unwrap()
+        .final_policy()
+        .unwrap();
+    let mut p = Learner::load(&policy).unwrap();
+    let mut sim = ogr_sim::Env::new(target.scenario, cfg.sim_config()).unwrap();
+    let evaluated = trial::evaluate(
+        &mut Driver::Policy(&mut p),
+        &mut sim,
+        &target,
+        s.eval_episodes,
+        cfg.seed,
+        cfg.decision_interval,
+    )
+    .unwrap();
+    let (mem, run) = memory(&ogr);
+    let (_, recorded) = mem.final_evaluation(run, "final").unwrap().unwrap();
+    let rates = |rows: &[ogr_agents::tasks::TaskMetrics]| -> Vec<_> {
+        rows.iter()
+            .map(|m| {
+                let r = [
+                    m.success_rate,
+                    m.collision_rate,
+                    m.timeout_rate,
+                    m.off_road_rate,
+                ];
+                (m.task.clone(), m.episodes, r)
+            })
+            .collect()
+    };
+    assert_eq!(rates(&evaluated.rows), rates(&recorded));
+
     // Evolution evaluates the OGR run of table1 after every stage without retraining.
     let (_, table) = with_options(tmp.path(), |o| {
         experiment::run(Experiment::Evolution, &s, o)

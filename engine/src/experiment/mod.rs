@@ -8,15 +8,17 @@
 //! already holds a completed run is evaluated again, not retrained, so an interrupted
 //! experiment continues where it stopped.
 
-use crate::memory::Memory;
-use crate::run_dir::RunDir;
+mod trained;
+
 use crate::stage_loop::{self, TrainError, TrainOptions};
 use crate::train_config::{Method, Preset, Target, TrainConfig};
 use crate::trial::{self, Driver, EvalTable};
 use ogr_policy::{Algorithm, Learner};
 use ogr_sim::Env as SimEnv;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+use trained::{evaluate, evaluate_driver};
+pub use trained::{run_name, TrainedRun};
 
 /// Which experiment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -241,92 +243,6 @@ fn config(
     c
 }
 
-/// Trains `cfg` in `dir` unless a completed run is there; returns the run directory.
-fn ensure_run(dir: &Path, cfg: TrainConfig, opts: &TrainOptions<'_>) -> Result<RunDir, TrainError> {
-    let rd = RunDir::new(dir);
-    if rd.memory().exists() {
-        let memory = Memory::open(&rd.memory())?;
-        let run = stage_loop::the_run(&memory, dir)?;
-        if memory.last_completed_stage(run)? >= cfg.schedule.stages() {
-            opts.observer
-                .note(&format!("{}: already trained, evaluating", dir.display()));
-            return Ok(rd);
-        }
-        opts.observer.note(&format!("{}: resuming", dir.display()));
-        stage_loop::resume(dir, opts)?;
-        return Ok(rd);
-    }
-    opts.observer.note(&format!(
-        "{}: training {} on {} (seed {})",
-        dir.display(),
-        cfg.method.name(),
-        cfg.scenario,
-        cfg.seed
-    ));
-    stage_loop::start(dir, cfg, opts)?;
-    Ok(rd)
-}
-
-/// Evaluates the policy at `policy` on `target`.
-fn evaluate(
-    policy: &Path,
-    cfg: &TrainConfig,
-    target: &Target,
-    episodes: u32,
-) -> Result<EvalTable, TrainError> {
-    let mut p = Learner::load(policy)?;
-    evaluate_driver(&mut Driver::Policy(&mut p), cfg, target, episodes)
-}
-
-/// Evaluates `driver` on `target` with `cfg`'s executor, decision rate and seeds.
-fn evaluate_driver(
-    driver: &mut Driver<'_>,
-    cfg: &TrainConfig,
-    target: &Target,
-    episodes: u32,
-) -> Result<EvalTable, TrainError> {
-    let mut sim = SimEnv::new(target.scenario, cfg.sim_config())?;
-    Ok(trial::evaluate(
-        driver,
-        &mut sim,
-        target,
-        episodes,
-        cfg.seed,
-        cfg.decision_interval,
-    )?)
-}
-
-/// The policy a run held after each completed stage, in stage order: the chosen
-/// branch's checkpoint, or — where the stage chose none (it kept the policy it started
-/// from, or every branch failed) — the one held before it (`true` in the third place).
-fn stage_policies(rd: &RunDir) -> Result<Vec<(u32, PathBuf, bool)>, TrainError> {
-    let memory = Memory::open(&rd.memory())?;
-    let run = stage_loop::the_run(&memory, rd.root())?;
-    let mut out = Vec::new();
-    let mut held = rd.initial_policy();
-    for s in memory.stage_statuses(run)? {
-        if s.completed.is_none() {
-            continue;
-        }
-        let chosen = match s.chosen_branch {
-            Some(b) => memory.policy_path(run, s.stage, b)?,
-            None => None,
-        };
-        let kept = chosen.is_none();
-        if let Some(p) = chosen {
-            held = rd.root().join(p);
-        }
-        out.push((s.stage, held.clone(), kept));
-    }
-    Ok(out)
-}
-
-fn final_policy(rd: &RunDir) -> Result<PathBuf, TrainError> {
-    let memory = Memory::open(&rd.memory())?;
-    let run = stage_loop::the_run(&memory, rd.root())?;
-    stage_loop::best_policy_path(&memory, run, rd)
-}
-
 fn write(settings: &ExperimentSettings, e: Experiment, body: &str) -> Result<PathBuf, TrainError> {
     std::fs::create_dir_all(&settings.out).map_err(|source| TrainError::Io {
         path: settings.out.display().to_string(),
@@ -380,16 +296,11 @@ pub fn run(
                 let mut firsts = Vec::new();
                 for &seed in &seeds {
                     let cfg = config(settings, method, &settings.scenario, Algorithm::Ppo, seed);
-                    let dir = base.join(format!("{}-s{seed}", method.name()));
-                    let rd = ensure_run(&dir, cfg.clone(), opts)?;
-                    finals.push(evaluate(
-                        &final_policy(&rd)?,
-                        &cfg,
-                        &main,
-                        settings.eval_episodes,
-                    )?);
+                    let dir = base.join(run_name(method, seed));
+                    let tr = TrainedRun::ensure(&dir, &cfg, opts)?;
+                    finals.push(tr.final_table(&cfg, &main, settings.eval_episodes)?);
                     if method == Method::AutoReward {
-                        if let Some((_, p, _)) = stage_policies(&rd)?.first() {
+                        if let Some((_, p, _)) = tr.stage_policies()?.first() {
                             firsts.push(evaluate(p, &cfg, &main, settings.eval_episodes)?);
                         }
                     }
@@ -422,13 +333,8 @@ pub fn run(
                 );
                 cfg.lane_change_gap_check = true;
                 let dir = base.join(format!("{}-gap-check-s{seed}", Method::Ogr.name()));
-                let rd = ensure_run(&dir, cfg.clone(), opts)?;
-                gap.push(evaluate(
-                    &final_policy(&rd)?,
-                    &cfg,
-                    &main,
-                    settings.eval_episodes,
-                )?);
+                let tr = TrainedRun::ensure(&dir, &cfg, opts)?;
+                gap.push(tr.final_table(&cfg, &main, settings.eval_episodes)?);
             }
             if !gap.is_empty() {
                 rows.push(row(GAP_CHECK_ROW, &gap));
@@ -468,10 +374,10 @@ pub fn run(
                 );
                 let dir = settings
                     .out
-                    .join("table1")
-                    .join(format!("{}-s{seed}", Method::Ogr.name()));
-                let rd = ensure_run(&dir, cfg.clone(), opts)?;
-                for (i, (stage, p, kept)) in stage_policies(&rd)?.into_iter().enumerate() {
+                    .join(Experiment::Table1.name())
+                    .join(run_name(Method::Ogr, seed));
+                let tr = TrainedRun::ensure(&dir, &cfg, opts)?;
+                for (i, (stage, p, kept)) in tr.stage_policies()?.into_iter().enumerate() {
                     if per_stage.len() <= i {
                         per_stage.push((stage, Vec::new(), 0));
                     }
@@ -506,13 +412,8 @@ pub fn run(
                 let mut tables = Vec::new();
                 for &seed in &seeds {
                     let cfg = config(settings, Method::Ogr, name, Algorithm::Ppo, seed);
-                    let rd = ensure_run(&base.join(format!("{name}-s{seed}")), cfg.clone(), opts)?;
-                    tables.push(evaluate(
-                        &final_policy(&rd)?,
-                        &cfg,
-                        &target,
-                        settings.eval_episodes,
-                    )?);
+                    let tr = TrainedRun::ensure(&base.join(format!("{name}-s{seed}")), &cfg, opts)?;
+                    tables.push(tr.final_table(&cfg, &target, settings.eval_episodes)?);
                 }
                 rows.push(row(name, &tables));
             }
@@ -526,13 +427,8 @@ pub fn run(
                     for &seed in &seeds {
                         let cfg = config(settings, method, &settings.scenario, algorithm, seed);
                         let dir = base.join(format!("{}-{algorithm}-s{seed}", method.name()));
-                        let rd = ensure_run(&dir, cfg.clone(), opts)?;
-                        tables.push(evaluate(
-                            &final_policy(&rd)?,
-                            &cfg,
-                            &main,
-                            settings.eval_episodes,
-                        )?);
+                        let tr = TrainedRun::ensure(&dir, &cfg, opts)?;
+                        tables.push(tr.final_table(&cfg, &main, settings.eval_episodes)?);
                     }
                     let label = match method {
                         Method::VanillaPpo => format!("vanilla {algorithm}"),
@@ -555,16 +451,16 @@ pub fn run(
                 let trained = [
                     settings
                         .out
-                        .join("table1")
-                        .join(format!("ogr-s{}", settings.seed)),
+                        .join(Experiment::Table1.name())
+                        .join(run_name(Method::Ogr, settings.seed)),
                     settings
                         .out
-                        .join("generalization")
+                        .join(Experiment::Generalization.name())
                         .join(format!("{name}-s{}", settings.seed)),
                 ]
                 .into_iter()
                 .filter(|d| stage_loop::read_config(d).is_ok_and(|c| c.scenario == name))
-                .find_map(|d| final_policy(&RunDir::new(d)).ok());
+                .find_map(|d| TrainedRun::open(&d).and_then(|r| r.final_policy()).ok());
                 let mut policy = match trained {
                     Some(p) => Learner::load(&p)?,
                     None => cfg.new_policy()?,
