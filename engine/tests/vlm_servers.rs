@@ -11,7 +11,7 @@ use ogr_agents::prompts::Prompts;
 use ogr_agents::vlm::MAX_WIRE_SEED;
 use ogr_agents::{Role, Vlm};
 use ogr_engine::memory::Memory;
-use ogr_engine::stage_loop::{self, Quiet, TrainError, TrainOptions};
+use ogr_engine::stage_loop::{self, BackendFault, Quiet, TrainError, TrainOptions};
 use ogr_engine::train_config::{Preset, Schedule, TrainConfig};
 use ogr_engine::vlm_usage;
 use ogr_sandbox::ReviewStore;
@@ -211,7 +211,11 @@ fn a_backend_that_goes_away_mid_run_stops_it_at_the_stage_and_resume_finishes_it
         panic!("{e:?}")
     };
     assert!(
-        failures >= cfg.vlm.stop_after_failures && last.contains("401"),
+        failures >= cfg.vlm.stop_after_failures
+            && matches!(
+                last,
+                BackendFault::Vlm(ogr_agents::VlmError::Status { status: 401, .. })
+            ),
         "{e}"
     );
     assert!(e.to_string().contains("--resume"), "{e}");

@@ -46,6 +46,7 @@ use std::time::{Duration, Instant};
 mod dispatch;
 mod generation;
 mod health;
+pub use health::BackendFault;
 mod reflection;
 
 pub use crate::branch::job;
@@ -128,7 +129,8 @@ pub enum TrainError {
         /// Failures in a row.
         failures: u32,
         /// The last error.
-        last: String,
+        #[source]
+        last: BackendFault,
     },
     /// Most of a stage's agent calls got no answer from the backend (every call
     /// retried to exhaustion: a dead proxy, a server that keeps failing); the stage was
@@ -144,7 +146,8 @@ pub enum TrainError {
         /// The stage's agent calls so far.
         calls: u32,
         /// The last error.
-        last: String,
+        #[source]
+        last: BackendFault,
     },
     /// Every branch of a stage failed: the stage trained nothing; it was not
     /// completed.
