@@ -9,7 +9,8 @@ use crate::prompts::{PromptError, Prompts};
 use crate::tasks::{TaskMetrics, TaskWeight};
 use crate::vlm::{Role, Vlm};
 use ogr_sandbox::{Limits, Registry};
-use ogr_sim::Scenario;
+use ogr_sim::scenario::{Density, SpeedMode, TaskMode};
+use ogr_sim::{Scenario, Task};
 
 /// What a demo round produced.
 #[derive(Debug, Clone)]
@@ -68,11 +69,17 @@ fn sample_trajectories() -> Vec<ComponentTrajectory> {
 fn sample_curriculum() -> Vec<TaskWeight> {
     vec![
         TaskWeight {
-            task: "low/mode0".into(),
+            task: Task {
+                density: Density::Low,
+                mode: TaskMode::Speed(SpeedMode::Mode0),
+            },
             weight: 0.6,
         },
         TaskWeight {
-            task: "low/mode1".into(),
+            task: Task {
+                density: Density::Low,
+                mode: TaskMode::Speed(SpeedMode::Mode1),
+            },
             weight: 0.4,
         },
     ]

@@ -314,7 +314,15 @@ fn task_of(scenario: Scenario, s: &str) -> Result<Task, String> {
 
 #[derive(Deserialize)]
 struct CurriculumReply {
-    tasks: Vec<TaskWeight>,
+    tasks: Vec<ReplyTaskWeight>,
+}
+
+/// A task weight as a model wrote it: the task still text, checked against the
+/// scenario with the field named.
+#[derive(Deserialize)]
+struct ReplyTaskWeight {
+    task: String,
+    weight: f64,
 }
 
 /// Parse_C: a curriculum over `scenario`'s task set. Every task must belong to it,
@@ -350,7 +358,7 @@ pub fn parse_curriculum(text: &str, scenario: Scenario) -> Result<Curriculum, Pa
         }
         total += tw.weight;
         tasks.push(TaskWeight {
-            task: task.to_string(),
+            task,
             weight: tw.weight,
         });
     }

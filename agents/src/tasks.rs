@@ -9,8 +9,9 @@ use serde::{Deserialize, Serialize};
 /// A task and its sampling weight in a curriculum.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TaskWeight {
-    /// The task, `density/second`.
-    pub task: String,
+    /// The task; written as its name, `density/second` (`high/mode2`).
+    #[serde(with = "task_name")]
+    pub task: Task,
     /// Weight (normalised to sum 1 by the parser).
     pub weight: f64,
 }
@@ -25,10 +26,7 @@ pub struct Curriculum {
 impl Curriculum {
     /// The tasks as simulator values with their weights.
     pub fn weighted_tasks(&self) -> Vec<(Task, f64)> {
-        self.tasks
-            .iter()
-            .filter_map(|tw| tw.task.parse().ok().map(|t| (t, tw.weight)))
-            .collect()
+        self.tasks.iter().map(|tw| (tw.task, tw.weight)).collect()
     }
 
     /// The hardest task with positive weight (density first, then second level): the
@@ -96,5 +94,21 @@ impl TaskMetrics {
             off_road_rate: mean(|m| m.off_road_rate),
             mean_return: mean(|m| m.mean_return),
         })
+    }
+}
+
+/// A [`Task`] as its name in JSON: what a model writes and reads, and what the memory
+/// keeps.
+mod task_name {
+    use ogr_sim::Task;
+    use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(task: &Task, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(task)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Task, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(D::Error::custom)
     }
 }

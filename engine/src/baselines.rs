@@ -19,7 +19,7 @@ pub fn fixed_curriculum(weights: &[(Task, f64)]) -> Curriculum {
         tasks: weights
             .iter()
             .map(|(t, w)| TaskWeight {
-                task: t.to_string(),
+                task: *t,
                 weight: *w,
             })
             .collect(),

@@ -29,7 +29,7 @@ fn env_with(reward: &str, interval: usize) -> DrivingEnv {
         SimEnv::new(Scenario::Overtaking, EnvConfig::default()).expect("the simulator builds");
     let curriculum = Curriculum {
         tasks: vec![TaskWeight {
-            task: "low/mode0".into(),
+            task: "low/mode0".parse().unwrap(),
             weight: 1.0,
         }],
     };

@@ -97,7 +97,10 @@ fn table1_and_evolution_run_every_method_as_defined() {
     }
     let (mem, run) = memory(&dir(Method::VanillaPpo));
     let c = mem.curriculum(run, 1, 0).unwrap();
-    assert!(c.iter().all(|t| t.task.starts_with("high/")), "{c:?}");
+    assert!(
+        c.iter().all(|t| t.task.to_string().starts_with("high/")),
+        "{c:?}"
+    );
     let (mem, run) = memory(&dir(Method::CurriculumPpo));
     assert_eq!(mem.curriculum(run, 1, 0).unwrap().len(), 12);
 

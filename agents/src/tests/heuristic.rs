@@ -365,11 +365,11 @@ fn the_curriculum_moves_along_the_task_set_by_success_rate() {
 
     let prev = vec![
         TaskWeight {
-            task: "low/mode1".into(),
+            task: "low/mode1".parse().unwrap(),
             weight: 0.7,
         },
         TaskWeight {
-            task: "low/mode0".into(),
+            task: "low/mode0".parse().unwrap(),
             weight: 0.3,
         },
     ];
@@ -412,7 +412,9 @@ fn the_curriculum_moves_along_the_task_set_by_success_rate() {
     );
     assert_eq!(same.hardest().unwrap().to_string(), "low/mode1");
     assert!(
-        same.tasks.iter().all(|t| !t.task.starts_with("medium")),
+        same.tasks
+            .iter()
+            .all(|t| !t.task.to_string().starts_with("medium")),
         "{same:?}"
     );
     // Every lighter density is rehearsed a little (its easiest task), however far on
@@ -421,12 +423,15 @@ fn the_curriculum_moves_along_the_task_set_by_success_rate() {
         let empty: f64 = c
             .tasks
             .iter()
-            .filter(|t| t.task.starts_with("empty"))
+            .filter(|t| t.task.to_string().starts_with("empty"))
             .map(|t| t.weight)
             .sum();
         assert!(empty > 0.0 && empty < 0.1, "{c:?}");
     }
-    assert!(up.tasks.iter().any(|t| t.task == "empty/mode0"), "{up:?}");
+    assert!(
+        up.tasks.iter().any(|t| t.task.to_string() == "empty/mode0"),
+        "{up:?}"
+    );
 }
 
 #[test]
@@ -448,7 +453,7 @@ fn parallel_curricula_differ_by_seed() {
         metrics: vec![metrics("low/straight", 0.9, 0.0, 0.1)],
         target: vec![],
         previous_curriculum: vec![TaskWeight {
-            task: "low/straight".into(),
+            task: "low/straight".parse().unwrap(),
             weight: 1.0,
         }],
         dialogue: vec![],
@@ -693,7 +698,7 @@ fn the_weakest_target_task_of_dense_traffic_joins_a_dense_curriculum() {
             metrics: vec![metrics(previous, 0.6, 0.4, 0.0)],
             target: target.clone(),
             previous_curriculum: vec![TaskWeight {
-                task: previous.into(),
+                task: previous.parse().unwrap(),
                 weight: 1.0,
             }],
             dialogue: vec![],
@@ -706,7 +711,10 @@ fn the_weakest_target_task_of_dense_traffic_joins_a_dense_curriculum() {
     // because the target test fails there.
     let dense = curriculum("high/mode1");
     let w = |c: &crate::tasks::Curriculum, t: &str| {
-        c.tasks.iter().find(|x| x.task == t).map(|x| x.weight)
+        c.tasks
+            .iter()
+            .find(|x| x.task.to_string() == t)
+            .map(|x| x.weight)
     };
     assert!(
         w(&dense, "high/mode2").is_some_and(|w| w > 0.1),
@@ -715,7 +723,10 @@ fn the_weakest_target_task_of_dense_traffic_joins_a_dense_curriculum() {
     // Still in medium traffic, it does not jump to high density.
     let medium = curriculum("medium/mode1");
     assert!(
-        medium.tasks.iter().all(|t| !t.task.starts_with("high")),
+        medium
+            .tasks
+            .iter()
+            .all(|t| !t.task.to_string().starts_with("high")),
         "{medium:?}"
     );
 }
@@ -744,7 +755,7 @@ fn the_analysts_words_agree_with_their_numbers() {
                     objective: "x".into(),
                     metrics: vec![metrics(hardest, sr, (1.0 - sr) / 2.0, (1.0 - sr) / 2.0)],
                     previous_curriculum: vec![TaskWeight {
-                        task: hardest.into(),
+                        task: hardest.parse().unwrap(),
                         weight: 1.0,
                     }],
                     dialogue: vec![],
@@ -793,7 +804,7 @@ fn the_analysts_words_agree_with_their_numbers() {
                     reward_objective: "r".into(),
                     curriculum_objective: "c".into(),
                     curriculum: vec![TaskWeight {
-                        task: curriculum.into(),
+                        task: curriculum.parse().unwrap(),
                         weight: 1.0,
                     }],
                     metrics: vec![metrics(curriculum, sr, 1.0 - sr, 0.0)],
@@ -844,7 +855,7 @@ fn a_holding_plan_moves_on_once_its_curriculum_is_mastered() {
         let previous: Vec<TaskWeight> = first_two
             .iter()
             .map(|t| TaskWeight {
-                task: t.clone(),
+                task: t.parse().unwrap(),
                 weight: 0.5,
             })
             .collect();
@@ -882,7 +893,7 @@ fn a_holding_plan_moves_on_once_its_curriculum_is_mastered() {
         let hardest = |ws: &[TaskWeight]| {
             ws.iter()
                 .filter(|w| w.weight > 0.0)
-                .map(|w| level(&w.task))
+                .map(|w| level(&w.task.to_string()))
                 .max()
                 .unwrap()
         };

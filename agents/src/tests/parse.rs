@@ -128,7 +128,7 @@ fn plans_and_analyses() {
 #[test]
 fn curricula() {
     let c = parse_curriculum("```json\n{\"tasks\": [{\"task\": \"low/mode0\", \"weight\": 3}, {\"task\": \"Medium/Mode2\", \"weight\": 1}]}\n```", Scenario::Overtaking).unwrap();
-    assert_eq!(c.tasks[1].task, "medium/mode2");
+    assert_eq!(c.tasks[1].task.to_string(), "medium/mode2");
     assert!((c.tasks[0].weight - 0.75).abs() < 1e-12);
     assert_eq!(c.hardest().unwrap().to_string(), "medium/mode2");
     assert_eq!(c.pick(0.1).unwrap().to_string(), "low/mode0");

@@ -131,7 +131,7 @@ fn the_plan_changes_what_the_generators_write() {
             metrics: vec![metrics("low/mode1", 0.9, 0.05, 0.05)],
             target: vec![],
             previous_curriculum: vec![TaskWeight {
-                task: "low/mode1".into(),
+                task: "low/mode1".parse().unwrap(),
                 weight: 1.0,
             }],
             dialogue: vec![],
@@ -143,7 +143,7 @@ fn the_plan_changes_what_the_generators_write() {
     let weight = |c: &crate::tasks::Curriculum, t: &str| {
         c.tasks
             .iter()
-            .find(|w| w.task == t)
+            .find(|w| w.task.to_string() == t)
             .map_or(0.0, |w| w.weight)
     };
     let forward = curriculum(&plan(&[], Verdict::Advance, &["high/mode1", "high/mode2"]));
@@ -157,9 +157,9 @@ fn the_plan_changes_what_the_generators_write() {
     let level = |c: &crate::tasks::Curriculum| {
         c.tasks
             .iter()
-            .filter(|w| w.task != "high/mode1" && w.task != "empty/mode0")
+            .filter(|w| w.task.to_string() != "high/mode1" && w.task.to_string() != "empty/mode0")
             .map(|w| {
-                let t: ogr_sim::Task = w.task.parse().unwrap();
+                let t: ogr_sim::Task = w.task;
                 t.density.index() + t.mode.index()
             })
             .max()
@@ -179,7 +179,7 @@ fn split_history() -> (Vec<TaskMetrics>, Vec<TaskWeight>) {
             metrics("medium/mode1", 0.3, 0.1, 0.6),
         ],
         vec![TaskWeight {
-            task: "low/mode1".into(),
+            task: "low/mode1".parse().unwrap(),
             weight: 1.0,
         }],
     )
@@ -634,7 +634,7 @@ fn a_curriculum_that_masters_its_own_tasks_advances_whatever_the_target_test_sho
     let curriculum = ["empty/mode1", "empty/mode0"]
         .iter()
         .map(|t| TaskWeight {
-            task: t.to_string(),
+            task: t.parse().unwrap(),
             weight: 0.5,
         })
         .collect();
@@ -649,7 +649,7 @@ fn a_curriculum_that_masters_its_own_tasks_advances_whatever_the_target_test_sho
     assert_eq!(p.pace, Some(Verdict::Advance), "{p:?}");
     // Failing on its own tasks, the same collisions hold (or retreat).
     let own = vec![TaskWeight {
-        task: "high/mode1".into(),
+        task: "high/mode1".parse().unwrap(),
         weight: 1.0,
     }];
     let p = a

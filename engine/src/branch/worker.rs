@@ -482,7 +482,7 @@ pub fn target_test(
 /// Keeps the tasks of `target` in `c` (renormalised); the easiest task when none
 /// is left.
 pub fn restrict(target: &Target, c: Curriculum) -> Curriculum {
-    let allowed: Vec<String> = target.tasks().iter().map(|t| t.to_string()).collect();
+    let allowed = target.tasks();
     let mut tasks: Vec<TaskWeight> = c
         .tasks
         .into_iter()
@@ -491,7 +491,7 @@ pub fn restrict(target: &Target, c: Curriculum) -> Curriculum {
     let total: f64 = tasks.iter().map(|t| t.weight).sum();
     if tasks.is_empty() {
         tasks = vec![TaskWeight {
-            task: allowed[0].clone(),
+            task: allowed[0],
             weight: 1.0,
         }];
     } else {

@@ -22,7 +22,7 @@ fn episode(
         stage,
         branch,
         episode: i,
-        task: task.into(),
+        task: task.parse().unwrap(),
         outcome: outcome.into(),
         ret: comps.iter().map(|c| c.1).sum(),
         length: 100 + i,
@@ -69,7 +69,7 @@ fn writes_survive_reopening_and_feed_the_context_queries() {
         .unwrap();
         let cur = Curriculum {
             tasks: vec![TaskWeight {
-                task: "low/mode0".into(),
+                task: "low/mode0".parse().unwrap(),
                 weight: 1.0,
             }],
         };
@@ -150,7 +150,7 @@ fn writes_survive_reopening_and_feed_the_context_queries() {
     assert_eq!(history.len(), 1);
     assert_eq!(history[0].chosen_branch, Some(0));
     assert_eq!(history[0].mean_score, Some(6.5));
-    assert_eq!(history[0].curriculum[0].task, "low/mode0");
+    assert_eq!(history[0].curriculum[0].task.to_string(), "low/mode0");
     assert_eq!(history[0].reward_objective, "learn basics");
 
     assert_eq!(
@@ -203,14 +203,14 @@ fn rewards_curricula_and_reviews_round_trip() {
     );
     let c = |t: &str| Curriculum {
         tasks: vec![TaskWeight {
-            task: t.into(),
+            task: t.parse().unwrap(),
             weight: 1.0,
         }],
     };
     m.record_curriculum(run, 1, 0, 0, &c("low/mode0")).unwrap();
     m.record_curriculum(run, 1, 0, 1, &c("low/mode1")).unwrap();
     assert_eq!(
-        m.curriculum(run, 1, 0).unwrap()[0].task,
+        m.curriculum(run, 1, 0).unwrap()[0].task.to_string(),
         "low/mode1",
         "the latest regeneration"
     );

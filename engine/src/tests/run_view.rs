@@ -205,7 +205,7 @@ fn a_stage_that_kept_its_policy_hands_its_attempt_to_the_next_plan() {
         tasks: tasks
             .iter()
             .map(|t| ogr_agents::tasks::TaskWeight {
-                task: (*t).into(),
+                task: t.parse().unwrap(),
                 weight: 1.0 / tasks.len() as f64,
             })
             .collect(),
@@ -299,7 +299,8 @@ fn a_stage_that_kept_its_policy_hands_its_attempt_to_the_next_plan() {
     assert!(
         next.tasks
             .iter()
-            .any(|w| !w.task.starts_with("empty") && !w.task.starts_with("low")),
+            .any(|w| !w.task.to_string().starts_with("empty")
+                && !w.task.to_string().starts_with("low")),
         "the curriculum moves past what stage 2 tried: {next:?}"
     );
     // The reward analyst refines the attempt's reward (none recorded here) and reads

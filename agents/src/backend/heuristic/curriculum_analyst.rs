@@ -3,7 +3,7 @@
 //! the plan's focus tasks lead the focus; without one (the ablation), the verdict is its
 //! own reading of the success rate on the last curriculum's hardest task.
 
-use super::{json_block, level, pct, rates, toward};
+use super::{json_block, level, pct, rates, task_level, toward};
 use crate::context::{CurriculumAnalysis, CurriculumAnalystContext, Verdict};
 use crate::tasks::{TaskMetrics, TaskWeight};
 
@@ -23,8 +23,8 @@ pub(super) fn reading(metrics: &[TaskMetrics], curriculum: &[TaskWeight]) -> Rea
     let hardest = curriculum
         .iter()
         .filter(|t| t.weight > 0.0)
-        .max_by_key(|t| level(&t.task).unwrap_or(0))
-        .map(|t| t.task.clone())
+        .max_by_key(|t| task_level(&t.task))
+        .map(|t| t.task.to_string())
         .unwrap_or_default();
     let (sr, cr, _, _) = rates(metrics);
     let hard_sr = metrics

@@ -6,7 +6,7 @@
 //! every lighter density.
 
 use super::curriculum_analyst::{reading, under_pace};
-use super::{json_block, level, toward, Helper};
+use super::{json_block, level, task_level, toward, Helper};
 use crate::context::{CurriculumGeneratorContext, Verdict};
 
 /// Weight (before normalising) of each lighter density a curriculum rehearses.
@@ -40,7 +40,7 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
         .previous_curriculum
         .iter()
         .filter(|t| t.weight > 0.0)
-        .filter_map(|t| level(&t.task))
+        .map(|t| task_level(&t.task))
         .max();
     let max_level = ctx
         .scenario
@@ -84,8 +84,8 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
         .previous_curriculum
         .iter()
         .filter(|t| t.weight > 0.0)
-        .max_by_key(|t| level(&t.task).unwrap_or(0))
-        .map(|t| t.task.clone());
+        .max_by_key(|t| task_level(&t.task))
+        .map(|t| t.task.to_string());
     let mut main: Vec<String> = at(target);
     if let Some(h) = &hardest {
         let near: Vec<String> = main
@@ -112,8 +112,8 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
         let trained: Vec<String> = ctx
             .previous_curriculum
             .iter()
-            .filter(|t| t.weight > 0.0 && level(&t.task).is_some_and(|l| l < target))
-            .map(|t| t.task.clone())
+            .filter(|t| t.weight > 0.0 && task_level(&t.task) < target)
+            .map(|t| t.task.to_string())
             .collect();
         let below = if trained.is_empty() {
             at(target - 1)

@@ -185,10 +185,15 @@ fn json_block(value: &serde_json::Value) -> String {
     )
 }
 
-/// Difficulty level of a task: density index + second-level index (0..=5).
+/// Difficulty level of a task named in a prompt: density index + second-level index
+/// (0..=5).
 fn level(task: &str) -> Option<usize> {
-    let t: ogr_sim::Task = task.parse().ok()?;
-    Some(t.density.index() + t.mode.index())
+    task.parse().ok().map(|t| task_level(&t))
+}
+
+/// Difficulty level of a task: density index + second-level index (0..=5).
+fn task_level(t: &ogr_sim::Task) -> usize {
+    t.density.index() + t.mode.index()
 }
 
 /// Whether `task` lies in the `verdict`'s direction from `from`: harder tasks dominate

@@ -39,7 +39,7 @@
 //! pace, a curriculum whose own tasks (those it trained on) reach 80 % SR advances — the
 //! target test's failures in harder traffic are what advancing is for.
 
-use super::{json_block, level, pct, rates};
+use super::{json_block, level, pct, rates, task_level};
 use crate::behaviour::CollisionCause;
 use crate::context::{ClipInfo, OrchestratorContext, Plan, TermChange, Verdict};
 use crate::tasks::TaskMetrics;
@@ -371,7 +371,7 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
     // where the failures are).
     let own: Vec<TaskMetrics> = rows
         .iter()
-        .filter(|m| last.curriculum.iter().any(|w| w.task == m.task))
+        .filter(|m| last.curriculum.iter().any(|w| w.task.to_string() == m.task))
         .cloned()
         .collect();
     let pace = match pace {
@@ -393,7 +393,7 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
         .curriculum
         .iter()
         .filter(|w| w.weight > 0.0)
-        .filter_map(|w| level(&w.task))
+        .map(|w| task_level(&w.task))
         .max();
     let pace = if pace == Verdict::Advance && hardest_trained.is_some() && hardest_trained >= top {
         let _ = writeln!(
