@@ -35,14 +35,13 @@ pub fn run(ctx: &Context, cmd: AgentsCommand) -> anyhow::Result<ExitCode> {
             seed,
             prompts,
         } => {
-            let role: Role = role.parse().map_err(|e| anyhow::anyhow!("{e}"))?;
+            let role: Role = role.parse()?;
             let registry = ctx.load_registry()?;
             let prompts = match prompts {
-                Some(dir) => Prompts::with_overrides(&dir).map_err(|e| anyhow::anyhow!("{e}"))?,
+                Some(dir) => Prompts::with_overrides(&dir)?,
                 None => Prompts::embedded(),
             };
-            let round = ogr_agents::demo::run(role, &Heuristic, &prompts, &registry, seed)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            let round = ogr_agents::demo::run(role, &Heuristic, &prompts, &registry, seed)?;
             println!(
                 "== system\n{}\n\n== user\n{}\n\n== reply\n{}\n",
                 round.system, round.user, round.reply

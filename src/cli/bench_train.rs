@@ -6,7 +6,6 @@
 //! per branch and the embedded heuristic agents; the run directory is a temporary one.
 //! It prints training episodes per second of wall time and where the thread time went.
 
-use anyhow::anyhow;
 use clap::Args;
 use ogr_agents::backend::Heuristic;
 use ogr_agents::prompts::Prompts;
@@ -101,7 +100,7 @@ pub fn run(ctx: &Context, args: BenchTrainArgs) -> anyhow::Result<ExitCode> {
     if args.out.is_none() {
         let _ = std::fs::remove_dir_all(&dir);
     }
-    let outcome = outcome.map_err(|e| anyhow!(e))?;
+    let outcome = outcome?;
     print!("{}", report(&outcome, wall));
     Ok(ExitCode::SUCCESS)
 }

@@ -5,7 +5,6 @@ use super::branch::{executor_of, JobBackend};
 use super::progress::Bars;
 use super::run_backend::backend;
 use super::Context;
-use anyhow::anyhow;
 use clap::Args;
 use ogr_agents::prompts::Prompts;
 use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
@@ -59,14 +58,14 @@ pub struct ExperimentArgs {
 
 /// Runs `ogr experiment`.
 pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
-    let experiment = Experiment::parse(&args.name).map_err(|e| anyhow!(e))?;
-    let preset = Preset::parse(&args.preset).map_err(|e| anyhow!(e))?;
-    Target::parse(&args.scenario).map_err(|e| anyhow!(e))?;
+    let experiment = Experiment::parse(&args.name)?;
+    let preset = Preset::parse(&args.preset)?;
+    Target::parse(&args.scenario)?;
     let vlm = backend(&args.vlm, args.replay.as_ref(), None)?;
     let prompts = Prompts::embedded();
     let bars = Bars::new();
     let executor = executor_of(
-        ExecutorName::parse(&args.executor).map_err(|e| anyhow!(e))?,
+        ExecutorName::parse(&args.executor)?,
         &args.ray_address,
         (1.0, 0.0),
         &JobBackend {

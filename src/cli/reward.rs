@@ -270,7 +270,7 @@ fn test_script(ctx: &Context, script: &Path, cases: &Path) -> anyhow::Result<Exi
     };
     let text =
         std::fs::read_to_string(cases).with_context(|| format!("reading {}", cases.display()))?;
-    let file = parse_cases(&text, &cases.display().to_string()).map_err(|e| anyhow::anyhow!(e))?;
+    let file = parse_cases(&text, &cases.display().to_string()).map_err(anyhow::Error::msg)?;
     let reports = run_cases(&mut program, &registry, &file);
     let mut failed = 0;
     for r in &reports {
@@ -335,9 +335,7 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
     let mut program = program.expect("compiled five times");
     let mut frame = typical_frame(&registry);
     // If the script reads a derived variable, give it the value its expr gives.
-    ogr_sandbox::FrameBuilder::new(&registry)
-        .and_then(|mut b| b.compute_derived(&mut frame))
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    ogr_sandbox::FrameBuilder::new(&registry).and_then(|mut b| b.compute_derived(&mut frame))?;
     program
         .evaluate(&frame)
         .map_err(|e| anyhow::anyhow!("the script fails on a typical frame: {e}"))?;
@@ -438,8 +436,7 @@ fn side_by_side(
 /// Nanoseconds per `FrameBuilder::fill` from a typical signal vector, and whether
 /// the builder runs every derived variable in lowered form.
 fn frame_fill_ns(registry: &Registry, seconds: f64) -> anyhow::Result<(f64, bool)> {
-    let mut builder =
-        ogr_sandbox::FrameBuilder::new(registry).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut builder = ogr_sandbox::FrameBuilder::new(registry)?;
     let catalogue = ogr_engine::glue::sim_catalogue();
     let typical = typical_frame(registry);
     let mut signals = vec![0.0; catalogue.len()];
@@ -454,9 +451,7 @@ fn frame_fill_ns(registry: &Registry, seconds: f64) -> anyhow::Result<(f64, bool
     let mut n: u64 = 0;
     while start.elapsed() < budget {
         for _ in 0..1000 {
-            builder
-                .fill(&signals, &mut frame)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            builder.fill(&signals, &mut frame)?;
         }
         n += 1000;
     }
@@ -478,9 +473,7 @@ pub fn ns_per_eval(
     let mut sink = 0.0;
     while start.elapsed() < budget {
         for _ in 0..1000 {
-            sink += program
-                .evaluate(frame)
-                .map_err(|e| anyhow::anyhow!("{e}"))?;
+            sink += program.evaluate(frame)?;
         }
         n += 1000;
     }

@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 /// The script at `script` (`.rhai`, `.wat` or `.wasm`).
 pub(super) fn load(script: &Path) -> anyhow::Result<ScriptSource> {
-    ScriptSource::load(script).map_err(|e| anyhow::anyhow!("{e}"))
+    Ok(ScriptSource::load(script)?)
 }
 
 /// The program of `source`, or the diagnostic to print (a compile error with its caret
@@ -73,7 +73,7 @@ pub(super) fn reference(
     scenario: &str,
     controller: Controller,
 ) -> anyhow::Result<(Arc<Library>, Trial)> {
-    let target = Target::parse(scenario).map_err(|e| anyhow!(e))?;
+    let target = Target::parse(scenario)?;
     let library = Library::cached(&target, controller)?;
     let trial = library
         .trial(registry)

@@ -150,7 +150,7 @@ fn render_policy(a: &RenderArgs) -> anyhow::Result<ExitCode> {
         },
         (None, Some(path)) => {
             let spec = load_scenario_file(Some(path))?;
-            let target = Target::parse(&file_target(&spec)).map_err(|e| anyhow::anyhow!(e))?;
+            let target = Target::parse(&file_target(&spec))?;
             cfg.scenario = Some(std::sync::Arc::new(spec));
             target
         }
@@ -172,8 +172,7 @@ fn render_policy(a: &RenderArgs) -> anyhow::Result<ExitCode> {
         interval,
         Some(capture),
         &mut DecisionTimes::default(),
-    )
-    .map_err(|e| anyhow::anyhow!(e))?;
+    )?;
     let frames = recorder.save(&a.out)?;
     println!(
         "{}: {} {} seed {} driven by {} (a decision every {}): {} over {}, {}",
