@@ -42,6 +42,7 @@ pub mod own_reward;
 pub mod report;
 pub mod reward_file;
 pub mod run_dir;
+pub mod run_story;
 pub mod run_view;
 pub mod scalars;
 pub mod seeds;

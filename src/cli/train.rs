@@ -1,14 +1,14 @@
-//! `ogr train` and `ogr inspect`: the training loop and the story of a run stage by
-//! stage.
+//! `ogr train` and `ogr inspect`: the training loop with its progress and summary, and
+//! the story of a run (told by `ogr_engine::run_story`).
 
 use super::branch::{self, JobBackend};
 use super::progress::Bars;
 use super::run_backend::backend;
 use super::Context;
-use anyhow::{anyhow, bail, Context as _};
+use anyhow::{anyhow, Context as _};
 use clap::Args;
 use ogr_agents::prompts::Prompts;
-use ogr_agents::{Role, Vlm};
+use ogr_agents::Vlm;
 use ogr_engine::memory::Memory;
 use ogr_engine::run_dir::RunDir;
 use ogr_engine::stage_loop::{self, TrainOptions};
@@ -328,150 +328,8 @@ fn summary(rd: &RunDir) -> anyhow::Result<String> {
     ))
 }
 
-fn show(v: &serde_json::Value, key: &str) -> String {
-    match v.get(key) {
-        Some(serde_json::Value::String(s)) => s.clone(),
-        Some(other) => other.to_string(),
-        None => String::new(),
-    }
-}
-
 /// Runs `ogr inspect`.
 pub fn inspect(args: InspectArgs) -> anyhow::Result<ExitCode> {
-    let rd = RunDir::new(&args.run);
-    if !rd.memory().exists() {
-        bail!(
-            "{} holds no memory.sqlite: not a run directory",
-            args.run.display()
-        );
-    }
-    let memory = Memory::open(&rd.memory())?;
-    let run = stage_loop::the_run(&memory, &args.run)?;
-    let cfg = stage_loop::read_config(&args.run)?;
-    println!(
-        "run {} — {}, seed {}, {} stage(s) × {} branch(es)\n",
-        args.run.display(),
-        cfg.scenario,
-        cfg.seed,
-        cfg.schedule.stages(),
-        cfg.branches
-    );
-    if let Some(r) = &cfg.reward_file {
-        println!(
-            "reward file {} (sha256 {}): every branch trains on it\n",
-            r.source, r.sha256
-        );
-    }
-    let history = memory.stage_history(run)?;
-    let usage = ogr_engine::vlm_usage::usage(&memory, run)?;
-    for st in memory.stage_statuses(run)? {
-        let s = st.stage;
-        println!(
-            "== stage {s}{}",
-            if st.completed.is_some() {
-                ""
-            } else {
-                " (not completed)"
-            }
-        );
-        if let Some(h) = history.iter().find(|h| h.stage == s) {
-            println!("plan: reward — {}", h.reward_objective);
-            println!("      curriculum — {}", h.curriculum_objective);
-        }
-        for (_, _, v) in memory.parsed_answers(run, s, Role::RewardAnalyst)? {
-            println!("reward analysis: {}", show(&v, "diagnosis"));
-        }
-        for (_, _, v) in memory
-            .parsed_answers(run, s, Role::CurriculumAnalyst)?
-            .into_iter()
-            .take(1)
-        {
-            println!(
-                "curriculum analysis: {} (verdict {})",
-                show(&v, "assessment"),
-                show(&v, "verdict")
-            );
-        }
-        for b in 0..cfg.branches {
-            let comps = memory.reward_components(run, s, b)?;
-            let curriculum = memory.curriculum(run, s, b)?;
-            let evals = memory.evaluations(run, s, b)?;
-            let failure = memory.branch_failure(run, s, b)?;
-            if comps.is_empty() && curriculum.is_empty() && failure.is_none() {
-                continue;
-            }
-            let tasks: Vec<String> = curriculum
-                .iter()
-                .map(|t| format!("{} {:.2}", t.task, t.weight))
-                .collect();
-            println!(
-                "branch {b}: reward [{}], curriculum [{}]",
-                comps.join(", "),
-                tasks.join(", ")
-            );
-            if let Some((m, score)) = evals.last() {
-                println!(
-                    "  test on {}: SR {:.0}% CR {:.0}% TOR {:.0}% over {} episodes, mean score {}",
-                    m.task,
-                    100.0 * m.success_rate,
-                    100.0 * m.collision_rate,
-                    100.0 * m.timeout_rate,
-                    m.episodes,
-                    score.map_or("-".into(), |s| format!("{s:.1}"))
-                );
-            }
-            let target = memory.target_test(run, s, Some(b))?;
-            if let Some(t) = ogr_agents::tasks::TaskMetrics::pooled("target", &target) {
-                println!(
-                    "  target test: SR {:.0}% CR {:.0}% TOR {:.0}% over {} episodes of {} task(s)",
-                    100.0 * t.success_rate,
-                    100.0 * t.collision_rate,
-                    100.0 * t.timeout_rate,
-                    t.episodes,
-                    target.len()
-                );
-            }
-            if let Some(f) = failure {
-                println!("  failed: {f}");
-            }
-        }
-        match st.chosen_branch {
-            Some(c) => println!(
-                "choice: branch {c} — {}",
-                st.choice_note.unwrap_or_default()
-            ),
-            None => println!("choice: none — {}", st.choice_note.unwrap_or_default()),
-        }
-        for r in memory.reviews(run)?.iter().filter(|r| r.stage == s) {
-            println!(
-                "review request: branch {} wants `{}` ({})",
-                r.branch,
-                r.variable,
-                r.request_id.as_deref().unwrap_or("not filed")
-            );
-        }
-        for f in memory.faults(run)?.iter().filter(|f| f.stage == s) {
-            println!(
-                "fault{}: {} — {}",
-                f.branch.map_or(String::new(), |b| format!(" (branch {b})")),
-                f.kind,
-                f.message
-            );
-        }
-        println!("{}", ogr_engine::vlm_usage::stage_line(&usage, s));
-        for u in usage.iter().filter(|u| u.stage == s) {
-            println!(
-                "  {:<21} {} call(s), {} repair(s), {} fallback(s), {} error(s), largest prompt {} chars, {}",
-                u.role.map_or("all", ogr_agents::Role::name),
-                u.calls,
-                u.repairs,
-                u.fallbacks,
-                u.errors,
-                u.max_prompt_chars,
-                u.tokens()
-            );
-        }
-        println!();
-    }
+    print!("{}", ogr_engine::run_story::tell(&args.run)?);
     Ok(ExitCode::SUCCESS)
 }

@@ -69,6 +69,9 @@ pub enum TrainError {
     /// A run directory without a run in its memory.
     #[error("{} holds no run", .0.display())]
     NoRun(PathBuf),
+    /// A directory without a memory: not a run directory.
+    #[error("{} holds no memory.sqlite: not a run directory", .0.display())]
+    NotARun(PathBuf),
     /// A file of the run could not be read or written.
     #[error("{path}: {source}")]
     Io {
