@@ -11,23 +11,12 @@
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use ogr_sandbox::{Frame, FrameBuilder, Limits, RewardProgram, ScriptSource};
-use std::time::{Duration, Instant};
+use ogr_sandbox::{bench, Frame, FrameBuilder, Limits, RewardProgram, ScriptSource};
 
-/// Nanoseconds per evaluation of `p` on `frame`, for about `seconds`.
+/// Nanoseconds per evaluation of `p` on `frame`, for about `seconds` (NaN for a script
+/// that fails on the frame).
 fn ns_per_eval(p: &mut RewardProgram, frame: &Frame, seconds: f64) -> f64 {
-    let budget = Duration::from_secs_f64(seconds);
-    let start = Instant::now();
-    let mut n = 0u64;
-    let mut sink = 0.0;
-    while start.elapsed() < budget {
-        for _ in 0..200 {
-            sink += p.evaluate(frame).unwrap_or(0.0);
-        }
-        n += 200;
-    }
-    std::hint::black_box(sink);
-    start.elapsed().as_nanos() as f64 / n as f64
+    bench::ns_per_eval(p, frame, seconds).unwrap_or(f64::NAN)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -50,14 +39,8 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(0.2);
     let registry = common::shipped_registry();
-    let mut frame = Frame::defaults(&registry);
     // Mid-range where the registry has no default, then the derived variables.
-    for (i, v) in registry.variables().iter().enumerate() {
-        if v.default.is_none() {
-            let mid = v.range.map_or(0.0, |(lo, hi)| ((lo + hi) / 2.0).floor());
-            frame.set(ogr_sandbox::VarIndex(i), mid);
-        }
-    }
+    let mut frame = bench::typical_frame(&registry);
     let _ = FrameBuilder::new(&registry).and_then(|mut b| b.compute_derived(&mut frame));
     let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/corpus");
     let mut paths: Vec<_> = std::fs::read_dir(dir)

@@ -7,7 +7,7 @@ use clap::Subcommand;
 use ogr_sandbox::cases::{parse_cases, run_cases};
 use ogr_sandbox::review::proposals;
 use ogr_sandbox::source_text::escaped;
-use ogr_sandbox::{check_and_compile_on, Frame, Registry, ReviewStore, RewardProgram};
+use ogr_sandbox::{bench, check_and_compile_on, ReviewStore};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -297,18 +297,6 @@ fn test_script(ctx: &Context, script: &Path, cases: &Path) -> anyhow::Result<Exi
     })
 }
 
-/// A frame with every variable at its default, or mid-range where it has none.
-pub fn typical_frame(registry: &Registry) -> Frame {
-    let mut frame = Frame::defaults(registry);
-    for (i, v) in registry.variables().iter().enumerate() {
-        if v.default.is_none() {
-            let mid = v.range.map_or(0.0, |(lo, hi)| ((lo + hi) / 2.0).floor());
-            frame.set(ogr_sandbox::VarIndex(i), mid);
-        }
-    }
-    frame
-}
-
 fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<ExitCode> {
     let registry = ctx.load_registry()?;
     let source = load(script)?;
@@ -333,13 +321,12 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
         program = Some(p);
     }
     let mut program = program.expect("compiled five times");
-    let mut frame = typical_frame(&registry);
+    let mut frame = bench::typical_frame(&registry);
     // If the script reads a derived variable, give it the value its expr gives.
     ogr_sandbox::FrameBuilder::new(&registry).and_then(|mut b| b.compute_derived(&mut frame))?;
     program
         .evaluate(&frame)
         .map_err(|e| anyhow::anyhow!("the script fails on a typical frame: {e}"))?;
-    let ns = ns_per_eval(&mut program, &frame, seconds)?;
     println!(
         "{}: {} components via {}",
         source.origin,
@@ -351,11 +338,15 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
         compile_time.as_secs_f64() * 1e3,
         first_compile.as_secs_f64() * 1e3
     );
-    println!("evaluate: {ns:.0} ns per evaluation");
-    if let Some(why) = program.not_compiled() {
+    let not_compiled = program.not_compiled().map(ToString::to_string);
+    // The form it runs in first, then (a Rhai program) each slower form.
+    let forms = bench::each_form(&mut program, &frame, seconds)?;
+    println!("evaluate: {:.0} ns per evaluation", forms[0].1);
+    if let Some(why) = not_compiled {
         println!("compiled: no, because {why}");
     }
-    let (fill_ns, lowered) = frame_fill_ns(&registry, seconds)?;
+    let signals = ogr_engine::glue::sim_catalogue().len();
+    let (fill_ns, lowered) = bench::ns_per_fill(&registry, signals, seconds)?;
     println!(
         "frame:    {fill_ns:.0} ns per FrameBuilder::fill of {} ({} derived variables{})",
         registry.file(),
@@ -370,7 +361,7 @@ fn bench_script(ctx: &Context, script: &Path, seconds: f64) -> anyhow::Result<Ex
             ", interpreted"
         }
     );
-    side_by_side(&mut program, &frame, ns, seconds)?;
+    side_by_side(&forms);
     Ok(ExitCode::SUCCESS)
 }
 
@@ -382,35 +373,15 @@ fn cache_note() -> String {
     }
 }
 
-/// The slower forms of a Rhai program next to the one it runs in (`ns`): the compiled
-/// module, the lowered trees and the interpreter, with their ratios.
-fn side_by_side(
-    program: &mut RewardProgram,
-    frame: &Frame,
-    ns: f64,
-    seconds: f64,
-) -> anyhow::Result<()> {
-    let mut rows = vec![(program.runtime_name(), ns)];
-    if program.runtime_name() == "rhai (compiled wasm)" {
-        program.force_lowered();
-        rows.push((
-            program.runtime_name(),
-            ns_per_eval(program, frame, seconds)?,
-        ));
-    }
-    if program.runtime_name() == "rhai (lowered)" {
-        program.force_interpreter();
-        rows.push((
-            program.runtime_name(),
-            ns_per_eval(program, frame, seconds)?,
-        ));
-    }
-    if rows.len() < 2 {
-        return Ok(());
+/// The slower forms of a Rhai program next to the one it runs in (`forms`, fastest
+/// first), with their ratios.
+fn side_by_side(forms: &[(&str, f64)]) {
+    if forms.len() < 2 {
+        return;
     }
     println!("side by side:");
-    for (name, t) in &rows {
-        let ratios: Vec<String> = rows
+    for (name, t) in forms {
+        let ratios: Vec<String> = forms
             .iter()
             .filter(|(_, other)| other < t)
             .map(|(other_name, other)| format!("{:.1}x {other_name}", t / other))
@@ -424,59 +395,10 @@ fn side_by_side(
             }
         );
     }
-    let (fastest, slowest) = (rows[0].1, rows[rows.len() - 1].1);
+    let (fastest, slowest) = (forms[0].1, forms[forms.len() - 1].1);
     println!(
         "interpreter: {slowest:.0} ns per evaluation ({:.1}x the {} form)",
         slowest / fastest,
-        rows[0].0
+        forms[0].0
     );
-    Ok(())
-}
-
-/// Nanoseconds per `FrameBuilder::fill` from a typical signal vector, and whether
-/// the builder runs every derived variable in lowered form.
-fn frame_fill_ns(registry: &Registry, seconds: f64) -> anyhow::Result<(f64, bool)> {
-    let mut builder = ogr_sandbox::FrameBuilder::new(registry)?;
-    let catalogue = ogr_engine::glue::sim_catalogue();
-    let typical = typical_frame(registry);
-    let mut signals = vec![0.0; catalogue.len()];
-    for (i, v) in registry.variables().iter().enumerate() {
-        if let ogr_sandbox::registry::Derivation::Source { index, .. } = v.derivation {
-            signals[index] = typical.get(ogr_sandbox::VarIndex(i));
-        }
-    }
-    let mut frame = Frame::defaults(registry);
-    let budget = Duration::from_secs_f64(seconds.max(0.01));
-    let start = Instant::now();
-    let mut n: u64 = 0;
-    while start.elapsed() < budget {
-        for _ in 0..1000 {
-            builder.fill(&signals, &mut frame)?;
-        }
-        n += 1000;
-    }
-    Ok((
-        start.elapsed().as_nanos() as f64 / n as f64,
-        builder.is_lowered(),
-    ))
-}
-
-/// Nanoseconds per evaluation of `program` on `frame`, measured for about `seconds`.
-pub fn ns_per_eval(
-    program: &mut RewardProgram,
-    frame: &Frame,
-    seconds: f64,
-) -> anyhow::Result<f64> {
-    let budget = Duration::from_secs_f64(seconds.max(0.01));
-    let start = Instant::now();
-    let mut n: u64 = 0;
-    let mut sink = 0.0;
-    while start.elapsed() < budget {
-        for _ in 0..1000 {
-            sink += program.evaluate(frame)?;
-        }
-        n += 1000;
-    }
-    std::hint::black_box(sink);
-    Ok(start.elapsed().as_nanos() as f64 / n as f64)
 }
