@@ -231,13 +231,27 @@ impl Env {
     /// observation into `obs` (length [`Env::observation_len`]) and returns the initial
     /// signals.
     pub fn reset(&mut self, seed: u64, task: Task, obs: &mut [f32]) -> Result<Signals, SimError> {
+        self.reset_with(seed, task, obs, |_| Ok(()))
+    }
+
+    /// [`Env::reset`] with the world built from the scenario handed to `place` before
+    /// the first observation: an outside simulator overwrites it with its own states
+    /// ([`World::set_external`]); the in-process reset places nothing.
+    pub fn reset_with(
+        &mut self,
+        seed: u64,
+        task: Task,
+        obs: &mut [f32],
+        place: impl FnOnce(&mut World) -> Result<(), SimError>,
+    ) -> Result<Signals, SimError> {
         self.check_buffer(obs)?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut layout = scenario::build_spec(&self.spec, &task, &self.cfg.options, &mut rng)?;
         if let Some(m) = self.cfg.max_steps {
             layout.max_steps = m;
         }
-        let world = World::new(layout, self.cfg.ego_present, self.cfg.mpc.dt);
+        let mut world = World::new(layout, self.cfg.ego_present, self.cfg.mpc.dt);
+        place(&mut world)?;
         self.mpc.reset();
         self.mpc.reset_stats();
         self.stats = EpisodeStats::default();
@@ -313,6 +327,23 @@ impl Env {
 
     /// Advances one step with `action`; writes the next observation into `obs`.
     pub fn step(&mut self, action: Action, obs: &mut [f32]) -> Result<Step, SimError> {
+        self.step_with(action, obs, |w, [a, d]| {
+            w.step(a, d);
+            Ok(())
+        })
+    }
+
+    /// [`Env::step`] with the world advanced by `advance`, given the controller's command
+    /// (acceleration, steering): the in-process step is [`World::step`]; an outside
+    /// simulator applies [`World::limit_input`] of it and reports where everything is
+    /// ([`World::advance_external`]). Decoding, the MPC, the signals, the outcome and the
+    /// observation are the same code either way.
+    pub fn step_with(
+        &mut self,
+        action: Action,
+        obs: &mut [f32],
+        advance: impl FnOnce(&mut World, [f64; 2]) -> Result<(), SimError>,
+    ) -> Result<Step, SimError> {
         self.check_buffer(obs)?;
         let action = Action::from_indices(action.indices())?;
         match (&self.world, self.stats.outcome) {
@@ -343,7 +374,7 @@ impl Env {
         };
         self.prev_input = w.ego_input;
         let prev_progress = w.progress;
-        w.step(cmd[0], cmd[1]);
+        advance(w, cmd)?;
         let outcome = w.outcome();
         self.stats.steps = w.steps;
         self.stats.sv_collisions = w.sv_collision_total;

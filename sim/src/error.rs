@@ -91,4 +91,13 @@ pub enum SimError {
         /// What went wrong.
         message: String,
     },
+    /// A world given from outside (another simulator, recorded poses) failed or sent
+    /// something unusable.
+    #[error("simulator `{simulator}`: {message}")]
+    External {
+        /// Which outside source (a simulator's name, "external state").
+        simulator: String,
+        /// What went wrong.
+        message: String,
+    },
 }

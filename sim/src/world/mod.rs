@@ -9,6 +9,8 @@ use crate::scenario::{Layout, SuccessRule};
 use crate::traffic::{EgoView, Traffic};
 use crate::vehicle::{BicycleLimits, BicycleState, CAR_LENGTH, CAR_WIDTH};
 
+pub mod external;
+
 /// Ego body length (m).
 pub const EGO_LENGTH: f64 = 4.6;
 /// Ego body width (m).
@@ -266,6 +268,26 @@ impl World {
     /// Applies ego input (acceleration, steering), limited to the ego's boxes and rates,
     /// then advances the traffic and checks collisions. Returns the input applied.
     pub fn step(&mut self, accel: f64, steer: f64) -> [f64; 2] {
+        let [a, d] = self.limit_input(accel, steer);
+        if !self.events.is_empty() {
+            self.fire_events();
+        }
+        let view = self.ego_view();
+        if self.ego_present {
+            self.ego = self.ego.step(a, d, self.dt, &self.limits);
+            self.ego_input = [a, d];
+            self.update_projection(false);
+        }
+        self.traffic.step(&self.net, &view, self.dt);
+        self.steps += 1;
+        self.update_collisions();
+        [a, d]
+    }
+
+    /// The input the ego applies for a commanded (acceleration, steering): a non-finite
+    /// command replaced by full braking / the last steering, then limited to the ego's
+    /// jerk and steering-rate bounds from the last input and to its boxes.
+    pub fn limit_input(&self, accel: f64, steer: f64) -> [f64; 2] {
         let lim = self.limits;
         let dt = self.dt;
         let a_in = if accel.is_finite() {
@@ -290,18 +312,6 @@ impl World {
                 self.ego_input[1] + lim.steer_rate_max * dt,
             )
             .clamp(-lim.steer_max, lim.steer_max);
-        if !self.events.is_empty() {
-            self.fire_events();
-        }
-        let view = self.ego_view();
-        if self.ego_present {
-            self.ego = self.ego.step(a, d, dt, &lim);
-            self.ego_input = [a, d];
-            self.update_projection(false);
-        }
-        self.traffic.step(&self.net, &view, dt);
-        self.steps += 1;
-        self.update_collisions();
         [a, d]
     }
 
