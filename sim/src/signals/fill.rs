@@ -247,4 +247,5 @@ fn outcome(s: &mut Signals, w: &World, f: &StepFacts<'_>) {
     s.set(Signal::MpcIterations, f.mpc_iterations as f64);
     s.set(Signal::Step, w.steps as f64);
     s.set(Signal::Time, w.steps as f64 * w.dt);
+    s.set(Signal::SimReward, w.external_reward);
 }

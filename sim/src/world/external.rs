@@ -72,6 +72,9 @@ pub struct ExternalState {
     pub collision: Option<bool>,
     /// The source's own off-road verdict; None: the simulator's road network decides.
     pub off_road: Option<bool>,
+    /// The source's own reward of the step that led here (the `sim_reward` signal; 0
+    /// when None).
+    pub reward: Option<f64>,
 }
 
 impl ExternalState {
@@ -104,6 +107,7 @@ impl ExternalState {
                 .collect(),
             collision: None,
             off_road: None,
+            reward: None,
         }
     }
 
@@ -114,6 +118,9 @@ impl ExternalState {
             message,
         };
         self.ego.check("ego").map_err(bad)?;
+        if let Some(r) = self.reward.filter(|r| !r.is_finite()) {
+            return Err(bad(format!("reward is {r}, not a finite number")));
+        }
         for (i, v) in self.others.iter().enumerate() {
             v.check(&format!("vehicle {i}")).map_err(bad)?;
         }
@@ -203,6 +210,7 @@ impl World {
         if let Some(off) = state.off_road {
             self.ego_on_road = !off;
         }
+        self.external_reward = state.reward.unwrap_or(0.0);
         Ok(())
     }
 }

@@ -138,6 +138,9 @@ pub struct World {
     ego_on_road: bool,
     /// Scripted events and whether each has fired.
     pub events: Vec<(EventSpec, bool)>,
+    /// The external simulator's own reward of the last step (a world given from
+    /// outside; 0 in-process).
+    pub external_reward: f64,
 }
 
 impl World {
@@ -179,6 +182,7 @@ impl World {
             ego_loc: None,
             ego_on_road: true,
             events: layout.events.into_iter().map(|e| (e, false)).collect(),
+            external_reward: 0.0,
         };
         w.update_projection(true);
         w.update_collisions();
