@@ -13,10 +13,11 @@
 //! waypoint and reference speed on every one of them, the reward is evaluated on every
 //! one of them and summed, and the episode ends at the first step that ends it.
 
+use crate::bridge::Simulation;
 use ogr_agents::tasks::Curriculum;
 use ogr_policy::{EnvError, StepOutcome};
 use ogr_sandbox::{EvalError, Frame, FrameBuilder, Registry, RewardProgram};
-use ogr_sim::{Action, Env as SimEnv, Outcome, Task, ACTION_DIMS};
+use ogr_sim::{Action, Outcome, Task, ACTION_DIMS};
 use std::time::{Duration, Instant};
 
 /// One finished training episode.
@@ -73,7 +74,7 @@ pub struct RewardFailure {
 
 /// A driving environment whose reward comes from a sandboxed reward program.
 pub struct DrivingEnv {
-    sim: SimEnv,
+    sim: Simulation,
     builder: FrameBuilder,
     frame: Frame,
     program: RewardProgram,
@@ -102,7 +103,7 @@ impl DrivingEnv {
     /// Wraps `sim` with `program` (compiled against `registry`) and the tasks of
     /// `curriculum`.
     pub fn new(
-        sim: SimEnv,
+        sim: impl Into<Simulation>,
         registry: &Registry,
         program: RewardProgram,
         curriculum: Curriculum,
@@ -111,7 +112,7 @@ impl DrivingEnv {
         let frame = Frame::defaults(registry);
         let n = program.components().len();
         Ok(DrivingEnv {
-            sim,
+            sim: sim.into(),
             builder,
             frame,
             program,

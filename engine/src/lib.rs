@@ -32,6 +32,7 @@ pub mod audit;
 pub mod baselines;
 pub mod behaviour_summary;
 pub mod branch;
+pub mod bridge;
 pub mod driving_env;
 pub mod executor;
 pub mod experiment;

@@ -11,6 +11,7 @@
 //! assert_eq!(TrainConfig::from_toml(&text, "quick.toml").unwrap(), quick);
 //! ```
 
+use crate::bridge::SimulatorName;
 use crate::reward_file::RewardFileRecord;
 use ogr_agents::budget::{PerRole, DEFAULT_MAX_TOKENS, DEFAULT_PROMPT_CHARS};
 use ogr_agents::context::ScenarioInfo;
@@ -527,6 +528,10 @@ pub struct TrainConfig {
     /// reported as its own row where it is on.
     #[serde(default)]
     pub lane_change_gap_check: bool,
+    /// The simulator the run drives (`ogr train --simulator`, `crate::bridge`): OGR's
+    /// own unless named; resume, branches and evaluation use the same one.
+    #[serde(default, skip_serializing_if = "is_own_simulator")]
+    pub simulator: SimulatorName,
     /// Audit every generated reward's outcome order on reference episodes before it
     /// trains (`ogr_engine::audit`): a reward that pays crashing or waiting goes back to
     /// the generator, and fails its branch if the repairs do not fix it. Configurations
@@ -680,6 +685,10 @@ fn is_one_cpu(v: &f64) -> bool {
     *v == 1.0
 }
 
+fn is_own_simulator(s: &SimulatorName) -> bool {
+    s.is_own()
+}
+
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
@@ -712,6 +721,7 @@ impl TrainConfig {
             controller: ControllerName::Mpc,
             observation: ObservationName::Lanes,
             lane_change_gap_check: false,
+            simulator: SimulatorName::Ogr,
             reward_audit: true,
             decision_interval: 5,
             algorithm: Algorithm::Ppo,

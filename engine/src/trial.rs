@@ -11,6 +11,7 @@
 //! ([`crate::behaviour_summary`]).
 
 use crate::behaviour_summary::BehaviourRecorder;
+use crate::bridge::Simulation;
 use crate::train_config::Target;
 use ogr_agents::context::ClipInfo;
 use ogr_agents::tasks::TaskMetrics;
@@ -19,7 +20,7 @@ use ogr_sandbox::{EvalError, Frame, FrameBuilder, Registry, RewardProgram};
 use ogr_sim::env::lane_keeping_driver;
 use ogr_sim::render::ClipRecorder;
 use ogr_sim::scenario::Density;
-use ogr_sim::{Action, Env as SimEnv, Outcome, Signal, Signals, SimError, Task};
+use ogr_sim::{Action, Outcome, Signal, Signals, SimError, Task};
 use std::time::{Duration, Instant};
 
 /// Why a trial could not be played.
@@ -173,7 +174,7 @@ impl TrialReward {
     pub fn play(
         &mut self,
         driver: &mut Driver<'_>,
-        sim: &mut SimEnv,
+        sim: &mut Simulation,
         task: Task,
         seed: u64,
         decision_interval: usize,
@@ -208,7 +209,7 @@ pub fn mean_return(returns: &[Option<f64>]) -> f64 {
 /// `decision_interval` simulation steps; renders into `capture` when given.
 pub fn play(
     driver: &mut Driver<'_>,
-    sim: &mut SimEnv,
+    sim: &mut Simulation,
     task: Task,
     seed: u64,
     decision_interval: usize,
@@ -230,7 +231,7 @@ pub fn play(
 #[allow(clippy::too_many_arguments)]
 fn play_with(
     driver: &mut Driver<'_>,
-    sim: &mut SimEnv,
+    sim: &mut Simulation,
     task: Task,
     seed: u64,
     decision_interval: usize,
@@ -350,7 +351,7 @@ pub struct TargetTest {
 /// every policy tested in a stage plays the very same episodes.
 pub fn target_test(
     driver: &mut Driver<'_>,
-    sim: &mut SimEnv,
+    sim: &mut Simulation,
     tasks: &[Task],
     episodes: u32,
     seed_of: impl Fn(u32) -> u64,
@@ -485,7 +486,7 @@ pub fn eval_seed(base: u64, density: usize, i: u32) -> u64 {
 /// decision held for `decision_interval` simulation steps.
 pub fn evaluate(
     driver: &mut Driver<'_>,
-    sim: &mut SimEnv,
+    sim: &mut Simulation,
     target: &Target,
     episodes: u32,
     seed: u64,
@@ -519,7 +520,7 @@ pub fn evaluate(
 /// from the seeds of its density's row in [`evaluate`], one row named for the task.
 pub fn evaluate_task(
     driver: &mut Driver<'_>,
-    sim: &mut SimEnv,
+    sim: &mut Simulation,
     target: &Target,
     task: Task,
     episodes: u32,
@@ -554,7 +555,7 @@ impl Deal<'_> {
     fn play(
         &self,
         driver: &mut Driver<'_>,
-        sim: &mut SimEnv,
+        sim: &mut Simulation,
         decision_interval: usize,
         times: &mut DecisionTimes,
     ) -> Result<Vec<TrialEpisode>, TrialError> {

@@ -200,7 +200,10 @@ fn the_lane_keeping_rule_is_a_deterministic_reference_driver() {
         .map(|t| t.parse().unwrap())
         .collect();
     let test = || {
-        let mut sim = ogr_sim::Env::new(target.scenario, EnvConfig::default()).unwrap();
+        let mut sim: ogr_engine::bridge::Simulation =
+            ogr_sim::Env::new(target.scenario, EnvConfig::default())
+                .unwrap()
+                .into();
         trial::target_test(
             &mut Driver::LaneKeepingRule,
             &mut sim,

@@ -256,6 +256,36 @@ impl Registry {
     pub fn by_name(&self, name: &str) -> Option<&Variable> {
         self.index_of(name).map(|i| self.get(i))
     }
+
+    /// The registry without the variables a host cannot fill: those whose source
+    /// signal `available` refuses, and the `expr` variables that read one of them (at any
+    /// depth). Returns it and the names dropped, in registry order. Signal indices are
+    /// kept (the host's value slices do not change), `expr` reads renumbered.
+    pub fn retain_sources(&self, available: impl Fn(&str) -> bool) -> (Registry, Vec<String>) {
+        let mut new_index: Vec<Option<VarIndex>> = Vec::with_capacity(self.variables.len());
+        let mut kept = Vec::new();
+        let mut dropped = Vec::new();
+        for v in &self.variables {
+            let keep = match &v.derivation {
+                Derivation::Source { signal, .. } => available(signal),
+                Derivation::Expr { reads, .. } => reads.iter().all(|r| new_index[r.0].is_some()),
+            };
+            if !keep {
+                new_index.push(None);
+                dropped.push(v.name.clone());
+                continue;
+            }
+            let mut v = v.clone();
+            if let Derivation::Expr { reads, .. } = &mut v.derivation {
+                for r in reads.iter_mut() {
+                    *r = new_index[r.0].unwrap_or(*r);
+                }
+            }
+            new_index.push(Some(VarIndex(kept.len())));
+            kept.push(v);
+        }
+        (Registry::from_parts(self.file.clone(), kept), dropped)
+    }
 }
 
 /// Why `name` cannot name a reward component, or `None` when it can. A component

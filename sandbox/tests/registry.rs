@@ -151,3 +151,26 @@ fn derived_variables_are_computed_from_sources_by_index() {
     b.fill(&[20.0, 25.0, 30.0, 2.0, 1.0, 0.3], &mut f).unwrap();
     assert_eq!(f.values(), [20.0, 25.0, 30.0, 2.0, 1.0, 0.8]);
 }
+
+#[test]
+fn a_registry_retains_only_what_a_host_can_fill() {
+    let r = common::registry();
+    // A host without `limit`: `limit` goes, and so does `ratio`, which reads it.
+    let (kept, dropped) = r.retain_sources(|s| s != "limit");
+    assert_eq!(dropped, ["limit", "ratio"]);
+    let names: Vec<&str> = kept.variables().iter().map(|v| v.name.as_str()).collect();
+    assert_eq!(names, ["speed", "gap", "lane", "collision"]);
+    let mut b = ogr_sandbox::FrameBuilder::new(&kept).unwrap();
+    let mut f = ogr_sandbox::Frame::defaults(&kept);
+    b.fill(&[20.0, 25.0, 30.0, 2.0, 1.0, 0.3], &mut f).unwrap();
+    assert_eq!(f.values(), [20.0, 30.0, 2.0, 1.0]);
+
+    // Dropping a source after the derived one's reads renumbers them correctly.
+    let (kept, dropped) = r.retain_sources(|s| s != "gap");
+    assert_eq!(dropped, ["gap"]);
+    let mut b = ogr_sandbox::FrameBuilder::new(&kept).unwrap();
+    let mut f = ogr_sandbox::Frame::defaults(&kept);
+    b.fill(&[20.0, 25.0, 30.0, 2.0, 1.0, 0.3], &mut f).unwrap();
+    assert_eq!(f.values(), [20.0, 25.0, 2.0, 1.0, 0.8]);
+    assert_eq!(r.retain_sources(|_| true).0, r);
+}

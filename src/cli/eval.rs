@@ -111,6 +111,14 @@ impl Trained {
         })
     }
 
+    /// The simulator the run drove (OGR's own for a bare checkpoint).
+    pub fn simulator(&self) -> ogr_engine::bridge::SimulatorName {
+        self.config
+            .as_ref()
+            .map(|c| c.simulator)
+            .unwrap_or_default()
+    }
+
     /// Simulation steps each decision is held for: `given`, else the run's (1 for a
     /// bare checkpoint).
     pub fn decision_interval(&self, given: Option<usize>) -> usize {
@@ -155,7 +163,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
         Some(spec) => format!("{} (scenario file `{}`)", target.name(), spec.name),
         None => target.name(),
     };
-    let mut sim = ogr_sim::Env::new(target.scenario, cfg)?;
+    let mut sim = ogr_engine::bridge::Simulation::new(trained.simulator(), target.scenario, cfg)?;
     let interval = trained.decision_interval(args.decision_interval);
     let mut driver = trial::Driver::Policy(&mut trained.policy);
     let (table, title) = match task {

@@ -18,7 +18,12 @@ pub enum RegistryCommand {
         file: Option<PathBuf>,
     },
     /// List the simulator's signals, marking those the registry exposes.
-    Signals,
+    Signals {
+        /// Also say which of them this simulator fills (ogr, highway-env,
+        /// highway-env-meta; docs/SIMULATORS.md).
+        #[arg(long)]
+        simulator: Option<String>,
+    },
 }
 
 /// Runs a registry subcommand.
@@ -47,28 +52,45 @@ pub fn run(ctx: &Context, cmd: RegistryCommand) -> anyhow::Result<ExitCode> {
                 Err(e) => Err(e.into()),
             }
         }
-        RegistryCommand::Signals => {
+        RegistryCommand::Signals { simulator } => {
+            let simulator = simulator
+                .map(|s| ogr_engine::bridge::SimulatorName::parse(&s))
+                .transpose()
+                .map_err(|e| anyhow::anyhow!(e))?;
             let registry = ctx.load_registry().ok();
             let exposed = |name: &str| {
                 registry.as_ref().is_some_and(|r| {
                     r.variables().iter().any(|v| matches!(&v.derivation, Derivation::Source { signal, .. } if signal == name))
                 })
             };
-            let mut rows = vec![vec![
+            let mut head = vec![
                 "signal".to_string(),
                 "type".into(),
                 "unit".into(),
                 "exposed".into(),
-                "description".into(),
-            ]];
+            ];
+            if let Some(sim) = simulator {
+                head.push(format!("{sim} fills"));
+            }
+            head.push("description".into());
+            let mut rows = vec![head];
             rows.extend(ogr_sim::catalogue().iter().map(|s| {
-                vec![
+                let mut row = vec![
                     s.name.to_string(),
                     s.kind.name().to_string(),
                     s.unit.to_string(),
                     if exposed(s.name) { "yes" } else { "-" }.to_string(),
-                    s.description.to_string(),
-                ]
+                ];
+                if let Some(sim) = simulator {
+                    let why = ogr_sim::Signal::from_name(s.name)
+                        .and_then(|sig| ogr_engine::bridge::catalogue::unfilled(sim, sig));
+                    row.push(match why {
+                        None => "yes".into(),
+                        Some(why) => format!("no: {why}"),
+                    });
+                }
+                row.push(s.description.to_string());
+                row
             }));
             print!("{}", super::columns(&rows));
             Ok(ExitCode::SUCCESS)

@@ -157,7 +157,7 @@ fn render_policy(a: &RenderArgs) -> anyhow::Result<ExitCode> {
         (None, None) => trained.target(None)?,
     };
     let task = task_of(&target, a.task)?;
-    let mut sim = ogr_sim::Env::new(target.scenario, cfg)?;
+    let mut sim = ogr_engine::bridge::Simulation::new(trained.simulator(), target.scenario, cfg)?;
     let interval = trained.decision_interval(None);
     let mut recorder = ClipRecorder::new(1);
     let capture = Capture {

@@ -65,7 +65,7 @@ pub struct TrainArgs {
     /// Continue the run in this directory after its last completed stage (with the
     /// run's own configuration: --config, --preset, --seed, --scenario and --out are
     /// refused beside it).
-    #[arg(long, conflicts_with_all = ["config", "preset", "seed", "scenario", "scenario_file", "out", "reward"])]
+    #[arg(long, conflicts_with_all = ["config", "preset", "seed", "scenario", "scenario_file", "out", "reward", "simulator"])]
     resume: Option<PathBuf>,
     /// Wait at each stage boundary while review requests are pending.
     #[arg(long)]
@@ -80,6 +80,11 @@ pub struct TrainArgs {
     /// The Ray dashboard's address (default http://127.0.0.1:8265).
     #[arg(long)]
     ray_address: Option<String>,
+    /// The simulator: ogr (the default, in-process), highway-env (its ContinuousAction
+    /// driven by OGR's MPC) or highway-env-meta (its DiscreteMetaAction); see
+    /// docs/SIMULATORS.md. Recorded in config.toml (resume, branches and eval use it).
+    #[arg(long)]
+    simulator: Option<String>,
 }
 
 /// `ogr inspect` arguments.
@@ -135,6 +140,10 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         flags.insert("reward_file".into(), toml::Value::Table(record));
     }
     lay_executor(&mut flags, args)?;
+    if let Some(s) = &args.simulator {
+        ogr_engine::bridge::SimulatorName::parse(s).map_err(|e| anyhow!(e))?;
+        flags.insert("simulator".into(), toml::Value::String(s.clone()));
+    }
     let mut cfg = TrainConfig::layered(base, file, flags).map_err(|e| anyhow!(e))?;
     if let (Some(spec), None) = (scenario_file, &cfg.task_text) {
         cfg.task_text = Some(spec.description);

@@ -9,6 +9,7 @@
 use super::failure::{BranchFailure, FailureKind};
 use super::inputs::BranchJob;
 use crate::agent_calls::{self, CallLog};
+use crate::bridge::Simulation;
 use crate::driving_env::{DrivingEnv, FinishedEpisode, RewardFailure, StepTimes};
 use crate::files::{write_json, FileError};
 use crate::memory::{EpisodeSummary, MemoryError};
@@ -25,7 +26,7 @@ use ogr_agents::tasks::{Curriculum, TaskMetrics, TaskWeight};
 use ogr_policy::{Learner, PolicyError, VecEnv};
 use ogr_sandbox::{EvalError, PrepareError, Registry, RewardProgram};
 use ogr_sim::render::ClipRecorder;
-use ogr_sim::{Env as SimEnv, SimError};
+use ogr_sim::SimError;
 use std::ops::ControlFlow;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -187,8 +188,12 @@ impl<'a> BranchWorker<'a> {
     }
 
     /// A simulator of the run's scenario and controller.
-    fn sim(&self) -> Result<SimEnv, SimError> {
-        SimEnv::new(self.target.scenario, self.cfg.sim_config())
+    fn sim(&self) -> Result<Simulation, SimError> {
+        Simulation::new(
+            self.cfg.simulator,
+            self.target.scenario,
+            self.cfg.sim_config(),
+        )
     }
 
     /// Trains the branch of `job` from `parent` on `registry` and tests it; a failure
@@ -454,7 +459,7 @@ pub fn target_test(
     target: &Target,
     s: u32,
     policy: &mut Learner,
-    sim: &mut SimEnv,
+    sim: &mut Simulation,
     times: &mut DecisionTimes,
 ) -> Result<TargetTest, TrialError> {
     if cfg.target_test_episodes == 0 {

@@ -8,13 +8,13 @@
 //! already holds a completed run is evaluated again, not retrained, so an interrupted
 //! experiment continues where it stopped.
 
+use crate::bridge::Simulation;
 use crate::memory::Memory;
 use crate::run_dir::RunDir;
 use crate::stage_loop::{self, TrainError, TrainOptions};
 use crate::train_config::{Method, Preset, Target, TrainConfig};
 use crate::trial::{self, Driver, EvalTable};
 use ogr_policy::{Algorithm, Learner};
-use ogr_sim::Env as SimEnv;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -285,7 +285,7 @@ fn evaluate_driver(
     target: &Target,
     episodes: u32,
 ) -> Result<EvalTable, TrainError> {
-    let mut sim = SimEnv::new(target.scenario, cfg.sim_config())?;
+    let mut sim = Simulation::new(cfg.simulator, target.scenario, cfg.sim_config())?;
     Ok(trial::evaluate(
         driver,
         &mut sim,
@@ -569,7 +569,7 @@ pub fn run(
                     Some(p) => Learner::load(&p)?,
                     None => cfg.new_policy()?,
                 };
-                let mut sim = SimEnv::new(target.scenario, cfg.sim_config())?;
+                let mut sim = Simulation::new(cfg.simulator, target.scenario, cfg.sim_config())?;
                 let t = trial::evaluate(
                     &mut Driver::Policy(&mut policy),
                     &mut sim,

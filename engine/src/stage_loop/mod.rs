@@ -20,6 +20,7 @@
 
 use crate::agent_calls::{self, CallLog};
 use crate::branch::JobError;
+use crate::bridge::Simulation;
 use crate::executor::Executor;
 use crate::files::FileError;
 use crate::memory::{Memory, MemoryError, RunId};
@@ -37,7 +38,7 @@ use ogr_agents::{ImageNeed, Vlm};
 use ogr_policy::{Learner, PolicyError};
 use ogr_sandbox::review::ReviewError;
 use ogr_sandbox::{Registry, ReviewStore};
-use ogr_sim::{Env as SimEnv, SimError};
+use ogr_sim::SimError;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -231,6 +232,12 @@ fn preflight(cfg: &TrainConfig, opts: &TrainOptions<'_>) -> Result<(), TrainErro
     for w in warnings {
         opts.observer.note(&format!("warning: {w}"));
     }
+    // An outside simulator that does not start stops the run before anything is
+    // written (its adapter is then kept for the first environment).
+    if !cfg.simulator.is_own() {
+        let target = cfg.target()?;
+        Simulation::new(cfg.simulator, target.scenario, cfg.sim_config())?;
+    }
     Ok(())
 }
 
@@ -252,6 +259,10 @@ pub fn start(
     // before anything is written; the configuration records which registry it started
     // with.
     let (registry, record) = opts.registry.load_recorded()?;
+    let registry = match cfg.simulator.is_own() {
+        true => registry,
+        false => crate::bridge::catalogue::registry_for(cfg.simulator, &registry).0,
+    };
     // The user's reward file is checked and audited before anything is trained.
     let own = cfg
         .reward_file
@@ -439,8 +450,12 @@ impl<'a> Loop<'a> {
     }
 
     /// A simulator of the run's scenario and controller.
-    fn sim(&self) -> Result<SimEnv, SimError> {
-        SimEnv::new(self.target.scenario, self.cfg.sim_config())
+    fn sim(&self) -> Result<Simulation, SimError> {
+        Simulation::new(
+            self.cfg.simulator,
+            self.target.scenario,
+            self.cfg.sim_config(),
+        )
     }
 
     /// Stops the run when the backend has failed `vlm.stop_after_failures` calls in a
@@ -519,7 +534,7 @@ impl<'a> Loop<'a> {
             }
         }
         let mut sim = self.sim()?;
-        let eval = |p: &mut Learner, sim: &mut SimEnv| {
+        let eval = |p: &mut Learner, sim: &mut Simulation| {
             trial::evaluate(
                 &mut Driver::Policy(p),
                 sim,
@@ -606,7 +621,26 @@ impl<'a> Loop<'a> {
             ));
         }
         self.memory.record_stage_registry(self.run, s, &record)?;
-        Ok(registry)
+        Ok(self.for_simulator(registry))
+    }
+
+    /// `registry` without the variables the run's simulator cannot fill (said once per
+    /// stage): a reward that reads one is a review request, as for any missing variable.
+    fn for_simulator(&self, registry: Registry) -> Registry {
+        if self.cfg.simulator.is_own() {
+            return registry;
+        }
+        let (kept, dropped) = crate::bridge::catalogue::registry_for(self.cfg.simulator, &registry);
+        if !dropped.is_empty() {
+            self.opts.observer.note(&format!(
+                "{} cannot fill the registry variables {} (`ogr registry signals --simulator {}`): \
+                 a reward reading them is a review request",
+                self.cfg.simulator,
+                dropped.join(", "),
+                self.cfg.simulator
+            ));
+        }
+        kept
     }
 
     /// One stage, phase by phase; returns its summary and the chosen branch's policy.

@@ -8,12 +8,12 @@ use ogr_sandbox::{Limits, RewardProgram, ScriptSource};
 use ogr_sim::env::{Controller, EnvConfig};
 use ogr_sim::{Env as SimEnv, Scenario, Task};
 
-fn sim() -> SimEnv {
+fn sim() -> crate::bridge::Simulation {
     let cfg = EnvConfig {
         controller: Controller::PurePursuit,
         ..EnvConfig::default()
     };
-    SimEnv::new(Scenario::Overtaking, cfg).unwrap()
+    SimEnv::new(Scenario::Overtaking, cfg).unwrap().into()
 }
 
 fn scorer(script: &str) -> TrialReward {

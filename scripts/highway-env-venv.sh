@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Installs highway-env (and gymnasium, its dependency) from PyPI into a virtual
+# environment cached under target/, and prints the path of its `python`. The bridge's
+# tests (tests/highway_env.rs), `ogr train --simulator highway-env` (through
+# OGR_HIGHWAY_ENV_PYTHON or this default path) and .ci/run call it; a second call reuses
+# the environment. Exit status 2: no python3 (the tests then skip, loudly).
+#
+#   scripts/highway-env-venv.sh                 → target/highway-env-venv/bin/python
+#   HIGHWAY_ENV_VERSION=1.10.1 scripts/highway-env-venv.sh   (pin another version)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+venv="${OGR_HIGHWAY_ENV_VENV:-target/highway-env-venv}"
+version="${HIGHWAY_ENV_VERSION:-1.12.1}"
+if ! command -v python3 >/dev/null 2>&1; then
+    echo "highway-env-venv: no python3 on PATH" >&2
+    exit 2
+fi
+stamp="$venv/.highway-env-$version"
+if [[ ! -f "$stamp" ]]; then
+    rm -rf "$venv"
+    python3 -m venv "$venv" >&2
+    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
+        "highway-env==$version" >&2
+    touch "$stamp"
+fi
+echo "$(cd "$venv/bin" && pwd)/python"
