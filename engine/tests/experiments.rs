@@ -196,7 +196,9 @@ fn table1_and_evolution_run_every_method_as_defined() {
         .final_policy()
         .unwrap();
     let mut p = Learner::load(&policy).unwrap();
-    let mut sim = ogr_sim::Env::new(target.scenario, cfg.sim_config()).unwrap();
+    let mut sim =
+        ogr_engine::bridge::Simulation::new(cfg.simulator, target.scenario, cfg.sim_config())
+            .unwrap();
     let evaluated = trial::evaluate(
         &mut Driver::Policy(&mut p),
         &mut sim,
@@ -244,7 +246,10 @@ fn the_lane_keeping_rule_is_a_deterministic_reference_driver() {
         .map(|t| t.parse().unwrap())
         .collect();
     let test = || {
-        let mut sim = ogr_sim::Env::new(target.scenario, EnvConfig::default()).unwrap();
+        let mut sim: ogr_engine::bridge::Simulation =
+            ogr_sim::Env::new(target.scenario, EnvConfig::default())
+                .unwrap()
+                .into();
         trial::target_test(
             &mut Driver::LaneKeepingRule,
             &mut sim,

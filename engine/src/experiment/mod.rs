@@ -10,11 +10,11 @@
 
 mod trained;
 
+use crate::bridge::Simulation;
 use crate::stage_loop::{self, TrainError, TrainOptions};
 use crate::train_config::{Method, Preset, Target, TrainConfig};
 use crate::trial::{self, Driver, EvalTable};
 use ogr_policy::{Algorithm, Learner};
-use ogr_sim::Env as SimEnv;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use trained::{evaluate, evaluate_driver};
@@ -465,7 +465,7 @@ pub fn run(
                     Some(p) => Learner::load(&p)?,
                     None => cfg.new_policy()?,
                 };
-                let mut sim = SimEnv::new(target.scenario, cfg.sim_config())?;
+                let mut sim = Simulation::new(cfg.simulator, target.scenario, cfg.sim_config())?;
                 let t = trial::evaluate(
                     &mut Driver::Policy(&mut policy),
                     &mut sim,

@@ -2,13 +2,13 @@
 //! once, and the evaluations the tables read — the run's own final evaluation when it
 //! is the one asked for, so a freshly trained run is not evaluated twice.
 
+use crate::bridge::Simulation;
 use crate::memory::{Memory, RunId};
 use crate::run_dir::RunDir;
 use crate::stage_loop::{self, TrainError, TrainOptions};
 use crate::train_config::{Method, Target, TrainConfig};
 use crate::trial::{self, Driver, EvalTable};
 use ogr_policy::Learner;
-use ogr_sim::Env as SimEnv;
 use std::path::{Path, PathBuf};
 
 /// The directory name of a method's run with one seed (`ogr-s7`); Table I's runs, which
@@ -100,7 +100,8 @@ impl TrainedRun {
         let same_trial = recorded_cfg.target()? == *target
             && recorded_cfg.seed == cfg.seed
             && recorded_cfg.decision_interval == cfg.decision_interval
-            && recorded_cfg.sim_config() == cfg.sim_config();
+            && recorded_cfg.sim_config() == cfg.sim_config()
+            && recorded_cfg.simulator == cfg.simulator;
         if same_trial {
             if let Some(t) = self.fresh.as_ref().filter(|t| all_rows_of(t, episodes)) {
                 return Ok(t.clone());
@@ -168,7 +169,7 @@ pub fn evaluate_driver(
     target: &Target,
     episodes: u32,
 ) -> Result<EvalTable, TrainError> {
-    let mut sim = SimEnv::new(target.scenario, cfg.sim_config())?;
+    let mut sim = Simulation::new(cfg.simulator, target.scenario, cfg.sim_config())?;
     Ok(trial::evaluate(
         driver,
         &mut sim,

@@ -9,6 +9,8 @@ use crate::scenario::{Layout, SuccessRule};
 use crate::traffic::{EgoView, Traffic};
 use crate::vehicle::{BicycleLimits, BicycleState, CAR_LENGTH, CAR_WIDTH};
 
+pub mod external;
+
 /// Ego body length (m).
 pub const EGO_LENGTH: f64 = 4.6;
 /// Ego body width (m).
@@ -136,6 +138,9 @@ pub struct World {
     ego_on_road: bool,
     /// Scripted events and whether each has fired.
     pub events: Vec<(EventSpec, bool)>,
+    /// The external simulator's own reward of the last step (a world given from
+    /// outside; 0 in-process).
+    pub external_reward: f64,
 }
 
 impl World {
@@ -177,6 +182,7 @@ impl World {
             ego_loc: None,
             ego_on_road: true,
             events: layout.events.into_iter().map(|e| (e, false)).collect(),
+            external_reward: 0.0,
         };
         w.update_projection(true);
         w.update_collisions();
@@ -266,6 +272,26 @@ impl World {
     /// Applies ego input (acceleration, steering), limited to the ego's boxes and rates,
     /// then advances the traffic and checks collisions. Returns the input applied.
     pub fn step(&mut self, accel: f64, steer: f64) -> [f64; 2] {
+        let [a, d] = self.limit_input(accel, steer);
+        if !self.events.is_empty() {
+            self.fire_events();
+        }
+        let view = self.ego_view();
+        if self.ego_present {
+            self.ego = self.ego.step(a, d, self.dt, &self.limits);
+            self.ego_input = [a, d];
+            self.update_projection(false);
+        }
+        self.traffic.step(&self.net, &view, self.dt);
+        self.steps += 1;
+        self.update_collisions();
+        [a, d]
+    }
+
+    /// The input the ego applies for a commanded (acceleration, steering): a non-finite
+    /// command replaced by full braking / the last steering, then limited to the ego's
+    /// jerk and steering-rate bounds from the last input and to its boxes.
+    pub fn limit_input(&self, accel: f64, steer: f64) -> [f64; 2] {
         let lim = self.limits;
         let dt = self.dt;
         let a_in = if accel.is_finite() {
@@ -290,18 +316,6 @@ impl World {
                 self.ego_input[1] + lim.steer_rate_max * dt,
             )
             .clamp(-lim.steer_max, lim.steer_max);
-        if !self.events.is_empty() {
-            self.fire_events();
-        }
-        let view = self.ego_view();
-        if self.ego_present {
-            self.ego = self.ego.step(a, d, dt, &lim);
-            self.ego_input = [a, d];
-            self.update_projection(false);
-        }
-        self.traffic.step(&self.net, &view, dt);
-        self.steps += 1;
-        self.update_collisions();
         [a, d]
     }
 
