@@ -80,6 +80,9 @@ enum Command {
     /// Show what one agent role is asked and answers (embedded heuristic backend).
     #[command(subcommand)]
     Agents(cli::agents::AgentsCommand),
+    /// Export a trained policy for other runtimes (ONNX).
+    #[command(subcommand)]
+    Export(cli::export::ExportCommand),
     /// Watch the driving simulator.
     #[command(subcommand)]
     Sim(cli::sim::SimCommand),
@@ -161,6 +164,7 @@ fn main() -> ExitCode {
         Command::Reward(c) => cli::reward::run(&ctx, c),
         Command::Review(c) => cli::review::run(&ctx, c),
         Command::Agents(c) => cli::agents::run(&ctx, c),
+        Command::Export(c) => cli::export::run(c),
         Command::Sim(c) => cli::sim::run(c),
         Command::Scenario(c) => cli::scenario::run(c),
         Command::Vlm(c) => cli::vlm::run(c),

@@ -59,6 +59,7 @@ pub mod kernels;
 pub mod learner;
 pub mod nets;
 pub mod normalize;
+pub mod onnx;
 pub mod optim;
 pub mod ppo;
 pub(crate) mod ppo_loss;

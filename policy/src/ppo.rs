@@ -511,6 +511,16 @@ impl Ppo {
         Ok(actions)
     }
 
+    /// The actor's logits of each observation row (normalised as in [`Ppo::act`]):
+    /// `(n, sum of action_dims)` flat, the heads' logits side by side. What an exported
+    /// policy (`crate::onnx`) must reproduce.
+    pub fn logits(&self, obs: &[f32]) -> Result<Vec<f32>> {
+        let n = batch_rows(obs, self.obs_len)?;
+        let mut x = Vec::with_capacity(obs.len());
+        self.normalizer.apply(obs, self.config.clip_obs, &mut x);
+        to_host_flat(&self.actor.forward_host(&x, n)?)
+    }
+
     /// The critic's value of each observation row (in the units of the scaled rewards
     /// when `norm_reward` is on).
     pub fn values(&self, obs: &[f32]) -> Result<Vec<f32>> {

@@ -17,6 +17,8 @@ use crate::road::Route;
 
 /// Number of choices of each sub-action (A1, A2, A3).
 pub const ACTION_DIMS: [usize; 3] = [5, 5, 3];
+/// Names of the sub-actions (A1, A2, A3), as an exported policy names its outputs.
+pub const ACTION_NAMES: [&str; 3] = ["waypoint", "speed", "lane_change"];
 /// Fractions of the speed limit selected by A2.
 pub const SPEED_FRACTIONS: [f64; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 /// Time (s) to reach the selected waypoint that caps the reference speed.

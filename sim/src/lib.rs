@@ -65,7 +65,7 @@ pub mod traffic;
 pub mod vehicle;
 pub mod world;
 
-pub use action::{Action, ACTION_DIMS};
+pub use action::{Action, ACTION_DIMS, ACTION_NAMES};
 pub use env::{Env, EnvConfig, Step};
 pub use error::SimError;
 pub use observation::OBS_LEN;

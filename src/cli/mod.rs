@@ -7,6 +7,7 @@ pub mod bench_train;
 pub mod branch;
 pub mod eval;
 pub mod experiment;
+pub mod export;
 pub mod interrupt;
 pub mod progress;
 pub mod registry;
