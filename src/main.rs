@@ -83,6 +83,9 @@ enum Command {
     /// Export a trained policy for other runtimes (ONNX).
     #[command(subcommand)]
     Export(cli::export::ExportCommand),
+    /// Drive through ROS 1 from motion-capture poses, or play the lab (docs/DEPLOYMENT.md).
+    #[command(subcommand)]
+    Ros(cli::ros::RosCommand),
     /// Watch the driving simulator.
     #[command(subcommand)]
     Sim(cli::sim::SimCommand),
@@ -165,6 +168,7 @@ fn main() -> ExitCode {
         Command::Review(c) => cli::review::run(&ctx, c),
         Command::Agents(c) => cli::agents::run(&ctx, c),
         Command::Export(c) => cli::export::run(c),
+        Command::Ros(c) => cli::ros::run(c),
         Command::Sim(c) => cli::sim::run(c),
         Command::Scenario(c) => cli::scenario::run(c),
         Command::Vlm(c) => cli::vlm::run(c),

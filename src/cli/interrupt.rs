@@ -126,3 +126,20 @@ mod tests {
         assert!(!text.contains("resume with"), "{text}");
     }
 }
+
+/// Starts the thread that sets `flag` on SIGINT or SIGTERM (after [`hold`]), for a
+/// command that ends itself cleanly (`ogr ros drive` commands the vehicle to zero).
+pub fn flag_on_signal(flag: std::sync::Arc<std::sync::atomic::AtomicBool>) {
+    #[cfg(unix)]
+    std::thread::spawn(move || {
+        let set = signals();
+        let mut signal = 0;
+        // SAFETY: as in `watch`: both signals are blocked in every thread, `set` and
+        // `signal` are valid for the call.
+        if unsafe { libc::sigwait(&set, &mut signal) } == 0 {
+            flag.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    });
+    #[cfg(not(unix))]
+    let _ = flag;
+}

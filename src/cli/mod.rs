@@ -13,6 +13,7 @@ pub mod progress;
 pub mod registry;
 pub mod review;
 pub mod reward;
+pub mod ros;
 pub mod run_backend;
 pub mod scenario;
 pub mod script;
