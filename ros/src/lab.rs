@@ -45,7 +45,7 @@ pub struct Freeze {
 pub struct LabReport {
     /// The episodes, in order.
     pub episodes: Vec<LabEpisode>,
-    /// With a freeze: wall seconds from the last pose published to the first zero
+    /// With a freeze: wall seconds from the last poses published to the first zero
     /// command received (None: no zero command came within 2 s).
     pub stop_after_freeze: Option<f64>,
     /// Poses published and dropped.
@@ -163,6 +163,7 @@ pub fn run_lab(
         let mut steps = 0usize;
         let mut frozen_at: Option<Instant> = None;
         let mut next_pose = Instant::now();
+        let mut last_pose = Instant::now();
         loop {
             if shutdown.load(Ordering::Relaxed) {
                 break;
@@ -172,16 +173,13 @@ pub fn run_lab(
             if let (Some(f), None, 0) = (freeze, frozen_at, index) {
                 if t - t0 >= f.after {
                     frozen_at = Some(now);
-                    *cmd.lock().unwrap() = Command {
-                        twist: cmd.lock().unwrap().twist,
-                        at: None,
-                    };
+                    cmd.lock().unwrap().at = None;
                 }
             }
             if let Some(fa) = frozen_at {
                 let c = cmd.lock().unwrap();
                 if c.at.is_some_and(|a| a > fa) && c.twist == Twist::default() {
-                    report.stop_after_freeze = c.at.map(|a| (a - fa).as_secs_f64());
+                    report.stop_after_freeze = c.at.map(|a| (a - last_pose).as_secs_f64());
                     break;
                 }
                 if (now - fa).as_secs_f64() > 2.0 {
@@ -251,6 +249,7 @@ pub fn run_lab(
                         yaw + nyaw,
                     ));
                 }
+                last_pose = Instant::now();
                 next_pose += Duration::from_secs_f64(pose_period);
                 if next_pose < now {
                     next_pose = now;
