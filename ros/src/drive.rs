@@ -112,13 +112,23 @@ impl Ctx {
         };
         let d = &self.cfg.drive;
         let (v, w) = pursuit::command(pose, speed, &sh.path, d.lookahead_min, d.lookahead_time);
-        drop(sh);
+        // Published under the lock: the watchdog's zero cannot come between the check
+        // above and this command.
         self.cmd.publish(&Twist {
             linear: [v / self.cfg.scale, 0.0, 0.0],
             angular: [0.0, 0.0, w],
         });
-        let latency = at.elapsed().as_secs_f64();
-        self.shared.lock().unwrap().latencies.push(latency);
+        let mut sh = sh;
+        sh.latencies.push(at.elapsed().as_secs_f64());
+    }
+
+    /// Publishes `twist` unless the episode is over or a safety stop holds (checked and
+    /// sent under the one lock).
+    fn publish_unless_stopped(&self, twist: &Twist) {
+        let sh = self.shared.lock().unwrap();
+        if sh.active && sh.stopped.is_none() {
+            self.cmd.publish(twist);
+        }
     }
 
     /// The watchdog's check: stop on a stale ego or a lost body near it.
@@ -150,7 +160,7 @@ impl Ctx {
                 reason: why,
                 after_last_pose: after,
             });
-            drop(sh);
+            // Under the lock, so no pursuit command follows it.
             self.zero();
         }
     }
@@ -404,7 +414,7 @@ fn tick(
     if ctx.cfg.drive.controller == Controller::Mpc {
         let v = state.ego.speed + mpc_cmd[0] * env_dt(env);
         let w = v * mpc_cmd[1].tan() / ctx.wheelbase;
-        ctx.cmd.publish(&Twist {
+        ctx.publish_unless_stopped(&Twist {
             linear: [v.max(0.0) / ctx.cfg.scale, 0.0, 0.0],
             angular: [0.0, 0.0, w],
         });

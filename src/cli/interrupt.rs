@@ -107,6 +107,23 @@ pub fn shell_word(s: &str) -> String {
     }
 }
 
+/// Starts the thread that sets `flag` on SIGINT or SIGTERM (after [`hold`]), for a
+/// command that ends itself cleanly (`ogr ros drive` commands the vehicle to zero).
+pub fn flag_on_signal(flag: std::sync::Arc<std::sync::atomic::AtomicBool>) {
+    #[cfg(unix)]
+    std::thread::spawn(move || {
+        let set = signals();
+        let mut signal = 0;
+        // SAFETY: as in `watch`: both signals are blocked in every thread, `set` and
+        // `signal` are valid for the call.
+        if unsafe { libc::sigwait(&set, &mut signal) } == 0 {
+            flag.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    });
+    #[cfg(not(unix))]
+    let _ = flag;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -125,21 +142,4 @@ mod tests {
         assert!(text.contains("nothing was kept"), "{text}");
         assert!(!text.contains("resume with"), "{text}");
     }
-}
-
-/// Starts the thread that sets `flag` on SIGINT or SIGTERM (after [`hold`]), for a
-/// command that ends itself cleanly (`ogr ros drive` commands the vehicle to zero).
-pub fn flag_on_signal(flag: std::sync::Arc<std::sync::atomic::AtomicBool>) {
-    #[cfg(unix)]
-    std::thread::spawn(move || {
-        let set = signals();
-        let mut signal = 0;
-        // SAFETY: as in `watch`: both signals are blocked in every thread, `set` and
-        // `signal` are valid for the call.
-        if unsafe { libc::sigwait(&set, &mut signal) } == 0 {
-            flag.store(true, std::sync::atomic::Ordering::Relaxed);
-        }
-    });
-    #[cfg(not(unix))]
-    let _ = flag;
 }
