@@ -101,13 +101,17 @@ fn drive(a: &DriveArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
         l.get(((l.len() as f64 - 1.0) * p).round() as usize)
             .map_or(0.0, |v| v * 1e3)
     };
-    println!(
-        "pose-to-command latency over {} commands: p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
-        l.len(),
-        q(0.5),
-        q(0.99),
-        q(1.0)
-    );
+    if l.is_empty() {
+        println!("pose-to-command latency: no command answered a pose (controller = \"mpc\" commands once per step)");
+    } else {
+        println!(
+            "pose-to-command latency over {} commands: p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms",
+            l.len(),
+            q(0.5),
+            q(0.99),
+            q(1.0)
+        );
+    }
     for s in &report.stops {
         println!(
             "safety stop: {} ({:.3} s after its last pose)",
@@ -120,7 +124,7 @@ fn drive(a: &DriveArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
         .filter(|e| e.verdict == e.lab)
         .count();
     println!(
-        "episodes: {} (drive's verdict = lab's on {agree})",
+        "episodes: {} (the drive node's own verdict agrees with the lab's on {agree}; the lab, the referee, often ends an episode before the drive node's next step sees it)",
         report.episodes.len()
     );
     Ok(ExitCode::SUCCESS)
