@@ -10,16 +10,19 @@
 #     --noise M          position noise, m (default 0)
 #     --speedup K        simulated seconds per wall second (default 1)
 #     --freeze-after S   stop all poses S simulated seconds into episode 0 (stale-pose test)
+#     --freeze-nearest   with --freeze-after: only the vehicle nearest the ego (lost body)
+#     --lost-radius M    the drive node's lost-body radius, m (default 25)
 #     --controller C     pure_pursuit (default) or mpc
 #     --compare          also play the same episodes in process and print both tables
 #
 # OGR_BIN names the ogr binary (default: built with cargo into $CARGO_TARGET_DIR or target/).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-usage() { sed -n '2,16p' "$0" >&2; exit 2; }
+usage() { sed -n '2,18p' "$0" >&2; exit 2; }
 [[ $# -ge 1 ]] || usage
 run_dir=$1; shift
 episodes=10 density=low dropout=0 noise=0 speedup=1 freeze="" controller=pure_pursuit compare=""
+nearest="" lost_radius=25.0
 while [[ $# -gt 0 ]]; do
     case $1 in
         --episodes) episodes=$2; shift 2 ;;
@@ -30,6 +33,8 @@ while [[ $# -gt 0 ]]; do
         --freeze-after) freeze=$2; shift 2 ;;
         --controller) controller=$2; shift 2 ;;
         --compare) compare=--compare; shift ;;
+        --freeze-nearest) nearest=--freeze-nearest; shift ;;
+        --lost-radius) lost_radius=$2; shift 2 ;;
         *) echo "ros-closed-loop: unknown option $1" >&2; usage ;;
     esac
 done
@@ -49,6 +54,7 @@ cat > "$work/ros.toml" <<TOML
 master = "$ROS_MASTER_URI"
 [drive]
 controller = "$controller"
+lost_radius = $lost_radius
 [lab]
 dropout = $dropout
 noise_position = $noise
@@ -80,6 +86,7 @@ pids+=("$drive")
 lab_args=(ros lab "$run_dir" --config "$work/ros.toml" --episodes "$episodes" --density "$density")
 [[ -n $freeze ]] && lab_args+=(--freeze-after "$freeze")
 [[ -n $compare ]] && lab_args+=("$compare")
+[[ -n $nearest ]] && lab_args+=("$nearest")
 status=0
 "$OGR_BIN" "${lab_args[@]}" 2>"$work/lab.err" || status=$?
 # The drive node ends on the lab's `done`; give it a moment, then stop it.

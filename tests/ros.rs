@@ -228,3 +228,52 @@ fn the_closed_loop_stops_the_vehicle_within_0_2_s_of_stale_poses() {
     );
     assert!(text.contains("pose-to-command latency over"), "{text}");
 }
+
+#[test]
+fn a_lost_rigid_body_near_the_ego_stops_the_vehicle_within_0_2_s() {
+    if !ros_available() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let ckpt = tmp.path().join("ckpt");
+    checkpoint(&ckpt);
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/ros-closed-loop.sh");
+    // Every vehicle of the road counts as near (radius 1 km): the nearest one goes silent
+    // while the ego's poses keep coming.
+    let out = Command::new("bash")
+        .arg(&script)
+        .arg(&ckpt)
+        .args(["--episodes", "1", "--density", "low", "--speedup", "4"])
+        .args([
+            "--freeze-after",
+            "1.5",
+            "--freeze-nearest",
+            "--lost-radius",
+            "1000",
+        ])
+        .env("OGR_BIN", env!("CARGO_BIN_EXE_ogr"))
+        .output()
+        .unwrap();
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    eprintln!("{text}");
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("safety stop: lost rigid body /mocap/car"),
+        "{text}"
+    );
+    assert!(!text.contains("stale poses of the ego"), "{text}");
+    let after: f64 = text
+        .lines()
+        .find_map(|l| l.split("zero command received ").nth(1))
+        .and_then(|r| r.split(' ').next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no stop line: {text}"));
+    assert!(
+        after <= 0.2,
+        "the zero command came {after} s after the body's last pose"
+    );
+}

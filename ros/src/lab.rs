@@ -32,12 +32,27 @@ pub struct LabEpisode {
     pub steps: usize,
 }
 
-/// A fault to inject: stop publishing every pose `after` simulated seconds into the
-/// first episode and time how long the drive node takes to command zero.
+/// A fault to inject: stop publishing poses `after` simulated seconds into the first
+/// episode (every body's, or only the surrounding body nearest the ego: a lost rigid
+/// body) and time how long the drive node takes to command zero.
 #[derive(Debug, Clone, Copy)]
 pub struct Freeze {
     /// Simulated seconds into the first episode.
     pub after: f64,
+    /// Only the surrounding vehicle nearest the ego goes silent.
+    pub nearest_only: bool,
+}
+
+/// The surrounding body (index into [`bodies`]) nearest the ego.
+fn nearest_other(state: &[Option<(f64, f64, f64, f64)>]) -> Option<usize> {
+    let (ex, ey, _, _) = state.first().copied().flatten()?;
+    state
+        .iter()
+        .enumerate()
+        .skip(1)
+        .filter_map(|(i, b)| b.map(|(x, y, _, _)| (i, (x - ex).hypot(y - ey))))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, _)| i)
 }
 
 /// What the lab reports.
@@ -164,6 +179,8 @@ pub fn run_lab(
         let mut frozen_at: Option<Instant> = None;
         let mut next_pose = Instant::now();
         let mut last_pose = Instant::now();
+        let mut freeze_ref = Instant::now();
+        let mut frozen_body: Option<usize> = None;
         loop {
             if shutdown.load(Ordering::Relaxed) {
                 break;
@@ -173,13 +190,19 @@ pub fn run_lab(
             if let (Some(f), None, 0) = (freeze, frozen_at, index) {
                 if t - t0 >= f.after {
                     frozen_at = Some(now);
+                    freeze_ref = last_pose;
+                    if f.nearest_only {
+                        frozen_body = nearest_other(&state);
+                        let topic = frozen_body.and_then(|i| cfg.bodies.others.get(i - 1));
+                        log(&format!("lab: silencing the nearest body {topic:?}"));
+                    }
                     cmd.lock().unwrap().at = None;
                 }
             }
             if let Some(fa) = frozen_at {
                 let c = cmd.lock().unwrap();
                 if c.at.is_some_and(|a| a > fa) && c.twist == Twist::default() {
-                    report.stop_after_freeze = c.at.map(|a| (a - last_pose).as_secs_f64());
+                    report.stop_after_freeze = c.at.map(|a| (a - freeze_ref).as_secs_f64());
                     break;
                 }
                 if (now - fa).as_secs_f64() > 2.0 {
@@ -211,12 +234,15 @@ pub fn run_lab(
             if outcome.is_some() {
                 break;
             }
-            if frozen_at.is_none() && now >= next_pose {
+            if (frozen_at.is_none() || frozen_body.is_some()) && now >= next_pose {
                 let ahead = t - t_step;
                 let header = Header::at(seq, t, "world");
                 seq = seq.wrapping_add(1);
                 for (i, b) in state.iter().enumerate() {
                     let Some((x, y, yaw, v)) = *b else { continue };
+                    if frozen_body == Some(i) {
+                        continue;
+                    }
                     let publisher = if i == 0 {
                         &ego_pub
                     } else {

@@ -56,6 +56,10 @@ pub struct LabArgs {
     /// report how long the drive node takes to command zero (then end).
     #[arg(long)]
     freeze_after: Option<f64>,
+    /// With --freeze-after: silence only the surrounding vehicle nearest the ego (a lost
+    /// rigid body).
+    #[arg(long, requires = "freeze_after")]
+    freeze_nearest: bool,
     /// Also play the same episodes in process (`ogr eval`'s loop) and print both tables.
     #[arg(long)]
     compare: bool,
@@ -180,7 +184,10 @@ fn lab(a: &LabArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
         bail!("{} has no {} tasks", target.name(), density.name());
     }
     let mut env = ogr_sim::Env::new(target.scenario, sim_cfg.clone())?;
-    let freeze = a.freeze_after.map(|after| ogr_ros::lab::Freeze { after });
+    let freeze = a.freeze_after.map(|after| ogr_ros::lab::Freeze {
+        after,
+        nearest_only: a.freeze_nearest,
+    });
     let mut log = |s: &str| eprintln!("{s}");
     let report = ogr_ros::lab::run_lab(&cfg, &mut env, dt, &episodes, freeze, shutdown, &mut log)
         .map_err(|e| anyhow!(e))?;
