@@ -129,6 +129,8 @@ class Adapter:
             raise ValueError("step before reset")
         t0 = time.perf_counter()
         if self.executor == "continuous":
+            if "accel" not in msg or "steer" not in msg:
+                raise ValueError("a step of the continuous executor needs `accel` and `steer`")
             action = self._continuous(float(msg["accel"]), float(msg["steer"]))
         else:
             names = {v: k for k, v in env.action_type.actions.items()}
