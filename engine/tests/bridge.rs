@@ -135,7 +135,7 @@ fn simulator_names_parse_and_unknown_ones_list_the_allowed() {
     for s in SimulatorName::ALL {
         assert_eq!(SimulatorName::parse(s.name()), Ok(s));
     }
-    let e = SimulatorName::parse("carla").unwrap_err();
+    let e = SimulatorName::parse("carla").unwrap_err().to_string();
     assert!(e.contains("carla") && e.contains("highway-env-meta"), "{e}");
 }
 

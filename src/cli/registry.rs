@@ -55,8 +55,7 @@ pub fn run(ctx: &Context, cmd: RegistryCommand) -> anyhow::Result<ExitCode> {
         RegistryCommand::Signals { simulator } => {
             let simulator = simulator
                 .map(|s| ogr_engine::bridge::SimulatorName::parse(&s))
-                .transpose()
-                .map_err(|e| anyhow::anyhow!(e))?;
+                .transpose()?;
             let registry = ctx.load_registry().ok();
             let exposed = |name: &str| {
                 registry.as_ref().is_some_and(|r| {

@@ -141,7 +141,7 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     }
     lay_executor(&mut flags, args)?;
     if let Some(s) = &args.simulator {
-        ogr_engine::bridge::SimulatorName::parse(s).map_err(|e| anyhow!(e))?;
+        ogr_engine::bridge::SimulatorName::parse(s)?;
         flags.insert("simulator".into(), toml::Value::String(s.clone()));
     }
     let mut cfg = TrainConfig::layered(base, file, flags).map_err(|e| anyhow!(e))?;

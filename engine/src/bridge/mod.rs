@@ -64,14 +64,11 @@ impl SimulatorName {
     }
 
     /// The simulator `name` names; the error lists the allowed names.
-    pub fn parse(name: &str) -> Result<SimulatorName, String> {
+    pub fn parse(name: &str) -> Result<SimulatorName, UnknownSimulator> {
         SimulatorName::ALL
             .into_iter()
             .find(|s| s.name() == name.trim())
-            .ok_or_else(|| {
-                let all: Vec<&str> = SimulatorName::ALL.iter().map(|s| s.name()).collect();
-                format!("unknown simulator `{name}`; allowed: {}", all.join(", "))
-            })
+            .ok_or_else(|| UnknownSimulator(name.to_string()))
     }
 
     /// Whether it is OGR's own.
@@ -79,6 +76,11 @@ impl SimulatorName {
         self == SimulatorName::Ogr
     }
 }
+
+/// A name [`SimulatorName::parse`] does not know.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown simulator `{0}`; allowed: {names}", names = SimulatorName::ALL.map(SimulatorName::name).join(", "))]
+pub struct UnknownSimulator(pub String);
 
 impl std::fmt::Display for SimulatorName {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
