@@ -80,6 +80,7 @@ pub struct DrivingEnv {
     curriculum: Curriculum,
     task: Option<Task>,
     sums: Vec<f64>,
+    decision_sums: Vec<f64>,
     ret: f64,
     length: u32,
     finished: Vec<FinishedEpisode>,
@@ -118,6 +119,7 @@ impl DrivingEnv {
             curriculum,
             task: None,
             sums: vec![0.0; n],
+            decision_sums: vec![0.0; n],
             ret: 0.0,
             length: 0,
             finished: Vec::new(),
@@ -162,6 +164,18 @@ impl DrivingEnv {
     /// The reward program's component names.
     pub fn components(&self) -> &[String] {
         self.program.components()
+    }
+
+    /// Each component summed over the simulation steps of the last decision, in the
+    /// order of [`DrivingEnv::components`] (highway-env's `info["rewards"]`); empty
+    /// before the first step.
+    pub fn decision_components(&self) -> &[f64] {
+        &self.decision_sums
+    }
+
+    /// The simulator (to render it, or read its signals).
+    pub fn sim(&self) -> &SimEnv {
+        &self.sim
     }
 
     /// The task a reset with `seed` draws (a uniform number from the seed, through the
@@ -211,6 +225,7 @@ impl ogr_policy::Env for DrivingEnv {
         };
         let action = Action::from_indices([*a, *b, *c]).map_err(EnvError::new)?;
         let mut reward = 0.0;
+        self.decision_sums.iter_mut().for_each(|s| *s = 0.0);
         for _ in 0..self.decision_interval {
             let (r, outcome) = self.sim_step(action, obs)?;
             reward += r;
@@ -269,6 +284,7 @@ impl DrivingEnv {
             }
         };
         accumulate(&mut self.sums, self.program.values());
+        accumulate(&mut self.decision_sums, self.program.values());
         self.ret += reward;
         if let (Some(outcome), Some(task)) = (step.outcome, self.task) {
             let names = self.program.components();

@@ -4,6 +4,7 @@
 //! learners and the agents of `ogr-agents`, and keeps everything in one SQLite memory.
 //!
 //! * [`train_config`] — a run's configuration and presets; [`run_dir`] — its files.
+//! * [`trained`] — a run's or checkpoint's policy with what it was trained with.
 //! * [`audit`] — the outcome-ordering check of a reward on recorded reference episodes.
 //! * [`driving_env`] — the per-step glue: signals → frame → reward program → policy.
 //! * [`memory`] — the SQLite memory module, one file per table group;
@@ -49,6 +50,7 @@ pub mod stage_loop;
 pub mod suggest;
 pub mod summary;
 pub mod train_config;
+pub mod trained;
 pub mod trial;
 pub mod vlm_usage;
 

@@ -19,7 +19,7 @@
 //! is computed from its `expr`; a source variable the script needs (directly or
 //! through an `expr`) that has no default fails the case with a message naming it. `total` always means the sum of the components.
 
-use crate::error::EvalErrorKind;
+use crate::error::{EvalError, EvalErrorKind};
 use crate::frame::{Frame, FrameBuilder};
 use crate::program::RewardProgram;
 use crate::registry::{Derivation, Registry, VarType};
@@ -229,7 +229,7 @@ fn run_case(program: &mut RewardProgram, registry: &Registry, case: &Case) -> Ca
         values: Vec::new(),
         failures: Vec::new(),
     };
-    let frame = match case_frame(registry, case, &needed(program, registry)) {
+    let frame = match frame_for(program, registry, &case.obs) {
         Ok(f) => f,
         Err(problems) => {
             report.failures = problems;
@@ -310,57 +310,94 @@ fn needed(program: &RewardProgram, registry: &Registry) -> Vec<bool> {
     need
 }
 
-/// The frame a case describes, or every problem with its values.
-fn case_frame(registry: &Registry, case: &Case, needed: &[bool]) -> Result<Frame, Vec<String>> {
-    let mut problems = Vec::new();
-    let mut frame = Frame::defaults(registry);
-    let mut given = vec![false; registry.len()];
-    for (name, value) in &case.obs {
-        let Some(index) = registry.index_of(name) else {
-            problems.push(format!("obs.{name}: the registry has no variable `{name}`"));
-            continue;
-        };
-        let var = registry.get(index);
-        let v = match (var.ty, value) {
-            (VarType::Bool, Value::Boolean(b)) => f64::from(u8::from(*b)),
-            (VarType::Int, Value::Integer(i)) => *i as f64,
-            (VarType::Float, Value::Float(f)) => *f,
-            (VarType::Float, Value::Integer(i)) => *i as f64,
-            (ty, v) => {
+/// The frame `program` is evaluated on for the observation `obs` (variable name →
+/// value), as a case's `obs` table gives it (see [`ObsFrames`]).
+pub fn frame_for(
+    program: &RewardProgram,
+    registry: &Registry,
+    obs: &BTreeMap<String, Value>,
+) -> Result<Frame, Vec<String>> {
+    ObsFrames::new(program, registry)
+        .map_err(|e| vec![e.to_string()])?
+        .frame(registry, obs)
+}
+
+/// Frames for observations given by name, as a case's `obs` table gives them: a
+/// variable left out takes its registry default, a derived one is computed from its
+/// `expr`. Hosts that take observations from elsewhere (the Python package) use it so
+/// that a reward sees what `ogr reward test` shows it.
+pub struct ObsFrames {
+    needed: Vec<bool>,
+    builder: FrameBuilder,
+}
+
+impl ObsFrames {
+    /// The frames `program` (compiled against `registry`) is evaluated on.
+    pub fn new(program: &RewardProgram, registry: &Registry) -> Result<Self, EvalError> {
+        Ok(Self {
+            needed: needed(program, registry),
+            builder: FrameBuilder::new(registry)?,
+        })
+    }
+
+    /// The frame of `obs`, or every problem with its values (an unknown name, a wrong
+    /// type, a value outside the range, a needed source variable without a default left
+    /// out), each starting `obs.NAME:`.
+    pub fn frame(
+        &mut self,
+        registry: &Registry,
+        obs: &BTreeMap<String, Value>,
+    ) -> Result<Frame, Vec<String>> {
+        let needed = &self.needed;
+        let mut problems = Vec::new();
+        let mut frame = Frame::defaults(registry);
+        let mut given = vec![false; registry.len()];
+        for (name, value) in obs {
+            let Some(index) = registry.index_of(name) else {
+                problems.push(format!("obs.{name}: the registry has no variable `{name}`"));
+                continue;
+            };
+            let var = registry.get(index);
+            let v = match (var.ty, value) {
+                (VarType::Bool, Value::Boolean(b)) => f64::from(u8::from(*b)),
+                (VarType::Int, Value::Integer(i)) => *i as f64,
+                (VarType::Float, Value::Float(f)) => *f,
+                (VarType::Float, Value::Integer(i)) => *i as f64,
+                (ty, v) => {
+                    problems.push(format!(
+                        "obs.{name}: is {ty}, but the case gives a {}",
+                        v.type_str()
+                    ));
+                    continue;
+                }
+            };
+            if let Some((lo, hi)) = var.range.filter(|(lo, hi)| !(*lo..=*hi).contains(&v)) {
                 problems.push(format!(
-                    "obs.{name}: is {ty}, but the case gives a {}",
-                    v.type_str()
+                    "obs.{name} = {v} is outside the registry's range [{lo}, {hi}]"
                 ));
                 continue;
             }
-        };
-        if let Some((lo, hi)) = var.range.filter(|(lo, hi)| !(*lo..=*hi).contains(&v)) {
-            problems.push(format!(
-                "obs.{name} = {v} is outside the registry's range [{lo}, {hi}]"
-            ));
-            continue;
+            frame.set(index, v);
+            given[index.0] = true;
         }
-        frame.set(index, v);
-        given[index.0] = true;
-    }
-    for (i, var) in registry.variables().iter().enumerate() {
-        if needed[i]
-            && !given[i]
-            && var.default.is_none()
-            && matches!(var.derivation, Derivation::Source { .. })
-        {
-            problems.push(format!(
-                "obs.{}: not given, and the registry has no default for it",
-                var.name
-            ));
+        for (i, var) in registry.variables().iter().enumerate() {
+            if needed[i]
+                && !given[i]
+                && var.default.is_none()
+                && matches!(var.derivation, Derivation::Source { .. })
+            {
+                problems.push(format!(
+                    "obs.{}: not given, and the registry has no default for it",
+                    var.name
+                ));
+            }
         }
+        if !problems.is_empty() {
+            return Err(problems);
+        }
+        self.builder
+            .compute_derived_except(&mut frame, &given)
+            .map_err(|e| vec![e.to_string()])?;
+        Ok(frame)
     }
-    if !problems.is_empty() {
-        return Err(problems);
-    }
-    let mut builder = FrameBuilder::new(registry).map_err(|e| vec![e.to_string()])?;
-    builder
-        .compute_derived_except(&mut frame, &given)
-        .map_err(|e| vec![e.to_string()])?;
-    Ok(frame)
 }

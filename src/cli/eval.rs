@@ -1,19 +1,16 @@
 //! `ogr eval`: the evaluation table of a trained policy (per density, or one task), and
-//! [`Trained`], the policy a run directory or a checkpoint holds with what it was
-//! trained with (`ogr sim render --policy` drives it too).
+//! [`Trained`] (in `ogr_engine::trained`), the policy a run directory or a checkpoint
+//! holds with what it was trained with (`ogr sim render --policy` drives it too).
 
-use anyhow::{anyhow, bail, Context as _};
+use anyhow::{anyhow, bail};
 use clap::Args;
-use ogr_engine::memory::Memory;
-use ogr_engine::run_dir::RunDir;
-use ogr_engine::stage_loop;
-use ogr_engine::train_config::{Target, TrainConfig};
+use ogr_engine::train_config::Target;
 use ogr_engine::trial;
-use ogr_policy::Learner;
-use ogr_sim::observation::Layout;
-use ogr_sim::{EnvConfig, Task};
-use std::path::{Path, PathBuf};
+use ogr_sim::Task;
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+pub use ogr_engine::trained::Trained;
 
 /// `ogr eval` arguments.
 #[derive(Args)]
@@ -44,80 +41,6 @@ pub struct EvalArgs {
     /// checkpoint).
     #[arg(long, value_parser = super::decision_interval, allow_negative_numbers = true)]
     decision_interval: Option<usize>,
-}
-
-/// A trained policy: a run's final one (the chosen branch of its last stage that chose
-/// one) or a checkpoint directory, with the run's configuration when there is a run.
-pub struct Trained {
-    /// The checkpoint directory.
-    pub path: PathBuf,
-    /// The policy.
-    pub policy: Learner,
-    /// The run's configuration (none for a bare checkpoint).
-    pub config: Option<TrainConfig>,
-}
-
-impl Trained {
-    /// Opens a run directory (its final policy) or a checkpoint directory.
-    pub fn open(path: &Path) -> anyhow::Result<Trained> {
-        let rd = RunDir::new(path);
-        let (policy_path, config) = if rd.config().exists() {
-            let cfg = stage_loop::read_config(path)?;
-            let memory = Memory::open(&rd.memory())?;
-            let run = stage_loop::the_run(&memory, path)?;
-            (stage_loop::best_policy_path(&memory, run, &rd)?, Some(cfg))
-        } else {
-            (path.to_path_buf(), None)
-        };
-        let policy = Learner::load(&policy_path)
-            .map_err(|e| anyhow!("{e}"))
-            .with_context(|| format!("loading the policy {}", policy_path.display()))?;
-        Ok(Trained {
-            path: policy_path,
-            policy,
-            config,
-        })
-    }
-
-    /// The target: `scenario` when given, else the run's (overtaking for a bare
-    /// checkpoint).
-    pub fn target(&self, scenario: Option<&str>) -> anyhow::Result<Target> {
-        let name = scenario
-            .map(str::to_string)
-            .or(self.config.as_ref().map(|c| c.scenario.clone()))
-            .unwrap_or_else(|| "overtaking".into());
-        Target::parse(&name).map_err(|e| anyhow!(e))
-    }
-
-    /// The simulator the policy was trained in: the run's executor and observation, or
-    /// for a bare checkpoint the observation layout its input size belongs to.
-    pub fn sim_config(&self) -> anyhow::Result<EnvConfig> {
-        if let Some(c) = &self.config {
-            return Ok(c.sim_config());
-        }
-        let n = self.policy.observation_len();
-        let layout = Layout::for_len(n).ok_or_else(|| {
-            anyhow!(
-                "{}: the policy takes {n} observation values, which no observation layout has ({})",
-                self.path.display(),
-                Layout::ALL
-                    .map(|l| format!("{} {}", l.name(), l.obs_len()))
-                    .join(", ")
-            )
-        })?;
-        Ok(EnvConfig {
-            observation: layout,
-            ..Default::default()
-        })
-    }
-
-    /// Simulation steps each decision is held for: `given`, else the run's (1 for a
-    /// bare checkpoint).
-    pub fn decision_interval(&self, given: Option<usize>) -> usize {
-        given
-            .or(self.config.as_ref().map(|c| c.decision_interval))
-            .unwrap_or(1)
-    }
 }
 
 /// `task` when it is one of `target`'s tasks; else an error that lists them.

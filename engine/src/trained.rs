@@ -1,0 +1,98 @@
+//! A trained policy as `ogr eval`, `ogr sim render --policy` and the Python package
+//! load it: a run directory's final policy or a checkpoint directory, with the run's
+//! configuration (its simulator, target and decision interval) when there is a run.
+
+use crate::memory::Memory;
+use crate::run_dir::RunDir;
+use crate::stage_loop;
+use crate::train_config::{Target, TrainConfig};
+use ogr_policy::Learner;
+use ogr_sim::observation::Layout;
+use ogr_sim::EnvConfig;
+use std::path::{Path, PathBuf};
+
+/// Why a trained policy cannot be opened, in one sentence naming the file.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("{0}")]
+pub struct TrainedError(pub String);
+
+fn said(e: impl std::fmt::Display) -> TrainedError {
+    TrainedError(e.to_string())
+}
+
+/// A trained policy: a run's final one (the chosen branch of its last stage that chose
+/// one) or a checkpoint directory, with the run's configuration when there is a run.
+pub struct Trained {
+    /// The checkpoint directory.
+    pub path: PathBuf,
+    /// The policy.
+    pub policy: Learner,
+    /// The run's configuration (none for a bare checkpoint).
+    pub config: Option<TrainConfig>,
+}
+
+impl Trained {
+    /// Opens a run directory (its final policy) or a checkpoint directory.
+    pub fn open(path: &Path) -> Result<Trained, TrainedError> {
+        let rd = RunDir::new(path);
+        let (policy_path, config) = if rd.config().exists() {
+            let cfg = stage_loop::read_config(path).map_err(said)?;
+            let memory = Memory::open(&rd.memory()).map_err(said)?;
+            let run = stage_loop::the_run(&memory, path).map_err(said)?;
+            (
+                stage_loop::best_policy_path(&memory, run, &rd).map_err(said)?,
+                Some(cfg),
+            )
+        } else {
+            (path.to_path_buf(), None)
+        };
+        let policy = Learner::load(&policy_path).map_err(|e| {
+            TrainedError(format!("loading the policy {}: {e}", policy_path.display()))
+        })?;
+        Ok(Trained {
+            path: policy_path,
+            policy,
+            config,
+        })
+    }
+
+    /// The target: `scenario` when given, else the run's (overtaking for a bare
+    /// checkpoint).
+    pub fn target(&self, scenario: Option<&str>) -> Result<Target, TrainedError> {
+        let name = scenario
+            .map(str::to_string)
+            .or(self.config.as_ref().map(|c| c.scenario.clone()))
+            .unwrap_or_else(|| "overtaking".into());
+        Target::parse(&name).map_err(said)
+    }
+
+    /// The simulator the policy was trained in: the run's executor and observation, or
+    /// for a bare checkpoint the observation layout its input size belongs to.
+    pub fn sim_config(&self) -> Result<EnvConfig, TrainedError> {
+        if let Some(c) = &self.config {
+            return Ok(c.sim_config());
+        }
+        let n = self.policy.observation_len();
+        let layout = Layout::for_len(n).ok_or_else(|| {
+            TrainedError(format!(
+                "{}: the policy takes {n} observation values, which no observation layout has ({})",
+                self.path.display(),
+                Layout::ALL
+                    .map(|l| format!("{} {}", l.name(), l.obs_len()))
+                    .join(", ")
+            ))
+        })?;
+        Ok(EnvConfig {
+            observation: layout,
+            ..Default::default()
+        })
+    }
+
+    /// Simulation steps each decision is held for: `given`, else the run's (1 for a
+    /// bare checkpoint).
+    pub fn decision_interval(&self, given: Option<usize>) -> usize {
+        given
+            .or(self.config.as_ref().map(|c| c.decision_interval))
+            .unwrap_or(1)
+    }
+}
