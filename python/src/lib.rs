@@ -1,10 +1,10 @@
 //! `ogr_rs._native`: the Rust side of the Python package `ogr_rs` (python/ogr_rs).
 //!
-//! Thin bindings over the library crates: [`sandbox`] (registries, reward scripts,
-//! `check`, evaluation, audit), [`env`] (the driving scenarios as environments, engine's
-//! `DrivingEnv`) and [`policy`] (a trained run's policy). The Python modules give them
+//! Thin bindings over the library crates: `sandbox` (registries, reward scripts,
+//! `check`, evaluation, audit), `env` (the driving scenarios as environments, engine's
+//! `DrivingEnv`) and `policy` (a trained run's policy). The Python modules give them
 //! their Pythonic shape (dataclasses, gymnasium spaces); errors are raised as the
-//! exception classes of `ogr_rs.errors`, built in [`errors`].
+//! exception classes of `ogr_rs.errors`, built in `errors`.
 
 use pyo3::prelude::*;
 

@@ -15,13 +15,13 @@ pub struct Policy {
     trained: Trained,
 }
 
-fn mode(py: Python<'_>, deterministic: bool) -> PyResult<ActMode> {
-    let _ = py;
-    Ok(if deterministic {
+/// Greedy acting when `deterministic`, else a draw from the policy.
+fn mode(deterministic: bool) -> ActMode {
+    if deterministic {
         ActMode::Greedy
     } else {
         ActMode::Sample
-    })
+    }
 }
 
 #[pymethods]
@@ -68,7 +68,7 @@ impl Policy {
         obs: PyReadonlyArray1<'py, f32>,
         deterministic: bool,
     ) -> PyResult<Bound<'py, PyArray1<i64>>> {
-        let m = mode(py, deterministic)?;
+        let m = mode(deterministic);
         let a = self.one(py, obs.as_slice()?, m)?;
         Ok(PyArray1::from_vec(py, a))
     }
@@ -81,7 +81,7 @@ impl Policy {
         obs: PyReadonlyArray2<'py, f32>,
         deterministic: bool,
     ) -> PyResult<Bound<'py, PyArray2<i64>>> {
-        let m = mode(py, deterministic)?;
+        let m = mode(deterministic);
         let obs = obs.as_array();
         let mut rows = Vec::with_capacity(obs.nrows());
         for row in obs.rows() {

@@ -49,7 +49,10 @@ def test_a_run_directory_gives_its_final_policy_acting_on_env_observations(run_d
     # The checkpoint directory itself acts the same; greedy acting is deterministic.
     again = ogr_rs.Policy.load(policy.path)
     batch = np.stack([obs, obs * 0.5])
-    assert np.array_equal(again.act_batch(batch) if hasattr(again, "act_batch") else again.act(batch), policy.act(batch))
+    actions = again.act(batch)
+    assert actions.shape == (2, 3)
+    assert np.array_equal(actions, policy.act(batch))
+    assert np.array_equal(actions[0], policy.act(obs))
     assert np.array_equal(policy.act(obs), policy.act(obs))
 
 

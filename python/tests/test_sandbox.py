@@ -1,10 +1,10 @@
 """The sandbox from Python: check, evaluate, batches, audit, and errors that say where."""
 
 import os
-import pathlib
 import re
 import shutil
 import subprocess
+import tomllib
 
 import numpy as np
 import pytest
@@ -18,9 +18,6 @@ CASES = "engine/rewards/expert.cases.toml"
 
 def test_a_reward_evaluated_from_python_gives_the_components_of_reward_test(root):
     reward = Reward.load(root / EXPERT)
-    cases = ogr_rs.sandbox._native  # noqa: F841 (the native module is loaded)
-    import tomllib
-
     with open(root / CASES, "rb") as f:
         parsed = tomllib.load(f)
     reports = {name: (ok, vals) for name, ok, vals, _ in reward.test(root / CASES)}
@@ -55,8 +52,6 @@ def _cli_lines(root):
 def test_the_components_match_the_command_line_output(root):
     lines = _cli_lines(root)
     reward = Reward.load(root / EXPERT)
-    import tomllib
-
     with open(root / CASES, "rb") as f:
         cases = {c["name"]: c for c in tomllib.load(f)["case"]}
     assert lines
