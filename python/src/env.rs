@@ -373,6 +373,6 @@ impl NativeVecEnv {
 
 impl NativeVecEnv {
     fn observations<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
-        Ok(PyArray1::from_slice(py, &self.obs).reshape([self.cores.len(), self.len])?)
+        PyArray1::from_slice(py, &self.obs).reshape([self.cores.len(), self.len])
     }
 }

@@ -316,6 +316,12 @@ impl Reward {
     }
 }
 
+/// A batch's totals and each component's values.
+type Batch<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Vec<(String, Bound<'py, PyArray1<f64>>)>,
+);
+
 /// A Python value as the TOML value a case's `obs` table would hold.
 fn toml_value(key: &str, v: &Bound<'_, PyAny>) -> PyResult<Value> {
     use pyo3::types::{PyBool, PyFloat};
@@ -415,10 +421,7 @@ impl Reward {
         names: Vec<String>,
         kinds: Vec<char>,
         columns: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f64>>,
-        Vec<(String, Bound<'py, PyArray1<f64>>)>,
-    )> {
+    ) -> PyResult<Batch<'py>> {
         let data = columns.as_array();
         if data.ncols() != names.len() || kinds.len() != names.len() {
             return Err(other(
