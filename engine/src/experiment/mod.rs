@@ -8,17 +8,17 @@
 //! already holds a completed run is evaluated again, not retrained, so an interrupted
 //! experiment continues where it stopped.
 
-mod trained;
+mod runs;
 
 use crate::bridge::Simulation;
 use crate::stage_loop::{self, TrainError, TrainOptions};
 use crate::train_config::{Method, Preset, Target, TrainConfig};
 use crate::trial::{self, Driver, EvalTable};
 use ogr_policy::{Algorithm, Learner};
+use runs::{evaluate, evaluate_driver};
+pub use runs::{run_name, TrainedRun};
 use std::fmt::Write as _;
 use std::path::PathBuf;
-use trained::{evaluate, evaluate_driver};
-pub use trained::{run_name, TrainedRun};
 
 /// Which experiment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
