@@ -13,16 +13,18 @@
 #     --freeze-nearest   with --freeze-after: only the vehicle nearest the ego (lost body)
 #     --lost-radius M    the drive node's lost-body radius, m (default 25)
 #     --controller C     pure_pursuit (default) or mpc
+#     --command K        twist (default: geometry_msgs/Twist on /cmd_vel) or ackermann
+#                        (ackermann_msgs/AckermannDriveStamped on /ackermann_cmd)
 #     --compare          also play the same episodes in process and print both tables
 #
 # OGR_BIN names the ogr binary (default: built with cargo into $CARGO_TARGET_DIR or target/).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-usage() { sed -n '2,18p' "$0" >&2; exit 2; }
+usage() { sed -n '2,20p' "$0" >&2; exit 2; }
 [[ $# -ge 1 ]] || usage
 run_dir=$1; shift
 episodes=10 density=low dropout=0 noise=0 speedup=1 freeze="" controller=pure_pursuit compare=""
-nearest="" lost_radius=25.0
+nearest="" lost_radius=25.0 command=twist
 while [[ $# -gt 0 ]]; do
     case $1 in
         --episodes) episodes=$2; shift 2 ;;
@@ -32,6 +34,7 @@ while [[ $# -gt 0 ]]; do
         --speedup) speedup=$2; shift 2 ;;
         --freeze-after) freeze=$2; shift 2 ;;
         --controller) controller=$2; shift 2 ;;
+        --command) command=$2; shift 2 ;;
         --compare) compare=--compare; shift ;;
         --freeze-nearest) nearest=--freeze-nearest; shift ;;
         --lost-radius) lost_radius=$2; shift 2 ;;
@@ -52,6 +55,7 @@ export ROS_IP=127.0.0.1 ROS_HOSTNAME=127.0.0.1 ROS_HOME="$work/ros-home"
 export ROS_MASTER_URI="http://127.0.0.1:$port/"
 cat > "$work/ros.toml" <<TOML
 master = "$ROS_MASTER_URI"
+command = "$command"
 [drive]
 controller = "$controller"
 lost_radius = $lost_radius

@@ -5,7 +5,7 @@
 //! 0.2 s of stale poses. Without rosmaster the tests skip, loudly; CI installs it and
 //! sets OGR_REQUIRE_ROS=1, which makes a missing master a failure.
 
-use ogr_ros::msgs::{PoseStamped, RosMessage, StringMsg, Twist};
+use ogr_ros::msgs::{AckermannDriveStamped, PoseStamped, RosMessage, StringMsg, Twist};
 use ogr_ros::node::Node;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -177,6 +177,39 @@ fn checkpoint(dir: &Path) {
 
 #[test]
 fn the_closed_loop_stops_the_vehicle_within_0_2_s_of_stale_poses() {
+    stale_poses_stop_the_vehicle("twist");
+}
+
+#[test]
+fn with_ackermann_commands_the_closed_loop_drives_and_stops_on_stale_poses() {
+    stale_poses_stop_the_vehicle("ackermann");
+}
+
+/// ROS's own MD5 rule (genpy) over our definition of a message Debian does not ship.
+#[test]
+fn the_ackermann_message_has_the_md5_sum_genpy_computes_for_its_definition() {
+    if !ros_available() {
+        return;
+    }
+    let script = format!(
+        "import genpy.dynamic as d\nt = {:?}\nprint(d.generate_dynamic(t, {:?})[t]._md5sum)",
+        AckermannDriveStamped::TYPE,
+        AckermannDriveStamped::DEFINITION
+    );
+    let out = Command::new(PY).args(["-c", &script]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(text.trim(), AckermannDriveStamped::MD5);
+}
+
+/// Two low-density episodes through a real master with `command` messages; all poses
+/// stop 1.5 s into the first: the zero command must follow within 0.2 s, and the second
+/// episode is driven to its end.
+fn stale_poses_stop_the_vehicle(command: &str) {
     if !ros_available() {
         return;
     }
@@ -196,6 +229,8 @@ fn the_closed_loop_stops_the_vehicle_within_0_2_s_of_stale_poses() {
             "4",
             "--freeze-after",
             "1.5",
+            "--command",
+            command,
         ])
         .env("OGR_BIN", env!("CARGO_BIN_EXE_ogr"))
         .output()

@@ -16,8 +16,15 @@ pub struct RosConfig {
     /// Trained-world metres per lab metre: a lab pose `(x, y)` is `(x, y) · scale` in
     /// the world the policy was trained in; speeds likewise.
     pub scale: f64,
-    /// The topic velocity commands go to.
+    /// The topic velocity commands go to (`command = "twist"`).
     pub cmd_vel: String,
+    /// What the drive node publishes: `twist` (`geometry_msgs/Twist` on `cmd_vel`) or
+    /// `ackermann` (`ackermann_msgs/AckermannDriveStamped` on `ackermann_topic`, the
+    /// steering angle of the same yaw rate for the trained vehicle's wheelbase scaled
+    /// to the lab).
+    pub command: CommandKind,
+    /// The topic Ackermann commands go to (`command = "ackermann"`).
+    pub ackermann_topic: String,
     /// The topic the lab announces episodes on (`start I TASK SEED`, `end I OUTCOME`,
     /// `done`).
     pub episode_topic: String,
@@ -27,6 +34,16 @@ pub struct RosConfig {
     pub drive: DriveConfig,
     /// The lab node.
     pub lab: LabConfig,
+}
+
+/// The message type of the velocity command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CommandKind {
+    /// `geometry_msgs/Twist`: speed and yaw rate.
+    Twist,
+    /// `ackermann_msgs/AckermannDriveStamped`: speed and steering angle.
+    Ackermann,
 }
 
 /// Which rigid body (pose topic) plays which role.
@@ -93,6 +110,8 @@ impl Default for RosConfig {
             host: "127.0.0.1".into(),
             scale: 1.0,
             cmd_vel: "/cmd_vel".into(),
+            command: CommandKind::Twist,
+            ackermann_topic: "/ackermann_cmd".into(),
             episode_topic: "/ogr/episode".into(),
             bodies: Bodies::default(),
             drive: DriveConfig::default(),
@@ -137,6 +156,14 @@ impl Default for LabConfig {
 }
 
 impl RosConfig {
+    /// The topic velocity commands go to: `cmd_vel` or `ackermann_topic`.
+    pub fn command_topic(&self) -> &str {
+        match self.command {
+            CommandKind::Twist => &self.cmd_vel,
+            CommandKind::Ackermann => &self.ackermann_topic,
+        }
+    }
+
     /// Reads `path` (TOML); `ROS_MASTER_URI` overrides `master`.
     pub fn load(path: &Path) -> Result<RosConfig, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -194,6 +221,14 @@ mod tests {
         assert!(RosConfig::parse("[lab]\ndropout = 1.5")
             .unwrap_err()
             .contains("lab.dropout"));
+        assert!(RosConfig::parse("command = \"bicycle\"")
+            .unwrap_err()
+            .contains("bicycle"));
+        let a = RosConfig::parse("command = \"ackermann\"").unwrap();
+        assert_eq!(
+            (a.command, a.ackermann_topic.as_str()),
+            (CommandKind::Ackermann, "/ackermann_cmd")
+        );
         let c = RosConfig::parse("scale = 10.0\n[drive]\ncontroller = \"mpc\"").unwrap();
         assert_eq!(c.drive.controller, Controller::Mpc);
         assert_eq!(c.bodies.others.len(), 12);

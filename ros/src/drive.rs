@@ -12,15 +12,15 @@
 //!   the ego's pose is stale, when a surrounding body near the ego goes silent (a lost
 //!   rigid body), and on shutdown.
 
-use crate::config::{Controller, RosConfig};
-use crate::msgs::{StringMsg, Twist};
+use crate::config::{CommandKind, Controller, RosConfig};
+use crate::msgs::{AckermannDriveStamped, StringMsg, Twist};
 use crate::node::{Node, Publisher};
 use crate::pursuit;
 use crate::tracks::Track;
 use ogr_policy::{ActMode, Learner};
 use ogr_sim::world::external::{Anchor, ExternalState, VehicleState};
 use ogr_sim::{Action, Env, Task};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -75,11 +75,32 @@ struct Shared {
     stops: Vec<SafetyStop>,
 }
 
+/// The velocity command's publisher, of the configured message type.
+enum CommandOut {
+    /// `geometry_msgs/Twist` as computed.
+    Twist(Publisher<Twist>),
+    /// `ackermann_msgs/AckermannDriveStamped` for a vehicle of this wheelbase (m, lab),
+    /// numbered in order.
+    Ackermann(Publisher<AckermannDriveStamped>, f64, AtomicU32),
+}
+
+impl CommandOut {
+    fn publish(&self, twist: &Twist) {
+        match self {
+            CommandOut::Twist(p) => p.publish(twist),
+            CommandOut::Ackermann(p, wheelbase, seq) => {
+                let n = seq.fetch_add(1, Ordering::Relaxed);
+                p.publish(&AckermannDriveStamped::from_twist(n, twist, *wheelbase));
+            }
+        }
+    }
+}
+
 struct Ctx {
     cfg: RosConfig,
     wheelbase: f64,
     shared: Mutex<Shared>,
-    cmd: Publisher<Twist>,
+    cmd: CommandOut,
 }
 
 impl Ctx {
@@ -215,10 +236,14 @@ pub fn drive(
     log: &mut dyn FnMut(&str),
 ) -> Result<DriveReport, String> {
     let node = Node::new("/ogr_drive", &cfg.master, &cfg.host).map_err(|e| e.to_string())?;
-    let cmd = node
-        .advertise::<Twist>(&cfg.cmd_vel)
-        .map_err(|e| e.to_string())?;
     let wheelbase = ogr_sim::vehicle::BicycleLimits::default().wheelbase;
+    let cmd = match cfg.command {
+        CommandKind::Twist => node.advertise(&cfg.cmd_vel).map(CommandOut::Twist),
+        CommandKind::Ackermann => node
+            .advertise(&cfg.ackermann_topic)
+            .map(|p| CommandOut::Ackermann(p, wheelbase / cfg.scale, AtomicU32::new(0))),
+    }
+    .map_err(|e| e.to_string())?;
     let ctx = Arc::new(Ctx {
         cfg: cfg.clone(),
         wheelbase,
@@ -269,7 +294,7 @@ pub fn drive(
     log(&format!(
         "drive: subscribed to {} bodies, publishing {}",
         1 + cfg.bodies.others.len(),
-        cfg.cmd_vel
+        cfg.command_topic()
     ));
 
     let period = Duration::from_secs_f64(dt / cfg.lab.speedup);

@@ -5,11 +5,13 @@
 //! (`PoseStamped`, the body centre, lab units = world / `scale`), with Gaussian noise
 //! and dropped poses as configured. The ego is the simulator's own car-like kinematic
 //! model, driven by the latest `cmd_vel` (speed → acceleration over one step, yaw rate
-//! → steering angle `atan(L ω / v)`); the surrounding traffic drives itself. Episodes
+//! → steering angle `atan(L ω / v)`; with `command = "ackermann"` the latest
+//! `AckermannDriveStamped` on `ackermann_topic`, its steering angle read as that yaw
+//! rate); the surrounding traffic drives itself. Episodes
 //! are announced on `episode_topic`; the outcome is the simulator's.
 
-use crate::config::RosConfig;
-use crate::msgs::{Header, PoseStamped, StringMsg, Twist};
+use crate::config::{CommandKind, RosConfig};
+use crate::msgs::{AckermannDriveStamped, Header, PoseStamped, StringMsg, Twist};
 use crate::node::{Node, Publisher};
 use ogr_sim::world::Outcome;
 use ogr_sim::{Action, Env, Task};
@@ -129,12 +131,23 @@ pub fn run_lab(
         at: None,
     }));
     let sink = cmd.clone();
-    node.subscribe::<Twist, _>(&cfg.cmd_vel, move |t, at| {
+    let set = move |twist: Twist, at: Instant| {
         *sink.lock().unwrap() = Command {
-            twist: t,
+            twist,
             at: Some(at),
         };
-    })
+    };
+    match cfg.command {
+        CommandKind::Twist => node.subscribe::<Twist, _>(&cfg.cmd_vel, set),
+        CommandKind::Ackermann => {
+            // The speed and steering angle of a vehicle of the trained wheelbase in lab
+            // units, as the yaw rate the ego's model takes.
+            let wheelbase = ogr_sim::vehicle::BicycleLimits::default().wheelbase / cfg.scale;
+            node.subscribe::<AckermannDriveStamped, _>(&cfg.ackermann_topic, move |a, at| {
+                set(a.to_twist(wheelbase), at)
+            })
+        }
+    }
     .map_err(|e| e.to_string())?;
     let wait_until = Instant::now() + Duration::from_secs(30);
     while announce.subscribers() == 0 || ego_pub.subscribers() == 0 {

@@ -32,6 +32,9 @@ impl Reader<'_> {
     fn f64(&mut self) -> Option<f64> {
         self.take::<8>().map(f64::from_le_bytes)
     }
+    fn f32(&mut self) -> Option<f32> {
+        self.take::<4>().map(f32::from_le_bytes)
+    }
     fn string(&mut self) -> Option<String> {
         let n = self.u32()? as usize;
         let (s, rest) = self.0.split_at_checked(n)?;
@@ -170,6 +173,96 @@ impl RosMessage for Twist {
     }
 }
 
+/// `ackermann_msgs/AckermannDriveStamped`: a header and a steering angle with a speed
+/// (the velocity command of car-like robots that take one: F1TENTH, MuSHR, VESC
+/// drivers). The rates and `jerk` are sent as 0: "as fast as the car can".
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct AckermannDriveStamped {
+    /// Stamp, sequence number only (frame and time left empty: a command, not a
+    /// measurement).
+    pub seq: u32,
+    /// Front-wheel steering angle (rad, left positive).
+    pub steering_angle: f32,
+    /// Steering angle velocity (rad/s; 0: as fast as possible).
+    pub steering_angle_velocity: f32,
+    /// Forward speed (m/s).
+    pub speed: f32,
+    /// Acceleration (m/s²; 0: as fast as possible).
+    pub acceleration: f32,
+    /// Jerk (m/s³; 0: as fast as possible).
+    pub jerk: f32,
+}
+
+impl AckermannDriveStamped {
+    /// The command of a car-like vehicle of `wheelbase` (m) that moves as `twist` says:
+    /// the same speed, the steering angle of the same yaw rate (`atan(ω L / v)`; 0 when
+    /// the speed is).
+    pub fn from_twist(seq: u32, twist: &Twist, wheelbase: f64) -> AckermannDriveStamped {
+        let (v, w) = (twist.linear[0], twist.angular[2]);
+        let steering = if v.abs() > 1e-6 {
+            (w * wheelbase / v).atan()
+        } else {
+            0.0
+        };
+        AckermannDriveStamped {
+            seq,
+            steering_angle: steering as f32,
+            speed: v as f32,
+            ..Default::default()
+        }
+    }
+
+    /// The velocity command it amounts to for a vehicle of `wheelbase` (m): the speed,
+    /// and the yaw rate `v tan δ / L`.
+    pub fn to_twist(&self, wheelbase: f64) -> Twist {
+        let v = f64::from(self.speed);
+        Twist {
+            linear: [v, 0.0, 0.0],
+            angular: [
+                0.0,
+                0.0,
+                v * f64::from(self.steering_angle).tan() / wheelbase,
+            ],
+        }
+    }
+}
+
+impl RosMessage for AckermannDriveStamped {
+    const TYPE: &'static str = "ackermann_msgs/AckermannDriveStamped";
+    const MD5: &'static str = "1fd5d7f58889cefd44d29f6653240d0c";
+    const DEFINITION: &'static str = "Header header\nAckermannDrive drive\n\n================================================================================\nMSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n\n================================================================================\nMSG: ackermann_msgs/AckermannDrive\nfloat32 steering_angle\nfloat32 steering_angle_velocity\nfloat32 speed\nfloat32 acceleration\nfloat32 jerk\n";
+
+    fn encode(&self, out: &mut Vec<u8>) {
+        for v in [self.seq, 0, 0] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        put_string(out, "");
+        for v in [
+            self.steering_angle,
+            self.steering_angle_velocity,
+            self.speed,
+            self.acceleration,
+            self.jerk,
+        ] {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
+    fn decode(bytes: &[u8]) -> Option<Self> {
+        let mut r = Reader(bytes);
+        let seq = r.u32()?;
+        let (_secs, _nsecs, _frame) = (r.u32()?, r.u32()?, r.string()?);
+        Some(AckermannDriveStamped {
+            seq,
+            steering_angle: r.f32()?,
+            steering_angle_velocity: r.f32()?,
+            speed: r.f32()?,
+            acceleration: r.f32()?,
+            jerk: r.f32()?,
+        })
+    }
+}
+
 /// `std_msgs/String`.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct StringMsg(pub String);
@@ -214,5 +307,26 @@ mod tests {
         StringMsg("start 1".into()).encode(&mut b);
         assert_eq!(StringMsg::decode(&b).unwrap().0, "start 1");
         assert!(StringMsg::decode(&b[..5]).is_none());
+    }
+
+    #[test]
+    fn an_ackermann_command_moves_as_the_twist_it_was_made_from() {
+        let t = Twist {
+            linear: [2.0, 0.0, 0.0],
+            angular: [0.0, 0.0, 0.4],
+        };
+        let a = AckermannDriveStamped::from_twist(7, &t, 0.33);
+        let mut b = Vec::new();
+        a.encode(&mut b);
+        assert_eq!(b.len(), 12 + 4 + 20);
+        let back = AckermannDriveStamped::decode(&b).unwrap();
+        assert_eq!(back, a);
+        assert!(AckermannDriveStamped::decode(&b[..b.len() - 1]).is_none());
+        let t2 = back.to_twist(0.33);
+        assert!((t2.linear[0] - 2.0).abs() < 1e-6);
+        assert!((t2.angular[2] - 0.4).abs() < 1e-5, "{t2:?}");
+        // At a standstill there is no yaw rate to keep: wheels straight.
+        let stop = AckermannDriveStamped::from_twist(8, &Twist::default(), 0.33);
+        assert_eq!((stop.speed, stop.steering_angle), (0.0, 0.0));
     }
 }
