@@ -11,13 +11,37 @@ use ogr_sim::observation::Layout;
 use ogr_sim::EnvConfig;
 use std::path::{Path, PathBuf};
 
-/// Why a trained policy cannot be opened, in one sentence naming the file.
-#[derive(Debug, Clone, thiserror::Error)]
-#[error("{0}")]
-pub struct TrainedError(pub String);
-
-fn said(e: impl std::fmt::Display) -> TrainedError {
-    TrainedError(e.to_string())
+/// Why a trained policy cannot be opened, naming the file.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainedError {
+    /// The run directory's configuration or memory could not be read.
+    #[error(transparent)]
+    Run(#[from] stage_loop::TrainError),
+    /// The run's memory could not be read.
+    #[error(transparent)]
+    Memory(#[from] crate::memory::MemoryError),
+    /// A scenario name that is not one.
+    #[error(transparent)]
+    Config(#[from] crate::train_config::ConfigError),
+    /// The checkpoint did not load.
+    #[error("loading the policy {}: {source}", path.display())]
+    Policy {
+        /// The checkpoint directory.
+        path: PathBuf,
+        /// Why.
+        #[source]
+        source: ogr_policy::PolicyError,
+    },
+    /// A bare checkpoint whose input size no observation layout has.
+    #[error("{}: the policy takes {len} observation values, which no observation layout has ({known})", path.display())]
+    Layout {
+        /// The checkpoint directory.
+        path: PathBuf,
+        /// Its observation length.
+        len: usize,
+        /// The layouts and their lengths.
+        known: String,
+    },
 }
 
 /// A trained policy: a run's final one (the chosen branch of its last stage that chose
@@ -36,18 +60,16 @@ impl Trained {
     pub fn open(path: &Path) -> Result<Trained, TrainedError> {
         let rd = RunDir::new(path);
         let (policy_path, config) = if rd.config().exists() {
-            let cfg = stage_loop::read_config(path).map_err(said)?;
-            let memory = Memory::open(&rd.memory()).map_err(said)?;
-            let run = stage_loop::the_run(&memory, path).map_err(said)?;
-            (
-                stage_loop::best_policy_path(&memory, run, &rd).map_err(said)?,
-                Some(cfg),
-            )
+            let cfg = stage_loop::read_config(path)?;
+            let memory = Memory::open(&rd.memory())?;
+            let run = stage_loop::the_run(&memory, path)?;
+            (stage_loop::best_policy_path(&memory, run, &rd)?, Some(cfg))
         } else {
             (path.to_path_buf(), None)
         };
-        let policy = Learner::load(&policy_path).map_err(|e| {
-            TrainedError(format!("loading the policy {}: {e}", policy_path.display()))
+        let policy = Learner::load(&policy_path).map_err(|source| TrainedError::Policy {
+            path: policy_path.clone(),
+            source,
         })?;
         Ok(Trained {
             path: policy_path,
@@ -63,7 +85,7 @@ impl Trained {
             .map(str::to_string)
             .or(self.config.as_ref().map(|c| c.scenario.clone()))
             .unwrap_or_else(|| "overtaking".into());
-        Target::parse(&name).map_err(said)
+        Ok(Target::parse(&name)?)
     }
 
     /// The simulator the policy was trained in: the run's executor and observation, or
@@ -73,14 +95,12 @@ impl Trained {
             return Ok(c.sim_config());
         }
         let n = self.policy.observation_len();
-        let layout = Layout::for_len(n).ok_or_else(|| {
-            TrainedError(format!(
-                "{}: the policy takes {n} observation values, which no observation layout has ({})",
-                self.path.display(),
-                Layout::ALL
-                    .map(|l| format!("{} {}", l.name(), l.obs_len()))
-                    .join(", ")
-            ))
+        let layout = Layout::for_len(n).ok_or_else(|| TrainedError::Layout {
+            path: self.path.clone(),
+            len: n,
+            known: Layout::ALL
+                .map(|l| format!("{} {}", l.name(), l.obs_len()))
+                .join(", "),
         })?;
         Ok(EnvConfig {
             observation: layout,
