@@ -12,21 +12,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 venv="${OGR_PY_VENV:-target/python-package-venv}"
 reqs="maturin==1.16.0 gymnasium==1.4.0 numpy==2.4.6 pytest==9.2.0"
-if ! [ -x "$venv/bin/python" ] || [ "$(cat "$venv/.ogr-requirements" 2>/dev/null)" != "$reqs" ]; then
-    rm -rf "$venv"
-    python3 -m venv "$venv"
-    # shellcheck disable=SC2086
-    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check $reqs
-    echo "$reqs" >"$venv/.ogr-requirements"
-fi
-profile="${OGR_PY_PROFILE:-dev}"
+bash scripts/python-wheel.sh "$venv" "$reqs" "${OGR_PY_PROFILE:-dev}"
 target="${CARGO_TARGET_DIR:-target}"
-wheels="$target/python-wheels"
-rm -rf "$wheels"
-# pyo3 finds the interpreter it builds for through PYO3_PYTHON.
-PYO3_PYTHON="$PWD/$venv/bin/python" "$venv/bin/maturin" build --quiet --profile "$profile" \
-    -m python/Cargo.toml --interpreter "$venv/bin/python" --out "$wheels"
-"$venv/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps --force-reinstall "$wheels"/ogr_rs-*.whl
 # The policy tests train a tiny run with the command-line program.
 cargo build --quiet --bin ogr
 OGR_BIN="$target/debug/ogr" "$venv/bin/python" -m pytest -q -p no:cacheprovider python/tests "$@"
