@@ -81,7 +81,7 @@ pub fn run(command: BranchCommand) -> anyhow::Result<ExitCode> {
     }
     let vlm = backend(&args.vlm, args.replay.as_ref(), None)?;
     let prompts = match &args.prompts {
-        Some(dir) => Prompts::with_overrides(dir).map_err(|e| anyhow!("{e}"))?,
+        Some(dir) => Prompts::with_overrides(dir)?,
         None => Prompts::embedded(),
     };
     let out = job::run_job(&args.dir, vlm.as_ref(), &prompts, &Bars::new())

@@ -2,7 +2,7 @@
 //! [`Trained`] (in `ogr_engine::trained`), the policy a run directory or a checkpoint
 //! holds with what it was trained with (`ogr sim render --policy` drives it too).
 
-use anyhow::{anyhow, bail};
+use anyhow::bail;
 use clap::Args;
 use ogr_engine::train_config::Target;
 use ogr_engine::trial;
@@ -106,7 +106,7 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<ExitCode> {
             "density",
         ),
     };
-    let table = table.map_err(|e| anyhow!(e))?;
+    let table = table?;
     println!("{shown} — {}\n", trained.path.display());
     println!("{}", table.markdown(title));
     let t = &table.times;

@@ -4,7 +4,7 @@
 //! (`scripts/onnx_check.py`, docs/DEPLOYMENT.md).
 
 use super::eval::Trained;
-use anyhow::{anyhow, bail, Context as _};
+use anyhow::{bail, Context as _};
 use clap::{Args, Subcommand};
 use ogr_policy::{onnx, ActMode};
 use ogr_sim::{Action, Task, ACTION_NAMES};
@@ -62,7 +62,6 @@ pub fn run(cmd: ExportCommand) -> anyhow::Result<ExitCode> {
 fn export_onnx(args: &OnnxArgs) -> anyhow::Result<ExitCode> {
     let mut trained = Trained::open(&args.path)?;
     let model = onnx::export(&trained.policy, &ACTION_NAMES)
-        .map_err(|e| anyhow!("{e}"))
         .with_context(|| format!("exporting {}", trained.path.display()))?;
     if let ogr_policy::Learner::Ppo(ppo) = &trained.policy {
         if ppo.action_dims() != ogr_sim::ACTION_DIMS {
@@ -95,7 +94,7 @@ fn export_onnx(args: &OnnxArgs) -> anyhow::Result<ExitCode> {
     }
     let observations = spread(rows, args.samples as usize);
     let flat: Vec<f32> = observations.iter().flatten().copied().collect();
-    let logits = onnx::logits(&trained.policy, &flat).map_err(|e| anyhow!("{e}"))?;
+    let logits = onnx::logits(&trained.policy, &flat)?;
     let outputs: Vec<_> = ACTION_NAMES
         .iter()
         .zip(ogr_sim::ACTION_DIMS)
@@ -147,10 +146,7 @@ fn play(
     for step in 0usize.. {
         if step.is_multiple_of(interval.max(1)) {
             rows.push(obs.clone());
-            let a = trained
-                .policy
-                .act(&obs, ActMode::Greedy)
-                .map_err(|e| anyhow!("{e}"))?;
+            let a = trained.policy.act(&obs, ActMode::Greedy)?;
             let [w, s, l] = a[..] else {
                 bail!("the policy has {} action heads, the simulator 3", a.len());
             };

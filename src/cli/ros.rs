@@ -98,7 +98,7 @@ fn drive(a: &DriveArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
         shutdown,
         &mut log,
     )
-    .map_err(|e| anyhow!(e))?;
+    .map_err(anyhow::Error::msg)?;
     let mut l = report.latencies.clone();
     l.sort_by(f64::total_cmp);
     let q = |p: f64| {
@@ -190,7 +190,7 @@ fn lab(a: &LabArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
     });
     let mut log = |s: &str| eprintln!("{s}");
     let report = ogr_ros::lab::run_lab(&cfg, &mut env, dt, &episodes, freeze, shutdown, &mut log)
-        .map_err(|e| anyhow!(e))?;
+        .map_err(anyhow::Error::msg)?;
     let (sent, dropped) = report.poses;
     println!(
         "{} — {} through ROS ({} poses published, {} dropped)\n",
@@ -221,7 +221,7 @@ fn lab(a: &LabArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
                 None,
                 &mut times,
             )
-            .map_err(|e| anyhow!(e))?;
+            .map_err(anyhow::Error::msg)?;
             same += usize::from(Some(e.outcome) == ros[k]);
             inproc.push(Some(e.outcome));
         }

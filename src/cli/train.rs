@@ -97,10 +97,8 @@ pub struct InspectArgs {
 /// The preset, the file laid over it, then the flags; an error in the file names its
 /// own line.
 fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
-    let preset = Preset::parse(&args.preset).map_err(|e| anyhow!(e))?;
-    let base = TrainConfig::preset(preset)
-        .to_toml()
-        .map_err(|e| anyhow!(e))?;
+    let preset = Preset::parse(&args.preset)?;
+    let base = TrainConfig::preset(preset).to_toml()?;
     let base: toml::Table = toml::from_str(&base)?;
     let text = match &args.config {
         Some(path) => Some(
@@ -115,7 +113,7 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         .map(|(text, origin)| UserFile { origin, text });
     let mut flags = toml::Table::new();
     if let Some(s) = &args.scenario {
-        Target::parse(s).map_err(|e| anyhow!(e))?;
+        Target::parse(s)?;
         flags.insert("scenario".into(), toml::Value::String(s.clone()));
     }
     let scenario_file = match &args.scenario_file {
@@ -144,7 +142,7 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         ogr_engine::bridge::SimulatorName::parse(s)?;
         flags.insert("simulator".into(), toml::Value::String(s.clone()));
     }
-    let mut cfg = TrainConfig::layered(base, file, flags).map_err(|e| anyhow!(e))?;
+    let mut cfg = TrainConfig::layered(base, file, flags)?;
     if let (Some(spec), None) = (scenario_file, &cfg.task_text) {
         cfg.task_text = Some(spec.description);
     }
@@ -162,7 +160,7 @@ fn lay_scenario_file(
     let text = std::fs::read_to_string(path)?;
     let target = match (scenario, spec.kind()) {
         (Some(s), kind) => {
-            let t = Target::parse(s).map_err(|e| anyhow!(e))?;
+            let t = Target::parse(s)?;
             if t.scenario != kind {
                 anyhow::bail!(
                     "--scenario {s} is not of the family of {} ({kind})",
@@ -181,7 +179,7 @@ fn lay_scenario_file(
 /// `--executor` and `--ray-address` laid over a configuration's table.
 fn lay_executor(table: &mut toml::Table, args: &TrainArgs) -> anyhow::Result<()> {
     if let Some(e) = &args.executor {
-        ExecutorName::parse(e).map_err(|e| anyhow!(e))?;
+        ExecutorName::parse(e)?;
         table.insert("executor".into(), toml::Value::String(e.clone()));
     }
     if let Some(a) = &args.ray_address {
@@ -194,17 +192,19 @@ fn lay_executor(table: &mut toml::Table, args: &TrainArgs) -> anyhow::Result<()>
 /// over it (for this process only: the run's `config.toml` is left as it is).
 fn resumed(dir: &Path, args: &TrainArgs) -> anyhow::Result<TrainConfig> {
     let cfg = stage_loop::read_config(dir)?;
-    let mut table: toml::Table = toml::from_str(&cfg.to_toml().map_err(|e| anyhow!(e))?)?;
+    let mut table: toml::Table = toml::from_str(&cfg.to_toml()?)?;
     lay_executor(&mut table, args)?;
-    TrainConfig::from_toml(&toml::to_string(&table)?, "the resumed configuration")
-        .map_err(|e| anyhow!(e))
+    Ok(TrainConfig::from_toml(
+        &toml::to_string(&table)?,
+        "the resumed configuration",
+    )?)
 }
 
 /// Runs `ogr train`.
 pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
     super::interrupt::hold();
     let prompts = match &args.prompts {
-        Some(dir) => Prompts::with_overrides(dir).map_err(|e| anyhow!("{e}"))?,
+        Some(dir) => Prompts::with_overrides(dir)?,
         None => Prompts::embedded(),
     };
     let bars = Bars::new();
