@@ -54,6 +54,7 @@ pub mod summary;
 pub mod train_config;
 pub mod trained;
 pub mod trial;
+pub mod vlm_backend;
 pub mod vlm_usage;
 
 pub use ogr_agents::glue;

@@ -130,15 +130,6 @@ fn an_intersection_is_refused_by_name() {
     );
 }
 
-#[test]
-fn simulator_names_parse_and_unknown_ones_list_the_allowed() {
-    for s in SimulatorName::ALL {
-        assert_eq!(SimulatorName::parse(s.name()), Ok(s));
-    }
-    let e = SimulatorName::parse("carla").unwrap_err().to_string();
-    assert!(e.contains("carla") && e.contains("highway-env-meta"), "{e}");
-}
-
 fn registry() -> ogr_sandbox::Registry {
     ogr_agents::glue::load_registry(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("../observation_registry.toml"),

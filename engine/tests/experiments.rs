@@ -23,7 +23,7 @@ fn settings(out: &Path) -> ExperimentSettings {
         seeds: 1,
         seed: 5,
         eval_episodes: 1,
-        scenario: "overtaking".into(),
+        scenario: ogr_engine::train_config::Target::parse("overtaking").unwrap(),
         out: out.to_path_buf(),
         command: "test".into(),
         methods: Vec::new(),

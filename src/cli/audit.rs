@@ -18,12 +18,12 @@ pub const WRONG_ORDER: u8 = 4;
 /// `reward check` does), so one that fails there or costs more than the budget is
 /// refused before the whole library is evaluated.
 pub fn audit_script(ctx: &Context, script: &Path, on: Reference<'_>) -> anyhow::Result<ExitCode> {
-    let controller = script::controller(on.controller)?;
+    let controller = on.controller.controller();
     let registry = ctx.load_registry()?;
     let source = load(script)?;
     let limits = script::limits(on.limits)?;
     let t = Instant::now();
-    let (library, trial) = script::reference(&registry, on.scenario, controller)?;
+    let (library, trial) = script::reference(&registry, &on.scenario, controller)?;
     let recorded = t.elapsed();
     let mut program = match check_and_compile_on(&source, &registry, &limits, &trial) {
         Ok((c, Some(p))) => {

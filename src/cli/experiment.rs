@@ -1,15 +1,15 @@
 //! `ogr experiment table1|evolution|generalization|compat|timing`: the paper's tables as
 //! runs of the training loop, written as markdown under a results directory.
 
-use super::branch::{executor_of, JobBackend};
 use super::progress::Bars;
-use super::run_backend::backend;
 use super::Context;
 use clap::Args;
 use ogr_agents::prompts::Prompts;
+use ogr_engine::executor::{self, JobBackend};
 use ogr_engine::experiment::{self, Experiment, ExperimentSettings};
 use ogr_engine::stage_loop::TrainOptions;
 use ogr_engine::train_config::{ExecutorName, Method, Preset, Target, DEFAULT_RAY_ADDRESS};
+use ogr_engine::vlm_backend::{backend, VlmKind};
 use ogr_sandbox::ReviewStore;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -18,8 +18,9 @@ use std::time::{Duration, Instant};
 /// `ogr experiment` arguments.
 #[derive(Args)]
 pub struct ExperimentArgs {
-    /// table1, evolution, generalization, compat or timing.
-    name: String,
+    /// Which table.
+    #[arg(value_enum)]
+    name: Experiment,
     /// Seeds per configuration (at least 1).
     #[arg(long, default_value_t = 1, value_parser = super::at_least_one, allow_negative_numbers = true)]
     seeds: u32,
@@ -29,15 +30,16 @@ pub struct ExperimentArgs {
     /// Evaluation episodes per density (at least 1).
     #[arg(long, default_value_t = 100, value_parser = super::at_least_one, allow_negative_numbers = true)]
     eval_episodes: u32,
-    /// The size of every run: tiny, quick or paper.
-    #[arg(long, default_value = "quick")]
-    preset: String,
-    /// The scenario of table1, evolution and compat.
-    #[arg(long, default_value = "overtaking")]
-    scenario: String,
+    /// The size of every run.
+    #[arg(long, value_enum, default_value_t = Preset::Quick)]
+    preset: Preset,
+    /// The scenario of table1, evolution and compat (overtaking, merging,
+    /// intersection-left, intersection-straight or intersection-right).
+    #[arg(long, value_parser = Target::parse, default_value = "overtaking")]
+    scenario: Target,
     /// The VLM backend (as for `ogr train`).
-    #[arg(long, default_value = "heuristic")]
-    vlm: String,
+    #[arg(long, value_enum, default_value_t)]
+    vlm: VlmKind,
     /// The recording `--vlm replay` answers from.
     #[arg(long)]
     replay: Option<PathBuf>,
@@ -46,11 +48,11 @@ pub struct ExperimentArgs {
     out: PathBuf,
     /// Table I's methods, comma-separated (e.g. `ogr,ogr-no-orchestrator`); all when
     /// absent.
-    #[arg(long, value_delimiter = ',')]
-    methods: Vec<String>,
-    /// Where each run's branches train: local or ray (see docs/SCALING.md).
-    #[arg(long, default_value = "local")]
-    executor: String,
+    #[arg(long, value_enum, value_delimiter = ',')]
+    methods: Vec<Method>,
+    /// Where each run's branches train (see docs/SCALING.md).
+    #[arg(long, value_enum, default_value_t)]
+    executor: ExecutorName,
     /// The Ray dashboard's address.
     #[arg(long, default_value = DEFAULT_RAY_ADDRESS)]
     ray_address: String,
@@ -58,22 +60,22 @@ pub struct ExperimentArgs {
 
 /// Runs `ogr experiment`.
 pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
-    let experiment = Experiment::parse(&args.name)?;
-    let preset = Preset::parse(&args.preset)?;
-    Target::parse(&args.scenario)?;
-    let vlm = backend(&args.vlm, args.replay.as_ref(), None)?;
+    let vlm = backend(args.vlm, args.replay.as_deref(), None)?;
     let prompts = Prompts::embedded();
     let bars = Bars::new();
-    let executor = executor_of(
-        ExecutorName::parse(&args.executor)?,
+    let chosen = executor::choose(
+        args.executor,
         &args.ray_address,
         (1.0, 0.0),
         &JobBackend {
-            vlm: args.vlm.clone(),
+            vlm: args.vlm,
             replay: args.replay.clone(),
             prompts: None,
         },
     )?;
+    if let Some(note) = &chosen.note {
+        eprintln!("{note}");
+    }
     // Experiments file their review requests beside their runs, not in the project's.
     let opts = TrainOptions {
         registry: ctx.registry_source()?,
@@ -83,25 +85,20 @@ pub fn run(ctx: &Context, args: ExperimentArgs) -> anyhow::Result<ExitCode> {
         pause_for_review: false,
         review_poll: Duration::from_secs(2),
         observer: &bars,
-        executor: executor.as_ref(),
+        executor: chosen.executor.as_ref(),
     };
-    let methods = args
-        .methods
-        .iter()
-        .map(|m| Method::parse(m.trim()).map_err(anyhow::Error::from))
-        .collect::<anyhow::Result<Vec<_>>>()?;
     let settings = ExperimentSettings {
-        preset,
+        preset: args.preset,
         seeds: args.seeds.max(1),
         seed: args.seed,
         eval_episodes: args.eval_episodes.max(1),
-        scenario: args.scenario.clone(),
+        scenario: args.scenario,
         out: args.out.clone(),
         command: std::env::args().collect::<Vec<_>>().join(" "),
-        methods,
+        methods: args.methods,
     };
     let t0 = Instant::now();
-    let (path, table) = experiment::run(experiment, &settings, &opts)?;
+    let (path, table) = experiment::run(args.name, &settings, &opts)?;
     println!("\n{table}");
     println!(
         "{} written in {:.1} min",

@@ -14,7 +14,6 @@ pub mod registry;
 pub mod review;
 pub mod reward;
 pub mod ros;
-pub mod run_backend;
 pub mod scenario;
 pub mod script;
 pub mod sim;

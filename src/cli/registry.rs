@@ -19,10 +19,9 @@ pub enum RegistryCommand {
     },
     /// List the simulator's signals, marking those the registry exposes.
     Signals {
-        /// Also say which of them this simulator fills (ogr, highway-env,
-        /// highway-env-meta; docs/SIMULATORS.md).
+        /// Also say which of them this simulator fills (docs/SIMULATORS.md).
         #[arg(long)]
-        simulator: Option<String>,
+        simulator: Option<ogr_engine::bridge::SimulatorName>,
     },
 }
 
@@ -53,9 +52,6 @@ pub fn run(ctx: &Context, cmd: RegistryCommand) -> anyhow::Result<ExitCode> {
             }
         }
         RegistryCommand::Signals { simulator } => {
-            let simulator = simulator
-                .map(|s| ogr_engine::bridge::SimulatorName::parse(&s))
-                .transpose()?;
             let registry = ctx.load_registry().ok();
             let exposed = |name: &str| {
                 registry.as_ref().is_some_and(|r| {

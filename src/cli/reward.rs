@@ -4,6 +4,7 @@ use super::script::{self, compile, load, Reference};
 use super::Context;
 use anyhow::Context as _;
 use clap::Subcommand;
+use ogr_engine::train_config::{ControllerName, Target};
 use ogr_sandbox::cases::{parse_cases, run_cases};
 use ogr_sandbox::review::proposals;
 use ogr_sandbox::source_text::escaped;
@@ -28,11 +29,11 @@ pub enum RewardCommand {
         /// The target whose reference episodes' frames the script is judged on (a
         /// failure there is refused, one only on the registry's defaults is a warning;
         /// its mean cost per evaluation is held to the budget).
-        #[arg(long, default_value = "overtaking")]
-        scenario: String,
+        #[arg(long, value_parser = Target::parse, default_value = "overtaking")]
+        scenario: Target,
         /// The controller of those episodes: pure-pursuit (fast to record) or mpc.
-        #[arg(long, default_value = "pure-pursuit")]
-        controller: String,
+        #[arg(long, value_enum, default_value_t = ControllerName::PurePursuit)]
+        controller: ControllerName,
         /// A TOML file of sandbox limits (the fields of a run configuration's
         /// `[limits]` table, e.g. `max_mean_operations = 20000`); defaults otherwise.
         #[arg(long)]
@@ -54,12 +55,12 @@ pub enum RewardCommand {
         /// The script.
         script: PathBuf,
         /// The target whose tasks the reference episodes drive.
-        #[arg(long, default_value = "overtaking")]
-        scenario: String,
+        #[arg(long, value_parser = Target::parse, default_value = "overtaking")]
+        scenario: Target,
         /// The controller of the reference episodes: mpc (the paper's executor) or
         /// pure-pursuit (faster, a little different signals).
-        #[arg(long, default_value = "mpc")]
-        controller: String,
+        #[arg(long, value_enum, default_value_t = ControllerName::Mpc)]
+        controller: ControllerName,
         /// A TOML file of sandbox limits, as for `reward check`.
         #[arg(long)]
         limits: Option<PathBuf>,
@@ -86,8 +87,8 @@ pub fn run(ctx: &Context, cmd: RewardCommand) -> anyhow::Result<ExitCode> {
             limits,
         } => {
             let on = Reference {
-                scenario: &scenario,
-                controller: &controller,
+                scenario,
+                controller,
                 limits: limits.as_deref(),
             };
             check_script(ctx, &script, request, &origin, on)
@@ -102,8 +103,8 @@ pub fn run(ctx: &Context, cmd: RewardCommand) -> anyhow::Result<ExitCode> {
             ctx,
             &script,
             Reference {
-                scenario: &scenario,
-                controller: &controller,
+                scenario,
+                controller,
                 limits: limits.as_deref(),
             },
         ),
@@ -121,7 +122,7 @@ fn check_script(
     let registry = ctx.load_registry()?;
     let source = load(script)?;
     let limits = script::limits(on.limits)?;
-    let (_, trial) = script::reference(&registry, on.scenario, script::controller(on.controller)?)?;
+    let (_, trial) = script::reference(&registry, &on.scenario, on.controller.controller())?;
     // One parse and one compilation serve the check and the report of the program.
     let (checked, program) = match check_and_compile_on(&source, &registry, &limits, &trial) {
         Ok(c) => c,

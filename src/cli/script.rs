@@ -4,7 +4,7 @@
 
 use anyhow::{anyhow, Context as _};
 use ogr_engine::audit::Library;
-use ogr_engine::train_config::Target;
+use ogr_engine::train_config::{ControllerName, Target};
 use ogr_sandbox::{CompileError, Limits, Registry, RewardProgram, ScriptSource, Trial};
 use ogr_sim::env::Controller;
 use std::path::Path;
@@ -55,26 +55,14 @@ pub(super) fn limits(file: Option<&Path>) -> anyhow::Result<Limits> {
         .map_err(|e| anyhow!("{}: [limits]: {e}", file.display()))
 }
 
-/// The controller named `name`.
-pub(super) fn controller(name: &str) -> anyhow::Result<Controller> {
-    match name {
-        "mpc" => Ok(Controller::Mpc),
-        "pure-pursuit" => Ok(Controller::PurePursuit),
-        other => Err(anyhow!(
-            "unknown controller `{other}`; expected mpc or pure-pursuit"
-        )),
-    }
-}
-
 /// The reference episodes of `scenario` under `controller`, and the frames a script
 /// is checked on ([`Library::trial`]).
 pub(super) fn reference(
     registry: &Registry,
-    scenario: &str,
+    target: &Target,
     controller: Controller,
 ) -> anyhow::Result<(Arc<Library>, Trial)> {
-    let target = Target::parse(scenario)?;
-    let library = Library::cached(&target, controller)?;
+    let library = Library::cached(target, controller)?;
     let trial = library
         .trial(registry)
         .map_err(|e| anyhow!("the registry fails on a reference episode: {e}"))?;
@@ -85,9 +73,9 @@ pub(super) fn reference(
 #[derive(Clone, Copy)]
 pub struct Reference<'a> {
     /// The target whose episodes are recorded.
-    pub scenario: &'a str,
+    pub scenario: Target,
     /// Their controller.
-    pub controller: &'a str,
+    pub controller: ControllerName,
     /// A TOML file of limits, or the defaults.
     pub limits: Option<&'a Path>,
 }

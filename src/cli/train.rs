@@ -1,18 +1,19 @@
 //! `ogr train` and `ogr inspect`: the training loop with its progress and summary, and
 //! the story of a run (told by `ogr_engine::run_story`).
 
-use super::branch::{self, JobBackend};
 use super::progress::Bars;
-use super::run_backend::backend;
 use super::Context;
-use anyhow::{anyhow, Context as _};
+use anyhow::Context as _;
 use clap::Args;
 use ogr_agents::prompts::Prompts;
 use ogr_agents::Vlm;
+use ogr_engine::bridge::SimulatorName;
+use ogr_engine::executor::{self, JobBackend};
 use ogr_engine::memory::Memory;
 use ogr_engine::run_dir::RunDir;
 use ogr_engine::stage_loop::{self, TrainOptions};
-use ogr_engine::train_config::{ExecutorName, Preset, Target, TrainConfig, UserFile};
+use ogr_engine::train_config::{ExecutorName, Overrides, Preset, Target, TrainConfig, UserFile};
+use ogr_engine::vlm_backend::{self, backend, VlmKind};
 use ogr_sandbox::ReviewStore;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -28,8 +29,8 @@ pub struct TrainArgs {
     #[arg(long)]
     config: Option<PathBuf>,
     /// overtaking, merging, intersection-left, intersection-straight or intersection-right.
-    #[arg(long)]
-    scenario: Option<String>,
+    #[arg(long, value_parser = Target::parse)]
+    scenario: Option<Target>,
     /// Train on a scenario file (`docs/SCENARIOS.md`) instead of the built-in scenario:
     /// its family sets --scenario (an intersection file: the movement of its first
     /// target task), its `description` the agents' task text unless the config sets
@@ -39,8 +40,8 @@ pub struct TrainArgs {
     /// The VLM backend: heuristic (embedded, no network; the default), openai
     /// (OGR_VLM_* variables) or replay (answers from a recording, see --replay). With
     /// --resume, the run's own backend unless given.
-    #[arg(long)]
-    vlm: Option<String>,
+    #[arg(long, value_enum)]
+    vlm: Option<VlmKind>,
     /// The recording --vlm replay answers from.
     #[arg(long)]
     replay: Option<PathBuf>,
@@ -48,8 +49,8 @@ pub struct TrainArgs {
     #[arg(long)]
     record: Option<PathBuf>,
     /// tiny (seconds, for tests), quick (minutes) or paper (the paper's sizes).
-    #[arg(long, default_value = "quick")]
-    preset: String,
+    #[arg(long, value_enum, default_value_t = Preset::Quick)]
+    preset: Preset,
     /// The master seed.
     #[arg(long, value_parser = super::seed, allow_negative_numbers = true)]
     seed: Option<u64>,
@@ -75,16 +76,16 @@ pub struct TrainArgs {
     prompts: Option<PathBuf>,
     /// Where the branches train: local (this machine's threads) or ray (jobs on the
     /// Ray cluster at --ray-address; see docs/SCALING.md).
-    #[arg(long)]
-    executor: Option<String>,
+    #[arg(long, value_enum)]
+    executor: Option<ExecutorName>,
     /// The Ray dashboard's address (default http://127.0.0.1:8265).
     #[arg(long)]
     ray_address: Option<String>,
     /// The simulator: ogr (the default, in-process), highway-env (its ContinuousAction
     /// driven by OGR's MPC) or highway-env-meta (its DiscreteMetaAction); see
     /// docs/SIMULATORS.md. Recorded in config.toml (resume, branches and eval use it).
-    #[arg(long)]
-    simulator: Option<String>,
+    #[arg(long, value_enum)]
+    simulator: Option<SimulatorName>,
 }
 
 /// `ogr inspect` arguments.
@@ -97,9 +98,6 @@ pub struct InspectArgs {
 /// The preset, the file laid over it, then the flags; an error in the file names its
 /// own line.
 fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
-    let preset = Preset::parse(&args.preset)?;
-    let base = TrainConfig::preset(preset).to_toml()?;
-    let base: toml::Table = toml::from_str(&base)?;
     let text = match &args.config {
         Some(path) => Some(
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?,
@@ -111,38 +109,20 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
         .as_deref()
         .zip(origin.as_deref())
         .map(|(text, origin)| UserFile { origin, text });
-    let mut flags = toml::Table::new();
-    if let Some(s) = &args.scenario {
-        Target::parse(s)?;
-        flags.insert("scenario".into(), toml::Value::String(s.clone()));
-    }
+    let mut over = Overrides {
+        scenario: args.scenario,
+        seed: args.seed,
+        reward_file: args.reward.clone(),
+        executor: args.executor,
+        ray_address: args.ray_address.clone(),
+        simulator: args.simulator,
+        ..Overrides::default()
+    };
     let scenario_file = match &args.scenario_file {
-        Some(path) => Some(lay_scenario_file(
-            &mut flags,
-            path,
-            args.scenario.as_deref(),
-        )?),
+        Some(path) => Some(lay_scenario_file(&mut over, path)?),
         None => None,
     };
-    if let Some(seed) = args.seed {
-        let seed = i64::try_from(seed).map_err(|_| {
-            anyhow!("--seed {seed}: a seed is at most 2^63 − 1 = {} (config.toml holds it as a TOML integer)", i64::MAX)
-        })?;
-        flags.insert("seed".into(), toml::Value::Integer(seed));
-    }
-    if let Some(path) = &args.reward {
-        // Absolute, so that config.toml names the file wherever the run is read.
-        let path = std::path::absolute(path).unwrap_or_else(|_| path.clone());
-        let mut record = toml::Table::new();
-        record.insert("source".into(), path.display().to_string().into());
-        flags.insert("reward_file".into(), toml::Value::Table(record));
-    }
-    lay_executor(&mut flags, args)?;
-    if let Some(s) = &args.simulator {
-        ogr_engine::bridge::SimulatorName::parse(s)?;
-        flags.insert("simulator".into(), toml::Value::String(s.clone()));
-    }
-    let mut cfg = TrainConfig::layered(base, file, flags)?;
+    let mut cfg = TrainConfig::resolve(args.preset, file, &over)?;
     if let (Some(spec), None) = (scenario_file, &cfg.task_text) {
         cfg.task_text = Some(spec.description);
     }
@@ -152,52 +132,38 @@ fn resolve(args: &TrainArgs) -> anyhow::Result<TrainConfig> {
 /// `--scenario-file`: its text and family target laid over the flags (a --scenario
 /// given beside it must be of its family); the parsed file.
 fn lay_scenario_file(
-    flags: &mut toml::Table,
+    over: &mut Overrides,
     path: &std::path::Path,
-    scenario: Option<&str>,
 ) -> anyhow::Result<ogr_sim::ScenarioSpec> {
     let spec = super::scenario::load_scenario_file(Some(path))?;
     let text = std::fs::read_to_string(path)?;
-    let target = match (scenario, spec.kind()) {
-        (Some(s), kind) => {
-            let t = Target::parse(s)?;
-            if t.scenario != kind {
-                anyhow::bail!(
-                    "--scenario {s} is not of the family of {} ({kind})",
-                    path.display()
-                );
-            }
-            s.to_string()
-        }
-        (None, _) => super::scenario::file_target(&spec),
+    let target = match over.scenario {
+        Some(t) if t.scenario != spec.kind() => anyhow::bail!(
+            "--scenario {} is not of the family of {} ({})",
+            t.name(),
+            path.display(),
+            spec.kind()
+        ),
+        Some(t) => t,
+        None => Target::parse(&super::scenario::file_target(&spec))?,
     };
-    flags.insert("scenario".into(), toml::Value::String(target));
-    flags.insert("scenario_file".into(), toml::Value::String(text));
+    over.scenario = Some(target);
+    over.scenario_file = Some(text);
     Ok(spec)
-}
-
-/// `--executor` and `--ray-address` laid over a configuration's table.
-fn lay_executor(table: &mut toml::Table, args: &TrainArgs) -> anyhow::Result<()> {
-    if let Some(e) = &args.executor {
-        ExecutorName::parse(e)?;
-        table.insert("executor".into(), toml::Value::String(e.clone()));
-    }
-    if let Some(a) = &args.ray_address {
-        table.insert("ray_address".into(), toml::Value::String(a.clone()));
-    }
-    Ok(())
 }
 
 /// The configuration of `--resume DIR` with `--executor` and `--ray-address` laid
 /// over it (for this process only: the run's `config.toml` is left as it is).
 fn resumed(dir: &Path, args: &TrainArgs) -> anyhow::Result<TrainConfig> {
-    let cfg = stage_loop::read_config(dir)?;
-    let mut table: toml::Table = toml::from_str(&cfg.to_toml()?)?;
-    lay_executor(&mut table, args)?;
-    Ok(TrainConfig::from_toml(
-        &toml::to_string(&table)?,
-        "the resumed configuration",
-    )?)
+    let mut cfg = stage_loop::read_config(dir)?;
+    let over = Overrides {
+        executor: args.executor,
+        ray_address: args.ray_address.clone(),
+        ..Overrides::default()
+    };
+    over.lay_executor_over(&mut cfg)
+        .context("the resumed configuration")?;
+    Ok(cfg)
 }
 
 /// Runs `ogr train`.
@@ -213,24 +179,24 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
     let (cfg, vlm, vlm_kind) = match &args.resume {
         Some(dir) => {
             let cfg = resumed(dir, &args)?;
-            let (vlm, kind, line) = super::run_backend::for_resume(
+            let (vlm, kind, line) = vlm_backend::for_resume(
                 cfg.vlm.backend.as_ref(),
-                args.vlm.as_deref(),
-                args.replay.as_ref(),
-                args.record.as_ref(),
+                args.vlm,
+                args.replay.as_deref(),
+                args.record.as_deref(),
             )?;
             println!("{line}");
             (cfg, vlm, kind)
         }
         None => {
-            let kind = args.vlm.clone().unwrap_or_else(|| "heuristic".into());
-            let vlm = backend(&kind, args.replay.as_ref(), args.record.as_ref())?;
+            let kind = args.vlm.unwrap_or_default();
+            let vlm = backend(kind, args.replay.as_deref(), args.record.as_deref())?;
             let mut cfg = resolve(&args)?;
-            cfg.vlm.backend = Some(super::run_backend::record(&kind, args.replay.as_ref())?);
+            cfg.vlm.backend = Some(vlm_backend::record(kind, args.replay.as_deref())?);
             (cfg, vlm, kind)
         }
     };
-    let executor = branch::executor(
+    let chosen = executor::for_config(
         &cfg,
         &JobBackend {
             vlm: vlm_kind,
@@ -238,6 +204,9 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
             prompts: args.prompts.clone(),
         },
     )?;
+    if let Some(note) = &chosen.note {
+        eprintln!("{note}");
+    }
     let opts = TrainOptions {
         registry: ctx.registry_source()?,
         reviews: ReviewStore::new(&ctx.reviews),
@@ -246,7 +215,7 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
         pause_for_review: args.pause_for_review,
         review_poll: Duration::from_secs(2),
         observer: &bars,
-        executor: executor.as_ref(),
+        executor: chosen.executor.as_ref(),
     };
     let outcome = match &args.resume {
         Some(dir) => {
@@ -259,7 +228,7 @@ pub fn train(ctx: &Context, args: TrainArgs) -> anyhow::Result<ExitCode> {
                 None => PathBuf::from("runs").join(format!(
                     "{}-{}-s{}-{}",
                     cfg.scenario,
-                    args.preset,
+                    args.preset.name(),
                     cfg.seed,
                     ogr_sandbox::utc::utc_now()
                         .replace([':', '-'], "")

@@ -48,3 +48,68 @@ fn a_wrong_type_or_value_is_shown_at_its_own_line_and_said_once() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("syntax.toml:2"), "{err}");
 }
+
+/// A choice the command line names (a preset, a method, an executor, a simulator, a
+/// backend, an experiment, a controller, a scenario) is parsed by clap into its type:
+/// a misspelt one is refused before anything runs, naming the option and every
+/// allowed value.
+#[test]
+fn a_misspelt_choice_is_refused_with_the_option_and_the_allowed_values() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cases: [(&[&str], &str, &[&str]); 8] = [
+        (
+            &["train", "--preset", "huge"],
+            "'huge' for '--preset <PRESET>'",
+            &["tiny", "quick", "paper"],
+        ),
+        (
+            &["train", "--simulator", "carla"],
+            "'carla' for '--simulator <SIMULATOR>'",
+            &["ogr", "highway-env", "highway-env-meta"],
+        ),
+        (
+            &["train", "--executor", "slurm"],
+            "'slurm' for '--executor <EXECUTOR>'",
+            &["local", "ray"],
+        ),
+        (
+            &["train", "--vlm", "gpt"],
+            "'gpt' for '--vlm <VLM>'",
+            &["heuristic", "openai", "replay"],
+        ),
+        (
+            &["train", "--scenario", "intersection"],
+            "'intersection' for '--scenario <SCENARIO>'",
+            &["intersection-left", "intersection-right"],
+        ),
+        (
+            &["experiment", "tabel1"],
+            "'tabel1' for '<NAME>'",
+            &["table1", "generalization", "timing"],
+        ),
+        (
+            &["experiment", "table1", "--methods", "ogr,vanila-ppo"],
+            "'vanila-ppo' for '--methods <METHODS>'",
+            &["vanilla-ppo", "ogr-no-orchestrator", "learning-flow"],
+        ),
+        (
+            &["reward", "audit", "x.rhai", "--controller", "pid"],
+            "'pid' for '--controller <CONTROLLER>'",
+            &["mpc", "pure-pursuit"],
+        ),
+    ];
+    for (args, what, allowed) in cases {
+        let (code, out, err) = ogr(args, tmp.path());
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(out.is_empty(), "{args:?}: nothing ran: {out}");
+        assert!(err.contains(what), "{args:?}: {err}");
+        for name in allowed {
+            assert!(err.contains(name), "{args:?} lists `{name}`: {err}");
+        }
+    }
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        0,
+        "nothing written"
+    );
+}

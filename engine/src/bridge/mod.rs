@@ -34,7 +34,7 @@ static IDLE: Mutex<Vec<Bridge>> = Mutex::new(Vec::new());
 const IDLE_MAX: usize = 16;
 
 /// Which simulator a run drives.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum SimulatorName {
     /// OGR's own, in-process.
@@ -63,24 +63,11 @@ impl SimulatorName {
         }
     }
 
-    /// The simulator `name` names; the error lists the allowed names.
-    pub fn parse(name: &str) -> Result<SimulatorName, UnknownSimulator> {
-        SimulatorName::ALL
-            .into_iter()
-            .find(|s| s.name() == name.trim())
-            .ok_or_else(|| UnknownSimulator(name.to_string()))
-    }
-
     /// Whether it is OGR's own.
     pub fn is_own(self) -> bool {
         self == SimulatorName::Ogr
     }
 }
-
-/// A name [`SimulatorName::parse`] does not know.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown simulator `{0}`; allowed: {names}", names = SimulatorName::ALL.map(SimulatorName::name).join(", "))]
-pub struct UnknownSimulator(pub String);
 
 impl std::fmt::Display for SimulatorName {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {

@@ -6,9 +6,11 @@
 
 use std::path::{Path, PathBuf};
 
+mod choice;
 mod local;
 mod ray;
 
+pub use choice::{choose, for_config, Chosen, ExecutorSetupError, JobBackend};
 pub use local::Local;
 pub use ray::{Ray, RayError, RaySettings};
 

@@ -21,7 +21,7 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 /// Which experiment.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Experiment {
     /// Table I: every method on one scenario.
     Table1,
@@ -36,19 +36,7 @@ pub enum Experiment {
 }
 
 impl Experiment {
-    /// Parses `table1`, `evolution`, `generalization`, `compat` or `timing`.
-    pub fn parse(name: &str) -> Result<Experiment, UnknownExperiment> {
-        Ok(match name {
-            "table1" => Experiment::Table1,
-            "evolution" => Experiment::Evolution,
-            "generalization" => Experiment::Generalization,
-            "compat" => Experiment::Compat,
-            "timing" => Experiment::Timing,
-            _ => return Err(UnknownExperiment(name.to_string())),
-        })
-    }
-
-    /// The name `parse` reads.
+    /// The name the command line reads.
     pub fn name(self) -> &'static str {
         match self {
             Experiment::Table1 => "table1",
@@ -59,11 +47,6 @@ impl Experiment {
         }
     }
 }
-
-/// A name [`Experiment::parse`] does not know.
-#[derive(Debug, thiserror::Error)]
-#[error("unknown experiment `{0}`; expected table1, evolution, generalization, compat or timing")]
-pub struct UnknownExperiment(pub String);
 
 /// What an experiment is run with.
 pub struct ExperimentSettings {
@@ -76,7 +59,7 @@ pub struct ExperimentSettings {
     /// Evaluation episodes per density (the paper: 100).
     pub eval_episodes: u32,
     /// The scenario of Table I, II and IV.
-    pub scenario: String,
+    pub scenario: Target,
     /// Where results go.
     pub out: PathBuf,
     /// The command line that started it (recorded beside the tables).
@@ -226,13 +209,13 @@ pub fn differences_from_ogr(per_method: &[(Method, Vec<EvalTable>)]) -> String {
 fn config(
     settings: &ExperimentSettings,
     method: Method,
-    scenario: &str,
+    scenario: &Target,
     algorithm: Algorithm,
     seed: u64,
 ) -> TrainConfig {
     let mut c = TrainConfig::preset(settings.preset);
     c.method = method;
-    c.scenario = scenario.to_string();
+    c.scenario = scenario.name();
     c.algorithm = algorithm;
     c.seed = seed;
     c.eval_episodes = settings.eval_episodes;
@@ -282,7 +265,7 @@ pub fn run(
     let seeds: Vec<u64> = (0..settings.seeds)
         .map(|k| settings.seed + u64::from(k))
         .collect();
-    let main = Target::parse(&settings.scenario)?;
+    let main = settings.scenario;
     let body = match experiment {
         Experiment::Table1 => {
             let mut rows = Vec::new();
@@ -411,7 +394,7 @@ pub fn run(
                 let target = Target::parse(name)?;
                 let mut tables = Vec::new();
                 for &seed in &seeds {
-                    let cfg = config(settings, Method::Ogr, name, Algorithm::Ppo, seed);
+                    let cfg = config(settings, Method::Ogr, &target, Algorithm::Ppo, seed);
                     let tr = TrainedRun::ensure(&base.join(format!("{name}-s{seed}")), &cfg, opts)?;
                     tables.push(tr.final_table(&cfg, &target, settings.eval_episodes)?);
                 }
@@ -445,7 +428,13 @@ pub fn run(
             );
             for name in Target::NAMES {
                 let target = Target::parse(name)?;
-                let cfg = config(settings, Method::Ogr, name, Algorithm::Ppo, settings.seed);
+                let cfg = config(
+                    settings,
+                    Method::Ogr,
+                    &target,
+                    Algorithm::Ppo,
+                    settings.seed,
+                );
                 // An OGR policy of this scenario when an experiment trained one, else a
                 // fresh one of the same size: inference costs the same either way.
                 let trained = [
