@@ -2,6 +2,7 @@
 //! safety timeouts and the lab node's motion-capture model. Every field has a default;
 //! an unknown field is an error naming it.
 
+use crate::error::ConfigError;
 use serde::Deserialize;
 use std::path::Path;
 
@@ -165,9 +166,12 @@ impl RosConfig {
     }
 
     /// Reads `path` (TOML); `ROS_MASTER_URI` overrides `master`.
-    pub fn load(path: &Path) -> Result<RosConfig, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let mut cfg = Self::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    pub fn load(path: &Path) -> Result<RosConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut cfg = Self::parse_from(&text, &path.display().to_string())?;
         if let Ok(uri) = std::env::var("ROS_MASTER_URI") {
             cfg.master = uri;
         }
@@ -175,8 +179,20 @@ impl RosConfig {
     }
 
     /// Parses and checks a configuration text.
-    pub fn parse(text: &str) -> Result<RosConfig, String> {
-        let cfg: RosConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+    pub fn parse(text: &str) -> Result<RosConfig, ConfigError> {
+        Self::parse_from(text, "the configuration")
+    }
+
+    /// Parses and checks the text of `origin` (named in errors).
+    fn parse_from(text: &str, origin: &str) -> Result<RosConfig, ConfigError> {
+        let cfg: RosConfig = toml::from_str(text).map_err(|source| ConfigError::Parse {
+            origin: origin.to_string(),
+            source,
+        })?;
+        let invalid = |message: String| ConfigError::Invalid {
+            origin: origin.to_string(),
+            message,
+        };
         let positive = [
             ("scale", cfg.scale),
             ("drive.stale_timeout", cfg.drive.stale_timeout),
@@ -187,20 +203,22 @@ impl RosConfig {
         ];
         for (name, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("`{name}` is {v}: it must be a positive number"));
+                return Err(invalid(format!(
+                    "`{name}` is {v}: it must be a positive number"
+                )));
             }
         }
         if !(0.0..1.0).contains(&cfg.lab.dropout) {
-            return Err(format!(
+            return Err(invalid(format!(
                 "`lab.dropout` is {}: it must be in [0, 1)",
                 cfg.lab.dropout
-            ));
+            )));
         }
         if cfg.bodies.others.iter().any(|t| t == &cfg.bodies.ego) {
-            return Err(format!(
+            return Err(invalid(format!(
                 "`bodies.others` repeats the ego's topic {}",
                 cfg.bodies.ego
-            ));
+            )));
         }
         Ok(cfg)
     }
@@ -214,15 +232,19 @@ mod tests {
     fn bad_fields_are_named() {
         assert!(RosConfig::parse("scale = 0.0")
             .unwrap_err()
+            .to_string()
             .contains("`scale` is 0"));
         assert!(RosConfig::parse("[drive]\nstale = 1")
             .unwrap_err()
+            .to_string()
             .contains("stale"));
         assert!(RosConfig::parse("[lab]\ndropout = 1.5")
             .unwrap_err()
+            .to_string()
             .contains("lab.dropout"));
         assert!(RosConfig::parse("command = \"bicycle\"")
             .unwrap_err()
+            .to_string()
             .contains("bicycle"));
         let a = RosConfig::parse("command = \"ackermann\"").unwrap();
         assert_eq!(

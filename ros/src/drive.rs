@@ -13,6 +13,7 @@
 //!   rigid body), and on shutdown.
 
 use crate::config::{CommandKind, Controller, RosConfig};
+use crate::error::NodeFailure;
 use crate::msgs::{AckermannDriveStamped, StringMsg, Twist};
 use crate::node::{Node, Publisher};
 use crate::pursuit;
@@ -234,16 +235,15 @@ pub fn drive(
     dt: f64,
     shutdown: &AtomicBool,
     log: &mut dyn FnMut(&str),
-) -> Result<DriveReport, String> {
-    let node = Node::new("/ogr_drive", &cfg.master, &cfg.host).map_err(|e| e.to_string())?;
+) -> Result<DriveReport, NodeFailure> {
+    let node = Node::new("/ogr_drive", &cfg.master, &cfg.host)?;
     let wheelbase = ogr_sim::vehicle::BicycleLimits::default().wheelbase;
     let cmd = match cfg.command {
         CommandKind::Twist => node.advertise(&cfg.cmd_vel).map(CommandOut::Twist),
         CommandKind::Ackermann => node
             .advertise(&cfg.ackermann_topic)
             .map(|p| CommandOut::Ackermann(p, wheelbase / cfg.scale, AtomicU32::new(0))),
-    }
-    .map_err(|e| e.to_string())?;
+    }?;
     let ctx = Arc::new(Ctx {
         cfg: cfg.clone(),
         wheelbase,
@@ -275,14 +275,12 @@ pub fn drive(
             if i == 0 {
                 c.on_ego_pose(at);
             }
-        })
-        .map_err(|e| e.to_string())?;
+        })?;
     }
     let c = ctx.clone();
     node.subscribe::<StringMsg, _>(&cfg.episode_topic, move |m, _| {
         c.shared.lock().unwrap().inbox.push(m.0);
-    })
-    .map_err(|e| e.to_string())?;
+    })?;
     let watchdog_stop = Arc::new(AtomicBool::new(false));
     let (c, ws) = (ctx.clone(), watchdog_stop.clone());
     let watchdog = std::thread::spawn(move || {
@@ -395,7 +393,7 @@ fn tick(
     env: &mut Env,
     interval: usize,
     obs: &mut [f32],
-) -> Result<(), String> {
+) -> Result<(), NodeFailure> {
     let now = Instant::now();
     let (active, stopped) = {
         let sh = ctx.shared.lock().unwrap();
@@ -408,32 +406,24 @@ fn tick(
     let Some(state) = ctx.external_state(now).filter(|_| fresh) else {
         return Ok(()); // waiting for the ego's first poses
     };
-    let act = |policy: &mut Learner, obs: &[f32]| -> Result<Action, String> {
-        let a = policy
-            .act(obs, ActMode::Greedy)
-            .map_err(|e| e.to_string())?;
+    let act = |policy: &mut Learner, obs: &[f32]| -> Result<Action, NodeFailure> {
+        let a = policy.act(obs, ActMode::Greedy)?;
         match a[..] {
-            [w, s, l] => Action::from_indices([w, s, l]).map_err(|e| e.to_string()),
-            _ => Err(format!(
-                "the policy has {} action heads, the simulator 3",
-                a.len()
-            )),
+            [w, s, l] => Ok(Action::from_indices([w, s, l])?),
+            _ => Err(NodeFailure::ActionHeads(a.len())),
         }
     };
     if !active {
-        env.reset_with(r.seed, r.task, obs, |w| w.set_external(&state))
-            .map_err(|e| e.to_string())?;
+        env.reset_with(r.seed, r.task, obs, |w| w.set_external(&state))?;
         r.action = act(policy, obs)?;
         ctx.shared.lock().unwrap().active = true;
     }
     let mut mpc_cmd = [0.0; 2];
-    let step = env
-        .step_with(r.action, obs, |w, cmd| {
-            mpc_cmd = cmd;
-            let u = w.limit_input(cmd[0], cmd[1]);
-            w.advance_external(u, &state)
-        })
-        .map_err(|e| e.to_string())?;
+    let step = env.step_with(r.action, obs, |w, cmd| {
+        mpc_cmd = cmd;
+        let u = w.limit_input(cmd[0], cmd[1]);
+        w.advance_external(u, &state)
+    })?;
     r.steps += 1;
     ctx.shared.lock().unwrap().path = env.reference().to_vec();
     if ctx.cfg.drive.controller == Controller::Mpc {

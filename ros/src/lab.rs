@@ -11,6 +11,7 @@
 //! are announced on `episode_topic`; the outcome is the simulator's.
 
 use crate::config::{CommandKind, RosConfig};
+use crate::error::NodeFailure;
 use crate::msgs::{AckermannDriveStamped, Header, PoseStamped, StringMsg, Twist};
 use crate::node::{Node, Publisher};
 use ogr_sim::world::Outcome;
@@ -111,21 +112,16 @@ pub fn run_lab(
     freeze: Option<Freeze>,
     shutdown: &AtomicBool,
     log: &mut dyn FnMut(&str),
-) -> Result<LabReport, String> {
-    let node = Node::new("/ogr_lab", &cfg.master, &cfg.host).map_err(|e| e.to_string())?;
-    let ego_pub = node
-        .advertise::<PoseStamped>(&cfg.bodies.ego)
-        .map_err(|e| e.to_string())?;
+) -> Result<LabReport, NodeFailure> {
+    let node = Node::new("/ogr_lab", &cfg.master, &cfg.host)?;
+    let ego_pub = node.advertise::<PoseStamped>(&cfg.bodies.ego)?;
     let others: Vec<Publisher<PoseStamped>> = cfg
         .bodies
         .others
         .iter()
         .map(|t| node.advertise(t))
-        .collect::<Result<_, _>>()
-        .map_err(|e| e.to_string())?;
-    let announce = node
-        .advertise::<StringMsg>(&cfg.episode_topic)
-        .map_err(|e| e.to_string())?;
+        .collect::<Result<_, _>>()?;
+    let announce = node.advertise::<StringMsg>(&cfg.episode_topic)?;
     let cmd = Arc::new(Mutex::new(Command {
         twist: Twist::default(),
         at: None,
@@ -147,16 +143,14 @@ pub fn run_lab(
                 set(a.to_twist(wheelbase), at)
             })
         }
-    }
-    .map_err(|e| e.to_string())?;
+    }?;
     let wait_until = Instant::now() + Duration::from_secs(30);
     while announce.subscribers() == 0 || ego_pub.subscribers() == 0 {
         if Instant::now() > wait_until || shutdown.load(Ordering::Relaxed) {
             node.shutdown();
-            return Err(format!(
-                "no drive node subscribed to {} within 30 s",
-                cfg.episode_topic
-            ));
+            return Err(NodeFailure::NoDriveNode {
+                topic: cfg.episode_topic.clone(),
+            });
         }
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -174,7 +168,7 @@ pub fn run_lab(
         if shutdown.load(Ordering::Relaxed) {
             break;
         }
-        env.reset(seed, task, &mut obs).map_err(|e| e.to_string())?;
+        env.reset(seed, task, &mut obs)?;
         let nbodies = bodies(env).len();
         if nbodies - 1 > others.len() {
             log(&format!(
@@ -225,17 +219,15 @@ pub fn run_lab(
             // World steps due by now.
             while t - t_step >= dt {
                 let c = cmd.lock().unwrap().twist;
-                let w = env.world().ok_or("no world")?;
+                let w = env.world().ok_or(NodeFailure::NotReset)?;
                 let (v, wl) = (w.ego.v, w.limits.wheelbase);
                 let v_cmd = c.linear[0] * scale;
                 let accel = (v_cmd - v) / dt;
                 let steer = (wl * c.angular[2] / v.max(0.5)).atan();
-                let step = env
-                    .step_with(Action::CRUISE, &mut obs, |w, _| {
-                        w.step(accel, steer);
-                        Ok(())
-                    })
-                    .map_err(|e| e.to_string())?;
+                let step = env.step_with(Action::CRUISE, &mut obs, |w, _| {
+                    w.step(accel, steer);
+                    Ok(())
+                })?;
                 steps += 1;
                 t_step += dt;
                 state = bodies(env);

@@ -15,6 +15,7 @@
 
 pub mod config;
 pub mod drive;
+pub mod error;
 pub mod lab;
 pub mod msgs;
 pub mod node;

@@ -166,18 +166,65 @@ impl CaseReport {
     }
 }
 
+/// A cases file that cannot be run: every problem names its file and line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CasesError {
+    /// Not TOML of a cases file.
+    #[error("{file}:{line}: {message}")]
+    Syntax {
+        /// The file, as the caller named it.
+        file: String,
+        /// The line the parser points at.
+        line: u32,
+        /// The parser's message.
+        message: String,
+    },
+    /// No `[[case]]` at all (it would pass, testing nothing).
+    #[error(
+        "{file}: no cases in it; write at least one [[case]] with a `name`, `obs` and `expect`"
+    )]
+    Empty {
+        /// The file.
+        file: String,
+    },
+    /// Expectations that are not of a form a case can check (one per line).
+    #[error("{}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("\n"))]
+    Expectations(Vec<ExpectationProblem>),
+}
+
+/// One malformed expectation: its place and what is wrong with it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "{file}:{line}: case `{}`, expect.{}: {why}",
+    escaped(case),
+    escaped(field)
+)]
+pub struct ExpectationProblem {
+    /// The file.
+    pub file: String,
+    /// Its line.
+    pub line: u32,
+    /// The case's name.
+    pub case: String,
+    /// The expected field.
+    pub field: String,
+    /// What is wrong, and the forms an expectation may take.
+    pub why: String,
+}
+
 /// Parses a cases file: every problem names its line, and a malformed expectation its
 /// case and field; a file without a case is an error (it would pass, testing nothing).
-pub fn parse_cases(text: &str, file: &str) -> Result<CaseFile, String> {
+pub fn parse_cases(text: &str, file: &str) -> Result<CaseFile, CasesError> {
     let line = |at: usize| crate::source_text::LineCol::of_offset(text, at).line;
-    let raw: RawFile = toml::from_str(text).map_err(|e| {
-        let at = e.span().map_or(0, |s| line(s.start));
-        format!("{file}:{at}: {}", e.message().trim())
+    let raw: RawFile = toml::from_str(text).map_err(|e| CasesError::Syntax {
+        file: file.to_string(),
+        line: e.span().map_or(0, |s| line(s.start)),
+        message: e.message().trim().to_string(),
     })?;
     if raw.case.is_empty() {
-        return Err(format!(
-            "{file}: no cases in it; write at least one [[case]] with a `name`, `obs` and `expect`"
-        ));
+        return Err(CasesError::Empty {
+            file: file.to_string(),
+        });
     }
     let mut problems = Vec::new();
     let mut cases = Vec::new();
@@ -188,12 +235,13 @@ pub fn parse_cases(text: &str, file: &str) -> Result<CaseFile, String> {
                 Ok(x) => {
                     expect.insert(field, x);
                 }
-                Err(why) => problems.push(format!(
-                    "{file}:{}: case `{}`, expect.{}: {why}",
-                    line(v.span().start),
-                    escaped(&c.name),
-                    escaped(&field)
-                )),
+                Err(why) => problems.push(ExpectationProblem {
+                    file: file.to_string(),
+                    line: line(v.span().start),
+                    case: c.name.clone(),
+                    field,
+                    why,
+                }),
             }
         }
         cases.push(Case {
@@ -206,7 +254,7 @@ pub fn parse_cases(text: &str, file: &str) -> Result<CaseFile, String> {
     if problems.is_empty() {
         Ok(CaseFile { case: cases })
     } else {
-        Err(problems.join("\n"))
+        Err(CasesError::Expectations(problems))
     }
 }
 

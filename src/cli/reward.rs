@@ -271,7 +271,7 @@ fn test_script(ctx: &Context, script: &Path, cases: &Path) -> anyhow::Result<Exi
     };
     let text =
         std::fs::read_to_string(cases).with_context(|| format!("reading {}", cases.display()))?;
-    let file = parse_cases(&text, &cases.display().to_string()).map_err(anyhow::Error::msg)?;
+    let file = parse_cases(&text, &cases.display().to_string())?;
     let reports = run_cases(&mut program, &registry, &file);
     let mut failed = 0;
     for r in &reports {

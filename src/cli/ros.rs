@@ -2,7 +2,7 @@
 //! (ogr-ros), and the lab that plays our scenario as motion capture. docs/DEPLOYMENT.md.
 
 use super::eval::Trained;
-use anyhow::{anyhow, bail};
+use anyhow::{bail, Context as _};
 use clap::{Args, Subcommand};
 use ogr_engine::trial;
 use ogr_ros::config::RosConfig;
@@ -77,7 +77,7 @@ pub fn run(cmd: RosCommand) -> anyhow::Result<ExitCode> {
 }
 
 fn load_config(path: &std::path::Path) -> anyhow::Result<RosConfig> {
-    RosConfig::load(path).map_err(|e| anyhow!("--config {e}"))
+    RosConfig::load(path).context("--config")
 }
 
 fn drive(a: &DriveArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
@@ -97,8 +97,7 @@ fn drive(a: &DriveArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
         dt,
         shutdown,
         &mut log,
-    )
-    .map_err(anyhow::Error::msg)?;
+    )?;
     let mut l = report.latencies.clone();
     l.sort_by(f64::total_cmp);
     let q = |p: f64| {
@@ -189,8 +188,7 @@ fn lab(a: &LabArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
         nearest_only: a.freeze_nearest,
     });
     let mut log = |s: &str| eprintln!("{s}");
-    let report = ogr_ros::lab::run_lab(&cfg, &mut env, dt, &episodes, freeze, shutdown, &mut log)
-        .map_err(anyhow::Error::msg)?;
+    let report = ogr_ros::lab::run_lab(&cfg, &mut env, dt, &episodes, freeze, shutdown, &mut log)?;
     let (sent, dropped) = report.poses;
     println!(
         "{} — {} through ROS ({} poses published, {} dropped)\n",
@@ -220,8 +218,7 @@ fn lab(a: &LabArgs, shutdown: &AtomicBool) -> anyhow::Result<ExitCode> {
                 interval,
                 None,
                 &mut times,
-            )
-            .map_err(anyhow::Error::msg)?;
+            )?;
             same += usize::from(Some(e.outcome) == ros[k]);
             inproc.push(Some(e.outcome));
         }
