@@ -25,6 +25,7 @@ pub use super::inputs::BranchJob;
 use super::worker::{BranchRun, BranchWorker};
 use crate::agent_calls::{self, CallLog};
 use crate::driving_env::StepTimes;
+use crate::executor::{JobRunError, JobRunner};
 use crate::files::{io, read_json, write_json, FileError};
 use crate::memory::{Memory, MemoryError};
 use crate::observer::Observer;
@@ -273,6 +274,24 @@ pub fn prepare(
     std::fs::write(&reg, text.as_bytes()).map_err(|e| io(&reg, e))?;
     parent.save(&dir.join(PARENT_DIR))?;
     Ok(())
+}
+
+/// Runs job directories in this process (the local executor's [`JobRunner`]) with the
+/// run's backend, prompts and progress reports.
+pub struct InProcessJobs<'a> {
+    /// The backend of the curriculum regenerations.
+    pub vlm: &'a dyn Vlm,
+    /// The prompt templates.
+    pub prompts: &'a Prompts,
+    /// Where progress goes.
+    pub observer: &'a dyn Observer,
+}
+
+impl JobRunner for InProcessJobs<'_> {
+    fn run_job(&self, dir: &Path) -> Result<(), JobRunError> {
+        run_job(dir, self.vlm, self.prompts, self.observer)?;
+        Ok(())
+    }
 }
 
 /// Runs the job in `dir` (`ogr branch run DIR`): trains and tests its branch, writes

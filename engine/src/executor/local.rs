@@ -24,7 +24,7 @@ impl Executor for Local {
                 scope.spawn(|| loop {
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     let Some(dir) = jobs.get(i) else { break };
-                    let r = (in_process.run)(dir).map_err(|e| JobFailure {
+                    let r = in_process.run.run_job(dir).map_err(|e| JobFailure {
                         kind: JobFailureKind::Failed,
                         message: e.to_string(),
                     });

@@ -69,13 +69,26 @@ impl std::fmt::Display for JobFailure {
 /// executor only reports it).
 pub type JobRunError = Box<dyn std::error::Error + Send + Sync>;
 
-/// How to run a job in this process: the stage loop's worker, and how many of them
-/// the run allows at once (its `threads`).
+/// Runs one job directory on the calling thread (what `crate::branch::job` provides;
+/// any `Fn(&Path)` does, for tests).
+pub trait JobRunner: Sync {
+    /// Runs the job in `dir` to completion.
+    fn run_job(&self, dir: &Path) -> Result<(), JobRunError>;
+}
+
+impl<F: Fn(&Path) -> Result<(), JobRunError> + Sync> JobRunner for F {
+    fn run_job(&self, dir: &Path) -> Result<(), JobRunError> {
+        self(dir)
+    }
+}
+
+/// How to run a job in this process: the branch job's runner, and how many of them the
+/// run allows at once (its `threads`).
 pub struct InProcess<'a> {
     /// Worker threads the run asks for.
     pub threads: usize,
     /// Runs the job in a directory on the calling thread.
-    pub run: &'a (dyn Fn(&Path) -> Result<(), JobRunError> + Sync),
+    pub run: &'a dyn JobRunner,
 }
 
 /// Runs a stage's branch jobs.

@@ -338,7 +338,7 @@ mod tests {
         });
         let unused = InProcess {
             threads: 1,
-            run: &|_| Ok(()),
+            run: &|_: &Path| Ok(()),
         };
         let r = ray.execute(&[PathBuf::from("/nonexistent/job")], &unused);
         assert_eq!(r.len(), 1);
@@ -399,7 +399,7 @@ mod tests {
         });
         let unused = InProcess {
             threads: 1,
-            run: &|_| Ok(()),
+            run: &|_: &Path| Ok(()),
         };
         let mut r = ray.execute(&[PathBuf::from("/runs/r/jobs/stage1/branch0")], &unused);
         (r.remove(0), submitted.load(Ordering::SeqCst))

@@ -8,7 +8,7 @@ use crate::branch::job::{
     self, BranchJob, BranchOutput, MEMORY_FILE, OUTPUT_FILE, OUT_DIR, POLICY_DIR,
 };
 use crate::branch::{BranchFailure, BranchRun, FailureKind};
-use crate::executor::{InProcess, JobFailure, JobFailureKind, JobRunError};
+use crate::executor::{InProcess, JobFailure, JobFailureKind};
 use crate::files::read_json;
 use ogr_agents::context::Plan;
 use ogr_agents::tasks::Curriculum;
@@ -63,14 +63,14 @@ impl Loop<'_> {
         }
         let paths: Vec<PathBuf> = dirs.iter().map(|(_, d)| d.clone()).collect();
         let opts = self.opts;
-        let worker = |dir: &std::path::Path| {
-            job::run_job(dir, opts.vlm, opts.prompts, opts.observer)
-                .map(|_| ())
-                .map_err(JobRunError::from)
+        let jobs = job::InProcessJobs {
+            vlm: opts.vlm,
+            prompts: opts.prompts,
+            observer: opts.observer,
         };
         let in_process = InProcess {
             threads: self.cfg.worker_threads(),
-            run: &worker,
+            run: &jobs,
         };
         let mut files = t.elapsed();
         let t = Instant::now();
