@@ -22,7 +22,7 @@
 //!    without scored clips has no behaviour and is not chosen by it.
 
 use crate::context::BranchReport;
-use crate::tasks::TaskMetrics;
+use crate::tasks::{Scope, TaskMetrics};
 use ogr_sim::Outcome;
 
 /// How many standard errors a paired merit difference must exceed to count: one-sided
@@ -140,7 +140,7 @@ pub struct Choice {
 /// How the rule sees `b`.
 pub fn standing(b: &BranchReport) -> Standing {
     let measured =
-        TaskMetrics::pooled("the target test", &b.target).unwrap_or_else(|| b.metrics.clone());
+        TaskMetrics::pooled(Scope::Target, &b.target).unwrap_or_else(|| b.metrics.clone());
     Standing {
         branch: b.branch,
         merit: merit(&measured),
@@ -248,12 +248,12 @@ pub fn choose(branches: &[BranchReport]) -> Option<Choice> {
     });
     let chosen = decided.map_or(li, |d| d.0);
     let m = &all[chosen].measured;
+    let on = m.task.in_words();
     let figures = format!(
-        "SR {:.0}%, CR {:.0}%, TOR {:.0}% on {}",
+        "SR {:.0}%, CR {:.0}%, TOR {:.0}% on {on}",
         100.0 * m.success_rate,
         100.0 * m.collision_rate,
         100.0 * m.timeout_rate,
-        m.task
     );
     let noise = if paired {
         "paired by episode on the target test"

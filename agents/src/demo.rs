@@ -6,7 +6,7 @@ use crate::backend::heuristic::core_names;
 use crate::behaviour::{BehaviourSummary, LaneChange};
 use crate::context::*;
 use crate::prompts::{PromptError, Prompts};
-use crate::tasks::{TaskMetrics, TaskWeight};
+use crate::tasks::{Scope, TaskMetrics, TaskWeight};
 use crate::vlm::{Role, Vlm};
 use ogr_sandbox::{Limits, Registry};
 use ogr_sim::scenario::{Density, SpeedMode, TaskMode};
@@ -25,10 +25,18 @@ pub struct DemoRound {
     pub parsed: Result<String, String>,
 }
 
+/// The task of `density` at speed mode `mode`.
+fn speed(density: Density, mode: SpeedMode) -> Scope {
+    Scope::Task(ogr_sim::Task {
+        density,
+        mode: TaskMode::Speed(mode),
+    })
+}
+
 fn sample_metrics() -> Vec<TaskMetrics> {
     vec![
         TaskMetrics {
-            task: "low/mode0".into(),
+            task: speed(Density::Low, SpeedMode::Mode0),
             episodes: 60,
             success_rate: 0.72,
             collision_rate: 0.18,
@@ -37,7 +45,7 @@ fn sample_metrics() -> Vec<TaskMetrics> {
             mean_return: 14.2,
         },
         TaskMetrics {
-            task: "low/mode1".into(),
+            task: speed(Density::Low, SpeedMode::Mode1),
             episodes: 40,
             success_rate: 0.45,
             collision_rate: 0.35,
@@ -242,7 +250,7 @@ pub fn run(
                     .map(|b| BranchReport {
                         branch: b,
                         metrics: TaskMetrics {
-                            task: "low/mode1".into(),
+                            task: speed(Density::Low, SpeedMode::Mode1),
                             episodes: 20,
                             success_rate: 0.5 + 0.1 * b as f64,
                             collision_rate: 0.3 - 0.05 * b as f64 * b as f64,
@@ -250,11 +258,11 @@ pub fn run(
                             off_road_rate: 0.0,
                             mean_return: 10.0
                         },
-                        target: ["high/mode0", "high/mode1", "high/mode2"]
+                        target: SpeedMode::ALL
                             .iter()
                             .enumerate()
-                            .map(|(k, t)| TaskMetrics {
-                                task: (*t).into(),
+                            .map(|(k, &m)| TaskMetrics {
+                                task: speed(Density::High, m),
                                 episodes: 10,
                                 success_rate: 0.6 - 0.2 * k as f64 + 0.1 * b as f64,
                                 collision_rate: 0.3 + 0.1 * k as f64 - 0.05 * b as f64,

@@ -3,6 +3,7 @@
 //! environment draws from), and the success / collision / timeout rates on one task
 //! (what the tests measure and the analysts read).
 
+use ogr_sim::scenario::Density;
 use ogr_sim::Task;
 use serde::{Deserialize, Serialize};
 
@@ -53,11 +54,93 @@ impl Curriculum {
     }
 }
 
+/// What a row of metrics counts: one task, every task of a density, a branch's whole
+/// target test, or nothing yet. Written as its name: `high/mode2`, `high`, `target`,
+/// and the empty string for a branch that played no test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Scope {
+    /// One task.
+    Task(Task),
+    /// Every task of one density (a row of an evaluation table).
+    Density(Density),
+    /// A branch's target test, pooled over its tasks.
+    Target,
+    /// No test was played (a branch that failed before it).
+    #[default]
+    Untested,
+}
+
+impl std::fmt::Display for Scope {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Scope::Task(t) => write!(f, "{t}"),
+            Scope::Density(d) => f.write_str(d.name()),
+            Scope::Target => f.write_str("target"),
+            Scope::Untested => Ok(()),
+        }
+    }
+}
+
+impl std::str::FromStr for Scope {
+    type Err = ogr_sim::SimError;
+
+    /// Reads what [`Scope`]'s `Display` writes.
+    fn from_str(s: &str) -> Result<Scope, ogr_sim::SimError> {
+        if s.is_empty() {
+            return Ok(Scope::Untested);
+        }
+        if s == "target" {
+            return Ok(Scope::Target);
+        }
+        if let Some(d) = Density::ALL.into_iter().find(|d| d.name() == s) {
+            return Ok(Scope::Density(d));
+        }
+        s.parse().map(Scope::Task)
+    }
+}
+
+impl From<Task> for Scope {
+    fn from(t: Task) -> Scope {
+        Scope::Task(t)
+    }
+}
+
+impl Scope {
+    /// How a sentence names it ("… on high/mode2", "… on the target test").
+    pub fn in_words(self) -> String {
+        match self {
+            Scope::Target => "the target test".to_string(),
+            other => other.to_string(),
+        }
+    }
+
+    /// The task, when the row counts one.
+    pub fn task(self) -> Option<Task> {
+        match self {
+            Scope::Task(t) => Some(t),
+            _ => None,
+        }
+    }
+}
+
+impl Serialize for Scope {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for Scope {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Scope, D::Error> {
+        let text = String::deserialize(d)?;
+        text.parse().map_err(serde::de::Error::custom)
+    }
+}
+
 /// Success / collision / timeout rates on one task.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TaskMetrics {
-    /// The task, `density/second`.
-    pub task: String,
+    /// What the row counts (a task, `density/second`, for a test).
+    pub task: Scope,
     /// Episodes counted.
     pub episodes: u32,
     /// Success rate SR in [0, 1].
@@ -75,9 +158,9 @@ pub struct TaskMetrics {
 }
 
 impl TaskMetrics {
-    /// `rows` pooled under the name `task`, each rate weighted by its episodes (a row
-    /// of 0 episodes counts as one); `None` when `rows` is empty.
-    pub fn pooled(task: &str, rows: &[TaskMetrics]) -> Option<TaskMetrics> {
+    /// `rows` pooled as `task`, each rate weighted by its episodes (a row of 0
+    /// episodes counts as one); `None` when `rows` is empty.
+    pub fn pooled(task: Scope, rows: &[TaskMetrics]) -> Option<TaskMetrics> {
         if rows.is_empty() {
             return None;
         }
@@ -86,7 +169,7 @@ impl TaskMetrics {
         let mean =
             |f: fn(&TaskMetrics) -> f64| rows.iter().map(|m| f(m) * weight(m)).sum::<f64>() / n;
         Some(TaskMetrics {
-            task: task.to_string(),
+            task,
             episodes: rows.iter().map(|m| m.episodes).sum(),
             success_rate: mean(|m| m.success_rate),
             collision_rate: mean(|m| m.collision_rate),

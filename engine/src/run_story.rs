@@ -5,7 +5,7 @@
 use crate::memory::Memory;
 use crate::run_dir::RunDir;
 use crate::stage_loop::{self, TrainError};
-use ogr_agents::tasks::TaskMetrics;
+use ogr_agents::tasks::{Scope, TaskMetrics};
 use ogr_agents::Role;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -119,7 +119,7 @@ pub fn tell(dir: &Path) -> Result<String, TrainError> {
                 );
             }
             let target = memory.target_test(run, s, Some(b))?;
-            if let Some(t) = TaskMetrics::pooled("target", &target) {
+            if let Some(t) = TaskMetrics::pooled(Scope::Target, &target) {
                 w!(
                     o,
                     "  target test: SR {:.0}% CR {:.0}% TOR {:.0}% over {} episodes of {} task(s)",

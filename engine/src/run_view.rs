@@ -19,7 +19,7 @@ use crate::seeds::CallItem;
 use ogr_agents::context::*;
 use ogr_agents::parse::Score;
 use ogr_agents::prompts::CONTEXT_TAG;
-use ogr_agents::tasks::{TaskMetrics, TaskWeight};
+use ogr_agents::tasks::{Scope, TaskMetrics, TaskWeight};
 use ogr_agents::Role;
 
 /// A read-only view of one run for building contexts.
@@ -254,7 +254,7 @@ impl<'a> RunView<'a> {
         for &b in branches {
             let (metrics, mean_score) = m.evaluations(self.run, stage, b)?.pop().unwrap_or((
                 TaskMetrics {
-                    task: String::new(),
+                    task: Scope::Untested,
                     episodes: 0,
                     success_rate: 0.0,
                     collision_rate: 0.0,

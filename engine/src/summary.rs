@@ -111,7 +111,7 @@ impl StageSummary {
                     "stage {}: chose branch {} (policy changed) — test on {}: SR {:.0}% CR {:.0}% TOR {:.0}%, {}, score {} ({} failed, {} review request(s), {} fault(s){}, {:.1} s)",
                     self.stage,
                     b.branch,
-                    t.map_or("-", |t| t.task.as_str()),
+                    t.map_or("-".to_string(), |t| t.task.to_string()),
                     100.0 * t.map_or(0.0, |t| t.success_rate),
                     100.0 * t.map_or(0.0, |t| t.collision_rate),
                     100.0 * t.map_or(0.0, |t| t.timeout_rate),
@@ -208,7 +208,7 @@ mod tests {
 
     fn metrics(task: &str, sr: f64, cr: f64) -> TaskMetrics {
         TaskMetrics {
-            task: task.into(),
+            task: task.parse().unwrap(),
             episodes: 10,
             success_rate: sr,
             collision_rate: cr,
@@ -226,7 +226,7 @@ mod tests {
             note: String::new(),
             branches: vec![BranchSummary {
                 branch: 1,
-                test: Some(metrics("high/2", 0.5, 0.25)),
+                test: Some(metrics("high/mode2", 0.5, 0.25)),
                 target: Some(metrics("target", 0.4, 0.3)),
                 mean_score: Some(7.5),
                 failure: None,
@@ -243,7 +243,7 @@ mod tests {
     fn the_stage_line_tells_the_target_test_and_that_the_policy_changed() {
         let line = summary().line();
         assert!(
-            line.starts_with("stage 2: chose branch 1 (policy changed) — test on high/2: SR 50% CR 25% TOR 25%, target test SR 40% CR 30%, score 7.5"),
+            line.starts_with("stage 2: chose branch 1 (policy changed) — test on high/mode2: SR 50% CR 25% TOR 25%, target test SR 40% CR 30%, score 7.5"),
             "{line}"
         );
         assert!(!line.contains("agent call"), "{line}");

@@ -14,7 +14,7 @@ use crate::behaviour_summary::BehaviourRecorder;
 use crate::bridge::Simulation;
 use crate::train_config::Target;
 use ogr_agents::context::ClipInfo;
-use ogr_agents::tasks::TaskMetrics;
+use ogr_agents::tasks::{Scope, TaskMetrics};
 use ogr_policy::{ActMode, Learner, PolicyError};
 use ogr_sandbox::{EvalError, Frame, FrameBuilder, Registry, RewardProgram};
 use ogr_sim::env::lane_keeping_driver;
@@ -322,11 +322,11 @@ pub fn outcome_letters(episodes: &[TrialEpisode]) -> String {
 
 /// SR / CR / TOR of `episodes` under the name `task` (off-road counts as a collision in
 /// CR, as in the paper, and is also reported on its own).
-pub fn metrics(task: &str, episodes: &[TrialEpisode]) -> TaskMetrics {
+pub fn metrics(task: Scope, episodes: &[TrialEpisode]) -> TaskMetrics {
     let n = episodes.len().max(1) as f64;
     let count = |o: Outcome| episodes.iter().filter(|e| e.outcome == o).count() as f64;
     TaskMetrics {
-        task: task.to_string(),
+        task,
         episodes: episodes.len() as u32,
         success_rate: count(Outcome::Success) / n,
         collision_rate: (count(Outcome::Collision) + count(Outcome::OffRoad)) / n,
@@ -382,7 +382,7 @@ pub fn target_test(
             .iter()
             .zip(&played)
             .filter(|(_, eps)| !eps.is_empty())
-            .map(|(t, eps)| metrics(&t.to_string(), eps))
+            .map(|(t, eps)| metrics(Scope::Task(*t), eps))
             .collect(),
         episodes: all,
     })
@@ -507,7 +507,7 @@ pub fn evaluate(
             density: d,
         };
         let played = deal.play(driver, sim, decision_interval, &mut times)?;
-        rows.push(metrics(d.name(), &played));
+        rows.push(metrics(Scope::Density(d), &played));
     }
     Ok(EvalTable {
         target: target.name(),
@@ -537,7 +537,7 @@ pub fn evaluate_task(
     let played = deal.play(driver, sim, decision_interval, &mut times)?;
     Ok(EvalTable {
         target: target.name(),
-        rows: vec![metrics(&task.to_string(), &played)],
+        rows: vec![metrics(Scope::Task(task), &played)],
         times,
     })
 }

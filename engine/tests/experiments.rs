@@ -266,7 +266,7 @@ fn the_lane_keeping_rule_is_a_deterministic_reference_driver() {
     let rows = played.rows.clone();
     assert_eq!(rows.len(), 2);
     assert_eq!(
-        (rows[0].task.as_str(), rows[0].episodes),
+        (rows[0].task.to_string().as_str(), rows[0].episodes),
         ("empty/mode0", 2)
     );
     assert_eq!(rows[0].success_rate, 1.0, "{rows:?}");

@@ -6,7 +6,7 @@ use ogr_agents::backend::{Heuristic, OpenAi, OpenAiConfig};
 use ogr_agents::glue::RegistrySource;
 use ogr_agents::loopback::{read_request, write_response};
 use ogr_agents::prompts::Prompts;
-use ogr_agents::tasks::TaskMetrics;
+use ogr_agents::tasks::{Scope, TaskMetrics};
 use ogr_agents::{Role, Vlm, VlmError, VlmRequest, VlmResponse};
 use ogr_engine::branch::FailureKind;
 use ogr_engine::memory::Memory;
@@ -144,7 +144,7 @@ fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
             assert_eq!(evals[0].0.episodes, cfg.test_episodes);
             // The target test: the episodes dealt in turn over the tasks, densities first.
             let target = memory.target_test(run, s, Some(b)).unwrap();
-            let tasks: Vec<&str> = target.iter().map(|t| t.task.as_str()).collect();
+            let tasks: Vec<String> = target.iter().map(|t| t.task.to_string()).collect();
             assert_eq!(
                 tasks,
                 ["empty/mode0", "low/mode0", "medium/mode0", "high/mode0"]
@@ -156,7 +156,7 @@ fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
             // Its outcomes, one per episode, agree with the rates.
             let letters = memory.target_outcomes(run, s, Some(b)).unwrap();
             assert_eq!(letters.len() as u32, cfg.target_test_episodes);
-            let pooled = TaskMetrics::pooled("target", &target).unwrap();
+            let pooled = TaskMetrics::pooled(Scope::Target, &target).unwrap();
             let successes = letters.chars().filter(|&c| c == 'S').count() as f64;
             assert!((successes / letters.len() as f64 - pooled.success_rate).abs() < 1e-9);
             let clips = memory.clips(run, s, b).unwrap();
@@ -193,7 +193,7 @@ fn a_tiny_run_fills_the_memory_and_the_run_directory_and_is_deterministic() {
     // same target-test episodes beyond their sampling error, and nothing of the stage
     // was chosen.
     let pooled = |s: u32, b: Option<u32>| {
-        TaskMetrics::pooled("target", &memory.target_test(run, s, b).unwrap()).unwrap()
+        TaskMetrics::pooled(Scope::Target, &memory.target_test(run, s, b).unwrap()).unwrap()
     };
     for (st, summary) in memory.stage_statuses(run).unwrap().iter().zip(&out.stages) {
         assert!(st.completed.is_some());

@@ -63,7 +63,7 @@ fn cuts_come_in_the_stated_order_and_each_one_shrinks_the_context() {
                 reward_objective: String::new(),
                 curriculum_objective: String::new(),
                 curriculum: vec![],
-                metrics: vec![metrics("overtaking/low/normal", 0.5, 0.2, 0.3)],
+                metrics: vec![metrics("low/mode1", 0.5, 0.2, 0.3)],
                 mean_score: None,
             })
             .collect(),

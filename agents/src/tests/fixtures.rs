@@ -20,7 +20,7 @@ pub fn scenario(s: Scenario) -> ScenarioInfo {
 
 pub fn metrics(task: &str, sr: f64, cr: f64, tor: f64) -> TaskMetrics {
     TaskMetrics {
-        task: task.into(),
+        task: task.parse().unwrap(),
         episodes: 50,
         success_rate: sr,
         collision_rate: cr,

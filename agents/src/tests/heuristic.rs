@@ -67,9 +67,12 @@ fn every_generated_reward_compiles_against_the_shipped_registry() {
                     if s == Scenario::Intersection {
                         x.task = x
                             .task
+                            .to_string()
                             .replace("mode0", "left")
                             .replace("mode1", "straight")
-                            .replace("mode2", "right");
+                            .replace("mode2", "right")
+                            .parse()
+                            .unwrap();
                     }
                     x
                 })

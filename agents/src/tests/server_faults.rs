@@ -85,7 +85,7 @@ fn answers_as_tool_calls_parse_like_content_answers() {
     let prompts = Prompts::embedded();
     let ctx = reward_analyst(
         Scenario::Overtaking,
-        vec![metrics("overtaking/low/normal", 0.4, 0.3, 0.3)],
+        vec![metrics("low/mode1", 0.4, 0.3, 0.3)],
     );
     let direct = Agents::new(&Heuristic, &prompts);
     let want = direct.analyse_reward(&ctx, Call::text(2, 0, 5)).unwrap();

@@ -104,7 +104,7 @@ fn every_reply_shape_gives_the_answer_the_model_wrote() {
     let prompts = Prompts::embedded();
     let ctx = reward_analyst(
         Scenario::Overtaking,
-        vec![metrics("overtaking/low/normal", 0.4, 0.3, 0.3)],
+        vec![metrics("low/mode1", 0.4, 0.3, 0.3)],
     );
     let direct = Agents::new(&Heuristic, &prompts)
         .analyse_reward(&ctx, Call::text(2, 0, 5))

@@ -35,7 +35,7 @@ use crate::trial::TrialEpisode;
 use ogr_agents::context::ClipInfo;
 use ogr_agents::glue::{RegistryLoadError, RegistrySource};
 use ogr_agents::prompts::Prompts;
-use ogr_agents::tasks::TaskMetrics;
+use ogr_agents::tasks::{Scope, TaskMetrics};
 use ogr_agents::Vlm;
 use ogr_policy::{Learner, PolicyError};
 use ogr_sim::Outcome;
@@ -120,7 +120,7 @@ pub struct BranchOutput {
     /// The in-training test.
     pub test: Vec<EpisodeRecord>,
     /// The task it was tested on.
-    pub test_task: String,
+    pub test_task: Scope,
     /// The test's mean return under the branch's reward.
     #[serde(default)]
     pub test_return: f64,
@@ -184,7 +184,7 @@ impl BranchOutput {
             trained: r.policy.is_some(),
             episodes: r.episodes,
             test: r.test.iter().map(EpisodeRecord::of).collect(),
-            test_task: r.test_task.clone(),
+            test_task: r.test_task,
             test_return: r.test_return,
             target_test: r.target_test.clone(),
             target_episodes: r.target_episodes.iter().map(EpisodeRecord::of).collect(),

@@ -22,7 +22,7 @@ use crate::trial::{
 };
 use ogr_agents::agents::Agents;
 use ogr_agents::context::{CurriculumAnalystContext, CurriculumGeneratorContext, ScenarioInfo};
-use ogr_agents::tasks::{Curriculum, TaskMetrics, TaskWeight};
+use ogr_agents::tasks::{Curriculum, Scope, TaskMetrics, TaskWeight};
 use ogr_policy::{Learner, PolicyError, VecEnv};
 use ogr_sandbox::{EvalError, PrepareError, Registry, RewardProgram};
 use ogr_sim::render::ClipRecorder;
@@ -107,7 +107,7 @@ pub struct BranchRun {
     /// The in-training test: greedy episodes on its curriculum's hardest task.
     pub test: Vec<TrialEpisode>,
     /// That task.
-    pub test_task: String,
+    pub test_task: Scope,
     /// The in-training test's mean return under the branch's reward (over the
     /// episodes on which the reward could be evaluated; 0 when none could).
     pub test_return: f64,
@@ -140,7 +140,7 @@ impl BranchRun {
             failure,
             episodes: 0,
             test: Vec::new(),
-            test_task: String::new(),
+            test_task: Scope::Untested,
             test_return: 0.0,
             target_test: Vec::new(),
             target_episodes: Vec::new(),
@@ -312,7 +312,7 @@ impl<'a> BranchWorker<'a> {
             .hardest()
             .or_else(|| self.target.tasks().first().copied())
             .ok_or(BranchError::NoTask)?;
-        out.test_task = task.to_string();
+        out.test_task = Scope::Task(task);
         let mut sim = self.sim()?;
         let mut times = DecisionTimes::default();
         let mut scorer = TrialReward::new(

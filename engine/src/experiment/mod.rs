@@ -111,7 +111,7 @@ pub fn row(label: &str, tables: &[EvalTable]) -> Row {
         label: label.to_string(),
         densities: tables
             .first()
-            .map(|t| t.rows.iter().map(|m| m.task.clone()).collect())
+            .map(|t| t.rows.iter().map(|m| m.task.to_string()).collect())
             .unwrap_or_default(),
         cells,
     }

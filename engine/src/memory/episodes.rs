@@ -2,12 +2,12 @@
 //! per-component reward sums, and what the analysts read of them (metrics per task,
 //! component trajectories).
 
-use super::{Memory, MemoryError, RunId};
+use super::{scope_at, Memory, MemoryError, RunId};
 use ogr_agents::context::ComponentTrajectory;
-use ogr_agents::tasks::TaskMetrics;
+use ogr_agents::tasks::{Scope, TaskMetrics};
 use ogr_sim::Outcome;
 use rusqlite::params;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 /// One training episode's summary.
 #[derive(Debug, Clone, PartialEq)]
@@ -108,24 +108,24 @@ impl Memory {
             params![run.0, stage, branch, last_n.map_or(-1, i64::from)],
             |r| {
                 Ok((
-                    r.get::<_, String>(0)?,
+                    scope_at(r, 0)?,
                     r.get::<_, String>(1)?,
                     r.get::<_, f64>(2)?,
                 ))
             },
         )?;
-        let mut order: Vec<String> = Vec::new();
-        let mut tallies: BTreeMap<String, Tally> = BTreeMap::new();
+        let mut order: Vec<Scope> = Vec::new();
+        let mut tallies: HashMap<Scope, Tally> = HashMap::new();
         for (task, outcome, ret) in rows {
             if !tallies.contains_key(&task) {
-                order.push(task.clone());
+                order.push(task);
             }
             tallies
                 .entry(task)
                 .or_default()
                 .add(Outcome::from_name(&outcome), ret);
         }
-        Ok(order.into_iter().map(|t| tallies[&t].metrics(&t)).collect())
+        Ok(order.into_iter().map(|t| tallies[&t].metrics(t)).collect())
     }
 
     /// Per-component mean, min and max of the per-episode sums over a branch's last
@@ -212,10 +212,10 @@ impl Tally {
     }
 
     /// The rates of `task` (training's: a collision is a collision, off-road apart).
-    fn metrics(&self, task: &str) -> TaskMetrics {
+    fn metrics(&self, task: Scope) -> TaskMetrics {
         let n = f64::from(self.episodes);
         TaskMetrics {
-            task: task.to_string(),
+            task,
             episodes: self.episodes,
             success_rate: f64::from(self.success) / n,
             collision_rate: f64::from(self.collision) / n,

@@ -3,9 +3,9 @@
 //! per target task, of a branch or of the policy a stage started from), and the
 //! `final_evaluations` a finished run ends with.
 
-use super::{Memory, MemoryError, RunId};
+use super::{scope_at, Memory, MemoryError, RunId};
 use crate::trial::{outcome_letters, TrialEpisode};
-use ogr_agents::tasks::TaskMetrics;
+use ogr_agents::tasks::{Scope, TaskMetrics};
 use rusqlite::types::ToSql;
 use rusqlite::{params, params_from_iter, Row};
 
@@ -16,7 +16,7 @@ const METRICS: &str = "task, episodes, success_rate, collision_rate, timeout_rat
 /// target test and a final evaluation do not record returns).
 fn metrics_of(r: &Row<'_>) -> rusqlite::Result<TaskMetrics> {
     Ok(TaskMetrics {
-        task: r.get(0)?,
+        task: scope_at(r, 0)?,
         episodes: r.get(1)?,
         success_rate: r.get(2)?,
         collision_rate: r.get(3)?,
@@ -31,13 +31,14 @@ fn metric_values<'a>(
     run: &'a i64,
     stage: &'a u32,
     branch: &'a dyn ToSql,
+    task: &'a String,
     m: &'a TaskMetrics,
 ) -> Vec<&'a dyn ToSql> {
     vec![
         run,
         stage,
         branch,
-        &m.task,
+        task,
         &m.episodes,
         &m.success_rate,
         &m.collision_rate,
@@ -56,13 +57,14 @@ impl Memory {
         m: &TaskMetrics,
         mean_score: Option<f64>,
     ) -> Result<(), MemoryError> {
+        let task = m.task.to_string();
         self.execute(
             &format!(
                 "INSERT INTO evaluations (run_id, stage, branch, {METRICS}, mean_return, mean_score)
                  VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11)"
             ),
             params_from_iter(
-                metric_values(&run.0, &stage, &branch, m)
+                metric_values(&run.0, &stage, &branch, &task, m)
                     .into_iter()
                     .chain([&m.mean_return as &dyn ToSql, &mean_score]),
             ),
@@ -108,17 +110,18 @@ impl Memory {
         for m in rows {
             let of_task: Vec<TrialEpisode> = episodes
                 .iter()
-                .filter(|e| e.task.to_string() == m.task)
+                .filter(|e| Scope::Task(e.task) == m.task)
                 .cloned()
                 .collect();
             let outcomes = (!episodes.is_empty()).then(|| outcome_letters(&of_task));
+            let task = m.task.to_string();
             tx.execute(
                 &format!(
                     "INSERT INTO target_tests (run_id, stage, branch, {METRICS}, outcomes)
                      VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"
                 ),
                 params_from_iter(
-                    metric_values(&run.0, &stage, &branch, m)
+                    metric_values(&run.0, &stage, &branch, &task, m)
                         .into_iter()
                         .chain([&outcomes as &dyn ToSql]),
                 ),
@@ -193,7 +196,7 @@ impl Memory {
                         run.0,
                         policy,
                         checkpoint,
-                        m.task,
+                        m.task.to_string(),
                         m.episodes,
                         m.success_rate,
                         m.collision_rate,
@@ -222,7 +225,7 @@ impl Memory {
                 Ok((
                     r.get(0)?,
                     TaskMetrics {
-                        task: r.get(1)?,
+                        task: scope_at(r, 1)?,
                         episodes: r.get(2)?,
                         success_rate: r.get(3)?,
                         collision_rate: r.get(4)?,

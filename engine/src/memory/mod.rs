@@ -13,6 +13,7 @@
 //! back the half-done transaction, so an episode is either there with all of its
 //! component sums or not there at all.
 
+use ogr_agents::tasks::Scope;
 use rusqlite::types::FromSql;
 use rusqlite::{params, Connection, OptionalExtension, Params, Row, TransactionBehavior};
 use serde::de::DeserializeOwned;
@@ -98,6 +99,16 @@ impl std::fmt::Debug for Memory {
             .field("path", &self.path)
             .finish_non_exhaustive()
     }
+}
+
+/// Column `i` of `r` read as a [`Scope`] (what a metrics row counts), written as its
+/// name.
+fn scope_at(r: &Row<'_>, i: usize) -> rusqlite::Result<Scope> {
+    r.get::<_, String>(i)?
+        .parse()
+        .map_err(|e: ogr_sim::SimError| {
+            rusqlite::Error::FromSqlConversionFailure(i, rusqlite::types::Type::Text, Box::new(e))
+        })
 }
 
 fn now() -> String {

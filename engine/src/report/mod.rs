@@ -15,7 +15,7 @@ use crate::run_dir::RunDir;
 use crate::train_config::TrainConfig;
 use crate::trial::EvalTable;
 use figures::{StageBranches, StagePoint};
-use ogr_agents::tasks::TaskMetrics;
+use ogr_agents::tasks::{Scope, TaskMetrics};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -61,7 +61,7 @@ fn stage_point(
     chosen: Option<u32>,
 ) -> Result<Option<StagePoint>, MemoryError> {
     let rows = memory.target_test(run, stage, chosen)?;
-    let Some(m) = TaskMetrics::pooled("target", &rows) else {
+    let Some(m) = TaskMetrics::pooled(Scope::Target, &rows) else {
         return Ok(None);
     };
     let components = match chosen {
@@ -199,7 +199,7 @@ fn render(
             }
             let (m, score) = evals.last().cloned().unzip();
             let target =
-                TaskMetrics::pooled("target", &memory.target_test(run, st.stage, Some(b))?);
+                TaskMetrics::pooled(Scope::Target, &memory.target_test(run, st.stage, Some(b))?);
             let rate = |m: &Option<TaskMetrics>, f: fn(&TaskMetrics) -> f64| {
                 m.as_ref()
                     .map_or("-".into(), |m| format!("{:.0}", 100.0 * f(m)))
@@ -213,7 +213,7 @@ fn render(
                 md,
                 "| {b} | {} | {} | {} | {} | {} | {} | {} | {} | {episodes} | {status} |",
                 components.join(", "),
-                m.as_ref().map_or("-".into(), |m| m.task.clone()),
+                m.as_ref().map_or("-".into(), |m| m.task.to_string()),
                 rate(&m, |m| m.success_rate),
                 rate(&m, |m| m.collision_rate),
                 rate(&m, |m| m.timeout_rate),
@@ -298,7 +298,7 @@ mod tests {
 
     fn metrics(sr: f64) -> TaskMetrics {
         TaskMetrics {
-            task: "high/mode1".into(),
+            task: "high/mode1".parse().unwrap(),
             episodes: 20,
             success_rate: sr,
             collision_rate: 1.0 - sr,

@@ -13,7 +13,7 @@ use crate::trial::{self, DecisionTimes};
 use ogr_agents::branch_choice;
 use ogr_agents::context::ScorerContext;
 use ogr_agents::parse::Reflection;
-use ogr_agents::tasks::TaskMetrics;
+use ogr_agents::tasks::{Scope, TaskMetrics};
 use ogr_policy::Learner;
 use std::time::Instant;
 
@@ -58,7 +58,7 @@ impl Loop<'_> {
             if let (None, Some(policy)) = (&r.failure, &r.policy) {
                 let metrics = TaskMetrics {
                     mean_return: r.test_return,
-                    ..trial::metrics(&r.test_task, &r.test)
+                    ..trial::metrics(r.test_task, &r.test)
                 };
                 let mean_score = self.score_clips(s, r)?;
                 self.memory
@@ -84,7 +84,7 @@ impl Loop<'_> {
                     )?;
                 }
                 summary.test = Some(metrics);
-                summary.target = TaskMetrics::pooled("target", &r.target_test);
+                summary.target = TaskMetrics::pooled(Scope::Target, &r.target_test);
                 summary.mean_score = mean_score;
             }
             self.opts
@@ -266,7 +266,7 @@ impl Loop<'_> {
         self.phases().testing += t.elapsed();
         self.memory
             .record_target_test(self.run, s, None, &played.rows, &played.episodes)?;
-        let Some(parent) = TaskMetrics::pooled("target", &played.rows) else {
+        let Some(parent) = TaskMetrics::pooled(Scope::Target, &played.rows) else {
             return Ok(None);
         };
         let paired = trial::paired_merit(&played.episodes, pick_episodes);

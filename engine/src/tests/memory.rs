@@ -118,7 +118,7 @@ fn writes_survive_reopening_and_feed_the_context_queries() {
     assert_eq!(metrics.len(), 2);
     assert_eq!(
         (
-            metrics[0].task.as_str(),
+            metrics[0].task.to_string().as_str(),
             metrics[0].episodes,
             metrics[0].success_rate
         ),
@@ -251,7 +251,7 @@ fn target_tests_round_trip_feed_the_history_and_are_discarded_with_their_stage()
     let m = Memory::open(&path).unwrap();
     let run = m.start_run("r", "overtaking", 7, "{}").unwrap();
     let row = |task: &str, sr: f64, cr: f64| ogr_agents::tasks::TaskMetrics {
-        task: task.into(),
+        task: task.parse().unwrap(),
         episodes: 10,
         success_rate: sr,
         collision_rate: cr,
@@ -295,7 +295,11 @@ fn target_tests_round_trip_feed_the_history_and_are_discarded_with_their_stage()
     m.record_choice(run, 1, 0).unwrap();
     m.complete_stage(run, 1).unwrap();
     let history = m.stage_history(run).unwrap();
-    let tasks: Vec<&str> = history[0].metrics.iter().map(|t| t.task.as_str()).collect();
+    let tasks: Vec<String> = history[0]
+        .metrics
+        .iter()
+        .map(|t| t.task.to_string())
+        .collect();
     assert_eq!(tasks, ["low/mode0", "high/mode0", "high/mode2"]);
     // Resuming after stage 1 forgets stage 2's target tests only.
     m.discard_stages_after(run, 1).unwrap();
@@ -427,7 +431,7 @@ fn a_final_evaluation_round_trips_replaces_an_earlier_one_and_reaches_an_old_fil
     let run = m.start_run("r", "overtaking", 7, "{}").unwrap();
     assert_eq!(m.final_evaluation(run, "final").unwrap(), None);
     let row = |density: &str, sr: f64| ogr_agents::tasks::TaskMetrics {
-        task: density.into(),
+        task: density.parse().unwrap(),
         episodes: 40,
         success_rate: sr,
         collision_rate: 1.0 - sr,

@@ -211,7 +211,7 @@ fn a_stage_that_kept_its_policy_hands_its_attempt_to_the_next_plan() {
             .collect(),
     };
     let mastered = |task: &str| ogr_agents::tasks::TaskMetrics {
-        task: task.into(),
+        task: task.parse().unwrap(),
         episodes: 20,
         success_rate: 0.95,
         collision_rate: 0.05,

@@ -29,7 +29,7 @@ pub(super) fn reading(metrics: &[TaskMetrics], curriculum: &[TaskWeight]) -> Rea
     let (sr, cr, _, _) = rates(metrics);
     let hard_sr = metrics
         .iter()
-        .find(|m| m.task == hardest)
+        .find(|m| m.task.to_string() == hardest)
         .map_or(sr, |m| m.success_rate);
     let own = if hard_sr >= 0.8 && cr < 0.15 {
         Verdict::Advance
@@ -142,7 +142,7 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
     let mut worst: Vec<&TaskMetrics> = ctx.metrics.iter().collect();
     worst.sort_by(|a, b| a.success_rate.total_cmp(&b.success_rate));
     let focus: Vec<String> = match verdict {
-        Verdict::Hold => worst.iter().take(2).map(|m| m.task.clone()).collect(),
+        Verdict::Hold => worst.iter().take(2).map(|m| m.task.to_string()).collect(),
         Verdict::Advance | Verdict::Retreat => {
             let current = level(&hardest).unwrap_or(0) as i64;
             let target = if verdict == Verdict::Advance {

@@ -29,10 +29,10 @@ fn weakest_target_task(ctx: &CurriculumGeneratorContext, main: &[String]) -> Opt
     }
     ctx.target
         .iter()
-        .filter(|m| density(&m.task) == Some(densest) && m.success_rate < 0.8)
-        .filter(|m| !main.contains(&m.task))
+        .filter(|m| density(&m.task.to_string()) == Some(densest) && m.success_rate < 0.8)
+        .filter(|m| !main.contains(&m.task.to_string()))
         .min_by(|a, b| a.success_rate.total_cmp(&b.success_rate))
-        .map(|m| m.task.clone())
+        .map(|m| m.task.to_string())
 }
 
 pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Helper<'_>) -> String {

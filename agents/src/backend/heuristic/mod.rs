@@ -22,7 +22,7 @@ pub use terms::{core_names, Term, Variant, TERMS};
 use crate::context::Verdict;
 use crate::parse::code_blocks;
 use crate::prompts::{CONTEXT_TAG, REPAIR_TAG};
-use crate::tasks::TaskMetrics;
+use crate::tasks::{Scope, TaskMetrics};
 use crate::vlm::{Role, Speaker, Usage, Vlm, VlmError, VlmRequest, VlmResponse};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -164,7 +164,7 @@ fn context<T: DeserializeOwned>(req: &VlmRequest) -> Result<T, VlmError> {
 
 /// Episode-weighted SR, CR, TOR, off-road rate over `metrics` (zeros when empty).
 fn rates(metrics: &[TaskMetrics]) -> (f64, f64, f64, f64) {
-    TaskMetrics::pooled("", metrics).map_or((0.0, 0.0, 0.0, 0.0), |m| {
+    TaskMetrics::pooled(Scope::Untested, metrics).map_or((0.0, 0.0, 0.0, 0.0), |m| {
         (
             m.success_rate,
             m.collision_rate,

@@ -42,7 +42,7 @@
 use super::{json_block, level, pct, rates, task_level};
 use crate::behaviour::CollisionCause;
 use crate::context::{ClipInfo, OrchestratorContext, Plan, TermChange, Verdict};
-use crate::tasks::TaskMetrics;
+use crate::tasks::{Scope, TaskMetrics};
 use std::fmt::Write as _;
 
 /// Success rate on the curriculum's own tasks above which the curriculum advances.
@@ -95,8 +95,9 @@ fn top_tasks(rows: &[TaskMetrics], n: usize, key: impl Fn(&TaskMetrics) -> f64) 
     sorted.sort_by(|a, b| key(b).total_cmp(&key(a)));
     let mut out: Vec<String> = Vec::new();
     for m in sorted {
-        if out.len() < n && !out.contains(&m.task) {
-            out.push(m.task.clone());
+        let name = m.task.to_string();
+        if out.len() < n && !out.contains(&name) {
+            out.push(name);
         }
     }
     out
@@ -281,7 +282,10 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
         }
         let focus: Vec<String> = top_tasks(rows, 2, |m| -m.success_rate)
             .into_iter()
-            .filter(|t| rows.iter().any(|m| &m.task == t && m.success_rate < 0.9))
+            .filter(|t| {
+                rows.iter()
+                    .any(|m| m.task.to_string() == *t && m.success_rate < 0.9)
+            })
             .collect();
         (
             format!(
@@ -371,7 +375,11 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
     // where the failures are).
     let own: Vec<TaskMetrics> = rows
         .iter()
-        .filter(|m| last.curriculum.iter().any(|w| w.task.to_string() == m.task))
+        .filter(|m| {
+            last.curriculum
+                .iter()
+                .any(|w| Scope::Task(w.task) == m.task)
+        })
         .cloned()
         .collect();
     let pace = match pace {

@@ -24,7 +24,7 @@ pub(super) fn reflect(ctx: &ReflectorContext) -> String {
             pct(m.success_rate),
             pct(m.collision_rate),
             pct(m.timeout_rate),
-            m.task,
+            m.task.in_words(),
             s.score.map_or("none".into(), |x| format!("{x:.1}")),
             conduct.map_or("none".into(), |(x, n)| format!("{x:+.1} over {n} clip(s)"))
         );
