@@ -219,7 +219,7 @@ fn table1_and_evolution_run_every_method_as_defined() {
                     m.timeout_rate,
                     m.off_road_rate,
                 ];
-                (m.task.clone(), m.episodes, r)
+                (m.task, m.episodes, r)
             })
             .collect()
     };

@@ -31,7 +31,7 @@ fn metric_values<'a>(
     run: &'a i64,
     stage: &'a u32,
     branch: &'a dyn ToSql,
-    task: &'a String,
+    task: &'a dyn ToSql,
     m: &'a TaskMetrics,
 ) -> Vec<&'a dyn ToSql> {
     vec![
