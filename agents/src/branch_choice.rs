@@ -157,7 +157,7 @@ pub fn standing(b: &BranchReport) -> Standing {
 pub fn behaviour(branches: &[BranchReport]) -> (Vec<Option<(f64, usize)>>, f64) {
     let all: Vec<&crate::context::ClipScore> =
         branches.iter().flat_map(|b| &b.clip_scores).collect();
-    let outcome_mean = |o: &str| {
+    let outcome_mean = |o: Outcome| {
         let same: Vec<f64> = all
             .iter()
             .filter(|c| c.outcome == o)
@@ -170,7 +170,7 @@ pub fn behaviour(branches: &[BranchReport]) -> (Vec<Option<(f64, usize)>>, f64) 
         .map(|b| {
             b.clip_scores
                 .iter()
-                .map(|c| c.score - outcome_mean(&c.outcome))
+                .map(|c| c.score - outcome_mean(c.outcome))
                 .collect()
         })
         .collect();

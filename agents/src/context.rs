@@ -6,7 +6,7 @@
 use crate::behaviour::BehaviourSummary;
 use crate::tasks::{TaskMetrics, TaskWeight};
 use ogr_sandbox::Registry;
-use ogr_sim::{Scenario, Task};
+use ogr_sim::{Outcome, Scenario, Task};
 use serde::{Deserialize, Serialize};
 
 /// The scenario as the agents see it: its task text and the two-level task set.
@@ -262,10 +262,13 @@ pub struct CurriculumGeneratorContext {
 pub struct ClipInfo {
     /// Branch tested.
     pub branch: u32,
-    /// Task tested.
-    pub task: String,
-    /// "success", "collision", "off_road" or "timeout".
-    pub outcome: String,
+    /// Task tested (written by name).
+    #[serde(with = "crate::tasks::task_name")]
+    pub task: Task,
+    /// How the episode ended (written by name: `success`, `collision`, `off_road`,
+    /// `timeout`).
+    #[serde(with = "crate::tasks::outcome_name")]
+    pub outcome: Outcome,
     /// Episode length in steps.
     pub steps: u32,
     /// Mean speed over the limit (speed ratio).
@@ -328,8 +331,9 @@ pub struct BranchReport {
 /// One scored clip as the reflection weighs it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ClipScore {
-    /// How the clip's episode ended (`ogr_sim::Outcome::name`).
-    pub outcome: String,
+    /// How the clip's episode ended (written by name).
+    #[serde(with = "crate::tasks::outcome_name")]
+    pub outcome: Outcome,
     /// The scoring agent's behaviour score, 0–10.
     pub score: f64,
 }

@@ -10,7 +10,7 @@ use crate::tasks::{Scope, TaskMetrics, TaskWeight};
 use crate::vlm::{Role, Vlm};
 use ogr_sandbox::{Limits, Registry};
 use ogr_sim::scenario::{Density, SpeedMode, TaskMode};
-use ogr_sim::{Scenario, Task};
+use ogr_sim::{Outcome, Scenario, Task};
 
 /// What a demo round produced.
 #[derive(Debug, Clone)]
@@ -289,11 +289,11 @@ pub fn run(
                             .collect(),
                         clip_scores: vec![
                             ClipScore {
-                                outcome: "collision".into(),
+                                outcome: Outcome::Collision,
                                 score: 1.0 + 0.5 * b as f64
                             },
                             ClipScore {
-                                outcome: "success".into(),
+                                outcome: Outcome::Success,
                                 score: 7.0 + 0.5 * b as f64
                             },
                         ],
@@ -327,8 +327,11 @@ fn sample_plan() -> Plan {
 fn sample_clip() -> ClipInfo {
     ClipInfo {
         branch: 0,
-        task: "low/mode1".into(),
-        outcome: "success".into(),
+        task: Task {
+            density: Density::Low,
+            mode: TaskMode::Speed(SpeedMode::Mode1),
+        },
+        outcome: Outcome::Success,
         steps: 412,
         mean_speed_ratio: 0.83,
         min_ttc: 1.2,

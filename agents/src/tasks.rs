@@ -182,16 +182,40 @@ impl TaskMetrics {
 
 /// A [`Task`] as its name in JSON: what a model writes and reads, and what the memory
 /// keeps.
-mod task_name {
+pub(crate) mod task_name {
     use ogr_sim::Task;
     use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
 
+    /// Writes the task's name.
     pub fn serialize<S: Serializer>(task: &Task, s: S) -> Result<S::Ok, S::Error> {
         s.collect_str(task)
     }
 
+    /// Reads a task's name.
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Task, D::Error> {
         let text = String::deserialize(d)?;
         text.parse().map_err(D::Error::custom)
+    }
+}
+
+/// An [`ogr_sim::Outcome`] as its name in JSON (`success`, `collision`, `off_road`,
+/// `timeout`).
+pub(crate) mod outcome_name {
+    use ogr_sim::Outcome;
+    use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
+
+    /// Writes the outcome's name.
+    pub fn serialize<S: Serializer>(o: &Outcome, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(o.name())
+    }
+
+    /// Reads an outcome's name.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Outcome, D::Error> {
+        let text = String::deserialize(d)?;
+        Outcome::from_name(&text).ok_or_else(|| {
+            D::Error::custom(format!(
+                "unknown outcome `{text}`; expected success, collision, off_road or timeout"
+            ))
+        })
     }
 }

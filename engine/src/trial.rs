@@ -290,8 +290,8 @@ fn play_with(
         outcome,
         info: ClipInfo {
             branch: 0,
-            task: task.to_string(),
-            outcome: outcome.name().to_string(),
+            task,
+            outcome,
             steps,
             mean_speed_ratio: speed_ratio / n,
             min_ttc: if min_ttc.is_finite() { min_ttc } else { 10.0 },

@@ -524,8 +524,8 @@ fn orchestrator_scorer_and_reflector_read_the_numbers() {
 
     let clip = |outcome: &str, ttc: f64| ClipInfo {
         branch: 0,
-        task: "low/mode1".into(),
-        outcome: outcome.into(),
+        task: "low/mode1".parse().unwrap(),
+        outcome: ogr_sim::Outcome::from_name(outcome).unwrap(),
         steps: 300,
         mean_speed_ratio: 0.8,
         min_ttc: ttc,

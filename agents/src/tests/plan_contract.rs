@@ -281,8 +281,8 @@ fn the_orchestrator_reads_who_caused_the_collisions_in_the_clips() {
     let a = agents(&prompts);
     let clip = |cause: CollisionCause| ClipInfo {
         branch: 0,
-        task: "high/mode1".into(),
-        outcome: "collision".into(),
+        task: "high/mode1".parse().unwrap(),
+        outcome: ogr_sim::Outcome::from_name("collision").unwrap(),
         steps: 120,
         mean_speed_ratio: 0.7,
         min_ttc: 0.0,
@@ -400,8 +400,8 @@ fn the_plan_scales_the_outcome_terms_by_the_rates_it_reads() {
 fn scored(a: &Agents<'_>, outcome: &str, progress: f64, b: BehaviourSummary) -> (f64, Vec<String>) {
     let clip = ClipInfo {
         branch: 0,
-        task: "medium/mode1".into(),
-        outcome: outcome.into(),
+        task: "medium/mode1".parse().unwrap(),
+        outcome: ogr_sim::Outcome::from_name(outcome).unwrap(),
         steps: 300,
         mean_speed_ratio: 0.8,
         min_ttc: if b.near_miss_seconds > 0.0 { 1.0 } else { 5.0 },
@@ -512,7 +512,7 @@ fn report(b: u32, sr: f64, cr: f64, n: u32, clips: &[(&str, f64)]) -> BranchRepo
         clip_scores: clips
             .iter()
             .map(|(o, s)| ClipScore {
-                outcome: (*o).into(),
+                outcome: ogr_sim::Outcome::from_name(o).unwrap(),
                 score: *s,
             })
             .collect(),

@@ -58,8 +58,8 @@ fn overrides_replace_and_broken_ones_name_the_file() {
     let p = Prompts::with_overrides(dir.path()).unwrap();
     let clip = ClipInfo {
         branch: 0,
-        task: "low/mode0".into(),
-        outcome: "success".into(),
+        task: "low/mode0".parse().unwrap(),
+        outcome: ogr_sim::Outcome::from_name("success").unwrap(),
         steps: 1,
         mean_speed_ratio: 1.0,
         min_ttc: 1.0,

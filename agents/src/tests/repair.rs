@@ -213,8 +213,8 @@ fn structured_roles_repair_bad_json_and_reject_out_of_range_choices() {
     let a = Agents::new(&vlm, &prompts);
     let clip = crate::context::ClipInfo {
         branch: 0,
-        task: "low/mode0".into(),
-        outcome: "success".into(),
+        task: "low/mode0".parse().unwrap(),
+        outcome: ogr_sim::Outcome::from_name("success").unwrap(),
         steps: 10,
         mean_speed_ratio: 1.0,
         min_ttc: 9.0,

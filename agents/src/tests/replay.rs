@@ -79,8 +79,8 @@ fn scorer_calls_for_different_clips_replay_separately() {
         stage: 1,
         clip: crate::context::ClipInfo {
             branch: 0,
-            task: "low/mode0".into(),
-            outcome: outcome.into(),
+            task: "low/mode0".parse().unwrap(),
+            outcome: ogr_sim::Outcome::from_name(outcome).unwrap(),
             steps: 10,
             mean_speed_ratio: 0.9,
             min_ttc: 5.0,
@@ -205,8 +205,8 @@ fn a_recorded_failure_replays_as_a_failure_and_images_do_not_change_heuristic_re
         stage: 1,
         clip: crate::context::ClipInfo {
             branch: 0,
-            task: "low/mode0".into(),
-            outcome: "success".into(),
+            task: "low/mode0".parse().unwrap(),
+            outcome: ogr_sim::Outcome::from_name("success").unwrap(),
             steps: 10,
             mean_speed_ratio: 0.9,
             min_ttc: 5.0,

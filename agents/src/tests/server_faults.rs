@@ -62,8 +62,8 @@ fn analysis() -> RewardAnalysis {
 pub(super) fn scorer_ctx() -> crate::context::ScorerContext {
     let clip = crate::context::ClipInfo {
         branch: 0,
-        task: "medium/mode1".into(),
-        outcome: "success".into(),
+        task: "medium/mode1".parse().unwrap(),
+        outcome: ogr_sim::Outcome::from_name("success").unwrap(),
         steps: 300,
         mean_speed_ratio: 0.8,
         min_ttc: 5.0,

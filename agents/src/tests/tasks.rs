@@ -45,3 +45,32 @@ fn a_scope_reads_back_from_its_name() {
     assert!("high/mode9".parse::<Scope>().is_err());
     assert!("dense".parse::<Scope>().is_err());
 }
+
+/// A clip's outcome is an `ogr_sim::Outcome` written by name: every outcome reads back,
+/// and a name of none is refused with the allowed ones.
+#[test]
+fn a_clip_outcome_reads_back_by_name_and_an_unknown_one_is_refused() {
+    use crate::context::ClipScore;
+    use ogr_sim::Outcome;
+    for o in [
+        Outcome::Success,
+        Outcome::Collision,
+        Outcome::OffRoad,
+        Outcome::Timeout,
+    ] {
+        let c = ClipScore {
+            outcome: o,
+            score: 5.0,
+        };
+        let json = serde_json::to_string(&c).unwrap();
+        assert!(json.contains(&format!("\"{}\"", o.name())), "{json}");
+        assert_eq!(serde_json::from_str::<ClipScore>(&json).unwrap(), c);
+    }
+    let e = serde_json::from_str::<ClipScore>(r#"{"outcome": "crash", "score": 1.0}"#)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("unknown outcome `crash`") && e.contains("off_road"),
+        "{e}"
+    );
+}

@@ -1,7 +1,8 @@
 //! The `clips` table: each branch's test clips and their key frames, and the frames the
 //! next round's agents are shown.
 
-use super::{Memory, MemoryError, RunId};
+use super::{outcome_at, parsed_at, Memory, MemoryError, RunId};
+use ogr_sim::{Outcome, Task};
 use rusqlite::params;
 
 /// A stored test clip.
@@ -12,9 +13,9 @@ pub struct ClipRecord {
     /// Branch.
     pub branch: u32,
     /// Task tested.
-    pub task: String,
-    /// Outcome.
-    pub outcome: String,
+    pub task: Task,
+    /// How its episode ended.
+    pub outcome: Outcome,
     /// The clip file (e.g. a GIF).
     pub path: String,
     /// Sampled frame files (PNGs) for the agents.
@@ -26,7 +27,7 @@ impl Memory {
     pub fn record_clip(&self, run: RunId, clip: &ClipRecord) -> Result<(), MemoryError> {
         self.execute(
             "INSERT INTO clips (run_id, stage, branch, task, outcome, path, frames) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
-            params![run.0, clip.stage, clip.branch, clip.task, clip.outcome, clip.path, serde_json::to_string(&clip.frames).unwrap_or_default()],
+            params![run.0, clip.stage, clip.branch, clip.task.to_string(), clip.outcome.name(), clip.path, serde_json::to_string(&clip.frames).unwrap_or_default()],
         )
     }
 
@@ -42,8 +43,8 @@ impl Memory {
             params![run.0, stage, branch],
             |r| {
                 Ok((
-                    r.get::<_, String>(0)?,
-                    r.get::<_, String>(1)?,
+                    parsed_at::<Task>(r, 0)?,
+                    outcome_at(r, 1)?,
                     r.get::<_, String>(2)?,
                     r.get::<_, String>(3)?,
                 ))

@@ -101,14 +101,33 @@ impl std::fmt::Debug for Memory {
     }
 }
 
-/// Column `i` of `r` read as a [`Scope`] (what a metrics row counts), written as its
-/// name.
+/// Column `i` of `r`, a text written by `T`'s `Display`, read back with its `FromStr`
+/// (a text it refuses is a conversion error naming the column).
+fn parsed_at<T>(r: &Row<'_>, i: usize) -> rusqlite::Result<T>
+where
+    T: std::str::FromStr,
+    T::Err: std::error::Error + Send + Sync + 'static,
+{
+    r.get::<_, String>(i)?.parse().map_err(|e: T::Err| {
+        rusqlite::Error::FromSqlConversionFailure(i, rusqlite::types::Type::Text, Box::new(e))
+    })
+}
+
+/// Column `i` of `r` read as a [`Scope`] (what a metrics row counts).
 fn scope_at(r: &Row<'_>, i: usize) -> rusqlite::Result<Scope> {
-    r.get::<_, String>(i)?
-        .parse()
-        .map_err(|e: ogr_sim::SimError| {
-            rusqlite::Error::FromSqlConversionFailure(i, rusqlite::types::Type::Text, Box::new(e))
-        })
+    parsed_at(r, i)
+}
+
+/// Column `i` of `r` read as an outcome (`Outcome::name`).
+fn outcome_at(r: &Row<'_>, i: usize) -> rusqlite::Result<ogr_sim::Outcome> {
+    let name = r.get::<_, String>(i)?;
+    ogr_sim::Outcome::from_name(&name).ok_or_else(|| {
+        rusqlite::Error::FromSqlConversionFailure(
+            i,
+            rusqlite::types::Type::Text,
+            format!("unknown outcome `{name}`").into(),
+        )
+    })
 }
 
 fn now() -> String {

@@ -147,8 +147,8 @@ impl Loop<'_> {
                 &ClipRecord {
                     stage: s,
                     branch: r.branch,
-                    task: ep.task.to_string(),
-                    outcome: ep.outcome.name().into(),
+                    task: ep.task,
+                    outcome: ep.outcome,
                     path: gif.display().to_string(),
                     frames: frame_paths.clone(),
                 },

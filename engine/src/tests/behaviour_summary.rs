@@ -30,8 +30,8 @@ fn clip(e: &ReferenceEpisode) -> ClipInfo {
     let behaviour = summary(e);
     ClipInfo {
         branch: 0,
-        task: e.task.to_string(),
-        outcome: e.outcome.name().into(),
+        task: e.task,
+        outcome: e.outcome,
         steps: e.steps.len() as u32,
         mean_speed_ratio: mean(&|s| s.get(Signal::EgoSpeed) / s.get(Signal::SpeedLimit).max(1e-9)),
         min_ttc: e
@@ -75,12 +75,12 @@ fn recorded_episodes_get_summaries_and_scores_that_tell_them_apart() {
     let agents = Agents::new(&Heuristic, &prompts);
     // The lane-keeping rule on a light road: a clean success.
     let clean = clip(find(&lib, ReferenceDriver::Rule, "low/mode0"));
-    assert_eq!(clean.outcome, "success");
+    assert_eq!(clean.outcome, ogr_sim::Outcome::Success);
     assert_eq!(clean.behaviour.near_miss_seconds, 0.0);
     assert!(clean.behaviour.lane_changes.is_empty());
     // The rule in faster mixed traffic: it succeeds, with vehicles closing in on it.
     let near = clip(find(&lib, ReferenceDriver::Rule, "low/mode2"));
-    assert_eq!(near.outcome, "success");
+    assert_eq!(near.outcome, ogr_sim::Outcome::Success);
     assert!(
         near.behaviour.near_miss_seconds > 1.0,
         "{:?}",
@@ -88,7 +88,7 @@ fn recorded_episodes_get_summaries_and_scores_that_tell_them_apart() {
     );
     // The reckless driver cuts in and is hit; in medium traffic it runs into the leader.
     let cut_in = clip(find(&lib, ReferenceDriver::Reckless, "low/mode0"));
-    assert_eq!(cut_in.outcome, "collision");
+    assert_eq!(cut_in.outcome, ogr_sim::Outcome::Collision);
     assert_eq!(
         cut_in.behaviour.collision_cause,
         Some(CollisionCause::DuringLaneChange)

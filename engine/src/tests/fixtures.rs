@@ -20,8 +20,8 @@ pub fn episode(task: &str, outcome: ogr_sim::Outcome, seed: u64) -> crate::trial
         outcome,
         info: ogr_agents::context::ClipInfo {
             branch: 0,
-            task: task.to_string(),
-            outcome: outcome.name().into(),
+            task,
+            outcome,
             steps: 1,
             mean_speed_ratio: 0.0,
             min_ttc: 10.0,

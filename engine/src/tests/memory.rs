@@ -82,8 +82,8 @@ fn writes_survive_reopening_and_feed_the_context_queries() {
             &ClipRecord {
                 stage: 1,
                 branch: 0,
-                task: "low/mode0".into(),
-                outcome: "success".into(),
+                task: "low/mode0".parse().unwrap(),
+                outcome: ogr_sim::Outcome::Success,
                 path: "clips/a.gif".into(),
                 frames: (0..8).map(|i| format!("clips/a/{i}.png")).collect(),
             },

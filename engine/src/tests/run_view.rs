@@ -123,8 +123,8 @@ fn a_stage_built_from_memory_reads_the_parent_branch() {
         &ClipRecord {
             stage: 1,
             branch: 1,
-            task: "empty/mode0".into(),
-            outcome: "collision".into(),
+            task: "empty/mode0".parse().unwrap(),
+            outcome: ogr_sim::Outcome::Collision,
             path: "c.gif".into(),
             frames,
         },

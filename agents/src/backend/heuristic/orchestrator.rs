@@ -76,7 +76,7 @@ impl ClipEvidence {
                 Some(CollisionCause::OffRoad) => e.off_road += 1,
                 _ => {}
             }
-            if c.outcome == "success" && b.near_miss_seconds > 0.0 {
+            if c.outcome == ogr_sim::Outcome::Success && b.near_miss_seconds > 0.0 {
                 e.near_miss_successes += 1;
             }
             e.hesitation_seconds += b.hesitation_seconds;

@@ -11,25 +11,26 @@
 use super::{json_block, pct};
 use crate::behaviour::CollisionCause;
 use crate::context::ScorerContext;
+use ogr_sim::Outcome;
 
 pub(super) fn score(ctx: &ScorerContext) -> String {
     let c = &ctx.clip;
     let b = &c.behaviour;
     let progress = c.progress_ratio.clamp(0.0, 1.0);
     let mut reasons = Vec::new();
-    let mut s: f64 = match c.outcome.as_str() {
-        "success" => {
+    let mut s: f64 = match c.outcome {
+        Outcome::Success => {
             reasons.push("the task was completed".to_string());
             7.0
         }
-        "timeout" => {
+        Outcome::Timeout => {
             reasons.push(format!(
                 "the ego ran out of time after {} of the route",
                 pct(progress)
             ));
             2.5 + 2.0 * progress
         }
-        "collision" => {
+        Outcome::Collision => {
             let cause = b.collision_cause.unwrap_or(CollisionCause::Other);
             reasons.push(format!("the ego {}", cause.phrase()));
             let base = match cause {
@@ -40,12 +41,12 @@ pub(super) fn score(ctx: &ScorerContext) -> String {
             };
             base + progress
         }
-        _ => {
+        Outcome::OffRoad => {
             reasons.push("the ego left the road".to_string());
             0.5
         }
     };
-    if c.outcome == "success" {
+    if c.outcome == Outcome::Success {
         s += 1.5 * c.mean_speed_ratio.clamp(0.0, 1.0);
         reasons.push(format!(
             "mean speed {} of the limit",
