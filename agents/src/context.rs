@@ -16,8 +16,9 @@ pub struct ScenarioInfo {
     pub name: String,
     /// The task description (the only per-scenario text).
     pub task_text: String,
-    /// Every task t_ij, easiest first, as `density/second` strings.
-    pub tasks: Vec<String>,
+    /// Every task t_ij, easiest first (written as `density/second` names).
+    #[serde(with = "crate::tasks::task_names")]
+    pub tasks: Vec<Task>,
     /// Names of the first level (densities), easiest first.
     pub level1: Vec<String>,
     /// Names of the second level, easiest first.
@@ -25,6 +26,11 @@ pub struct ScenarioInfo {
 }
 
 impl ScenarioInfo {
+    /// The task names, as a model reads them (`density/second`).
+    pub fn task_names(&self) -> Vec<String> {
+        self.tasks.iter().map(Task::to_string).collect()
+    }
+
     /// The info for `scenario` with the given task text.
     pub fn new(scenario: Scenario, task_text: impl Into<String>) -> Self {
         let level2 = match scenario {
@@ -34,7 +40,7 @@ impl ScenarioInfo {
         Self {
             name: scenario.name().to_string(),
             task_text: task_text.into(),
-            tasks: scenario.tasks().iter().map(Task::to_string).collect(),
+            tasks: scenario.tasks(),
             level1: ["empty", "low", "medium", "high"]
                 .map(String::from)
                 .to_vec(),

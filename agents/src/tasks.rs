@@ -219,3 +219,22 @@ pub(crate) mod outcome_name {
         })
     }
 }
+
+/// A list of [`Task`]s as their names in JSON.
+pub(crate) mod task_names {
+    use ogr_sim::Task;
+    use serde::{de::Error as _, Deserialize, Deserializer, Serializer};
+
+    /// Writes each task's name.
+    pub fn serialize<S: Serializer>(tasks: &[Task], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(tasks.iter().map(|t| t.to_string()))
+    }
+
+    /// Reads a list of task names.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Task>, D::Error> {
+        Vec::<String>::deserialize(d)?
+            .iter()
+            .map(|t| t.parse().map_err(D::Error::custom))
+            .collect()
+    }
+}

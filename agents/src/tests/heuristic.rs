@@ -742,7 +742,7 @@ fn the_analysts_words_agree_with_their_numbers() {
     let prompts = Prompts::embedded();
     let a = agents(&prompts, 0.0);
     let sc = Scenario::Overtaking;
-    let top = scenario(sc).tasks.last().cloned().expect("tasks");
+    let top = scenario(sc).tasks.last().expect("tasks").to_string();
     for hardest in ["low/mode1", top.as_str()] {
         for sr in [0.2, 0.48, 0.7, 0.85, 0.97] {
             for pace in [None, Some(Verdict::Advance), Some(Verdict::Hold)] {
@@ -847,7 +847,7 @@ fn a_holding_plan_moves_on_once_its_curriculum_is_mastered() {
         let t: ogr_sim::Task = t.parse().unwrap();
         t.density.index() + t.mode.index()
     };
-    let first_two: Vec<String> = scenario(sc).tasks.iter().take(2).cloned().collect();
+    let first_two: Vec<String> = scenario(sc).task_names().into_iter().take(2).collect();
     for (sr, moves_on) in [(1.0, true), (0.5, false)] {
         let plan = Plan {
             pace: Some(Verdict::Hold),

@@ -158,7 +158,7 @@ impl Target {
             ),
         };
         let mut info = ScenarioInfo::new(self.scenario, text);
-        info.tasks = self.tasks().iter().map(Task::to_string).collect();
+        info.tasks = self.tasks();
         if let Some(turn) = self.turn {
             info.level2 = vec![turn.name().to_string()];
         }

@@ -63,12 +63,12 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
         .iter()
         .filter(|t| t.weight > 0.0)
         .collect();
-    let easiest: Vec<String> = ctx.scenario.tasks.iter().take(2).cloned().collect();
+    let easiest: Vec<String> = ctx.scenario.task_names().iter().take(2).cloned().collect();
     let plan = &ctx.plan;
     let planned_focus: Vec<String> = plan
         .focus_tasks
         .iter()
-        .filter(|t| ctx.scenario.tasks.contains(t))
+        .filter(|t| ctx.scenario.task_names().contains(t))
         .cloned()
         .collect();
     let serves = |verdict: Verdict| {
@@ -131,7 +131,12 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
     } = reading(&ctx.metrics, &ctx.previous_curriculum);
     let (sr, cr, tor, _) = rates(&ctx.metrics);
     // The hardest task already at the task set's top level has nowhere to advance to.
-    let top = ctx.scenario.tasks.iter().filter_map(|t| level(t)).max();
+    let top = ctx
+        .scenario
+        .task_names()
+        .iter()
+        .filter_map(|t| level(t))
+        .max();
     let at_top = level(&hardest).is_some() && level(&hardest) >= top;
     let asked = under_pace(plan.pace, own);
     let verdict = if asked == Verdict::Advance && at_top {
@@ -152,7 +157,7 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
             }
             .max(0) as usize;
             ctx.scenario
-                .tasks
+                .task_names()
                 .iter()
                 .filter(|t| level(t) == Some(target) && toward(&hardest, t, verdict))
                 .cloned()

@@ -23,7 +23,12 @@ const WEAKEST_TARGET: f64 = 0.25;
 /// is not one of them.
 fn weakest_target_task(ctx: &CurriculumGeneratorContext, main: &[String]) -> Option<String> {
     let density = |t: &str| t.parse::<ogr_sim::Task>().ok().map(|t| t.density.index());
-    let densest = ctx.scenario.tasks.iter().filter_map(|t| density(t)).max()?;
+    let densest = ctx
+        .scenario
+        .task_names()
+        .iter()
+        .filter_map(|t| density(t))
+        .max()?;
     if !main.iter().any(|t| density(t) == Some(densest)) {
         return None;
     }
@@ -44,7 +49,7 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
         .max();
     let max_level = ctx
         .scenario
-        .tasks
+        .task_names()
         .iter()
         .filter_map(|t| level(t))
         .max()
@@ -64,7 +69,7 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
     };
     let at = |l: usize| -> Vec<String> {
         ctx.scenario
-            .tasks
+            .task_names()
             .iter()
             .filter(|t| level(t) == Some(l))
             .cloned()
@@ -126,14 +131,14 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
         }
     }
     for t in &ctx.analysis.focus_tasks {
-        if ctx.scenario.tasks.contains(t) && level(t).is_some_and(|l| l <= target) {
+        if ctx.scenario.task_names().contains(t) && level(t).is_some_and(|l| l <= target) {
             add(t, h.vary(0.2), &mut weights);
         }
     }
     // The plan's focus tasks, up to one level beyond the target level (the curriculum
     // still moves one step at a time).
     for t in &ctx.plan.focus_tasks {
-        if ctx.scenario.tasks.contains(t) && level(t).is_some_and(|l| l <= target + 1) {
+        if ctx.scenario.task_names().contains(t) && level(t).is_some_and(|l| l <= target + 1) {
             add(t, h.vary(PLAN_FOCUS), &mut weights);
         }
     }
@@ -149,12 +154,12 @@ pub(super) fn generate_curriculum(ctx: &CurriculumGeneratorContext, h: &mut Help
     // only in dense traffic was measured to stall on the empty road it once mastered.
     let density = |t: &str| t.parse::<ogr_sim::Task>().ok().map(|t| t.density.index());
     let densest = weights.iter().filter_map(|(t, _)| density(t)).max();
-    for t in &ctx.scenario.tasks {
+    for t in &ctx.scenario.task_names() {
         let Some(d) = density(t) else { continue };
         let covered = weights.iter().any(|(w, _)| density(w) == Some(d));
         let easiest_of_density = ctx
             .scenario
-            .tasks
+            .task_names()
             .iter()
             .filter(|x| density(x) == Some(d))
             .min_by_key(|x| level(x).unwrap_or(usize::MAX))

@@ -139,7 +139,7 @@ fn first_plan(ctx: &OrchestratorContext) -> Plan {
         diagnosis: "no policy has been trained yet".into(),
         reward_changes: Vec::new(),
         pace: Some(Verdict::Hold),
-        focus_tasks: ctx.scenario.tasks.iter().take(2).cloned().collect(),
+        focus_tasks: ctx.scenario.task_names().iter().take(2).cloned().collect(),
     }
 }
 
@@ -396,7 +396,12 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
     };
     // Advancing needs somewhere to go: a curriculum already on the task set's hardest
     // level holds there.
-    let top = ctx.scenario.tasks.iter().filter_map(|t| level(t)).max();
+    let top = ctx
+        .scenario
+        .task_names()
+        .iter()
+        .filter_map(|t| level(t))
+        .max();
     let hardest_trained = last
         .curriculum
         .iter()
