@@ -3,7 +3,7 @@
 //! the plan's focus tasks lead the focus; without one (the ablation), the verdict is its
 //! own reading of the success rate on the last curriculum's hardest task.
 
-use super::{json_block, level, pct, rates, task_level, toward};
+use super::{json_block, level, pct, rates, task_level, top_level, toward};
 use crate::context::{CurriculumAnalysis, CurriculumAnalystContext, Verdict};
 use crate::tasks::{TaskMetrics, TaskWeight};
 
@@ -131,12 +131,7 @@ pub(super) fn analyse_curriculum(ctx: &CurriculumAnalystContext) -> String {
     } = reading(&ctx.metrics, &ctx.previous_curriculum);
     let (sr, cr, tor, _) = rates(&ctx.metrics);
     // The hardest task already at the task set's top level has nowhere to advance to.
-    let top = ctx
-        .scenario
-        .task_names()
-        .iter()
-        .filter_map(|t| level(t))
-        .max();
+    let top = top_level(&ctx.scenario);
     let at_top = level(&hardest).is_some() && level(&hardest) >= top;
     let asked = under_pace(plan.pace, own);
     let verdict = if asked == Verdict::Advance && at_top {

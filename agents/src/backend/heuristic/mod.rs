@@ -186,6 +186,11 @@ fn json_block(value: &serde_json::Value) -> String {
 }
 
 /// Difficulty level of a task named in a prompt: density index + second-level index
+/// The level of the scenario's hardest task (None for a task set of no levels).
+fn top_level(scenario: &crate::context::ScenarioInfo) -> Option<usize> {
+    scenario.tasks.iter().map(task_level).max()
+}
+
 /// (0..=5).
 fn level(task: &str) -> Option<usize> {
     task.parse().ok().map(|t| task_level(&t))

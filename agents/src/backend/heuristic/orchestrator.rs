@@ -39,7 +39,7 @@
 //! pace, a curriculum whose own tasks (those it trained on) reach 80 % SR advances — the
 //! target test's failures in harder traffic are what advancing is for.
 
-use super::{json_block, level, pct, rates, task_level};
+use super::{json_block, pct, rates, task_level, top_level};
 use crate::behaviour::CollisionCause;
 use crate::context::{ClipInfo, OrchestratorContext, Plan, TermChange, Verdict};
 use crate::tasks::{Scope, TaskMetrics};
@@ -396,12 +396,7 @@ pub(super) fn orchestrate(ctx: &OrchestratorContext) -> String {
     };
     // Advancing needs somewhere to go: a curriculum already on the task set's hardest
     // level holds there.
-    let top = ctx
-        .scenario
-        .task_names()
-        .iter()
-        .filter_map(|t| level(t))
-        .max();
+    let top = top_level(&ctx.scenario);
     let hardest_trained = last
         .curriculum
         .iter()
