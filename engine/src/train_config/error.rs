@@ -12,7 +12,7 @@ pub enum ConfigError {
     /// A value a run cannot start with (the message names the field and the bound).
     #[error("{0}")]
     Invalid(String),
-    /// A configuration file that is not TOML of a [`TrainConfig`].
+    /// A configuration file that is not TOML of a [`TrainConfig`](super::TrainConfig).
     #[error("{origin}{at}: {message}")]
     Parse {
         /// The file, as the caller named it.

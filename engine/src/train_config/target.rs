@@ -15,7 +15,7 @@ pub struct Target {
     /// The intersection movement, when the target is one.
     pub turn: Option<Turn>,
     /// A scenario file's task list and target tasks, when the run trains on one
-    /// ([`TrainConfig::target`]): the tasks are restricted to them.
+    /// ([`TrainConfig::target`](super::TrainConfig::target)): the tasks are restricted to them.
     pub file: Option<(TaskSet, TaskSet)>,
 }
 
