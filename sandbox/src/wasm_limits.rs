@@ -141,7 +141,7 @@ fn function_body(
     let size = code.range().end - code.range().start;
     let refused = bound(
         &format!("the size in bytes of {at}"),
-        size,
+        size as u64,
         limits.wasm_max_body_bytes,
         "wasm_max_body_bytes",
     );

@@ -28,7 +28,7 @@ use std::collections::HashSet;
 use wasm_encoder::reencode::{utils, Error as ReencodeError, Reencode};
 use wasm_encoder::{
     CodeSection, ExportKind, ExportSection, Function, FunctionSection, Instruction, MemArg,
-    MemArgTarget, MemorySection, MemoryType, SectionId, ValType as EncValType,
+    MemorySection, MemoryType, SectionId, ValType as EncValType,
 };
 use wasmparser::{ExternalKind, FuncType, Operator, Parser, Payload, TypeRef};
 
@@ -272,8 +272,7 @@ impl Inliner<'_> {
         MemArg {
             offset: u64::from(at),
             align: 3,
-            target: MemArgTarget::Memory(self.slot_memory),
-            ordering: None,
+            memory_index: self.slot_memory,
         }
     }
 

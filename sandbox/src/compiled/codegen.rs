@@ -17,7 +17,7 @@ use crate::source_text::LineCol;
 use std::collections::HashMap;
 use wasm_encoder::{
     BlockType, CodeSection, EntityType, ExportKind, ExportSection, Function, FunctionSection,
-    ImportSection, InstructionSink, MemArg, MemArgTarget, MemorySection, MemoryType, Module,
+    ImportSection, InstructionSink, MemArg, MemorySection, MemoryType, Module,
     TypeSection, ValType,
 };
 
@@ -179,8 +179,7 @@ fn mem(offset: u64) -> MemArg {
     MemArg {
         offset,
         align: 3,
-        target: MemArgTarget::Memory(0),
-        ordering: None,
+        memory_index: 0,
     }
 }
 
