@@ -118,12 +118,14 @@ pub fn save(fig: &Figure, dir: &Path, stem: &str) -> Result<(), PlotError> {
         let path = path.to_path_buf();
         move |e: String| PlotError { path, message: e }
     };
+    let mut rgb = vec![0u8; 3 * size.0 as usize * size.1 as usize];
     draw(
-        Glyphs(BitMapBackend::new(&png, size)).into_drawing_area(),
+        Glyphs(BitMapBackend::with_buffer(&mut rgb, size)).into_drawing_area(),
         fig,
         rows,
         columns,
     )
+    .and_then(|()| write_png(&png, size, &rgb))
     .map_err(failed(&png))?;
     let svg = dir.join(format!("{stem}.svg"));
     draw(
@@ -133,6 +135,17 @@ pub fn save(fig: &Figure, dir: &Path, stem: &str) -> Result<(), PlotError> {
         columns,
     )
     .map_err(failed(&svg))
+}
+
+/// Encodes 8-bit RGB pixels, row by row from the top, as a PNG file.
+fn write_png(path: &Path, (width, height): (u32, u32), rgb: &[u8]) -> Result<(), String> {
+    let file = std::fs::File::create(path).map_err(|e| e.to_string())?;
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+    writer.write_image_data(rgb).map_err(|e| e.to_string())?;
+    writer.finish().map_err(|e| e.to_string())
 }
 
 fn draw<DB: DrawingBackend>(
