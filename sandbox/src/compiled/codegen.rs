@@ -17,8 +17,8 @@ use crate::source_text::LineCol;
 use std::collections::HashMap;
 use wasm_encoder::{
     BlockType, CodeSection, EntityType, ExportKind, ExportSection, Function, FunctionSection,
-    ImportSection, InstructionSink, MemArg, MemorySection, MemoryType, Module,
-    TypeSection, ValType,
+    ImportSection, InstructionSink, MemArg, MemorySection, MemoryType, Module, TypeSection,
+    ValType,
 };
 
 /// Where an evaluation can fail: status code `k + 1` means `sites[k]`.

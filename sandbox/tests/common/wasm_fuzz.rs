@@ -97,7 +97,7 @@ pub fn shape(bytes: &[u8]) -> (usize, usize, usize, usize) {
             }
             Payload::FunctionSection(r) => funcs += r.count() as usize,
             Payload::CodeSectionEntry(b) => {
-                body = body.max((b.range().end - b.range().start) as usize);
+                body = body.max(b.range().end - b.range().start);
                 let declared: u32 = b
                     .get_locals_reader()
                     .unwrap()
