@@ -8,13 +8,17 @@
 #
 #   scripts/highway-env-compare.sh [OUT_DIR] [PRESET] [SEEDS] [EVAL_EPISODES]
 #   scripts/highway-env-compare.sh target/hw-compare tiny "1 2 3" 10
+#   OGR=path/to/ogr scripts/highway-env-compare.sh …   # a binary of your own
 set -euo pipefail
 cd "$(dirname "$0")/.."
 out="${1:-target/hw-compare}"
 preset="${2:-tiny}"
 seeds="${3:-1 2 3}"
 episodes="${4:-10}"
-ogr="${OGR:-target/debug/ogr}"
+if [[ -z "${OGR:-}" ]]; then
+    cargo build --release --quiet   # the Rust side at opt-level 3: a quick stage in minutes
+fi
+ogr="${OGR:-target/release/ogr}"
 export OGR_HIGHWAY_ENV_PYTHON="${OGR_HIGHWAY_ENV_PYTHON:-$(scripts/highway-env-venv.sh)}"
 mkdir -p "$out"
 registry="$out/registry-with-sim-reward.toml"
