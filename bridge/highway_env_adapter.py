@@ -13,15 +13,13 @@ Frames: OGR's is x along the road, y to its left, headings counter-clockwise; hi
 env's y points right (its lane 0 is the leftmost, as OGR's), so y and headings change
 sign here. Steering is converted so the yaw rate matches OGR's bicycle (wheelbase from
 the reset request) on highway-env's (slip angle, length 5 m).
+
+`ogr` runs this file with `bridge/serve.py` appended (the request loop every adapter
+shares).
 """
 
-from __future__ import annotations
-
-import json
 import math
-import sys
 import time
-import traceback
 
 PROTOCOL = 1
 SIMULATOR = "highway-env"
@@ -261,39 +259,3 @@ def _bridged_env_class(adapter):
             return False
 
     return BridgedHighwayEnv
-
-
-def serve(stdin, stdout):
-    """Answers requests until `close` or the end of stdin."""
-    adapter = None
-    for line in stdin:
-        line = line.strip()
-        if not line:
-            continue
-        try:
-            msg = json.loads(line)
-            op = msg.get("op")
-            if adapter is None:
-                adapter = Adapter()
-            if op == "hello":
-                reply = adapter.hello(msg)
-            elif op == "reset":
-                reply = adapter.reset(msg)
-            elif op == "step":
-                reply = adapter.step(msg)
-            elif op == "close":
-                stdout.write(json.dumps({"ok": True}) + "\n")
-                stdout.flush()
-                return
-            else:
-                raise ValueError(f"unknown op `{op}`")
-            reply["ok"] = True
-        except Exception as e:  # every failure is a reply naming it
-            traceback.print_exc(file=sys.stderr)
-            reply = {"ok": False, "error": f"{type(e).__name__}: {e}"}
-        stdout.write(json.dumps(reply) + "\n")
-        stdout.flush()
-
-
-if __name__ == "__main__":
-    serve(sys.stdin, sys.stdout)

@@ -6,6 +6,11 @@
 # and then the Python package's pytest suite. Extra arguments go to `cargo test`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# MetaDrive for tests/metadrive.rs (the simulator bridge): a gigabyte of wheels, so its
+# install runs behind the others and the test build, and is waited for before the tests.
+mkdir -p target
+scripts/metadrive-venv.sh > target/metadrive-venv.log 2>&1 &
+metadrive_install=$!
 # The venv whose `tensorboard` package reads our event files back (tests/tensorboard.rs).
 bash scripts/python-venv.sh
 # onnxruntime and numpy for tests/onnx_export.rs (the exported policy run by onnxruntime).
@@ -19,6 +24,13 @@ export OGR_REQUIRE_RAY=1
 # highway-env for tests/highway_env.rs (the simulator bridge; docs/SIMULATORS.md).
 scripts/highway-env-venv.sh >/dev/null
 export OGR_REQUIRE_HIGHWAY_ENV=1
+cargo test --workspace --no-run "$@"
+if ! wait "$metadrive_install"; then
+    cat target/metadrive-venv.log >&2
+    echo "test.sh: scripts/metadrive-venv.sh failed (above)" >&2
+    exit 1
+fi
+export OGR_REQUIRE_METADRIVE=1
 cargo test --workspace "$@"
 # The Python package (python/, docs/PYTHON.md): its wheel built with the dev profile into
 # a venv cached under target/, then its pytest suite (gymnasium's check_env per scenario,

@@ -2,50 +2,37 @@
 //! `scripts/highway-env-venv.sh` into a venv cached under target/): the protocol round
 //! trip through the shipped adapter with both executors, and a tiny
 //! `ogr train --simulator highway-env` run. Without Python the tests say so loudly and
-//! skip, unless `OGR_REQUIRE_HIGHWAY_ENV` is set (`.ci/run` sets it), when they fail.
+//! skip, unless `OGR_REQUIRE_HIGHWAY_ENV` is set (scripts/test.sh sets it), when they fail.
 
 use ogr_engine::bridge::adapter::Adapter;
-use ogr_engine::bridge::{highway_env, Bridge, Executor, Simulation, REPLY_TIMEOUT};
+use ogr_engine::bridge::{highway_env, Bridge, Simulation, SimulatorName, REPLY_TIMEOUT};
 use ogr_sim::env::lane_keeping_driver;
 use ogr_sim::{Env, EnvConfig, Outcome, Scenario, Signal, Task};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
+#[path = "common/venv.rs"]
+mod venv;
 
 /// The venv's Python, or None (said loudly) without Python.
 fn python() -> Option<PathBuf> {
-    let script = root().join("scripts/highway-env-venv.sh");
-    let out = Command::new(&script).output().unwrap();
-    if !out.status.success() {
-        let why = format!(
-            "the highway-env tests need Python and PyPI; {} failed ({}):\n{}",
-            script.display(),
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        );
-        assert!(
-            std::env::var_os("OGR_REQUIRE_HIGHWAY_ENV").is_none(),
-            "OGR_REQUIRE_HIGHWAY_ENV is set, but {why}"
-        );
-        eprintln!("\n*** SKIPPED: {why}\n");
-        return None;
-    }
-    Some(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
+    venv::venv_python(
+        "scripts/highway-env-venv.sh",
+        "OGR_REQUIRE_HIGHWAY_ENV",
+        "highway-env",
+    )
 }
 
-fn bridged(python: &Path, executor: Executor) -> Simulation {
+fn bridged(python: &Path, simulator: SimulatorName) -> Simulation {
     let env = Env::new(Scenario::Overtaking, EnvConfig::default()).unwrap();
     let adapter = Adapter::spawn(
         "highway-env",
         python,
-        &highway_env::adapter_args(),
+        &highway_env::ADAPTER.args(),
         REPLY_TIMEOUT,
     )
     .unwrap();
-    let bridge = Bridge::connect(adapter, executor, env.spec()).unwrap();
+    let bridge = Bridge::connect(adapter, simulator, env.spec()).unwrap();
     assert_eq!(bridge.hello().simulator, "highway-env");
     Simulation::bridged(env, bridge)
 }
@@ -88,7 +75,7 @@ fn drive(sim: &mut Simulation, task: &str, seed: u64, steps: usize) -> (usize, O
 #[test]
 fn the_protocol_round_trips_with_the_real_adapter() {
     let Some(python) = python() else { return };
-    let mut sim = bridged(&python, Executor::Continuous);
+    let mut sim = bridged(&python, SimulatorName::HighwayEnv);
     let (n, outcome) = drive(&mut sim, "medium/mode0", 3, 60);
     assert!(n >= 20, "ended after {n} steps: {outcome:?}");
     // The same seed and task replay the same episode (highway-env reseeded per reset).
@@ -106,7 +93,7 @@ fn the_protocol_round_trips_with_the_real_adapter() {
     );
 
     // The meta-action executor: highway-env's own controllers drive the ego.
-    let mut meta = bridged(&python, Executor::Meta);
+    let mut meta = bridged(&python, SimulatorName::HighwayEnvMeta);
     let (n, outcome) = drive(&mut meta, "low/mode1", 5, 40);
     assert!(n >= 20, "ended after {n} steps: {outcome:?}");
 }
@@ -128,7 +115,7 @@ fn a_tiny_training_run_on_highway_env_completes() {
             "--out",
         ])
         .arg(&run)
-        .env(highway_env::PYTHON_VAR, &python)
+        .env(highway_env::ADAPTER.python_var, &python)
         .current_dir(tmp.path())
         .output()
         .unwrap();

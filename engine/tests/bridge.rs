@@ -9,7 +9,7 @@ use ogr_agents::prompts::Prompts;
 use ogr_agents::scripted::Scripted;
 use ogr_engine::bridge::adapter::Adapter;
 use ogr_engine::bridge::catalogue::{registry_for, unfilled};
-use ogr_engine::bridge::{Bridge, Executor, SimulatorName, REPLY_TIMEOUT};
+use ogr_engine::bridge::{Bridge, SimulatorName, REPLY_TIMEOUT};
 use ogr_sandbox::Limits;
 use ogr_sim::{Env, EnvConfig, Scenario, Signal, SimError};
 use std::path::Path;
@@ -31,7 +31,7 @@ fn connect(script: &str) -> Result<Bridge, SimError> {
     let env = Env::new(Scenario::Overtaking, EnvConfig::default()).unwrap();
     Bridge::connect(
         shell(script, Duration::from_secs(10))?,
-        Executor::Continuous,
+        SimulatorName::HighwayEnv,
         env.spec(),
     )
 }
@@ -87,7 +87,7 @@ fn a_silent_adapter_is_a_timeout_not_a_hang() {
     let e = message(
         Bridge::connect(
             shell("sleep 30", Duration::from_millis(300)).unwrap(),
-            Executor::Continuous,
+            SimulatorName::HighwayEnv,
             Env::new(Scenario::Overtaking, EnvConfig::default())
                 .unwrap()
                 .spec(),
@@ -119,7 +119,7 @@ fn an_intersection_is_refused_by_name() {
     let e = message(
         Bridge::connect(
             shell(&script, Duration::from_secs(10)).unwrap(),
-            Executor::Continuous,
+            SimulatorName::HighwayEnv,
             env.spec(),
         )
         .unwrap_err(),
@@ -152,6 +152,14 @@ fn each_catalogue_drops_only_what_its_simulator_cannot_fill() {
     assert!(unfilled(SimulatorName::Ogr, Signal::SimReward).is_some());
     assert!(unfilled(SimulatorName::HighwayEnv, Signal::SimReward).is_none());
     assert!(unfilled(SimulatorName::HighwayEnv, Signal::SvCollision).is_some());
+    // MetaDrive: OGR's MPC drives it, so only other vehicles' contacts are its own.
+    assert_eq!(
+        registry_for(SimulatorName::MetaDrive, &r).1,
+        Vec::<String>::new()
+    );
+    assert!(unfilled(SimulatorName::MetaDrive, Signal::SimReward).is_none());
+    let why = unfilled(SimulatorName::MetaDrive, Signal::SvCollision).unwrap();
+    assert!(why.contains("MetaDrive"), "{why}");
 }
 
 #[test]

@@ -294,7 +294,7 @@ static CATALOGUE: [SignalSpec; SIGNAL_COUNT] = [
     SignalSpec { name: "mpc_iterations", kind: SignalKind::Int, unit: "", description: "QP iterations of this step's MPC solve (active-set additions and drops; interior-point iterations with clarabel).", range: None, none: None },
     SignalSpec { name: "step", kind: SignalKind::Int, unit: "", description: "Step index within the episode (1 after the first step).", range: None, none: None },
     SignalSpec { name: "time", kind: SignalKind::Float, unit: "s", description: "Simulated time since reset.", range: None, none: None },
-    SignalSpec { name: "sim_reward", kind: SignalKind::Float, unit: "", description: "The external simulator's own reward of this step (highway-env's `_reward`); 0 in OGR's simulator, which has none (a world given from outside only).", range: None, none: None },
+    SignalSpec { name: "sim_reward", kind: SignalKind::Float, unit: "", description: "The external simulator's own reward of this step (highway-env's `_reward`, MetaDrive's `reward_function`); 0 in OGR's simulator, which has none (a world given from outside only).", range: None, none: None },
 ];
 
 /// The catalogue of all signals, in [`Signal`] order.

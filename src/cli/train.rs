@@ -82,8 +82,8 @@ pub struct TrainArgs {
     #[arg(long)]
     ray_address: Option<String>,
     /// The simulator: ogr (the default, in-process), highway-env (its ContinuousAction
-    /// driven by OGR's MPC) or highway-env-meta (its DiscreteMetaAction); see
-    /// docs/SIMULATORS.md. Recorded in config.toml (resume, branches and eval use it).
+    /// driven by OGR's MPC), highway-env-meta (its DiscreteMetaAction) or metadrive (its
+    /// Bullet vehicle driven by OGR's MPC); see docs/SIMULATORS.md. Recorded in config.toml (resume, branches and eval use it).
     #[arg(long, value_enum)]
     simulator: Option<SimulatorName>,
 }

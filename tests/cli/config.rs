@@ -65,7 +65,7 @@ fn a_misspelt_choice_is_refused_with_the_option_and_the_allowed_values() {
         (
             &["train", "--simulator", "carla"],
             "'carla' for '--simulator <SIMULATOR>'",
-            &["ogr", "highway-env", "highway-env-meta"],
+            &["ogr", "highway-env", "highway-env-meta", "metadrive"],
         ),
         (
             &["train", "--executor", "slurm"],

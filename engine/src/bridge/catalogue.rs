@@ -14,6 +14,10 @@ pub fn unfilled(simulator: SimulatorName, signal: Signal) -> Option<&'static str
     match (simulator, signal) {
         (SimulatorName::Ogr, SimReward) => Some("OGR's simulator has no reward of its own"),
         (SimulatorName::Ogr, _) => None,
+        (SimulatorName::MetaDrive, SvCollision) => Some(
+            "MetaDrive's Bullet physics resolves contacts between its own vehicles (of its \
+             own sizes); OGR's box check on its 5 m × 2 m vehicles would not be that",
+        ),
         (_, SvCollision) => Some(
             "highway-env resolves collisions between its own vehicles (they crash and stop); \
              OGR's box check on its 5 m × 2 m vehicles would not be that",

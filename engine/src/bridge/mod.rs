@@ -12,7 +12,9 @@
 pub mod adapter;
 pub mod catalogue;
 pub mod highway_env;
+pub mod metadrive;
 pub mod protocol;
+pub mod python;
 
 use adapter::{error, Adapter};
 use ogr_sim::action::SPEED_FRACTIONS;
@@ -44,14 +46,20 @@ pub enum SimulatorName {
     HighwayEnv,
     /// highway-env, the ego driven by its DiscreteMetaAction (its own controllers).
     HighwayEnvMeta,
+    /// MetaDrive (Bullet physics), the ego driven by OGR's MPC through its steering and
+    /// throttle.
+    #[value(name = "metadrive")]
+    #[serde(rename = "metadrive")]
+    MetaDrive,
 }
 
 impl SimulatorName {
     /// Every simulator.
-    pub const ALL: [SimulatorName; 3] = [
+    pub const ALL: [SimulatorName; 4] = [
         SimulatorName::Ogr,
         SimulatorName::HighwayEnv,
         SimulatorName::HighwayEnvMeta,
+        SimulatorName::MetaDrive,
     ];
 
     /// The name the command line and `config.toml` use.
@@ -60,6 +68,23 @@ impl SimulatorName {
             SimulatorName::Ogr => "ogr",
             SimulatorName::HighwayEnv => "highway-env",
             SimulatorName::HighwayEnvMeta => "highway-env-meta",
+            SimulatorName::MetaDrive => "metadrive",
+        }
+    }
+
+    /// The executor on its side: OGR's MPC command, or highway-env's meta-actions.
+    pub fn executor(self) -> Executor {
+        match self {
+            SimulatorName::HighwayEnvMeta => Executor::Meta,
+            _ => Executor::Continuous,
+        }
+    }
+
+    /// The task in its vocabulary (the reset request's `task`).
+    fn task_config(self, task: &Task) -> serde_json::Value {
+        match self {
+            SimulatorName::MetaDrive => metadrive::task_config(task),
+            _ => highway_env::task_config(task),
         }
     }
 
@@ -112,6 +137,8 @@ pub struct BridgeTimes {
 #[derive(Debug)]
 pub struct Bridge {
     simulator: SimulatorName,
+    /// Started by [`Bridge::start`], so handed back to the idle pool when dropped.
+    pooled: bool,
     broken: bool,
     adapter: Adapter,
     hello: Hello,
@@ -137,26 +164,21 @@ impl Bridge {
             b.map = map_of(name, spec, &b.hello)?;
             return Ok(b);
         }
-        let (program, args) = match simulator {
+        let python = match simulator {
             SimulatorName::Ogr => return Err(error(name, "OGR's simulator needs no bridge")),
-            SimulatorName::HighwayEnv | SimulatorName::HighwayEnvMeta => (
-                highway_env::python().map_err(|m| error(name, m))?,
-                highway_env::adapter_args(),
-            ),
+            SimulatorName::HighwayEnv | SimulatorName::HighwayEnvMeta => highway_env::ADAPTER,
+            SimulatorName::MetaDrive => metadrive::ADAPTER,
         };
-        let executor = match simulator {
-            SimulatorName::HighwayEnvMeta => Executor::Meta,
-            _ => Executor::Continuous,
-        };
-        let adapter = Adapter::spawn(name, &program, &args, REPLY_TIMEOUT)?;
-        let mut b = Self::connect(adapter, executor, spec)?;
-        b.simulator = simulator;
+        let program = python.python().map_err(|m| error(name, m))?;
+        let adapter = Adapter::spawn(name, &program, &python.args(), REPLY_TIMEOUT)?;
+        let mut b = Self::connect(adapter, simulator, spec)?;
+        b.pooled = true;
         Ok(b)
     }
 
     /// Hands the adapter back for the next environment (unless a request failed).
     fn release(self) {
-        if self.broken || self.simulator.is_own() {
+        if self.broken || !self.pooled {
             return;
         }
         if let Ok(mut pool) = IDLE.lock() {
@@ -166,13 +188,15 @@ impl Bridge {
         }
     }
 
-    /// Greets a started adapter and checks it can drive `spec`'s road with `executor`.
+    /// Greets a started adapter of `simulator` and checks it can drive `spec`'s road
+    /// with the simulator's executor.
     pub fn connect(
         mut adapter: Adapter,
-        executor: Executor,
+        simulator: SimulatorName,
         spec: &ogr_sim::ScenarioSpec,
     ) -> Result<Bridge, SimError> {
         let name = adapter.simulator().to_string();
+        let executor = simulator.executor();
         let hello: Hello =
             adapter.request(&serde_json::json!({"op": "hello", "protocol": PROTOCOL}))?;
         if hello.protocol != PROTOCOL {
@@ -196,7 +220,8 @@ impl Bridge {
         }
         let map = map_of(&name, spec, &hello)?;
         Ok(Bridge {
-            simulator: SimulatorName::Ogr,
+            simulator,
+            pooled: false,
             broken: false,
             adapter,
             hello,
@@ -231,7 +256,7 @@ impl Bridge {
             op: "reset",
             seed,
             task_name: task.to_string(),
-            task: highway_env::task_config(&task),
+            task: self.simulator.task_config(&task),
             map: self.map.clone(),
             ego: WireVehicle {
                 x: ego.pos.x,
