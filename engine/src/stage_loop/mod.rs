@@ -539,20 +539,31 @@ impl<'a> Loop<'a> {
                 self.wait_for_reviews()?;
             }
         }
-        let mut sim = self.sim()?;
-        let eval = |p: &mut Learner, sim: &mut Simulation| {
+        // The final and the untrained policy are evaluated side by side, each on its own
+        // simulator (an outside one is a process of its own): the same seeded episodes
+        // as one after the other, in about half the wall time on two cores.
+        let (target, cfg) = (&self.target, &self.cfg);
+        let eval = |mut p: Learner, mut sim: Simulation| {
             trial::evaluate(
-                &mut Driver::Policy(p),
-                sim,
-                &self.target,
-                self.cfg.eval_episodes,
-                self.cfg.seed,
-                self.cfg.decision_interval,
+                &mut Driver::Policy(&mut p),
+                &mut sim,
+                target,
+                cfg.eval_episodes,
+                cfg.seed,
+                cfg.decision_interval,
             )
         };
-        let final_eval = eval(&mut best, &mut sim)?;
-        let mut initial = Learner::load(&self.rd.initial_policy())?;
-        let initial_eval = eval(&mut initial, &mut sim)?;
+        let initial = Learner::load(&self.rd.initial_policy())?;
+        let (final_sim, initial_sim) = (self.sim()?, self.sim()?);
+        let (final_eval, initial_eval) = std::thread::scope(|scope| {
+            let untrained = scope.spawn(|| eval(initial, initial_sim));
+            let final_eval = eval(best, final_sim);
+            let untrained = untrained
+                .join()
+                .unwrap_or_else(|p| std::panic::resume_unwind(p));
+            (final_eval, untrained)
+        });
+        let (final_eval, initial_eval) = (final_eval?, initial_eval?);
         let checkpoint = self
             .rd
             .relative(&self.rd.best_policy(&self.memory, self.run)?);
