@@ -11,16 +11,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 venv="${OGR_HIGHWAY_ENV_VENV:-target/highway-env-venv}"
 version="${HIGHWAY_ENV_VERSION:-1.12.1}"
-if ! command -v python3 >/dev/null 2>&1; then
-    echo "highway-env-venv: no python3 on PATH" >&2
-    exit 2
-fi
-stamp="$venv/.highway-env-$version"
-if [[ ! -f "$stamp" ]]; then
-    rm -rf "$venv"
-    python3 -m venv "$venv" >&2
-    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-        "highway-env==$version" >&2
-    touch "$stamp"
-fi
-echo "$(cd "$venv/bin" && pwd)/python"
+bin=$(scripts/pip-venv.sh highway-env-venv "$venv" "highway-env-$version" \
+    "highway-env==$version")
+echo "$bin/python"

@@ -14,16 +14,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 venv="${OGR_METADRIVE_VENV:-target/metadrive-venv}"
 version="${METADRIVE_VERSION:-0.3.0.1}"
-if ! command -v python3 >/dev/null 2>&1; then
-    echo "metadrive-venv: no python3 on PATH" >&2
-    exit 2
-fi
-stamp="$venv/.metadrive-$version"
-if [[ ! -f "$stamp" ]]; then
-    rm -rf "$venv"
-    python3 -m venv "$venv" >&2
-    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check \
-        "metadrive-simulator==$version" "panda3d-simplepbr==0.10" >&2
-    touch "$stamp"
-fi
-echo "$(cd "$venv/bin" && pwd)/python"
+bin=$(scripts/pip-venv.sh metadrive-venv "$venv" "metadrive-$version" \
+    "metadrive-simulator==$version" "panda3d-simplepbr==0.10")
+echo "$bin/python"

@@ -10,15 +10,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 venv="${OGR_RAY_VENV:-target/ray-venv}"
 version="${RAY_VERSION:-2.60.0}"
-if ! command -v python3 >/dev/null 2>&1; then
-    echo "ray-venv: no python3 on PATH" >&2
-    exit 2
-fi
-stamp="$venv/.ray-$version"
-if [[ ! -f "$stamp" ]]; then
-    rm -rf "$venv"
-    python3 -m venv "$venv" >&2
-    "$venv/bin/python" -m pip install --quiet --disable-pip-version-check "ray[default]==$version" >&2
-    touch "$stamp"
-fi
-echo "$(cd "$venv/bin" && pwd)/ray"
+bin=$(scripts/pip-venv.sh ray-venv "$venv" "ray-$version" "ray[default]==$version")
+echo "$bin/ray"

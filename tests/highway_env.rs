@@ -16,7 +16,7 @@ mod venv;
 
 /// The venv's Python, or None (said loudly) without Python.
 fn python() -> Option<PathBuf> {
-    venv::venv_python(
+    venv::installed(
         "scripts/highway-env-venv.sh",
         "OGR_REQUIRE_HIGHWAY_ENV",
         "highway-env",

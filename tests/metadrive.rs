@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 mod venv;
 
 fn python() -> Option<PathBuf> {
-    venv::venv_python(
+    venv::installed(
         "scripts/metadrive-venv.sh",
         "OGR_REQUIRE_METADRIVE",
         "MetaDrive",

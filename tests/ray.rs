@@ -2,10 +2,12 @@
 //! tiny preset trained and a two-run experiment run with `--executor ray` and with the
 //! local executor, and the runs' tables compared byte for byte. Ray comes from `scripts/ray-venv.sh` (a virtual
 //! environment cached under target/); without Python the test says so loudly and
-//! skips, unless `OGR_REQUIRE_RAY` is set (`.ci/run` sets it), when it fails. The head is stopped whatever happens (the guard's `Drop`).
+//! skips, unless `OGR_REQUIRE_RAY` is set (scripts/test.sh sets it), when it fails. The head is stopped whatever happens (the guard's `Drop`).
 
 #[path = "common/runs.rs"]
 mod runs;
+#[path = "common/venv.rs"]
+mod venv;
 
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -20,24 +22,7 @@ fn root() -> &'static Path {
 
 /// The `ray` command of the cached environment, or None (said loudly) without Python.
 fn ray_command() -> Option<PathBuf> {
-    let script = root().join("scripts/ray-venv.sh");
-    let out = Command::new(&script).output().unwrap();
-    if !out.status.success() {
-        let why = format!(
-            "the Ray test needs Python and PyPI; {} failed ({}):\n{}",
-            script.display(),
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        );
-        // CI installs Ray and says so: there a missing Ray is a failure, not a skip.
-        assert!(
-            std::env::var_os("OGR_REQUIRE_RAY").is_none(),
-            "OGR_REQUIRE_RAY is set, but {why}"
-        );
-        eprintln!("\n*** SKIPPED: {why}\n");
-        return None;
-    }
-    Some(PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
+    venv::installed("scripts/ray-venv.sh", "OGR_REQUIRE_RAY", "Ray")
 }
 
 /// `n` distinct ports nothing listens on now (from the kernel's ephemeral range, all

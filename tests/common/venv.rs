@@ -6,9 +6,10 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// The venv's Python that `script` (from the repository root) installs and prints, or
-/// None (said loudly) when it cannot; a failure when `require_var` is set.
-pub fn venv_python(script: &str, require_var: &str, what: &str) -> Option<PathBuf> {
+/// What `script` (from the repository root) installs and prints — the venv's `python`,
+/// or its `ray` — or None (said loudly) when it cannot; a failure when `require_var` is
+/// set.
+pub fn installed(script: &str, require_var: &str, what: &str) -> Option<PathBuf> {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join(script);
     let out = Command::new(&script).output().unwrap();
     if !out.status.success() {
