@@ -541,7 +541,8 @@ impl<'a> Loop<'a> {
         }
         // The final and the untrained policy are evaluated side by side, each on its own
         // simulator (an outside one is a process of its own): the same seeded episodes
-        // as one after the other, in about half the wall time on two cores.
+        // as one after the other, in the wall time of the longer of the two (the
+        // untrained policy's, whose episodes mostly run to the time limit).
         let (target, cfg) = (&self.target, &self.cfg);
         let eval = |mut p: Learner, mut sim: Simulation| {
             trial::evaluate(
