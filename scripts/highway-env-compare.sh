@@ -13,7 +13,8 @@
 #
 #   scripts/highway-env-compare.sh [OUT_DIR] [PRESET] [SEEDS] [EVAL_EPISODES]
 #   scripts/highway-env-compare.sh target/hw-compare tiny "1 2 3" 10
-#   scripts/highway-env-compare.sh docs/results/highway-env-compare quick "1 2 3" 40  # the table
+#   TABLE_ONLY=1 scripts/highway-env-compare.sh docs/results/highway-env-compare quick 1 40
+#                                      # the table from records alone (a missing one is an error)
 #   METHODS="ogr ppo meta" scripts/highway-env-compare.sh …   # and the meta-action column
 #   OGR=path/to/ogr scripts/highway-env-compare.sh …   # a binary of your own
 set -euo pipefail
@@ -49,7 +50,15 @@ PY
 
 missing=0
 for s in $seeds; do
-    for m in $methods; do [[ -f "$out/$m-s$s.tsv" ]] || missing=1; done
+    for m in $methods; do
+        if [[ ! -f "$out/$m-s$s.tsv" ]]; then
+            missing=1
+            if [[ -n "${TABLE_ONLY:-}" ]]; then
+                echo "TABLE_ONLY: no record $out/$m-s$s.tsv (method $m, seed $s)" >&2
+                exit 1
+            fi
+        fi
+    done
 done
 if [[ $missing == 1 ]]; then
     if [[ -z "${OGR:-}" ]]; then
